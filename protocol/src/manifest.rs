@@ -1,0 +1,264 @@
+//! The manifest: everything a player needs to plan before it fetches anything else. A fixed
+//! binary header (magic, version, body length), a postcard body, and a CRC-32 over both.
+
+use serde::{Deserialize, Serialize};
+
+use crate::bytes::{Reader, check_limit, crc32, put_u16, put_u32};
+use crate::error::{DecodeError, EncodeError};
+use crate::limits::Limits;
+
+pub const MANIFEST_MAGIC: [u8; 4] = *b"SCMF";
+pub const MANIFEST_VERSION: u16 = 1;
+/// The manifest's fixed file name inside a baked character folder. Every other file it names
+/// carries a content hash in its name.
+pub const MANIFEST_FILE: &str = "manifest.bin";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub name: String,
+    /// Frames per chunk: chunk `i` of a motion holds frames `i * chunk_frames ..`.
+    pub chunk_frames: u16,
+    pub topology: FileRef,
+    pub geometry: GeometryInfo,
+    pub textures: TextureInfo,
+    pub packs: Vec<PackRef>,
+    pub motions: Vec<Motion>,
+    pub graph: Graph,
+}
+
+/// A file of the character, by relative name, with its size and CRC-32.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FileRef {
+    pub path: String,
+    pub length: u32,
+    pub crc32: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GeometryInfo {
+    /// Version of the geometry chunk codec (see `geometry`).
+    pub codec_version: u16,
+    pub positions: u32,
+    pub vertices: u32,
+    pub triangles: u32,
+    /// position = origin + coordinate * step, in metres, y up.
+    pub origin: [f32; 3],
+    pub step: f32,
+    pub grid_max: [u32; 3],
+    /// The bound bake was asked to keep, in millimetres.
+    pub max_error_mm: f32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TextureInfo {
+    /// Version of the texture chunk container (see `texture`).
+    pub codec_version: u16,
+    /// Levels of detail, largest first.
+    pub levels: Vec<TextureLevel>,
+    /// True: each motion has texture chunks per level, aligned with its geometry chunks.
+    /// False: one texture for every frame, in `shared` (one single-image chunk per level).
+    pub per_frame: bool,
+    pub shared: Vec<ChunkRef>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TextureLevel {
+    pub width: u16,
+    pub height: u16,
+}
+
+/// A pack file: chunks concatenated motion by motion, fetched with range requests.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PackRef {
+    pub path: String,
+    pub length: u64,
+}
+
+/// Where one chunk lies: bytes `offset .. offset + length` of pack `pack`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ChunkRef {
+    pub pack: u16,
+    pub offset: u64,
+    pub length: u32,
+    pub crc32: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Motion {
+    pub name: String,
+    pub fps: f32,
+    pub frames: u32,
+    pub looping: bool,
+    pub geometry: Vec<ChunkRef>,
+    /// `textures[level][chunk]`; empty when textures are shared.
+    pub textures: Vec<Vec<ChunkRef>>,
+}
+
+/// The motion graph. Version 1 holds the allowed edges; transitions come with a later version.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Graph {
+    pub default_motion: u16,
+    pub edges: Vec<Edge>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Edge {
+    pub from: u16,
+    pub to: u16,
+}
+
+impl Motion {
+    /// Frame range of chunk `i`.
+    pub fn chunk_frames(&self, chunk_frames: u16, i: usize) -> std::ops::Range<u32> {
+        let cf = u32::from(chunk_frames);
+        let start = (i as u32).saturating_mul(cf).min(self.frames);
+        start..(start.saturating_add(cf)).min(self.frames)
+    }
+
+    pub fn chunk_count(&self, chunk_frames: u16) -> usize {
+        self.frames.div_ceil(u32::from(chunk_frames.max(1))) as usize
+    }
+}
+
+/// A name safe as a URL path segment and a file name on every system.
+pub fn is_safe_file_name(s: &str) -> bool {
+    !s.is_empty()
+        && s.len() <= 128
+        && !s.starts_with('.')
+        && s.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'.' || b == b'-' || b == b'_')
+}
+
+impl Manifest {
+    pub fn encode(&self) -> Result<Vec<u8>, EncodeError> {
+        self.validate(&Limits::default()).map_err(|e| EncodeError::Invalid(e.to_string()))?;
+        let body = postcard::to_allocvec(self).map_err(|e| EncodeError::Invalid(e.to_string()))?;
+        let mut out = Vec::with_capacity(body.len() + 16);
+        out.extend_from_slice(&MANIFEST_MAGIC);
+        put_u16(&mut out, MANIFEST_VERSION);
+        put_u16(&mut out, 0);
+        put_u32(&mut out, body.len() as u32);
+        out.extend_from_slice(&body);
+        let crc = crc32(&out);
+        put_u32(&mut out, crc);
+        Ok(out)
+    }
+
+    pub fn decode(data: &[u8], limits: &Limits) -> Result<Self, DecodeError> {
+        check_limit("manifest bytes", data.len() as u64, limits.max_manifest_bytes)?;
+        let mut r = Reader::new(data);
+        let version = r.header(MANIFEST_MAGIC, "manifest header")?;
+        if version != MANIFEST_VERSION {
+            return Err(DecodeError::UnsupportedVersion { what: "manifest", found: version, supported: "1" });
+        }
+        let flags = r.u16("manifest header")?;
+        if flags != 0 {
+            return Err(DecodeError::Invalid { what: "manifest flags", offset: 6 });
+        }
+        let len = r.u32("manifest header")? as usize;
+        let body = r.take(len, "manifest body")?;
+        let crc_at = r.offset();
+        let expected = r.u32("manifest checksum")?;
+        r.finish("manifest")?;
+        let computed = crc32(&data[..crc_at]);
+        if expected != computed {
+            return Err(DecodeError::Checksum { what: "manifest", expected, computed });
+        }
+        let (manifest, rest): (Manifest, &[u8]) = postcard::take_from_bytes(body).map_err(|e| DecodeError::Body(e.to_string()))?;
+        if !rest.is_empty() {
+            return Err(DecodeError::TrailingBytes { offset: crc_at - rest.len(), count: rest.len(), what: "manifest body" });
+        }
+        manifest.validate(limits)?;
+        Ok(manifest)
+    }
+
+    /// Checks every cross-reference, so that a player can index with what the manifest says.
+    pub fn validate(&self, limits: &Limits) -> Result<(), DecodeError> {
+        let bad = |what: &'static str| DecodeError::Invalid { what, offset: 0 };
+        check_limit("motion count", self.motions.len() as u64, limits.max_motions)?;
+        check_limit("chunk frames", self.chunk_frames.into(), limits.max_chunk_frames)?;
+        check_limit("position count", self.geometry.positions.into(), limits.max_positions)?;
+        check_limit("vertex count", self.geometry.vertices.into(), limits.max_vertices)?;
+        check_limit("triangle count", self.geometry.triangles.into(), limits.max_triangles)?;
+        if self.motions.is_empty() {
+            return Err(bad("manifest without motions"));
+        }
+        if self.chunk_frames == 0 {
+            return Err(bad("chunk frame count"));
+        }
+        if !is_safe_file_name(&self.topology.path) {
+            return Err(bad("topology file name"));
+        }
+        let g = &self.geometry;
+        if !(g.step > 0.0 && g.step.is_finite()) || g.origin.iter().any(|c| !c.is_finite()) {
+            return Err(bad("quantisation"));
+        }
+        for c in g.grid_max {
+            check_limit("quantisation grid", c.into(), limits.max_grid)?;
+        }
+        let t = &self.textures;
+        if t.levels.is_empty() {
+            return Err(bad("texture levels"));
+        }
+        for l in &t.levels {
+            if l.width == 0 || l.height == 0 {
+                return Err(bad("texture level size"));
+            }
+            check_limit("texture side", l.width.max(l.height).into(), limits.max_texture_side)?;
+        }
+        let chunk_ok = |c: &ChunkRef| -> Result<(), DecodeError> {
+            let pack = self.packs.get(usize::from(c.pack)).ok_or(bad("chunk pack index"))?;
+            if c.offset.checked_add(c.length.into()).is_none_or(|end| end > pack.length) {
+                return Err(bad("chunk range past the end of its pack"));
+            }
+            check_limit("chunk bytes", c.length.into(), limits.max_chunk_bytes)
+        };
+        for p in &self.packs {
+            if !is_safe_file_name(&p.path) {
+                return Err(bad("pack file name"));
+            }
+        }
+        if t.per_frame != t.shared.is_empty() || (!t.per_frame && t.shared.len() != t.levels.len()) {
+            return Err(bad("shared textures"));
+        }
+        t.shared.iter().try_for_each(chunk_ok)?;
+        let mut names = std::collections::HashSet::new();
+        for m in &self.motions {
+            if m.name.is_empty() || !names.insert(m.name.as_str()) {
+                return Err(bad("motion name"));
+            }
+            if m.frames == 0 || !(m.fps > 0.0 && m.fps.is_finite()) {
+                return Err(bad("motion frames or fps"));
+            }
+            check_limit("frames in a motion", m.frames.into(), limits.max_frames_per_motion)?;
+            let chunks = m.chunk_count(self.chunk_frames);
+            if m.geometry.len() != chunks {
+                return Err(bad("geometry chunk count"));
+            }
+            m.geometry.iter().try_for_each(chunk_ok)?;
+            let expected_levels = if t.per_frame { t.levels.len() } else { 0 };
+            if m.textures.len() != expected_levels || m.textures.iter().any(|l| l.len() != chunks) {
+                return Err(bad("texture chunk count"));
+            }
+            m.textures.iter().flatten().try_for_each(chunk_ok)?;
+        }
+        let n = self.motions.len();
+        if usize::from(self.graph.default_motion) >= n {
+            return Err(bad("default motion"));
+        }
+        if self.graph.edges.iter().any(|e| usize::from(e.from) >= n || usize::from(e.to) >= n) {
+            return Err(bad("graph edge"));
+        }
+        Ok(())
+    }
+
+    /// The bounds of every position the grid can hold, in metres.
+    pub fn bounds(&self) -> ([f32; 3], [f32; 3]) {
+        let g = &self.geometry;
+        let max = [0, 1, 2].map(|a| g.origin[a] + g.grid_max[a] as f32 * g.step);
+        (g.origin, max)
+    }
+
+    pub fn total_frames(&self) -> u64 {
+        self.motions.iter().map(|m| u64::from(m.frames)).sum()
+    }
+}
