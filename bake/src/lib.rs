@@ -1,1 +1,23 @@
-//! placeholder
+//! surfcast bake: captures in, baked characters out, as a library of functions (the `surfcast`
+//! command is a thin layer over it). Never async, never HTTP.
+//!
+//! - [`capture`]: a capture in memory, and the capture-folder reader (`character.toml` + OBJ).
+//! - [`obj`]: the OBJ reader. [`gltf_import`]: glTF 2.0 clips sampled into mesh sequences.
+//! - [`synth`]: deterministic synthetic characters written as capture folders.
+//! - [`pipeline`]: the bake itself. [`levels`]: texture levels and JPEG. [`output`]: atomic publish.
+//! - [`inspect`]: reading a baked character back, and measuring it against its capture.
+
+pub mod capture;
+pub mod error;
+pub mod gltf_import;
+pub mod inspect;
+pub mod levels;
+pub mod obj;
+pub mod output;
+pub mod pipeline;
+pub mod progress;
+pub mod synth;
+
+pub use capture::Capture;
+pub use error::BakeError;
+pub use pipeline::{BakeOptions, BakeReport, bake};

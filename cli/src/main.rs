@@ -1,1 +1,170 @@
-fn main(){}
+//! `surfcast`: the command line. Thin: every subcommand parses its flags and calls a library.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use surfcast_bake::synth::{self, Preset, Scale, SynthOptions};
+use surfcast_bake::{BakeOptions, Capture, inspect};
+
+#[derive(Parser)]
+#[command(name = "surfcast", version, about = "Stream 4D performance-capture characters to web browsers")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Write a deterministic synthetic capture folder (a skinned humanoid at the paper's scales).
+    Synth(SynthArgs),
+    /// Turn a capture (folder with character.toml, or .gltf/.glb) into a baked character.
+    Bake(BakeArgs),
+    /// Print what a baked character holds: sizes, rates, and errors against its capture.
+    Inspect(InspectArgs),
+}
+
+#[derive(clap::Args)]
+struct SynthArgs {
+    /// Which character: dan (8 motions), roxanne (10 motions) or ballet (9 dance segments).
+    #[arg(long)]
+    preset: Preset,
+    /// small: a few frames per motion, ~1000 triangles, 256px textures (for tests);
+    /// paper: the motions, frames and triangles of the paper's Table 1, 1024px textures.
+    #[arg(long, default_value = "paper")]
+    scale: Scale,
+    /// Seed of every random choice (the output is identical for the same seed).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// JPEG quality of the written textures (1-100).
+    #[arg(long, default_value_t = 95, value_parser = clap::value_parser!(u8).range(1..=100))]
+    jpeg_quality: u8,
+    /// Capture folder to write (replaced if it exists).
+    #[arg(long)]
+    out: PathBuf,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(clap::Args)]
+struct BakeArgs {
+    /// Capture folder (with character.toml) or a .gltf / .glb file.
+    capture: PathBuf,
+    /// Baked character folder to write, e.g. SITE/characters/NAME (replaced atomically).
+    #[arg(long)]
+    out: PathBuf,
+    /// Largest position error, in millimetres.
+    #[arg(long, default_value_t = 0.5)]
+    max_error_mm: f32,
+    /// Frames per chunk (each chunk decodes on its own).
+    #[arg(long, default_value_t = 16)]
+    chunk_frames: u16,
+    /// Longest side of each texture level, comma-separated; capped at the source size.
+    #[arg(long, value_delimiter = ',', default_value = "1024,512,256")]
+    texture_levels: Vec<u32>,
+    /// JPEG quality of the texture levels (1-100).
+    #[arg(long, default_value_t = 92, value_parser = clap::value_parser!(u8).range(1..=100))]
+    jpeg_quality: u8,
+    /// Sampling rate for glTF clips (frames per second).
+    #[arg(long)]
+    fps: Option<f32>,
+    /// No progress bars.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Print the stage timings as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+struct InspectArgs {
+    /// Baked character folder (with manifest.bin).
+    dir: PathBuf,
+    /// Emit one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// The capture the character was baked from: adds measured position error and texture PSNR.
+    #[arg(long)]
+    capture: Option<PathBuf>,
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Synth(a) => {
+            let mut o = SynthOptions::new(a.preset, a.scale);
+            o.seed = a.seed;
+            o.jpeg_quality = a.jpeg_quality;
+            o.progress = !a.quiet;
+            let t = Instant::now();
+            let r = synth::synth(&o, &a.out).with_context(|| format!("synth into {}", a.out.display()))?;
+            eprintln!(
+                "wrote {}: {} motions, {} frames, {} triangles, {} vertices, {}x{} textures in {:.1} s",
+                a.out.display(),
+                r.motions,
+                r.frames,
+                r.triangles,
+                r.positions,
+                r.texture_size,
+                r.texture_size,
+                t.elapsed().as_secs_f64()
+            );
+        }
+        Command::Bake(a) => {
+            let t = Instant::now();
+            let capture = Capture::load(&a.capture, a.fps).with_context(|| format!("reading capture {}", a.capture.display()))?;
+            let reading = t.elapsed();
+            let options = BakeOptions { max_error_mm: a.max_error_mm, chunk_frames: a.chunk_frames, texture_levels: a.texture_levels, jpeg_quality: a.jpeg_quality, progress: !a.quiet };
+            let report = surfcast_bake::bake(&capture, &a.out, &options).with_context(|| format!("baking {} into {}", a.capture.display(), a.out.display()))?;
+            let mut stages = vec![("reading", reading)];
+            stages.extend(report.stages.iter().copied());
+            if a.json {
+                let obj: serde_json::Map<String, serde_json::Value> = stages.iter().map(|(k, d)| (format!("{k}_s"), serde_json::json!(d.as_secs_f64()))).collect();
+                println!("{}", serde_json::json!({ "name": capture.name, "frames": capture.total_frames(), "stages": obj, "total_s": t.elapsed().as_secs_f64() }));
+            } else {
+                let times: Vec<String> = stages.iter().map(|(k, d)| format!("{k} {:.2} s", d.as_secs_f64())).collect();
+                eprintln!("baked '{}' ({} motions, {} frames) into {}: {}; total {:.2} s", capture.name, capture.motions.len(), capture.total_frames(), a.out.display(), times.join(", "), t.elapsed().as_secs_f64());
+            }
+        }
+        Command::Inspect(a) => {
+            let baked = inspect::Baked::open(&a.dir).with_context(|| format!("opening {}", a.dir.display()))?;
+            let mut report = inspect::report(&baked);
+            if let Some(c) = &a.capture {
+                let capture = Capture::load(c, Some(baked.manifest.motions[0].fps)).with_context(|| format!("reading capture {}", c.display()))?;
+                inspect::compare(&baked, &capture, &mut report).with_context(|| format!("comparing with {}", c.display()))?;
+            }
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print_report(&report);
+            }
+        }
+    }
+    Ok(())
+}
+
+fn print_report(r: &inspect::Report) {
+    println!("{}: {} motions, {} frames, {} vertices ({} with UV seams), {} triangles", r.name, r.motions.len(), r.frames, r.vertices, r.render_vertices, r.triangles);
+    for m in &r.motions {
+        println!("  {:<16} {:>5} frames  {:>5.1} fps{}", m.name, m.frames, m.fps, if m.looping { "  loop" } else { "" });
+    }
+    println!("chunks: {} ({} frames each)", r.chunks, r.chunk_frames);
+    let kb = |b: u64| b as f64 / 1024.0;
+    println!("bytes: manifest {:.1} KiB, topology {:.1} KiB, geometry {:.1} KiB, total {:.1} KiB", kb(r.bytes.manifest), kb(r.bytes.topology), kb(r.bytes.geometry), kb(r.bytes.total));
+    for (level, b) in &r.bytes.textures {
+        println!("  textures {level:>5}: {:.1} KiB ({:.1} KiB per frame)", kb(*b), r.texture_bytes_per_frame[level] / 1024.0);
+    }
+    println!("geometry: {:.2} bits per vertex per frame", r.geometry_bpvf);
+    if let (Some(max), Some(rms)) = (r.max_error_mm, r.rms_error_mm) {
+        println!("position error against the capture: max {max:.3} mm, rms {rms:.3} mm");
+    }
+    if let Some(p) = &r.texture_psnr_db {
+        for (level, db) in p {
+            let min = r.texture_psnr_min_db.as_ref().and_then(|m| m.get(level)).copied().unwrap_or(f64::NAN);
+            println!("texture PSNR {level:>5}: {db:.2} dB (worst frame {min:.2} dB)");
+        }
+    }
+}
+

@@ -1,0 +1,38 @@
+//! Errors of bake, each naming the file, line or frame where the input went wrong.
+
+use std::path::PathBuf;
+
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum BakeError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {message}")]
+    Config { path: PathBuf, message: String },
+    #[error("{path}:{line}: {message}")]
+    Obj { path: PathBuf, line: usize, message: String },
+    #[error("{path}: frame {frame} of motion '{motion}': {message}")]
+    Frame { path: PathBuf, motion: String, frame: usize, message: String },
+    #[error("{path}: {message}")]
+    Texture { path: PathBuf, message: String },
+    #[error("{path}: {message}")]
+    Gltf { path: PathBuf, message: String },
+    #[error("motion '{motion}' has no frames (looked in {path})")]
+    EmptyMotion { motion: String, path: PathBuf },
+    #[error("{0}")]
+    Invalid(String),
+    #[error("{path}: not a baked character: {message}")]
+    Baked { path: PathBuf, message: String },
+    #[error("{path}: {source}")]
+    Decode { path: PathBuf, source: surfcast_protocol::DecodeError },
+    #[error("encoding failed: {0}")]
+    Encode(#[from] surfcast_protocol::EncodeError),
+}
+
+pub type Result<T, E = BakeError> = std::result::Result<T, E>;
+
+pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> BakeError {
+    let path = path.into();
+    move |source| BakeError::Io { path, source }
+}

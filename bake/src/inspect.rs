@@ -1,0 +1,279 @@
+//! Reading a baked character back: sizes, rates, and, against its capture, the errors it keeps.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::Serialize;
+use surfcast_protocol::geometry::{self, Quantizer, Traversal};
+use surfcast_protocol::manifest::{ChunkRef, MANIFEST_FILE, Manifest};
+use surfcast_protocol::{Limits, Topology, bytes::crc32, texture};
+
+use crate::capture::{Capture, TextureSource};
+use crate::error::{BakeError, Result, io};
+use crate::levels;
+
+/// A baked character loaded from disk, every chunk checked against its CRC.
+#[derive(Debug)]
+pub struct Baked {
+    pub dir: PathBuf,
+    pub manifest: Manifest,
+    pub manifest_bytes: u64,
+    pub topology: Topology,
+    pub packs: Vec<Vec<u8>>,
+}
+
+impl Baked {
+    pub fn open(dir: &Path) -> Result<Self> {
+        let limits = Limits::default();
+        let mpath = dir.join(MANIFEST_FILE);
+        let mbytes = std::fs::read(&mpath).map_err(io(&mpath))?;
+        let manifest = Manifest::decode(&mbytes, &limits).map_err(|source| BakeError::Decode { path: mpath.clone(), source })?;
+        let tpath = dir.join(&manifest.topology.path);
+        let tbytes = std::fs::read(&tpath).map_err(io(&tpath))?;
+        if tbytes.len() as u64 != u64::from(manifest.topology.length) || crc32(&tbytes) != manifest.topology.crc32 {
+            return Err(BakeError::Baked { path: tpath, message: "size or checksum differs from the manifest".into() });
+        }
+        let topology = Topology::decode(&tbytes, &limits).map_err(|source| BakeError::Decode { path: tpath.clone(), source })?;
+        if topology.positions != manifest.geometry.positions {
+            return Err(BakeError::Baked { path: tpath, message: "position count differs from the manifest".into() });
+        }
+        let mut packs = Vec::new();
+        for p in &manifest.packs {
+            let path = dir.join(&p.path);
+            let bytes = std::fs::read(&path).map_err(io(&path))?;
+            if bytes.len() as u64 != p.length {
+                return Err(BakeError::Baked { path, message: format!("{} bytes, the manifest says {}", bytes.len(), p.length) });
+            }
+            packs.push(bytes);
+        }
+        let baked = Self { dir: dir.into(), manifest, manifest_bytes: mbytes.len() as u64, topology, packs };
+        for c in baked.all_chunks() {
+            baked.chunk(&c)?;
+        }
+        Ok(baked)
+    }
+
+    fn all_chunks(&self) -> Vec<ChunkRef> {
+        let m = &self.manifest;
+        m.textures.shared.iter().copied().chain(m.motions.iter().flat_map(|mo| mo.geometry.iter().chain(mo.textures.iter().flatten()).copied())).collect()
+    }
+
+    /// A chunk's bytes, checked against the manifest's CRC.
+    pub fn chunk(&self, c: &ChunkRef) -> Result<&[u8]> {
+        let pack = &self.packs[usize::from(c.pack)];
+        let bytes = &pack[c.offset as usize..c.offset as usize + c.length as usize];
+        if crc32(bytes) != c.crc32 {
+            return Err(BakeError::Baked { path: self.dir.join(&self.manifest.packs[usize::from(c.pack)].path), message: format!("chunk at byte {} fails its checksum", c.offset) });
+        }
+        Ok(bytes)
+    }
+
+    pub fn quantizer(&self) -> Quantizer {
+        let g = &self.manifest.geometry;
+        Quantizer { origin: g.origin, step: g.step, grid_max: g.grid_max }
+    }
+
+    /// Every frame of a motion, dequantised: `[frame][position * 3 + axis]`.
+    pub fn decode_motion(&self, motion: usize, traversal: &Traversal) -> Result<Vec<Vec<f32>>> {
+        let q = self.quantizer();
+        let mut out = Vec::new();
+        for c in &self.manifest.motions[motion].geometry {
+            let frames = geometry::decode(self.chunk(c)?, traversal, q.grid_max, &Limits::default()).map_err(|source| BakeError::Decode { path: self.dir.clone(), source })?;
+            for f in 0..frames.frames {
+                let mut v = Vec::new();
+                q.dequantize(frames.frame(f), &mut v);
+                out.push(v);
+            }
+        }
+        Ok(out)
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct MotionSummary {
+    pub name: String,
+    pub frames: u32,
+    pub fps: f32,
+    #[serde(rename = "loop")]
+    pub looping: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Bytes {
+    pub manifest: u64,
+    pub topology: u64,
+    pub geometry: u64,
+    /// Texture bytes by level (longest side).
+    pub textures: BTreeMap<String, u64>,
+    pub total: u64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub name: String,
+    pub motions: Vec<MotionSummary>,
+    pub frames: u64,
+    /// Distinct 3D positions per frame.
+    pub vertices: u32,
+    /// Vertices as drawn (UV-seam corners counted apart).
+    pub render_vertices: u32,
+    pub triangles: u32,
+    pub chunks: usize,
+    pub chunk_frames: u16,
+    pub bytes: Bytes,
+    pub geometry_bpvf: f64,
+    /// Texture bytes per frame by level (for shared textures: the one image).
+    pub texture_bytes_per_frame: BTreeMap<String, f64>,
+    pub texture_levels: Vec<[u16; 2]>,
+    pub bounds_m: [[f32; 3]; 2],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_error_mm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rms_error_mm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub texture_psnr_db: Option<BTreeMap<String, f64>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub texture_psnr_min_db: Option<BTreeMap<String, f64>>,
+}
+
+fn level_key(w: u16, h: u16) -> String {
+    w.max(h).to_string()
+}
+
+pub fn report(baked: &Baked) -> Report {
+    let m = &baked.manifest;
+    let geometry: u64 = m.motions.iter().flat_map(|mo| &mo.geometry).map(|c| u64::from(c.length)).sum();
+    let mut textures = BTreeMap::new();
+    let mut per_frame = BTreeMap::new();
+    let frames = m.total_frames();
+    for (l, lv) in m.textures.levels.iter().enumerate() {
+        let bytes: u64 = if m.textures.per_frame {
+            m.motions.iter().flat_map(|mo| &mo.textures[l]).map(|c| u64::from(c.length)).sum()
+        } else {
+            u64::from(m.textures.shared[l].length)
+        };
+        textures.insert(level_key(lv.width, lv.height), bytes);
+        let n = if m.textures.per_frame { frames as f64 } else { 1.0 };
+        per_frame.insert(level_key(lv.width, lv.height), bytes as f64 / n);
+    }
+    let total = baked.manifest_bytes + u64::from(m.topology.length) + baked.packs.iter().map(|p| p.len() as u64).sum::<u64>();
+    let chunks = m.textures.shared.len() + m.motions.iter().map(|mo| mo.geometry.len() + mo.textures.iter().map(Vec::len).sum::<usize>()).sum::<usize>();
+    let (lo, hi) = m.bounds();
+    Report {
+        name: m.name.clone(),
+        motions: m.motions.iter().map(|mo| MotionSummary { name: mo.name.clone(), frames: mo.frames, fps: mo.fps, looping: mo.looping }).collect(),
+        frames,
+        vertices: m.geometry.positions,
+        render_vertices: m.geometry.vertices,
+        triangles: m.geometry.triangles,
+        chunks,
+        chunk_frames: m.chunk_frames,
+        bytes: Bytes { manifest: baked.manifest_bytes, topology: u64::from(m.topology.length), geometry, textures, total },
+        geometry_bpvf: geometry as f64 * 8.0 / (frames as f64 * f64::from(m.geometry.positions)),
+        texture_bytes_per_frame: per_frame,
+        texture_levels: m.textures.levels.iter().map(|l| [l.width, l.height]).collect(),
+        bounds_m: [lo, hi],
+        max_error_mm: None,
+        rms_error_mm: None,
+        texture_psnr_db: None,
+        texture_psnr_min_db: None,
+    }
+}
+
+/// Adds the measured errors against the capture the character was baked from.
+pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<()> {
+    let m = &baked.manifest;
+    if capture.motions.len() != m.motions.len() || capture.topology != baked.topology {
+        return Err(BakeError::Invalid(format!("{}: the capture's motions or topology differ from the baked character's", baked.dir.display())));
+    }
+    let traversal = Traversal::new(&baked.topology);
+    let mut max_err = 0f64;
+    let mut sse = 0f64;
+    let mut n = 0u64;
+    for (mi, cm) in capture.motions.iter().enumerate() {
+        let decoded = baked.decode_motion(mi, &traversal)?;
+        if decoded.len() != cm.frames.len() {
+            return Err(BakeError::Invalid(format!("motion '{}': {} frames baked, {} captured", cm.name, decoded.len(), cm.frames.len())));
+        }
+        for (d, c) in decoded.iter().zip(&cm.frames) {
+            for (p, q) in c.iter().enumerate() {
+                let e2: f64 = (0..3).map(|a| (f64::from(d[p * 3 + a]) - f64::from(q[a])).powi(2)).sum();
+                max_err = max_err.max(e2.sqrt());
+                sse += e2;
+                n += 1;
+            }
+        }
+    }
+    report.max_error_mm = Some(max_err * 1000.0);
+    report.rms_error_mm = Some((sse / n.max(1) as f64).sqrt() * 1000.0);
+
+    // Texture PSNR per level against the source, each level against the source brought to that
+    // level the way bake does it.
+    let sizes: Vec<(u32, u32)> = m.textures.levels.iter().map(|l| (u32::from(l.width), u32::from(l.height))).collect();
+    let pairs: Vec<(&crate::capture::Image, ChunkRef, usize)> = match &capture.textures {
+        TextureSource::Shared(img) => vec![(img, m.textures.shared[0], 0)],
+        TextureSource::PerFrame(per) => {
+            let mut v = Vec::new();
+            for (mi, frames) in per.iter().enumerate() {
+                for (f, img) in frames.iter().enumerate() {
+                    let c = f / usize::from(m.chunk_frames);
+                    v.push((img, m.motions[mi].textures[0][c], f % usize::from(m.chunk_frames)));
+                }
+            }
+            v
+        }
+    };
+    let per_image: Vec<Vec<(f64, u64)>> = pairs
+        .par_iter()
+        .enumerate()
+        .map(|(i, &(img, _, slot))| {
+            let src = img.load()?;
+            let reference = levels::build_levels(&src, &sizes);
+            let mut out = Vec::new();
+            for (l, r) in reference.iter().enumerate() {
+                let chunk_ref = match &capture.textures {
+                    TextureSource::Shared(_) => m.textures.shared[l],
+                    TextureSource::PerFrame(_) => {
+                        let (mi, f) = frame_of(capture, i);
+                        m.motions[mi].textures[l][f / usize::from(m.chunk_frames)]
+                    }
+                };
+                let chunk = texture::decode(baked.chunk(&chunk_ref)?, &Limits::default()).map_err(|source| BakeError::Decode { path: baked.dir.clone(), source })?;
+                let jpeg = chunk.images.get(slot).ok_or_else(|| BakeError::Invalid("texture chunk has too few images".into()))?;
+                let decoded = levels::decode_jpeg(jpeg)?;
+                if decoded.dimensions() != r.dimensions() {
+                    return Err(BakeError::Invalid("texture level size differs from the manifest".into()));
+                }
+                out.push(levels::squared_error(&decoded, r));
+            }
+            Ok(out)
+        })
+        .collect::<Result<_>>()?;
+    let mut mean = BTreeMap::new();
+    let mut min = BTreeMap::new();
+    for (l, lv) in m.textures.levels.iter().enumerate() {
+        let (sse, n) = per_image.iter().fold((0.0, 0u64), |(s, k), v| (s + v[l].0, k + v[l].1));
+        mean.insert(level_key(lv.width, lv.height), round2(levels::psnr(sse, n)));
+        let worst = per_image.iter().map(|v| levels::psnr(v[l].0, v[l].1)).fold(f64::INFINITY, f64::min);
+        min.insert(level_key(lv.width, lv.height), round2(worst));
+    }
+    report.texture_psnr_db = Some(mean);
+    report.texture_psnr_min_db = Some(min);
+    Ok(())
+}
+
+/// (motion, frame) of the i-th frame of the capture, motions in order.
+fn frame_of(capture: &Capture, mut i: usize) -> (usize, usize) {
+    for (mi, m) in capture.motions.iter().enumerate() {
+        if i < m.frames.len() {
+            return (mi, i);
+        }
+        i -= m.frames.len();
+    }
+    (0, 0)
+}
+
+fn round2(x: f64) -> f64 {
+    (x * 100.0).round() / 100.0
+}

@@ -1,0 +1,86 @@
+//! Texture levels of detail: which sizes a bake produces from a source texture, how each is made
+//! from the one above it, and their JPEG encoding. Inspect uses the same functions to rebuild the
+//! reference each level is compared with.
+
+use image::RgbImage;
+use image::imageops::FilterType;
+
+use crate::error::{BakeError, Result};
+
+/// Sizes (width, height) for the requested longest sides, capped at the source size, largest
+/// first, without duplicates. The aspect ratio is kept.
+pub fn level_sizes(source: (u32, u32), requested: &[u32]) -> Vec<(u32, u32)> {
+    let (w, h) = source;
+    let longest = w.max(h);
+    let mut sides: Vec<u32> = requested.iter().map(|&r| r.clamp(1, longest)).collect();
+    sides.sort_unstable_by(|a, b| b.cmp(a));
+    sides.dedup();
+    sides
+        .into_iter()
+        .map(|s| {
+            let scale = f64::from(s) / f64::from(longest);
+            (((f64::from(w) * scale).round() as u32).max(1), ((f64::from(h) * scale).round() as u32).max(1))
+        })
+        .collect()
+}
+
+/// Each level made from the one above it (the first from the source), with a triangle filter.
+pub fn build_levels(source: &RgbImage, sizes: &[(u32, u32)]) -> Vec<RgbImage> {
+    let mut out: Vec<RgbImage> = Vec::with_capacity(sizes.len());
+    for &(w, h) in sizes {
+        let above = out.last().unwrap_or(source);
+        let img = if above.dimensions() == (w, h) { above.clone() } else { image::imageops::resize(above, w, h, FilterType::Triangle) };
+        out.push(img);
+    }
+    out
+}
+
+pub fn encode_jpeg(img: &RgbImage, quality: u8) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    let mut enc = jpeg_encoder::Encoder::new(&mut out, quality);
+    enc.set_sampling_factor(jpeg_encoder::SamplingFactor::R_4_4_4);
+    let (w, h) = img.dimensions();
+    enc.encode(img.as_raw(), w as u16, h as u16, jpeg_encoder::ColorType::Rgb)
+        .map_err(|e| BakeError::Invalid(format!("JPEG encoding of a {w}x{h} texture failed: {e}")))?;
+    Ok(out)
+}
+
+pub fn decode_jpeg(bytes: &[u8]) -> Result<RgbImage> {
+    image::load_from_memory_with_format(bytes, image::ImageFormat::Jpeg)
+        .map(|i| i.to_rgb8())
+        .map_err(|e| BakeError::Invalid(format!("JPEG does not decode: {e}")))
+}
+
+/// Sum of squared differences over all channels, and the number of samples.
+pub fn squared_error(a: &RgbImage, b: &RgbImage) -> (f64, u64) {
+    let sse = a.as_raw().iter().zip(b.as_raw()).map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2)).sum();
+    (sse, a.as_raw().len() as u64)
+}
+
+/// PSNR in dB of a mean squared error over 8-bit samples (infinite for identical images,
+/// reported as 99).
+pub fn psnr(sse: f64, samples: u64) -> f64 {
+    if sse == 0.0 || samples == 0 {
+        return 99.0;
+    }
+    10.0 * (255.0f64 * 255.0 / (sse / samples as f64)).log10()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_are_capped_deduplicated_and_keep_aspect() {
+        assert_eq!(level_sizes((308, 193), &[1024, 512, 256]), vec![(308, 193), (256, 160)]);
+        assert_eq!(level_sizes((1024, 1024), &[256, 1024, 512]), vec![(1024, 1024), (512, 512), (256, 256)]);
+    }
+
+    #[test]
+    fn jpeg_round_trip_is_close() {
+        let img = RgbImage::from_fn(64, 48, |x, y| image::Rgb([(x * 4) as u8, (y * 5) as u8, 128]));
+        let back = decode_jpeg(&encode_jpeg(&img, 95).unwrap()).unwrap();
+        let (sse, n) = squared_error(&img, &back);
+        assert!(psnr(sse, n) > 38.0, "{}", psnr(sse, n));
+    }
+}

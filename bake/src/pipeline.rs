@@ -1,0 +1,214 @@
+//! The bake: capture in, baked character folder out, stage by stage (reading happens before,
+//! in `Capture::load`): geometry, textures, writing.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use rayon::prelude::*;
+use surfcast_protocol::geometry::{self, Frames, Quantizer, Traversal};
+use surfcast_protocol::manifest::{ChunkRef, Edge, FileRef, GeometryInfo, Graph, Manifest, Motion, PackRef, TextureInfo, TextureLevel};
+use surfcast_protocol::{bytes::crc32, texture};
+
+use crate::capture::{Capture, Image, TextureSource};
+use crate::error::{BakeError, Result};
+use crate::levels;
+use crate::output::Staging;
+use crate::progress::Progress;
+
+#[derive(Debug, Clone)]
+pub struct BakeOptions {
+    /// Largest distance between a baked position and the captured one, in millimetres.
+    pub max_error_mm: f32,
+    /// Frames per chunk.
+    pub chunk_frames: u16,
+    /// Longest side of each texture level, capped at the source size.
+    pub texture_levels: Vec<u32>,
+    /// JPEG quality, 1..=100.
+    pub jpeg_quality: u8,
+    pub progress: bool,
+}
+
+impl Default for BakeOptions {
+    fn default() -> Self {
+        Self { max_error_mm: 0.5, chunk_frames: 16, texture_levels: vec![1024, 512, 256], jpeg_quality: 92, progress: false }
+    }
+}
+
+/// What a bake did and how long each stage took.
+#[derive(Debug, Clone)]
+pub struct BakeReport {
+    pub manifest: Manifest,
+    pub stages: Vec<(&'static str, Duration)>,
+}
+
+fn check_options(o: &BakeOptions) -> Result<()> {
+    if !(o.max_error_mm > 0.0 && o.max_error_mm.is_finite()) {
+        return Err(BakeError::Invalid(format!("--max-error-mm {} must be positive", o.max_error_mm)));
+    }
+    if o.chunk_frames == 0 || o.chunk_frames > 1024 {
+        return Err(BakeError::Invalid(format!("--chunk-frames {} must be in 1..=1024", o.chunk_frames)));
+    }
+    if o.texture_levels.is_empty() || o.texture_levels.iter().any(|&l| l == 0 || l > 8192) {
+        return Err(BakeError::Invalid("--texture-levels needs sizes in 1..=8192".into()));
+    }
+    if !(1..=100).contains(&o.jpeg_quality) {
+        return Err(BakeError::Invalid(format!("--jpeg-quality {} must be in 1..=100", o.jpeg_quality)));
+    }
+    Ok(())
+}
+
+/// One pack being assembled.
+struct PackBuilder {
+    bytes: Vec<u8>,
+    index: u16,
+}
+
+impl PackBuilder {
+    fn push(&mut self, chunk: &[u8]) -> ChunkRef {
+        let r = ChunkRef { pack: self.index, offset: self.bytes.len() as u64, length: chunk.len() as u32, crc32: crc32(chunk) };
+        self.bytes.extend_from_slice(chunk);
+        r
+    }
+}
+
+/// A content-addressed file name: `stem.<16 hex digits of BLAKE3>.ext`.
+fn hashed_name(stem: &str, ext: &str, bytes: &[u8]) -> String {
+    let h = blake3::hash(bytes);
+    let hex: String = h.as_bytes()[..8].iter().map(|b| format!("{b:02x}")).collect();
+    format!("{stem}.{hex}.{ext}")
+}
+
+pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<BakeReport> {
+    check_options(options)?;
+    let mut stages = Vec::new();
+    let cf = usize::from(options.chunk_frames);
+
+    // Geometry.
+    let t0 = Instant::now();
+    let (min, max) = capture.bounds();
+    let quant = Quantizer::for_bounds(min, max, options.max_error_mm / 1000.0)?;
+    let traversal = Traversal::new(&capture.topology);
+    let jobs: Vec<(usize, usize)> = capture.motions.iter().enumerate().flat_map(|(m, mo)| (0..mo.frames.len().div_ceil(cf)).map(move |c| (m, c))).collect();
+    let bar = Progress::new(options.progress, "geometry", jobs.len() as u64);
+    let geometry_chunks: Vec<Vec<u8>> = jobs
+        .par_iter()
+        .map(|&(m, c)| {
+            let frames = &capture.motions[m].frames[c * cf..((c + 1) * cf).min(capture.motions[m].frames.len())];
+            let positions = capture.topology.positions as usize;
+            let mut data = Vec::with_capacity(frames.len() * positions * 3);
+            for f in frames {
+                for &p in f {
+                    data.extend_from_slice(&quant.quantize(p));
+                }
+            }
+            let r = geometry::encode(&Frames { frames: frames.len(), positions, data }, &traversal, quant.grid_max);
+            bar.inc();
+            r
+        })
+        .collect::<Result<_, _>>()?;
+    bar.finish();
+    stages.push(("geometry", t0.elapsed()));
+
+    // Textures: every source image is decoded once and gives every level.
+    let t0 = Instant::now();
+    let first = capture.textures.first();
+    let sizes = levels::level_sizes(first.dimensions()?, &options.texture_levels);
+    let images: Vec<&Image> = match &capture.textures {
+        TextureSource::Shared(i) => vec![i],
+        TextureSource::PerFrame(per) => per.iter().flatten().collect(),
+    };
+    let bar = Progress::new(options.progress, "textures", images.len() as u64);
+    let encoded: Vec<Vec<Vec<u8>>> = images
+        .par_iter()
+        .map(|img| {
+            let src = img.load()?;
+            if src.dimensions() != first.dimensions()? {
+                return Err(BakeError::Texture { path: img.describe(), message: "size differs from the first texture".into() });
+            }
+            let lv = levels::build_levels(&src, &sizes);
+            let r = lv.iter().map(|l| levels::encode_jpeg(l, options.jpeg_quality)).collect::<Result<Vec<_>>>();
+            bar.inc();
+            r
+        })
+        .collect::<Result<_>>()?;
+    bar.finish();
+    stages.push(("textures", t0.elapsed()));
+
+    // Writing: packs laid out motion by motion, then topology and manifest.
+    let t0 = Instant::now();
+    let staging = Staging::new(out)?;
+    let mut geo_pack = PackBuilder { bytes: Vec::new(), index: 0 };
+    let mut tex_packs: Vec<PackBuilder> = (0..sizes.len()).map(|i| PackBuilder { bytes: Vec::new(), index: (i + 1) as u16 }).collect();
+    let per_frame = matches!(capture.textures, TextureSource::PerFrame(_));
+    let mut shared = Vec::new();
+    if !per_frame {
+        for (l, pack) in tex_packs.iter_mut().enumerate() {
+            let (w, h) = sizes[l];
+            shared.push(pack.push(&texture::encode(w as u16, h as u16, std::slice::from_ref(&encoded[0][l]))?));
+        }
+    }
+    let mut motions = Vec::new();
+    let mut job = 0;
+    let mut frame_base = 0;
+    for mo in &capture.motions {
+        let chunks = mo.frames.len().div_ceil(cf);
+        let geometry: Vec<ChunkRef> = (0..chunks).map(|c| geo_pack.push(&geometry_chunks[job + c])).collect();
+        job += chunks;
+        let mut textures = Vec::new();
+        if per_frame {
+            for (l, pack) in tex_packs.iter_mut().enumerate() {
+                let (w, h) = sizes[l];
+                let mut refs = Vec::with_capacity(chunks);
+                for c in 0..chunks {
+                    let frames = c * cf..((c + 1) * cf).min(mo.frames.len());
+                    let imgs: Vec<Vec<u8>> = frames.map(|f| encoded[frame_base + f][l].clone()).collect();
+                    refs.push(pack.push(&texture::encode(w as u16, h as u16, &imgs)?));
+                }
+                textures.push(refs);
+            }
+            frame_base += mo.frames.len();
+        }
+        motions.push(Motion { name: mo.name.clone(), fps: mo.fps, frames: mo.frames.len() as u32, looping: mo.looping, geometry, textures });
+    }
+    let mut packs = Vec::new();
+    let geo_name = hashed_name("geometry", "pack", &geo_pack.bytes);
+    staging.write(&geo_name, &geo_pack.bytes)?;
+    packs.push(PackRef { path: geo_name, length: geo_pack.bytes.len() as u64 });
+    for (l, p) in tex_packs.iter().enumerate() {
+        let name = hashed_name(&format!("texture-{}", sizes[l].0.max(sizes[l].1)), "pack", &p.bytes);
+        staging.write(&name, &p.bytes)?;
+        packs.push(PackRef { path: name, length: p.bytes.len() as u64 });
+    }
+    let topo_bytes = capture.topology.encode()?;
+    let topo_name = hashed_name("topology", "bin", &topo_bytes);
+    staging.write(&topo_name, &topo_bytes)?;
+    let manifest = Manifest {
+        name: capture.name.clone(),
+        chunk_frames: options.chunk_frames,
+        topology: FileRef { path: topo_name, length: topo_bytes.len() as u32, crc32: crc32(&topo_bytes) },
+        geometry: GeometryInfo {
+            codec_version: geometry::GEOMETRY_VERSION,
+            positions: capture.topology.positions,
+            vertices: capture.topology.vertices() as u32,
+            triangles: capture.topology.triangles.len() as u32,
+            origin: quant.origin,
+            step: quant.step,
+            grid_max: quant.grid_max,
+            max_error_mm: options.max_error_mm,
+        },
+        textures: TextureInfo {
+            codec_version: texture::TEXTURE_VERSION,
+            levels: sizes.iter().map(|&(w, h)| TextureLevel { width: w as u16, height: h as u16 }).collect(),
+            per_frame,
+            shared,
+        },
+        packs,
+        motions,
+        graph: Graph { default_motion: capture.default_motion as u16, edges: Vec::<Edge>::new() },
+    };
+    let manifest_bytes = manifest.encode()?;
+    staging.write(surfcast_protocol::manifest::MANIFEST_FILE, &manifest_bytes)?;
+    staging.publish()?;
+    stages.push(("writing", t0.elapsed()));
+    Ok(BakeReport { manifest, stages })
+}

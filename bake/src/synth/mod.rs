@@ -1,0 +1,276 @@
+//! Deterministic synthetic characters at the scales of the paper's Table 1, written as capture
+//! folders so that they go through the same bake path as real captures.
+//!
+//! A skinned humanoid of closed tubes (see [`body`]) plays procedural motions ([`motion`]) whose
+//! poses meet near the neutral stance, with a per-frame texture ([`texture`]). Locomotion is in
+//! place (as on a treadmill); jumps that travel and turns end displaced, as captured motions do.
+
+pub mod body;
+pub mod motion;
+pub mod texture;
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use rayon::prelude::*;
+
+use crate::error::{BakeError, Result};
+use crate::output::Staging;
+use crate::progress::Progress;
+use body::{Mesh, Pose, Shape, Skeleton};
+use motion::Kind;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Preset {
+    Dan,
+    Roxanne,
+    Ballet,
+}
+
+impl std::str::FromStr for Preset {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "dan" => Ok(Preset::Dan),
+            "roxanne" => Ok(Preset::Roxanne),
+            "ballet" => Ok(Preset::Ballet),
+            _ => Err(format!("unknown preset '{s}' (dan, roxanne, ballet)")),
+        }
+    }
+}
+
+impl Preset {
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Dan => "dan",
+            Preset::Roxanne => "roxanne",
+            Preset::Ballet => "ballet",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scale {
+    /// A few frames per motion, about a thousand triangles, 256x256 textures: for tests.
+    Small,
+    /// The paper's Table 1: motions, frames and triangles; 1024x1024 textures.
+    Paper,
+}
+
+impl std::str::FromStr for Scale {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "small" => Ok(Scale::Small),
+            "paper" => Ok(Scale::Paper),
+            _ => Err(format!("unknown scale '{s}' (small, paper)")),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct SynthOptions {
+    pub preset: Preset,
+    pub scale: Scale,
+    pub seed: u64,
+    /// JPEG quality of the written textures.
+    pub jpeg_quality: u8,
+    pub progress: bool,
+}
+
+impl SynthOptions {
+    pub fn new(preset: Preset, scale: Scale) -> Self {
+        Self { preset, scale, seed: 1, jpeg_quality: 95, progress: false }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct SynthReport {
+    pub motions: usize,
+    pub frames: usize,
+    pub triangles: usize,
+    pub positions: usize,
+    pub texture_size: u32,
+}
+
+pub const FPS: f32 = 25.0;
+
+struct MotionSpec {
+    name: String,
+    frames: usize,
+    looping: bool,
+    kind: Kind,
+}
+
+fn spec(preset: Preset, seed: u64) -> (Shape, texture::Palette, Vec<MotionSpec>, u32) {
+    let m = |name: &str, frames: usize, looping: bool, kind: Kind| MotionSpec { name: name.into(), frames, looping, kind };
+    match preset {
+        Preset::Dan => (
+            Shape { height: 1.78, build: 1.08, hips: 0.95 },
+            texture::Palette { shirt: [0.55, 0.12, 0.1], stripe: [0.15, 0.15, 0.35], trousers: [0.18, 0.25, 0.42], skin: [0.85, 0.66, 0.52], hair: [0.2, 0.13, 0.08], shoe: [0.25, 0.2, 0.18] },
+            vec![
+                m("idle", 40, true, Kind::Idle),
+                m("walk", 28, true, Kind::Locomotion { vigour: 0.45 }),
+                m("jog", 18, true, Kind::Locomotion { vigour: 1.0 }),
+                m("jump_low", 30, false, Kind::Jump { h: 0.2, d: 0.0 }),
+                m("jump_high", 34, false, Kind::Jump { h: 0.45, d: 0.0 }),
+                m("jump_short", 32, false, Kind::Jump { h: 0.18, d: 0.5 }),
+                m("jump_long", 36, false, Kind::Jump { h: 0.28, d: 1.1 }),
+                m("hit", 36, false, Kind::Hit),
+            ],
+            5330,
+        ),
+        Preset::Roxanne => (
+            Shape { height: 1.68, build: 0.92, hips: 1.12 },
+            texture::Palette { shirt: [0.2, 0.45, 0.35], stripe: [0.85, 0.8, 0.55], trousers: [0.12, 0.12, 0.14], skin: [0.78, 0.58, 0.45], hair: [0.45, 0.22, 0.1], shoe: [0.5, 0.1, 0.12] },
+            vec![
+                m("idle", 50, true, Kind::Idle),
+                m("walk", 30, true, Kind::Locomotion { vigour: 0.4 }),
+                m("jog", 20, true, Kind::Locomotion { vigour: 0.95 }),
+                m("stagger", 48, false, Kind::Stagger),
+                m("hit", 40, false, Kind::Hit),
+                m("wave", 50, false, Kind::Wave),
+                m("jump", 38, false, Kind::Jump { h: 0.35, d: 0.3 }),
+                m("kick", 44, false, Kind::Kick),
+                m("turn_left", 56, false, Kind::Turn { angle: std::f32::consts::FRAC_PI_2 }),
+                m("turn_right", 56, false, Kind::Turn { angle: -std::f32::consts::FRAC_PI_2 }),
+            ],
+            4950,
+        ),
+        Preset::Ballet => {
+            let names = ["plie", "releve", "arabesque", "pirouette", "port_de_bras", "attitude", "glissade", "pas_de_bourree", "fouette"];
+            let motions = names
+                .iter()
+                .enumerate()
+                .map(|(i, n)| m(n, if i == 8 { 365 } else { 367 }, false, Kind::Dance { seed: seed.wrapping_mul(1000).wrapping_add(i as u64 + 1) }))
+                .collect();
+            (
+                Shape { height: 1.65, build: 0.86, hips: 1.0 },
+                texture::Palette { shirt: [0.12, 0.1, 0.2], stripe: [0.6, 0.5, 0.75], trousers: [0.85, 0.72, 0.75], skin: [0.86, 0.7, 0.6], hair: [0.1, 0.07, 0.05], shoe: [0.9, 0.75, 0.72] },
+                motions,
+                9996,
+            )
+        }
+    }
+}
+
+/// Mesh resolution factor whose triangle count is closest to `target`.
+fn resolution(parts: &[body::Part], target: u32) -> f32 {
+    let mut best = (u32::MAX, 1.0);
+    for i in 20..400 {
+        let k = i as f32 / 100.0;
+        let d = body::triangle_count(parts, k).abs_diff(target);
+        if d < best.0 {
+            best = (d, k);
+        }
+    }
+    best.1
+}
+
+/// The character of a preset: skeleton, mesh and motions, before anything is written.
+pub struct Character {
+    pub name: String,
+    pub skeleton: Skeleton,
+    pub mesh: Mesh,
+    motions: Vec<MotionSpec>,
+    atlas: texture::Atlas,
+}
+
+impl std::fmt::Debug for Character {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Character").field("name", &self.name).field("motions", &self.motions.len()).finish()
+    }
+}
+
+impl Character {
+    pub fn new(options: &SynthOptions) -> Self {
+        let (shape, palette, mut motions, triangles) = spec(options.preset, options.seed);
+        let (triangles, tex) = match options.scale {
+            Scale::Paper => (triangles, 1024),
+            Scale::Small => {
+                for m in &mut motions {
+                    m.frames = if options.preset == Preset::Ballet { 24 } else { (m.frames / 4).max(6) };
+                }
+                (triangles / 5, 256)
+            }
+        };
+        let skeleton = Skeleton::new(&shape);
+        let parts = body::parts(&skeleton, &shape);
+        let mesh = body::build(&parts, resolution(&parts, triangles));
+        let atlas = texture::atlas(tex, &mesh.parts, &palette, options.seed);
+        Self { name: options.preset.name().into(), skeleton, mesh, motions, atlas }
+    }
+
+    pub fn pose(&self, motion: usize, frame: usize) -> Pose {
+        let m = &self.motions[motion];
+        motion::pose(m.kind, frame as f32 / FPS, m.frames as f32 / FPS)
+    }
+}
+
+/// Writes a capture folder for a preset at `out` (via a temporary folder renamed at the end).
+pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
+    let ch = Character::new(options);
+    let staging = Staging::new(out)?;
+    let dir = staging.path().to_path_buf();
+    let mesh = &ch.mesh;
+
+    // Shared topology: every frame's OBJ holds only its `v` lines.
+    let rest = body::skin(mesh, &ch.skeleton, &ch.pose(0, 0));
+    let mut topo = String::from("# surfcast synthetic character: topology (vt, f) shared by every frame\n");
+    for p in &rest {
+        let _ = writeln!(topo, "v {:.4} {:.4} {:.4}", p.x, p.y, p.z);
+    }
+    for (_, uv) in &mesh.corners {
+        let _ = writeln!(topo, "vt {:.6} {:.6}", uv[0], 1.0 - uv[1]);
+    }
+    for t in &mesh.triangles {
+        let c = t.map(|i| (mesh.corners[i as usize].0 + 1, i + 1));
+        let _ = writeln!(topo, "f {}/{} {}/{} {}/{}", c[0].0, c[0].1, c[1].0, c[1].1, c[2].0, c[2].1);
+    }
+    staging.write("topology.obj", topo.as_bytes())?;
+
+    let mut toml = format!("# Synthetic character '{}' (surfcast synth, seed {}).\nname = \"{}\"\nfps = {}\ntopology = \"topology.obj\"\n", ch.name, options.seed, ch.name, FPS);
+    if ch.motions.iter().any(|m| m.name == "idle") {
+        toml.push_str("default_motion = \"idle\"\n");
+    }
+    let mut jobs = Vec::new();
+    for (mi, m) in ch.motions.iter().enumerate() {
+        let _ = write!(toml, "\n[[motion]]\nname = \"{}\"\nframes = \"motions/{}\"\nloop = {}\n", m.name, m.name, m.looping);
+        for d in [format!("motions/{}", m.name), format!("textures/{}", m.name)] {
+            let p = dir.join(d);
+            std::fs::create_dir_all(&p).map_err(crate::error::io(&p))?;
+        }
+        jobs.extend((0..m.frames).map(|f| (mi, f)));
+    }
+    staging.write("character.toml", toml.as_bytes())?;
+
+    let bar = Progress::new(options.progress, "synth", jobs.len() as u64);
+    jobs.par_iter().try_for_each(|&(mi, f)| -> Result<()> {
+        let m = &ch.motions[mi];
+        let positions = body::skin(mesh, &ch.skeleton, &ch.pose(mi, f));
+        let mut obj = String::with_capacity(positions.len() * 26);
+        for p in &positions {
+            let _ = writeln!(obj, "v {:.4} {:.4} {:.4}", p.x, p.y, p.z);
+        }
+        let obj_path = dir.join(format!("motions/{}/{f:04}.obj", m.name));
+        std::fs::write(&obj_path, obj).map_err(crate::error::io(&obj_path))?;
+        let img = texture::frame(&ch.atlas, mesh, &positions, (mi * 1000 + f) as f32 / FPS);
+        let jpeg = crate::levels::encode_jpeg(&img, options.jpeg_quality)?;
+        let tex_path = dir.join(format!("textures/{}/{f:04}.jpg", m.name));
+        std::fs::write(&tex_path, jpeg).map_err(crate::error::io(&tex_path))?;
+        bar.inc();
+        Ok(())
+    })?;
+    bar.finish();
+    staging.publish()?;
+    if ch.motions.is_empty() {
+        return Err(BakeError::Invalid("preset without motions".into()));
+    }
+    Ok(SynthReport {
+        motions: ch.motions.len(),
+        frames: ch.motions.iter().map(|m| m.frames).sum(),
+        triangles: mesh.triangles.len(),
+        positions: mesh.rest.len(),
+        texture_size: ch.atlas.size,
+    })
+}
