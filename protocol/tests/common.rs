@@ -1,0 +1,60 @@
+//! Deterministic sample structures of format version 1, shared by the golden-vector and the
+//! damage tests.
+
+#![allow(dead_code)]
+
+use surfcast_protocol::geometry::{Frames, Traversal};
+use surfcast_protocol::manifest::*;
+use surfcast_protocol::{Topology, geometry, texture};
+
+/// Two quads side by side, with a UV seam: 6 positions, 7 vertices, 4 triangles.
+pub fn topology() -> Topology {
+    Topology {
+        positions: 6,
+        position_of: vec![0, 1, 2, 3, 4, 5, 2],
+        uvs: vec![[0, 0], [32767, 0], [32767, 65535], [0, 65535], [65535, 0], [65535, 65535], [40000, 65535]],
+        triangles: vec![[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 6]],
+    }
+}
+
+pub const GRID: [u32; 3] = [1000, 2000, 500];
+
+/// Three frames of the topology moving smoothly.
+pub fn frames() -> Frames {
+    let base = [[0, 0, 10], [400, 0, 20], [400, 900, 30], [0, 900, 40], [800, 0, 50], [800, 900, 60]];
+    let mut data = Vec::new();
+    for f in 0..3i32 {
+        for (p, b) in base.iter().enumerate() {
+            data.extend_from_slice(&[b[0] + 7 * f, b[1] + 11 * f * f, b[2] + 3 * f + p as i32]);
+        }
+    }
+    Frames { frames: 3, positions: 6, data }
+}
+
+pub fn geometry_chunk() -> Vec<u8> {
+    geometry::encode(&frames(), &Traversal::new(&topology()), GRID).expect("encodes")
+}
+
+/// Two minimal JPEG-framed images (the container does not decode pixels).
+pub fn texture_chunk() -> Vec<u8> {
+    let a = vec![0xFF, 0xD8, 0xFF, 0xE0, 0x00, 0x10, 0xFF, 0xD9];
+    let b = vec![0xFF, 0xD8, 0xFF, 0xDB, 0x01, 0x02, 0x03, 0xFF, 0xD9];
+    texture::encode(32, 16, &[a, b]).expect("encodes")
+}
+
+pub fn manifest() -> Manifest {
+    let c = |pack: u16, offset: u64, length: u32, crc32: u32| ChunkRef { pack, offset, length, crc32 };
+    Manifest {
+        name: "golden".into(),
+        chunk_frames: 2,
+        topology: FileRef { path: "topology.0011223344556677.bin".into(), length: 64, crc32: 0xdead_beef },
+        geometry: GeometryInfo { codec_version: 1, positions: 6, vertices: 7, triangles: 4, origin: [-1.0, 0.0, -0.5], step: 0.000_577_35, grid_max: GRID, max_error_mm: 0.5 },
+        textures: TextureInfo { codec_version: 1, levels: vec![TextureLevel { width: 32, height: 16 }], per_frame: true, shared: vec![] },
+        packs: vec![PackRef { path: "geometry.aa.pack".into(), length: 300 }, PackRef { path: "texture-32.bb.pack".into(), length: 200 }],
+        motions: vec![
+            Motion { name: "idle".into(), fps: 25.0, frames: 3, looping: true, geometry: vec![c(0, 0, 100, 1), c(0, 100, 50, 2)], textures: vec![vec![c(1, 0, 60, 3), c(1, 60, 40, 4)]] },
+            Motion { name: "wave".into(), fps: 30.0, frames: 1, looping: false, geometry: vec![c(0, 150, 150, 5)], textures: vec![vec![c(1, 100, 100, 6)]] },
+        ],
+        graph: Graph { default_motion: 0, edges: vec![Edge { from: 0, to: 1 }, Edge { from: 1, to: 0 }] },
+    }
+}

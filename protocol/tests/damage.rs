@@ -1,0 +1,104 @@
+//! Every decoder against every truncation and every single-bit flip of a valid structure: each
+//! must return an error (structures with their own checksum) or at least never panic (chunks,
+//! whose checksum lives in the manifest: flipped chunks are caught by the checked path in the
+//! player, tested there).
+
+mod common;
+
+use surfcast_protocol::geometry::{self, Traversal};
+use surfcast_protocol::{Limits, Manifest, Topology, texture};
+
+fn each_damage(bytes: &[u8], mut check: impl FnMut(&[u8], &str)) {
+    for len in 0..bytes.len() {
+        check(&bytes[..len], &format!("truncated to {len}"));
+    }
+    for i in 0..bytes.len() * 8 {
+        let mut b = bytes.to_vec();
+        b[i / 8] ^= 1 << (i % 8);
+        check(&b, &format!("bit {i} flipped"));
+    }
+    let mut long = bytes.to_vec();
+    long.push(0);
+    check(&long, "one trailing byte");
+}
+
+#[test]
+fn manifest_rejects_every_truncation_and_bit_flip() {
+    let bytes = common::manifest().encode().expect("encodes");
+    each_damage(&bytes, |b, what| assert!(Manifest::decode(b, &Limits::default()).is_err(), "{what} decoded"));
+}
+
+#[test]
+fn topology_rejects_every_truncation_and_bit_flip() {
+    let bytes = common::topology().encode().expect("encodes");
+    each_damage(&bytes, |b, what| assert!(Topology::decode(b, &Limits::default()).is_err(), "{what} decoded"));
+}
+
+/// Which byte a damage description names, for flips.
+fn flipped_byte(what: &str) -> Option<usize> {
+    what.strip_prefix("bit ")?.split(' ').next()?.parse::<usize>().ok().map(|bit| bit / 8)
+}
+
+#[test]
+fn geometry_rejects_every_truncation_and_header_flip_and_never_panics_on_payload_flips() {
+    let bytes = common::geometry_chunk();
+    let trav = Traversal::new(&common::topology());
+    let l = Limits::default();
+    let mut decoded_flips = 0;
+    each_damage(&bytes, |b, what| {
+        let r = geometry::decode(b, &trav, common::GRID, &l);
+        match flipped_byte(what) {
+            Some(byte) if byte >= 17 => decoded_flips += usize::from(r.is_ok()),
+            _ => assert!(r.is_err(), "{what} decoded"),
+        }
+    });
+    // Most flips of an entropy-coded payload break it; the rest are caught by the chunk CRC.
+    assert!(decoded_flips < bytes.len() * 8 / 2, "{decoded_flips} of {} flips decoded", bytes.len() * 8);
+}
+
+#[test]
+fn texture_rejects_every_truncation_and_framing_flip() {
+    let bytes = common::texture_chunk();
+    let l = Limits::default();
+    // Header 16 bytes, 2 lengths, then images of 8 and 9 bytes starting FF D8 FF.
+    let first = 16 + 8;
+    let second = first + 8;
+    each_damage(&bytes, |b, what| {
+        let r = texture::decode(b, &l);
+        match flipped_byte(what) {
+            // Width and height are checked against the manifest by the player, not here.
+            Some(8..=11) => {}
+            // Image bodies are the image decoder's business (and the chunk CRC's).
+            Some(byte) if (first + 3..second).contains(&byte) || byte >= second + 3 => {}
+            _ => assert!(r.is_err(), "{what} decoded"),
+        }
+    });
+}
+
+#[test]
+fn random_bytes_never_panic_any_decoder() {
+    let trav = Traversal::new(&common::topology());
+    let l = Limits::default();
+    let mut state = 0x1234_5678_9abc_def0u64;
+    for round in 0..3000 {
+        let len = (round % 97) + 1;
+        let mut b = Vec::with_capacity(len);
+        for _ in 0..len {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            b.push(state as u8);
+        }
+        // Give some inputs a valid magic and version so that decoders get past the header.
+        let magics: [&[u8; 4]; 4] = [b"SCMF", b"SCTP", b"SCGC", b"SCTX"];
+        if round % 2 == 0 && len >= 6 {
+            b[..4].copy_from_slice(magics[round % 4]);
+            b[4] = 1;
+            b[5] = 0;
+        }
+        let _ = Manifest::decode(&b, &l);
+        let _ = Topology::decode(&b, &l);
+        let _ = geometry::decode(&b, &trav, common::GRID, &l);
+        let _ = texture::decode(&b, &l);
+    }
+}

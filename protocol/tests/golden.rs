@@ -1,0 +1,51 @@
+//! Golden vectors: the bytes of version 1 of every structure, checked in. Decoding them must give
+//! the known structures, and encoding the structures must give the same bytes. A change that
+//! breaks this is a format change: bump the version and add a new folder of vectors instead.
+//! `SURFCAST_BLESS=1 cargo test -p surfcast-protocol --test golden` writes missing vectors.
+
+mod common;
+
+use std::path::PathBuf;
+
+use surfcast_protocol::geometry::{self, Traversal};
+use surfcast_protocol::{Limits, Manifest, Topology, texture};
+
+fn golden(name: &str, fresh: &[u8]) -> Vec<u8> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/v1").join(name);
+    if !path.exists() && std::env::var_os("SURFCAST_BLESS").is_some() {
+        std::fs::write(&path, fresh).expect("write golden vector");
+    }
+    let stored = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e} (run with SURFCAST_BLESS=1 to create)", path.display()));
+    assert_eq!(stored, fresh, "{name}: the encoder no longer writes the version 1 bytes");
+    stored
+}
+
+#[test]
+fn manifest_v1_golden_bytes_decode_to_the_known_manifest() {
+    let m = common::manifest();
+    let bytes = golden("manifest.bin", &m.encode().expect("encodes"));
+    assert_eq!(&bytes[..4], b"SCMF");
+    assert_eq!(Manifest::decode(&bytes, &Limits::default()).expect("decodes"), m);
+}
+
+#[test]
+fn topology_v1_golden_bytes_decode_to_the_known_topology() {
+    let t = common::topology();
+    let bytes = golden("topology.bin", &t.encode().expect("encodes"));
+    assert_eq!(Topology::decode(&bytes, &Limits::default()).expect("decodes"), t);
+}
+
+#[test]
+fn geometry_v1_golden_bytes_decode_to_the_known_frames() {
+    let bytes = golden("geometry.bin", &common::geometry_chunk());
+    let trav = Traversal::new(&common::topology());
+    assert_eq!(geometry::decode(&bytes, &trav, common::GRID, &Limits::default()).expect("decodes"), common::frames());
+}
+
+#[test]
+fn texture_v1_golden_bytes_decode_to_the_known_images() {
+    let bytes = golden("texture.bin", &common::texture_chunk());
+    let c = texture::decode(&bytes, &Limits::default()).expect("decodes");
+    assert_eq!((c.width, c.height, c.images.len()), (32, 16, 2));
+    assert_eq!(c.images[1], &[0xFF, 0xD8, 0xFF, 0xDB, 0x01, 0x02, 0x03, 0xFF, 0xD9]);
+}
