@@ -23,14 +23,17 @@ pub struct BakeOptions {
     pub chunk_frames: u16,
     /// Longest side of each texture level, capped at the source size.
     pub texture_levels: Vec<u32>,
-    /// JPEG quality, 1..=100.
-    pub jpeg_quality: u8,
+    /// JPEG quality, 1..=100; `None` picks, per level, the lowest quality whose PSNR on sampled
+    /// frames reaches `texture_psnr_db`.
+    pub jpeg_quality: Option<u8>,
+    /// Target PSNR of the automatic quality choice, in dB.
+    pub texture_psnr_db: f32,
     pub progress: bool,
 }
 
 impl Default for BakeOptions {
     fn default() -> Self {
-        Self { max_error_mm: 0.5, chunk_frames: 16, texture_levels: vec![1024, 512, 256], jpeg_quality: 92, progress: false }
+        Self { max_error_mm: 0.5, chunk_frames: 16, texture_levels: vec![1024, 512, 256], jpeg_quality: None, texture_psnr_db: 40.0, progress: false }
     }
 }
 
@@ -39,6 +42,8 @@ impl Default for BakeOptions {
 pub struct BakeReport {
     pub manifest: Manifest,
     pub stages: Vec<(&'static str, Duration)>,
+    /// JPEG quality used for each texture level.
+    pub jpeg_qualities: Vec<u8>,
 }
 
 fn check_options(o: &BakeOptions) -> Result<()> {
@@ -51,8 +56,13 @@ fn check_options(o: &BakeOptions) -> Result<()> {
     if o.texture_levels.is_empty() || o.texture_levels.iter().any(|&l| l == 0 || l > 8192) {
         return Err(BakeError::Invalid("--texture-levels needs sizes in 1..=8192".into()));
     }
-    if !(1..=100).contains(&o.jpeg_quality) {
-        return Err(BakeError::Invalid(format!("--jpeg-quality {} must be in 1..=100", o.jpeg_quality)));
+    if let Some(q) = o.jpeg_quality
+        && !(1..=100).contains(&q)
+    {
+        return Err(BakeError::Invalid(format!("--jpeg-quality {q} must be in 1..=100")));
+    }
+    if !(o.texture_psnr_db > 10.0 && o.texture_psnr_db < 99.0) {
+        return Err(BakeError::Invalid(format!("--texture-psnr-db {} must be in 10..99", o.texture_psnr_db)));
     }
     Ok(())
 }
@@ -117,6 +127,10 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         TextureSource::Shared(i) => vec![i],
         TextureSource::PerFrame(per) => per.iter().flatten().collect(),
     };
+    let qualities = match options.jpeg_quality {
+        Some(q) => vec![q; sizes.len()],
+        None => choose_qualities(&images, &sizes, options.texture_psnr_db)?,
+    };
     let bar = Progress::new(options.progress, "textures", images.len() as u64);
     let encoded: Vec<Vec<Vec<u8>>> = images
         .par_iter()
@@ -126,7 +140,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
                 return Err(BakeError::Texture { path: img.describe(), message: "size differs from the first texture".into() });
             }
             let lv = levels::build_levels(&src, &sizes);
-            let r = lv.iter().map(|l| levels::encode_jpeg(l, options.jpeg_quality)).collect::<Result<Vec<_>>>();
+            let r = lv.iter().zip(&qualities).map(|(l, &q)| levels::encode_jpeg(l, q)).collect::<Result<Vec<_>>>();
             bar.inc();
             r
         })
@@ -210,5 +224,40 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     staging.write(surfcast_protocol::manifest::MANIFEST_FILE, &manifest_bytes)?;
     staging.publish()?;
     stages.push(("writing", t0.elapsed()));
-    Ok(BakeReport { manifest, stages })
+    Ok(BakeReport { manifest, stages, jpeg_qualities: qualities })
+}
+
+/// Per level, the lowest JPEG quality whose PSNR reaches `target` on every sampled frame (up to
+/// five, spread over the capture), found by bisection over 40..=98.
+fn choose_qualities(images: &[&Image], sizes: &[(u32, u32)], target: f32) -> Result<Vec<u8>> {
+    let samples = images.len().min(5);
+    let picked: Vec<&Image> = (0..samples).map(|i| images[i * images.len() / samples]).collect();
+    let sample_levels: Vec<Vec<image::RgbImage>> = picked.par_iter().map(|img| Ok(levels::build_levels(&img.load()?, sizes))).collect::<Result<_>>()?;
+    let mut out = Vec::with_capacity(sizes.len());
+    for l in 0..sizes.len() {
+        let meets = |q: u8| -> Result<bool> {
+            let worst = sample_levels
+                .par_iter()
+                .map(|lv| {
+                    let back = levels::decode_jpeg(&levels::encode_jpeg(&lv[l], q)?)?;
+                    let (sse, n) = levels::squared_error(&lv[l], &back);
+                    Ok(levels::psnr(sse, n))
+                })
+                .collect::<Result<Vec<f64>>>()?
+                .into_iter()
+                .fold(f64::INFINITY, f64::min);
+            Ok(worst >= f64::from(target))
+        };
+        let (mut lo, mut hi) = (40u8, 98u8);
+        if !meets(hi)? {
+            out.push(hi);
+            continue;
+        }
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            if meets(mid)? { hi = mid } else { lo = mid + 1 }
+        }
+        out.push(hi);
+    }
+    Ok(out)
 }

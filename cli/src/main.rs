@@ -38,7 +38,7 @@ struct SynthArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// JPEG quality of the written textures (1-100).
-    #[arg(long, default_value_t = 95, value_parser = clap::value_parser!(u8).range(1..=100))]
+    #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(u8).range(1..=100))]
     jpeg_quality: u8,
     /// Capture folder to write (replaced if it exists).
     #[arg(long)]
@@ -64,9 +64,13 @@ struct BakeArgs {
     /// Longest side of each texture level, comma-separated; capped at the source size.
     #[arg(long, value_delimiter = ',', default_value = "1024,512,256")]
     texture_levels: Vec<u32>,
-    /// JPEG quality of the texture levels (1-100).
-    #[arg(long, default_value_t = 92, value_parser = clap::value_parser!(u8).range(1..=100))]
-    jpeg_quality: u8,
+    /// JPEG quality of the texture levels (1-100). Without it, each level gets the lowest
+    /// quality that reaches --texture-psnr-db on sampled frames.
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=100))]
+    jpeg_quality: Option<u8>,
+    /// Target texture PSNR in dB for the automatic JPEG quality.
+    #[arg(long, default_value_t = 40.0)]
+    texture_psnr_db: f32,
     /// Sampling rate for glTF clips (frames per second).
     #[arg(long)]
     fps: Option<f32>,
@@ -116,16 +120,25 @@ fn main() -> Result<()> {
             let t = Instant::now();
             let capture = Capture::load(&a.capture, a.fps).with_context(|| format!("reading capture {}", a.capture.display()))?;
             let reading = t.elapsed();
-            let options = BakeOptions { max_error_mm: a.max_error_mm, chunk_frames: a.chunk_frames, texture_levels: a.texture_levels, jpeg_quality: a.jpeg_quality, progress: !a.quiet };
+            let options = BakeOptions { max_error_mm: a.max_error_mm, chunk_frames: a.chunk_frames, texture_levels: a.texture_levels, jpeg_quality: a.jpeg_quality, texture_psnr_db: a.texture_psnr_db, progress: !a.quiet };
             let report = surfcast_bake::bake(&capture, &a.out, &options).with_context(|| format!("baking {} into {}", a.capture.display(), a.out.display()))?;
             let mut stages = vec![("reading", reading)];
             stages.extend(report.stages.iter().copied());
             if a.json {
                 let obj: serde_json::Map<String, serde_json::Value> = stages.iter().map(|(k, d)| (format!("{k}_s"), serde_json::json!(d.as_secs_f64()))).collect();
-                println!("{}", serde_json::json!({ "name": capture.name, "frames": capture.total_frames(), "stages": obj, "total_s": t.elapsed().as_secs_f64() }));
+                println!("{}", serde_json::json!({ "name": capture.name, "frames": capture.total_frames(), "stages": obj, "total_s": t.elapsed().as_secs_f64(), "jpeg_qualities": report.jpeg_qualities }));
             } else {
                 let times: Vec<String> = stages.iter().map(|(k, d)| format!("{k} {:.2} s", d.as_secs_f64())).collect();
-                eprintln!("baked '{}' ({} motions, {} frames) into {}: {}; total {:.2} s", capture.name, capture.motions.len(), capture.total_frames(), a.out.display(), times.join(", "), t.elapsed().as_secs_f64());
+                eprintln!(
+                    "baked '{}' ({} motions, {} frames) into {}: {}; total {:.2} s; JPEG quality per level {:?}",
+                    capture.name,
+                    capture.motions.len(),
+                    capture.total_frames(),
+                    a.out.display(),
+                    times.join(", "),
+                    t.elapsed().as_secs_f64(),
+                    report.jpeg_qualities
+                );
             }
         }
         Command::Inspect(a) => {

@@ -254,21 +254,28 @@ pub fn parts(skel: &Skeleton, shape: &Shape) -> Vec<Part> {
     v
 }
 
-/// Builds the mesh with resolutions scaled by `k` (triangles grow as k squared).
-pub fn build(parts_in: &[Part], k: f32) -> Mesh {
+/// Builds the mesh with resolutions around (`k.0`) and along (`k.1`) each tube scaled.
+pub fn build(parts_in: &[Part], k: (f32, f32)) -> Mesh {
     let mut mesh = Mesh { rest: Vec::new(), weights: Vec::new(), corners: Vec::new(), triangles: Vec::new(), parts: Vec::new() };
     for part in parts_in {
         let mut p = part.clone();
-        p.segments = ((part.segments as f32 * k).round() as u32).max(4);
-        p.rings = ((part.rings as f32 * k).round() as u32).max(3);
+        (p.segments, p.rings) = resolution_of(part, k);
         add_tube(&mut mesh, &p);
         mesh.parts.push(p);
     }
     mesh
 }
 
-pub fn triangle_count(parts_in: &[Part], k: f32) -> u32 {
-    parts_in.iter().map(|p| 2 * ((p.segments as f32 * k).round() as u32).max(4) * ((p.rings as f32 * k).round() as u32).max(3)).sum()
+fn resolution_of(p: &Part, k: (f32, f32)) -> (u32, u32) {
+    (((p.segments as f32 * k.0).round() as u32).max(4), ((p.rings as f32 * k.1).round() as u32).max(3))
+}
+
+/// Triangles of the mesh `build` makes with the same factors.
+pub fn triangle_count(parts_in: &[Part], k: (f32, f32)) -> u32 {
+    parts_in.iter().map(|p| {
+        let (s, r) = resolution_of(p, k);
+        2 * s * r
+    }).sum()
 }
 
 fn add_tube(mesh: &mut Mesh, p: &Part) {

@@ -80,7 +80,7 @@ pub struct SynthOptions {
 
 impl SynthOptions {
     pub fn new(preset: Preset, scale: Scale) -> Self {
-        Self { preset, scale, seed: 1, jpeg_quality: 95, progress: false }
+        Self { preset, scale, seed: 1, jpeg_quality: 90, progress: false }
     }
 }
 
@@ -154,14 +154,18 @@ fn spec(preset: Preset, seed: u64) -> (Shape, texture::Palette, Vec<MotionSpec>,
     }
 }
 
-/// Mesh resolution factor whose triangle count is closest to `target`.
-fn resolution(parts: &[body::Part], target: u32) -> f32 {
-    let mut best = (u32::MAX, 1.0);
-    for i in 20..400 {
-        let k = i as f32 / 100.0;
-        let d = body::triangle_count(parts, k).abs_diff(target);
-        if d < best.0 {
-            best = (d, k);
+/// Mesh resolution factors (around, along) whose triangle count is closest to `target`, with
+/// the two kept within 20% of each other so that the tubes stay evenly tessellated.
+fn resolution(parts: &[body::Part], target: u32) -> (f32, f32) {
+    let mut best = (u32::MAX, (1.0, 1.0));
+    for i in 20..300 {
+        let ks = i as f32 / 100.0;
+        for j in (i * 4 / 5)..=(i * 6 / 5) {
+            let k = (ks, j as f32 / 100.0);
+            let d = body::triangle_count(parts, k).abs_diff(target);
+            if d < best.0 {
+                best = (d, k);
+            }
         }
     }
     best.1
