@@ -1,1 +1,4 @@
+//! End-to-end tests across crates: capture -> bake -> inspect / catalog / player decode.
 
+mod bad_input;
+mod bake_outputs;

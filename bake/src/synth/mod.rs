@@ -205,6 +205,11 @@ impl Character {
         Self { name: options.preset.name().into(), skeleton, mesh, motions, atlas }
     }
 
+    /// (motions, frames over all motions).
+    pub fn motion_counts(&self) -> (usize, usize) {
+        (self.motions.len(), self.motions.iter().map(|m| m.frames).sum())
+    }
+
     pub fn pose(&self, motion: usize, frame: usize) -> Pose {
         let m = &self.motions[motion];
         motion::pose(m.kind, frame as f32 / FPS, m.frames as f32 / FPS)

@@ -1,0 +1,90 @@
+//! A character as the player holds it: the manifest, the topology, and the geometry traversal
+//! built once from the topology, so that every chunk after that decodes on its own.
+
+use surfcast_protocol::geometry::{self, Quantizer, Traversal};
+use surfcast_protocol::manifest::ChunkRef;
+use surfcast_protocol::{DecodeError, Limits, Manifest, Topology, bytes::crc32, texture};
+use thiserror::Error;
+
+use super::chunk::{ChunkError, DecodedGeometry, verify};
+
+#[derive(Debug, Error)]
+pub enum LoadError {
+    #[error("manifest: {0}")]
+    Manifest(DecodeError),
+    #[error("topology: {0}")]
+    Topology(DecodeError),
+    #[error("topology: {0}")]
+    TopologyMismatch(String),
+    #[error("this player reads {what} version {supported}, the character uses {found}")]
+    Unsupported { what: &'static str, found: u16, supported: u16 },
+}
+
+#[derive(Debug)]
+pub struct Character {
+    pub manifest: Manifest,
+    pub topology: Topology,
+    traversal: Traversal,
+    limits: Limits,
+}
+
+impl Character {
+    /// From the bytes of the manifest and of the topology file it names.
+    pub fn load(manifest: &[u8], topology: &[u8], limits: Limits) -> Result<Self, LoadError> {
+        let manifest = Manifest::decode(manifest, &limits).map_err(LoadError::Manifest)?;
+        if manifest.geometry.codec_version != geometry::GEOMETRY_VERSION {
+            return Err(LoadError::Unsupported { what: "geometry codec", found: manifest.geometry.codec_version, supported: geometry::GEOMETRY_VERSION });
+        }
+        if manifest.textures.codec_version != texture::TEXTURE_VERSION {
+            return Err(LoadError::Unsupported { what: "texture container", found: manifest.textures.codec_version, supported: texture::TEXTURE_VERSION });
+        }
+        let t = &manifest.topology;
+        if topology.len() != t.length as usize || crc32(topology) != t.crc32 {
+            return Err(LoadError::TopologyMismatch(format!("{} bytes with CRC-32 {:#010x}; the manifest says {} bytes, {:#010x}", topology.len(), crc32(topology), t.length, t.crc32)));
+        }
+        let topology = Topology::decode(topology, &limits).map_err(LoadError::Topology)?;
+        let g = &manifest.geometry;
+        if topology.positions != g.positions || topology.vertices() as u32 != g.vertices || topology.triangles.len() as u32 != g.triangles {
+            return Err(LoadError::TopologyMismatch("counts differ from the manifest".into()));
+        }
+        let traversal = Traversal::new(&topology);
+        Ok(Self { manifest, topology, traversal, limits })
+    }
+
+    pub fn quantizer(&self) -> Quantizer {
+        let g = &self.manifest.geometry;
+        Quantizer { origin: g.origin, step: g.step, grid_max: g.grid_max }
+    }
+
+    /// Verifies and decodes geometry chunk `chunk` of motion `motion`.
+    pub fn decode_geometry(&self, motion: usize, chunk: usize, bytes: &[u8]) -> Result<DecodedGeometry, ChunkError> {
+        let m = &self.manifest.motions[motion];
+        let r: &ChunkRef = &m.geometry[chunk];
+        verify(r, bytes)?;
+        let q = self.quantizer();
+        let frames = geometry::decode(bytes, &self.traversal, q.grid_max, &self.limits).map_err(|source| ChunkError::Decode { pack: r.pack, offset: r.offset, source })?;
+        let range = m.chunk_frames(self.manifest.chunk_frames, chunk);
+        if frames.frames != range.len() {
+            return Err(ChunkError::Mismatch { pack: r.pack, offset: r.offset, what: format!("{} frames, expected {}", frames.frames, range.len()) });
+        }
+        let positions = (0..frames.frames)
+            .map(|f| {
+                let mut v = Vec::new();
+                q.dequantize(frames.frame(f), &mut v);
+                v
+            })
+            .collect();
+        Ok(DecodedGeometry { first_frame: range.start, positions })
+    }
+
+    /// Verifies a texture chunk and returns its JPEG images (decoded by the platform).
+    pub fn texture_images<'a>(&self, r: &ChunkRef, level: usize, bytes: &'a [u8]) -> Result<Vec<&'a [u8]>, ChunkError> {
+        verify(r, bytes)?;
+        let c = texture::decode(bytes, &self.limits).map_err(|source| ChunkError::Decode { pack: r.pack, offset: r.offset, source })?;
+        let l = self.manifest.textures.levels.get(level).ok_or_else(|| ChunkError::Mismatch { pack: r.pack, offset: r.offset, what: format!("no texture level {level}") })?;
+        if (c.width, c.height) != (l.width, l.height) {
+            return Err(ChunkError::Mismatch { pack: r.pack, offset: r.offset, what: format!("{}x{} images in a {}x{} level", c.width, c.height, l.width, l.height) });
+        }
+        Ok(c.images)
+    }
+}
