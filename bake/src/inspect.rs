@@ -127,6 +127,9 @@ pub struct Report {
     pub texture_bytes_per_frame: BTreeMap<String, f64>,
     pub texture_levels: Vec<[u16; 2]>,
     pub bounds_m: [[f32; 3]; 2],
+    /// Geometry frames decoded (and dequantised) per second on one core, median of 5 runs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub decode_frames_per_s: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_error_mm: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -174,6 +177,7 @@ pub fn report(baked: &Baked) -> Report {
         texture_bytes_per_frame: per_frame,
         texture_levels: m.textures.levels.iter().map(|l| [l.width, l.height]).collect(),
         bounds_m: [lo, hi],
+        decode_frames_per_s: None,
         max_error_mm: None,
         rms_error_mm: None,
         texture_psnr_db: None,
@@ -260,6 +264,34 @@ pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<
     }
     report.texture_psnr_db = Some(mean);
     report.texture_psnr_min_db = Some(min);
+    Ok(())
+}
+
+/// Measures decoding speed on the calling thread: every geometry chunk decoded and dequantised,
+/// repeated until a run lasts at least 0.2 s; the median of 5 runs.
+pub fn decode_speed(baked: &Baked, report: &mut Report) -> Result<()> {
+    let traversal = Traversal::new(&baked.topology);
+    let q = baked.quantizer();
+    let limits = Limits::default();
+    let chunks: Vec<&[u8]> = baked.manifest.motions.iter().flat_map(|m| &m.geometry).map(|c| baked.chunk(c)).collect::<Result<_>>()?;
+    let mut out = Vec::new();
+    let mut rates = Vec::new();
+    for _ in 0..5 {
+        let t = std::time::Instant::now();
+        let mut frames = 0usize;
+        while frames == 0 || t.elapsed().as_secs_f64() < 0.2 {
+            for c in &chunks {
+                let f = geometry::decode(c, &traversal, q.grid_max, &limits).map_err(|source| BakeError::Decode { path: baked.dir.clone(), source })?;
+                for k in 0..f.frames {
+                    q.dequantize(f.frame(k), &mut out);
+                }
+                frames += f.frames;
+            }
+        }
+        rates.push(frames as f64 / t.elapsed().as_secs_f64());
+    }
+    rates.sort_by(f64::total_cmp);
+    report.decode_frames_per_s = Some(rates[2].round());
     Ok(())
 }
 

@@ -92,6 +92,9 @@ struct InspectArgs {
     /// The capture the character was baked from: adds measured position error and texture PSNR.
     #[arg(long)]
     capture: Option<PathBuf>,
+    /// Also measure geometry decoding speed on one core (frames per second, median of 5 runs).
+    #[arg(long)]
+    decode: bool,
 }
 
 fn main() -> Result<()> {
@@ -148,6 +151,9 @@ fn main() -> Result<()> {
                 let capture = Capture::load(c, Some(baked.manifest.motions[0].fps)).with_context(|| format!("reading capture {}", c.display()))?;
                 inspect::compare(&baked, &capture, &mut report).with_context(|| format!("comparing with {}", c.display()))?;
             }
+            if a.decode {
+                inspect::decode_speed(&baked, &mut report).context("measuring decoding speed")?;
+            }
             if a.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
@@ -170,6 +176,9 @@ fn print_report(r: &inspect::Report) {
         println!("  textures {level:>5}: {:.1} KiB ({:.1} KiB per frame)", kb(*b), r.texture_bytes_per_frame[level] / 1024.0);
     }
     println!("geometry: {:.2} bits per vertex per frame", r.geometry_bpvf);
+    if let Some(fps) = r.decode_frames_per_s {
+        println!("decoding: {fps:.0} frames per second on one core");
+    }
     if let (Some(max), Some(rms)) = (r.max_error_mm, r.rms_error_mm) {
         println!("position error against the capture: max {max:.3} mm, rms {rms:.3} mm");
     }

@@ -59,6 +59,10 @@ impl<'a> Reader<'a> {
             let b = self.u8(what)?;
             value |= u64::from(b & 0x7f) << (7 * i);
             if b & 0x80 == 0 {
+                // One encoding per value: a final zero byte after the first is an overlong form.
+                if b == 0 && i > 0 {
+                    return Err(DecodeError::Invalid { what, offset: start });
+                }
                 return u32::try_from(value).map_err(|_| DecodeError::Invalid { what, offset: start });
             }
         }
@@ -154,6 +158,13 @@ mod tests {
         assert!(matches!(r.varint("v"), Err(DecodeError::Invalid { .. })));
         let mut r = Reader::new(&[0x80, 0x80, 0x80, 0x80, 0x80, 0x01]);
         assert!(r.varint("v").is_err());
+    }
+
+    #[test]
+    fn overlong_varints_are_rejected() {
+        assert!(Reader::new(&[0x80, 0x00]).varint("v").is_err());
+        assert!(Reader::new(&[0x81, 0x80, 0x00]).varint("v").is_err());
+        assert_eq!(Reader::new(&[0x80, 0x01]).varint("v").unwrap(), 128);
     }
 
     #[test]

@@ -100,7 +100,9 @@ impl Topology {
         }
         let mut r = Reader::new(&data[..body_end]);
         r.take(6, "topology header")?;
-        let _reserved = r.u16("topology header")?;
+        if r.u16("topology header")? != 0 {
+            return Err(DecodeError::Invalid { what: "topology reserved field", offset: 6 });
+        }
         let positions = r.u32("position count")?;
         let vertices = r.u32("vertex count")?;
         let triangles = r.u32("triangle count")?;

@@ -1,1 +1,107 @@
-fn main(){}
+//! `cargo xtask <step>`: the build steps a Makefile would hold.
+//!
+//! - `test`: every test of the workspace, and the protocol crate built for wasm32.
+//! - `demo`: builds `surfcast`, makes and bakes the demo characters into `site/`.
+//! - `bench`: the benchmarks behind the issue targets; prints figures and writes
+//!   `target/bench/report.json`.
+
+mod bench;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let root = workspace_root();
+    match args.first().map(String::as_str) {
+        Some("test") => test(&root),
+        Some("demo") => demo(&root, &args[1..]),
+        Some("bench") => bench::run(&root, &args[1..]),
+        _ => {
+            eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | bench [--quick]>");
+            bail!("unknown or missing step")
+        }
+    }
+}
+
+pub fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask lives in the workspace").to_path_buf()
+}
+
+pub fn run(cmd: &mut Command) -> Result<()> {
+    eprintln!("$ {}", format_command(cmd));
+    let status = cmd.status().with_context(|| format!("starting {}", format_command(cmd)))?;
+    if !status.success() {
+        bail!("{} failed with {status}", format_command(cmd));
+    }
+    Ok(())
+}
+
+pub fn output(cmd: &mut Command) -> Result<String> {
+    eprintln!("$ {}", format_command(cmd));
+    let out = cmd.output().with_context(|| format!("starting {}", format_command(cmd)))?;
+    if !out.status.success() {
+        bail!("{} failed with {}: {}", format_command(cmd), out.status, String::from_utf8_lossy(&out.stderr));
+    }
+    Ok(String::from_utf8(out.stdout)?)
+}
+
+fn format_command(cmd: &Command) -> String {
+    std::iter::once(cmd.get_program().to_string_lossy().into_owned()).chain(cmd.get_args().map(|a| a.to_string_lossy().into_owned())).collect::<Vec<_>>().join(" ")
+}
+
+fn cargo() -> Command {
+    Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+}
+
+fn ensure_wasm_target() -> Result<()> {
+    let installed = output(Command::new("rustup").args(["target", "list", "--installed"])).unwrap_or_default();
+    if !installed.lines().any(|l| l.trim() == "wasm32-unknown-unknown") {
+        run(Command::new("rustup").args(["target", "add", "wasm32-unknown-unknown"]))?;
+    }
+    Ok(())
+}
+
+fn test(root: &Path) -> Result<()> {
+    run(cargo().current_dir(root).args(["test", "--workspace", "--locked"]))?;
+    ensure_wasm_target()?;
+    run(cargo().current_dir(root).args(["build", "--locked", "-p", "surfcast-protocol", "--target", "wasm32-unknown-unknown"]))?;
+    run(cargo().current_dir(root).args(["build", "--locked", "-p", "surfcast-client", "--target", "wasm32-unknown-unknown"]))?;
+    eprintln!("all tests passed; protocol and client build for wasm32");
+    Ok(())
+}
+
+/// Builds the release binary and returns its path.
+pub fn surfcast_binary(root: &Path) -> Result<PathBuf> {
+    run(cargo().current_dir(root).args(["build", "--release", "--locked", "-p", "surfcast"]))?;
+    Ok(root.join("target/release/surfcast"))
+}
+
+fn demo(root: &Path, args: &[String]) -> Result<()> {
+    let scale = match args {
+        [] => "paper",
+        [flag, s] if flag == "--scale" && (s == "small" || s == "paper") => s.as_str(),
+        _ => bail!("usage: cargo xtask demo [--scale small|paper]"),
+    };
+    let bin = surfcast_binary(root)?;
+    let captures = root.join("target/demo-captures").join(scale);
+    let site = root.join("site");
+    for preset in ["dan", "roxanne", "ballet"] {
+        let cap = captures.join(preset);
+        if !cap.join("character.toml").exists() {
+            run(Command::new(&bin).args(["synth", "--preset", preset, "--scale", scale, "--out"]).arg(&cap))?;
+        }
+        run(Command::new(&bin).arg("bake").arg(&cap).arg("--out").arg(site.join("characters").join(preset)))?;
+    }
+    let sydney = root.join("../shared/data/sydney");
+    if sydney.join("character.toml").exists() {
+        run(Command::new(&bin).arg("bake").arg(&sydney).arg("--out").arg(site.join("characters/sydney")))?;
+    }
+    for preset in ["dan", "roxanne", "ballet"] {
+        run(Command::new(&bin).arg("inspect").arg(site.join("characters").join(preset)))?;
+    }
+    eprintln!("baked characters are in {}", site.display());
+    Ok(())
+}
