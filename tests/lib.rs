@@ -44,3 +44,42 @@ pub fn write_png(path: &Path, w: u32, h: u32) {
     let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 13) as u8, (y * 17) as u8, ((x + y) * 7) as u8]));
     img.save(path).expect("write png");
 }
+
+/// A glTF file with one triangle, a morph target and two named animations: `morph` (weight
+/// 0 -> 1 over 1 s) and `lift` (the node moves up 1 m over 0.4 s). Returns the .gltf path.
+pub fn morph_gltf(dir: &Path) -> PathBuf {
+    let mut bin: Vec<u8> = Vec::new();
+    let f32s = |bin: &mut Vec<u8>, v: &[f32]| v.iter().for_each(|x| bin.extend_from_slice(&x.to_le_bytes()));
+    f32s(&mut bin, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]); // 0: positions
+    f32s(&mut bin, &[0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]); // 36: morph deltas
+    for i in [0u16, 1, 2, 0] {
+        bin.extend_from_slice(&i.to_le_bytes()); // 72: indices (+ padding)
+    }
+    f32s(&mut bin, &[0.0, 1.0]); // 80: morph times
+    f32s(&mut bin, &[0.0, 1.0]); // 88: morph weights
+    f32s(&mut bin, &[0.0, 0.4]); // 96: lift times
+    f32s(&mut bin, &[0.0, 0.0, 0.0, 0.0, 1.0, 0.0]); // 104: lift translations
+    std::fs::write(dir.join("tri.bin"), &bin).expect("write bin");
+    let json = format!(
+        r#"{{"asset":{{"version":"2.0"}},"scene":0,"scenes":[{{"nodes":[0]}}],
+"nodes":[{{"mesh":0}}],
+"meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}},"indices":2,"targets":[{{"POSITION":1}}]}}],"weights":[0.0]}}],
+"buffers":[{{"uri":"tri.bin","byteLength":{len}}}],
+"bufferViews":[{{"buffer":0,"byteOffset":0,"byteLength":72}},{{"buffer":0,"byteOffset":72,"byteLength":6}},{{"buffer":0,"byteOffset":80,"byteLength":48}}],
+"accessors":[
+ {{"bufferView":0,"byteOffset":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}},
+ {{"bufferView":0,"byteOffset":36,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[0,0,0.5]}},
+ {{"bufferView":1,"componentType":5123,"count":3,"type":"SCALAR"}},
+ {{"bufferView":2,"byteOffset":0,"componentType":5126,"count":2,"type":"SCALAR","min":[0],"max":[1]}},
+ {{"bufferView":2,"byteOffset":8,"componentType":5126,"count":2,"type":"SCALAR"}},
+ {{"bufferView":2,"byteOffset":16,"componentType":5126,"count":2,"type":"SCALAR","min":[0],"max":[0.4]}},
+ {{"bufferView":2,"byteOffset":24,"componentType":5126,"count":2,"type":"VEC3"}}],
+"animations":[
+ {{"name":"morph","channels":[{{"sampler":0,"target":{{"node":0,"path":"weights"}}}}],"samplers":[{{"input":3,"output":4,"interpolation":"LINEAR"}}]}},
+ {{"name":"lift","channels":[{{"sampler":0,"target":{{"node":0,"path":"translation"}}}}],"samplers":[{{"input":5,"output":6,"interpolation":"LINEAR"}}]}}]}}"#,
+        len = bin.len()
+    );
+    let path = dir.join("tri.gltf");
+    std::fs::write(&path, json).expect("write gltf");
+    path
+}

@@ -86,13 +86,34 @@ impl TextureSource {
     }
 }
 
+/// How to read a capture.
+#[derive(Debug, Clone)]
+pub struct LoadOptions {
+    /// Rate at which glTF clips are sampled into frames (capture folders give their own).
+    pub gltf_fps: f32,
+    /// A progress bar while frames are read.
+    pub progress: bool,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        Self { gltf_fps: 25.0, progress: false }
+    }
+}
+
 impl Capture {
     /// Reads a capture: a folder with `character.toml`, or a `.gltf` / `.glb` file.
-    pub fn load(path: &Path, fps_override: Option<f32>) -> Result<Self> {
+    pub fn load(path: &Path, options: &LoadOptions) -> Result<Self> {
         let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
         match ext.as_deref() {
-            Some("gltf" | "glb") => crate::gltf_import::load(path, fps_override.unwrap_or(25.0)),
-            _ if path.is_dir() => load_folder(path, fps_override),
+            Some("gltf" | "glb") => {
+                let f = options.gltf_fps;
+                if !(f > 0.0 && f.is_finite() && f <= 1000.0) {
+                    return Err(BakeError::Invalid(format!("glTF sampling rate {f} must be in (0, 1000] frames per second")));
+                }
+                crate::gltf_import::load(path, f)
+            }
+            _ if path.is_dir() => load_folder(path, options.progress),
             _ if !path.exists() => Err(BakeError::Config { path: path.into(), message: "no such file or folder".into() }),
             _ => Err(BakeError::Config { path: path.into(), message: format!("not a capture: expected a folder with {CONFIG_FILE} or a .gltf/.glb file") }),
         }
@@ -225,7 +246,7 @@ fn sorted_files(dir: &Path, exts: &[&str]) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-fn load_folder(dir: &Path, fps_override: Option<f32>) -> Result<Capture> {
+fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
     let config_path = dir.join(CONFIG_FILE);
     let config = read_config(dir)?;
     let cfg_err = |message: String| BakeError::Config { path: config_path.clone(), message };
@@ -273,15 +294,21 @@ fn load_folder(dir: &Path, fps_override: Option<f32>) -> Result<Capture> {
     let (topology, source) = topology_from_obj(&reference, &reference_path)?;
     let obj_vertices = reference.positions.len();
     // Every frame, in parallel.
+    let bar = crate::progress::Progress::new(progress, "reading", frame_files.iter().map(|f| f.len() as u64).sum());
     let mut motions = Vec::with_capacity(config.motions.len());
     for (m, files) in config.motions.iter().zip(&frame_files) {
         let frames = files
             .par_iter()
             .enumerate()
-            .map(|(f, path)| read_frame(path, &m.name, f, &reference, obj_vertices, &source, scale))
+            .map(|(f, path)| {
+                let r = read_frame(path, &m.name, f, &reference, obj_vertices, &source, scale);
+                bar.inc();
+                r
+            })
             .collect::<Result<Vec<_>>>()?;
-        motions.push(CaptureMotion { name: m.name.clone(), fps: fps_override.or(m.fps).unwrap_or(config.fps), looping: m.looping, frames, sources: files.clone() });
+        motions.push(CaptureMotion { name: m.name.clone(), fps: m.fps.unwrap_or(config.fps), looping: m.looping, frames, sources: files.clone() });
     }
+    bar.finish();
     // Textures.
     let textures = match &config.texture {
         Some(t) => {

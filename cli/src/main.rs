@@ -6,6 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use surfcast_bake::synth::{self, Preset, Scale, SynthOptions};
+use surfcast_bake::capture::LoadOptions;
 use surfcast_bake::{BakeOptions, Capture, inspect};
 
 #[derive(Parser)]
@@ -71,9 +72,9 @@ struct BakeArgs {
     /// Target texture PSNR in dB for the automatic JPEG quality.
     #[arg(long, default_value_t = 40.0)]
     texture_psnr_db: f32,
-    /// Sampling rate for glTF clips (frames per second).
-    #[arg(long)]
-    fps: Option<f32>,
+    /// Rate at which glTF clips are sampled, in frames per second (capture folders give their own).
+    #[arg(long, default_value_t = 25.0)]
+    fps: f32,
     /// No progress bars.
     #[arg(long, short)]
     quiet: bool,
@@ -121,7 +122,8 @@ fn main() -> Result<()> {
         }
         Command::Bake(a) => {
             let t = Instant::now();
-            let capture = Capture::load(&a.capture, a.fps).with_context(|| format!("reading capture {}", a.capture.display()))?;
+            let load = LoadOptions { gltf_fps: a.fps, progress: !a.quiet };
+            let capture = Capture::load(&a.capture, &load).with_context(|| format!("reading capture {}", a.capture.display()))?;
             let reading = t.elapsed();
             let options = BakeOptions { max_error_mm: a.max_error_mm, chunk_frames: a.chunk_frames, texture_levels: a.texture_levels, jpeg_quality: a.jpeg_quality, texture_psnr_db: a.texture_psnr_db, progress: !a.quiet };
             let report = surfcast_bake::bake(&capture, &a.out, &options).with_context(|| format!("baking {} into {}", a.capture.display(), a.out.display()))?;
@@ -148,7 +150,9 @@ fn main() -> Result<()> {
             let baked = inspect::Baked::open(&a.dir).with_context(|| format!("opening {}", a.dir.display()))?;
             let mut report = inspect::report(&baked);
             if let Some(c) = &a.capture {
-                let capture = Capture::load(c, Some(baked.manifest.motions[0].fps)).with_context(|| format!("reading capture {}", c.display()))?;
+                // A glTF capture is sampled at the rate it was baked at.
+                let load = LoadOptions { gltf_fps: baked.manifest.motions[0].fps, progress: false };
+                let capture = Capture::load(c, &load).with_context(|| format!("reading capture {}", c.display()))?;
                 inspect::compare(&baked, &capture, &mut report).with_context(|| format!("comparing with {}", c.display()))?;
             }
             if a.decode {

@@ -3,12 +3,13 @@
 
 use std::path::Path;
 
+use surfcast_bake::capture::LoadOptions;
 use surfcast_bake::{BakeOptions, Capture, bake};
 use surfcast_protocol::manifest::MANIFEST_FILE;
 use surfcast_tests::{tempdir, tetra_obj, tiny_capture, write_png};
 
 fn load_err(dir: &Path) -> String {
-    Capture::load(dir, None).expect_err("bad capture must not load").to_string()
+    Capture::load(dir, &LoadOptions::default()).expect_err("bad capture must not load").to_string()
 }
 
 fn with_tiny(edit: impl FnOnce(&Path)) -> (tempfile::TempDir, String) {
@@ -24,13 +25,13 @@ fn with_tiny(edit: impl FnOnce(&Path)) -> (tempfile::TempDir, String) {
 fn tiny_capture_itself_loads() {
     let tmp = tempdir();
     tiny_capture(tmp.path());
-    let c = Capture::load(tmp.path(), None).expect("loads");
+    let c = Capture::load(tmp.path(), &LoadOptions::default()).expect("loads");
     assert_eq!((c.motions.len(), c.total_frames(), c.topology.positions), (2, 5, 4));
 }
 
 #[test]
 fn missing_capture_folder_is_named() {
-    let e = Capture::load(Path::new("/nonexistent/capture"), None).expect_err("missing").to_string();
+    let e = Capture::load(Path::new("/nonexistent/capture"), &LoadOptions::default()).expect_err("missing").to_string();
     assert!(e.contains("/nonexistent/capture") && e.contains("no such"), "{e}");
 }
 
@@ -107,7 +108,7 @@ fn texture_of_the_wrong_size_is_named() {
             write_png(&d.join(format!("{f:04}.png")), size, size);
         }
     }
-    assert!(Capture::load(&cap, None).is_err());
+    assert!(Capture::load(&cap, &LoadOptions::default()).is_err());
     let e = load_err(&cap);
     assert!(e.contains("textures/wave/0001.png") && e.contains("8x8") && e.contains("16x16"), "{e}");
     // And a missing per-frame texture names the frame.
@@ -128,7 +129,7 @@ fn failed_bake_leaves_the_old_character_intact_and_no_temporary_folder() {
     let cap = tmp.path().join("cap");
     tiny_capture(&cap);
     let out = tmp.path().join("site/characters/tiny");
-    let capture = Capture::load(&cap, None).expect("loads");
+    let capture = Capture::load(&cap, &LoadOptions::default()).expect("loads");
     bake(&capture, &out, &BakeOptions::default()).expect("bakes");
     let before = std::fs::read(out.join(MANIFEST_FILE)).expect("manifest");
     // A texture that cannot be decoded fails the bake half-way (after geometry).
@@ -146,7 +147,7 @@ fn bad_bake_options_are_refused_before_any_work() {
     let tmp = tempdir();
     let cap = tmp.path().join("cap");
     tiny_capture(&cap);
-    let capture = Capture::load(&cap, None).expect("loads");
+    let capture = Capture::load(&cap, &LoadOptions::default()).expect("loads");
     for (o, needle) in [
         (BakeOptions { max_error_mm: 0.0, ..BakeOptions::default() }, "--max-error-mm"),
         (BakeOptions { chunk_frames: 0, ..BakeOptions::default() }, "--chunk-frames"),

@@ -1,18 +1,19 @@
 use std::path::Path;
 
 use surfcast_bake::synth::{self, Preset, Scale, SynthOptions};
+use surfcast_bake::capture::LoadOptions;
 use surfcast_bake::{BakeOptions, Capture, bake, inspect};
 use surfcast_client::stream::{Character, ChunkError};
 use surfcast_protocol::Limits;
 use surfcast_protocol::manifest::MANIFEST_FILE;
-use surfcast_tests::{shared_data, tempdir, tiny_capture};
+use surfcast_tests::{morph_gltf, shared_data, tempdir, tiny_capture};
 
 fn quick() -> BakeOptions {
     BakeOptions { texture_levels: vec![256, 128], ..BakeOptions::default() }
 }
 
 fn bake_and_measure(capture_path: &Path, out: &Path, options: &BakeOptions) -> inspect::Report {
-    let capture = Capture::load(capture_path, None).expect("capture loads");
+    let capture = Capture::load(capture_path, &LoadOptions::default()).expect("capture loads");
     bake(&capture, out, options).expect("bakes");
     let baked = inspect::Baked::open(out).expect("opens");
     let mut report = inspect::report(&baked);
@@ -76,6 +77,28 @@ fn rigged_figure_gltf_bakes_as_one_clip() {
 }
 
 #[test]
+fn gltf_morph_targets_and_named_clips_are_sampled() {
+    let tmp = tempdir();
+    let path = morph_gltf(tmp.path());
+    let c = Capture::load(&path, &LoadOptions { gltf_fps: 10.0, ..LoadOptions::default() }).expect("loads");
+    let names: Vec<&str> = c.motions.iter().map(|m| m.name.as_str()).collect();
+    assert_eq!(names, ["morph", "lift"], "named animations are motions of their own");
+    assert_eq!(c.motions[0].frames.len(), 11, "1 s at 10 fps, both ends");
+    assert_eq!(c.motions[1].frames.len(), 5, "0.4 s at 10 fps");
+    // Position 0 is the vertex the morph target moves: 0.5 m along z at full weight.
+    let p0 = c.topology.position_of[0] as usize;
+    let z: Vec<f32> = c.motions[0].frames.iter().map(|f| f[p0][2]).collect();
+    assert!((z[0]).abs() < 1e-6 && (z[5] - 0.25).abs() < 1e-5 && (z[10] - 0.5).abs() < 1e-5, "{z:?}");
+    // The lift moves every vertex up by the node's translation.
+    let y_end: Vec<f32> = c.motions[1].frames[4].iter().map(|p| p[1]).collect();
+    let y_start: Vec<f32> = c.motions[1].frames[0].iter().map(|p| p[1]).collect();
+    assert!(y_end.iter().zip(&y_start).all(|(a, b)| (a - b - 1.0).abs() < 1e-5), "{y_start:?} -> {y_end:?}");
+    // And it bakes.
+    let report = bake_and_measure(&path, &tmp.path().join("tri"), &quick());
+    assert_eq!(report.frames, 26 + 11, "25 fps by default");
+}
+
+#[test]
 fn synth_is_deterministic_for_a_seed() {
     let tmp = tempdir();
     let a = tmp.path().join("a");
@@ -126,7 +149,7 @@ fn player_decodes_every_chunk_and_rejects_damaged_ones() {
     let cap = tmp.path().join("tiny");
     tiny_capture(&cap);
     let out = tmp.path().join("site/characters/tiny");
-    let capture = Capture::load(&cap, None).expect("loads");
+    let capture = Capture::load(&cap, &LoadOptions::default()).expect("loads");
     let report = bake(&capture, &out, &BakeOptions { chunk_frames: 2, ..quick() }).expect("bakes");
     let m = &report.manifest;
     let manifest = std::fs::read(out.join(MANIFEST_FILE)).expect("manifest");
@@ -174,7 +197,7 @@ fn catalog_lists_published_characters_and_never_the_one_being_written() {
     let cap = tmp.path().join("tiny");
     tiny_capture(&cap);
     let site = tmp.path().join("site");
-    let capture = Capture::load(&cap, None).expect("loads");
+    let capture = Capture::load(&cap, &LoadOptions::default()).expect("loads");
     bake(&capture, &site.join("characters/tiny"), &quick()).expect("bakes");
     // A half-written bake looks like this while it runs.
     let staging = site.join("characters").join(format!("{}tiny2-77", surfcast_bake::output::STAGING_PREFIX));
@@ -195,7 +218,7 @@ fn rebaking_is_byte_identical() {
     let tmp = tempdir();
     let cap = tmp.path().join("tiny");
     tiny_capture(&cap);
-    let capture = Capture::load(&cap, None).expect("loads");
+    let capture = Capture::load(&cap, &LoadOptions::default()).expect("loads");
     bake(&capture, &tmp.path().join("a"), &quick()).expect("bakes");
     bake(&capture, &tmp.path().join("b"), &quick()).expect("bakes");
     let names = |d: &Path| {
