@@ -6,8 +6,8 @@ use thiserror::Error;
 
 #[derive(Debug, Error)]
 pub enum BakeError {
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {error}")]
+    Io { path: PathBuf, error: std::io::Error },
     #[error("{path}: {message}")]
     Config { path: PathBuf, message: String },
     #[error("{path}:{line}: {message}")]
@@ -24,8 +24,8 @@ pub enum BakeError {
     Invalid(String),
     #[error("{path}: not a baked character: {message}")]
     Baked { path: PathBuf, message: String },
-    #[error("{path}: {source}")]
-    Decode { path: PathBuf, source: surfcast_protocol::DecodeError },
+    #[error("{path}: {error}")]
+    Decode { path: PathBuf, error: surfcast_protocol::DecodeError },
     #[error("encoding failed: {0}")]
     Encode(#[from] surfcast_protocol::EncodeError),
 }
@@ -34,5 +34,5 @@ pub type Result<T, E = BakeError> = std::result::Result<T, E>;
 
 pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> BakeError {
     let path = path.into();
-    move |source| BakeError::Io { path, source }
+    move |error| BakeError::Io { path, error }
 }

@@ -28,13 +28,13 @@ impl Baked {
         let limits = Limits::default();
         let mpath = dir.join(MANIFEST_FILE);
         let mbytes = std::fs::read(&mpath).map_err(io(&mpath))?;
-        let manifest = Manifest::decode(&mbytes, &limits).map_err(|source| BakeError::Decode { path: mpath.clone(), source })?;
+        let manifest = Manifest::decode(&mbytes, &limits).map_err(|error| BakeError::Decode { path: mpath.clone(), error })?;
         let tpath = dir.join(&manifest.topology.path);
         let tbytes = std::fs::read(&tpath).map_err(io(&tpath))?;
         if tbytes.len() as u64 != u64::from(manifest.topology.length) || crc32(&tbytes) != manifest.topology.crc32 {
             return Err(BakeError::Baked { path: tpath, message: "size or checksum differs from the manifest".into() });
         }
-        let topology = Topology::decode(&tbytes, &limits).map_err(|source| BakeError::Decode { path: tpath.clone(), source })?;
+        let topology = Topology::decode(&tbytes, &limits).map_err(|error| BakeError::Decode { path: tpath.clone(), error })?;
         if topology.positions != manifest.geometry.positions {
             return Err(BakeError::Baked { path: tpath, message: "position count differs from the manifest".into() });
         }
@@ -79,7 +79,7 @@ impl Baked {
         let q = self.quantizer();
         let mut out = Vec::new();
         for c in &self.manifest.motions[motion].geometry {
-            let frames = geometry::decode(self.chunk(c)?, traversal, q.grid_max, &Limits::default()).map_err(|source| BakeError::Decode { path: self.dir.clone(), source })?;
+            let frames = geometry::decode(self.chunk(c)?, traversal, q.grid_max, &Limits::default()).map_err(|error| BakeError::Decode { path: self.dir.clone(), error })?;
             for f in 0..frames.frames {
                 let mut v = Vec::new();
                 q.dequantize(frames.frame(f), &mut v);
@@ -243,7 +243,7 @@ pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<
                         m.motions[mi].textures[l][f / usize::from(m.chunk_frames)]
                     }
                 };
-                let chunk = texture::decode(baked.chunk(&chunk_ref)?, &Limits::default()).map_err(|source| BakeError::Decode { path: baked.dir.clone(), source })?;
+                let chunk = texture::decode(baked.chunk(&chunk_ref)?, &Limits::default()).map_err(|error| BakeError::Decode { path: baked.dir.clone(), error })?;
                 let jpeg = chunk.images.get(slot).ok_or_else(|| BakeError::Invalid("texture chunk has too few images".into()))?;
                 let decoded = levels::decode_jpeg(jpeg)?;
                 if decoded.dimensions() != r.dimensions() {
@@ -281,7 +281,7 @@ pub fn decode_speed(baked: &Baked, report: &mut Report) -> Result<()> {
         let mut frames = 0usize;
         while frames == 0 || t.elapsed().as_secs_f64() < 0.2 {
             for c in &chunks {
-                let f = geometry::decode(c, &traversal, q.grid_max, &limits).map_err(|source| BakeError::Decode { path: baked.dir.clone(), source })?;
+                let f = geometry::decode(c, &traversal, q.grid_max, &limits).map_err(|error| BakeError::Decode { path: baked.dir.clone(), error })?;
                 for k in 0..f.frames {
                     q.dequantize(f.frame(k), &mut out);
                 }

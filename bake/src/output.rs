@@ -50,7 +50,7 @@ impl Staging {
             if let Err(e) = std::fs::rename(&self.tmp, &self.dest) {
                 // Put the old one back so that nothing is lost.
                 let _ = std::fs::rename(&old, &self.dest);
-                return Err(BakeError::Io { path: self.dest.clone(), source: e });
+                return Err(BakeError::Io { path: self.dest.clone(), error: e });
             }
             std::fs::remove_dir_all(&old).map_err(io(&old))?;
         } else {
