@@ -23,6 +23,8 @@ pub struct Capture {
     pub textures: TextureSource,
     /// Name of the motion a player starts with.
     pub default_motion: usize,
+    /// Which motion may follow which, and the parametric nodes.
+    pub graph: crate::graph::GraphSpec,
 }
 
 #[derive(Debug, Clone)]
@@ -155,6 +157,29 @@ pub struct Config {
     pub default_motion: Option<String>,
     #[serde(rename = "motion", default)]
     pub motions: Vec<MotionConfig>,
+    /// Which motion may follow which (`*` for every motion). None: every motion may follow every
+    /// other.
+    #[serde(rename = "edge", default)]
+    pub edges: Vec<EdgeConfig>,
+    #[serde(rename = "parametric", default)]
+    pub parametric: Vec<ParametricConfig>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EdgeConfig {
+    pub from: String,
+    pub to: String,
+}
+
+/// Motions blended by a parameter: `motions = ["walk", "jog"]`, `values = [1.4, 3.0]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParametricConfig {
+    pub name: String,
+    pub parameter: String,
+    pub motions: Vec<String>,
+    pub values: Vec<f32>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -348,7 +373,15 @@ fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
         Some(n) => config.motions.iter().position(|m| &m.name == n).ok_or_else(|| cfg_err(format!("default_motion '{n}' is not a motion")))?,
         None => config.motions.iter().position(|m| m.looping).unwrap_or(0),
     };
-    Ok(Capture { name: config.name, topology, motions, textures, default_motion })
+    let names: Vec<&str> = config.motions.iter().map(|m| m.name.as_str()).collect();
+    let graph = if config.edges.is_empty() && config.parametric.is_empty() {
+        crate::graph::GraphSpec::all_pairs(names.len())
+    } else {
+        let edges: Vec<(String, String)> = if config.edges.is_empty() { vec![("*".into(), "*".into())] } else { config.edges.iter().map(|e| (e.from.clone(), e.to.clone())).collect() };
+        let parametric: Vec<_> = config.parametric.iter().map(|p| (p.name.clone(), p.parameter.clone(), p.motions.clone(), p.values.clone())).collect();
+        crate::graph::GraphSpec::from_names(&edges, &parametric, &names).map_err(cfg_err)?
+    };
+    Ok(Capture { name: config.name, topology, motions, textures, default_motion, graph })
 }
 
 fn read_frame(path: &Path, motion: &str, f: usize, reference: &ObjMesh, obj_vertices: usize, source: &[u32], scale: f32) -> Result<Vec<[f32; 3]>> {

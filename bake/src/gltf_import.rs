@@ -195,7 +195,8 @@ pub fn load(path: &Path, fps: f32) -> Result<Capture> {
         motions.push(CaptureMotion { name: clip.name.clone(), fps, looping: true, sources: vec![path.to_path_buf(); frames.len()], frames });
     }
     let image = texture.unwrap_or_else(|| Image::Memory { name: format!("{}#base-color", path.display()), image: image::RgbImage::from_pixel(64, 64, image::Rgb(base_color)) });
-    Ok(Capture { name, topology, motions, textures: TextureSource::Shared(image), default_motion: 0 })
+    let graph = crate::graph::GraphSpec::all_pairs(motions.len());
+    Ok(Capture { name, topology, motions, textures: TextureSource::Shared(image), default_motion: 0, graph })
 }
 
 fn to_rgb(data: &gltf::image::Data) -> Option<image::RgbImage> {

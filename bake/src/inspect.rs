@@ -138,13 +138,24 @@ pub struct Report {
     pub texture_psnr_db: Option<BTreeMap<String, f64>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub texture_psnr_min_db: Option<BTreeMap<String, f64>>,
+    /// The motion graph and its figures, measured on the baked geometry.
+    pub graph: crate::graph::metrics::GraphFigures,
 }
 
 fn level_key(w: u16, h: u16) -> String {
     w.max(h).to_string()
 }
 
-pub fn report(baked: &Baked) -> Report {
+/// Every motion's frames as the player decodes them: `[motion][frame][position]`.
+pub fn decode_all(baked: &Baked) -> Result<Vec<Vec<Vec<[f32; 3]>>>> {
+    let traversal = Traversal::new(&baked.topology);
+    (0..baked.manifest.motions.len())
+        .into_par_iter()
+        .map(|m| Ok(baked.decode_motion(m, &traversal)?.into_iter().map(|f| f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()).collect()))
+        .collect()
+}
+
+pub fn report(baked: &Baked) -> Result<Report> {
     let m = &baked.manifest;
     let geometry: u64 = m.motions.iter().flat_map(|mo| &mo.geometry).map(|c| u64::from(c.length)).sum();
     let mut textures = BTreeMap::new();
@@ -163,7 +174,10 @@ pub fn report(baked: &Baked) -> Report {
     let total = baked.manifest_bytes + u64::from(m.topology.length) + baked.packs.iter().map(|p| p.len() as u64).sum::<u64>();
     let chunks = m.textures.shared.len() + m.motions.iter().map(|mo| mo.geometry.len() + mo.textures.iter().map(Vec::len).sum::<usize>()).sum::<usize>();
     let (lo, hi) = m.bounds();
-    Report {
+    let names: Vec<String> = m.motions.iter().map(|mo| mo.name.clone()).collect();
+    let looping: Vec<bool> = m.motions.iter().map(|mo| mo.looping).collect();
+    let graph = crate::graph::metrics::figures(&m.graph, &names, &decode_all(baked)?, &looping);
+    Ok(Report {
         name: m.name.clone(),
         motions: m.motions.iter().map(|mo| MotionSummary { name: mo.name.clone(), frames: mo.frames, fps: mo.fps, looping: mo.looping }).collect(),
         frames,
@@ -182,7 +196,8 @@ pub fn report(baked: &Baked) -> Report {
         rms_error_mm: None,
         texture_psnr_db: None,
         texture_psnr_min_db: None,
-    }
+        graph,
+    })
 }
 
 /// Adds the measured errors against the capture the character was baked from.

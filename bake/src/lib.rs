@@ -10,6 +10,7 @@
 pub mod capture;
 pub mod error;
 pub mod gltf_import;
+pub mod graph;
 pub mod inspect;
 pub mod levels;
 pub mod obj;

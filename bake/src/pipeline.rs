@@ -6,11 +6,12 @@ use std::time::{Duration, Instant};
 
 use rayon::prelude::*;
 use surfcast_protocol::geometry::{self, Frames, Quantizer, Traversal};
-use surfcast_protocol::manifest::{ChunkRef, Edge, FileRef, GeometryInfo, Graph, Manifest, Motion, PackRef, TextureInfo, TextureLevel};
+use surfcast_protocol::manifest::{ChunkRef, FileRef, GeometryInfo, Manifest, Motion, PackRef, TextureInfo, TextureLevel};
 use surfcast_protocol::{bytes::crc32, texture};
 
 use crate::capture::{Capture, Image, TextureSource};
 use crate::error::{BakeError, Result};
+use crate::graph::{self, GraphOptions};
 use crate::levels;
 use crate::output::Staging;
 use crate::progress::Progress;
@@ -28,14 +29,19 @@ pub struct BakeOptions {
     pub jpeg_quality: Option<u8>,
     /// Target PSNR of the automatic quality choice, in dB.
     pub texture_psnr_db: f32,
+    /// How the motion graph is built.
+    pub graph: GraphOptions,
     pub progress: bool,
 }
 
 impl Default for BakeOptions {
     fn default() -> Self {
-        Self { max_error_mm: 0.5, chunk_frames: 16, texture_levels: vec![1024, 512, 256], jpeg_quality: None, texture_psnr_db: 40.0, progress: false }
+        Self { max_error_mm: 0.5, chunk_frames: 16, texture_levels: vec![1024, 512, 256], jpeg_quality: None, texture_psnr_db: 40.0, graph: GraphOptions::default(), progress: false }
     }
 }
+
+/// File name of the exported motion graph in a baked character.
+pub const GRAPH_XML: &str = "graph.xml";
 
 /// What a bake did and how long each stage took.
 #[derive(Debug, Clone)]
@@ -60,6 +66,13 @@ fn check_options(o: &BakeOptions) -> Result<()> {
         && !(1..=100).contains(&q)
     {
         return Err(BakeError::Invalid(format!("--jpeg-quality {q} must be in 1..=100")));
+    }
+    let s = &o.graph.search;
+    if s.per_edge == 0 || s.per_edge > 64 {
+        return Err(BakeError::Invalid(format!("--transitions-per-edge {} must be in 1..=64", s.per_edge)));
+    }
+    if s.min_half_window > s.max_half_window || s.max_half_window > 1000 {
+        return Err(BakeError::Invalid(format!("--half-window {},{} needs MIN <= MAX <= 1000", s.min_half_window, s.max_half_window)));
     }
     if !(o.texture_psnr_db > 10.0 && o.texture_psnr_db < 99.0) {
         return Err(BakeError::Invalid(format!("--texture-psnr-db {} must be in 10..99", o.texture_psnr_db)));
@@ -118,6 +131,11 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         .collect::<Result<_, _>>()?;
     bar.finish();
     stages.push(("geometry", t0.elapsed()));
+
+    // Motion graph.
+    let t0 = Instant::now();
+    let graph = graph::build(capture, &options.graph)?;
+    stages.push(("graph", t0.elapsed()));
 
     // Textures: every source image is decoded once and gives every level.
     let t0 = Instant::now();
@@ -218,9 +236,10 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         },
         packs,
         motions,
-        graph: Graph { default_motion: capture.default_motion as u16, edges: Vec::<Edge>::new() },
+        graph,
     };
     let manifest_bytes = manifest.encode()?;
+    staging.write(GRAPH_XML, graph::xml::write(&manifest.name, &manifest.graph, &manifest.motions).as_bytes())?;
     staging.write(surfcast_protocol::manifest::MANIFEST_FILE, &manifest_bytes)?;
     staging.publish()?;
     stages.push(("writing", t0.elapsed()));

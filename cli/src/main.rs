@@ -7,6 +7,8 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use surfcast_bake::synth::{self, Preset, Scale, SynthOptions};
 use surfcast_bake::capture::LoadOptions;
+use surfcast_bake::graph::transitions::Search;
+use surfcast_bake::graph::{GraphOptions, Similarity};
 use surfcast_bake::{BakeOptions, Capture, inspect};
 
 #[derive(Parser)]
@@ -72,6 +74,19 @@ struct BakeArgs {
     /// Target texture PSNR in dB for the automatic JPEG quality.
     #[arg(long, default_value_t = 40.0)]
     texture_psnr_db: f32,
+    /// How frames are compared to find transitions.
+    #[arg(long, default_value = "vertex")]
+    similarity: Similarity,
+    /// Transitions kept per edge of the motion graph (at frames far enough apart).
+    #[arg(long, default_value_t = 3)]
+    transitions_per_edge: usize,
+    /// Range of the blend's half window L, in frames: a transition blends 2L+1 frames.
+    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [2, 6])]
+    half_window: Vec<usize>,
+    /// A graph.xml to use instead of the capture's edges: its transitions are kept as given,
+    /// edges without transitions get them computed.
+    #[arg(long)]
+    graph: Option<PathBuf>,
     /// Rate at which glTF clips are sampled, in frames per second (capture folders give their own).
     #[arg(long, default_value_t = 25.0)]
     fps: f32,
@@ -134,9 +149,27 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bake(a) => {
             let t = Instant::now();
             let load = LoadOptions { gltf_fps: a.fps, progress: !a.quiet };
-            let capture = Capture::load(&a.capture, &load).with_context(|| format!("reading capture {}", a.capture.display()))?;
+            let mut capture = Capture::load(&a.capture, &load).with_context(|| format!("reading capture {}", a.capture.display()))?;
+            if let Some(g) = &a.graph {
+                let text = std::fs::read_to_string(g).with_context(|| format!("reading {}", g.display()))?;
+                let names: Vec<&str> = capture.motions.iter().map(|m| m.name.as_str()).collect();
+                let read = surfcast_bake::graph::xml::read(&text, g, &names)?;
+                capture.graph = read.spec;
+                if let Some(d) = read.default_motion {
+                    capture.default_motion = d;
+                }
+            }
             let reading = t.elapsed();
-            let options = BakeOptions { max_error_mm: a.max_error_mm, chunk_frames: a.chunk_frames, texture_levels: a.texture_levels, jpeg_quality: a.jpeg_quality, texture_psnr_db: a.texture_psnr_db, progress: !a.quiet };
+            let graph = GraphOptions { similarity: a.similarity, search: Search { min_half_window: a.half_window[0], max_half_window: a.half_window[1], per_edge: a.transitions_per_edge } };
+            let options = BakeOptions {
+                max_error_mm: a.max_error_mm,
+                chunk_frames: a.chunk_frames,
+                texture_levels: a.texture_levels,
+                jpeg_quality: a.jpeg_quality,
+                texture_psnr_db: a.texture_psnr_db,
+                graph,
+                progress: !a.quiet,
+            };
             let report = surfcast_bake::bake(&capture, &a.out, &options).with_context(|| format!("baking {} into {}", a.capture.display(), a.out.display()))?;
             let mut stages = vec![("reading", reading)];
             stages.extend(report.stages.iter().copied());
@@ -159,7 +192,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Inspect(a) => {
             let baked = inspect::Baked::open(&a.dir).with_context(|| format!("opening {}", a.dir.display()))?;
-            let mut report = inspect::report(&baked);
+            let mut report = inspect::report(&baked).context("measuring the character")?;
             if let Some(c) = &a.capture {
                 // A glTF capture is sampled at the rate it was baked at.
                 let load = LoadOptions { gltf_fps: baked.manifest.motions[0].fps, progress: false };
@@ -197,6 +230,23 @@ fn print_report(r: &inspect::Report) {
     if let (Some(max), Some(rms)) = (r.max_error_mm, r.rms_error_mm) {
         println!("position error against the capture: max {max:.3} mm, rms {rms:.3} mm");
     }
+    let g = &r.graph;
+    let transitions: usize = g.edges.iter().map(|e| e.transitions.len()).sum();
+    println!("graph ({} similarity): {} edges, {transitions} transitions", g.similarity, g.edges.len());
+    for e in &g.edges {
+        let ts: Vec<String> = e.transitions.iter().map(|t| format!("{}->{} L={} cost {:.4} smooth {:.2} (cut {:.2})", t.m, t.n, t.l, t.cost, t.smoothness, t.naive_smoothness)).collect();
+        println!("  {:>14} -> {:<14} {}", e.from, e.to, ts.join("; "));
+    }
+    for p in &g.parametric {
+        println!("  parametric {p}");
+    }
+    let s = &g.smoothness;
+    println!("smoothness: median {:.2}, worst {:.2} (naive cut: median {:.2}, worst {:.2}; 1.0 = as smooth as the capture)", s.median, s.worst, s.naive_median, s.naive_worst);
+    let q = &g.responsiveness;
+    println!(
+        "responsiveness: frames from a request to a transition: k=1 mean {:.1} worst {}; default k mean {:.1} worst {}",
+        q.k1_mean_frames, q.k1_worst_frames, q.default_mean_frames, q.default_worst_frames
+    );
     if let Some(p) = &r.texture_psnr_db {
         for (level, db) in p {
             let min = r.texture_psnr_min_db.as_ref().and_then(|m| m.get(level)).copied().unwrap_or(f64::NAN);

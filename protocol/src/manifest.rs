@@ -8,7 +8,8 @@ use crate::error::{DecodeError, EncodeError};
 use crate::limits::Limits;
 
 pub const MANIFEST_MAGIC: [u8; 4] = *b"SCMF";
-pub const MANIFEST_VERSION: u16 = 1;
+/// The version this build writes. It reads every version from 1 up to this one.
+pub const MANIFEST_VERSION: u16 = 2;
 /// The manifest's fixed file name inside a baked character folder. Every other file it names
 /// carries a content hash in its name.
 pub const MANIFEST_FILE: &str = "manifest.bin";
@@ -94,17 +95,107 @@ pub struct Motion {
     pub textures: Vec<Vec<ChunkRef>>,
 }
 
-/// The motion graph. Version 1 holds the allowed edges; transitions come with a later version.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+/// The motion graph: which motion may follow which, where and how (version 2; a version 1
+/// manifest decodes with edges that have no transitions and no parametric nodes).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Graph {
     pub default_motion: u16,
+    /// How bake compared frames: "vertex", "histogram", or "none" (no transitions computed).
+    pub similarity: String,
     pub edges: Vec<Edge>,
+    pub parametric: Vec<Parametric>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// An allowed edge. `from == to` is a loop motion's loop closure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Edge {
     pub from: u16,
     pub to: u16,
+    /// Best first (lowest cost), at source frames far enough apart that a player can take the
+    /// soonest one.
+    pub transitions: Vec<Transition>,
+}
+
+/// Frames `from_frame - half_window ..= from_frame + half_window` of the source are blended into
+/// `to_frame - half_window ..= to_frame + half_window` of the target, the target's weight rising
+/// linearly; then the target plays on from `to_frame + half_window + 1`. `half_window == 0` is a
+/// cut: after source frame `from_frame` comes target frame `to_frame`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Transition {
+    pub from_frame: u32,
+    pub to_frame: u32,
+    pub half_window: u16,
+    /// The blend-weighted dissimilarity of the two windows (eq. 2 of the paper), in the units of
+    /// the similarity method (metres for `vertex`).
+    pub cost: f32,
+    /// Rigid alignment that brings the target into the source's place: a target position
+    /// (x, y, z) is drawn at (x cos(yaw) - z sin(yaw) + offset[0], y, x sin(yaw) + z cos(yaw) + offset[1]).
+    pub yaw: f32,
+    pub offset: [f32; 2],
+}
+
+/// Motions blended by a parameter (walk 1.4 m/s <-> jog 3.0 m/s for speed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Parametric {
+    pub name: String,
+    pub parameter: String,
+    /// Member motions, by increasing value.
+    pub motions: Vec<u16>,
+    pub values: Vec<f32>,
+    /// For each member, the phase (0..1, non-decreasing, wrapping once for loops) of each of its
+    /// frames: frames of equal phase are blended together.
+    pub phase: Vec<Vec<f32>>,
+}
+
+/// The version 1 body, kept for decoding old manifests.
+mod v1 {
+    use serde::Deserialize;
+
+    use super::{FileRef, GeometryInfo, Motion, PackRef, TextureInfo};
+
+    #[derive(Debug, Deserialize)]
+    pub struct Manifest {
+        pub name: String,
+        pub chunk_frames: u16,
+        pub topology: FileRef,
+        pub geometry: GeometryInfo,
+        pub textures: TextureInfo,
+        pub packs: Vec<PackRef>,
+        pub motions: Vec<Motion>,
+        pub graph: Graph,
+    }
+
+    #[derive(Debug, Deserialize)]
+    pub struct Graph {
+        pub default_motion: u16,
+        pub edges: Vec<Edge>,
+    }
+
+    #[derive(Debug, Deserialize)]
+    pub struct Edge {
+        pub from: u16,
+        pub to: u16,
+    }
+
+    impl From<Manifest> for super::Manifest {
+        fn from(m: Manifest) -> Self {
+            super::Manifest {
+                name: m.name,
+                chunk_frames: m.chunk_frames,
+                topology: m.topology,
+                geometry: m.geometry,
+                textures: m.textures,
+                packs: m.packs,
+                motions: m.motions,
+                graph: super::Graph {
+                    default_motion: m.graph.default_motion,
+                    similarity: "none".into(),
+                    edges: m.graph.edges.into_iter().map(|e| super::Edge { from: e.from, to: e.to, transitions: Vec::new() }).collect(),
+                    parametric: Vec::new(),
+                },
+            }
+        }
+    }
 }
 
 impl Motion {
@@ -147,8 +238,8 @@ impl Manifest {
         check_limit("manifest bytes", data.len() as u64, limits.max_manifest_bytes)?;
         let mut r = Reader::new(data);
         let version = r.header(MANIFEST_MAGIC, "manifest header")?;
-        if version != MANIFEST_VERSION {
-            return Err(DecodeError::UnsupportedVersion { what: "manifest", found: version, supported: "1" });
+        if !(1..=MANIFEST_VERSION).contains(&version) {
+            return Err(DecodeError::UnsupportedVersion { what: "manifest", found: version, supported: "1 and 2" });
         }
         let flags = r.u16("manifest header")?;
         if flags != 0 {
@@ -163,7 +254,11 @@ impl Manifest {
         if expected != computed {
             return Err(DecodeError::Checksum { what: "manifest", expected, computed });
         }
-        let (manifest, rest): (Manifest, &[u8]) = postcard::take_from_bytes(body).map_err(|e| DecodeError::Body(e.to_string()))?;
+        let (manifest, rest): (Manifest, &[u8]) = match version {
+            1 => postcard::take_from_bytes::<v1::Manifest>(body).map(|(m, rest)| (m.into(), rest)),
+            _ => postcard::take_from_bytes(body),
+        }
+        .map_err(|e| DecodeError::Body(e.to_string()))?;
         if !rest.is_empty() {
             return Err(DecodeError::TrailingBytes { offset: crc_at - rest.len(), count: rest.len(), what: "manifest body" });
         }
@@ -245,8 +340,38 @@ impl Manifest {
         if usize::from(self.graph.default_motion) >= n {
             return Err(bad("default motion"));
         }
-        if self.graph.edges.iter().any(|e| usize::from(e.from) >= n || usize::from(e.to) >= n) {
-            return Err(bad("graph edge"));
+        let mut seen_edges = std::collections::HashSet::new();
+        for e in &self.graph.edges {
+            let (Some(from), Some(to)) = (self.motions.get(usize::from(e.from)), self.motions.get(usize::from(e.to))) else {
+                return Err(bad("graph edge motion index"));
+            };
+            if !seen_edges.insert((e.from, e.to)) {
+                return Err(bad("graph edge listed twice"));
+            }
+            for t in &e.transitions {
+                let l = u32::from(t.half_window);
+                let fits = |frame: u32, frames: u32| frame.checked_sub(l).is_some() && frame.saturating_add(l) < frames;
+                if !fits(t.from_frame, from.frames) || !fits(t.to_frame, to.frames) {
+                    return Err(bad("transition window outside its motions"));
+                }
+                if !(t.cost.is_finite() && t.yaw.is_finite() && t.offset.iter().all(|c| c.is_finite())) {
+                    return Err(bad("transition values"));
+                }
+            }
+        }
+        for p in &self.graph.parametric {
+            if p.motions.len() < 2 || p.values.len() != p.motions.len() || p.phase.len() != p.motions.len() {
+                return Err(bad("parametric node members"));
+            }
+            if p.values.windows(2).any(|w| !(w[0] < w[1])) || p.values.iter().any(|v| !v.is_finite()) {
+                return Err(bad("parametric values (finite, increasing)"));
+            }
+            for (&m, phase) in p.motions.iter().zip(&p.phase) {
+                let motion = self.motions.get(usize::from(m)).ok_or(bad("parametric motion index"))?;
+                if phase.len() != motion.frames as usize || phase.iter().any(|x| !x.is_finite()) {
+                    return Err(bad("parametric phase per frame"));
+                }
+            }
         }
         Ok(())
     }

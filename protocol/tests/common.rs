@@ -42,6 +42,14 @@ pub fn texture_chunk() -> Vec<u8> {
     texture::encode(32, 16, &[a, b]).expect("encodes")
 }
 
+/// The manifest of the version 1 golden vector, as this build decodes it.
+pub fn manifest_v1() -> Manifest {
+    let mut m = manifest();
+    m.graph = Graph { default_motion: 0, similarity: "none".into(), edges: vec![Edge { from: 0, to: 1, transitions: vec![] }, Edge { from: 1, to: 0, transitions: vec![] }], parametric: vec![] };
+    m
+}
+
+/// A version 2 manifest: transitions, a loop closure and a parametric node.
 pub fn manifest() -> Manifest {
     let c = |pack: u16, offset: u64, length: u32, crc32: u32| ChunkRef { pack, offset, length, crc32 };
     Manifest {
@@ -55,6 +63,15 @@ pub fn manifest() -> Manifest {
             Motion { name: "idle".into(), fps: 25.0, frames: 3, looping: true, geometry: vec![c(0, 0, 100, 1), c(0, 100, 50, 2)], textures: vec![vec![c(1, 0, 60, 3), c(1, 60, 40, 4)]] },
             Motion { name: "wave".into(), fps: 30.0, frames: 1, looping: false, geometry: vec![c(0, 150, 150, 5)], textures: vec![vec![c(1, 100, 100, 6)]] },
         ],
-        graph: Graph { default_motion: 0, edges: vec![Edge { from: 0, to: 1 }, Edge { from: 1, to: 0 }] },
+        graph: Graph {
+            default_motion: 0,
+            similarity: "vertex".into(),
+            edges: vec![
+                Edge { from: 0, to: 1, transitions: vec![Transition { from_frame: 1, to_frame: 0, half_window: 0, cost: 0.25, yaw: 0.5, offset: [0.1, -0.2] }] },
+                Edge { from: 1, to: 0, transitions: vec![] },
+                Edge { from: 0, to: 0, transitions: vec![Transition { from_frame: 2, to_frame: 0, half_window: 0, cost: 0.0, yaw: 0.0, offset: [0.0, 0.0] }] },
+            ],
+            parametric: vec![Parametric { name: "both".into(), parameter: "speed".into(), motions: vec![0, 1], values: vec![1.0, 2.0], phase: vec![vec![0.0, 0.33, 0.67], vec![0.0]] }],
+        },
     }
 }

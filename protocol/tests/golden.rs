@@ -10,8 +10,9 @@ use std::path::PathBuf;
 use surfcast_protocol::geometry::{self, Traversal};
 use surfcast_protocol::{Limits, Manifest, Topology, texture};
 
-fn golden(name: &str, fresh: &[u8]) -> Vec<u8> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/v1").join(name);
+/// The stored bytes of `version/name`; they must equal what this build writes.
+fn golden(version: &str, name: &str, fresh: &[u8]) -> Vec<u8> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden").join(version).join(name);
     if !path.exists() && std::env::var_os("SURFCAST_BLESS").is_some() {
         std::fs::write(&path, fresh).expect("write golden vector");
     }
@@ -20,31 +21,44 @@ fn golden(name: &str, fresh: &[u8]) -> Vec<u8> {
     stored
 }
 
+/// A version this build no longer writes: the stored bytes must still decode.
+fn old_golden(version: &str, name: &str) -> Vec<u8> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden").join(version).join(name);
+    std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
 #[test]
-fn manifest_v1_golden_bytes_decode_to_the_known_manifest() {
+fn manifest_v1_golden_bytes_still_decode() {
+    let bytes = old_golden("v1", "manifest.bin");
+    assert_eq!(&bytes[..6], b"SCMF\x01\x00");
+    assert_eq!(Manifest::decode(&bytes, &Limits::default()).expect("decodes"), common::manifest_v1());
+}
+
+#[test]
+fn manifest_v2_golden_bytes_decode_to_the_known_manifest() {
     let m = common::manifest();
-    let bytes = golden("manifest.bin", &m.encode().expect("encodes"));
-    assert_eq!(&bytes[..4], b"SCMF");
+    let bytes = golden("v2", "manifest.bin", &m.encode().expect("encodes"));
+    assert_eq!(&bytes[..6], b"SCMF\x02\x00");
     assert_eq!(Manifest::decode(&bytes, &Limits::default()).expect("decodes"), m);
 }
 
 #[test]
 fn topology_v1_golden_bytes_decode_to_the_known_topology() {
     let t = common::topology();
-    let bytes = golden("topology.bin", &t.encode().expect("encodes"));
+    let bytes = golden("v1", "topology.bin", &t.encode().expect("encodes"));
     assert_eq!(Topology::decode(&bytes, &Limits::default()).expect("decodes"), t);
 }
 
 #[test]
 fn geometry_v1_golden_bytes_decode_to_the_known_frames() {
-    let bytes = golden("geometry.bin", &common::geometry_chunk());
+    let bytes = golden("v1", "geometry.bin", &common::geometry_chunk());
     let trav = Traversal::new(&common::topology());
     assert_eq!(geometry::decode(&bytes, &trav, common::GRID, &Limits::default()).expect("decodes"), common::frames());
 }
 
 #[test]
 fn texture_v1_golden_bytes_decode_to_the_known_images() {
-    let bytes = golden("texture.bin", &common::texture_chunk());
+    let bytes = golden("v1", "texture.bin", &common::texture_chunk());
     let c = texture::decode(&bytes, &Limits::default()).expect("decodes");
     assert_eq!((c.width, c.height, c.images.len()), (32, 16, 2));
     assert_eq!(c.images[1], &[0xFF, 0xD8, 0xFF, 0xDB, 0x01, 0x02, 0x03, 0xFF, 0xD9]);

@@ -16,7 +16,7 @@ fn bake_and_measure(capture_path: &Path, out: &Path, options: &BakeOptions) -> i
     let capture = Capture::load(capture_path, &LoadOptions::default()).expect("capture loads");
     bake(&capture, out, options).expect("bakes");
     let baked = inspect::Baked::open(out).expect("opens");
-    let mut report = inspect::report(&baked);
+    let mut report = inspect::report(&baked).expect("measures");
     inspect::compare(&baked, &capture, &mut report).expect("compares");
     report
 }

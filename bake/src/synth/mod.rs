@@ -95,6 +95,48 @@ pub struct SynthReport {
 
 pub const FPS: f32 = 25.0;
 
+/// Edges and parametric nodes a preset ships in its character.toml.
+struct GraphTemplate {
+    edges: Vec<(&'static str, &'static str)>,
+    /// (name, parameter, [(motion, value)]).
+    parametric: Vec<(&'static str, &'static str, Vec<(&'static str, f32)>)>,
+}
+
+fn graph_template(preset: Preset) -> GraphTemplate {
+    match preset {
+        Preset::Dan => {
+            let mut edges = vec![("idle", "walk"), ("walk", "idle"), ("idle", "jog"), ("jog", "idle"), ("walk", "jog"), ("jog", "walk"), ("idle", "hit"), ("walk", "hit"), ("hit", "idle")];
+            for j in ["jump_low", "jump_high", "jump_short", "jump_long"] {
+                for m in ["idle", "walk", "jog"] {
+                    edges.push((m, j));
+                    edges.push((j, m));
+                }
+            }
+            GraphTemplate {
+                edges,
+                parametric: vec![
+                    ("locomotion", "speed", vec![("walk", 1.4), ("jog", 3.0)]),
+                    ("vertical_jump", "height", vec![("jump_low", 0.2), ("jump_high", 0.45)]),
+                    ("horizontal_jump", "length", vec![("jump_short", 0.5), ("jump_long", 1.1)]),
+                ],
+            }
+        }
+        Preset::Roxanne => {
+            let mut edges = vec![("walk", "jog"), ("jog", "walk"), ("walk", "stagger"), ("walk", "hit"), ("jog", "stagger")];
+            for m in ["walk", "jog", "stagger", "hit", "wave", "jump", "kick", "turn_left", "turn_right"] {
+                edges.push(("idle", m));
+                edges.push((m, "idle"));
+            }
+            GraphTemplate {
+                edges,
+                parametric: vec![("locomotion", "speed", vec![("walk", 1.3), ("jog", 2.8)]), ("turn", "angle", vec![("turn_right", -90.0), ("turn_left", 90.0)])],
+            }
+        }
+        // Every segment may follow every other, through their neutral start and end poses.
+        Preset::Ballet => GraphTemplate { edges: vec![("*", "*")], parametric: vec![] },
+    }
+}
+
 struct MotionSpec {
     name: String,
     frames: usize,
@@ -250,6 +292,16 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
             std::fs::create_dir_all(&p).map_err(crate::error::io(&p))?;
         }
         jobs.extend((0..m.frames).map(|f| (mi, f)));
+    }
+    let template = graph_template(options.preset);
+    toml.push_str("\n# The motion graph: which motion may lead to which; bake finds where and how.\n");
+    for (from, to) in &template.edges {
+        let _ = write!(toml, "[[edge]]\nfrom = \"{from}\"\nto = \"{to}\"\n");
+    }
+    for (name, parameter, members) in &template.parametric {
+        let motions: Vec<String> = members.iter().map(|(m, _)| format!("\"{m}\"")).collect();
+        let values: Vec<String> = members.iter().map(|(_, v)| format!("{v:?}")).collect();
+        let _ = write!(toml, "\n[[parametric]]\nname = \"{name}\"\nparameter = \"{parameter}\"\nmotions = [{}]\nvalues = [{}]\n", motions.join(", "), values.join(", "));
     }
     staging.write("character.toml", toml.as_bytes())?;
 

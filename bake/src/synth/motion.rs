@@ -105,8 +105,11 @@ pub fn pose(kind: Kind, t: f32, duration: f32) -> Pose {
             p.root.z += d * smooth((t - t_off) / flight);
         }
         Kind::Hit => {
-            let k = envelope(t, 0.1 * duration, 0.9 * duration, 0.12 * duration).min(1.0);
-            let snap = envelope(t, 0.1 * duration, 0.45 * duration, 0.05 * duration);
+            // Recoil and recovery in one smooth swing (a hit is fast, but a capture at 25 fps
+            // sees it over several frames).
+            let k = envelope(t, 0.05 * duration, 0.95 * duration, 0.3 * duration).min(1.0);
+            let u = ((t / duration - 0.05) / 0.9).clamp(0.0, 1.0);
+            let snap = (PI * u).sin().powi(2);
             p.joints[SPINE][0] -= 0.35 * snap + 0.1 * k;
             p.joints[CHEST][0] -= 0.2 * snap;
             p.joints[HEAD][0] -= 0.45 * snap;
@@ -145,7 +148,7 @@ pub fn pose(kind: Kind, t: f32, duration: f32) -> Pose {
         }
         Kind::Kick => {
             let chamber = envelope(t, 0.15 * duration, 0.8 * duration, 0.15 * duration);
-            let extend = envelope(t, 0.4 * duration, 0.6 * duration, 0.08 * duration);
+            let extend = envelope(t, 0.35 * duration, 0.65 * duration, 0.12 * duration);
             p.joints[R_HIP][0] -= 1.4 * chamber;
             p.joints[R_KNEE][0] += 1.7 * chamber * (1.0 - extend);
             p.joints[SPINE][0] -= 0.25 * chamber;
