@@ -209,7 +209,13 @@ fn catalog_lists_published_characters_and_never_the_one_being_written() {
     let e = &entries[0];
     assert_eq!((e.name.as_str(), e.frames, e.motions.clone()), ("tiny", 5, vec!["idle".to_string(), "wave".to_string()]));
     assert_eq!(e.manifest_url, "/characters/tiny/manifest.bin");
-    let on_disk: u64 = std::fs::read_dir(site.join("characters/tiny")).expect("ls").map(|f| f.expect("entry").metadata().expect("meta").len()).sum();
+    // What a player may fetch: every file but the graph.xml exported for people.
+    let on_disk: u64 = std::fs::read_dir(site.join("characters/tiny"))
+        .expect("ls")
+        .map(|f| f.expect("entry"))
+        .filter(|f| f.file_name() != surfcast_bake::pipeline::GRAPH_XML)
+        .map(|f| f.metadata().expect("meta").len())
+        .sum();
     assert_eq!(e.total_bytes, on_disk);
 }
 
