@@ -2,3 +2,4 @@
 
 mod bad_input;
 mod bake_outputs;
+mod graph;
