@@ -132,11 +132,6 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     bar.finish();
     stages.push(("geometry", t0.elapsed()));
 
-    // Motion graph.
-    let t0 = Instant::now();
-    let graph = graph::build(capture, &options.graph)?;
-    stages.push(("graph", t0.elapsed()));
-
     // Textures: every source image is decoded once and gives every level.
     let t0 = Instant::now();
     let first = capture.textures.first();
@@ -149,22 +144,52 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         Some(q) => vec![q; sizes.len()],
         None => choose_qualities(&images, &sizes, options.texture_psnr_db)?,
     };
+    // The histogram similarity needs each triangle's colour per frame: sampled here, from the
+    // images this stage decodes anyway.
+    let histogram = options.graph.similarity == graph::Similarity::Histogram;
+    let uvs = if histogram { graph::histogram::triangle_uvs(&capture.topology) } else { Vec::new() };
     let bar = Progress::new(options.progress, "textures", images.len() as u64);
-    let encoded: Vec<Vec<Vec<u8>>> = images
+    let encoded: Vec<(Vec<Vec<u8>>, Vec<[u8; 3]>)> = images
         .par_iter()
         .map(|img| {
             let src = img.load()?;
             if src.dimensions() != first.dimensions()? {
                 return Err(BakeError::Texture { path: img.describe(), message: "size differs from the first texture".into() });
             }
+            let colours = if histogram { graph::histogram::sample_colours(&src, &uvs) } else { Vec::new() };
             let lv = levels::build_levels(&src, &sizes);
-            let r = lv.iter().zip(&qualities).map(|(l, &q)| levels::encode_jpeg(l, q)).collect::<Result<Vec<_>>>();
+            let r = lv.iter().zip(&qualities).map(|(l, &q)| levels::encode_jpeg(l, q)).collect::<Result<Vec<_>>>()?;
             bar.inc();
-            r
+            Ok((r, colours))
         })
         .collect::<Result<_>>()?;
     bar.finish();
     stages.push(("textures", t0.elapsed()));
+    let colours: Option<Vec<Vec<Vec<[u8; 3]>>>> = histogram.then(|| {
+        let mut k = 0;
+        capture
+            .motions
+            .iter()
+            .map(|m| {
+                (0..m.frames.len())
+                    .map(|_| {
+                        let c = encoded[k.min(encoded.len() - 1)].1.clone();
+                        if images.len() > 1 {
+                            k += 1;
+                        }
+                        c
+                    })
+                    .collect()
+            })
+            .collect()
+    });
+    let encoded: Vec<Vec<Vec<u8>>> = encoded.into_iter().map(|(e, _)| e).collect();
+    // Motion graph.
+    let t0 = Instant::now();
+    let graph = graph::build_with(capture, &options.graph, colours.as_deref())?;
+    stages.push(("graph", t0.elapsed()));
+
+
 
     // Writing: packs laid out motion by motion, then topology and manifest.
     let t0 = Instant::now();

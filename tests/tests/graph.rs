@@ -169,3 +169,55 @@ fn a_graph_naming_a_missing_motion_is_refused_with_where() {
     let e = Capture::load(tmp.path(), &LoadOptions::default()).expect_err("no dance").to_string();
     assert!(e.contains("character.toml") && e.contains("'dance'"), "{e}");
 }
+
+#[test]
+fn histogram_distance_is_invariant_to_rotation_about_the_vertical() {
+    let tmp = tempdir();
+    let cap = tmp.path().join("dan");
+    synth::synth(&SynthOptions::new(Preset::Dan, Scale::Small), &cap).expect("synth");
+    let mut c = Capture::load(&cap, &LoadOptions::default()).expect("loads");
+    let walk = c.motions.iter().position(|m| m.name == "walk").expect("walk");
+    let (s, co) = 0.65f32.sin_cos(); // 37 degrees, not a multiple of the fine bin
+    let mut turned = c.motions[walk].clone();
+    turned.name = "walk_turned".into();
+    for f in &mut turned.frames {
+        for p in f.iter_mut() {
+            *p = [p[0] * co - p[2] * s + 0.7, p[1], p[0] * s + p[2] * co - 0.3];
+        }
+    }
+    c.motions.push(turned);
+    let mut colours = graph::histogram::triangle_colours(&{
+        let mut c2 = c.clone();
+        c2.motions.pop();
+        c2
+    })
+    .expect("colours");
+    colours.push(colours[walk].clone());
+    let feats = graph::histogram::features(&c, &colours);
+    let (w, t) = (&feats[walk], &feats[c.motions.len() - 1]);
+    let scale_free = |a: &graph::histogram::HistogramFeatures, i: usize, b: &graph::histogram::HistogramFeatures, j: usize| graph::histogram::distance(&a.frames[i], &b.frames[j], a.scale()).0;
+    let same_turned = scale_free(w, 0, t, 0);
+    let other_pose = scale_free(w, 0, w, 3);
+    assert!(same_turned < 0.25 * other_pose, "turned copy {same_turned} vs another pose {other_pose}");
+    assert!(scale_free(w, 0, w, 0) < 1e-6);
+    // And the alignment found turns it back by about the same angle.
+    let (yaw, _) = graph::histogram::alignment(w, 0, t, 0);
+    let d = (yaw + 0.65).rem_euclid(std::f32::consts::TAU);
+    assert!(d < 0.2 || d > std::f32::consts::TAU - 0.2, "yaw {yaw}");
+}
+
+#[test]
+fn histogram_method_builds_a_graph_on_small_dan() {
+    let tmp = tempdir();
+    let cap = tmp.path().join("dan");
+    synth::synth(&SynthOptions::new(Preset::Dan, Scale::Small), &cap).expect("synth");
+    let c = Capture::load(&cap, &LoadOptions::default()).expect("loads");
+    let opts = GraphOptions { similarity: graph::Similarity::Histogram, ..GraphOptions::default() };
+    let g = graph::build(&c, &opts).expect("builds");
+    assert_eq!(g.similarity, "histogram");
+    assert!(g.edges.iter().all(|e| !e.transitions.is_empty()));
+    // Walk -> jog: the best transition joins frames where the same leg leads.
+    let (walk, jog) = (1u16, 2u16);
+    let t = g.edges.iter().find(|e| (e.from, e.to) == (walk, jog)).expect("edge").transitions[0];
+    assert!(t.cost.is_finite() && t.cost >= 0.0);
+}

@@ -4,6 +4,8 @@
 //! closures, and the phase alignment of parametric nodes ([`parametric`]). [`metrics`] measures
 //! the result; [`xml`] reads and writes `graph.xml`.
 
+pub mod emd;
+pub mod histogram;
 pub mod metrics;
 pub mod parametric;
 pub mod similarity;
@@ -26,12 +28,15 @@ pub enum Similarity {
     /// Per-vertex distance after the best rotation about the vertical and floor translation,
     /// with a velocity term. Needs one topology (which every surfcast capture has).
     Vertex,
+    /// The paper's eq. 1: shape-colour histograms compared by Earth Mover's Distance.
+    Histogram,
 }
 
 impl Similarity {
     pub fn name(self) -> &'static str {
         match self {
             Similarity::Vertex => "vertex",
+            Similarity::Histogram => "histogram",
         }
     }
 }
@@ -41,7 +46,8 @@ impl std::str::FromStr for Similarity {
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "vertex" => Ok(Similarity::Vertex),
-            _ => Err(format!("unknown similarity '{s}' (vertex)")),
+            "histogram" => Ok(Similarity::Histogram),
+            _ => Err(format!("unknown similarity '{s}' (vertex, histogram)")),
         }
     }
 }
@@ -125,18 +131,21 @@ impl GraphSpec {
 /// Per-motion features of the chosen similarity method.
 enum Features {
     Vertex(Vec<VertexFeatures>),
+    Histogram(Vec<histogram::HistogramFeatures>),
 }
 
 impl Features {
     fn matrix(&self, a: usize, b: usize) -> Vec<f32> {
         match self {
             Features::Vertex(f) => similarity::vertex_matrix(&f[a], &f[b]),
+            Features::Histogram(f) => histogram::matrix(&f[a], &f[b]),
         }
     }
 
     fn alignment(&self, a: usize, fa: usize, b: usize, fb: usize) -> (f32, [f32; 2]) {
         match self {
             Features::Vertex(f) => similarity::vertex_alignment(&f[a], fa, &f[b], fb),
+            Features::Histogram(f) => histogram::alignment(&f[a], fa, &f[b], fb),
         }
     }
 }
@@ -180,8 +189,18 @@ fn refine_window(t: Transition, a: &metrics::Frames, b: &metrics::Frames, c: &[f
     best.2
 }
 
-/// Builds the graph of a capture.
+/// Builds the graph of a capture (reading its textures again if the histogram method needs
+/// their colours; `build_with` takes them from a caller that has them).
 pub fn build(capture: &Capture, options: &GraphOptions) -> Result<Graph> {
+    let colours = match options.similarity {
+        Similarity::Histogram => Some(histogram::triangle_colours(capture)?),
+        Similarity::Vertex => None,
+    };
+    build_with(capture, options, colours.as_deref())
+}
+
+/// As `build`, with each triangle's colour per frame (`[motion][frame][triangle]`) given.
+pub fn build_with(capture: &Capture, options: &GraphOptions, colours: Option<&[Vec<Vec<[u8; 3]>>]>) -> Result<Graph> {
     let spec = &capture.graph;
     let n = capture.motions.len();
     let mut edges: Vec<EdgeSpec> = spec.edges.clone();
@@ -200,6 +219,17 @@ pub fn build(capture: &Capture, options: &GraphOptions) -> Result<Graph> {
         Similarity::Vertex => {
             let samples = similarity::sample_indices(capture.topology.positions as usize);
             Features::Vertex(capture.motions.par_iter().map(|m| VertexFeatures::new(&m.frames, m.looping, &samples)).collect())
+        }
+        Similarity::Histogram => {
+            let owned;
+            let colours = match colours {
+                Some(c) => c,
+                None => {
+                    owned = histogram::triangle_colours(capture)?;
+                    &owned
+                }
+            };
+            Features::Histogram(histogram::features(capture, colours))
         }
     };
     // Every matrix needed, each unordered pair once.
