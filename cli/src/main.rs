@@ -46,6 +46,9 @@ struct SynthArgs {
     /// Capture folder to write (replaced if it exists).
     #[arg(long)]
     out: PathBuf,
+    /// Leave OUT alone if it already holds this generator's capture for these options.
+    #[arg(long)]
+    if_changed: bool,
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
@@ -132,6 +135,10 @@ fn run(cli: Cli) -> Result<()> {
             o.seed = a.seed;
             o.jpeg_quality = a.jpeg_quality;
             o.progress = !a.quiet;
+            if a.if_changed && synth::is_current(&o, &a.out) {
+                eprintln!("{} is up to date", a.out.display());
+                return Ok(());
+            }
             let t = Instant::now();
             let r = synth::synth(&o, &a.out).with_context(|| format!("synth into {}", a.out.display()))?;
             eprintln!(

@@ -22,9 +22,7 @@ pub fn run(root: &Path, args: &[String]) -> Result<()> {
     // Captures.
     let cap = |preset: &str, scale: &str| -> Result<std::path::PathBuf> {
         let dir = work.join("captures").join(format!("{preset}-{scale}"));
-        if !dir.join("character.toml").exists() {
-            crate::run(Command::new(&bin).args(["synth", "--preset", preset, "--scale", scale, "-q", "--out"]).arg(&dir))?;
-        }
+        crate::run(Command::new(&bin).args(["synth", "--if-changed", "--preset", preset, "--scale", scale, "-q", "--out"]).arg(&dir))?;
         Ok(dir)
     };
     let inspect = |dir: &Path, capture: &Path| -> Result<Value> {
@@ -116,7 +114,44 @@ pub fn run(root: &Path, args: &[String]) -> Result<()> {
     }
     report.insert("bake_time_ballet".into(), Value::Object(times));
 
-    // 5. Sydney, the real capture.
+    // 5. Motion graph: both similarity methods on every preset and sydney.
+    let mut graphs = serde_json::Map::new();
+    let sydney_dir = root.join("../shared/data/sydney");
+    let mut subjects: Vec<(String, std::path::PathBuf)> = vec![("dan".into(), dan.clone()), ("roxanne".into(), cap("roxanne", "paper")?), ("ballet-small".into(), cap("ballet", "small")?)];
+    if !quick {
+        subjects.push(("ballet-paper".into(), cap("ballet", "paper")?));
+    }
+    if sydney_dir.exists() {
+        subjects.push(("sydney".into(), sydney_dir.clone()));
+    }
+    for (name, c) in &subjects {
+        for method in ["vertex", "histogram"] {
+            let out = work.join(format!("baked/{name}-graph-{method}"));
+            let b = bake(c, &out, &["--similarity", method, "--texture-levels", "64", "--jpeg-quality", "50"])?;
+            let text = output(Command::new(&bin).arg("inspect").arg(&out).arg("--json"))?;
+            let r: Value = serde_json::from_str(&text)?;
+            let g = &r["graph"];
+            let (sm, rs) = (&g["smoothness"], &g["responsiveness"]);
+            let k1 = rs["k1_mean_frames"].as_f64().unwrap_or(f64::NAN);
+            let dk = rs["default_mean_frames"].as_f64().unwrap_or(f64::NAN);
+            lines.push(format!(
+                "graph {name} {method}: {:.2} s for {} frames; smoothness median {:.2} worst {:.2} (naive cut {:.2} / {:.2}; targets 2.0 / 4.0); responsiveness k=1 {:.1} frames, k=3 {:.1} ({:.0}% fewer; target 30% on dan)",
+                b["stages"]["graph_s"].as_f64().unwrap_or(f64::NAN),
+                b["frames"],
+                sm["median"].as_f64().unwrap_or(f64::NAN),
+                sm["worst"].as_f64().unwrap_or(f64::NAN),
+                sm["naive_median"].as_f64().unwrap_or(f64::NAN),
+                sm["naive_worst"].as_f64().unwrap_or(f64::NAN),
+                k1,
+                dk,
+                100.0 * (1.0 - dk / k1)
+            ));
+            graphs.insert(format!("{name}_{method}"), json!({ "graph_s": b["stages"]["graph_s"], "frames": b["frames"], "smoothness": sm, "responsiveness": rs }));
+        }
+    }
+    report.insert("graph".into(), Value::Object(graphs));
+
+    // 6. Sydney, the real capture.
     let sydney = root.join("../shared/data/sydney");
     if sydney.exists() {
         let out = work.join("baked/sydney");

@@ -90,9 +90,7 @@ fn demo(root: &Path, args: &[String]) -> Result<()> {
     let site = root.join("site");
     for preset in ["dan", "roxanne", "ballet"] {
         let cap = captures.join(preset);
-        if !cap.join("character.toml").exists() {
-            run(Command::new(&bin).args(["synth", "--preset", preset, "--scale", scale, "--out"]).arg(&cap))?;
-        }
+        run(Command::new(&bin).args(["synth", "--if-changed", "--preset", preset, "--scale", scale, "--out"]).arg(&cap))?;
         run(Command::new(&bin).arg("bake").arg(&cap).arg("--out").arg(site.join("characters").join(preset)))?;
     }
     let sydney = root.join("../shared/data/sydney");

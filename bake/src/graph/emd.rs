@@ -51,6 +51,7 @@ pub fn emd(a: &[f64], b: &[f64], cost: &[f64]) -> f64 {
     let nodes = n + m;
     let mut adj: Vec<Vec<usize>> = vec![Vec::new(); nodes];
     let max_iter = 50 * (n + m) + 100;
+    let mut start_row = 0;
     for _ in 0..max_iter {
         // Potentials over the basis tree: u_i + v_j = cost for basic cells.
         for a in &mut adj {
@@ -87,18 +88,32 @@ pub fn emd(a: &[f64], b: &[f64], cost: &[f64]) -> f64 {
                 }
             }
         }
-        // Entering cell: the most negative reduced cost.
+        // Entering cell by partial pricing: rows are scanned from where the last scan stopped,
+        // and the most negative reduced cost among the first few rows that have one enters.
         let mut enter = None;
         let mut best = -1e-12;
-        for i in 0..n {
+        let mut rows_with_candidates = 0;
+        for step in 0..n {
+            let i = (start_row + step) % n;
+            let mut found = false;
             for j in 0..m {
                 let cell = i * m + j;
                 if !basic[cell] {
                     let r = cost[cell] - u[i] - v[j];
-                    if r < best {
-                        best = r;
-                        enter = Some(cell);
+                    if r < -1e-12 {
+                        found = true;
+                        if r < best {
+                            best = r;
+                            enter = Some(cell);
+                        }
                     }
+                }
+            }
+            if found {
+                rows_with_candidates += 1;
+                if rows_with_candidates >= 4 {
+                    start_row = (i + 1) % n;
+                    break;
                 }
             }
         }

@@ -5,8 +5,8 @@
 //! texture at its UV centroid. Spatial bins are cylindrical around the vertical axis through the
 //! frame's centroid (radius x height x angle); each spatial bin holds the distribution of its
 //! colours. Rotation follows the paper: a histogram 10 times finer in angle is shifted by fine
-//! steps and re-binned coarse; the shifts tried are the two that best match the frames' angular
-//! mass profiles (a circular comparison of 1D profiles), each then scored by the full EMD.
+//! steps and re-binned coarse; the shift used is the one whose angular mass profile (a circular
+//! comparison of 1D profiles, every fine shift) best matches, then scored by the full EMD.
 //!
 //! Long motion pairs are compared on a grid of every s-th frame (s chosen so that at most
 //! `PAIR_BUDGET` pairs are solved) and the matrix is interpolated between grid points.
@@ -26,7 +26,7 @@ const LEVELS: usize = 2;
 /// Metres of ground distance per unit of colour difference (channels in 0..1).
 const COLOUR_SCALE: f32 = 0.5;
 /// Most frame pairs solved exactly per pair of motions.
-pub const PAIR_BUDGET: usize = 16384;
+pub const PAIR_BUDGET: usize = 8192;
 
 /// The histogram of one frame: fine entries (to rotate), the coarse histogram, its angular
 /// profile, and the centre it was built around.
@@ -208,28 +208,18 @@ fn histogram_emd(a: &[(u32, f64)], b: &[(u32, f64)], scale: (f32, f32, f32)) -> 
     emd(&ma, &mb, &cost)
 }
 
-/// The two fine shifts of `b` whose angular profile best matches `a`'s.
-fn candidate_shifts(a: &FrameHistogram, b: &FrameHistogram) -> [usize; 2] {
-    let mut scores: Vec<(f32, usize)> = (0..FINE)
-        .map(|s| ((0..FINE).map(|k| (a.profile[k] - b.profile[(k + FINE - s) % FINE]).abs()).sum(), s))
-        .collect();
-    scores.sort_by(|x, y| x.0.total_cmp(&y.0));
-    let first = scores[0].1;
-    let second = scores.iter().find(|(_, s)| (s + FINE - first) % FINE >= 5 && (first + FINE - s) % FINE >= 5).map_or(first, |x| x.1);
-    [first, second]
+/// The fine shift of `b` whose angular profile best matches `a`'s.
+fn best_shift(a: &FrameHistogram, b: &FrameHistogram) -> usize {
+    (0..FINE)
+        .map(|s| ((0..FINE).map(|k| (a.profile[k] - b.profile[(k + FINE - s) % FINE]).abs()).sum::<f32>(), s))
+        .min_by(|x, y| x.0.total_cmp(&y.0))
+        .map_or(0, |x| x.1)
 }
 
-/// Eq. 1 for two frames: the smallest EMD over the rotations tried, and that rotation's shift.
+/// Eq. 1 for two frames: the EMD at the best rotation, and that rotation's shift.
 pub fn distance(a: &FrameHistogram, b: &FrameHistogram, scale: (f32, f32, f32)) -> (f32, usize) {
-    let ca = coarse(a, 0);
-    let mut best = (f64::INFINITY, 0);
-    for s in candidate_shifts(a, b) {
-        let d = histogram_emd(&ca, &coarse(b, s), scale);
-        if d < best.0 {
-            best = (d, s);
-        }
-    }
-    (best.0 as f32, best.1)
+    let s = best_shift(a, b);
+    (histogram_emd(&coarse(a, 0), &coarse(b, s), scale) as f32, s)
 }
 
 fn grid(n: usize, stride: usize) -> Vec<usize> {

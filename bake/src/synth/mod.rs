@@ -95,6 +95,32 @@ pub struct SynthReport {
 
 pub const FPS: f32 = 25.0;
 
+/// Version of the generator's output: bumped whenever the same options write different files,
+/// so that a stamp tells whether a capture folder is current.
+pub const GENERATOR: u32 = 2;
+
+/// File in a synthetic capture folder naming what made it.
+pub const STAMP_FILE: &str = "synth.stamp";
+
+/// What `synth` with these options writes into `STAMP_FILE`.
+pub fn stamp(options: &SynthOptions) -> String {
+    format!(
+        "surfcast synth generator {GENERATOR} preset {} scale {} seed {} jpeg-quality {}\n",
+        options.preset.name(),
+        match options.scale {
+            Scale::Small => "small",
+            Scale::Paper => "paper",
+        },
+        options.seed,
+        options.jpeg_quality
+    )
+}
+
+/// True when `out` holds a capture written by this generator with these options.
+pub fn is_current(options: &SynthOptions, out: &Path) -> bool {
+    std::fs::read_to_string(out.join(STAMP_FILE)).is_ok_and(|s| s == stamp(options)) && out.join(crate::capture::CONFIG_FILE).is_file()
+}
+
 /// Edges and parametric nodes a preset ships in its character.toml.
 struct GraphTemplate {
     edges: Vec<(&'static str, &'static str)>,
@@ -304,6 +330,7 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
         let _ = write!(toml, "\n[[parametric]]\nname = \"{name}\"\nparameter = \"{parameter}\"\nmotions = [{}]\nvalues = [{}]\n", motions.join(", "), values.join(", "));
     }
     staging.write("character.toml", toml.as_bytes())?;
+    staging.write(STAMP_FILE, stamp(options).as_bytes())?;
 
     let bar = Progress::new(options.progress, "synth", jobs.len() as u64);
     jobs.par_iter().try_for_each(|&(mi, f)| -> Result<()> {
