@@ -29,28 +29,8 @@ pub fn parse(text: &str, path: &Path) -> Result<ObjMesh> {
         let mut it = line.split_ascii_whitespace();
         let Some(tag) = it.next() else { continue };
         match tag {
-            "v" => {
-                let mut p = [0f32; 3];
-                for c in &mut p {
-                    let s = it.next().ok_or_else(|| err(line_no, "vertex needs 3 coordinates".into()))?;
-                    *c = s.parse().map_err(|_| err(line_no, format!("bad coordinate '{s}'")))?;
-                    if !c.is_finite() {
-                        return Err(err(line_no, format!("coordinate '{s}' is not finite")));
-                    }
-                }
-                mesh.positions.push(p);
-            }
-            "vt" => {
-                let mut t = [0f32; 2];
-                for c in &mut t {
-                    let s = it.next().ok_or_else(|| err(line_no, "texture coordinate needs 2 values".into()))?;
-                    *c = s.parse().map_err(|_| err(line_no, format!("bad texture coordinate '{s}'")))?;
-                    if !c.is_finite() {
-                        return Err(err(line_no, format!("texture coordinate '{s}' is not finite")));
-                    }
-                }
-                mesh.uvs.push(t);
-            }
+            "v" => mesh.positions.push(floats(&mut it, "vertex", "coordinate").map_err(|m| err(line_no, m))?),
+            "vt" => mesh.uvs.push(floats(&mut it, "texture coordinate", "texture coordinate").map_err(|m| err(line_no, m))?),
             "f" => {
                 let mut corners = Vec::with_capacity(4);
                 for s in it {
@@ -75,6 +55,19 @@ pub fn parse(text: &str, path: &Path) -> Result<ObjMesh> {
         }
     }
     Ok(mesh)
+}
+
+/// The next N finite numbers of a line (extra values, such as a w, are ignored).
+fn floats<'a, const N: usize>(it: &mut impl Iterator<Item = &'a str>, element: &str, what: &str) -> Result<[f32; N], String> {
+    let mut out = [0f32; N];
+    for c in &mut out {
+        let s = it.next().ok_or_else(|| format!("{element} needs {N} values"))?;
+        *c = s.parse().map_err(|_| format!("bad {what} '{s}'"))?;
+        if !c.is_finite() {
+            return Err(format!("{what} '{s}' is not finite"));
+        }
+    }
+    Ok(out)
 }
 
 /// 1-based (or negative, relative) OBJ index to 0-based, checked against the count so far.
