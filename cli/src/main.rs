@@ -26,6 +26,27 @@ enum Command {
     Bake(BakeArgs),
     /// Print what a baked character holds: sizes, rates, and errors against its capture.
     Inspect(InspectArgs),
+    /// Serve a site (baked characters under SITE/characters/, the player's files) over HTTP.
+    Serve(ServeArgs),
+}
+
+#[derive(clap::Args)]
+struct ServeArgs {
+    /// Site folder: characters/<name>/ and the player's files.
+    #[arg(long, env = "SURFCAST_ROOT")]
+    root: PathBuf,
+    /// Address to listen on.
+    #[arg(long, env = "SURFCAST_ADDR", default_value = "127.0.0.1:8080")]
+    addr: std::net::SocketAddr,
+    /// Origins allowed to read the site from their pages (CORS), comma-separated; default any.
+    #[arg(long, env = "SURFCAST_CORS_ORIGINS", value_delimiter = ',')]
+    cors_origin: Vec<String>,
+    /// Cache lifetime of content-addressed files, in seconds (sent with `immutable`).
+    #[arg(long, default_value_t = 31_536_000)]
+    immutable_max_age: u64,
+    /// Cache lifetime of other files (manifests, pages), in seconds; 0 makes clients revalidate.
+    #[arg(long, default_value_t = 0)]
+    max_age: u64,
 }
 
 #[derive(clap::Args)]
@@ -130,6 +151,24 @@ fn main() -> std::process::ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Serve(a) => {
+            if !a.root.is_dir() {
+                anyhow::bail!("--root {}: not a folder", a.root.display());
+            }
+            let mut config = surfcast_server::Config::new(a.root.clone());
+            if !a.cors_origin.is_empty() {
+                config.cors = surfcast_server::Cors::Only(a.cors_origin.clone());
+            }
+            config.cache = surfcast_server::CachePolicy { immutable_max_age: a.immutable_max_age, other_max_age: a.max_age };
+            let (entries, skipped) = surfcast_server::scan(&a.root).with_context(|| format!("reading {}", a.root.display()))?;
+            for s in &skipped {
+                eprintln!("warning: not serving {}: {}", s.path.display(), s.reason);
+            }
+            eprintln!("serving {} ({} characters) on http://{} (Ctrl-C stops)", a.root.display(), entries.len(), a.addr);
+            let rt = tokio::runtime::Runtime::new().context("starting the runtime")?;
+            rt.block_on(surfcast_server::run(a.addr, config)).with_context(|| format!("serving on {}", a.addr))?;
+            eprintln!("stopped");
+        }
         Command::Synth(a) => {
             let mut o = SynthOptions::new(a.preset, a.scale);
             o.seed = a.seed;

@@ -1,7 +1,162 @@
-//! surfcast server: hosts baked characters and the player. This crate holds the site model that
-//! the HTTP service is built on: where characters live under a site root and what the catalog
-//! (`GET /api/characters`) says about them.
+//! surfcast server: hosts baked characters and the player over HTTP. `app(state)` is the whole
+//! service as an axum `Router` (tested without a socket); `run` binds it and shuts down
+//! gracefully.
+//!
+//! - [`catalog`]: the characters under `SITE/characters/`, as `GET /api/characters` lists them.
+//! - [`path`]: request path to file, never outside the root.
+//! - [`range`]: the Range header (RFC 9110 section 14).
+//! - [`files`]: validators, ranges, HEAD, content types and cache lifetimes for one file.
 
 pub mod catalog;
+pub mod files;
+pub mod path;
+pub mod range;
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use axum::Router;
+use axum::body::Body;
+use axum::extract::{Request, State};
+use axum::http::{HeaderValue, Method, Response, StatusCode, header};
+use axum::middleware::{self, Next};
+use axum::routing::get;
 
 pub use catalog::{CatalogEntry, CatalogError, scan};
+pub use files::CachePolicy;
+
+/// Which origins may read the site from another site's page (CORS, fetch standard).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Cors {
+    /// Any origin: characters are public assets, as CDNs serve fonts.
+    Any,
+    /// Only these origins (e.g. `https://example.com`).
+    Only(Vec<String>),
+}
+
+#[derive(Debug, Clone)]
+pub struct Config {
+    pub root: PathBuf,
+    pub cors: Cors,
+    pub cache: CachePolicy,
+}
+
+impl Config {
+    pub fn new(root: PathBuf) -> Self {
+        Self { root, cors: Cors::Any, cache: CachePolicy { immutable_max_age: 31_536_000, other_max_age: 0 } }
+    }
+}
+
+type AppState = Arc<Config>;
+
+/// The service: the catalog, then every file under the root.
+pub fn app(config: Config) -> Router {
+    let state: AppState = Arc::new(config);
+    Router::new()
+        .route("/api/characters", get(characters))
+        .fallback(file)
+        .layer(middleware::from_fn_with_state(state.clone(), cors))
+        .with_state(state)
+}
+
+async fn characters(State(cfg): State<AppState>, req: Request) -> Response<Body> {
+    let entries = match catalog::scan(&cfg.root) {
+        Ok((entries, _skipped)) => entries,
+        Err(e) => {
+            let mut r = Response::new(Body::from(format!("catalog unavailable: {e}\n")));
+            *r.status_mut() = StatusCode::INTERNAL_SERVER_ERROR;
+            return r;
+        }
+    };
+    let body = serde_json::to_vec(&entries).unwrap_or_default();
+    let tag = format!("\"{}\"", &blake3::hash(&body).to_hex()[..20]);
+    let mut r = if req.headers().get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok()).is_some_and(|v| v.split(',').any(|t| t.trim() == tag || t.trim() == "*")) {
+        let mut r = Response::new(Body::empty());
+        *r.status_mut() = StatusCode::NOT_MODIFIED;
+        r
+    } else {
+        let mut r = Response::new(Body::from(body));
+        r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
+        r
+    };
+    r.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    if let Ok(v) = HeaderValue::from_str(&tag) {
+        r.headers_mut().insert(header::ETAG, v);
+    }
+    r
+}
+
+async fn file(State(cfg): State<AppState>, req: Request) -> Response<Body> {
+    let method = req.method().clone();
+    if method != Method::GET && method != Method::HEAD {
+        let mut r = Response::new(Body::from("method not allowed\n"));
+        *r.status_mut() = StatusCode::METHOD_NOT_ALLOWED;
+        r.headers_mut().insert(header::ALLOW, HeaderValue::from_static("GET, HEAD, OPTIONS"));
+        return r;
+    }
+    // The raw (still percent-encoded) path: decoding happens per segment in `path::resolve`.
+    match path::resolve(&cfg.root, req.uri().path()) {
+        Some(p) => files::serve(&p, &method, req.headers(), &cfg.cache).await,
+        None => files::not_found(),
+    }
+}
+
+/// CORS (fetch standard): answers preflights and marks every response readable by the allowed
+/// origins, exposing the headers a range-requesting player needs.
+async fn cors(State(cfg): State<AppState>, req: Request, next: Next) -> Response<Body> {
+    let origin = req.headers().get(header::ORIGIN).and_then(|v| v.to_str().ok()).map(str::to_owned);
+    let allowed: Option<String> = match (&cfg.cors, &origin) {
+        (Cors::Any, _) => Some("*".into()),
+        (Cors::Only(list), Some(o)) if list.iter().any(|a| a == o) => Some(o.clone()),
+        _ => None,
+    };
+    let preflight = req.method() == Method::OPTIONS && req.headers().contains_key(header::ACCESS_CONTROL_REQUEST_METHOD);
+    let mut res = if preflight {
+        let mut r = Response::new(Body::empty());
+        *r.status_mut() = StatusCode::NO_CONTENT;
+        let h = r.headers_mut();
+        h.insert(header::ACCESS_CONTROL_ALLOW_METHODS, HeaderValue::from_static("GET, HEAD, OPTIONS"));
+        h.insert(header::ACCESS_CONTROL_ALLOW_HEADERS, HeaderValue::from_static("Range, If-None-Match, If-Modified-Since, If-Range"));
+        h.insert(header::ACCESS_CONTROL_MAX_AGE, HeaderValue::from_static("86400"));
+        r
+    } else {
+        next.run(req).await
+    };
+    let h = res.headers_mut();
+    if let Some(a) = allowed.and_then(|a| HeaderValue::from_str(&a).ok()) {
+        h.insert(header::ACCESS_CONTROL_ALLOW_ORIGIN, a);
+        h.insert(header::ACCESS_CONTROL_EXPOSE_HEADERS, HeaderValue::from_static("Content-Range, Content-Length, ETag, Accept-Ranges"));
+    }
+    if matches!(cfg.cors, Cors::Only(_)) {
+        h.append(header::VARY, HeaderValue::from_static("Origin"));
+    }
+    res
+}
+
+/// Serves `config` on `addr` until SIGINT or SIGTERM, finishing requests in flight.
+pub async fn run(addr: SocketAddr, config: Config) -> std::io::Result<()> {
+    let listener = tokio::net::TcpListener::bind(addr).await?;
+    axum::serve(listener, app(config)).with_graceful_shutdown(shutdown_signal()).await
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+}

@@ -3,3 +3,4 @@
 mod bad_input;
 mod bake_outputs;
 mod graph;
+mod serve;

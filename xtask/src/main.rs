@@ -1,7 +1,8 @@
 //! `cargo xtask <step>`: the build steps a Makefile would hold.
 //!
 //! - `test`: every test of the workspace, and the protocol crate built for wasm32.
-//! - `demo`: builds `surfcast`, makes and bakes the demo characters into `site/`.
+//! - `demo`: builds `surfcast`, makes and bakes the demo characters into `site/`, and serves
+//!   the site on 127.0.0.1:8080.
 //! - `bench`: the benchmarks behind the issue targets; prints figures and writes
 //!   `target/bench/report.json`.
 
@@ -97,9 +98,7 @@ fn demo(root: &Path, args: &[String]) -> Result<()> {
     if sydney.join("character.toml").exists() {
         run(Command::new(&bin).arg("bake").arg(&sydney).arg("--out").arg(site.join("characters/sydney")))?;
     }
-    for preset in ["dan", "roxanne", "ballet"] {
-        run(Command::new(&bin).arg("inspect").arg(site.join("characters").join(preset)))?;
-    }
-    eprintln!("baked characters are in {}", site.display());
-    Ok(())
+    std::fs::copy(root.join("static/index.html"), site.join("index.html")).context("copying static/index.html into the site")?;
+    eprintln!("baked characters are in {}; serving them (Ctrl-C stops)", site.display());
+    run(Command::new(&bin).arg("serve").arg("--root").arg(&site).args(["--addr", "127.0.0.1:8080"]))
 }

@@ -1,0 +1,191 @@
+//! Serving a file: validators (RFC 9110 section 13), ranges (section 14), HEAD, content types
+//! and cache lifetimes.
+
+use std::io::SeekFrom;
+use std::path::Path;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use axum::body::Body;
+use axum::http::{HeaderMap, HeaderValue, Method, Response, StatusCode, header};
+use tokio::io::{AsyncReadExt, AsyncSeekExt};
+
+use crate::range::{self, Ranges};
+
+/// Largest multipart/byteranges body assembled in memory; over it the whole file is sent.
+const MAX_MULTIPART_BYTES: u64 = 64 << 20;
+
+/// A strong entity tag (section 8.8.3) from the file's identity: size, modification time and
+/// inode change whenever bake replaces a file, and content-hashed files never change in place.
+pub fn etag(meta: &std::fs::Metadata) -> String {
+    let mtime = meta.modified().ok().and_then(|t| t.duration_since(UNIX_EPOCH).ok()).map_or(0, |d| d.as_nanos());
+    #[cfg(unix)]
+    let ino = std::os::unix::fs::MetadataExt::ino(meta);
+    #[cfg(not(unix))]
+    let ino = 0u64;
+    let h = blake3::hash(format!("{}:{mtime}:{ino}", meta.len()).as_bytes());
+    format!("\"{}\"", &h.to_hex()[..20])
+}
+
+pub fn content_type(path: &Path) -> &'static str {
+    match path.extension().and_then(|e| e.to_str()).unwrap_or("") {
+        "html" => "text/html; charset=utf-8",
+        "js" | "mjs" => "text/javascript; charset=utf-8",
+        "css" => "text/css; charset=utf-8",
+        "json" => "application/json",
+        "wasm" => "application/wasm",
+        "xml" => "application/xml",
+        "png" => "image/png",
+        "jpg" | "jpeg" => "image/jpeg",
+        "svg" => "image/svg+xml",
+        "txt" | "md" => "text/plain; charset=utf-8",
+        _ => "application/octet-stream",
+    }
+}
+
+/// True for `name.<16 hex digits>.ext`: content-addressed, so cacheable for ever.
+pub fn is_content_addressed(path: &Path) -> bool {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    let parts: Vec<&str> = name.split('.').collect();
+    parts.len() >= 3 && parts[parts.len() - 2].len() == 16 && parts[parts.len() - 2].bytes().all(|b| b.is_ascii_hexdigit())
+}
+
+#[derive(Debug, Clone)]
+pub struct CachePolicy {
+    /// max-age for content-addressed files (with `immutable`).
+    pub immutable_max_age: u64,
+    /// max-age for other files (0: revalidate every time).
+    pub other_max_age: u64,
+}
+
+fn cache_control(path: &Path, policy: &CachePolicy) -> String {
+    if is_content_addressed(path) {
+        format!("public, max-age={}, immutable", policy.immutable_max_age)
+    } else if policy.other_max_age == 0 {
+        "no-cache".into()
+    } else {
+        format!("public, max-age={}", policy.other_max_age)
+    }
+}
+
+/// Weak comparison of entity tags (section 8.8.3.2), for If-None-Match.
+fn weak_match(list: &str, tag: &str) -> bool {
+    let strip = |t: &str| t.trim().trim_start_matches("W/").to_string();
+    list.split(',').any(|t| t.trim() == "*" || strip(t) == strip(tag))
+}
+
+fn header_str<'a>(h: &'a HeaderMap, name: header::HeaderName) -> Option<&'a str> {
+    h.get(name).and_then(|v| v.to_str().ok())
+}
+
+fn plain(status: StatusCode, text: &'static str) -> Response<Body> {
+    let mut r = Response::new(Body::from(text));
+    *r.status_mut() = status;
+    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("text/plain; charset=utf-8"));
+    r
+}
+
+pub fn not_found() -> Response<Body> {
+    plain(StatusCode::NOT_FOUND, "not found\n")
+}
+
+/// GET or HEAD of the file at `path`.
+pub async fn serve(path: &Path, method: &Method, req: &HeaderMap, policy: &CachePolicy) -> Response<Body> {
+    let Ok(meta) = std::fs::metadata(path) else { return not_found() };
+    let len = meta.len();
+    let tag = etag(&meta);
+    let modified = meta.modified().unwrap_or(SystemTime::UNIX_EPOCH);
+    let last_modified = httpdate::fmt_http_date(modified);
+    let mut headers = HeaderMap::new();
+    let set = |h: &mut HeaderMap, k: header::HeaderName, v: &str| {
+        if let Ok(v) = HeaderValue::from_str(v) {
+            h.insert(k, v);
+        }
+    };
+    set(&mut headers, header::ETAG, &tag);
+    set(&mut headers, header::LAST_MODIFIED, &last_modified);
+    set(&mut headers, header::CACHE_CONTROL, &cache_control(path, policy));
+    set(&mut headers, header::ACCEPT_RANGES, "bytes");
+
+    // Section 13.2.2: If-None-Match, else If-Modified-Since.
+    if let Some(inm) = header_str(req, header::IF_NONE_MATCH) {
+        if weak_match(inm, &tag) {
+            return with(StatusCode::NOT_MODIFIED, headers, Body::empty());
+        }
+    } else if let Some(ims) = header_str(req, header::IF_MODIFIED_SINCE).and_then(|v| httpdate::parse_http_date(v).ok()) {
+        // Dates have one-second resolution: compare at that resolution.
+        let secs = |t: SystemTime| t.duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        if secs(modified) <= secs(ims) {
+            return with(StatusCode::NOT_MODIFIED, headers, Body::empty());
+        }
+    }
+
+    // Section 13.1.5: If-Range with a strong match serves the range, otherwise the whole file.
+    let range_header = header_str(req, header::RANGE).filter(|_| {
+        match header_str(req, header::IF_RANGE) {
+            None => true,
+            Some(v) if v.trim_start().starts_with('"') => v.trim() == tag,
+            Some(v) => httpdate::parse_http_date(v).is_ok_and(|d| httpdate::fmt_http_date(d) == last_modified),
+        }
+    });
+    let ranges = range_header.map_or(Ranges::Full, |h| range::resolve(h, len));
+    let head = method == Method::HEAD;
+    match ranges {
+        Ranges::Unsatisfiable => {
+            set(&mut headers, header::CONTENT_RANGE, &format!("bytes */{len}"));
+            with(StatusCode::RANGE_NOT_SATISFIABLE, headers, Body::empty())
+        }
+        Ranges::Partial(r) if r.len() == 1 => {
+            let r = r[0].clone();
+            set(&mut headers, header::CONTENT_TYPE, content_type(path));
+            set(&mut headers, header::CONTENT_RANGE, &format!("bytes {}-{}/{len}", r.start, r.end - 1));
+            set(&mut headers, header::CONTENT_LENGTH, &(r.end - r.start).to_string());
+            let body = if head { Body::empty() } else { file_body(path, r.start, r.end - r.start).await };
+            with(StatusCode::PARTIAL_CONTENT, headers, body)
+        }
+        Ranges::Partial(r) if r.iter().map(|x| x.end - x.start).sum::<u64>() <= MAX_MULTIPART_BYTES => {
+            // Section 14.6: multipart/byteranges.
+            let boundary = format!("surfcast-{}", &tag.trim_matches('"')[..12]);
+            let ctype = content_type(path);
+            let mut body: Vec<u8> = Vec::new();
+            let mut file = match tokio::fs::File::open(path).await {
+                Ok(f) => f,
+                Err(_) => return not_found(),
+            };
+            for x in &r {
+                body.extend_from_slice(format!("--{boundary}\r\nContent-Type: {ctype}\r\nContent-Range: bytes {}-{}/{len}\r\n\r\n", x.start, x.end - 1).as_bytes());
+                let mut part = vec![0u8; (x.end - x.start) as usize];
+                if file.seek(SeekFrom::Start(x.start)).await.is_err() || file.read_exact(&mut part).await.is_err() {
+                    return plain(StatusCode::INTERNAL_SERVER_ERROR, "read error\n");
+                }
+                body.extend_from_slice(&part);
+                body.extend_from_slice(b"\r\n");
+            }
+            body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
+            set(&mut headers, header::CONTENT_TYPE, &format!("multipart/byteranges; boundary={boundary}"));
+            set(&mut headers, header::CONTENT_LENGTH, &body.len().to_string());
+            with(StatusCode::PARTIAL_CONTENT, headers, if head { Body::empty() } else { Body::from(body) })
+        }
+        _ => {
+            set(&mut headers, header::CONTENT_TYPE, content_type(path));
+            set(&mut headers, header::CONTENT_LENGTH, &len.to_string());
+            let body = if head { Body::empty() } else { file_body(path, 0, len).await };
+            with(StatusCode::OK, headers, body)
+        }
+    }
+}
+
+fn with(status: StatusCode, headers: HeaderMap, body: Body) -> Response<Body> {
+    let mut r = Response::new(body);
+    *r.status_mut() = status;
+    *r.headers_mut() = headers;
+    r
+}
+
+/// `count` bytes of the file from `start`, streamed as they are read.
+async fn file_body(path: &Path, start: u64, count: u64) -> Body {
+    let Ok(mut f) = tokio::fs::File::open(path).await else { return Body::empty() };
+    if f.seek(SeekFrom::Start(start)).await.is_err() {
+        return Body::empty();
+    }
+    Body::from_stream(tokio_util::io::ReaderStream::with_capacity(f.take(count), 64 << 10))
+}

@@ -1,0 +1,243 @@
+//! The service through `Router::oneshot`, no socket: one test per behaviour of RFC 9110 that the
+//! server implements, named after it.
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode, header};
+use http_body_util::BodyExt;
+use surfcast_server::{Config, Cors, app};
+use tower::ServiceExt;
+
+const PACK: &str = "characters/dan/geometry.0123456789abcdef.pack";
+
+fn site() -> tempfile::TempDir {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let dir = tmp.path().join("characters/dan");
+    std::fs::create_dir_all(&dir).expect("mkdir");
+    let bytes: Vec<u8> = (0..10_000u32).map(|i| (i % 251) as u8).collect();
+    std::fs::write(tmp.path().join(PACK), &bytes).expect("write pack");
+    std::fs::write(dir.join("manifest.bin"), b"not really a manifest").expect("write");
+    std::fs::write(tmp.path().join(".hidden"), b"secret").expect("write");
+    std::fs::write(tmp.path().join("index.html"), b"<!doctype html>").expect("write");
+    tmp
+}
+
+fn pack_bytes() -> Vec<u8> {
+    (0..10_000u32).map(|i| (i % 251) as u8).collect()
+}
+
+async fn send(tmp: &tempfile::TempDir, req: Request<Body>) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
+    send_with(Config::new(tmp.path().to_path_buf()), req).await
+}
+
+async fn send_with(cfg: Config, req: Request<Body>) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
+    let res = app(cfg).oneshot(req).await.expect("infallible");
+    let (parts, body) = res.into_parts();
+    let bytes = body.collect().await.expect("body").to_bytes().to_vec();
+    (parts.status, parts.headers, bytes)
+}
+
+fn get(path: &str) -> axum::http::request::Builder {
+    Request::builder().uri(path)
+}
+
+fn h<'a>(headers: &'a axum::http::HeaderMap, k: header::HeaderName) -> &'a str {
+    headers.get(k).and_then(|v| v.to_str().ok()).unwrap_or("")
+}
+
+#[tokio::test]
+async fn full_get_returns_200_with_validators_and_accept_ranges() {
+    let t = site();
+    let (s, hd, body) = send(&t, get(&format!("/{PACK}")).body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(body, pack_bytes());
+    assert_eq!(h(&hd, header::ACCEPT_RANGES), "bytes");
+    assert!(h(&hd, header::ETAG).starts_with('"'), "strong ETag");
+    assert!(!h(&hd, header::LAST_MODIFIED).is_empty());
+    assert_eq!(h(&hd, header::CONTENT_LENGTH), "10000");
+}
+
+#[tokio::test]
+async fn single_range_returns_206_with_content_range() {
+    let t = site();
+    let (s, hd, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=100-199").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::PARTIAL_CONTENT);
+    assert_eq!(h(&hd, header::CONTENT_RANGE), "bytes 100-199/10000");
+    assert_eq!(body, pack_bytes()[100..200]);
+}
+
+#[tokio::test]
+async fn suffix_range_returns_last_bytes() {
+    let t = site();
+    let (s, hd, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=-500").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::PARTIAL_CONTENT);
+    assert_eq!(h(&hd, header::CONTENT_RANGE), "bytes 9500-9999/10000");
+    assert_eq!(body, pack_bytes()[9500..]);
+}
+
+#[tokio::test]
+async fn open_ended_range_runs_to_the_end() {
+    let t = site();
+    let (s, _, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=9500-").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::PARTIAL_CONTENT);
+    assert_eq!(body, pack_bytes()[9500..]);
+}
+
+#[tokio::test]
+async fn range_past_the_end_is_clipped() {
+    let t = site();
+    let (s, hd, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=9990-20000").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::PARTIAL_CONTENT);
+    assert_eq!(h(&hd, header::CONTENT_RANGE), "bytes 9990-9999/10000");
+    assert_eq!(body.len(), 10);
+}
+
+#[tokio::test]
+async fn several_ranges_return_multipart_byteranges_coalesced() {
+    let t = site();
+    let (s, hd, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=0-9,10-19,500-509").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::PARTIAL_CONTENT);
+    let ct = h(&hd, header::CONTENT_TYPE);
+    assert!(ct.starts_with("multipart/byteranges; boundary="), "{ct}");
+    let text = String::from_utf8_lossy(&body);
+    assert_eq!(text.matches("Content-Range: bytes 0-19/10000").count(), 1, "adjacent ranges coalesce");
+    assert_eq!(text.matches("Content-Range: bytes 500-509/10000").count(), 1);
+    assert_eq!(h(&hd, header::CONTENT_LENGTH), body.len().to_string());
+}
+
+#[tokio::test]
+async fn overlapping_range_flood_returns_the_whole_file_cve_2011_3192() {
+    let t = site();
+    let flood = format!("bytes={}", vec!["0-"; 12].join(","));
+    let (s, _, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, flood).body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(body.len(), 10_000);
+}
+
+#[tokio::test]
+async fn unsatisfiable_range_returns_416_with_content_range_star() {
+    let t = site();
+    let (s, hd, _) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=20000-").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::RANGE_NOT_SATISFIABLE);
+    assert_eq!(h(&hd, header::CONTENT_RANGE), "bytes */10000");
+}
+
+#[tokio::test]
+async fn malformed_range_is_ignored_with_200() {
+    let t = site();
+    let (s, _, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=zz-1").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(body.len(), 10_000);
+}
+
+#[tokio::test]
+async fn if_none_match_returns_304_and_wildcard_too() {
+    let t = site();
+    let (_, hd, _) = send(&t, get(&format!("/{PACK}")).body(Body::empty()).unwrap()).await;
+    let tag = h(&hd, header::ETAG).to_string();
+    for v in [tag.as_str(), "*", &format!("\"other\", {tag}")] {
+        let (s, _, body) = send(&t, get(&format!("/{PACK}")).header(header::IF_NONE_MATCH, v).body(Body::empty()).unwrap()).await;
+        assert_eq!(s, StatusCode::NOT_MODIFIED, "{v}");
+        assert!(body.is_empty());
+    }
+    let (s, _, _) = send(&t, get(&format!("/{PACK}")).header(header::IF_NONE_MATCH, "\"stale\"").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn if_modified_since_returns_304_when_not_newer() {
+    let t = site();
+    let (_, hd, _) = send(&t, get(&format!("/{PACK}")).body(Body::empty()).unwrap()).await;
+    let lm = h(&hd, header::LAST_MODIFIED).to_string();
+    let (s, _, _) = send(&t, get(&format!("/{PACK}")).header(header::IF_MODIFIED_SINCE, &lm).body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::NOT_MODIFIED);
+    let (s, _, _) = send(&t, get(&format!("/{PACK}")).header(header::IF_MODIFIED_SINCE, "Thu, 01 Jan 1970 00:00:00 GMT").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn if_range_with_matching_etag_serves_the_range() {
+    let t = site();
+    let (_, hd, _) = send(&t, get(&format!("/{PACK}")).body(Body::empty()).unwrap()).await;
+    let tag = h(&hd, header::ETAG).to_string();
+    let (s, _, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=0-9").header(header::IF_RANGE, tag).body(Body::empty()).unwrap()).await;
+    assert_eq!((s, body.len()), (StatusCode::PARTIAL_CONTENT, 10));
+}
+
+#[tokio::test]
+async fn if_range_with_stale_etag_returns_full_body() {
+    let t = site();
+    let (s, _, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=0-9").header(header::IF_RANGE, "\"stale\"").body(Body::empty()).unwrap()).await;
+    assert_eq!((s, body.len()), (StatusCode::OK, 10_000));
+}
+
+#[tokio::test]
+async fn head_gives_the_headers_of_get_and_no_body() {
+    let t = site();
+    let (_, g, _) = send(&t, get(&format!("/{PACK}")).body(Body::empty()).unwrap()).await;
+    let (s, hd, body) = send(&t, get(&format!("/{PACK}")).method("HEAD").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(body.is_empty());
+    for k in [header::ETAG, header::CONTENT_LENGTH, header::CONTENT_TYPE, header::ACCEPT_RANGES, header::CACHE_CONTROL, header::LAST_MODIFIED] {
+        assert_eq!(h(&hd, k.clone()), h(&g, k.clone()), "{k}");
+    }
+}
+
+#[tokio::test]
+async fn content_addressed_files_are_immutable_and_manifests_revalidate() {
+    let t = site();
+    let (_, hd, _) = send(&t, get(&format!("/{PACK}")).body(Body::empty()).unwrap()).await;
+    assert!(h(&hd, header::CACHE_CONTROL).contains("immutable"));
+    let (_, hd, _) = send(&t, get("/characters/dan/manifest.bin").body(Body::empty()).unwrap()).await;
+    assert_eq!(h(&hd, header::CACHE_CONTROL), "no-cache");
+}
+
+#[tokio::test]
+async fn any_origin_may_read_and_sees_the_range_headers() {
+    let t = site();
+    let (_, hd, _) = send(&t, get(&format!("/{PACK}")).header(header::ORIGIN, "https://elsewhere.example").body(Body::empty()).unwrap()).await;
+    assert_eq!(h(&hd, header::ACCESS_CONTROL_ALLOW_ORIGIN), "*");
+    let exposed = h(&hd, header::ACCESS_CONTROL_EXPOSE_HEADERS);
+    for k in ["Content-Range", "Content-Length", "ETag", "Accept-Ranges"] {
+        assert!(exposed.contains(k), "{exposed}");
+    }
+    let (s, hd, _) = send(&t, get(&format!("/{PACK}")).method("OPTIONS").header(header::ORIGIN, "https://a.example").header(header::ACCESS_CONTROL_REQUEST_METHOD, "GET").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::NO_CONTENT);
+    assert!(h(&hd, header::ACCESS_CONTROL_ALLOW_HEADERS).contains("Range"));
+}
+
+#[tokio::test]
+async fn restricted_cors_names_only_listed_origins() {
+    let t = site();
+    let cfg = || Config { cors: Cors::Only(vec!["https://ok.example".into()]), ..Config::new(t.path().to_path_buf()) };
+    let (_, hd, _) = send_with(cfg(), get(&format!("/{PACK}")).header(header::ORIGIN, "https://ok.example").body(Body::empty()).unwrap()).await;
+    assert_eq!(h(&hd, header::ACCESS_CONTROL_ALLOW_ORIGIN), "https://ok.example");
+    let (_, hd, _) = send_with(cfg(), get(&format!("/{PACK}")).header(header::ORIGIN, "https://evil.example").body(Body::empty()).unwrap()).await;
+    assert!(hd.get(header::ACCESS_CONTROL_ALLOW_ORIGIN).is_none());
+}
+
+#[tokio::test]
+async fn no_path_leaves_the_root_and_dotfiles_are_not_served() {
+    let t = site();
+    std::fs::write(t.path().parent().expect("parent").join("surfcast-outside.txt"), b"outside").ok();
+    for p in ["/../surfcast-outside.txt", "/%2e%2e/surfcast-outside.txt", "/characters%2f..%2f..%2fsurfcast-outside.txt", "/.hidden", "/characters/dan/", "/characters\\..\\.hidden"] {
+        let (s, _, body) = send(&t, get(p).body(Body::empty()).unwrap()).await;
+        assert_eq!(s, StatusCode::NOT_FOUND, "{p}");
+        assert!(!body.starts_with(b"outside") && !body.starts_with(b"secret"), "{p}");
+    }
+}
+
+#[tokio::test]
+async fn the_site_index_is_served_at_the_root() {
+    let t = site();
+    let (s, hd, body) = send(&t, get("/").body(Body::empty()).unwrap()).await;
+    assert_eq!((s, body.as_slice()), (StatusCode::OK, &b"<!doctype html>"[..]));
+    assert!(h(&hd, header::CONTENT_TYPE).starts_with("text/html"));
+}
+
+#[tokio::test]
+async fn other_methods_are_not_allowed() {
+    let t = site();
+    let (s, hd, _) = send(&t, get(&format!("/{PACK}")).method("POST").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::METHOD_NOT_ALLOWED);
+    assert!(h(&hd, header::ALLOW).contains("GET"));
+}
