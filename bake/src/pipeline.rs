@@ -165,23 +165,11 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         .collect::<Result<_>>()?;
     bar.finish();
     stages.push(("textures", t0.elapsed()));
+    // Per motion and frame; a shared texture gives every frame its one list.
     let colours: Option<Vec<Vec<Vec<[u8; 3]>>>> = histogram.then(|| {
-        let mut k = 0;
-        capture
-            .motions
-            .iter()
-            .map(|m| {
-                (0..m.frames.len())
-                    .map(|_| {
-                        let c = encoded[k.min(encoded.len() - 1)].1.clone();
-                        if images.len() > 1 {
-                            k += 1;
-                        }
-                        c
-                    })
-                    .collect()
-            })
-            .collect()
+        let mut per_frame = encoded.iter().map(|(_, c)| c);
+        let shared = matches!(capture.textures, TextureSource::Shared(_));
+        capture.motions.iter().map(|m| (0..m.frames.len()).map(|_| if shared { encoded[0].1.clone() } else { per_frame.next().cloned().unwrap_or_default() }).collect()).collect()
     });
     let encoded: Vec<Vec<Vec<u8>>> = encoded.into_iter().map(|(e, _)| e).collect();
     // Motion graph.
