@@ -230,33 +230,22 @@ pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<
     // Texture PSNR per level against the source, each level against the source brought to that
     // level the way bake does it.
     let sizes: Vec<(u32, u32)> = m.textures.levels.iter().map(|l| (u32::from(l.width), u32::from(l.height))).collect();
-    let pairs: Vec<(&crate::capture::Image, ChunkRef, usize)> = match &capture.textures {
-        TextureSource::Shared(img) => vec![(img, m.textures.shared[0], 0)],
-        TextureSource::PerFrame(per) => {
-            let mut v = Vec::new();
-            for (mi, frames) in per.iter().enumerate() {
-                for (f, img) in frames.iter().enumerate() {
-                    let c = f / usize::from(m.chunk_frames);
-                    v.push((img, m.motions[mi].textures[0][c], f % usize::from(m.chunk_frames)));
-                }
-            }
-            v
-        }
+    // Every source image with the (motion, frame) it textures; a shared texture is frame 0 of
+    // nothing in particular.
+    let images: Vec<(&crate::capture::Image, usize, usize)> = match &capture.textures {
+        TextureSource::Shared(img) => vec![(img, 0, 0)],
+        TextureSource::PerFrame(per) => per.iter().enumerate().flat_map(|(mi, frames)| frames.iter().enumerate().map(move |(f, img)| (img, mi, f))).collect(),
     };
-    let per_image: Vec<Vec<(f64, u64)>> = pairs
+    let cf = usize::from(m.chunk_frames);
+    let per_image: Vec<Vec<(f64, u64)>> = images
         .par_iter()
-        .enumerate()
-        .map(|(i, &(img, _, slot))| {
-            let src = img.load()?;
-            let reference = levels::build_levels(&src, &sizes);
+        .map(|&(img, mi, f)| {
+            let reference = levels::build_levels(&img.load()?, &sizes);
             let mut out = Vec::new();
             for (l, r) in reference.iter().enumerate() {
-                let chunk_ref = match &capture.textures {
-                    TextureSource::Shared(_) => m.textures.shared[l],
-                    TextureSource::PerFrame(_) => {
-                        let (mi, f) = frame_of(capture, i);
-                        m.motions[mi].textures[l][f / usize::from(m.chunk_frames)]
-                    }
+                let (chunk_ref, slot) = match &capture.textures {
+                    TextureSource::Shared(_) => (m.textures.shared[l], 0),
+                    TextureSource::PerFrame(_) => (m.motions[mi].textures[l][f / cf], f % cf),
                 };
                 let chunk = texture::decode(baked.chunk(&chunk_ref)?, &Limits::default()).map_err(|error| BakeError::Decode { path: baked.dir.clone(), error })?;
                 let jpeg = chunk.images.get(slot).ok_or_else(|| BakeError::Invalid("texture chunk has too few images".into()))?;
@@ -308,17 +297,6 @@ pub fn decode_speed(baked: &Baked, report: &mut Report) -> Result<()> {
     rates.sort_by(f64::total_cmp);
     report.decode_frames_per_s = Some(rates[2].round());
     Ok(())
-}
-
-/// (motion, frame) of the i-th frame of the capture, motions in order.
-fn frame_of(capture: &Capture, mut i: usize) -> (usize, usize) {
-    for (mi, m) in capture.motions.iter().enumerate() {
-        if i < m.frames.len() {
-            return (mi, i);
-        }
-        i -= m.frames.len();
-    }
-    (0, 0)
 }
 
 fn round2(x: f64) -> f64 {

@@ -21,7 +21,7 @@ fn steps(frames: &Frames) -> Vec<f32> {
     frames.windows(2).map(|w| step(&w[0], &w[1])).collect()
 }
 
-fn median(mut v: Vec<f32>) -> f32 {
+pub(crate) fn median(mut v: Vec<f32>) -> f32 {
     if v.is_empty() {
         return 0.0;
     }

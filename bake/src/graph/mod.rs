@@ -178,8 +178,7 @@ fn refine_window(t: Transition, a: &metrics::Frames, b: &metrics::Frames, c: &[f
     let room = m.min(n).min(a.len() - 1 - m).min(b.len() - 1 - n);
     let mut best = (metrics::smoothness(a, b, &t).0, t.cost, t);
     for l in search.min_half_window.max(1)..=search.max_half_window.min(room) {
-        let w = transitions::weights(l);
-        let cost = w.iter().enumerate().map(|(i, wk)| wk * c[(m + i - l) * nb + (n + i - l)]).sum::<f32>() / w.iter().sum::<f32>();
+        let cost = transitions::window_cost(c, nb, m, n, l, &transitions::weights(l));
         let cand = Transition { half_window: l as u16, cost, ..t };
         let s = metrics::smoothness(a, b, &cand).0;
         if s < best.0 - 1e-4 || (s <= best.0 + 1e-4 && cost < best.1) {

@@ -34,12 +34,14 @@ pub fn weights(l: usize) -> Vec<f32> {
     (0..=2 * l).map(|i| (1.0 - i as f32 / two_l).min(i as f32 / two_l)).collect()
 }
 
-fn median(mut v: Vec<f32>) -> f32 {
-    if v.is_empty() {
-        return 0.0;
+/// Eq. 2 at (m, n) with half window l and its weights `w`: the weighted mean of the matrix
+/// `c` (rows of `nb`) along the diagonal through (m, n).
+pub fn window_cost(c: &[f32], nb: usize, m: usize, n: usize, l: usize, w: &[f32]) -> f32 {
+    let mut s = 0.0;
+    for (i, &wk) in w.iter().enumerate() {
+        s += wk * c[(m + i - l) * nb + (n + i - l)];
     }
-    v.sort_by(f32::total_cmp);
-    v[v.len() / 2]
+    s / w.iter().sum::<f32>()
 }
 
 /// Best transitions from motion A (`na` frames) to B (`nb`), given the similarity matrix
@@ -52,17 +54,12 @@ pub fn best(c: &[f32], na: usize, nb: usize, search: &Search, loop_closure: bool
     let lmin = search.min_half_window.clamp(1, lmax.max(1));
     for l in lmin..=lmax {
         let w = weights(l);
-        let total: f32 = w.iter().sum();
         for m in l..na - l {
             for n in l..nb - l {
                 if loop_closure && m < n + na / 2 {
                     continue;
                 }
-                let mut s = 0.0;
-                for (i, &wk) in w.iter().enumerate() {
-                    s += wk * c[(m + i - l) * nb + (n + i - l)];
-                }
-                let cost = s / total;
+                let cost = window_cost(c, nb, m, n, l, &w);
                 let sc = score(cost, l);
                 let slot = &mut best[m * nb + n];
                 // Ties go to the longer, smoother blend.
@@ -89,7 +86,7 @@ pub fn best(c: &[f32], na: usize, nb: usize, search: &Search, loop_closure: bool
     if loop_closure {
         // The natural wrap: how much more the last -> first step jumps than a usual step.
         let steps: Vec<f32> = (0..na.saturating_sub(1)).map(|i| c[i * nb + i + 1]).collect();
-        let wrap = (c[(na - 1) * nb] - median(steps)).max(0.0);
+        let wrap = (c[(na - 1) * nb] - super::metrics::median(steps)).max(0.0);
         all.push(Candidate { m: na - 1, n: 0, l: 0, cost: wrap, score: wrap });
     }
     select(all, na, search)
