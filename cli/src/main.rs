@@ -47,6 +47,18 @@ struct ServeArgs {
     /// Cache lifetime of other files (manifests, pages), in seconds; 0 makes clients revalidate.
     #[arg(long, default_value_t = 0)]
     max_age: u64,
+    /// Seconds a client may take to send a request header (slow clients are dropped).
+    #[arg(long, default_value_t = 10)]
+    header_timeout: u64,
+    /// Seconds from a request header to the response header.
+    #[arg(long, default_value_t = 30)]
+    request_timeout: u64,
+    /// Largest request header in bytes (at least 8192).
+    #[arg(long, default_value_t = 16384)]
+    max_header_bytes: usize,
+    /// Most connections served at once (more wait to be accepted).
+    #[arg(long, env = "SURFCAST_MAX_CONNECTIONS", default_value_t = 1024)]
+    max_connections: usize,
 }
 
 #[derive(clap::Args)]
@@ -160,6 +172,12 @@ fn run(cli: Cli) -> Result<()> {
                 config.cors = surfcast_server::Cors::Only(a.cors_origin.clone());
             }
             config.cache = surfcast_server::CachePolicy { immutable_max_age: a.immutable_max_age, other_max_age: a.max_age };
+            config.limits = surfcast_server::ServerLimits {
+                header_timeout: std::time::Duration::from_secs(a.header_timeout.max(1)),
+                request_timeout: std::time::Duration::from_secs(a.request_timeout.max(1)),
+                max_header_bytes: a.max_header_bytes.max(8192),
+                max_connections: a.max_connections.max(1),
+            };
             let (entries, skipped) = surfcast_server::scan(&a.root).with_context(|| format!("reading {}", a.root.display()))?;
             for s in &skipped {
                 eprintln!("warning: not serving {}: {}", s.path.display(), s.reason);

@@ -26,6 +26,7 @@ use axum::routing::get;
 pub use catalog::{CatalogEntry, CatalogError, scan};
 pub use files::CachePolicy;
 
+
 /// Which origins may read the site from another site's page (CORS, fetch standard).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Cors {
@@ -40,11 +41,31 @@ pub struct Config {
     pub root: PathBuf,
     pub cors: Cors,
     pub cache: CachePolicy,
+    pub limits: ServerLimits,
+}
+
+/// Connection limits: a slow or greedy client is dropped, the others are served meanwhile.
+#[derive(Debug, Clone)]
+pub struct ServerLimits {
+    /// Longest wait for a request's header, from the first byte (slowloris).
+    pub header_timeout: std::time::Duration,
+    /// Longest time from a request's header to its response's header.
+    pub request_timeout: std::time::Duration,
+    /// Largest request header, in bytes (at least 8192).
+    pub max_header_bytes: usize,
+    /// Most connections served at once; more wait to be accepted.
+    pub max_connections: usize,
+}
+
+impl Default for ServerLimits {
+    fn default() -> Self {
+        Self { header_timeout: std::time::Duration::from_secs(10), request_timeout: std::time::Duration::from_secs(30), max_header_bytes: 16 << 10, max_connections: 1024 }
+    }
 }
 
 impl Config {
     pub fn new(root: PathBuf) -> Self {
-        Self { root, cors: Cors::Any, cache: CachePolicy { immutable_max_age: 31_536_000, other_max_age: 0 } }
+        Self { root, cors: Cors::Any, cache: CachePolicy { immutable_max_age: 31_536_000, other_max_age: 0 }, limits: ServerLimits::default() }
     }
 }
 
@@ -57,7 +78,20 @@ pub fn app(config: Config) -> Router {
         .route("/api/characters", get(characters))
         .fallback(file)
         .layer(middleware::from_fn_with_state(state.clone(), cors))
+        .layer(middleware::from_fn_with_state(state.clone(), deadline))
         .with_state(state)
+}
+
+/// A response head must be ready within the request timeout (503 otherwise, section 15.6.4).
+async fn deadline(State(cfg): State<AppState>, req: Request, next: Next) -> Response<Body> {
+    match tokio::time::timeout(cfg.limits.request_timeout, next.run(req)).await {
+        Ok(r) => r,
+        Err(_) => {
+            let mut r = Response::new(Body::from("request timed out\n"));
+            *r.status_mut() = StatusCode::SERVICE_UNAVAILABLE;
+            r
+        }
+    }
 }
 
 async fn characters(State(cfg): State<AppState>, req: Request) -> Response<Body> {
@@ -137,7 +171,47 @@ async fn cors(State(cfg): State<AppState>, req: Request, next: Next) -> Response
 /// Serves `config` on `addr` until SIGINT or SIGTERM, finishing requests in flight.
 pub async fn run(addr: SocketAddr, config: Config) -> std::io::Result<()> {
     let listener = tokio::net::TcpListener::bind(addr).await?;
-    axum::serve(listener, app(config)).with_graceful_shutdown(shutdown_signal()).await
+    serve_listener(listener, config, shutdown_signal()).await
+}
+
+/// Serves on a bound listener until `shutdown` completes, then waits for open connections to
+/// finish their requests. HTTP/1.1 with the header timeout and size limit of `config.limits`;
+/// at most `max_connections` at once (the rest wait in the listen queue).
+pub async fn serve_listener(listener: tokio::net::TcpListener, config: Config, shutdown: impl std::future::Future<Output = ()>) -> std::io::Result<()> {
+    let limits = config.limits.clone();
+    let router = app(config);
+    let graceful = hyper_util::server::graceful::GracefulShutdown::new();
+    let slots = Arc::new(tokio::sync::Semaphore::new(limits.max_connections.max(1)));
+    let mut shutdown = std::pin::pin!(shutdown);
+    loop {
+        let permit = tokio::select! {
+            p = slots.clone().acquire_owned() => match p { Ok(p) => p, Err(_) => break },
+            _ = &mut shutdown => break,
+        };
+        let (stream, _peer) = tokio::select! {
+            a = listener.accept() => match a {
+                Ok(a) => a,
+                Err(_) => {
+                    // Out of file descriptors and the like: wait a moment rather than spin.
+                    tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+            _ = &mut shutdown => break,
+        };
+        let service = hyper_util::service::TowerToHyperService::new(router.clone());
+        let mut builder = hyper::server::conn::http1::Builder::new();
+        builder.timer(hyper_util::rt::TokioTimer::new()).header_read_timeout(limits.header_timeout).max_buf_size(limits.max_header_bytes.max(8192));
+        let conn = builder.serve_connection(hyper_util::rt::TokioIo::new(stream), service);
+        let conn = graceful.watch(conn);
+        tokio::spawn(async move {
+            let _ = conn.await;
+            drop(permit);
+        });
+    }
+    drop(listener);
+    graceful.shutdown().await;
+    Ok(())
 }
 
 async fn shutdown_signal() {
