@@ -182,6 +182,9 @@ fn run(cli: Cli) -> Result<()> {
             for s in &skipped {
                 eprintln!("warning: not serving {}: {}", s.path.display(), s.reason);
             }
+            // The access log: RUST_LOG=surfcast::access=info (on by default), off with RUST_LOG=warn.
+            let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+            tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr())).init();
             eprintln!("serving {} ({} characters) on http://{} (Ctrl-C stops)", a.root.display(), entries.len(), a.addr);
             let rt = tokio::runtime::Runtime::new().context("starting the runtime")?;
             rt.block_on(surfcast_server::run(a.addr, config)).with_context(|| format!("serving on {}", a.addr))?;

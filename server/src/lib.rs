@@ -6,9 +6,11 @@
 //! - [`path`]: request path to file, never outside the root.
 //! - [`range`]: the Range header (RFC 9110 section 14).
 //! - [`files`]: validators, ranges, HEAD, content types and cache lifetimes for one file.
+//! - [`metrics`]: the access log and `GET /metrics`.
 
 pub mod catalog;
 pub mod files;
+pub mod metrics;
 pub mod path;
 pub mod range;
 
@@ -69,17 +71,55 @@ impl Config {
     }
 }
 
-type AppState = Arc<Config>;
+/// Shared by every request: the configuration and the counters.
+#[derive(Debug)]
+struct Shared {
+    config: Config,
+    metrics: metrics::Metrics,
+}
 
-/// The service: the catalog, then every file under the root.
+impl std::ops::Deref for Shared {
+    type Target = Config;
+    fn deref(&self) -> &Config {
+        &self.config
+    }
+}
+
+type AppState = Arc<Shared>;
+
+/// The service: the catalog, the metrics, then every file under the root.
 pub fn app(config: Config) -> Router {
-    let state: AppState = Arc::new(config);
+    let state: AppState = Arc::new(Shared { config, metrics: metrics::Metrics::default() });
     Router::new()
         .route("/api/characters", get(characters))
+        .route("/metrics", get(metrics_text))
         .fallback(file)
         .layer(middleware::from_fn_with_state(state.clone(), cors))
         .layer(middleware::from_fn_with_state(state.clone(), deadline))
+        .layer(middleware::from_fn_with_state(state.clone(), observe))
         .with_state(state)
+}
+
+async fn metrics_text(State(s): State<AppState>) -> Response<Body> {
+    let mut r = Response::new(Body::from(s.metrics.render()));
+    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"));
+    r.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    r
+}
+
+/// The access log line and the counters, for every request.
+async fn observe(State(s): State<AppState>, req: Request, next: Next) -> Response<Body> {
+    let started = std::time::Instant::now();
+    let method = req.method().clone();
+    let path = req.uri().path().to_owned();
+    let range = req.headers().get(header::RANGE).and_then(|v| v.to_str().ok()).map(str::to_owned);
+    let res = next.run(req).await;
+    let took = started.elapsed();
+    let bytes = res.headers().get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+    let status = res.status().as_u16();
+    s.metrics.record(status, if method == Method::HEAD { 0 } else { bytes }, range.is_some(), took);
+    tracing::info!(target: "surfcast::access", %method, path, range = range.as_deref().unwrap_or("-"), status, bytes, micros = took.as_micros() as u64);
+    res
 }
 
 /// A response head must be ready within the request timeout (503 otherwise, section 15.6.4).

@@ -241,3 +241,30 @@ async fn other_methods_are_not_allowed() {
     assert_eq!(s, StatusCode::METHOD_NOT_ALLOWED);
     assert!(h(&hd, header::ALLOW).contains("GET"));
 }
+
+#[tokio::test]
+async fn metrics_count_requests_by_status_ranges_and_bytes() {
+    let t = site();
+    let router = app(Config::new(t.path().to_path_buf()));
+    let call = |req: Request<Body>| {
+        let r = router.clone();
+        async move { r.oneshot(req).await.expect("infallible") }
+    };
+    call(get(&format!("/{PACK}")).header(header::RANGE, "bytes=0-99").body(Body::empty()).unwrap()).await;
+    call(get(&format!("/{PACK}")).body(Body::empty()).unwrap()).await;
+    call(get("/nope").body(Body::empty()).unwrap()).await;
+    let res = call(get("/metrics").body(Body::empty()).unwrap()).await;
+    assert!(h(res.headers(), header::CONTENT_TYPE).starts_with("text/plain; version=0.0.4"));
+    let text = String::from_utf8(res.into_body().collect().await.expect("body").to_bytes().to_vec()).expect("utf-8");
+    for line in [
+        "surfcast_http_requests_total{status=\"206\"} 1",
+        "surfcast_http_requests_total{status=\"200\"} 1",
+        "surfcast_http_requests_total{status=\"404\"} 1",
+        "surfcast_http_range_requests_total 1",
+        "surfcast_http_request_duration_seconds_count 3",
+    ] {
+        assert!(text.lines().any(|l| l == line), "missing {line:?} in\n{text}");
+    }
+    let bytes: u64 = text.lines().find_map(|l| l.strip_prefix("surfcast_http_response_bytes_total ")).and_then(|v| v.parse().ok()).expect("bytes line");
+    assert!(bytes >= 10_100, "{bytes}");
+}

@@ -1,0 +1,66 @@
+//! What the server has done, for operators: an access log line per request (tracing, target
+//! `surfcast::access`) and counters served as `GET /metrics` in the Prometheus text format.
+
+use std::collections::BTreeMap;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+/// Upper bounds of the latency histogram's buckets, in seconds.
+const BUCKETS: [f64; 9] = [0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.5, 2.5];
+
+#[derive(Debug, Default)]
+pub struct Metrics {
+    by_status: Mutex<BTreeMap<u16, u64>>,
+    bytes: AtomicU64,
+    ranges: AtomicU64,
+    buckets: [AtomicU64; BUCKETS.len()],
+    count: AtomicU64,
+    micros: AtomicU64,
+}
+
+impl Metrics {
+    /// Records one answered request: its status, body bytes announced, whether it asked for a
+    /// range, and the time to its response header.
+    pub fn record(&self, status: u16, bytes: u64, range: bool, took: Duration) {
+        if let Ok(mut m) = self.by_status.lock() {
+            *m.entry(status).or_default() += 1;
+        }
+        self.bytes.fetch_add(bytes, Ordering::Relaxed);
+        if range {
+            self.ranges.fetch_add(1, Ordering::Relaxed);
+        }
+        let secs = took.as_secs_f64();
+        for (b, &le) in self.buckets.iter().zip(&BUCKETS) {
+            if secs <= le {
+                b.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        self.count.fetch_add(1, Ordering::Relaxed);
+        self.micros.fetch_add(took.as_micros() as u64, Ordering::Relaxed);
+    }
+
+    /// The Prometheus text exposition format (version 0.0.4).
+    pub fn render(&self) -> String {
+        let mut s = String::new();
+        s.push_str("# HELP surfcast_http_requests_total Requests answered, by status code.\n# TYPE surfcast_http_requests_total counter\n");
+        if let Ok(m) = self.by_status.lock() {
+            for (code, n) in m.iter() {
+                s.push_str(&format!("surfcast_http_requests_total{{status=\"{code}\"}} {n}\n"));
+            }
+        }
+        s.push_str("# HELP surfcast_http_response_bytes_total Body bytes sent (as announced by Content-Length).\n# TYPE surfcast_http_response_bytes_total counter\n");
+        s.push_str(&format!("surfcast_http_response_bytes_total {}\n", self.bytes.load(Ordering::Relaxed)));
+        s.push_str("# HELP surfcast_http_range_requests_total Requests with a Range header.\n# TYPE surfcast_http_range_requests_total counter\n");
+        s.push_str(&format!("surfcast_http_range_requests_total {}\n", self.ranges.load(Ordering::Relaxed)));
+        s.push_str("# HELP surfcast_http_request_duration_seconds Time from request to response header.\n# TYPE surfcast_http_request_duration_seconds histogram\n");
+        for (b, le) in self.buckets.iter().zip(BUCKETS) {
+            s.push_str(&format!("surfcast_http_request_duration_seconds_bucket{{le=\"{le}\"}} {}\n", b.load(Ordering::Relaxed)));
+        }
+        let count = self.count.load(Ordering::Relaxed);
+        s.push_str(&format!("surfcast_http_request_duration_seconds_bucket{{le=\"+Inf\"}} {count}\n"));
+        s.push_str(&format!("surfcast_http_request_duration_seconds_sum {}\n", self.micros.load(Ordering::Relaxed) as f64 / 1e6));
+        s.push_str(&format!("surfcast_http_request_duration_seconds_count {count}\n"));
+        s
+    }
+}
