@@ -88,9 +88,44 @@ pub fn not_found() -> Response<Body> {
     plain(StatusCode::NOT_FOUND, "not found\n")
 }
 
+/// Text-like types worth compressing; packs and JPEGs are compressed already.
+fn compressible(path: &Path) -> bool {
+    matches!(path.extension().and_then(|e| e.to_str()).unwrap_or(""), "html" | "js" | "mjs" | "css" | "json" | "wasm" | "xml" | "svg" | "txt" | "md")
+}
+
+/// Whether Accept-Encoding (section 12.5.3) accepts `coding` (q > 0).
+pub fn accepts(req: &HeaderMap, coding: &str) -> bool {
+    header_str(req, header::ACCEPT_ENCODING).is_some_and(|v| {
+        v.split(',').any(|item| {
+            let mut parts = item.split(';');
+            let name = parts.next().unwrap_or("").trim();
+            let q = parts.find_map(|p| p.trim().strip_prefix("q=").and_then(|q| q.trim().parse::<f32>().ok())).unwrap_or(1.0);
+            (name.eq_ignore_ascii_case(coding) || name == "*") && q > 0.0
+        })
+    })
+}
+
+/// The representation to send: a precompressed sibling (`file.br`, `file.gz`) the client
+/// accepts, or the file itself. A range request always gets the identity representation, so a
+/// range never addresses compressed bytes (section 14).
+fn representation(path: &Path, req: &HeaderMap) -> (std::path::PathBuf, Option<&'static str>) {
+    if compressible(path) && !req.contains_key(header::RANGE) {
+        for (coding, ext) in [("br", "br"), ("gzip", "gz")] {
+            let mut name = path.as_os_str().to_owned();
+            name.push(format!(".{ext}"));
+            let sibling = std::path::PathBuf::from(name);
+            if accepts(req, coding) && sibling.is_file() {
+                return (sibling, Some(coding));
+            }
+        }
+    }
+    (path.to_path_buf(), None)
+}
+
 /// GET or HEAD of the file at `path`.
 pub async fn serve(path: &Path, method: &Method, req: &HeaderMap, policy: &CachePolicy) -> Response<Body> {
-    let Ok(meta) = std::fs::metadata(path) else { return not_found() };
+    let (file, coding) = representation(path, req);
+    let Ok(meta) = std::fs::metadata(&file) else { return not_found() };
     let len = meta.len();
     let tag = etag(&meta);
     let modified = meta.modified().unwrap_or(SystemTime::UNIX_EPOCH);
@@ -105,6 +140,12 @@ pub async fn serve(path: &Path, method: &Method, req: &HeaderMap, policy: &Cache
     set(&mut headers, header::LAST_MODIFIED, &last_modified);
     set(&mut headers, header::CACHE_CONTROL, &cache_control(path, policy));
     set(&mut headers, header::ACCEPT_RANGES, "bytes");
+    if compressible(path) {
+        set(&mut headers, header::VARY, "Accept-Encoding");
+    }
+    if let Some(c) = coding {
+        set(&mut headers, header::CONTENT_ENCODING, c);
+    }
 
     // Section 13.2.2: If-None-Match, else If-Modified-Since.
     if let Some(inm) = header_str(req, header::IF_NONE_MATCH) {
@@ -139,7 +180,7 @@ pub async fn serve(path: &Path, method: &Method, req: &HeaderMap, policy: &Cache
             set(&mut headers, header::CONTENT_TYPE, content_type(path));
             set(&mut headers, header::CONTENT_RANGE, &format!("bytes {}-{}/{len}", r.start, r.end - 1));
             set(&mut headers, header::CONTENT_LENGTH, &(r.end - r.start).to_string());
-            let body = if head { Body::empty() } else { file_body(path, r.start, r.end - r.start).await };
+            let body = if head { Body::empty() } else { file_body(&file, r.start, r.end - r.start).await };
             with(StatusCode::PARTIAL_CONTENT, headers, body)
         }
         Ranges::Partial(r) if r.iter().map(|x| x.end - x.start).sum::<u64>() <= MAX_MULTIPART_BYTES => {
@@ -147,14 +188,14 @@ pub async fn serve(path: &Path, method: &Method, req: &HeaderMap, policy: &Cache
             let boundary = format!("surfcast-{}", &tag.trim_matches('"')[..12]);
             let ctype = content_type(path);
             let mut body: Vec<u8> = Vec::new();
-            let mut file = match tokio::fs::File::open(path).await {
+            let mut handle = match tokio::fs::File::open(&file).await {
                 Ok(f) => f,
                 Err(_) => return not_found(),
             };
             for x in &r {
                 body.extend_from_slice(format!("--{boundary}\r\nContent-Type: {ctype}\r\nContent-Range: bytes {}-{}/{len}\r\n\r\n", x.start, x.end - 1).as_bytes());
                 let mut part = vec![0u8; (x.end - x.start) as usize];
-                if file.seek(SeekFrom::Start(x.start)).await.is_err() || file.read_exact(&mut part).await.is_err() {
+                if handle.seek(SeekFrom::Start(x.start)).await.is_err() || handle.read_exact(&mut part).await.is_err() {
                     return plain(StatusCode::INTERNAL_SERVER_ERROR, "read error\n");
                 }
                 body.extend_from_slice(&part);
@@ -168,7 +209,7 @@ pub async fn serve(path: &Path, method: &Method, req: &HeaderMap, policy: &Cache
         _ => {
             set(&mut headers, header::CONTENT_TYPE, content_type(path));
             set(&mut headers, header::CONTENT_LENGTH, &len.to_string());
-            let body = if head { Body::empty() } else { file_body(path, 0, len).await };
+            let body = if head { Body::empty() } else { file_body(&file, 0, len).await };
             with(StatusCode::OK, headers, body)
         }
     }

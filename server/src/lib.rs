@@ -149,11 +149,21 @@ async fn characters(State(cfg): State<AppState>, req: Request) -> Response<Body>
         let mut r = Response::new(Body::empty());
         *r.status_mut() = StatusCode::NOT_MODIFIED;
         r
+    } else if files::accepts(req.headers(), "gzip") && body.len() > 512 {
+        // Compressed on the fly: the catalog changes whenever a character is published.
+        use std::io::Write as _;
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        let _ = gz.write_all(&body);
+        let mut r = Response::new(Body::from(gz.finish().unwrap_or_default()));
+        r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
+        r.headers_mut().insert(header::CONTENT_ENCODING, HeaderValue::from_static("gzip"));
+        r
     } else {
         let mut r = Response::new(Body::from(body));
         r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
         r
     };
+    r.headers_mut().insert(header::VARY, HeaderValue::from_static("Accept-Encoding"));
     r.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
     if let Ok(v) = HeaderValue::from_str(&tag) {
         r.headers_mut().insert(header::ETAG, v);

@@ -268,3 +268,31 @@ async fn metrics_count_requests_by_status_ranges_and_bytes() {
     let bytes: u64 = text.lines().find_map(|l| l.strip_prefix("surfcast_http_response_bytes_total ")).and_then(|v| v.parse().ok()).expect("bytes line");
     assert!(bytes >= 10_100, "{bytes}");
 }
+
+#[tokio::test]
+async fn a_precompressed_sibling_is_sent_to_clients_that_accept_it() {
+    let t = site();
+    std::fs::write(t.path().join("app.js"), b"console.log('identity')").expect("write");
+    std::fs::write(t.path().join("app.js.gz"), b"\x1f\x8bpretend-gzip").expect("write");
+    std::fs::write(t.path().join("app.js.br"), b"pretend-brotli").expect("write");
+    let (s, hd, body) = send(&t, get("/app.js").header(header::ACCEPT_ENCODING, "gzip, deflate").body(Body::empty()).unwrap()).await;
+    assert_eq!((s, h(&hd, header::CONTENT_ENCODING), body.as_slice()), (StatusCode::OK, "gzip", &b"\x1f\x8bpretend-gzip"[..]));
+    assert_eq!(h(&hd, header::VARY), "Accept-Encoding");
+    assert!(h(&hd, header::CONTENT_TYPE).starts_with("text/javascript"));
+    let (_, hd, body) = send(&t, get("/app.js").header(header::ACCEPT_ENCODING, "gzip;q=0.5, br").body(Body::empty()).unwrap()).await;
+    assert_eq!((h(&hd, header::CONTENT_ENCODING), body.as_slice()), ("br", &b"pretend-brotli"[..]));
+    let (_, hd, body) = send(&t, get("/app.js").header(header::ACCEPT_ENCODING, "br;q=0, gzip;q=0").body(Body::empty()).unwrap()).await;
+    assert_eq!((h(&hd, header::CONTENT_ENCODING), body.as_slice()), ("", &b"console.log('identity')"[..]));
+    let (_, hd, _) = send(&t, get("/app.js").body(Body::empty()).unwrap()).await;
+    let (_, hd_gz, _) = send(&t, get("/app.js").header(header::ACCEPT_ENCODING, "gzip").body(Body::empty()).unwrap()).await;
+    assert_ne!(h(&hd, header::ETAG), h(&hd_gz, header::ETAG), "each representation has its own tag");
+}
+
+#[tokio::test]
+async fn a_range_is_never_of_a_compressed_representation() {
+    let t = site();
+    std::fs::write(t.path().join("app.js"), b"console.log('identity')").expect("write");
+    std::fs::write(t.path().join("app.js.gz"), b"\x1f\x8bpretend-gzip").expect("write");
+    let (s, hd, body) = send(&t, get("/app.js").header(header::ACCEPT_ENCODING, "gzip").header(header::RANGE, "bytes=0-6").body(Body::empty()).unwrap()).await;
+    assert_eq!((s, h(&hd, header::CONTENT_ENCODING), body.as_slice()), (StatusCode::PARTIAL_CONTENT, "", &b"console"[..]));
+}

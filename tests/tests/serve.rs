@@ -56,3 +56,23 @@ async fn a_published_bake_appears_and_its_pack_reassembles_from_ranges() {
         assert_eq!(surfcast_protocol::bytes::crc32(&bytes), c.crc32);
     }
 }
+
+#[tokio::test]
+async fn the_catalog_is_gzipped_for_clients_that_accept_it() {
+    let tmp = tempdir();
+    let cap = tmp.path().join("tiny");
+    tiny_capture(&cap);
+    let site = tmp.path().join("site");
+    let capture = Capture::load(&cap, &LoadOptions::default()).expect("loads");
+    for name in ["a", "b", "c", "d", "e"] {
+        bake(&capture, &site.join("characters").join(name), &BakeOptions { texture_levels: vec![16], ..BakeOptions::default() }).expect("bakes");
+    }
+    let router = app(Config::new(site));
+    let req = Request::builder().uri("/api/characters").header(header::ACCEPT_ENCODING, "gzip").body(Body::empty()).expect("request");
+    let res = router.clone().oneshot(req).await.expect("infallible");
+    assert_eq!(res.headers().get(header::CONTENT_ENCODING).and_then(|v| v.to_str().ok()), Some("gzip"));
+    let zipped = res.into_body().collect().await.expect("body").to_bytes().to_vec();
+    let (_, plain) = get(&router, "/api/characters", None).await;
+    assert!(zipped.len() < plain.len(), "{} vs {}", zipped.len(), plain.len());
+    assert_eq!(&zipped[..2], &[0x1f, 0x8b]);
+}
