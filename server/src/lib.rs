@@ -89,7 +89,10 @@ type AppState = Arc<Shared>;
 
 /// The service: the catalog, the metrics, then every file under the root.
 pub fn app(config: Config) -> Router {
-    let state: AppState = Arc::new(Shared { config, metrics: metrics::Metrics::default() });
+    router(Arc::new(Shared { config, metrics: metrics::Metrics::default() }))
+}
+
+fn router(state: AppState) -> Router {
     Router::new()
         .route("/api/characters", get(characters))
         .route("/metrics", get(metrics_text))
@@ -229,7 +232,8 @@ pub async fn run(addr: SocketAddr, config: Config) -> std::io::Result<()> {
 /// at most `max_connections` at once (the rest wait in the listen queue).
 pub async fn serve_listener(listener: tokio::net::TcpListener, config: Config, shutdown: impl std::future::Future<Output = ()>) -> std::io::Result<()> {
     let limits = config.limits.clone();
-    let router = app(config);
+    let state: AppState = Arc::new(Shared { config, metrics: metrics::Metrics::default() });
+    let router = router(state.clone());
     let graceful = hyper_util::server::graceful::GracefulShutdown::new();
     let slots = Arc::new(tokio::sync::Semaphore::new(limits.max_connections.max(1)));
     let mut shutdown = std::pin::pin!(shutdown);
@@ -254,8 +258,11 @@ pub async fn serve_listener(listener: tokio::net::TcpListener, config: Config, s
         builder.timer(hyper_util::rt::TokioTimer::new()).header_read_timeout(limits.header_timeout).max_buf_size(limits.max_header_bytes.max(8192));
         let conn = builder.serve_connection(hyper_util::rt::TokioIo::new(stream), service);
         let conn = graceful.watch(conn);
+        let counted = state.clone();
+        counted.metrics.connection(1);
         tokio::spawn(async move {
             let _ = conn.await;
+            counted.metrics.connection(-1);
             drop(permit);
         });
     }

@@ -17,6 +17,7 @@ pub struct Metrics {
     buckets: [AtomicU64; BUCKETS.len()],
     count: AtomicU64,
     micros: AtomicU64,
+    open: std::sync::atomic::AtomicI64,
 }
 
 impl Metrics {
@@ -40,6 +41,11 @@ impl Metrics {
         self.micros.fetch_add(took.as_micros() as u64, Ordering::Relaxed);
     }
 
+    /// A connection was accepted (+1) or closed (-1).
+    pub fn connection(&self, delta: i64) {
+        self.open.fetch_add(delta, Ordering::Relaxed);
+    }
+
     /// The Prometheus text exposition format (version 0.0.4).
     pub fn render(&self) -> String {
         let mut s = String::new();
@@ -61,6 +67,8 @@ impl Metrics {
         s.push_str(&format!("surfcast_http_request_duration_seconds_bucket{{le=\"+Inf\"}} {count}\n"));
         s.push_str(&format!("surfcast_http_request_duration_seconds_sum {}\n", self.micros.load(Ordering::Relaxed) as f64 / 1e6));
         s.push_str(&format!("surfcast_http_request_duration_seconds_count {count}\n"));
+        s.push_str("# HELP surfcast_http_open_connections Connections open now.\n# TYPE surfcast_http_open_connections gauge\n");
+        s.push_str(&format!("surfcast_http_open_connections {}\n", self.open.load(Ordering::Relaxed)));
         s
     }
 }

@@ -85,3 +85,66 @@ async fn an_oversized_header_is_refused() {
     stop.send(()).expect("stop");
     task.await.expect("join").expect("served");
 }
+
+/// Bounded load over loopback: 200 concurrent clients make 20,000 range requests (100 each,
+/// a connection per request) while a slowloris client holds a half-sent header. Every request
+/// must succeed with the right bytes, and no connection may be left open afterwards.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bounded_load_with_a_slowloris_alongside() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let data: Vec<u8> = (0..1_048_576u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 24) as u8).collect();
+    std::fs::write(tmp.path().join("big.0123456789abcdef.pack"), &data).expect("write");
+    let limits = ServerLimits { header_timeout: Duration::from_secs(1), ..ServerLimits::default() };
+    let (addr, stop, task) = start(tmp.path(), limits).await;
+    let mut slow = TcpStream::connect(addr).await.expect("connect");
+    slow.write_all(b"GET /big.0123456789abcdef.pack HTTP/1.1\r\nHost: x\r\nRange: by").await.expect("write");
+    let data = std::sync::Arc::new(data);
+    let started = std::time::Instant::now();
+    let clients: Vec<_> = (0..200u64)
+        .map(|c| {
+            let data = data.clone();
+            tokio::spawn(async move {
+                let mut latencies = Vec::with_capacity(100);
+                let mut state = c.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+                for _ in 0..100 {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    let start = (state % (data.len() as u64 - 16_384)) as usize;
+                    let t = std::time::Instant::now();
+                    let (status, body) = request(addr, "/big.0123456789abcdef.pack", &format!("Range: bytes={start}-{}\r\n", start + 16_383)).await;
+                    latencies.push(t.elapsed());
+                    assert!(status.contains("206"), "{status}");
+                    assert_eq!(body, data[start..start + 16_384]);
+                }
+                latencies
+            })
+        })
+        .collect();
+    let mut all = Vec::with_capacity(20_000);
+    for c in clients {
+        all.extend(tokio::time::timeout(Duration::from_secs(120), c).await.expect("load finished in time").expect("client ok"));
+    }
+    let wall = started.elapsed();
+    all.sort();
+    let p = |q: f64| all[((all.len() as f64 * q) as usize).min(all.len() - 1)];
+    println!("20000 range requests of 16 KiB, 200 clients: {:.0} requests/s, p50 {:?}, p99 {:?}", all.len() as f64 / wall.as_secs_f64(), p(0.5), p(0.99));
+    // The slowloris connection was dropped.
+    let mut buf = Vec::new();
+    assert!(tokio::time::timeout(Duration::from_secs(5), slow.read_to_end(&mut buf)).await.is_ok(), "slowloris still connected");
+    // Nothing is left open but the connection asking (a closing connection may take a moment
+    // to be counted out).
+    let mut open = i64::MAX;
+    for _ in 0..50 {
+        let (_, metrics) = request(addr, "/metrics", "").await;
+        let text = String::from_utf8_lossy(&metrics);
+        open = text.lines().find_map(|l| l.strip_prefix("surfcast_http_open_connections ")).and_then(|v| v.parse().ok()).expect("gauge");
+        if open == 1 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert_eq!(open, 1, "connections left open");
+    stop.send(()).expect("stop");
+    task.await.expect("join").expect("served");
+}
