@@ -222,8 +222,28 @@ fn with(status: StatusCode, headers: HeaderMap, body: Body) -> Response<Body> {
     r
 }
 
-/// `count` bytes of the file from `start`, streamed as they are read.
+/// Bodies up to this size are read in one blocking call; larger ones are streamed.
+const READ_AT_ONCE: u64 = 1 << 20;
+
+/// `count` bytes of the file from `start`: small ones read at once (one trip to the blocking
+/// pool instead of one per open, seek and read), larger ones streamed as they are read.
 async fn file_body(path: &Path, start: u64, count: u64) -> Body {
+    if count <= READ_AT_ONCE {
+        let path = path.to_path_buf();
+        let read = tokio::task::spawn_blocking(move || -> std::io::Result<Vec<u8>> {
+            use std::io::{Read, Seek};
+            let mut f = std::fs::File::open(path)?;
+            f.seek(SeekFrom::Start(start))?;
+            let mut buf = vec![0u8; count as usize];
+            f.read_exact(&mut buf)?;
+            Ok(buf)
+        })
+        .await;
+        return match read {
+            Ok(Ok(buf)) => Body::from(buf),
+            _ => Body::empty(),
+        };
+    }
     let Ok(mut f) = tokio::fs::File::open(path).await else { return Body::empty() };
     if f.seek(SeekFrom::Start(start)).await.is_err() {
         return Body::empty();

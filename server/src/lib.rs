@@ -76,6 +76,15 @@ impl Config {
 struct Shared {
     config: Config,
     metrics: metrics::Metrics,
+    /// The root with symlinks resolved, once (a root that does not exist yet serves nothing).
+    canonical_root: PathBuf,
+}
+
+impl Shared {
+    fn new(config: Config) -> Self {
+        let canonical_root = config.root.canonicalize().unwrap_or_else(|_| config.root.clone());
+        Self { config, metrics: metrics::Metrics::default(), canonical_root }
+    }
 }
 
 impl std::ops::Deref for Shared {
@@ -89,7 +98,7 @@ type AppState = Arc<Shared>;
 
 /// The service: the catalog, the metrics, then every file under the root.
 pub fn app(config: Config) -> Router {
-    router(Arc::new(Shared { config, metrics: metrics::Metrics::default() }))
+    router(Arc::new(Shared::new(config)))
 }
 
 fn router(state: AppState) -> Router {
@@ -183,7 +192,7 @@ async fn file(State(cfg): State<AppState>, req: Request) -> Response<Body> {
         return r;
     }
     // The raw (still percent-encoded) path: decoding happens per segment in `path::resolve`.
-    match path::resolve(&cfg.root, req.uri().path()) {
+    match path::resolve_in(&cfg.root, &cfg.canonical_root, req.uri().path()) {
         Some(p) => files::serve(&p, &method, req.headers(), &cfg.cache).await,
         None => files::not_found(),
     }
@@ -232,7 +241,7 @@ pub async fn run(addr: SocketAddr, config: Config) -> std::io::Result<()> {
 /// at most `max_connections` at once (the rest wait in the listen queue).
 pub async fn serve_listener(listener: tokio::net::TcpListener, config: Config, shutdown: impl std::future::Future<Output = ()>) -> std::io::Result<()> {
     let limits = config.limits.clone();
-    let state: AppState = Arc::new(Shared { config, metrics: metrics::Metrics::default() });
+    let state: AppState = Arc::new(Shared::new(config));
     let router = router(state.clone());
     let graceful = hyper_util::server::graceful::GracefulShutdown::new();
     let slots = Arc::new(tokio::sync::Semaphore::new(limits.max_connections.max(1)));

@@ -7,6 +7,11 @@ use std::path::{Path, PathBuf};
 
 /// The file a URL path names, or None (answered 404 whatever the reason).
 pub fn resolve(root: &Path, url_path: &str) -> Option<PathBuf> {
+    resolve_in(root, &root.canonicalize().ok()?, url_path)
+}
+
+/// As `resolve`, with the root's canonical form computed once by the caller.
+pub fn resolve_in(root: &Path, canonical_root: &Path, url_path: &str) -> Option<PathBuf> {
     let rel = url_path.strip_prefix('/')?;
     let mut out = root.to_path_buf();
     let segments: Vec<&str> = rel.split('/').collect();
@@ -24,9 +29,8 @@ pub fn resolve(root: &Path, url_path: &str) -> Option<PathBuf> {
         }
         out.push(decoded.as_ref());
     }
-    let canonical_root = root.canonicalize().ok()?;
     let mut target = out.canonicalize().ok()?;
-    if !target.starts_with(&canonical_root) {
+    if !target.starts_with(canonical_root) {
         return None;
     }
     if target.is_dir() {

@@ -4,9 +4,10 @@
 //! - `demo`: builds `surfcast`, makes and bakes the demo characters into `site/`, and serves
 //!   the site on 127.0.0.1:8080.
 //! - `bench`: the benchmarks behind the issue targets; prints figures and writes
-//!   `target/bench/report.json`.
+//!   `target/bench/report.json`. `bench server`: surfcast's server against nginx.
 
 mod bench;
+mod bench_server;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -19,9 +20,10 @@ fn main() -> Result<()> {
     match args.first().map(String::as_str) {
         Some("test") => test(&root),
         Some("demo") => demo(&root, &args[1..]),
+        Some("bench") if args.get(1).map(String::as_str) == Some("server") => bench_server::run_server_bench(&root),
         Some("bench") => bench::run(&root, &args[1..]),
         _ => {
-            eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | bench [--quick]>");
+            eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | bench [--quick] | bench server>");
             bail!("unknown or missing step")
         }
     }

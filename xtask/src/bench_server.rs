@@ -1,0 +1,134 @@
+//! `cargo xtask bench server`: surfcast's server against nginx on the same files, side by side
+//! in one run on loopback: random 64 KiB range requests from wrk (64 connections), requests/s
+//! and p99 latency for each, and surfcast's resident size across repeated rounds.
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use serde_json::json;
+
+use crate::{output, run, surfcast_binary};
+
+const PACK: &str = "load.0123456789abcdef.pack";
+const SIZE: u64 = 64 << 20;
+const ROUNDS: usize = 3;
+
+fn ensure_tools() -> Result<()> {
+    let missing: Vec<&str> = ["wrk", "nginx"].into_iter().filter(|t| Command::new("sh").arg("-c").arg(format!("command -v {t}")).stdout(Stdio::null()).status().map_or(true, |s| !s.success())).collect();
+    if !missing.is_empty() {
+        eprintln!("installing {} (Debian packages) for the server benchmark", missing.join(", "));
+        run(Command::new("apt-get").args(["install", "-y", "-qq"]).args(&missing))?;
+    }
+    Ok(())
+}
+
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn wait_for(port: u16) -> Result<()> {
+    for _ in 0..100 {
+        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    bail!("nothing listens on port {port}")
+}
+
+/// (requests/s, p99 in ms) of one wrk run.
+fn wrk(port: u16, script: &Path, seconds: u32) -> Result<(f64, f64)> {
+    let text = output(Command::new("wrk").args(["-t2", "-c64", &format!("-d{seconds}s"), "--latency", "-s"]).arg(script).arg(format!("http://127.0.0.1:{port}/{PACK}")))?;
+    let rps = text.lines().find_map(|l| l.trim().strip_prefix("Requests/sec:")).and_then(|v| v.trim().parse::<f64>().ok()).context("wrk printed no Requests/sec")?;
+    let p99 = text.lines().find_map(|l| l.trim().strip_prefix("99%")).map(|v| v.trim().to_string()).context("wrk printed no 99% latency")?;
+    let ms = if let Some(v) = p99.strip_suffix("ms") {
+        v.parse::<f64>()?
+    } else if let Some(v) = p99.strip_suffix("us") {
+        v.parse::<f64>()? / 1000.0
+    } else if let Some(v) = p99.strip_suffix('s') {
+        v.parse::<f64>()? * 1000.0
+    } else {
+        bail!("unreadable latency {p99}")
+    };
+    let errors = text.lines().any(|l| l.contains("Non-2xx") || l.contains("Socket errors"));
+    if errors {
+        eprintln!("wrk reported errors:\n{text}");
+    }
+    Ok((rps, ms))
+}
+
+fn rss_kib(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status")).ok().and_then(|s| s.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())).unwrap_or(0)
+}
+
+pub fn run_server_bench(root: &Path) -> Result<()> {
+    ensure_tools()?;
+    let bin = surfcast_binary(root)?;
+    let work = root.join("target/bench/server");
+    std::fs::create_dir_all(&work)?;
+    let pack = work.join(PACK);
+    if std::fs::metadata(&pack).map(|m| m.len()).unwrap_or(0) != SIZE {
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let data: Vec<u8> = (0..SIZE)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                state as u8
+            })
+            .collect();
+        std::fs::write(&pack, data)?;
+    }
+    let script = work.join("ranges.lua");
+    std::fs::write(&script, format!("math.randomseed(42)\nrequest = function()\n  local s = math.random(0, {})\n  return wrk.format(\"GET\", nil, {{ Range = \"bytes=\" .. s .. \"-\" .. (s + 65535) }})\nend\n", SIZE - 65536))?;
+    let conf = work.join("nginx.conf");
+    std::fs::write(
+        &conf,
+        format!(
+            "worker_processes 2;\npid {}/nginx.pid;\nerror_log /dev/null;\nevents {{ worker_connections 1024; }}\nhttp {{\n  access_log off;\n  sendfile on;\n  client_body_temp_path {0}; proxy_temp_path {0}; fastcgi_temp_path {0}; uwsgi_temp_path {0}; scgi_temp_path {0};\n  server {{ listen 127.0.0.1:18081; root {0}; }}\n}}\n",
+            work.display()
+        ),
+    )?;
+    let surfcast = Killed(Command::new(&bin).args(["serve", "--addr", "127.0.0.1:18080", "--root"]).arg(&work).env("RUST_LOG", "warn").stdout(Stdio::null()).stderr(Stdio::null()).spawn()?);
+    let nginx = Killed(Command::new("nginx").args(["-g", "daemon off;", "-c"]).arg(&conf).stdout(Stdio::null()).stderr(Stdio::null()).spawn()?);
+    wait_for(18080)?;
+    wait_for(18081)?;
+    let pid = surfcast.0.id();
+    let mut rows = Vec::new();
+    let mut rss = vec![rss_kib(pid)];
+    for round in 0..ROUNDS {
+        // Alternate who goes first so that neither always gets the warmer machine.
+        let order: [(&str, u16); 2] = if round % 2 == 0 { [("surfcast", 18080), ("nginx", 18081)] } else { [("nginx", 18081), ("surfcast", 18080)] };
+        for (name, port) in order {
+            let (rps, p99) = wrk(port, &script, 10)?;
+            rows.push((name, rps, p99));
+        }
+        rss.push(rss_kib(pid));
+    }
+    // nginx's workers outlive a killed master: ask it to stop.
+    let _ = Command::new("nginx").arg("-c").arg(&conf).args(["-s", "stop"]).stderr(Stdio::null()).status();
+    drop(nginx);
+    drop(surfcast);
+    let median = |name: &str, pick: fn(&(&str, f64, f64)) -> f64| {
+        let mut v: Vec<f64> = rows.iter().filter(|r| r.0 == name).map(pick).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (s_rps, n_rps) = (median("surfcast", |r| r.1), median("nginx", |r| r.1));
+    let (s_p99, n_p99) = (median("surfcast", |r| r.2), median("nginx", |r| r.2));
+    println!("\nserver benchmark: random 64 KiB ranges of a 64 MiB file, wrk -t2 -c64, {ROUNDS} rounds of 10 s each, medians");
+    println!("  surfcast: {s_rps:.0} requests/s, p99 {s_p99:.2} ms");
+    println!("  nginx:    {n_rps:.0} requests/s, p99 {n_p99:.2} ms");
+    println!("  ratio: {:.2}x nginx's requests/s (target >= 1.0), p99 {:.2}x nginx's (target <= 1.0)", s_rps / n_rps, s_p99 / n_p99);
+    println!("  surfcast resident size by round (KiB): {rss:?}");
+    let report = json!({ "surfcast": { "rps": s_rps, "p99_ms": s_p99 }, "nginx": { "rps": n_rps, "p99_ms": n_p99 }, "rss_kib": rss, "rounds": rows.iter().map(|r| json!({ "server": r.0, "rps": r.1, "p99_ms": r.2 })).collect::<Vec<_>>() });
+    std::fs::write(work.join("report.json"), serde_json::to_string_pretty(&report)?)?;
+    Ok(())
+}
