@@ -21,6 +21,8 @@ pub struct Baked {
     pub manifest_bytes: u64,
     pub topology: Topology,
     pub packs: Vec<Vec<u8>>,
+    /// Every motion's decoded frames, made on first use (report and compare both need them).
+    frames: std::sync::OnceLock<Vec<Vec<Vec<[f32; 3]>>>>,
 }
 
 impl Baked {
@@ -47,7 +49,7 @@ impl Baked {
             }
             packs.push(bytes);
         }
-        let baked = Self { dir: dir.into(), manifest, manifest_bytes: mbytes.len() as u64, topology, packs };
+        let baked = Self { dir: dir.into(), manifest, manifest_bytes: mbytes.len() as u64, topology, packs, frames: std::sync::OnceLock::new() };
         for c in baked.all_chunks() {
             baked.chunk(&c)?;
         }
@@ -146,13 +148,20 @@ fn level_key(w: u16, h: u16) -> String {
     w.max(h).to_string()
 }
 
-/// Every motion's frames as the player decodes them: `[motion][frame][position]`.
-pub fn decode_all(baked: &Baked) -> Result<Vec<Vec<Vec<[f32; 3]>>>> {
-    let traversal = Traversal::new(&baked.topology);
-    (0..baked.manifest.motions.len())
-        .into_par_iter()
-        .map(|m| Ok(baked.decode_motion(m, &traversal)?.into_iter().map(|f| f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()).collect()))
-        .collect()
+impl Baked {
+    /// Every motion's frames as the player decodes them: `[motion][frame][position]`, decoded
+    /// once per `Baked`.
+    pub fn frames(&self) -> Result<&[Vec<Vec<[f32; 3]>>]> {
+        if let Some(f) = self.frames.get() {
+            return Ok(f);
+        }
+        let traversal = Traversal::new(&self.topology);
+        let decoded = (0..self.manifest.motions.len())
+            .into_par_iter()
+            .map(|m| Ok(self.decode_motion(m, &traversal)?.into_iter().map(|f| f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()).collect()))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(self.frames.get_or_init(|| decoded))
+    }
 }
 
 pub fn report(baked: &Baked) -> Result<Report> {
@@ -176,7 +185,7 @@ pub fn report(baked: &Baked) -> Result<Report> {
     let (lo, hi) = m.bounds();
     let names: Vec<String> = m.motions.iter().map(|mo| mo.name.clone()).collect();
     let looping: Vec<bool> = m.motions.iter().map(|mo| mo.looping).collect();
-    let graph = crate::graph::metrics::figures(&m.graph, &names, &decode_all(baked)?, &looping);
+    let graph = crate::graph::metrics::figures(&m.graph, &names, baked.frames()?, &looping);
     Ok(Report {
         name: m.name.clone(),
         motions: m.motions.iter().map(|mo| MotionSummary { name: mo.name.clone(), frames: mo.frames, fps: mo.fps, looping: mo.looping }).collect(),
@@ -206,18 +215,16 @@ pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<
     if capture.motions.len() != m.motions.len() || capture.topology != baked.topology {
         return Err(BakeError::Invalid(format!("{}: the capture's motions or topology differ from the baked character's", baked.dir.display())));
     }
-    let traversal = Traversal::new(&baked.topology);
     let mut max_err = 0f64;
     let mut sse = 0f64;
     let mut n = 0u64;
-    for (mi, cm) in capture.motions.iter().enumerate() {
-        let decoded = baked.decode_motion(mi, &traversal)?;
+    for (decoded, cm) in baked.frames()?.iter().zip(&capture.motions) {
         if decoded.len() != cm.frames.len() {
             return Err(BakeError::Invalid(format!("motion '{}': {} frames baked, {} captured", cm.name, decoded.len(), cm.frames.len())));
         }
         for (d, c) in decoded.iter().zip(&cm.frames) {
             for (p, q) in c.iter().enumerate() {
-                let e2: f64 = (0..3).map(|a| (f64::from(d[p * 3 + a]) - f64::from(q[a])).powi(2)).sum();
+                let e2: f64 = (0..3).map(|a| (f64::from(d[p][a]) - f64::from(q[a])).powi(2)).sum();
                 max_err = max_err.max(e2.sqrt());
                 sse += e2;
                 n += 1;

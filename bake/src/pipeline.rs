@@ -134,8 +134,9 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
 
     // Textures: every source image is decoded once and gives every level.
     let t0 = Instant::now();
-    let first = capture.textures.first();
-    let sizes = levels::level_sizes(first.dimensions()?, &options.texture_levels);
+    let source_size = capture.textures.first().dimensions()?;
+    let sizes = levels::level_sizes(source_size, &options.texture_levels);
+    let per_frame = matches!(capture.textures, TextureSource::PerFrame(_));
     let images: Vec<&Image> = match &capture.textures {
         TextureSource::Shared(i) => vec![i],
         TextureSource::PerFrame(per) => per.iter().flatten().collect(),
@@ -153,7 +154,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         .par_iter()
         .map(|img| {
             let src = img.load()?;
-            if src.dimensions() != first.dimensions()? {
+            if src.dimensions() != source_size {
                 return Err(BakeError::Texture { path: img.describe(), message: "size differs from the first texture".into() });
             }
             let colours = if histogram { graph::histogram::sample_colours(&src, &uvs) } else { Vec::new() };
@@ -167,9 +168,8 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     stages.push(("textures", t0.elapsed()));
     // Per motion and frame; a shared texture gives every frame its one list.
     let colours: Option<Vec<Vec<Vec<[u8; 3]>>>> = histogram.then(|| {
-        let mut per_frame = encoded.iter().map(|(_, c)| c);
-        let shared = matches!(capture.textures, TextureSource::Shared(_));
-        capture.motions.iter().map(|m| (0..m.frames.len()).map(|_| if shared { encoded[0].1.clone() } else { per_frame.next().cloned().unwrap_or_default() }).collect()).collect()
+        let mut each = encoded.iter().map(|(_, c)| c);
+        capture.motions.iter().map(|m| (0..m.frames.len()).map(|_| if per_frame { each.next().cloned().unwrap_or_default() } else { encoded[0].1.clone() }).collect()).collect()
     });
     let encoded: Vec<Vec<Vec<u8>>> = encoded.into_iter().map(|(e, _)| e).collect();
     // Motion graph.
@@ -177,14 +177,11 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     let graph = graph::build_with(capture, &options.graph, colours.as_deref())?;
     stages.push(("graph", t0.elapsed()));
 
-
-
     // Writing: packs laid out motion by motion, then topology and manifest.
     let t0 = Instant::now();
     let staging = Staging::new(out)?;
     let mut geo_pack = PackBuilder { bytes: Vec::new(), index: 0 };
     let mut tex_packs: Vec<PackBuilder> = (0..sizes.len()).map(|i| PackBuilder { bytes: Vec::new(), index: (i + 1) as u16 }).collect();
-    let per_frame = matches!(capture.textures, TextureSource::PerFrame(_));
     let mut shared = Vec::new();
     if !per_frame {
         for (l, pack) in tex_packs.iter_mut().enumerate() {
