@@ -68,7 +68,7 @@ fn cache_control(path: &Path, policy: &CachePolicy) -> String {
 }
 
 /// Weak comparison of entity tags (section 8.8.3.2), for If-None-Match.
-fn weak_match(list: &str, tag: &str) -> bool {
+pub(crate) fn weak_match(list: &str, tag: &str) -> bool {
     let strip = |t: &str| t.trim().trim_start_matches("W/").to_string();
     list.split(',').any(|t| t.trim() == "*" || strip(t) == strip(tag))
 }

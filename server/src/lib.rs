@@ -157,7 +157,7 @@ async fn characters(State(cfg): State<AppState>, req: Request) -> Response<Body>
     };
     let body = serde_json::to_vec(&entries).unwrap_or_default();
     let tag = format!("\"{}\"", &blake3::hash(&body).to_hex()[..20]);
-    let mut r = if req.headers().get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok()).is_some_and(|v| v.split(',').any(|t| t.trim() == tag || t.trim() == "*")) {
+    let mut r = if req.headers().get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok()).is_some_and(|v| files::weak_match(v, &tag)) {
         let mut r = Response::new(Body::empty());
         *r.status_mut() = StatusCode::NOT_MODIFIED;
         r
