@@ -59,6 +59,9 @@ struct ServeArgs {
     /// Most connections served at once (more wait to be accepted).
     #[arg(long, env = "SURFCAST_MAX_CONNECTIONS", default_value_t = 1024)]
     max_connections: usize,
+    /// Threads serving connections, each with its own event loop; default one per core.
+    #[arg(long, env = "SURFCAST_THREADS")]
+    threads: Option<usize>,
 }
 
 #[derive(clap::Args)]
@@ -186,8 +189,8 @@ fn run(cli: Cli) -> Result<()> {
             let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
             tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr())).init();
             eprintln!("serving {} ({} characters) on http://{} (Ctrl-C stops)", a.root.display(), entries.len(), a.addr);
-            let rt = tokio::runtime::Runtime::new().context("starting the runtime")?;
-            rt.block_on(surfcast_server::run(a.addr, config)).with_context(|| format!("serving on {}", a.addr))?;
+            let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            surfcast_server::run(a.addr, config, threads).with_context(|| format!("serving on {}", a.addr))?;
             eprintln!("stopped");
         }
         Command::Synth(a) => {

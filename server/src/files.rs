@@ -1,13 +1,19 @@
 //! Serving a file: validators (RFC 9110 section 13), ranges (section 14), HEAD, content types
 //! and cache lifetimes.
 
-use std::io::SeekFrom;
 use std::path::Path;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use axum::body::Body;
 use axum::http::{HeaderMap, HeaderValue, Method, Response, StatusCode, header};
-use tokio::io::{AsyncReadExt, AsyncSeekExt};
+use std::pin::Pin;
+use std::sync::Arc;
+use std::task::{Context, Poll};
+
+use bytes::Bytes;
+use http_body::{Frame, SizeHint};
+
+use crate::path::{Opened, Root};
 
 use crate::range::{self, Ranges};
 
@@ -22,8 +28,7 @@ pub fn etag(meta: &std::fs::Metadata) -> String {
     let ino = std::os::unix::fs::MetadataExt::ino(meta);
     #[cfg(not(unix))]
     let ino = 0u64;
-    let h = blake3::hash(format!("{}:{mtime}:{ino}", meta.len()).as_bytes());
-    format!("\"{}\"", &h.to_hex()[..20])
+    format!("\"{:x}-{mtime:x}-{ino:x}\"", meta.len())
 }
 
 pub fn content_type(path: &Path) -> &'static str {
@@ -108,43 +113,52 @@ pub fn accepts(req: &HeaderMap, coding: &str) -> bool {
 /// The representation to send: a precompressed sibling (`file.br`, `file.gz`) the client
 /// accepts, or the file itself. A range request always gets the identity representation, so a
 /// range never addresses compressed bytes (section 14).
-fn representation(path: &Path, req: &HeaderMap) -> (std::path::PathBuf, Option<&'static str>) {
-    if compressible(path) && !req.contains_key(header::RANGE) {
+fn representation(opened: Opened, req: &HeaderMap, root: &Root) -> (Opened, Option<&'static str>) {
+    if compressible(&opened.path) && !req.contains_key(header::RANGE) {
         for (coding, ext) in [("br", "br"), ("gzip", "gz")] {
-            let mut name = path.as_os_str().to_owned();
+            if !accepts(req, coding) {
+                continue;
+            }
+            let Ok(rel) = opened.path.strip_prefix(root.path()) else { continue };
+            let mut name = rel.as_os_str().to_owned();
             name.push(format!(".{ext}"));
-            let sibling = std::path::PathBuf::from(name);
-            if accepts(req, coding) && sibling.is_file() {
+            if let Some(sibling) = root.open_beneath(Path::new(&name)).filter(|o| o.meta.is_file()) {
                 return (sibling, Some(coding));
             }
         }
     }
-    (path.to_path_buf(), None)
+    (opened, None)
 }
 
-/// GET or HEAD of the file at `path`.
-pub async fn serve(path: &Path, method: &Method, req: &HeaderMap, policy: &CachePolicy) -> Response<Body> {
-    let (file, coding) = representation(path, req);
-    let Ok(meta) = std::fs::metadata(&file) else { return not_found() };
+/// GET or HEAD of an opened file (its precompressed siblings are opened beneath `root` too).
+pub async fn serve(opened: Opened, root: &Root, method: &Method, req: &HeaderMap, policy: &CachePolicy) -> Response<Body> {
+    let path = opened.path.clone();
+    let path = path.as_path();
+    let (opened, coding) = representation(opened, req, root);
+    let meta = &opened.meta;
     let len = meta.len();
     let tag = etag(&meta);
     let modified = meta.modified().unwrap_or(SystemTime::UNIX_EPOCH);
     let last_modified = httpdate::fmt_http_date(modified);
     let mut headers = HeaderMap::new();
-    let set = |h: &mut HeaderMap, k: header::HeaderName, v: &str| {
-        if let Ok(v) = HeaderValue::from_str(v) {
+    // Values are moved into the map, not copied.
+    let set = |h: &mut HeaderMap, k: header::HeaderName, v: String| {
+        if let Ok(v) = HeaderValue::try_from(v) {
             h.insert(k, v);
         }
     };
-    set(&mut headers, header::ETAG, &tag);
-    set(&mut headers, header::LAST_MODIFIED, &last_modified);
-    set(&mut headers, header::CACHE_CONTROL, &cache_control(path, policy));
-    set(&mut headers, header::ACCEPT_RANGES, "bytes");
+    let fixed = |h: &mut HeaderMap, k: header::HeaderName, v: &'static str| {
+        h.insert(k, HeaderValue::from_static(v));
+    };
+    set(&mut headers, header::ETAG, tag.clone());
+    set(&mut headers, header::LAST_MODIFIED, last_modified.clone());
+    set(&mut headers, header::CACHE_CONTROL, cache_control(path, policy));
+    fixed(&mut headers, header::ACCEPT_RANGES, "bytes");
     if compressible(path) {
-        set(&mut headers, header::VARY, "Accept-Encoding");
+        fixed(&mut headers, header::VARY, "Accept-Encoding");
     }
     if let Some(c) = coding {
-        set(&mut headers, header::CONTENT_ENCODING, c);
+        fixed(&mut headers, header::CONTENT_ENCODING, c);
     }
 
     // Section 13.2.2: If-None-Match, else If-Modified-Since.
@@ -172,45 +186,49 @@ pub async fn serve(path: &Path, method: &Method, req: &HeaderMap, policy: &Cache
     let head = method == Method::HEAD;
     match ranges {
         Ranges::Unsatisfiable => {
-            set(&mut headers, header::CONTENT_RANGE, &format!("bytes */{len}"));
+            set(&mut headers, header::CONTENT_RANGE, format!("bytes */{len}"));
             with(StatusCode::RANGE_NOT_SATISFIABLE, headers, Body::empty())
         }
         Ranges::Partial(r) if r.len() == 1 => {
             let r = r[0].clone();
-            set(&mut headers, header::CONTENT_TYPE, content_type(path));
-            set(&mut headers, header::CONTENT_RANGE, &format!("bytes {}-{}/{len}", r.start, r.end - 1));
-            set(&mut headers, header::CONTENT_LENGTH, &(r.end - r.start).to_string());
-            let body = if head { Body::empty() } else { file_body(&file, r.start, r.end - r.start).await };
-            with(StatusCode::PARTIAL_CONTENT, headers, body)
+            fixed(&mut headers, header::CONTENT_TYPE, content_type(path));
+            set(&mut headers, header::CONTENT_RANGE, format!("bytes {}-{}/{len}", r.start, r.end - 1));
+            set(&mut headers, header::CONTENT_LENGTH, (r.end - r.start).to_string());
+            if head {
+                return with(StatusCode::PARTIAL_CONTENT, headers, Body::empty());
+            }
+            file_response(StatusCode::PARTIAL_CONTENT, headers, opened.file, r.start, r.end - r.start)
         }
         Ranges::Partial(r) if r.iter().map(|x| x.end - x.start).sum::<u64>() <= MAX_MULTIPART_BYTES => {
             // Section 14.6: multipart/byteranges.
-            let boundary = format!("surfcast-{}", &tag.trim_matches('"')[..12]);
+            // The entity tag never occurs inside the file's bytes' part headers, and is stable.
+            let boundary = format!("surfcast-{}", tag.trim_matches('"'));
             let ctype = content_type(path);
-            let mut body: Vec<u8> = Vec::new();
-            let mut handle = match tokio::fs::File::open(&file).await {
-                Ok(f) => f,
-                Err(_) => return not_found(),
-            };
-            for x in &r {
-                body.extend_from_slice(format!("--{boundary}\r\nContent-Type: {ctype}\r\nContent-Range: bytes {}-{}/{len}\r\n\r\n", x.start, x.end - 1).as_bytes());
-                let mut part = vec![0u8; (x.end - x.start) as usize];
-                if handle.seek(SeekFrom::Start(x.start)).await.is_err() || handle.read_exact(&mut part).await.is_err() {
-                    return plain(StatusCode::INTERNAL_SERVER_ERROR, "read error\n");
+            let parts: Vec<(String, std::ops::Range<u64>)> = r.iter().map(|x| (format!("--{boundary}\r\nContent-Type: {ctype}\r\nContent-Range: bytes {}-{}/{len}\r\n\r\n", x.start, x.end - 1), x.clone())).collect();
+            let file = opened.file;
+            let assembled = tokio::task::spawn_blocking(move || -> std::io::Result<Vec<u8>> {
+                let mut body = Vec::new();
+                for (head, x) in parts {
+                    body.extend_from_slice(head.as_bytes());
+                    body.extend_from_slice(&read_range(&file, x.start, x.end - x.start)?);
+                    body.extend_from_slice(b"\r\n");
                 }
-                body.extend_from_slice(&part);
-                body.extend_from_slice(b"\r\n");
-            }
+                Ok(body)
+            })
+            .await;
+            let Ok(Ok(mut body)) = assembled else { return plain(StatusCode::INTERNAL_SERVER_ERROR, "read error\n") };
             body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
-            set(&mut headers, header::CONTENT_TYPE, &format!("multipart/byteranges; boundary={boundary}"));
-            set(&mut headers, header::CONTENT_LENGTH, &body.len().to_string());
+            set(&mut headers, header::CONTENT_TYPE, format!("multipart/byteranges; boundary={boundary}"));
+            set(&mut headers, header::CONTENT_LENGTH, body.len().to_string());
             with(StatusCode::PARTIAL_CONTENT, headers, if head { Body::empty() } else { Body::from(body) })
         }
         _ => {
-            set(&mut headers, header::CONTENT_TYPE, content_type(path));
-            set(&mut headers, header::CONTENT_LENGTH, &len.to_string());
-            let body = if head { Body::empty() } else { file_body(&file, 0, len).await };
-            with(StatusCode::OK, headers, body)
+            fixed(&mut headers, header::CONTENT_TYPE, content_type(path));
+            set(&mut headers, header::CONTENT_LENGTH, len.to_string());
+            if head {
+                return with(StatusCode::OK, headers, Body::empty());
+            }
+            file_response(StatusCode::OK, headers, opened.file, 0, len)
         }
     }
 }
@@ -222,31 +240,61 @@ fn with(status: StatusCode, headers: HeaderMap, body: Body) -> Response<Body> {
     r
 }
 
-/// Bodies up to this size are read in one blocking call; larger ones are streamed.
-const READ_AT_ONCE: u64 = 1 << 20;
+/// A byte range of an open file, carried by a file response. The connection sends it with
+/// sendfile(2), straight from the page cache to the socket, as nginx does; anything else that
+/// consumes the response (the router tests, a middleware) reads it as an ordinary body.
+#[derive(Debug, Clone)]
+pub struct FileRegion {
+    pub file: Arc<std::fs::File>,
+    pub start: u64,
+    pub len: u64,
+}
 
-/// `count` bytes of the file from `start`: small ones read at once (one trip to the blocking
-/// pool instead of one per open, seek and read), larger ones streamed as they are read.
-async fn file_body(path: &Path, start: u64, count: u64) -> Body {
-    if count <= READ_AT_ONCE {
-        let path = path.to_path_buf();
-        let read = tokio::task::spawn_blocking(move || -> std::io::Result<Vec<u8>> {
-            use std::io::{Read, Seek};
-            let mut f = std::fs::File::open(path)?;
-            f.seek(SeekFrom::Start(start))?;
-            let mut buf = vec![0u8; count as usize];
-            f.read_exact(&mut buf)?;
-            Ok(buf)
-        })
-        .await;
-        return match read {
-            Ok(Ok(buf)) => Body::from(buf),
-            _ => Body::empty(),
-        };
+/// `count` bytes of `file` from `start` (positional read: the handle may be shared).
+fn read_range(file: &std::fs::File, start: u64, count: u64) -> std::io::Result<Vec<u8>> {
+    use std::os::unix::fs::FileExt;
+    let mut buf = vec![0u8; count as usize];
+    file.read_exact_at(&mut buf, start)?;
+    Ok(buf)
+}
+
+/// The body of a [`FileRegion`] read 64 KiB at a time. Reads happen where the body is polled:
+/// from the page cache they take microseconds, less than a trip to a thread pool.
+struct FileBody {
+    region: FileRegion,
+    sent: u64,
+}
+
+impl http_body::Body for FileBody {
+    type Data = Bytes;
+    type Error = std::io::Error;
+
+    fn poll_frame(self: Pin<&mut Self>, _cx: &mut Context<'_>) -> Poll<Option<Result<Frame<Bytes>, std::io::Error>>> {
+        let this = self.get_mut();
+        let left = this.region.len - this.sent;
+        if left == 0 {
+            return Poll::Ready(None);
+        }
+        let n = left.min(64 << 10);
+        Poll::Ready(Some(read_range(&this.region.file, this.region.start + this.sent, n).map(|buf| {
+            this.sent += n;
+            Frame::data(Bytes::from(buf))
+        })))
     }
-    let Ok(mut f) = tokio::fs::File::open(path).await else { return Body::empty() };
-    if f.seek(SeekFrom::Start(start)).await.is_err() {
-        return Body::empty();
+
+    fn is_end_stream(&self) -> bool {
+        self.sent == self.region.len
     }
-    Body::from_stream(tokio_util::io::ReaderStream::with_capacity(f.take(count), 64 << 10))
+
+    fn size_hint(&self) -> SizeHint {
+        SizeHint::with_exact(self.region.len - self.sent)
+    }
+}
+
+/// A response whose body is `count` bytes of `file` from `start`, marked with its region.
+fn file_response(status: StatusCode, headers: HeaderMap, file: std::fs::File, start: u64, count: u64) -> Response<Body> {
+    let region = FileRegion { file: Arc::new(file), start, len: count };
+    let mut r = with(status, headers, Body::new(FileBody { region: region.clone(), sent: 0 }));
+    r.extensions_mut().insert(region);
+    r
 }

@@ -7,8 +7,10 @@
 //! - [`range`]: the Range header (RFC 9110 section 14).
 //! - [`files`]: validators, ranges, HEAD, content types and cache lifetimes for one file.
 //! - [`metrics`]: the access log and `GET /metrics`.
+//! - `conn`: one HTTP/1.1 connection; file bodies go out with sendfile(2).
 
 pub mod catalog;
+mod conn;
 pub mod files;
 pub mod metrics;
 pub mod path;
@@ -76,14 +78,14 @@ impl Config {
 struct Shared {
     config: Config,
     metrics: metrics::Metrics,
-    /// The root with symlinks resolved, once (a root that does not exist yet serves nothing).
-    canonical_root: PathBuf,
+    /// The root, opened once.
+    site: path::Root,
 }
 
 impl Shared {
     fn new(config: Config) -> Self {
-        let canonical_root = config.root.canonicalize().unwrap_or_else(|_| config.root.clone());
-        Self { config, metrics: metrics::Metrics::default(), canonical_root }
+        let root = path::Root::new(&config.root);
+        Self { config, metrics: metrics::Metrics::default(), site: root }
     }
 }
 
@@ -106,9 +108,7 @@ fn router(state: AppState) -> Router {
         .route("/api/characters", get(characters))
         .route("/metrics", get(metrics_text))
         .fallback(file)
-        .layer(middleware::from_fn_with_state(state.clone(), cors))
-        .layer(middleware::from_fn_with_state(state.clone(), deadline))
-        .layer(middleware::from_fn_with_state(state.clone(), observe))
+        .layer(middleware::from_fn_with_state(state.clone(), around))
         .with_state(state)
 }
 
@@ -119,23 +119,27 @@ async fn metrics_text(State(s): State<AppState>) -> Response<Body> {
     r
 }
 
-/// The access log line and the counters, for every request.
-async fn observe(State(s): State<AppState>, req: Request, next: Next) -> Response<Body> {
+/// Around every request, in one layer: CORS, the request deadline, the access log line and
+/// the counters.
+async fn around(State(s): State<AppState>, req: Request, next: Next) -> Response<Body> {
     let started = std::time::Instant::now();
     let method = req.method().clone();
-    let path = req.uri().path().to_owned();
-    let range = req.headers().get(header::RANGE).and_then(|v| v.to_str().ok()).map(str::to_owned);
-    let res = next.run(req).await;
+    let is_range = req.headers().contains_key(header::RANGE);
+    // The line's fields are copied only when the access log is on.
+    let logged = tracing::enabled!(target: "surfcast::access", tracing::Level::INFO).then(|| (req.uri().path().to_owned(), req.headers().get(header::RANGE).and_then(|v| v.to_str().ok()).map(str::to_owned)));
+    let res = cors(&s, req, |req| deadline(&s, req, next)).await;
     let took = started.elapsed();
     let bytes = res.headers().get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
     let status = res.status().as_u16();
-    s.metrics.record(status, if method == Method::HEAD { 0 } else { bytes }, range.is_some(), took);
-    tracing::info!(target: "surfcast::access", %method, path, range = range.as_deref().unwrap_or("-"), status, bytes, micros = took.as_micros() as u64);
+    s.metrics.record(status, if method == Method::HEAD { 0 } else { bytes }, is_range, took);
+    if let Some((path, range)) = logged {
+        tracing::info!(target: "surfcast::access", %method, path, range = range.as_deref().unwrap_or("-"), status, bytes, micros = took.as_micros() as u64);
+    }
     res
 }
 
 /// A response head must be ready within the request timeout (503 otherwise, section 15.6.4).
-async fn deadline(State(cfg): State<AppState>, req: Request, next: Next) -> Response<Body> {
+async fn deadline(cfg: &Shared, req: Request, next: Next) -> Response<Body> {
     match tokio::time::timeout(cfg.limits.request_timeout, next.run(req)).await {
         Ok(r) => r,
         Err(_) => {
@@ -192,19 +196,19 @@ async fn file(State(cfg): State<AppState>, req: Request) -> Response<Body> {
         return r;
     }
     // The raw (still percent-encoded) path: decoding happens per segment in `path::resolve`.
-    match path::resolve_in(&cfg.root, &cfg.canonical_root, req.uri().path()) {
-        Some(p) => files::serve(&p, &method, req.headers(), &cfg.cache).await,
+    match path::open(&cfg.site, req.uri().path()) {
+        Some(opened) => files::serve(opened, &cfg.site, &method, req.headers(), &cfg.cache).await,
         None => files::not_found(),
     }
 }
 
 /// CORS (fetch standard): answers preflights and marks every response readable by the allowed
 /// origins, exposing the headers a range-requesting player needs.
-async fn cors(State(cfg): State<AppState>, req: Request, next: Next) -> Response<Body> {
-    let origin = req.headers().get(header::ORIGIN).and_then(|v| v.to_str().ok()).map(str::to_owned);
-    let allowed: Option<String> = match (&cfg.cors, &origin) {
-        (Cors::Any, _) => Some("*".into()),
-        (Cors::Only(list), Some(o)) if list.iter().any(|a| a == o) => Some(o.clone()),
+async fn cors<F: std::future::Future<Output = Response<Body>>>(cfg: &Shared, req: Request, inner: impl FnOnce(Request) -> F) -> Response<Body> {
+    let origin = req.headers().get(header::ORIGIN).and_then(|v| v.to_str().ok());
+    let allowed: Option<HeaderValue> = match (&cfg.cors, origin) {
+        (Cors::Any, _) => Some(HeaderValue::from_static("*")),
+        (Cors::Only(list), Some(o)) if list.iter().any(|a| a == o) => HeaderValue::from_str(o).ok(),
         _ => None,
     };
     let preflight = req.method() == Method::OPTIONS && req.headers().contains_key(header::ACCESS_CONTROL_REQUEST_METHOD);
@@ -217,10 +221,10 @@ async fn cors(State(cfg): State<AppState>, req: Request, next: Next) -> Response
         h.insert(header::ACCESS_CONTROL_MAX_AGE, HeaderValue::from_static("86400"));
         r
     } else {
-        next.run(req).await
+        inner(req).await
     };
     let h = res.headers_mut();
-    if let Some(a) = allowed.and_then(|a| HeaderValue::from_str(&a).ok()) {
+    if let Some(a) = allowed {
         h.insert(header::ACCESS_CONTROL_ALLOW_ORIGIN, a);
         h.insert(header::ACCESS_CONTROL_EXPOSE_HEADERS, HeaderValue::from_static("Content-Range, Content-Length, ETag, Accept-Ranges"));
     }
@@ -230,54 +234,110 @@ async fn cors(State(cfg): State<AppState>, req: Request, next: Next) -> Response
     res
 }
 
-/// Serves `config` on `addr` until SIGINT or SIGTERM, finishing requests in flight.
-pub async fn run(addr: SocketAddr, config: Config) -> std::io::Result<()> {
-    let listener = tokio::net::TcpListener::bind(addr).await?;
-    serve_listener(listener, config, shutdown_signal()).await
-}
-
-/// Serves on a bound listener until `shutdown` completes, then waits for open connections to
-/// finish their requests. HTTP/1.1 with the header timeout and size limit of `config.limits`;
-/// at most `max_connections` at once (the rest wait in the listen queue).
-pub async fn serve_listener(listener: tokio::net::TcpListener, config: Config, shutdown: impl std::future::Future<Output = ()>) -> std::io::Result<()> {
-    let limits = config.limits.clone();
-    let state: AppState = Arc::new(Shared::new(config));
-    let router = router(state.clone());
-    let graceful = hyper_util::server::graceful::GracefulShutdown::new();
-    let slots = Arc::new(tokio::sync::Semaphore::new(limits.max_connections.max(1)));
-    let mut shutdown = std::pin::pin!(shutdown);
-    loop {
-        let permit = tokio::select! {
-            p = slots.clone().acquire_owned() => match p { Ok(p) => p, Err(_) => break },
-            _ = &mut shutdown => break,
-        };
-        let (stream, _peer) = tokio::select! {
-            a = listener.accept() => match a {
-                Ok(a) => a,
-                Err(_) => {
-                    // Out of file descriptors and the like: wait a moment rather than spin.
-                    tokio::time::sleep(std::time::Duration::from_millis(50)).await;
-                    continue;
-                }
-            },
-            _ = &mut shutdown => break,
-        };
-        let service = hyper_util::service::TowerToHyperService::new(router.clone());
-        let mut builder = hyper::server::conn::http1::Builder::new();
-        builder.timer(hyper_util::rt::TokioTimer::new()).header_read_timeout(limits.header_timeout).max_buf_size(limits.max_header_bytes.max(8192));
-        let conn = builder.serve_connection(hyper_util::rt::TokioIo::new(stream), service);
-        let conn = graceful.watch(conn);
-        let counted = state.clone();
-        counted.metrics.connection(1);
-        tokio::spawn(async move {
-            let _ = conn.await;
-            counted.metrics.connection(-1);
-            drop(permit);
-        });
+/// Serves `config` on `addr` until SIGINT or SIGTERM, finishing requests in flight. One
+/// single-threaded event loop per thread (`threads`, at least 1), all accepting from the same
+/// listening socket, as nginx runs a worker per core: a connection stays on the thread that
+/// accepted it, so no request pays for waking another thread. Blocks until shut down.
+pub fn run(addr: SocketAddr, config: Config, threads: usize) -> std::io::Result<()> {
+    let listener = std::net::TcpListener::bind(addr)?;
+    listener.set_nonblocking(true)?;
+    let server = Server::new(config);
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let mut workers = Vec::new();
+    for i in 0..threads.max(1) {
+        let (listener, server, stop) = (listener.try_clone()?, server.clone(), stop_rx.clone());
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+        workers.push(std::thread::Builder::new().name(format!("surfcast-http-{i}")).spawn(move || {
+            runtime.block_on(async move {
+                let listener = tokio::net::TcpListener::from_std(listener)?;
+                server.accept_loop(listener, stop).await;
+                Ok::<(), std::io::Error>(())
+            })
+        })?);
     }
     drop(listener);
-    graceful.shutdown().await;
+    tokio::runtime::Builder::new_current_thread().enable_all().build()?.block_on(shutdown_signal());
+    let _ = stop_tx.send(true);
+    let mut result = Ok(());
+    for w in workers {
+        match w.join() {
+            Ok(r) => result = result.and(r),
+            Err(_) => result = Err(std::io::Error::other("a server thread panicked")),
+        }
+    }
+    result
+}
+
+/// Serves on a bound listener, on the current runtime, until `shutdown` completes, then waits
+/// for open connections to finish their requests.
+pub async fn serve_listener(listener: tokio::net::TcpListener, config: Config, shutdown: impl std::future::Future<Output = ()>) -> std::io::Result<()> {
+    let server = Server::new(config);
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let serving = server.accept_loop(listener, stop_rx);
+    let mut serving = std::pin::pin!(serving);
+    tokio::select! {
+        () = &mut serving => return Ok(()),
+        () = shutdown => {}
+    }
+    let _ = stop_tx.send(true);
+    serving.await;
     Ok(())
+}
+
+/// What every accepting thread shares: the state, the router and the connection slots.
+#[derive(Clone)]
+struct Server {
+    state: AppState,
+    router: Router,
+    limits: ServerLimits,
+    slots: Arc<tokio::sync::Semaphore>,
+}
+
+impl Server {
+    fn new(config: Config) -> Self {
+        let limits = config.limits.clone();
+        let state: AppState = Arc::new(Shared::new(config));
+        let slots = Arc::new(tokio::sync::Semaphore::new(limits.max_connections.clamp(1, tokio::sync::Semaphore::MAX_PERMITS)));
+        Self { router: router(state.clone()), state, limits, slots }
+    }
+
+    /// Accepts connections (at most `max_connections` open at once across all threads; the
+    /// rest wait in the listen queue) until `stop` turns true, then waits for the connections
+    /// this loop accepted: idle ones close at once, busy ones after the response in flight.
+    async fn accept_loop(&self, listener: tokio::net::TcpListener, mut stop: tokio::sync::watch::Receiver<bool>) {
+        let tracker = tokio_util::task::TaskTracker::new();
+        loop {
+            if *stop.borrow() {
+                break;
+            }
+            let permit = tokio::select! {
+                p = self.slots.clone().acquire_owned() => match p { Ok(p) => p, Err(_) => break },
+                _ = stop.changed() => continue,
+            };
+            let stream = tokio::select! {
+                a = listener.accept() => match a {
+                    Ok((stream, _peer)) => stream,
+                    Err(_) => {
+                        // Out of file descriptors and the like: wait a moment rather than spin.
+                        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+                        continue;
+                    }
+                },
+                _ = stop.changed() => continue,
+            };
+            let state = self.state.clone();
+            state.metrics.connection(1);
+            let (router, limits, stop) = (self.router.clone(), self.limits.clone(), stop.clone());
+            tracker.spawn(async move {
+                conn::serve(stream, router, limits, stop).await;
+                state.metrics.connection(-1);
+                drop(permit);
+            });
+        }
+        drop(listener);
+        tracker.close();
+        tracker.wait().await;
+    }
 }
 
 async fn shutdown_signal() {

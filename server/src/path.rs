@@ -3,17 +3,88 @@
 //! '.', which covers "..", dotfiles and bake's staging folders), and the resolved file, symlinks
 //! followed, must still lie inside the root.
 
+use std::os::fd::OwnedFd;
 use std::path::{Path, PathBuf};
+
+/// The site root: its canonical path, and a handle on the folder that files are opened
+/// beneath.
+#[derive(Debug)]
+pub struct Root {
+    path: PathBuf,
+    dir: Option<OwnedFd>,
+}
+
+impl Root {
+    /// The root as it is now (a root that does not exist yet serves nothing).
+    pub fn new(root: &Path) -> Self {
+        let path = root.canonicalize().unwrap_or_else(|_| root.to_path_buf());
+        let dir = rustix::fs::open(&path, rustix::fs::OFlags::PATH | rustix::fs::OFlags::DIRECTORY | rustix::fs::OFlags::CLOEXEC, rustix::fs::Mode::empty()).ok();
+        Self { path, dir }
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Opens `rel` (plain names only, see [`open`]) if it lies beneath the root. With
+    /// openat2(2) and RESOLVE_BENEATH the kernel refuses any symlink or name that leads out, in
+    /// the one call that opens the file; where openat2 is missing (Linux before 5.6, some
+    /// sandboxes) the path is resolved with realpath(3) and checked instead.
+    pub(crate) fn open_beneath(&self, rel: &Path) -> Option<Opened> {
+        use rustix::fs::{Mode, OFlags, ResolveFlags};
+        let path = self.path.join(rel);
+        if let Some(dir) = &self.dir {
+            match rustix::fs::openat2(dir, rel, OFlags::RDONLY | OFlags::CLOEXEC | OFlags::NOCTTY, Mode::empty(), ResolveFlags::BENEATH | ResolveFlags::NO_MAGICLINKS) {
+                Ok(fd) => {
+                    let file = std::fs::File::from(fd);
+                    let meta = file.metadata().ok()?;
+                    return Some(Opened { path, file, meta });
+                }
+                Err(e) if e == rustix::io::Errno::NOSYS || e == rustix::io::Errno::PERM => {}
+                Err(_) => return None,
+            }
+        }
+        let target = path.canonicalize().ok()?;
+        if !target.starts_with(&self.path) {
+            return None;
+        }
+        let file = std::fs::File::open(&target).ok()?;
+        let meta = file.metadata().ok()?;
+        Some(Opened { path, file, meta })
+    }
+}
 
 /// The file a URL path names, or None (answered 404 whatever the reason).
 pub fn resolve(root: &Path, url_path: &str) -> Option<PathBuf> {
-    resolve_in(root, &root.canonicalize().ok()?, url_path)
+    open(&Root::new(root), url_path).map(|o| o.path)
 }
 
-/// As `resolve`, with the root's canonical form computed once by the caller.
-pub fn resolve_in(root: &Path, canonical_root: &Path, url_path: &str) -> Option<PathBuf> {
+/// A file opened for serving, with its metadata read from the open handle (so the two always
+/// describe the same file, even while bake replaces it). `path` is the path asked for, under
+/// the root's canonical path.
+#[derive(Debug)]
+pub struct Opened {
+    pub path: PathBuf,
+    pub file: std::fs::File,
+    pub meta: std::fs::Metadata,
+}
+
+/// Opens the file a URL path names (a folder's `index.html` for a folder), or None.
+pub fn open(root: &Root, url_path: &str) -> Option<Opened> {
+    let rel = relative(url_path)?;
+    let opened = root.open_beneath(&rel)?;
+    if opened.meta.is_dir() {
+        // No directory listings: a folder is its index.html or nothing.
+        let index = root.open_beneath(&rel.join("index.html"))?;
+        return index.meta.is_file().then_some(index);
+    }
+    opened.meta.is_file().then_some(opened)
+}
+
+/// The relative path a URL path names, each segment percent-decoded and a plain name.
+fn relative(url_path: &str) -> Option<PathBuf> {
     let rel = url_path.strip_prefix('/')?;
-    let mut out = root.to_path_buf();
+    let mut out = PathBuf::new();
     let segments: Vec<&str> = rel.split('/').collect();
     for (i, seg) in segments.iter().enumerate() {
         if seg.is_empty() {
@@ -29,17 +100,10 @@ pub fn resolve_in(root: &Path, canonical_root: &Path, url_path: &str) -> Option<
         }
         out.push(decoded.as_ref());
     }
-    let mut target = out.canonicalize().ok()?;
-    if !target.starts_with(canonical_root) {
-        return None;
+    if out.as_os_str().is_empty() {
+        out.push(".");
     }
-    if target.is_dir() {
-        target = target.join("index.html");
-        if !target.is_file() {
-            return None; // no directory listings
-        }
-    }
-    target.is_file().then_some(target)
+    Some(out)
 }
 
 #[cfg(test)]

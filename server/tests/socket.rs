@@ -59,7 +59,7 @@ async fn slowloris_client_is_dropped_while_others_are_served() {
     let (status, body) = request(addr, "/", "").await;
     assert!(status.contains("200"), "{status}");
     assert_eq!(body, b"<!doctype html>");
-    // The slow one is cut off after the header timeout: end of stream (hyper may send a 408 first).
+    // The slow one is cut off after the header timeout: end of stream (or a 408 first).
     let mut buf = Vec::new();
     let started = std::time::Instant::now();
     let read = tokio::time::timeout(Duration::from_secs(5), slow.read_to_end(&mut buf)).await;
@@ -145,6 +145,132 @@ async fn bounded_load_with_a_slowloris_alongside() {
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     assert_eq!(open, 1, "connections left open");
+    stop.send(()).expect("stop");
+    task.await.expect("join").expect("served");
+}
+
+/// Reads one response (head and a Content-Length body) from `s`, leaving the rest.
+async fn read_response(s: &mut TcpStream, pending: &mut Vec<u8>) -> (String, Vec<u8>) {
+    loop {
+        if let Some(split) = pending.windows(4).position(|w| w == b"\r\n\r\n") {
+            let head = String::from_utf8_lossy(&pending[..split]).into_owned();
+            let len: usize = head.lines().find_map(|l| l.to_ascii_lowercase().strip_prefix("content-length:").map(|v| v.trim().parse().expect("length"))).unwrap_or(0);
+            while pending.len() < split + 4 + len {
+                let mut chunk = vec![0u8; 65536];
+                let n = tokio::time::timeout(Duration::from_secs(10), s.read(&mut chunk)).await.expect("in time").expect("read");
+                assert!(n > 0, "closed mid-body");
+                pending.extend_from_slice(&chunk[..n]);
+            }
+            let body = pending[split + 4..split + 4 + len].to_vec();
+            pending.drain(..split + 4 + len);
+            return (head, body);
+        }
+        let mut chunk = vec![0u8; 65536];
+        let n = tokio::time::timeout(Duration::from_secs(10), s.read(&mut chunk)).await.expect("in time").expect("read");
+        assert!(n > 0, "closed before a response");
+        pending.extend_from_slice(&chunk[..n]);
+    }
+}
+
+#[tokio::test]
+async fn keep_alive_and_pipelined_requests_are_answered_in_order() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let data: Vec<u8> = (0..200_000u32).map(|i| (i % 251) as u8).collect();
+    std::fs::write(tmp.path().join("pack.0123456789abcdef.pack"), &data).expect("write");
+    std::fs::write(tmp.path().join("index.html"), b"<!doctype html>").expect("write");
+    let (addr, stop, task) = start(tmp.path(), ServerLimits::default()).await;
+    let mut s = TcpStream::connect(addr).await.expect("connect");
+    // Three requests in one write: a range, a whole small file, a range again; then a
+    // request with a small body (read and discarded) and one more.
+    s.write_all(b"GET /pack.0123456789abcdef.pack HTTP/1.1\r\nHost: t\r\nRange: bytes=10-19\r\n\r\nGET / HTTP/1.1\r\nHost: t\r\n\r\nGET /pack.0123456789abcdef.pack HTTP/1.1\r\nHost: t\r\nRange: bytes=-5\r\n\r\nGET / HTTP/1.1\r\nHost: t\r\nContent-Length: 5\r\n\r\nhelloGET /api/characters HTTP/1.1\r\nHost: t\r\n\r\n").await.expect("write");
+    let mut pending = Vec::new();
+    let (h1, b1) = read_response(&mut s, &mut pending).await;
+    assert!(h1.starts_with("HTTP/1.1 206"), "{h1}");
+    assert_eq!(b1, data[10..20]);
+    let (h2, b2) = read_response(&mut s, &mut pending).await;
+    assert!(h2.starts_with("HTTP/1.1 200"), "{h2}");
+    assert!(h2.to_ascii_lowercase().contains("\r\ndate: "), "a Date header: {h2}");
+    assert_eq!(b2, b"<!doctype html>");
+    let (h3, b3) = read_response(&mut s, &mut pending).await;
+    assert!(h3.starts_with("HTTP/1.1 206"), "{h3}");
+    assert_eq!(b3, data[data.len() - 5..]);
+    let (h4, b4) = read_response(&mut s, &mut pending).await;
+    assert!(h4.starts_with("HTTP/1.1 200"), "{h4}");
+    assert_eq!(b4, b"<!doctype html>");
+    let (h5, b5) = read_response(&mut s, &mut pending).await;
+    assert!(h5.starts_with("HTTP/1.1 200"), "{h5}");
+    assert_eq!(b5, b"[]");
+    // The whole file over the same connection, then a 304 (no body) and a HEAD (no body).
+    let tag = h1.lines().find_map(|l| l.strip_prefix("etag: ")).expect("etag").to_string();
+    s.write_all(format!("GET /pack.0123456789abcdef.pack HTTP/1.1\r\nHost: t\r\n\r\nGET /pack.0123456789abcdef.pack HTTP/1.1\r\nHost: t\r\nIf-None-Match: {tag}\r\n\r\nHEAD /pack.0123456789abcdef.pack HTTP/1.1\r\nHost: t\r\n\r\nGET / HTTP/1.1\r\nHost: t\r\n\r\n").as_bytes()).await.expect("write");
+    let (h6, b6) = read_response(&mut s, &mut pending).await;
+    assert!(h6.starts_with("HTTP/1.1 200"), "{h6}");
+    assert_eq!(b6, data);
+    let (h7, b7) = read_response(&mut s, &mut pending).await;
+    assert!(h7.starts_with("HTTP/1.1 304"), "{h7}");
+    assert!(b7.is_empty());
+    // A HEAD response announces the length but sends no body: read only its head.
+    let split = loop {
+        if let Some(p) = pending.windows(4).position(|w| w == b"\r\n\r\n") {
+            break p;
+        }
+        let mut chunk = vec![0u8; 4096];
+        let n = s.read(&mut chunk).await.expect("read");
+        assert!(n > 0);
+        pending.extend_from_slice(&chunk[..n]);
+    };
+    let h8 = String::from_utf8_lossy(&pending[..split]).into_owned();
+    assert!(h8.contains("content-length: 200000"), "{h8}");
+    pending.drain(..split + 4);
+    let (h9, b9) = read_response(&mut s, &mut pending).await;
+    assert!(h9.starts_with("HTTP/1.1 200"), "the response after HEAD is intact: {h9}");
+    assert_eq!(b9, b"<!doctype html>");
+    stop.send(()).expect("stop");
+    // Shutting down closes the idle keep-alive connection and the server returns.
+    let mut rest = Vec::new();
+    tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut rest)).await.expect("closed on shutdown").expect("read");
+    assert!(rest.is_empty());
+    tokio::time::timeout(Duration::from_secs(5), task).await.expect("stopped").expect("join").expect("served");
+}
+
+#[tokio::test]
+async fn http_1_0_closes_and_request_bodies_with_a_transfer_coding_are_refused() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    std::fs::write(tmp.path().join("index.html"), b"<!doctype html>").expect("write");
+    let (addr, stop, task) = start(tmp.path(), ServerLimits::default()).await;
+    for (request, status) in [("GET / HTTP/1.0\r\n\r\n", "HTTP/1.1 200"), ("POST / HTTP/1.1\r\nHost: t\r\nTransfer-Encoding: chunked\r\n\r\n5\r\nhello\r\n0\r\n\r\n", "HTTP/1.1 501"), ("GET / HTTP/1.1\r\nHost: t\r\nContent-Length: 999999999\r\n\r\n", "HTTP/1.1 413"), ("GARBAGE\r\n\r\n", "HTTP/1.1 400")] {
+        let mut s = TcpStream::connect(addr).await.expect("connect");
+        s.write_all(request.as_bytes()).await.expect("write");
+        let mut buf = Vec::new();
+        tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut buf)).await.expect("the server closes").expect("read");
+        let text = String::from_utf8_lossy(&buf);
+        assert!(text.starts_with(status), "{request:?}: {text}");
+    }
+    stop.send(()).expect("stop");
+    task.await.expect("join").expect("served");
+}
+
+#[tokio::test]
+async fn a_client_that_stops_reading_is_dropped_after_the_request_timeout() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    std::fs::write(tmp.path().join("big.0123456789abcdef.pack"), vec![7u8; 64 << 20]).expect("write");
+    let limits = ServerLimits { request_timeout: Duration::from_millis(500), ..ServerLimits::default() };
+    let (addr, stop, task) = start(tmp.path(), limits).await;
+    let mut stuck = TcpStream::connect(addr).await.expect("connect");
+    stuck.write_all(b"GET /big.0123456789abcdef.pack HTTP/1.1\r\nHost: t\r\n\r\n").await.expect("write");
+    // Never read: the socket buffers fill, the server waits 0.5 s for progress, then gives up.
+    let mut open = i64::MAX;
+    for _ in 0..60 {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let (_, metrics) = request(addr, "/metrics", "").await;
+        let text = String::from_utf8_lossy(&metrics);
+        open = text.lines().find_map(|l| l.strip_prefix("surfcast_http_open_connections ")).and_then(|v| v.parse().ok()).expect("gauge");
+        if open == 1 {
+            break;
+        }
+    }
+    assert_eq!(open, 1, "the stuck client is still connected");
+    drop(stuck);
     stop.send(()).expect("stop");
     task.await.expect("join").expect("served");
 }

@@ -1,6 +1,7 @@
 //! `cargo xtask bench server`: surfcast's server against nginx on the same files, side by side
 //! in one run on loopback: random 64 KiB range requests from wrk (64 connections), requests/s
-//! and p99 latency for each, and surfcast's resident size across repeated rounds.
+//! and p99 latency for each, the CPU time each server spends per request, and surfcast's
+//! resident size across the rounds and a longer soak (`--soak SECONDS`, default 120).
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -64,11 +65,36 @@ fn wrk(port: u16, script: &Path, seconds: u32) -> Result<(f64, f64)> {
     Ok((rps, ms))
 }
 
+/// CPU time (user + system, in clock ticks of 10 ms) of a process and all its threads.
+fn cpu_ticks(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).ok().and_then(|s| {
+        // Fields after the parenthesised command name; utime and stime are the 14th and 15th.
+        let rest = &s[s.rfind(')')? + 2..];
+        let f: Vec<&str> = rest.split(' ').collect();
+        Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+    }).unwrap_or(0)
+}
+
+/// The pids that serve for a server: surfcast itself, nginx's worker processes.
+fn serving_pids(pid: u32, name: &str) -> Vec<u32> {
+    if name == "nginx" {
+        let children = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
+        children.split_whitespace().filter_map(|p| p.parse().ok()).collect()
+    } else {
+        vec![pid]
+    }
+}
+
 fn rss_kib(pid: u32) -> u64 {
     std::fs::read_to_string(format!("/proc/{pid}/status")).ok().and_then(|s| s.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())).unwrap_or(0)
 }
 
-pub fn run_server_bench(root: &Path) -> Result<()> {
+pub fn run_server_bench(root: &Path, args: &[String]) -> Result<()> {
+    let soak: u32 = match args {
+        [] => 120,
+        [flag, secs] if flag == "--soak" => secs.parse().context("--soak takes whole seconds")?,
+        _ => bail!("usage: cargo xtask bench server [--soak SECONDS]"),
+    };
     ensure_tools()?;
     let bin = surfcast_binary(root)?;
     let work = root.join("target/bench/server");
@@ -105,18 +131,32 @@ pub fn run_server_bench(root: &Path) -> Result<()> {
     let mut rss = vec![rss_kib(pid)];
     for round in 0..ROUNDS {
         // Alternate who goes first so that neither always gets the warmer machine.
-        let order: [(&str, u16); 2] = if round % 2 == 0 { [("surfcast", 18080), ("nginx", 18081)] } else { [("nginx", 18081), ("surfcast", 18080)] };
-        for (name, port) in order {
+        let order: [(&str, u16, u32); 2] = if round % 2 == 0 { [("surfcast", 18080, pid), ("nginx", 18081, nginx.0.id())] } else { [("nginx", 18081, nginx.0.id()), ("surfcast", 18080, pid)] };
+        for (name, port, owner) in order {
+            let pids = serving_pids(owner, name);
+            let before: u64 = pids.iter().map(|&p| cpu_ticks(p)).sum();
             let (rps, p99) = wrk(port, &script, 10)?;
-            rows.push((name, rps, p99));
+            let ticks = pids.iter().map(|&p| cpu_ticks(p)).sum::<u64>() - before;
+            // Ticks are 10 ms; requests = rps x 10 s.
+            let cpu_us = ticks as f64 * 10_000.0 / (rps * 10.0);
+            rows.push((name, rps, p99, cpu_us));
         }
         rss.push(rss_kib(pid));
+    }
+    // The soak: surfcast alone under the same load, its resident size sampled every 30 s.
+    let mut soak_rss = Vec::new();
+    let mut left = soak;
+    while left > 0 {
+        let slice = left.min(30);
+        wrk(18080, &script, slice)?;
+        soak_rss.push(rss_kib(pid));
+        left -= slice;
     }
     // nginx's workers outlive a killed master: ask it to stop.
     let _ = Command::new("nginx").arg("-c").arg(&conf).args(["-s", "stop"]).stderr(Stdio::null()).status();
     drop(nginx);
     drop(surfcast);
-    let median = |name: &str, pick: fn(&(&str, f64, f64)) -> f64| {
+    let median = |name: &str, pick: fn(&(&str, f64, f64, f64)) -> f64| {
         let mut v: Vec<f64> = rows.iter().filter(|r| r.0 == name).map(pick).collect();
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
@@ -127,8 +167,18 @@ pub fn run_server_bench(root: &Path) -> Result<()> {
     println!("  surfcast: {s_rps:.0} requests/s, p99 {s_p99:.2} ms");
     println!("  nginx:    {n_rps:.0} requests/s, p99 {n_p99:.2} ms");
     println!("  ratio: {:.2}x nginx's requests/s (target >= 1.0), p99 {:.2}x nginx's (target <= 1.0)", s_rps / n_rps, s_p99 / n_p99);
+    let (s_cpu, n_cpu) = (median("surfcast", |r| r.3), median("nginx", |r| r.3));
+    println!("  CPU time per request: surfcast {s_cpu:.1} us, nginx {n_cpu:.1} us ({:.2}x)", s_cpu / n_cpu);
     println!("  surfcast resident size by round (KiB): {rss:?}");
-    let report = json!({ "surfcast": { "rps": s_rps, "p99_ms": s_p99 }, "nginx": { "rps": n_rps, "p99_ms": n_p99 }, "rss_kib": rss, "rounds": rows.iter().map(|r| json!({ "server": r.0, "rps": r.1, "p99_ms": r.2 })).collect::<Vec<_>>() });
+    // Flatness: the spread of the samples after the first loaded round, against their least.
+    let loaded: Vec<u64> = rss.iter().skip(1).chain(&soak_rss).copied().collect();
+    let (lo, hi) = (loaded.iter().copied().min().unwrap_or(0), loaded.iter().copied().max().unwrap_or(0));
+    let spread = if lo > 0 { (hi - lo) as f64 / lo as f64 * 100.0 } else { 0.0 };
+    if soak > 0 {
+        println!("  soak: {soak} s more of the same load on surfcast alone, resident size every 30 s (KiB): {soak_rss:?}");
+    }
+    println!("  resident size under load: {lo}..{hi} KiB, spread {spread:.1}% (target <= 10%)");
+    let report = json!({ "surfcast": { "rps": s_rps, "p99_ms": s_p99, "cpu_us_per_request": s_cpu }, "nginx": { "rps": n_rps, "p99_ms": n_p99, "cpu_us_per_request": n_cpu }, "rss_kib": rss, "soak_seconds": soak, "soak_rss_kib": soak_rss, "rss_spread_percent": spread, "rounds": rows.iter().map(|r| json!({ "server": r.0, "rps": r.1, "p99_ms": r.2, "cpu_us_per_request": r.3 })).collect::<Vec<_>>() });
     std::fs::write(work.join("report.json"), serde_json::to_string_pretty(&report)?)?;
     Ok(())
 }

@@ -20,10 +20,10 @@ fn main() -> Result<()> {
     match args.first().map(String::as_str) {
         Some("test") => test(&root),
         Some("demo") => demo(&root, &args[1..]),
-        Some("bench") if args.get(1).map(String::as_str) == Some("server") => bench_server::run_server_bench(&root),
+        Some("bench") if args.get(1).map(String::as_str) == Some("server") => bench_server::run_server_bench(&root, &args[2..]),
         Some("bench") => bench::run(&root, &args[1..]),
         _ => {
-            eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | bench [--quick] | bench server>");
+            eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | bench [--quick] | bench server [--soak SECONDS]>");
             bail!("unknown or missing step")
         }
     }
