@@ -7,4 +7,5 @@
 //! The engine (motion graph traversal), renderer (wgpu) and web glue (the only code that touches
 //! wasm-bindgen / web-sys) come as their own modules.
 
+pub mod engine;
 pub mod stream;
