@@ -28,6 +28,101 @@ enum Command {
     Inspect(InspectArgs),
     /// Serve a site (baked characters under SITE/characters/, the player's files) over HTTP.
     Serve(ServeArgs),
+    /// Play a character headless from a server, over a modelled link on a virtual clock.
+    Play(PlayArgs),
+}
+
+#[derive(clap::Args)]
+struct PlayArgs {
+    /// The character's folder on a server, e.g. http://127.0.0.1:8080/characters/dan/
+    url: String,
+    /// Link bandwidth: a number with kbit, mbit or gbit (per second), or kB, MB (bytes per second).
+    #[arg(long, default_value = "8mbit", value_parser = parse_bandwidth)]
+    bandwidth: f64,
+    /// Round-trip time per request, e.g. 50ms or 0.05s.
+    #[arg(long, default_value = "50ms", value_parser = parse_seconds)]
+    rtt: f64,
+    /// A script of timed actions: `TIME request MOTION`, `TIME parameter NODE VALUE`, `TIME sequence A,B,C`.
+    #[arg(long, conflicts_with = "random")]
+    script: Option<PathBuf>,
+    /// A random session from this seed: a request every 2-5 s.
+    #[arg(long)]
+    random: Option<u64>,
+    /// How long to play after the first frame, e.g. 120s or 2m.
+    #[arg(long, default_value = "120s", value_parser = parse_seconds)]
+    duration: f64,
+    /// stream: along the likely paths, first frame as soon as it is in; download-all: everything first (the paper's client).
+    #[arg(long, default_value = "stream", value_parser = ["stream", "download-all"])]
+    policy: String,
+    /// Most bytes of chunks held, e.g. 256MB.
+    #[arg(long, default_value = "256MB", value_parser = parse_bytes)]
+    memory_budget: u64,
+    /// Print the report as one JSON object.
+    #[arg(long)]
+    json: bool,
+    /// Write the fetch log and the playback log to FILE as JSON lines.
+    #[arg(long)]
+    log: Option<PathBuf>,
+}
+
+/// "8mbit" -> bytes per second.
+fn parse_bandwidth(s: &str) -> Result<f64, String> {
+    let t = s.trim().to_ascii_lowercase();
+    let t = t.trim_end_matches("/s").trim_end_matches("ps");
+    let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let n: f64 = num.parse().map_err(|_| format!("{s}: expected a number with a unit, e.g. 8mbit"))?;
+    let factor = match unit.trim() {
+        "kbit" => 1e3 / 8.0,
+        "mbit" => 1e6 / 8.0,
+        "gbit" => 1e9 / 8.0,
+        "kb" => 1e3,
+        "mb" => 1e6,
+        "b" | "" => 1.0,
+        other => return Err(format!("{s}: unknown unit {other:?} (kbit, mbit, gbit, kB, MB)")),
+    };
+    if n <= 0.0 || !n.is_finite() {
+        return Err(format!("{s}: must be more than zero"));
+    }
+    Ok(n * factor)
+}
+
+/// "50ms", "2m", "120s", "0.5" -> seconds.
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    let t = s.trim();
+    let (num, factor) = if let Some(n) = t.strip_suffix("ms") {
+        (n, 0.001)
+    } else if let Some(n) = t.strip_suffix('s') {
+        (n, 1.0)
+    } else if let Some(n) = t.strip_suffix('m') {
+        (n, 60.0)
+    } else {
+        (t, 1.0)
+    };
+    let n: f64 = num.trim().parse().map_err(|_| format!("{s}: expected a time such as 50ms, 120s or 2m"))?;
+    if n < 0.0 || !n.is_finite() {
+        return Err(format!("{s}: must not be negative"));
+    }
+    Ok(n * factor)
+}
+
+/// "256MB", "1GB", "500kB", "1000" -> bytes.
+fn parse_bytes(s: &str) -> Result<u64, String> {
+    let t = s.trim().to_ascii_lowercase();
+    let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let n: f64 = num.parse().map_err(|_| format!("{s}: expected a size such as 256MB"))?;
+    let factor = match unit.trim() {
+        "" | "b" => 1.0,
+        "kb" => 1e3,
+        "mb" => 1e6,
+        "gb" => 1e9,
+        "kib" => 1024.0,
+        "mib" => 1024.0 * 1024.0,
+        "gib" => 1024.0 * 1024.0 * 1024.0,
+        other => return Err(format!("{s}: unknown unit {other:?} (kB, MB, GB, KiB, MiB, GiB)")),
+    };
+    Ok((n * factor) as u64)
 }
 
 #[derive(clap::Args)]
@@ -193,6 +288,7 @@ fn run(cli: Cli) -> Result<()> {
             surfcast_server::run(a.addr, config, threads).with_context(|| format!("serving on {}", a.addr))?;
             eprintln!("stopped");
         }
+        Command::Play(a) => play(a)?,
         Command::Synth(a) => {
             let mut o = SynthOptions::new(a.preset, a.scale);
             o.seed = a.seed;
@@ -325,3 +421,53 @@ fn print_report(r: &inspect::Report) {
     }
 }
 
+fn play(a: PlayArgs) -> Result<()> {
+    use surfcast_play::{HttpSource, Input, LinkConfig, SessionConfig};
+    let base = surfcast_play::BaseUrl::parse(&a.url)?;
+    let input = match (&a.script, a.random) {
+        (Some(path), _) => Input::Script(surfcast_play::parse_script(&std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?).with_context(|| format!("{}", path.display()))?),
+        (None, Some(seed)) => Input::Random { seed },
+        (None, None) => Input::Script(Vec::new()),
+    };
+    let policy = if a.policy == "download-all" { surfcast_client::stream::Policy::DownloadAll } else { surfcast_client::stream::Policy::Stream };
+    let config = SessionConfig {
+        link: LinkConfig { bytes_per_s: a.bandwidth, rtt_s: a.rtt },
+        input,
+        duration_s: a.duration,
+        stream: surfcast_client::stream::StreamConfig { policy, memory_budget: a.memory_budget, ..Default::default() },
+    };
+    let source = HttpSource { base, timeout: std::time::Duration::from_secs(10) };
+    let (report, logs) = surfcast_play::run(source, &config).with_context(|| format!("playing {}", a.url))?;
+    if let Some(path) = &a.log {
+        let mut out = String::new();
+        for f in &logs.fetches {
+            out.push_str(&serde_json::to_string(&serde_json::json!({ "log": "fetch", "t": f.t, "id": f.id, "event": f.event, "path": f.path, "start": f.start, "end": f.end, "detail": f.detail }))?);
+            out.push('\n');
+        }
+        for (t, e) in &logs.events {
+            out.push_str(&serde_json::to_string(&serde_json::json!({ "log": "engine", "t": t, "event": format!("{e:?}") }))?);
+            out.push('\n');
+        }
+        for f in &logs.frames {
+            out.push_str(&serde_json::to_string(&serde_json::json!({ "log": "frame", "t": f.t, "tick": f.tick, "samples": f.samples }))?);
+            out.push('\n');
+        }
+        std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    let mb = |b: u64| b as f64 / 1e6;
+    println!("{} ({}) over {:.1} Mbit/s, {:.0} ms round trip, {:.0} s of play:", report.character, report.policy, report.bandwidth_bytes_per_s * 8.0 / 1e6, report.rtt_ms, report.duration_s);
+    match report.ttff_ms {
+        Some(t) => println!("  first frame after {t:.0} ms"),
+        None => println!("  no frame could be drawn"),
+    }
+    println!("  {} frames played, {} stalls ({:.0} ms)", report.frames_played, report.stalls, report.stall_ms);
+    println!("  {:.2} MB fetched in {} requests (geometry {:.2} MB, textures {:.2} MB); cache peak {:.1} MB", mb(report.bytes.total), report.requests, mb(report.bytes.geometry), mb(report.bytes.texture), mb(report.peak_cache_bytes));
+    let l = &report.transition_latency_ms;
+    println!("  transition latency: mean {:.0} ms, p95 {:.0} ms, max {:.0} ms over {} requests (ideal mean {:.0} ms)", l.mean, l.p95, l.max, l.count, report.ideal_transition_latency_ms.mean);
+    println!("  texture levels drawn (best first): {:?}; refetched {} bad chunks, {} failed fetches", report.texture_level_histogram, report.refetches, report.failures);
+    Ok(())
+}

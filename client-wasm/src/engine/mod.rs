@@ -193,6 +193,12 @@ impl Engine {
         self.note(Event::Parameter { node, value: v });
     }
 
+    /// What `step` would draw now, without moving on (the player checks that it is loaded).
+    pub fn peek(&mut self) -> Tick {
+        self.decide();
+        self.output()
+    }
+
     /// Plays one display frame: what to draw now; then the engine moves on a frame.
     pub fn step(&mut self) -> Tick {
         self.decide();
@@ -430,14 +436,35 @@ impl Engine {
         let mut ahead = self.shadow();
         let mut seen_edges: Vec<(u16, u16)> = Vec::new();
         for i in 0..horizon {
-            if let State::Play { motion, frame } = ahead.state {
+            // Where the engine could leave from at this frame: the motion playing, or in a
+            // parametric node every member at the current phase (a parameter change may bring
+            // any of them in, and any may be the exit).
+            let from: Vec<(u16, u32, u32)> = match &ahead.state {
+                State::Play { motion, frame } => vec![(*motion, *frame, 0)],
+                State::Param { node, phase, .. } => {
+                    let p = &self.graph.parametric[*node];
+                    let members: Vec<(u16, u32, u32)> = p.motions.iter().zip(&p.phase).map(|(&m, ph)| (m, frame_at_phase(ph, *phase), self.graph.motions[usize::from(m)].fps.max(1.0) as u32)).collect();
+                    if i % window.max(1) == 0 {
+                        let share = 0.5 / members.len() as f32;
+                        for &(m, f, _) in &members {
+                            let frames = self.graph.motions[usize::from(m)].frames;
+                            for k in 0..window {
+                                needs.push(Need { motion: m, frame: (f + k) % frames, ticks_ahead: i + k, likelihood: share });
+                            }
+                        }
+                    }
+                    members
+                }
+                State::Blend { .. } => Vec::new(),
+            };
+            for (motion, frame, delay) in from {
                 let edges = &self.graph.out[usize::from(motion)];
                 let share = 0.5 / (edges.len().max(1) as f32);
                 for (to, _) in edges {
                     if seen_edges.contains(&(motion, *to)) {
                         continue;
                     }
-                    if let Some((d, t)) = ahead.soonest(motion, *to, frame) {
+                    if let Some((d, t)) = ahead.soonest(motion, *to, frame + delay) {
                         seen_edges.push((motion, *to));
                         let l = u32::from(t.half_window);
                         let first = t.to_frame - l;
@@ -447,7 +474,7 @@ impl Engine {
                             if frame >= frames {
                                 break;
                             }
-                            needs.push(Need { motion: *to, frame, ticks_ahead: i + d + k, likelihood: share });
+                            needs.push(Need { motion: *to, frame, ticks_ahead: i + delay + d + k, likelihood: share });
                         }
                     }
                 }
