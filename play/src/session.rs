@@ -121,8 +121,8 @@ pub struct Logs {
     pub frames: Vec<PlayedFrame>,
     /// The engine's events with the virtual time of the frame they happened at.
     pub events: Vec<(f64, Event)>,
-    /// (time, request id, chunk index) of every chunk handed to the stream.
-    pub chunks: Vec<(f64, u64, usize)>,
+    /// (time, chunk, texture level) of every chunk handed to the stream.
+    pub chunks: Vec<(f64, surfcast_client::stream::ChunkKey, u8)>,
 }
 
 const MANIFEST_ID: u64 = u64::MAX - 1;
@@ -270,7 +270,7 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
     let step = 0.005;
     let (manifest_bytes, t) = fetch_whole(&mut link, MANIFEST_ID, "manifest.bin", 0.0, step, "manifest.bin")?;
     let manifest = Manifest::decode(&manifest_bytes, &limits).map_err(|e| PlayError::Load(format!("manifest.bin: {e}")))?;
-    let (topology_bytes, mut now) = fetch_whole(&mut link, TOPOLOGY_ID, &manifest.topology.path, t, step, &manifest.topology.path)?;
+    let (topology_bytes, boot_end) = fetch_whole(&mut link, TOPOLOGY_ID, &manifest.topology.path, t, step, &manifest.topology.path)?;
     let character = Character::load(&manifest_bytes, &topology_bytes, limits).map_err(|e| PlayError::Load(e.to_string()))?;
     let graph = Arc::new(MotionGraph::from_manifest(&character.manifest));
     let fps = f64::from(character.manifest.motions.first().map_or(25.0, |m| m.fps)).max(1.0);
@@ -300,11 +300,16 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
     let dt = 1.0 / fps;
     // The session runs `duration_s` from the first frame (input is timed from there too); a
     // character that never starts gives up after ten minutes of virtual time.
-    let give_up = now + 600.0;
+    // Time runs on a grid of display frames (integers, so that input lands on the same frame
+    // as in the ideal run).
+    let mut frame_no: u64 = 0;
+    let mut first_frame_no: Option<u64> = None;
+    let ticks_per_session = (config.duration_s * fps).round() as u64;
     loop {
-        match ttff {
-            Some(ms) if now >= ms / 1000.0 + config.duration_s => break,
-            None if now >= give_up => break,
+        let now = boot_end + frame_no as f64 * dt;
+        match first_frame_no {
+            Some(f0) if frame_no >= f0 + ticks_per_session => break,
+            None if frame_no as f64 * dt >= 600.0 => break,
             _ => {}
         }
         for e in link.poll(now) {
@@ -320,7 +325,7 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
                             break;
                         }
                         stream.on_chunk(&character, id, *handed, &buf[a..b], &engine);
-                        logs.chunks.push((now, id, *handed));
+                        logs.chunks.push((now, req.chunks[*handed].0, req.chunks[*handed].1));
                         *handed += 1;
                     }
                 }
@@ -334,8 +339,8 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
                 }
             }
         }
-        if let Some(ms) = ttff {
-            let elapsed = now - ms / 1000.0;
+        if let Some(f0) = first_frame_no {
+            let elapsed = (frame_no - f0) as f64 / fps;
             while next_action < actions.len() && actions[next_action].0 <= elapsed {
                 if matches!(actions[next_action].1, Action::Request(_)) {
                     requests.push((now, engine.tick()));
@@ -362,6 +367,7 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
         if ready {
             if ttff.is_none() {
                 ttff = Some(now * 1000.0);
+                first_frame_no = Some(frame_no);
             }
             let tick = engine.step();
             let samples: Vec<(u16, u32, f32, u8)> = tick.samples.iter().map(|s| (s.motion, s.frame, s.weight, stream.texture_level(&character, s.motion, s.frame).unwrap_or(0))).collect();
@@ -384,7 +390,7 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
             logs.events.push((now, l.event.clone()));
         }
         seen = engine.log().len();
-        now += dt;
+        frame_no += 1;
     }
     let latency = Latency::of(latencies(&events, &requests));
     let ideal = ideal(&graph, &actions, config.duration_s, fps)?;

@@ -3,4 +3,5 @@
 mod bad_input;
 mod bake_outputs;
 mod graph;
+mod play;
 mod serve;

@@ -286,6 +286,7 @@ impl Engine {
     /// (wrapping for a loop): (frames until it starts, transition).
     fn soonest(&self, from: u16, to: u16, frame: u32) -> Option<(u32, Transition)> {
         let m = &self.graph.motions[usize::from(from)];
+        let frame = if m.looping { frame % m.frames } else { frame };
         self.graph
             .edge(from, to)?
             .iter()

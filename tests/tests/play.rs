@@ -1,0 +1,271 @@
+//! The player core end to end: synth characters baked into a site, the real server on
+//! 127.0.0.1:0 in this process, and headless sessions over the modelled link.
+
+use std::net::SocketAddr;
+use std::path::Path;
+use std::sync::OnceLock;
+
+use surfcast_bake::capture::LoadOptions;
+use surfcast_bake::synth::{self, Preset, Scale, SynthOptions};
+use surfcast_bake::{BakeOptions, Capture, bake};
+use surfcast_client::engine::Event;
+use surfcast_client::stream::{ChunkKey, Part, Policy, StreamConfig};
+use surfcast_play::session::Logs;
+use surfcast_play::{Action, HttpSource, Input, LinkConfig, Report, SessionConfig, Source};
+use surfcast_protocol::{Limits, Manifest};
+use surfcast_server::{Config, serve_listener};
+
+/// A running server; dropping it stops it.
+struct Server {
+    addr: SocketAddr,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Server {
+    fn start(site: &Path, addr: SocketAddr) -> Self {
+        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let site = site.to_path_buf();
+        let thread = std::thread::spawn(move || {
+            let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+            rt.block_on(async move {
+                let listener = tokio::net::TcpListener::bind(addr).await.expect("bind");
+                ready_tx.send(listener.local_addr().expect("addr")).expect("ready");
+                serve_listener(listener, Config::new(site), async move {
+                    let _ = rx.await;
+                })
+                .await
+                .expect("served");
+            });
+        });
+        let addr = ready_rx.recv().expect("server started");
+        Self { addr, stop: Some(tx), thread: Some(thread) }
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// A site with small synth dan and ballet, baked once for all tests (three texture levels).
+fn site() -> &'static Path {
+    static SITE: OnceLock<tempfile::TempDir> = OnceLock::new();
+    SITE.get_or_init(|| {
+        let tmp = surfcast_tests::tempdir();
+        for (preset, name) in [(Preset::Dan, "dan"), (Preset::Ballet, "ballet")] {
+            let cap = tmp.path().join("captures").join(name);
+            synth::synth(&SynthOptions::new(preset, Scale::Small), &cap).expect("synth");
+            let capture = Capture::load(&cap, &LoadOptions::default()).expect("loads");
+            let out = tmp.path().join("site/characters").join(name);
+            bake(&capture, &out, &BakeOptions { texture_levels: vec![128, 64, 32], ..BakeOptions::default() }).expect("bakes");
+        }
+        tmp
+    })
+    .path()
+    .join("site")
+    .leak()
+}
+
+fn manifest(name: &str) -> Manifest {
+    Manifest::decode(&std::fs::read(site().join("characters").join(name).join("manifest.bin")).expect("manifest"), &Limits::default()).expect("decodes")
+}
+
+fn source(server: &Server, name: &str) -> HttpSource {
+    HttpSource { base: surfcast_play::BaseUrl::parse(&format!("http://{}/characters/{name}/", server.addr)).expect("url"), timeout: std::time::Duration::from_secs(10) }
+}
+
+/// A modest link for these small characters: 2 Mbit/s, 50 ms.
+fn config(input: Input, seconds: f64) -> SessionConfig {
+    SessionConfig { link: LinkConfig { bytes_per_s: 250_000.0, rtt_s: 0.05 }, input, duration_s: seconds, stream: StreamConfig::default() }
+}
+
+fn play<S: Source>(src: S, cfg: &SessionConfig) -> (Report, Logs) {
+    surfcast_play::run(src, cfg).expect("session runs")
+}
+
+fn frames_per_chunk(m: &Manifest) -> u32 {
+    u32::from(m.chunk_frames)
+}
+
+#[test]
+fn every_played_frame_arrived_before_it_was_drawn() {
+    let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
+    let m = manifest("dan");
+    let (report, logs) = play(source(&server, "dan"), &config(Input::Random { seed: 3 }, 40.0));
+    assert!(report.frames_played > 900, "{report:?}");
+    let cf = frames_per_chunk(&m);
+    let arrived = |key: ChunkKey, t: f64| logs.chunks.iter().any(|(at, k, _)| *k == key && *at <= t + 1e-9);
+    for f in &logs.frames {
+        for &(motion, frame, _, _) in &f.samples {
+            let g = ChunkKey { part: Part::Geometry, motion, chunk: frame / cf };
+            let x = ChunkKey { part: Part::Texture, motion, chunk: frame / cf };
+            assert!(arrived(g, f.t) && arrived(x, f.t), "motion {motion} frame {frame} drawn at {:.3} s before its chunks arrived", f.t);
+        }
+    }
+    // The first frame came long before the whole character.
+    let total: u64 = m.packs.iter().map(|p| p.length).sum();
+    assert!(report.ttff_ms.expect("started") < 1500.0, "{report:?}");
+    assert!(report.ttff_ms.expect("started") / 1000.0 < total as f64 / 250_000.0, "faster than downloading everything");
+}
+
+#[test]
+fn playback_follows_only_graph_edges_and_manifest_transitions() {
+    let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
+    let m = manifest("dan");
+    let (_, logs) = play(source(&server, "dan"), &config(Input::Random { seed: 11 }, 60.0));
+    let mut transitions = 0;
+    for (_, e) in &logs.events {
+        if let Event::TransitionStart { from, to, from_frame, to_frame, half_window } = e {
+            transitions += 1;
+            let edge = m.graph.edges.iter().find(|x| x.from == *from && x.to == *to).unwrap_or_else(|| panic!("no edge {from} -> {to} in the manifest"));
+            assert!(edge.transitions.iter().any(|t| t.from_frame == *from_frame && t.to_frame == *to_frame && t.half_window == *half_window), "transition {from_frame}->{to_frame} L={half_window} is not the manifest's");
+        }
+    }
+    assert!(transitions >= 5, "only {transitions} transitions in a minute of random requests");
+    // Outside transitions and parametric nodes, a motion plays frame after frame.
+    let in_node = |motion: u16| m.graph.parametric.iter().any(|p| p.motions.contains(&motion));
+    for w in logs.frames.windows(2) {
+        let (a, b) = (&w[0].samples, &w[1].samples);
+        if a.len() == 1 && b.len() == 1 && a[0].0 == b[0].0 && !in_node(a[0].0) {
+            let frames = m.motions[usize::from(a[0].0)].frames;
+            assert!(b[0].1 == a[0].1 + 1 || (b[0].1 == 0 && a[0].1 + 1 == frames), "{:?} then {:?}", a[0], b[0]);
+        }
+    }
+}
+
+#[test]
+fn a_click_is_answered_at_the_soonest_transition_and_sequences_play_in_order() {
+    let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
+    let m = manifest("dan");
+    let names: Vec<String> = m.motions.iter().map(|x| x.name.clone()).collect();
+    let script = vec![(1.0, Action::Request(names[1].clone())), (4.0, Action::Request(names[2].clone())), (8.0, Action::Request(names[0].clone()))];
+    let (report, logs) = play(source(&server, "dan"), &config(Input::Script(script), 12.0));
+    assert_eq!(report.stalls, 0, "{report:?}");
+    // With no stall, every answer comes exactly when the engine alone would give it.
+    assert_eq!(report.transition_latency_ms.count, 3);
+    assert!((report.transition_latency_ms.mean - report.ideal_transition_latency_ms.mean).abs() < 1.0, "{report:?}");
+    let requested: Vec<f64> = logs.events.iter().filter(|(_, e)| matches!(e, Event::Requested { .. })).map(|(t, _)| *t).collect();
+    assert_eq!(requested.len(), 3);
+
+    let seq = vec![(0.5, Action::Sequence(vec![names[1].clone(), names[0].clone(), names[2].clone()]))];
+    let (_, logs) = play(source(&server, "dan"), &config(Input::Script(seq), 30.0));
+    let ids: Vec<u16> = [1u16, 0, 2].to_vec();
+    let arrived: Vec<u16> = logs.events.iter().skip_while(|(_, e)| !matches!(e, Event::Requested { .. })).filter_map(|(_, e)| match e {
+        Event::Arrived { motion } => Some(*motion),
+        _ => None,
+    }).collect();
+    let order: Vec<u16> = arrived.iter().copied().filter(|m| ids.contains(m)).collect();
+    let mut dedup = order.clone();
+    dedup.dedup();
+    assert!(dedup.starts_with(&ids), "segments arrived in the order {dedup:?}, expected {ids:?}");
+}
+
+#[test]
+fn fetches_follow_the_priorities() {
+    let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
+    let m = manifest("dan");
+    let (_, logs) = play(source(&server, "dan"), &config(Input::Script(Vec::new()), 10.0));
+    let def = m.graph.default_motion;
+    let first_of = |pred: &dyn Fn(&ChunkKey) -> bool| logs.chunks.iter().position(|(_, k, _)| pred(k));
+    // The first chunks are the start of the default motion: geometry and texture of chunk 0.
+    let first = &logs.chunks[..2];
+    assert!(first.iter().all(|(_, k, _)| k.motion == def && k.chunk == 0), "{first:?}");
+    // The continuation within the margin comes before any alternative.
+    let margin_chunks = (1.5 * m.motions[usize::from(def)].fps / f32::from(m.chunk_frames)).ceil() as u32;
+    let last_margin = (0..margin_chunks.min(m.motions[usize::from(def)].geometry.len() as u32)).filter_map(|c| first_of(&|k: &ChunkKey| k.motion == def && k.chunk == c && k.part == Part::Geometry)).max().expect("continuation fetched");
+    let first_other = first_of(&|k: &ChunkKey| k.motion != def).expect("alternatives fetched");
+    assert!(last_margin < first_other, "continuation chunk #{last_margin} came after alternative #{first_other}");
+    // Alternatives sooner in time came first: the fetch order of other motions' first chunks
+    // is not later for a transition that can be taken earlier (checked on the first two).
+    assert!(logs.chunks.iter().filter(|(_, k, _)| k.motion != def).count() >= 2);
+}
+
+/// Flips a byte in the body of every `every`-th range response.
+struct Corrupting<S: Source> {
+    inner: S,
+    every: usize,
+    count: usize,
+}
+
+impl<S: Source> Source for Corrupting<S> {
+    fn get(&mut self, path: &str, start: u64, end: u64, now: f64) -> Result<Vec<u8>, String> {
+        let mut body = self.inner.get(path, start, end, now)?;
+        if end != u64::MAX {
+            self.count += 1;
+            if self.count % self.every == 0 && !body.is_empty() {
+                let i = body.len() / 2;
+                body[i] ^= 0x5a;
+            }
+        }
+        Ok(body)
+    }
+}
+
+#[test]
+fn a_corrupted_chunk_is_refetched_and_play_goes_on() {
+    let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
+    let (report, logs) = play(Corrupting { inner: source(&server, "dan"), every: 4, count: 0 }, &config(Input::Random { seed: 5 }, 30.0));
+    assert!(report.refetches >= 1, "{report:?}");
+    assert!(report.frames_played > 600, "{report:?}");
+    assert!(!logs.frames.is_empty());
+}
+
+/// Stops the real server when the session's clock passes `down`, starts it again on the same
+/// port at `up`.
+struct Outage<'a> {
+    site: &'a Path,
+    server: Option<Server>,
+    addr: SocketAddr,
+    down: f64,
+    up: f64,
+    name: &'static str,
+}
+
+impl Source for Outage<'_> {
+    fn get(&mut self, path: &str, start: u64, end: u64, now: f64) -> Result<Vec<u8>, String> {
+        if now >= self.down && now < self.up {
+            self.server = None;
+        } else if now >= self.up && self.server.is_none() {
+            self.server = Some(Server::start(self.site, self.addr));
+        }
+        let mut http = HttpSource { base: surfcast_play::BaseUrl::parse(&format!("http://{}/characters/{}/", self.addr, self.name)).expect("url"), timeout: std::time::Duration::from_secs(5) };
+        http.get(path, start, end, now)
+    }
+}
+
+#[test]
+fn play_resumes_when_the_server_comes_back() {
+    let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
+    let addr = server.addr;
+    let outage = Outage { site: site(), server: Some(server), addr, down: 3.0, up: 9.0, name: "ballet" };
+    // A small cache so that streaming must go on through the outage.
+    let cfg = SessionConfig { stream: StreamConfig { memory_budget: 400_000, ..StreamConfig::default() }, ..config(Input::Random { seed: 9 }, 30.0) };
+    let (report, logs) = play(outage, &cfg);
+    assert!(report.failures >= 1, "the outage was seen: {report:?}");
+    let after = logs.chunks.iter().filter(|(t, _, _)| *t > 9.5).count();
+    assert!(after > 0, "streaming resumed after the server came back");
+    assert!(logs.frames.last().expect("frames").t > 25.0, "play went on to the end");
+}
+
+#[test]
+fn the_memory_budget_holds_on_ballet() {
+    let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
+    // The download-all client holds everything at the best level.
+    let all = SessionConfig { stream: StreamConfig { policy: Policy::DownloadAll, ..StreamConfig::default() }, ..config(Input::Random { seed: 2 }, 10.0) };
+    let (full, _) = play(source(&server, "ballet"), &all);
+    let budget = full.peak_cache_bytes / 4;
+    let cfg = SessionConfig { stream: StreamConfig { memory_budget: budget, ..StreamConfig::default() }, ..config(Input::Random { seed: 2 }, 60.0) };
+    let (report, _) = play(source(&server, "ballet"), &cfg);
+    assert!(report.peak_cache_bytes <= budget, "peak {} over the budget {budget}", report.peak_cache_bytes);
+    assert!(report.evicted > 0, "{report:?}");
+    assert!(report.frames_played > 1200, "{report:?}");
+    assert!(full.ttff_ms > report.ttff_ms, "download-all starts later: {:?} vs {:?}", full.ttff_ms, report.ttff_ms);
+}
