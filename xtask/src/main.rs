@@ -4,9 +4,11 @@
 //! - `demo`: builds `surfcast`, makes and bakes the demo characters into `site/`, and serves
 //!   the site on 127.0.0.1:8080.
 //! - `bench`: the benchmarks behind the issue targets; prints figures and writes
-//!   `target/bench/report.json`. `bench server`: surfcast's server against nginx.
+//!   `target/bench/report.json`. `bench server`: surfcast's server against nginx. `bench play`: the headless player
+//!   on the paper-scale characters over modelled links.
 
 mod bench;
+mod bench_play;
 mod bench_server;
 
 use std::path::{Path, PathBuf};
@@ -20,10 +22,11 @@ fn main() -> Result<()> {
     match args.first().map(String::as_str) {
         Some("test") => test(&root),
         Some("demo") => demo(&root, &args[1..]),
+        Some("bench") if args.get(1).map(String::as_str) == Some("play") => bench_play::run_play_bench(&root, &args[2..]),
         Some("bench") if args.get(1).map(String::as_str) == Some("server") => bench_server::run_server_bench(&root, &args[2..]),
         Some("bench") => bench::run(&root, &args[1..]),
         _ => {
-            eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | bench [--quick] | bench server [--soak SECONDS]>");
+            eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | bench [--quick] | bench server [--soak SECONDS] | bench play [--quick]>");
             bail!("unknown or missing step")
         }
     }

@@ -118,7 +118,9 @@ impl Estimate {
         if busy {
             self.window_busy_s += dt;
         }
-        if self.window_busy_s >= 0.5 {
+        // A full window, or the link falling idle after a short burst (fast links finish a
+        // whole plan in less than a window).
+        if self.window_busy_s >= 0.5 || (!busy && self.window_busy_s >= 0.05 && self.window_bytes > 0) {
             let rate = self.window_bytes as f64 / self.window_busy_s;
             let a = if self.samples == 0 { 1.0 } else { 0.3 };
             self.bytes_per_s = self.bytes_per_s * (1.0 - a) + rate * a;

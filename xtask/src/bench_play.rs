@@ -1,0 +1,96 @@
+//! `cargo xtask bench play`: the headless player on dan, roxanne and ballet at the paper's
+//! scale, served by `surfcast serve`, over two modelled links (8 Mbit/s with 50 ms, 50 Mbit/s
+//! with 20 ms), a seeded 120 s random session each, streamed and downloaded whole (the paper's
+//! client), side by side in one run. Writes `target/bench/play/report.json`.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use serde_json::{Value, json};
+
+use crate::{output, run, surfcast_binary};
+
+const PORT: u16 = 18092;
+const SEED: &str = "42";
+
+pub fn run_play_bench(root: &Path, args: &[String]) -> Result<()> {
+    let quick = match args {
+        [] => false,
+        [q] if q == "--quick" => true,
+        _ => bail!("usage: cargo xtask bench play [--quick]"),
+    };
+    let bin = surfcast_binary(root)?;
+    let work = root.join("target/bench");
+    let site = work.join("play/site");
+    std::fs::create_dir_all(site.join("characters"))?;
+    let presets: &[&str] = if quick { &["dan", "roxanne"] } else { &["dan", "roxanne", "ballet"] };
+    for preset in presets {
+        let cap = work.join("captures").join(format!("{preset}-paper"));
+        run(Command::new(&bin).args(["synth", "--if-changed", "--preset", preset, "--scale", "paper", "-q", "--out"]).arg(&cap))?;
+        let out = site.join("characters").join(preset);
+        // Bake again only when the capture is newer than the bake.
+        let stamp = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+        if stamp(&out.join("manifest.bin")).is_none() || stamp(&cap.join("synth.stamp")) > stamp(&out.join("manifest.bin")) {
+            run(Command::new(&bin).arg("bake").arg(&cap).arg("--out").arg(&out).arg("-q"))?;
+        }
+    }
+    let mut server = Command::new(&bin).args(["serve", "--addr", &format!("127.0.0.1:{PORT}"), "--root"]).arg(&site).env("RUST_LOG", "warn").stdout(Stdio::null()).stderr(Stdio::null()).spawn()?;
+    let result = (|| -> Result<Vec<Value>> {
+        for _ in 0..100 {
+            if std::net::TcpStream::connect(("127.0.0.1", PORT)).is_ok() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let mut rows = Vec::new();
+        for preset in presets {
+            for (bandwidth, rtt) in [("8mbit", "50ms"), ("50mbit", "20ms")] {
+                for policy in ["stream", "download-all"] {
+                    let text = output(Command::new(&bin).args(["play", &format!("http://127.0.0.1:{PORT}/characters/{preset}/"), "--bandwidth", bandwidth, "--rtt", rtt, "--random", SEED, "--duration", "120s", "--policy", policy, "--json"]))?;
+                    let r: Value = serde_json::from_str(&text).context("surfcast play --json")?;
+                    rows.push(json!({ "character": preset, "bandwidth": bandwidth, "rtt": rtt, "policy": policy, "report": r }));
+                }
+            }
+        }
+        Ok(rows)
+    })();
+    let _ = server.kill();
+    let _ = server.wait();
+    let rows = result?;
+    println!("\nplayer benchmark: seeded 120 s random sessions (seed {SEED}), paper scale, surfcast play over a modelled link");
+    println!("{:<8} {:<7} {:<13} {:>9} {:>7} {:>9} {:>10} {:>10} {:>12} {:>12} {:>9}  levels", "char", "link", "policy", "ttff ms", "stalls", "stall ms", "MB", "peak MB", "trans mean", "ideal mean", "trans p95");
+    let f = |v: &Value, k: &str| v.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
+    for row in &rows {
+        let r = &row["report"];
+        println!(
+            "{:<8} {:<7} {:<13} {:>9.0} {:>7} {:>9.0} {:>10.2} {:>10.2} {:>12.0} {:>12.0} {:>9.0}  {}",
+            row["character"].as_str().unwrap_or(""),
+            row["bandwidth"].as_str().unwrap_or(""),
+            row["policy"].as_str().unwrap_or(""),
+            f(r, "ttff_ms"),
+            r["stalls"],
+            f(r, "stall_ms"),
+            f(&r["bytes"], "total") / 1e6,
+            f(r, "peak_cache_bytes") / 1e6,
+            f(&r["transition_latency_ms"], "mean"),
+            f(&r["ideal_transition_latency_ms"], "mean"),
+            f(&r["transition_latency_ms"], "p95"),
+            r["texture_level_histogram"]
+        );
+    }
+    println!("targets: ttff <= 1000 ms at 8 Mbit/s, 0 stalls at 8 Mbit/s, ballet peak cache <= 256 MB; the ratio to download-all:");
+    for preset in presets {
+        for bandwidth in ["8mbit", "50mbit"] {
+            let pick = |policy: &str| rows.iter().find(|r| r["character"] == *preset && r["bandwidth"] == bandwidth && r["policy"] == policy).map(|r| f(&r["report"], "ttff_ms"));
+            if let (Some(s), Some(d)) = (pick("stream"), pick("download-all")) {
+                println!("  {preset} {bandwidth}: ttff {s:.0} ms streamed vs {d:.0} ms downloading everything: {:.1}x sooner", d / s);
+            }
+        }
+    }
+    let dir = work.join("play");
+    std::fs::write(dir.join("report.json"), serde_json::to_string_pretty(&rows)?)?;
+    println!("wrote {}", dir.join("report.json").display());
+    Ok(())
+}
