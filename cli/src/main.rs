@@ -67,12 +67,15 @@ struct PlayArgs {
 
 /// "8mbit" -> bytes per second.
 fn parse_bandwidth(s: &str) -> Result<f64, String> {
-    let t = s.trim().to_ascii_lowercase();
-    let t = t.trim_end_matches("/s").trim_end_matches("ps");
+    let t = s.trim().to_ascii_lowercase().replace(' ', "");
+    // "8mbps" and "8mbit/s" are bits, "1MB/s" bytes.
+    let t = t.strip_suffix("bps").map_or_else(|| t.trim_end_matches("/s").to_string(), |n| format!("{n}bit"));
+    let t = t.as_str();
     let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
     let (num, unit) = t.split_at(split);
     let n: f64 = num.parse().map_err(|_| format!("{s}: expected a number with a unit, e.g. 8mbit"))?;
     let factor = match unit.trim() {
+        "bit" => 1.0 / 8.0,
         "kbit" => 1e3 / 8.0,
         "mbit" => 1e6 / 8.0,
         "gbit" => 1e9 / 8.0,
@@ -470,4 +473,28 @@ fn play(a: PlayArgs) -> Result<()> {
     println!("  transition latency: mean {:.0} ms, p95 {:.0} ms, max {:.0} ms over {} requests (ideal mean {:.0} ms)", l.mean, l.p95, l.max, l.count, report.ideal_transition_latency_ms.mean);
     println!("  texture levels drawn (best first): {:?}; refetched {} bad chunks, {} failed fetches", report.texture_level_histogram, report.refetches, report.failures);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn link_and_size_flags_parse_with_their_units() {
+        assert_eq!(parse_bandwidth("8mbit"), Ok(1e6));
+        assert_eq!(parse_bandwidth("8mbps"), Ok(1e6));
+        assert_eq!(parse_bandwidth("8 Mbit/s"), Ok(1e6));
+        assert_eq!(parse_bandwidth("1MB/s"), Ok(1e6));
+        assert_eq!(parse_bandwidth("50mbit"), Ok(6.25e6));
+        assert!(parse_bandwidth("0mbit").is_err());
+        assert!(parse_bandwidth("fast").is_err());
+        assert!(parse_bandwidth("8furlongs").is_err());
+        assert_eq!(parse_seconds("50ms"), Ok(0.05));
+        assert_eq!(parse_seconds("2m"), Ok(120.0));
+        assert_eq!(parse_seconds("120s"), Ok(120.0));
+        assert!(parse_seconds("-1s").is_err());
+        assert_eq!(parse_bytes("256MB"), Ok(256_000_000));
+        assert_eq!(parse_bytes("1MiB"), Ok(1 << 20));
+        assert!(parse_bytes("12 parsecs").is_err());
+    }
 }

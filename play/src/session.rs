@@ -423,3 +423,32 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
     };
     Ok((report, logs))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scripts_parse_in_time_order_and_errors_name_the_line() {
+        let s = parse_script("# a dance\n2.5 request walk\n1 parameter speed 2.2\n\n3s sequence a,b,c # then\n").expect("valid");
+        assert_eq!(s, vec![(1.0, Action::Parameter("speed".into(), 2.2)), (2.5, Action::Request("walk".into())), (3.0, Action::Sequence(vec!["a".into(), "b".into(), "c".into()]))]);
+        let e = parse_script("1 request walk\nsoon request run\n").expect_err("bad time").to_string();
+        assert!(e.contains("line 2"), "{e}");
+        assert!(parse_script("1 jump\n").is_err());
+        assert!(parse_script("1 parameter speed fast\n").is_err());
+    }
+
+    #[test]
+    fn random_sessions_are_seeded_and_paced_2_to_5_seconds() {
+        let graph = MotionGraph { motions: vec![surfcast_client::engine::MotionNode { name: "idle".into(), frames: 10, fps: 25.0, looping: true }, surfcast_client::engine::MotionNode { name: "walk".into(), frames: 10, fps: 25.0, looping: true }], out: vec![Vec::new(), Vec::new()], default_motion: 0, parametric: Vec::new(), member_of: vec![None, None] };
+        let a = random_actions(&graph, 7, 120.0);
+        assert_eq!(a, random_actions(&graph, 7, 120.0));
+        assert_ne!(a, random_actions(&graph, 8, 120.0));
+        assert!(a.len() >= 120 / 5 - 1 && a.len() <= 120 / 2);
+        let mut last = 0.0;
+        for (t, _) in &a {
+            assert!(t - last >= 2.0 && t - last <= 5.0, "{t} after {last}");
+            last = *t;
+        }
+    }
+}

@@ -129,7 +129,7 @@ async fn around(State(s): State<AppState>, req: Request, next: Next) -> Response
     let logged = tracing::enabled!(target: "surfcast::access", tracing::Level::INFO).then(|| (req.uri().path().to_owned(), req.headers().get(header::RANGE).and_then(|v| v.to_str().ok()).map(str::to_owned)));
     let res = cors(&s, req, |req| deadline(&s, req, next)).await;
     let took = started.elapsed();
-    let bytes = res.headers().get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+    let bytes = res.headers().get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok()).or_else(|| http_body::Body::size_hint(res.body()).exact()).unwrap_or(0);
     let status = res.status().as_u16();
     s.metrics.record(status, if method == Method::HEAD { 0 } else { bytes }, is_range, took);
     if let Some((path, range)) = logged {
