@@ -87,10 +87,12 @@ pub struct StreamStats {
     pub texture_levels: Vec<u64>,
 }
 
+/// A verified chunk as fetched (still compressed: geometry is decoded and JPEGs are decoded by
+/// the platform when drawn).
 #[derive(Debug)]
 struct Stored {
     level: u8,
-    bytes: usize,
+    data: Vec<u8>,
 }
 
 /// Throughput and latency from the player's own transfers. Throughput is what arrived while
@@ -218,6 +220,18 @@ impl Stream {
     /// Whether frame `frame` of `motion` can be drawn: its geometry and a texture level are in.
     pub fn ready(&self, c: &Character, motion: u16, frame: u32) -> bool {
         self.store.contains_key(&Self::geometry_key(c, motion, frame)) && self.store.contains_key(&Self::texture_key(c, motion, frame))
+    }
+
+    /// The bytes and texture level of the geometry chunk holding a frame.
+    pub fn geometry_chunk(&self, c: &Character, motion: u16, frame: u32) -> Option<(ChunkKey, &[u8])> {
+        let key = Self::geometry_key(c, motion, frame);
+        self.store.get(&key).map(|s| (key, s.data.as_slice()))
+    }
+
+    /// The bytes and level of the texture chunk holding a frame.
+    pub fn texture_chunk(&self, c: &Character, motion: u16, frame: u32) -> Option<(ChunkKey, u8, &[u8])> {
+        let key = Self::texture_key(c, motion, frame);
+        self.store.get(&key).map(|s| (key, s.level, s.data.as_slice()))
     }
 
     /// The texture level held for a frame.
@@ -378,8 +392,8 @@ impl Stream {
                 }
             }
         }
-        if let Some(old) = self.store.insert(key, Stored { level, bytes: bytes.len() }) {
-            self.cached -= old.bytes as u64;
+        if let Some(old) = self.store.insert(key, Stored { level, data: bytes.to_vec() }) {
+            self.cached -= old.data.len() as u64;
         }
         self.cached += bytes.len() as u64;
         if self.cached > self.config.memory_budget && self.config.policy == Policy::Stream {
@@ -433,7 +447,7 @@ impl Stream {
                 break;
             }
             if let Some(s) = self.store.remove(&key) {
-                self.cached -= s.bytes as u64;
+                self.cached -= s.data.len() as u64;
                 self.stats.evicted += 1;
             }
         }
