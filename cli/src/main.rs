@@ -30,6 +30,51 @@ enum Command {
     Serve(ServeArgs),
     /// Play a character headless from a server, over a modelled link on a virtual clock.
     Play(PlayArgs),
+    /// Draw one frame of a baked character offscreen, as the player draws it, into a PNG.
+    Render(RenderArgs),
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// A baked character's folder.
+    dir: PathBuf,
+    /// The motion to draw.
+    #[arg(long)]
+    motion: String,
+    /// The frame of that motion.
+    #[arg(long, default_value_t = 0)]
+    frame: u32,
+    /// A second frame blended in: MOTION:FRAME:WEIGHT (weight of the second, 0..1).
+    #[arg(long, value_parser = parse_blend)]
+    blend: Option<(String, u32, f32)>,
+    /// Texture level (0: the largest).
+    #[arg(long, default_value_t = 0)]
+    level: usize,
+    #[arg(long, default_value_t = 800)]
+    width: u32,
+    #[arg(long, default_value_t = 600)]
+    height: u32,
+    /// Camera turn about the character, in degrees.
+    #[arg(long, default_value_t = 0.0)]
+    yaw: f32,
+    /// The PNG to write.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn parse_blend(s: &str) -> Result<(String, u32, f32), String> {
+    let parts: Vec<&str> = s.rsplitn(3, ':').collect();
+    match parts.as_slice() {
+        [w, f, m] => {
+            let w: f32 = w.parse().map_err(|_| format!("{s}: the weight {w:?} is not a number"))?;
+            let f: u32 = f.parse().map_err(|_| format!("{s}: the frame {f:?} is not a whole number"))?;
+            if !(0.0..=1.0).contains(&w) {
+                return Err(format!("{s}: the weight must be between 0 and 1"));
+            }
+            Ok(((*m).to_string(), f, w))
+        }
+        _ => Err(format!("{s}: expected MOTION:FRAME:WEIGHT, e.g. walk:12:0.5")),
+    }
 }
 
 #[derive(clap::Args)]
@@ -292,6 +337,17 @@ fn run(cli: Cli) -> Result<()> {
             eprintln!("stopped");
         }
         Command::Play(a) => play(a)?,
+        Command::Render(a) => {
+            use surfcast_play::still::{FrameRef, StillOptions, render};
+            if a.width == 0 || a.height == 0 || a.width > 8192 || a.height > 8192 {
+                anyhow::bail!("--width and --height must be in 1..=8192");
+            }
+            let o = StillOptions { frame: FrameRef { motion: a.motion.clone(), frame: a.frame }, blend: a.blend.map(|(m, f, w)| (FrameRef { motion: m, frame: f }, w)), width: a.width, height: a.height, level: a.level, yaw: a.yaw.to_radians() };
+            let still = render(&a.dir, &o).with_context(|| format!("rendering {}", a.dir.display()))?;
+            let img = image::RgbaImage::from_raw(still.width, still.height, still.rgba).context("frame size")?;
+            img.save(&a.out).with_context(|| format!("writing {}", a.out.display()))?;
+            eprintln!("wrote {} ({}x{}, drawn by {})", a.out.display(), still.width, still.height, still.adapter);
+        }
         Command::Synth(a) => {
             let mut o = SynthOptions::new(a.preset, a.scale);
             o.seed = a.seed;

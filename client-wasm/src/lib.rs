@@ -8,4 +8,6 @@
 //! wasm-bindgen / web-sys) come as their own modules.
 
 pub mod engine;
+#[cfg(feature = "render")]
+pub mod render;
 pub mod stream;

@@ -5,10 +5,12 @@
 //! - [`link`]: the link model (bandwidth shared by concurrent transfers, a round trip per
 //!   request) behind the client's `Fetch` trait, and the fetch log.
 //! - [`session`]: boot, the display loop, input (scripts, seeded random sessions), the report.
+//! - [`still`]: one frame drawn offscreen by the player's renderer (`surfcast render`).
 
 pub mod http;
 pub mod link;
 pub mod session;
+pub mod still;
 
 pub use http::{BaseUrl, HttpError};
 pub use link::{HttpSource, Link, LinkConfig, Source};

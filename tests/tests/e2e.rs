@@ -4,4 +4,5 @@ mod bad_input;
 mod bake_outputs;
 mod graph;
 mod play;
+mod render;
 mod serve;

@@ -56,7 +56,7 @@ impl Drop for Server {
 }
 
 /// A site with small synth dan and ballet, baked once for all tests (three texture levels).
-fn site() -> &'static Path {
+pub(crate) fn site() -> &'static Path {
     static SITE: OnceLock<tempfile::TempDir> = OnceLock::new();
     SITE.get_or_init(|| {
         let tmp = surfcast_tests::tempdir();

@@ -1,0 +1,115 @@
+//! `surfcast render`: one frame of a baked character drawn offscreen exactly as the player
+//! draws it (the same renderer, blend, floor and shadow), for screenshot tests without a
+//! browser and for stills.
+
+use std::path::Path;
+
+use surfcast_client::engine::Placement;
+use surfcast_client::render::{Camera, Renderer, frame_vertices, offscreen};
+use surfcast_client::stream::Character;
+use surfcast_protocol::{Limits, manifest::ChunkRef};
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum StillError {
+    #[error("{path}: {reason}")]
+    Read { path: String, reason: String },
+    #[error("{0}")]
+    Character(String),
+    #[error("{0}")]
+    Gpu(String),
+}
+
+/// One frame to draw: motion, frame and (for the second of a blend) its weight.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRef {
+    pub motion: String,
+    pub frame: u32,
+}
+
+#[derive(Debug, Clone)]
+pub struct StillOptions {
+    pub frame: FrameRef,
+    /// A second frame blended in with this weight.
+    pub blend: Option<(FrameRef, f32)>,
+    pub width: u32,
+    pub height: u32,
+    pub level: usize,
+    /// Camera yaw about the character, radians.
+    pub yaw: f32,
+}
+
+/// The drawn frame: RGBA8 sRGB pixels, and the adapter that drew it.
+#[derive(Debug)]
+pub struct Still {
+    pub width: u32,
+    pub height: u32,
+    pub rgba: Vec<u8>,
+    pub adapter: String,
+}
+
+fn read(path: &Path) -> Result<Vec<u8>, StillError> {
+    std::fs::read(path).map_err(|e| StillError::Read { path: path.display().to_string(), reason: e.to_string() })
+}
+
+fn chunk<'a>(packs: &'a [Vec<u8>], r: &ChunkRef, what: &str) -> Result<&'a [u8], StillError> {
+    let pack = packs.get(usize::from(r.pack)).ok_or_else(|| StillError::Character(format!("{what}: no pack {}", r.pack)))?;
+    let (a, b) = (r.offset as usize, r.offset as usize + r.length as usize);
+    pack.get(a..b).ok_or_else(|| StillError::Character(format!("{what}: bytes {a}..{b} outside pack {}", r.pack)))
+}
+
+/// Positions and texture (RGBA8) of one frame.
+fn load_frame(c: &Character, packs: &[Vec<u8>], f: &FrameRef, level: usize) -> Result<(Vec<[f32; 3]>, (u32, u32, Vec<u8>)), StillError> {
+    let m = &c.manifest;
+    let mi = m.motions.iter().position(|x| x.name == f.motion).ok_or_else(|| StillError::Character(format!("no motion {:?} (motions: {})", f.motion, m.motions.iter().map(|x| x.name.as_str()).collect::<Vec<_>>().join(", "))))?;
+    let motion = &m.motions[mi];
+    if f.frame >= motion.frames {
+        return Err(StillError::Character(format!("{} has {} frames; frame {} does not exist", f.motion, motion.frames, f.frame)));
+    }
+    let cf = u32::from(m.chunk_frames.max(1));
+    let ci = (f.frame / cf) as usize;
+    let what = format!("{} frame {}", f.motion, f.frame);
+    let geo = c.decode_geometry(mi, ci, chunk(packs, &motion.geometry[ci], &what)?).map_err(|e| StillError::Character(format!("{what}: {e}")))?;
+    let positions: Vec<[f32; 3]> = geo.positions[(f.frame - geo.first_frame) as usize].chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+    let level = level.min(m.textures.levels.len().saturating_sub(1));
+    let (r, index) = if m.textures.per_frame { (motion.textures[level][ci], (f.frame % cf) as usize) } else { (m.textures.shared[level], 0) };
+    let images = c.texture_images(&r, level, chunk(packs, &r, &what)?).map_err(|e| StillError::Character(format!("{what}: {e}")))?;
+    let jpeg = images.get(index.min(images.len().saturating_sub(1))).ok_or_else(|| StillError::Character(format!("{what}: no texture image")))?;
+    let img = image::load_from_memory(jpeg).map_err(|e| StillError::Character(format!("{what}: texture: {e}")))?.to_rgba8();
+    let (w, h) = img.dimensions();
+    Ok((positions, (w, h, img.into_raw())))
+}
+
+/// Draws a frame of the baked character in `dir`.
+pub fn render(dir: &Path, o: &StillOptions) -> Result<Still, StillError> {
+    let limits = Limits::default();
+    let manifest = read(&dir.join("manifest.bin"))?;
+    let m = surfcast_protocol::Manifest::decode(&manifest, &limits).map_err(|e| StillError::Character(format!("{}: {e}", dir.join("manifest.bin").display())))?;
+    let topology = read(&dir.join(&m.topology.path))?;
+    let c = Character::load(&manifest, &topology, limits).map_err(|e| StillError::Character(format!("{}: {e}", dir.display())))?;
+    let packs = c.manifest.packs.iter().map(|p| read(&dir.join(&p.path))).collect::<Result<Vec<_>, _>>()?;
+    let (pa, ta) = load_frame(&c, &packs, &o.frame, o.level)?;
+    let b = o.blend.as_ref().map(|(f, w)| load_frame(&c, &packs, f, o.level).map(|x| (x, *w))).transpose()?;
+    let g = &c.manifest.geometry;
+    let hi = [0, 1, 2].map(|i| g.origin[i] + g.grid_max[i] as f32 * g.step);
+    let bounds = (g.origin, hi);
+    let (device, queue, adapter) = offscreen::device().map_err(StillError::Gpu)?;
+    let mut r = Renderer::new(&device, &queue, offscreen::FORMAT, &c.topology, bounds);
+    let va = frame_vertices(&c.topology, &pa, Placement::default());
+    r.set_texture_rgba(0, ta.0, ta.1, &ta.2);
+    match &b {
+        Some(((pb, tb), w)) => {
+            let vb = frame_vertices(&c.topology, pb, Placement::default());
+            r.set_texture_rgba(1, tb.0, tb.1, &tb.2);
+            r.set_frames(&va, Some((&vb, *w)));
+        }
+        None => {
+            r.set_texture_rgba(1, ta.0, ta.1, &ta.2);
+            r.set_frames(&va, None);
+        }
+    }
+    let mut camera = Camera::framing(bounds.0, bounds.1);
+    camera.orbit(o.yaw, 0.0);
+    let rgba = offscreen::render_rgba(&mut r, &camera, o.width, o.height).map_err(StillError::Gpu)?;
+    Ok(Still { width: o.width, height: o.height, rgba, adapter })
+}
