@@ -11,3 +11,5 @@ pub mod engine;
 #[cfg(feature = "render")]
 pub mod render;
 pub mod stream;
+#[cfg(all(feature = "web", target_arch = "wasm32"))]
+pub mod web;

@@ -10,6 +10,7 @@
 mod bench;
 mod bench_play;
 mod bench_server;
+mod dist;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -22,11 +23,19 @@ fn main() -> Result<()> {
     match args.first().map(String::as_str) {
         Some("test") => test(&root),
         Some("demo") => demo(&root, &args[1..]),
+        Some("dist") => {
+            let site = match &args[1..] {
+                [] => root.join("site"),
+                [flag, dir] if flag == "--site" => PathBuf::from(dir),
+                _ => bail!("usage: cargo xtask dist [--site DIR]"),
+            };
+            dist::dist(&root, &site)
+        }
         Some("bench") if args.get(1).map(String::as_str) == Some("play") => bench_play::run_play_bench(&root, &args[2..]),
         Some("bench") if args.get(1).map(String::as_str) == Some("server") => bench_server::run_server_bench(&root, &args[2..]),
         Some("bench") => bench::run(&root, &args[1..]),
         _ => {
-            eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | bench [--quick] | bench server [--soak SECONDS] | bench play [--quick]>");
+            eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | dist [--site DIR] | bench [--quick] | bench server [--soak SECONDS] | bench play [--quick]>");
             bail!("unknown or missing step")
         }
     }

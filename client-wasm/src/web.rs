@@ -1,0 +1,426 @@
+//! The browser player: the only code that touches wasm-bindgen and web-sys. JavaScript (the
+//! page's `surfcast.js`) does what the browser does best: fetch() with byte ranges,
+//! createImageBitmap off the main thread, requestAnimationFrame and the DOM. This side holds the
+//! character, the engine, the stream and the renderer, and exchanges small JSON messages and
+//! byte arrays with it.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use wasm_bindgen::prelude::*;
+
+use crate::engine::{Engine, Event, MotionGraph, Tick};
+use crate::render::{Camera, Renderer, frame_vertices};
+use crate::stream::{Character, FetchRequest, Stream, StreamConfig};
+use surfcast_protocol::Limits;
+
+fn js_err(e: impl std::fmt::Display) -> JsValue {
+    JsValue::from_str(&e.to_string())
+}
+
+fn json(v: &serde_json_lite::Value) -> String {
+    v.to_string()
+}
+
+/// A tiny JSON writer (the player sends few, small messages; no serde in the wasm build).
+mod serde_json_lite {
+    #[derive(Debug, Clone)]
+    pub enum Value {
+        Null,
+        Bool(bool),
+        Num(f64),
+        Str(String),
+        Arr(Vec<Value>),
+        Obj(Vec<(&'static str, Value)>),
+    }
+
+    impl std::fmt::Display for Value {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            match self {
+                Value::Null => f.write_str("null"),
+                Value::Bool(b) => write!(f, "{b}"),
+                Value::Num(n) if n.is_finite() => write!(f, "{n}"),
+                Value::Num(_) => f.write_str("null"),
+                Value::Str(s) => {
+                    f.write_str("\"")?;
+                    for c in s.chars() {
+                        match c {
+                            '"' => f.write_str("\\\"")?,
+                            '\\' => f.write_str("\\\\")?,
+                            c if (c as u32) < 0x20 => write!(f, "\\u{:04x}", c as u32)?,
+                            c => write!(f, "{c}")?,
+                        }
+                    }
+                    f.write_str("\"")
+                }
+                Value::Arr(v) => {
+                    f.write_str("[")?;
+                    for (i, x) in v.iter().enumerate() {
+                        if i > 0 {
+                            f.write_str(",")?;
+                        }
+                        write!(f, "{x}")?;
+                    }
+                    f.write_str("]")
+                }
+                Value::Obj(v) => {
+                    f.write_str("{")?;
+                    for (i, (k, x)) in v.iter().enumerate() {
+                        if i > 0 {
+                            f.write_str(",")?;
+                        }
+                        write!(f, "\"{k}\":{x}")?;
+                    }
+                    f.write_str("}")
+                }
+            }
+        }
+    }
+}
+
+use serde_json_lite::Value;
+
+fn num(x: impl Into<f64>) -> Value {
+    Value::Num(x.into())
+}
+
+/// The topology file a manifest names (the page fetches it before creating the player).
+#[wasm_bindgen]
+pub fn topology_path(manifest: &[u8]) -> Result<String, JsValue> {
+    surfcast_protocol::Manifest::decode(manifest, &Limits::default()).map(|m| m.topology.path).map_err(js_err)
+}
+
+#[wasm_bindgen]
+pub struct WebPlayer {
+    character: Character,
+    engine: Engine,
+    stream: Stream,
+    renderer: Renderer,
+    surface: wgpu::Surface<'static>,
+    config: wgpu::SurfaceConfiguration,
+    view_format: wgpu::TextureFormat,
+    camera: Camera,
+    pending: HashMap<u64, (FetchRequest, Vec<u8>, usize)>,
+    decoded: Vec<((u16, u32), Vec<Vec<f32>>, u32)>,
+    current: Option<Tick>,
+    backend: String,
+    frames_played: u64,
+    stalls: u64,
+    stall_s: f64,
+    in_stall: bool,
+    last_step: Option<f64>,
+    log: Vec<String>,
+}
+
+impl std::fmt::Debug for WebPlayer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WebPlayer").field("character", &self.character.manifest.name).field("backend", &self.backend).field("frames_played", &self.frames_played).finish()
+    }
+}
+
+#[wasm_bindgen]
+impl WebPlayer {
+    /// A player drawing into `canvas`, from the bytes of a character's manifest and topology.
+    /// `webgpu`: use the browser's WebGPU where it has it (WebGL2 otherwise).
+    pub async fn create(canvas: web_sys::HtmlCanvasElement, manifest: Vec<u8>, topology: Vec<u8>, webgpu: bool, memory_budget: f64) -> Result<WebPlayer, JsValue> {
+        let character = Character::load(&manifest, &topology, Limits::default()).map_err(js_err)?;
+        let graph = Arc::new(MotionGraph::from_manifest(&character.manifest));
+        let engine = Engine::new(graph, None);
+        let stream = Stream::new(&character, StreamConfig { memory_budget: memory_budget as u64, ..StreamConfig::default() });
+        let (w, h) = (canvas.width().max(1), canvas.height().max(1));
+        let backends = if webgpu { wgpu::Backends::BROWSER_WEBGPU } else { wgpu::Backends::GL };
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = backends;
+        let instance = wgpu::Instance::new(desc);
+        let surface = instance.create_surface(wgpu::SurfaceTarget::Canvas(canvas)).map_err(js_err)?;
+        let adapter = instance.request_adapter(&wgpu::RequestAdapterOptions { power_preference: wgpu::PowerPreference::HighPerformance, force_fallback_adapter: false, compatible_surface: Some(&surface), apply_limit_buckets: false }).await.map_err(js_err)?;
+        let backend = format!("{:?}", adapter.get_info().backend);
+        let limits = wgpu::Limits::downlevel_webgl2_defaults().using_resolution(adapter.limits());
+        let (device, queue) = adapter.request_device(&wgpu::DeviceDescriptor { label: Some("surfcast"), required_limits: limits, ..Default::default() }).await.map_err(js_err)?;
+        let caps = surface.get_capabilities(&adapter);
+        let format = caps.formats.iter().copied().find(wgpu::TextureFormat::is_srgb).or_else(|| caps.formats.first().copied()).ok_or_else(|| js_err("the canvas offers no format"))?;
+        // WebGPU canvases are not sRGB: draw through an sRGB view of them.
+        let view_format = format.add_srgb_suffix();
+        let config = wgpu::SurfaceConfiguration {
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            format,
+            width: w,
+            height: h,
+            present_mode: wgpu::PresentMode::AutoVsync,
+            desired_maximum_frame_latency: 2,
+            alpha_mode: caps.alpha_modes.first().copied().unwrap_or(wgpu::CompositeAlphaMode::Auto),
+            view_formats: if view_format == format { Vec::new() } else { vec![view_format] },
+            color_space: wgpu::SurfaceColorSpace::Auto,
+        };
+        surface.configure(&device, &config);
+        let g = &character.manifest.geometry;
+        let hi = [0, 1, 2].map(|i| g.origin[i] + g.grid_max[i] as f32 * g.step);
+        let bounds = (g.origin, hi);
+        let renderer = Renderer::new(&device, &queue, view_format, &character.topology, bounds);
+        let camera = Camera::framing(bounds.0, bounds.1);
+        Ok(WebPlayer { character, engine, stream, renderer, surface, config, view_format, camera, pending: HashMap::new(), decoded: Vec::new(), current: None, backend, frames_played: 0, stalls: 0, stall_s: 0.0, in_stall: false, last_step: None, log: Vec::new() })
+    }
+
+    /// The graph as JSON: motions (name, frames, loop), the default, parametric nodes.
+    pub fn graph(&self) -> String {
+        let g = self.engine.graph();
+        let motions = g.motions.iter().map(|m| Value::Obj(vec![("name", Value::Str(m.name.clone())), ("frames", num(m.frames)), ("loop", Value::Bool(m.looping))])).collect();
+        let nodes = g.parametric.iter().map(|p| Value::Obj(vec![("name", Value::Str(p.name.clone())), ("parameter", Value::Str(p.parameter.clone())), ("min", num(p.values[0])), ("max", num(p.values[p.values.len() - 1])), ("motions", Value::Arr(p.motions.iter().map(|&m| num(m)).collect()))])).collect();
+        json(&Value::Obj(vec![("name", Value::Str(self.character.manifest.name.clone())), ("fps", num(g.motions.first().map_or(25.0, |m| m.fps))), ("default", num(g.default_motion)), ("motions", Value::Arr(motions)), ("parametric", Value::Arr(nodes)), ("backend", Value::Str(self.backend.clone()))]))
+    }
+
+    /// Motions reachable now (a path exists from the current motion), as JSON indices.
+    pub fn reachable(&self) -> String {
+        let here = self.engine.current_motion();
+        let g = self.engine.graph();
+        json(&Value::Arr((0..g.motions.len() as u16).filter(|&m| m != here && g.path(here, m).is_some()).map(num).collect()))
+    }
+
+    /// The fetches to start and cancel now: `{"start":[{id,pack,path,start,end}], "cancel":[id]}`.
+    pub fn plan(&mut self, now_s: f64) -> String {
+        let plan = self.stream.plan(&self.character, &self.engine, now_s);
+        let mut start = Vec::new();
+        for r in plan.start {
+            let path = self.character.manifest.packs.get(usize::from(r.pack)).map(|p| p.path.clone()).unwrap_or_default();
+            start.push(Value::Obj(vec![("id", num(r.id as f64)), ("path", Value::Str(path)), ("start", num(r.start as f64)), ("end", num(r.end as f64))]));
+            self.pending.insert(r.id, (r, Vec::new(), 0));
+        }
+        for id in &plan.cancel {
+            self.pending.remove(id);
+        }
+        json(&Value::Obj(vec![("start", Value::Arr(start)), ("cancel", Value::Arr(plan.cancel.iter().map(|&i| num(i as f64)).collect()))]))
+    }
+
+    /// Bytes of fetch `id`, in order; each chunk is handed to the stream when it is whole.
+    pub fn data(&mut self, id: f64, bytes: &[u8]) {
+        let id = id as u64;
+        let Some((req, buf, handed)) = self.pending.get_mut(&id) else { return };
+        buf.extend_from_slice(bytes);
+        while *handed < req.chunks.len() {
+            let r = req.chunks[*handed].2;
+            let (a, b) = ((r.offset - req.start) as usize, (r.offset - req.start) as usize + r.length as usize);
+            if buf.len() < b {
+                break;
+            }
+            self.stream.on_chunk(&self.character, id, *handed, &buf[a..b], &self.engine);
+            *handed += 1;
+        }
+    }
+
+    /// Fetch `id` ended: whole (`ok`) or failed (retried later with backoff).
+    pub fn done(&mut self, id: f64, ok: bool, now_s: f64, seconds: f64, first_byte_s: f64) {
+        let id = id as u64;
+        let bytes = self.pending.remove(&id).map_or(0, |p| p.1.len() as u64);
+        self.stream.on_done(id, if ok { Ok((bytes, seconds, first_byte_s)) } else { Err(()) }, now_s);
+    }
+
+    /// The texture images the next frames need, as JSON `[[motion, frame, level], ...]` (the
+    /// current frame's first): the page decodes them with createImageBitmap ahead of time.
+    pub fn wanted_textures(&mut self, ahead: u32) -> String {
+        let mut out = Vec::new();
+        for need in self.engine.plan(ahead, 0).into_iter().filter(|n| n.likelihood >= 1.0) {
+            if let Some(level) = self.stream.texture_level(&self.character, need.motion, need.frame) {
+                let key = Value::Arr(vec![num(need.motion), num(need.frame), num(level)]);
+                out.push(key);
+            }
+        }
+        json(&Value::Arr(out))
+    }
+
+    /// The JPEG of a frame's texture at the level held (for createImageBitmap).
+    pub fn texture_jpeg(&self, motion: u16, frame: u32) -> Option<Vec<u8>> {
+        let (_, level, bytes) = self.stream.texture_chunk(&self.character, motion, frame)?;
+        let m = &self.character.manifest;
+        let cf = u32::from(m.chunk_frames.max(1));
+        let r = if m.textures.per_frame { *m.motions.get(usize::from(motion))?.textures.get(usize::from(level))?.get((frame / cf) as usize)? } else { *m.textures.shared.get(usize::from(level))? };
+        let images = self.character.texture_images(&r, usize::from(level), bytes).ok()?;
+        let i = if m.textures.per_frame { (frame % cf) as usize } else { 0 };
+        images.get(i.min(images.len().saturating_sub(1))).map(|j| j.to_vec())
+    }
+
+    /// What the engine would draw now: `[[motion, frame, weight], ...]` and whether its chunks
+    /// are in.
+    pub fn peek(&mut self) -> String {
+        let t = self.engine.peek();
+        let ready = t.samples.iter().all(|s| self.stream.ready(&self.character, s.motion, s.frame));
+        json(&Value::Obj(vec![("ready", Value::Bool(ready)), ("samples", Value::Arr(t.samples.iter().map(|s| Value::Arr(vec![num(s.motion), num(s.frame), num(s.weight)])).collect()))]))
+    }
+
+    /// Moves the engine on a frame when one is due at `now_s` (at the character's rate) and its
+    /// chunks are in; false for a stall. The page then uploads the textures and draws.
+    pub fn step(&mut self, now_s: f64, textures_ready: bool) -> bool {
+        let fps = f64::from(self.engine.graph().motions.first().map_or(25.0, |m| m.fps)).max(1.0);
+        if let Some(last) = self.last_step {
+            if now_s - last < 1.0 / fps - 1e-4 {
+                return true;
+            }
+        }
+        let t = self.engine.peek();
+        let ready = textures_ready && t.samples.iter().all(|s| self.stream.ready(&self.character, s.motion, s.frame));
+        if !ready {
+            if self.current.is_some() {
+                if !self.in_stall {
+                    self.stalls += 1;
+                    self.in_stall = true;
+                }
+                self.stall_s += self.last_step.map_or(0.0, |l| (now_s - l).min(1.0 / fps));
+                self.last_step = Some(now_s);
+            }
+            return false;
+        }
+        let seen = self.engine.log().len();
+        let tick = self.engine.step();
+        for l in &self.engine.log()[seen..] {
+            let what = match &l.event {
+                Event::Requested { motion } => format!("requested {motion}"),
+                Event::TransitionStart { from, to, from_frame, to_frame, half_window } => format!("transition {from}->{to} {from_frame}->{to_frame} L={half_window}"),
+                Event::Arrived { motion } => format!("arrived {motion}"),
+                other => format!("{other:?}"),
+            };
+            self.log.push(format!("{now_s:.3} {what}"));
+        }
+        self.in_stall = false;
+        self.frames_played += 1;
+        self.last_step = Some(self.last_step.map_or(now_s, |l| if now_s - l > 0.25 { now_s } else { l + 1.0 / fps }));
+        self.upload_geometry(&tick);
+        self.current = Some(tick);
+        true
+    }
+
+    fn positions(&mut self, motion: u16, frame: u32) -> Option<Vec<[f32; 3]>> {
+        let cf = u32::from(self.character.manifest.chunk_frames.max(1));
+        let chunk = frame / cf;
+        if !self.decoded.iter().any(|(k, _, _)| *k == (motion, chunk)) {
+            let (_, bytes) = self.stream.geometry_chunk(&self.character, motion, frame)?;
+            let d = self.character.decode_geometry(usize::from(motion), chunk as usize, bytes).ok()?;
+            if self.decoded.len() >= 8 {
+                self.decoded.remove(0);
+            }
+            self.decoded.push(((motion, chunk), d.positions, d.first_frame));
+        }
+        let (_, frames, first) = self.decoded.iter().find(|(k, _, _)| *k == (motion, chunk))?;
+        let p = frames.get(frame.checked_sub(*first)? as usize)?;
+        Some(p.chunks_exact(3).map(|v| [v[0], v[1], v[2]]).collect())
+    }
+
+    fn upload_geometry(&mut self, tick: &Tick) {
+        let mut streams = Vec::new();
+        for s in &tick.samples {
+            if let Some(p) = self.positions(s.motion, s.frame) {
+                streams.push((frame_vertices(&self.character.topology, &p, s.placement), s.weight));
+            }
+        }
+        match streams.as_slice() {
+            [(a, _)] => self.renderer.set_frames(a, None),
+            [(a, _), (b, w)] => self.renderer.set_frames(a, Some((b, *w))),
+            _ => {}
+        }
+    }
+
+    /// The current frame's samples as `[[motion, frame, weight], ...]` (for texture uploads).
+    pub fn current(&self) -> String {
+        let samples = self.current.as_ref().map(|t| t.samples.iter().map(|s| Value::Arr(vec![num(s.motion), num(s.frame), num(s.weight)])).collect()).unwrap_or_default();
+        json(&Value::Arr(samples))
+    }
+
+    /// Copies a decoded image into texture slot 0 (frame a) or 1 (frame b).
+    pub fn set_texture(&mut self, slot: usize, bitmap: web_sys::ImageBitmap) {
+        let (w, h) = (bitmap.width(), bitmap.height());
+        let queue = self.renderer.queue().clone();
+        let texture = self.renderer.texture_slot(slot, w, h);
+        queue.copy_external_image_to_texture(
+            &wgpu::CopyExternalImageSourceInfo { source: wgpu::ExternalImageSource::ImageBitmap(bitmap), origin: wgpu::Origin2d::ZERO, flip_y: false },
+            wgpu::CopyExternalImageDestInfo { texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All, color_space: wgpu::PredefinedColorSpace::Srgb, premultiplied_alpha: false },
+            wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+        );
+    }
+
+    /// Draws the current frame to the canvas.
+    pub fn draw(&mut self) -> Result<(), JsValue> {
+        let frame = match self.surface.get_current_texture() {
+            wgpu::CurrentSurfaceTexture::Success(f) | wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
+            other => {
+                self.surface.configure(self.renderer.device(), &self.config);
+                return Err(js_err(format!("canvas frame unavailable: {other:?}")));
+            }
+        };
+        let view = frame.texture.create_view(&wgpu::TextureViewDescriptor { format: Some(self.view_format), ..Default::default() });
+        self.renderer.draw(&view, (self.config.width, self.config.height), &self.camera);
+        self.renderer.queue().present(frame);
+        Ok(())
+    }
+
+    pub fn resize(&mut self, width: u32, height: u32) {
+        if width > 0 && height > 0 && (width, height) != (self.config.width, self.config.height) {
+            self.config.width = width;
+            self.config.height = height;
+            self.surface.configure(self.renderer.device(), &self.config);
+        }
+    }
+
+    pub fn orbit(&mut self, dyaw: f32, dpitch: f32) {
+        self.camera.orbit(dyaw, dpitch);
+    }
+
+    pub fn zoom(&mut self, factor: f32) {
+        self.camera.zoom(factor);
+    }
+
+    pub fn request(&mut self, motion: u16) {
+        self.engine.request(motion);
+    }
+
+    pub fn set_parameter(&mut self, node: usize, value: f32) {
+        self.engine.set_parameter(node, value);
+    }
+
+    pub fn sequence(&mut self, motions: Vec<u16>) {
+        self.engine.sequence(&motions);
+    }
+
+    /// The current parameter of the node playing, or NaN.
+    pub fn parameter(&self) -> f32 {
+        self.current.as_ref().and_then(|t| t.parameter).unwrap_or(f32::NAN)
+    }
+
+    pub fn current_motion(&self) -> u16 {
+        self.engine.current_motion()
+    }
+
+    /// Per motion, per chunk: the texture level held (-1: nothing), as JSON, for the buffer bars.
+    pub fn buffer(&self) -> String {
+        let m = &self.character.manifest;
+        let cf = u32::from(m.chunk_frames.max(1));
+        let rows = m.motions.iter().enumerate().map(|(i, x)| Value::Arr((0..x.chunk_count(m.chunk_frames)).map(|c| {
+            let frame = c as u32 * cf;
+            let level = if self.stream.ready(&self.character, i as u16, frame) { self.stream.texture_level(&self.character, i as u16, frame).map_or(-1.0, f64::from) } else { -1.0 };
+            num(level)
+        }).collect())).collect();
+        json(&Value::Arr(rows))
+    }
+
+    /// The same fields as `surfcast play --json` where the page can know them (the page adds
+    /// ttff_ms, fps and its fetch log).
+    pub fn stats(&self) -> String {
+        let st = &self.stream.stats;
+        json(&Value::Obj(vec![
+            ("character", Value::Str(self.character.manifest.name.clone())),
+            ("backend", Value::Str(self.backend.clone())),
+            ("frames_played", num(self.frames_played as f64)),
+            ("stalls", num(self.stalls as f64)),
+            ("stall_ms", num(self.stall_s * 1000.0)),
+            ("requests", num(st.requests as f64)),
+            ("bytes", Value::Obj(vec![("geometry", num(st.geometry_bytes as f64)), ("texture", num(st.texture_bytes as f64))])),
+            ("peak_cache_bytes", num(st.peak_cache_bytes as f64)),
+            ("cache_bytes", num(self.stream.cached_bytes() as f64)),
+            ("refetches", num(st.refetches as f64)),
+            ("failures", num(st.failures as f64)),
+            ("evicted", num(st.evicted as f64)),
+            ("estimated_bytes_per_s", num(self.stream.estimate.bytes_per_s)),
+            ("texture_level_histogram", Value::Arr(st.texture_levels.iter().map(|&x| num(x as f64)).collect())),
+            ("current_motion", num(self.engine.current_motion())),
+            ("parameter", self.current.as_ref().and_then(|t| t.parameter).map_or(Value::Null, num)),
+            ("playback_log", Value::Arr(self.log.iter().map(|l| Value::Str(l.clone())).collect())),
+        ]))
+    }
+}

@@ -1,0 +1,281 @@
+// The surfcast web player: the browser side of client-wasm's WebPlayer. This file does what
+// the browser does best (fetch() with byte ranges, createImageBitmap, requestAnimationFrame, the
+// DOM); the wasm holds the character, the engine, the scheduler and the renderer.
+
+import init, { WebPlayer, topology_path } from './pkg/surfcast_client.js';
+
+let ready = null;
+function boot() {
+  if (!ready) ready = init({ module_or_path: new URL('./pkg/surfcast_client_bg.wasm', import.meta.url) });
+  return ready;
+}
+
+/** Names of the characters the site's server lists (empty on a plain static host). */
+export async function catalog(base = '') {
+  const res = await fetch(`${base}api/characters`);
+  if (!res.ok) throw new Error(`HTTP ${res.status}`);
+  return (await res.json()).map((c) => c.name);
+}
+
+async function bytes(url) {
+  const res = await fetch(url);
+  if (!res.ok) throw new Error(`${url}: HTTP ${res.status}`);
+  return new Uint8Array(await res.arrayBuffer());
+}
+
+const now = () => performance.now() / 1000;
+
+/**
+ * Opens the character whose folder is `base` (a URL ending in '/') in `canvas`.
+ * Options: ui (a document whose #motions, #keys, #buffer, #stats, #status, #dance elements the
+ * player fills), webgpu (prefer WebGPU), budget (bytes of chunks held), onMotion (called with
+ * the motion's name when it changes).
+ */
+export async function open(canvas, base, options = {}) {
+  const ui = options.ui || null;
+  const el = (id) => (ui ? ui.getElementById(id) : null);
+  const status = el('status');
+  const say = (text) => { if (status) status.textContent = text; };
+  const baseUrl = new URL(base, location.href).href;
+  say('loading the player…');
+  await boot();
+  say('loading the character…');
+  const manifest = await bytes(`${baseUrl}manifest.bin`);
+  const topology = await bytes(`${baseUrl}${topology_path(manifest)}`);
+  const dpr = Math.min(window.devicePixelRatio || 1, 2);
+  const fit = () => {
+    const r = canvas.getBoundingClientRect();
+    return [Math.max(1, Math.round(r.width * dpr)), Math.max(1, Math.round(r.height * dpr))];
+  };
+  [canvas.width, canvas.height] = fit();
+  const useWebgpu = !!options.webgpu && !!navigator.gpu;
+  const player = await WebPlayer.create(canvas, manifest, topology, useWebgpu, options.budget || 256e6);
+  const graph = JSON.parse(player.graph());
+  const fetchLog = [];
+  const inflight = new Map();
+  const images = new Map(); // "motion:frame" -> { level, bitmap } or { level, pending: true }
+  let firstFrameAt = null;
+  let lastError = '';
+  let frames = 0;
+  let fpsWindow = [];
+  let lastMotion = -1;
+
+  function startFetch(r) {
+    const controller = new AbortController();
+    const started = now();
+    inflight.set(r.id, controller);
+    fetchLog.push({ t: started, id: r.id, event: 'start', path: r.path, start: r.start, end: r.end });
+    (async () => {
+      let first = null;
+      try {
+        const res = await fetch(`${baseUrl}${r.path}`, { headers: { Range: `bytes=${r.start}-${r.end - 1}` }, signal: controller.signal });
+        if (res.status !== 206) throw new Error(`${r.path}: HTTP ${res.status}`);
+        const reader = res.body.getReader();
+        for (;;) {
+          const { done, value } = await reader.read();
+          if (done) break;
+          if (first === null) first = now() - started;
+          player.data(r.id, value);
+        }
+        inflight.delete(r.id);
+        fetchLog.push({ t: now(), id: r.id, event: 'done' });
+        player.done(r.id, true, now(), now() - started, first ?? 0);
+        lastError = '';
+      } catch (e) {
+        if (controller.signal.aborted) return;
+        inflight.delete(r.id);
+        lastError = `${e.message || e}; playing on with what is loaded`;
+        fetchLog.push({ t: now(), id: r.id, event: 'failed', detail: String(e.message || e) });
+        player.done(r.id, false, now(), now() - started, 0);
+      }
+    })();
+  }
+
+  function plan() {
+    const p = JSON.parse(player.plan(now()));
+    for (const id of p.cancel) {
+      inflight.get(id)?.abort();
+      inflight.delete(id);
+      fetchLog.push({ t: now(), id, event: 'cancel' });
+    }
+    for (const r of p.start) startFetch(r);
+  }
+
+  function decodeTextures() {
+    const wanted = JSON.parse(player.wanted_textures(12));
+    const keep = new Set();
+    for (const [m, f, level] of wanted) {
+      const key = `${m}:${f}`;
+      keep.add(key);
+      const have = images.get(key);
+      if (have && have.level <= level) continue;
+      if (have && have.pending) continue;
+      const jpeg = player.texture_jpeg(m, f);
+      if (!jpeg) continue;
+      images.set(key, { level, pending: true, old: have });
+      createImageBitmap(new Blob([jpeg], { type: 'image/jpeg' })).then((bitmap) => {
+        images.get(key)?.old?.bitmap?.close();
+        images.set(key, { level, bitmap });
+      }, () => images.delete(key));
+    }
+    for (const [key, v] of images) {
+      if (!keep.has(key) && v.bitmap && images.size > 48) {
+        v.bitmap.close();
+        images.delete(key);
+      }
+    }
+  }
+
+  const bitmapOf = (m, f) => {
+    const v = images.get(`${m}:${f}`);
+    return v && (v.bitmap || v.old?.bitmap);
+  };
+
+  // Controls: buttons per motion, keys per parameter, the dance queue, the camera.
+  const buttons = [];
+  const motionsEl = el('motions');
+  if (motionsEl) {
+    graph.motions.forEach((m, i) => {
+      const b = ui.createElement('button');
+      b.type = 'button';
+      b.textContent = m.name.replaceAll('_', ' ');
+      b.dataset.motion = String(i);
+      b.addEventListener('click', () => {
+        if (danceMode) { queue.push(i); drawQueue(); } else player.request(i);
+      });
+      motionsEl.append(b);
+      buttons.push(b);
+    });
+  }
+  const keyList = [['ArrowUp', 'ArrowDown'], ['PageUp', 'PageDown'], ['KeyW', 'KeyS']];
+  const keysEl = el('keys');
+  const paramValue = graph.parametric.map((p) => p.min);
+  if (keysEl && graph.parametric.length) {
+    keysEl.textContent = graph.parametric.map((p, i) => `${keyList[i % keyList.length].join('/').replaceAll('Arrow', '').replaceAll('Key', '')}: ${p.parameter} (${p.name})`).join(' · ');
+  }
+  const isDance = graph.parametric.length === 0 && graph.motions.every((m) => !m.loop);
+  const danceMode = isDance && !!el('dance');
+  const queue = [];
+  const drawQueue = () => {
+    const q = el('queue');
+    if (!q) return;
+    q.replaceChildren(...queue.map((i) => { const li = ui.createElement('li'); li.textContent = graph.motions[i].name; return li; }));
+  };
+  if (danceMode) {
+    el('dance').hidden = false;
+    el('play-dance').addEventListener('click', () => { if (queue.length) player.sequence(Uint16Array.from(queue)); });
+    el('clear-dance').addEventListener('click', () => { queue.length = 0; drawQueue(); });
+  }
+  window.addEventListener('keydown', (e) => {
+    graph.parametric.forEach((p, i) => {
+      const [up, down] = keyList[i % keyList.length];
+      const step = (p.max - p.min) / 10;
+      if (e.code === up || e.code === down) {
+        const v = Number.isNaN(player.parameter()) ? paramValue[i] : player.parameter();
+        paramValue[i] = Math.min(p.max, Math.max(p.min, v + (e.code === up ? step : -step)));
+        player.set_parameter(i, paramValue[i]);
+        e.preventDefault();
+      }
+    });
+    if (e.code === 'ArrowLeft') player.orbit(-0.1, 0);
+    if (e.code === 'ArrowRight') player.orbit(0.1, 0);
+  });
+  let drag = null;
+  canvas.addEventListener('pointerdown', (e) => { drag = [e.clientX, e.clientY]; canvas.setPointerCapture(e.pointerId); });
+  canvas.addEventListener('pointermove', (e) => {
+    if (!drag) return;
+    player.orbit(-(e.clientX - drag[0]) * 0.01, (e.clientY - drag[1]) * 0.01);
+    drag = [e.clientX, e.clientY];
+  });
+  canvas.addEventListener('pointerup', () => { drag = null; });
+  canvas.addEventListener('wheel', (e) => { player.zoom(Math.exp(e.deltaY * 0.001)); e.preventDefault(); }, { passive: false });
+
+  function updateUi() {
+    const current = player.current_motion();
+    if (current !== lastMotion) {
+      lastMotion = current;
+      options.onMotion?.(graph.motions[current].name);
+      canvas.dispatchEvent(new CustomEvent('motionchange', { detail: { motion: graph.motions[current].name } }));
+    }
+    if (buttons.length) {
+      const reachable = new Set(JSON.parse(player.reachable()));
+      buttons.forEach((b, i) => {
+        b.classList.toggle('playing', i === current);
+        b.classList.toggle('reachable', reachable.has(i));
+        b.disabled = !danceMode && i !== current && !reachable.has(i);
+      });
+    }
+    const bufferEl = el('buffer');
+    if (bufferEl) {
+      const rows = JSON.parse(player.buffer());
+      bufferEl.replaceChildren(...rows.map((cells, i) => {
+        const row = ui.createElement('div');
+        row.className = 'bar';
+        const name = ui.createElement('span');
+        name.className = 'name';
+        name.textContent = graph.motions[i].name;
+        const c = ui.createElement('span');
+        c.className = 'cells';
+        for (const level of cells) {
+          const cell = ui.createElement('i');
+          if (level >= 0) cell.className = `l${Math.min(level, 2)}`;
+          c.append(cell);
+        }
+        row.append(name, c);
+        return row;
+      }));
+    }
+    const s = stats();
+    const statsEl = el('stats');
+    if (statsEl) {
+      statsEl.textContent = `${s.fps.toFixed(0)} fps · ${(s.estimated_bytes_per_s * 8 / 1e6).toFixed(1)} Mbit/s measured · ${(s.cache_bytes / 1e6).toFixed(1)} MB cached · first frame ${s.ttff_ms === null ? '…' : `${s.ttff_ms.toFixed(0)} ms`} · ${s.stalls} stalls · ${s.backend}`;
+    }
+    say(lastError || (firstFrameAt === null ? 'buffering…' : `${graph.name}: ${graph.motions[current].name}`));
+  }
+
+  function stats() {
+    const s = JSON.parse(player.stats());
+    const t = performance.now();
+    fpsWindow = fpsWindow.filter((x) => t - x < 1000);
+    return { ...s, ttff_ms: firstFrameAt, fps: fpsWindow.length, fetch_log: fetchLog.slice(), error: lastError || null };
+  }
+
+  let uiTick = 0;
+  function frame() {
+    try {
+      plan();
+      decodeTextures();
+      const peek = JSON.parse(player.peek());
+      const texturesReady = peek.samples.every(([m, f]) => !!bitmapOf(m, f));
+      const stepped = player.step(now(), texturesReady);
+      if (stepped && texturesReady) {
+        const cur = JSON.parse(player.current());
+        cur.forEach(([m, f], slot) => { const b = bitmapOf(m, f); if (b) player.set_texture(slot, b); });
+        if (cur.length === 1) { const b = bitmapOf(cur[0][0], cur[0][1]); if (b) player.set_texture(1, b); }
+      }
+      const [w, h] = fit();
+      if (w !== canvas.width || h !== canvas.height) { canvas.width = w; canvas.height = h; player.resize(w, h); }
+      if (JSON.parse(player.current()).length) {
+        player.draw();
+        frames += 1;
+        fpsWindow.push(performance.now());
+        if (firstFrameAt === null) firstFrameAt = performance.now();
+      }
+      if (++uiTick % 6 === 0) updateUi();
+    } catch (e) {
+      lastError = String(e.message || e);
+    }
+    requestAnimationFrame(frame);
+  }
+  requestAnimationFrame(frame);
+
+  const api = {
+    stats,
+    graph,
+    request: (name) => { const i = graph.motions.findIndex((m) => m.name === name); if (i >= 0) player.request(i); return i >= 0; },
+    setParameter: (node, value) => { const i = typeof node === 'number' ? node : graph.parametric.findIndex((p) => p.name === node || p.parameter === node); if (i >= 0) player.set_parameter(i, value); return i >= 0; },
+    sequence: (names) => player.sequence(Uint16Array.from(names.map((n) => graph.motions.findIndex((m) => m.name === n)).filter((i) => i >= 0))),
+  };
+  window.surfcast = api;
+  return api;
+}
