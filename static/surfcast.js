@@ -103,6 +103,7 @@ export async function open(canvas, base, options = {}) {
 
   function decodeTextures() {
     const wanted = JSON.parse(player.wanted_textures(12));
+    const cap = Math.max(64, wanted.length + 16);
     const keep = new Set();
     for (const [m, f, level] of wanted) {
       const key = `${m}:${f}`;
@@ -119,7 +120,7 @@ export async function open(canvas, base, options = {}) {
       }, () => images.delete(key));
     }
     for (const [key, v] of images) {
-      if (!keep.has(key) && v.bitmap && images.size > 48) {
+      if (!keep.has(key) && v.bitmap && images.size > cap) {
         v.bitmap.close();
         images.delete(key);
       }

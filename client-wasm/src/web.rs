@@ -110,6 +110,8 @@ pub struct WebPlayer {
     in_stall: bool,
     last_step: Option<f64>,
     log: Vec<String>,
+    /// Engine log entries already copied into `log`.
+    logged: usize,
 }
 
 impl std::fmt::Debug for WebPlayer {
@@ -158,7 +160,7 @@ impl WebPlayer {
         let bounds = (g.origin, hi);
         let renderer = Renderer::new(&device, &queue, view_format, &character.topology, bounds);
         let camera = Camera::framing(bounds.0, bounds.1);
-        Ok(WebPlayer { character, engine, stream, renderer, surface, config, view_format, camera, pending: HashMap::new(), decoded: Vec::new(), current: None, backend, frames_played: 0, stalls: 0, stall_s: 0.0, in_stall: false, last_step: None, log: Vec::new() })
+        Ok(WebPlayer { character, engine, stream, renderer, surface, config, view_format, camera, pending: HashMap::new(), decoded: Vec::new(), current: None, backend, frames_played: 0, stalls: 0, stall_s: 0.0, in_stall: false, last_step: None, log: Vec::new(), logged: 0 })
     }
 
     /// The graph as JSON: motions (name, frames, loop), the default, parametric nodes.
@@ -217,14 +219,31 @@ impl WebPlayer {
     /// The texture images the next frames need, as JSON `[[motion, frame, level], ...]` (the
     /// current frame's first): the page decodes them with createImageBitmap ahead of time.
     pub fn wanted_textures(&mut self, ahead: u32) -> String {
-        let mut out = Vec::new();
-        for need in self.engine.plan(ahead, 0).into_iter().filter(|n| n.likelihood >= 1.0) {
-            if let Some(level) = self.stream.texture_level(&self.character, need.motion, need.frame) {
-                let key = Value::Arr(vec![num(need.motion), num(need.frame), num(level)]);
-                out.push(key);
+        let mut out: Vec<(u16, u32, u8)> = Vec::new();
+        let mut alternatives: Vec<(u32, u16, u32)> = Vec::new();
+        for need in self.engine.plan(ahead * 4, 3) {
+            if need.likelihood >= 1.0 && need.ticks_ahead > ahead {
+                continue;
+            }
+            let Some(level) = self.stream.texture_level(&self.character, need.motion, need.frame) else { continue };
+            if need.likelihood >= 1.0 {
+                out.push((need.motion, need.frame, level));
+            } else {
+                alternatives.push((need.ticks_ahead, need.motion, need.frame));
             }
         }
-        json(&Value::Arr(out))
+        // What a click would show first, soonest first, after the certain frames.
+        alternatives.sort_unstable();
+        for (_, m, f) in alternatives {
+            if out.len() >= 48 {
+                break;
+            }
+            if let Some(level) = self.stream.texture_level(&self.character, m, f) {
+                out.push((m, f, level));
+            }
+        }
+        out.dedup();
+        json(&Value::Arr(out.into_iter().map(|(m, f, l)| Value::Arr(vec![num(m), num(f), num(l)])).collect()))
     }
 
     /// The JPEG of a frame's texture at the level held (for createImageBitmap).
@@ -268,9 +287,8 @@ impl WebPlayer {
             }
             return false;
         }
-        let seen = self.engine.log().len();
         let tick = self.engine.step();
-        for l in &self.engine.log()[seen..] {
+        for l in &self.engine.log()[self.logged..] {
             let what = match &l.event {
                 Event::Requested { motion } => format!("requested {motion}"),
                 Event::TransitionStart { from, to, from_frame, to_frame, half_window } => format!("transition {from}->{to} {from_frame}->{to_frame} L={half_window}"),
@@ -279,6 +297,7 @@ impl WebPlayer {
             };
             self.log.push(format!("{now_s:.3} {what}"));
         }
+        self.logged = self.engine.log().len();
         self.in_stall = false;
         self.frames_played += 1;
         self.last_step = Some(self.last_step.map_or(now_s, |l| if now_s - l > 0.25 { now_s } else { l + 1.0 / fps }));

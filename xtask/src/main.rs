@@ -10,6 +10,7 @@
 mod bench;
 mod bench_play;
 mod bench_server;
+mod browser;
 mod dist;
 
 use std::path::{Path, PathBuf};
@@ -83,12 +84,11 @@ fn test(root: &Path) -> Result<()> {
     run(cargo().current_dir(root).args(["test", "--workspace", "--locked"]))?;
     ensure_wasm_target()?;
     run(cargo().current_dir(root).args(["build", "--locked", "-p", "surfcast-protocol", "--target", "wasm32-unknown-unknown"]))?;
-    run(cargo().current_dir(root).args(["build", "--locked", "-p", "surfcast-client", "--target", "wasm32-unknown-unknown"]))?;
-    eprintln!("all tests passed; protocol and client build for wasm32");
+    browser::run_browser_tests(root)?;
+    eprintln!("all tests passed: the workspace, the protocol for wasm32, the web player in Chromium");
     Ok(())
 }
 
-/// Builds the release binary and returns its path.
 pub fn surfcast_binary(root: &Path) -> Result<PathBuf> {
     run(cargo().current_dir(root).args(["build", "--release", "--locked", "-p", "surfcast"]))?;
     Ok(root.join("target/release/surfcast"))
@@ -112,7 +112,13 @@ fn demo(root: &Path, args: &[String]) -> Result<()> {
     if sydney.join("character.toml").exists() {
         run(Command::new(&bin).arg("bake").arg(&sydney).arg("--out").arg(site.join("characters/sydney")))?;
     }
-    std::fs::copy(root.join("static/index.html"), site.join("index.html")).context("copying static/index.html into the site")?;
+    // The web player, built when missing or older than its sources.
+    let newest = |dir: &Path| -> Option<std::time::SystemTime> { std::fs::read_dir(dir).ok()?.filter_map(|e| e.ok()?.metadata().ok()?.modified().ok()).max() };
+    let built = std::fs::metadata(site.join("pkg/surfcast_client_bg.wasm")).and_then(|m| m.modified()).ok();
+    let sources = [root.join("static"), root.join("client-wasm/src"), root.join("client-wasm/src/render"), root.join("client-wasm/src/engine"), root.join("client-wasm/src/stream")].iter().filter_map(|d| newest(d)).max();
+    if built.is_none() || sources > built {
+        dist::dist(root, &site)?;
+    }
     eprintln!("baked characters are in {}; serving them (Ctrl-C stops)", site.display());
     run(Command::new(&bin).arg("serve").arg("--root").arg(&site).args(["--addr", "127.0.0.1:8080"]))
 }

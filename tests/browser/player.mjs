@@ -1,0 +1,153 @@
+// Browser tests of the web player: headless Chromium (Debian's) driven by playwright-core,
+// against a real `surfcast serve` on 127.0.0.1 hosting synth characters. Run by
+// `cargo xtask test`: node player.mjs SITE_URL SCREENSHOT_DIR
+//
+// Each check prints one line; the process exits non-zero on the first failure.
+
+import { inflateSync } from 'node:zlib';
+import { writeFileSync, mkdirSync } from 'node:fs';
+
+const { chromium } = await import(process.env.PLAYWRIGHT_CORE || 'playwright-core');
+const [site, shots] = process.argv.slice(2);
+mkdirSync(shots, { recursive: true });
+
+const flags = ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'];
+const browser = await chromium.launch({ executablePath: process.env.CHROMIUM || '/usr/bin/chromium', args: flags });
+let failed = false;
+
+function check(ok, what, detail = '') {
+  console.log(`${ok ? 'ok  ' : 'FAIL'} ${what}${detail ? `: ${detail}` : ''}`);
+  if (!ok) failed = true;
+}
+
+/** RGBA pixels of a PNG (8-bit RGB or RGBA, no interlace), enough for screenshots. */
+function decodePng(buf) {
+  let pos = 8;
+  let width = 0; let height = 0; let channels = 4;
+  const idat = [];
+  while (pos < buf.length) {
+    const len = buf.readUInt32BE(pos);
+    const type = buf.toString('ascii', pos + 4, pos + 8);
+    const data = buf.subarray(pos + 8, pos + 8 + len);
+    if (type === 'IHDR') { width = data.readUInt32BE(0); height = data.readUInt32BE(4); channels = data[9] === 6 ? 4 : 3; }
+    if (type === 'IDAT') idat.push(data);
+    pos += 12 + len;
+  }
+  const raw = inflateSync(Buffer.concat(idat));
+  const stride = width * channels;
+  const out = Buffer.alloc(width * height * 4);
+  let prev = Buffer.alloc(stride);
+  for (let y = 0; y < height; y++) {
+    const f = raw[y * (stride + 1)];
+    const line = Buffer.from(raw.subarray(y * (stride + 1) + 1, (y + 1) * (stride + 1)));
+    for (let x = 0; x < stride; x++) {
+      const a = x >= channels ? line[x - channels] : 0;
+      const b = prev[x];
+      const c = x >= channels ? prev[x - channels] : 0;
+      let v = line[x];
+      if (f === 1) v += a;
+      else if (f === 2) v += b;
+      else if (f === 3) v += (a + b) >> 1;
+      else if (f === 4) { const p = a + b - c; const pa = Math.abs(p - a); const pb = Math.abs(p - b); const pc = Math.abs(p - c); v += pa <= pb && pa <= pc ? a : pb <= pc ? b : c; }
+      line[x] = v & 255;
+    }
+    for (let x = 0; x < width; x++) {
+      for (let k = 0; k < 3; k++) out[(y * width + x) * 4 + k] = line[x * channels + k];
+      out[(y * width + x) * 4 + 3] = 255;
+    }
+    prev = line;
+  }
+  return { width, height, px: (x, y) => [out[(y * width + x) * 4], out[(y * width + x) * 4 + 1], out[(y * width + x) * 4 + 2]] };
+}
+
+async function openPage(url, throttle) {
+  const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  const page = await context.newPage();
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(e.message));
+  if (throttle) {
+    const cdp = await context.newCDPSession(page);
+    await cdp.send('Network.enable');
+    await cdp.send('Network.emulateNetworkConditions', { offline: false, latency: 50, downloadThroughput: 1e6, uploadThroughput: 1e6 });
+  }
+  const t0 = Date.now();
+  await page.goto(url);
+  await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 30000 });
+  return { page, context, errors, wall: Date.now() - t0 };
+}
+
+const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats(); delete s.fetch_log; return s; });
+
+// 1. First frame at 8 Mbit/s, 50 ms; the picture shows the character and its shadow.
+{
+  const { page, context, errors } = await openPage(`${site}/?character=dan`, true);
+  const s = await stats(page);
+  check(s.ttff_ms !== null && s.ttff_ms < 3000, 'dan: first frame within 3 s at 8 Mbit/s and 50 ms', `${s.ttff_ms?.toFixed(0)} ms (${s.backend})`);
+  await page.waitForTimeout(1500);
+  const box = await page.locator('#view').boundingBox();
+  const png = await page.screenshot({ clip: box });
+  writeFileSync(`${shots}/browser-dan.png`, png);
+  const img = decodePng(png);
+  let colourful = 0; let sumX = 0;
+  for (let y = 0; y < img.height; y += 2) for (let x = 0; x < img.width; x += 2) {
+    const [r, g, b] = img.px(x, y);
+    if (Math.max(r, g, b) - Math.min(r, g, b) > 60) { colourful++; sumX += x; }
+  }
+  check(colourful > 300 && Math.abs(sumX / colourful - img.width / 2) < img.width / 6, 'the character stands in the middle of the picture', `${colourful} character pixels`);
+  // The shadow: grey floor pixels much darker than the floor's typical brightness.
+  const floor = [];
+  for (let y = Math.floor(img.height * 0.6); y < img.height; y += 2) for (let x = 0; x < img.width; x += 2) {
+    const [r, g, b] = img.px(x, y);
+    if (Math.max(r, g, b) - Math.min(r, g, b) < 24) floor.push(r + g + b);
+  }
+  floor.sort((a, b) => a - b);
+  const dark = floor[Math.floor(floor.length * 0.01)]; const typical = floor[Math.floor(floor.length / 2)];
+  check(dark < typical * 0.8, 'its shadow darkens the floor', `darkest ${dark} against typical ${typical}`);
+  check(errors.length === 0, 'no page errors', errors.join('; '));
+  await context.close();
+}
+
+// 2. Buttons change what plays, in graph order, without a stall; a parameter key changes the parameter.
+{
+  const { page, context } = await openPage(`${site}/?character=dan`, false);
+  await page.waitForTimeout(1500);
+  const before = await stats(page);
+  await page.click('#motions button:has-text("walk")');
+  await page.waitForFunction(() => window.surfcast.stats().playback_log.some((l) => l.includes('arrived 1')), null, { timeout: 15000 }).catch(() => {});
+  const walked = await stats(page);
+  check(walked.playback_log.some((l) => l.includes('arrived 1')), 'clicking walk plays walk', walked.playback_log.slice(-4).join(' | '));
+  const graph = await page.evaluate(() => window.surfcast.graph);
+  const log = walked.playback_log.filter((l) => l.includes('transition'));
+  const edgesOk = log.every((l) => { const m = l.match(/transition (\d+)->(\d+)/); return m && graph.motions[Number(m[1])] && graph.motions[Number(m[2])]; });
+  check(log.length >= 1 && edgesOk, 'the change went through a transition of the graph', log.join(' | '));
+  await page.waitForTimeout(500);
+  const p0 = (await stats(page)).parameter;
+  await page.keyboard.press('ArrowUp');
+  await page.keyboard.press('ArrowUp');
+  await page.waitForTimeout(400);
+  const after = await stats(page);
+  check(p0 !== null && after.parameter !== null && after.parameter > p0, 'Up raises the speed', `${p0} -> ${after.parameter}`);
+  check(after.stalls === before.stalls, 'no stall', `${after.stalls} stalls`);
+  await context.close();
+}
+
+// 3. A composed dance plays its segments in order.
+{
+  const { page, context } = await openPage(`${site}/?character=ballet`, false);
+  const graph = await page.evaluate(() => window.surfcast.graph);
+  const names = graph.motions.map((m) => m.name);
+  const pick = [names[2], names[1], names[3]];
+  for (const n of pick) await page.click(`#motions button[data-motion="${names.indexOf(n)}"]`);
+  await page.click('#play-dance');
+  const want = pick.map((n) => names.indexOf(n));
+  await page.waitForFunction((w) => { const a = window.surfcast.stats().playback_log.filter((l) => l.includes('arrived')).map((l) => Number(l.split('arrived ')[1])); return w.every((m) => a.includes(m)); }, want, { timeout: 60000 }).catch(() => {});
+  const s = await stats(page);
+  const arrived = s.playback_log.filter((l) => l.includes('arrived')).map((l) => Number(l.split('arrived ')[1]));
+  const order = arrived.filter((m) => want.includes(m));
+  check(JSON.stringify([...new Set(order)]) === JSON.stringify(want), 'the dance plays its segments in order', `arrived ${arrived.join(',')}`);
+  await context.close();
+}
+
+await browser.close();
+if (failed) process.exit(1);
+console.log('browser tests passed');
