@@ -1,6 +1,6 @@
 // Browser tests of the web player: headless Chromium (Debian's) driven by playwright-core,
 // against a real `surfcast serve` on 127.0.0.1 hosting synth characters. Run by
-// `cargo xtask test`: node player.mjs SITE_URL SCREENSHOT_DIR
+// `cargo xtask test`: node player.mjs SITE_URL SCREENSHOT_DIR SITE_DIR
 //
 // Each check prints one line; the process exits non-zero on the first failure.
 
@@ -8,7 +8,7 @@ import { inflateSync } from 'node:zlib';
 import { writeFileSync, mkdirSync } from 'node:fs';
 
 const { chromium } = await import(process.env.PLAYWRIGHT_CORE || 'playwright-core');
-const [site, shots] = process.argv.slice(2);
+const [site, shots, siteDir] = process.argv.slice(2);
 mkdirSync(shots, { recursive: true });
 
 const flags = ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'];
@@ -145,6 +145,25 @@ const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats();
   const arrived = s.playback_log.filter((l) => l.includes('arrived')).map((l) => Number(l.split('arrived ')[1]));
   const order = arrived.filter((m) => want.includes(m));
   check(JSON.stringify([...new Set(order)]) === JSON.stringify(want), 'the dance plays its segments in order', `arrived ${arrived.join(',')}`);
+  await context.close();
+}
+
+// 4. The embed snippet on a page of another origin: module, wasm and character all cross-origin.
+{
+  const context = await browser.newContext({ viewport: { width: 900, height: 700 } });
+  const page = await context.newPage();
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(e.message));
+  // Another origin on this machine: the page comes from localhost, the player and the
+  // character from 127.0.0.1 (the same server, another origin as far as the browser goes).
+  const other = site.replace('127.0.0.1', 'localhost');
+  page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+  writeFileSync(`${siteDir}/cross-origin-test.html`, `<!doctype html><meta charset="utf-8"><link rel="icon" href="data:,"><script type="module" src="${site}/surfcast.js"></script><surfcast-player id="p" src="${site}/characters/dan/" width="480" height="320" motion="walk" controls></surfcast-player>`);
+  await page.goto(`${other}/cross-origin-test.html`);
+  const ok = await page.waitForFunction(() => { const p = document.getElementById('p'); const s = p && p.stats && p.stats(); return s && s.ttff_ms !== null && s.playback_log.some((l) => l.includes('arrived 1')); }, null, { timeout: 30000 }).then(() => true, () => false);
+  const buttons = await page.evaluate(() => document.getElementById('p').shadowRoot?.querySelectorAll('.controls button').length ?? 0);
+  check(ok && buttons > 0, 'the embedded player works from another origin and plays its initial motion', `${buttons} control buttons; ${errors.join('; ')}`);
+  await page.screenshot({ path: `${shots}/browser-embed.png` });
   await context.close();
 }
 

@@ -47,7 +47,7 @@ pub fn run_browser_tests(root: &Path) -> Result<()> {
         std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
     });
     let result = if up {
-        run(Command::new("node").arg(root.join("tests/browser/player.mjs")).arg(format!("http://127.0.0.1:{port}")).arg(root.join("target/screenshots")).env("PLAYWRIGHT_CORE", &pw).env("CHROMIUM", &chromium))
+        run(Command::new("node").arg(root.join("tests/browser/player.mjs")).arg(format!("http://127.0.0.1:{port}")).arg(root.join("target/screenshots")).arg(&site).env("PLAYWRIGHT_CORE", &pw).env("CHROMIUM", &chromium))
     } else {
         Err(anyhow::anyhow!("surfcast serve did not start on port {port}"))
     };

@@ -83,15 +83,19 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
         Ok(opt) => run(Command::new(opt).args(["-Oz", "--enable-bulk-memory", "--enable-nontrapping-float-to-int", "--enable-sign-ext", "--enable-mutable-globals", "-o"]).arg(&bg).arg(&bg))?,
         Err(e) => eprintln!("warning: wasm-opt unavailable ({e:#}); the player is not size-optimised"),
     }
-    for f in ["index.html", "surfcast.js", "player.css"] {
+    for f in ["index.html", "embed.html", "surfcast.js", "player.css"] {
         std::fs::copy(root.join("static").join(f), site.join(f)).with_context(|| format!("copying static/{f}"))?;
     }
     let mut total = (0, 0, 0);
-    for f in [site.join("index.html"), site.join("surfcast.js"), site.join("player.css"), pkg.join("surfcast_client.js"), bg.clone()] {
+    let mut player = 0;
+    for f in [site.join("index.html"), site.join("embed.html"), site.join("surfcast.js"), site.join("player.css"), pkg.join("surfcast_client.js"), bg.clone()] {
         let (raw, gz, br) = compress(&f)?;
         total = (total.0 + raw, total.1 + gz, total.2 + br);
+        if f.extension().is_some_and(|e| e == "js" || e == "wasm") {
+            player += br;
+        }
         eprintln!("  {:<40} {:>9} bytes, gzip {:>8}, brotli {:>8}", f.strip_prefix(site).unwrap_or(&f).display(), raw, gz, br);
     }
-    eprintln!("player in {}: {} bytes, {} gzip, {} brotli (target: at most 700 KB brotli)", site.display(), total.0, total.1, total.2);
+    eprintln!("site files in {}: {} bytes, {} gzip, {} brotli; the player's download (wasm + JS, brotli): {player} bytes (target: at most 700 KB)", site.display(), total.0, total.1, total.2);
     Ok(())
 }
