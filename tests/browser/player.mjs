@@ -168,5 +168,24 @@ const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats();
 }
 
 await browser.close();
+
+// 5. The WebGPU path, with the flags that give headless Chromium a (software) WebGPU.
+{
+  const gpu = await chromium.launch({ executablePath: process.env.CHROMIUM || '/usr/bin/chromium', args: [...flags.filter((f) => f !== '--disable-gpu'), '--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader'] });
+  const page = await gpu.newPage({ viewport: { width: 1280, height: 800 } });
+  await page.goto(`${site}/?character=dan&webgpu`);
+  const started = await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 30000 }).then(() => true, () => false);
+  await page.waitForTimeout(1000);
+  const s = started ? await stats(page) : {};
+  const box = await page.locator('#view').boundingBox();
+  const png = await page.screenshot({ clip: box });
+  writeFileSync(`${shots}/browser-dan-webgpu.png`, png);
+  const img = decodePng(png);
+  let colourful = 0;
+  for (let y = 0; y < img.height; y += 2) for (let x = 0; x < img.width; x += 2) { const [r, g, b] = img.px(x, y); if (Math.max(r, g, b) - Math.min(r, g, b) > 60) colourful++; }
+  check(s.backend === 'BrowserWebGpu' && s.frames_played > 0 && colourful > 300, 'the WebGPU path draws the character', `${s.backend}, ${s.frames_played} frames, ${colourful} character pixels`);
+  await gpu.close();
+}
+
 if (failed) process.exit(1);
 console.log('browser tests passed');
