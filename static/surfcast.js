@@ -5,8 +5,9 @@
 import init, { WebPlayer, topology_path } from './pkg/surfcast_client.js';
 
 let ready = null;
+let wasmMemory = null;
 function boot() {
-  if (!ready) ready = init({ module_or_path: new URL('./pkg/surfcast_client_bg.wasm', import.meta.url) });
+  if (!ready) ready = init({ module_or_path: new URL('./pkg/surfcast_client_bg.wasm', import.meta.url) }).then((w) => { wasmMemory = w.memory; return w; });
   return ready;
 }
 
@@ -38,9 +39,11 @@ export async function open(canvas, base, options = {}) {
   const say = (text) => { if (status) status.textContent = text; };
   const baseUrl = new URL(base, location.href).href;
   say('loading the player…');
+  // The manifest comes while the wasm downloads and compiles.
+  const manifestP = bytes(`${baseUrl}manifest.bin`);
   await boot();
   say('loading the character…');
-  const manifest = await bytes(`${baseUrl}manifest.bin`);
+  const manifest = await manifestP;
   const topology = await bytes(`${baseUrl}${topology_path(manifest)}`);
   const dpr = Math.min(window.devicePixelRatio || 1, 2);
   const fit = () => {
@@ -59,6 +62,7 @@ export async function open(canvas, base, options = {}) {
   let frames = 0;
   let fpsWindow = [];
   let lastMotion = -1;
+  const frameMs = []; // time in the player's own work per display frame (not the GPU)
 
   function startFetch(r) {
     const controller = new AbortController();
@@ -238,22 +242,35 @@ export async function open(canvas, base, options = {}) {
     const s = JSON.parse(player.stats());
     const t = performance.now();
     fpsWindow = fpsWindow.filter((x) => t - x < 1000);
-    return { ...s, ttff_ms: firstFrameAt, fps: fpsWindow.length, fetch_log: fetchLog.slice(), error: lastError || null };
+    const sorted = frameMs.slice(-600).sort((a, b) => a - b);
+    const heap = performance.memory ? performance.memory.usedJSHeapSize : null;
+    return { ...s, ttff_ms: firstFrameAt, fps: fpsWindow.length, frame_ms_median: sorted.length ? sorted[sorted.length >> 1] : null, js_heap_bytes: heap, wasm_memory_bytes: wasmMemory ? wasmMemory.buffer.byteLength : null, fetch_log: fetchLog.slice(), error: lastError || null };
   }
 
   let uiTick = 0;
   function frame() {
     try {
+      const work = performance.now();
       plan();
       decodeTextures();
-      const peek = JSON.parse(player.peek());
-      const texturesReady = peek.samples.every(([m, f]) => !!bitmapOf(m, f));
-      const stepped = player.step(now(), texturesReady);
-      if (stepped && texturesReady) {
+      // Catch up (up to three frames) when drawing is slower than the character's rate.
+      let stepped = false;
+      for (let i = 0; i < 3; i++) {
+        const peek = JSON.parse(player.peek());
+        const texturesReady = peek.samples.every(([m, f]) => !!bitmapOf(m, f));
+        const r = player.step(now(), texturesReady);
+        if (r !== 1) break;
+        stepped = true;
+        if (!player.behind(now())) break;
+        decodeTextures();
+      }
+      if (stepped) {
         const cur = JSON.parse(player.current());
         cur.forEach(([m, f], slot) => { const b = bitmapOf(m, f); if (b) player.set_texture(slot, b); });
         if (cur.length === 1) { const b = bitmapOf(cur[0][0], cur[0][1]); if (b) player.set_texture(1, b); }
       }
+      frameMs.push(performance.now() - work);
+      if (frameMs.length > 1200) frameMs.splice(0, 600);
       const [w, h] = fit();
       if (w !== canvas.width || h !== canvas.height) { canvas.width = w; canvas.height = h; player.resize(w, h); }
       if (JSON.parse(player.current()).length) {

@@ -266,12 +266,14 @@ impl WebPlayer {
     }
 
     /// Moves the engine on a frame when one is due at `now_s` (at the character's rate) and its
-    /// chunks are in; false for a stall. The page then uploads the textures and draws.
-    pub fn step(&mut self, now_s: f64, textures_ready: bool) -> bool {
+    /// chunks are in: 0 nothing due, 1 stepped, 2 a stall. A page drawing slower than the
+    /// character's rate calls it again while it returns 1 and `behind` is true, so that the
+    /// character keeps real time.
+    pub fn step(&mut self, now_s: f64, textures_ready: bool) -> u8 {
         let fps = f64::from(self.engine.graph().motions.first().map_or(25.0, |m| m.fps)).max(1.0);
         if let Some(last) = self.last_step {
             if now_s - last < 1.0 / fps - 1e-4 {
-                return true;
+                return 0;
             }
         }
         let t = self.engine.peek();
@@ -285,7 +287,7 @@ impl WebPlayer {
                 self.stall_s += self.last_step.map_or(0.0, |l| (now_s - l).min(1.0 / fps));
                 self.last_step = Some(now_s);
             }
-            return false;
+            return 2;
         }
         let tick = self.engine.step();
         for l in &self.engine.log()[self.logged..] {
@@ -300,10 +302,17 @@ impl WebPlayer {
         self.logged = self.engine.log().len();
         self.in_stall = false;
         self.frames_played += 1;
-        self.last_step = Some(self.last_step.map_or(now_s, |l| if now_s - l > 0.25 { now_s } else { l + 1.0 / fps }));
+        self.last_step = Some(self.last_step.map_or(now_s, |l| if now_s - l > 0.5 { now_s } else { l + 1.0 / fps }));
         self.upload_geometry(&tick);
         self.current = Some(tick);
-        true
+        1
+    }
+
+    /// Whether another frame is already due at `now_s` (the page draws slower than the
+    /// character plays).
+    pub fn behind(&self, now_s: f64) -> bool {
+        let fps = f64::from(self.engine.graph().motions.first().map_or(25.0, |m| m.fps)).max(1.0);
+        self.last_step.is_some_and(|l| now_s - l >= 1.0 / fps - 1e-4)
     }
 
     fn positions(&mut self, motion: u16, frame: u32) -> Option<Vec<[f32; 3]>> {

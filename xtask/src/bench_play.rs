@@ -15,6 +15,25 @@ use crate::{output, run, surfcast_binary};
 const PORT: u16 = 18092;
 const SEED: &str = "42";
 
+/// The paper-scale characters baked into `target/bench/play/site` (again only when a capture
+/// changed).
+pub fn paper_site(root: &Path, bin: &Path, presets: &[&str]) -> Result<std::path::PathBuf> {
+    let work = root.join("target/bench");
+    let site = work.join("play/site");
+    std::fs::create_dir_all(site.join("characters"))?;
+    for preset in presets {
+        let cap = work.join("captures").join(format!("{preset}-paper"));
+        run(Command::new(bin).args(["synth", "--if-changed", "--preset", preset, "--scale", "paper", "-q", "--out"]).arg(&cap))?;
+        let out = site.join("characters").join(preset);
+        // Bake again only when the capture is newer than the bake.
+        let stamp = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+        if stamp(&out.join("manifest.bin")).is_none() || stamp(&cap.join("synth.stamp")) > stamp(&out.join("manifest.bin")) {
+            run(Command::new(bin).arg("bake").arg(&cap).arg("--out").arg(&out).arg("-q"))?;
+        }
+    }
+    Ok(site)
+}
+
 pub fn run_play_bench(root: &Path, args: &[String]) -> Result<()> {
     let quick = match args {
         [] => false,
@@ -23,19 +42,8 @@ pub fn run_play_bench(root: &Path, args: &[String]) -> Result<()> {
     };
     let bin = surfcast_binary(root)?;
     let work = root.join("target/bench");
-    let site = work.join("play/site");
-    std::fs::create_dir_all(site.join("characters"))?;
     let presets: &[&str] = if quick { &["dan", "roxanne"] } else { &["dan", "roxanne", "ballet"] };
-    for preset in presets {
-        let cap = work.join("captures").join(format!("{preset}-paper"));
-        run(Command::new(&bin).args(["synth", "--if-changed", "--preset", preset, "--scale", "paper", "-q", "--out"]).arg(&cap))?;
-        let out = site.join("characters").join(preset);
-        // Bake again only when the capture is newer than the bake.
-        let stamp = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
-        if stamp(&out.join("manifest.bin")).is_none() || stamp(&cap.join("synth.stamp")) > stamp(&out.join("manifest.bin")) {
-            run(Command::new(&bin).arg("bake").arg(&cap).arg("--out").arg(&out).arg("-q"))?;
-        }
-    }
+    let site = paper_site(root, &bin, presets)?;
     let mut server = Command::new(&bin).args(["serve", "--addr", &format!("127.0.0.1:{PORT}"), "--root"]).arg(&site).env("RUST_LOG", "warn").stdout(Stdio::null()).stderr(Stdio::null()).spawn()?;
     let result = (|| -> Result<Vec<Value>> {
         for _ in 0..100 {

@@ -11,7 +11,7 @@ use anyhow::{Context, Result, bail};
 
 use crate::{cargo, dist, run};
 
-const PLAYWRIGHT: &str = "playwright-core@1.66.0";
+pub const PLAYWRIGHT: &str = "playwright-core@1.66.0";
 
 fn chromium() -> Result<String> {
     for c in ["/usr/bin/chromium", "/usr/bin/chromium-browser"] {

@@ -10,6 +10,7 @@
 mod bench;
 mod bench_play;
 mod bench_server;
+mod bench_web;
 mod browser;
 mod dist;
 
@@ -32,11 +33,12 @@ fn main() -> Result<()> {
             };
             dist::dist(&root, &site)
         }
+        Some("bench") if args.get(1).map(String::as_str) == Some("web") => bench_web::run_web_bench(&root),
         Some("bench") if args.get(1).map(String::as_str) == Some("play") => bench_play::run_play_bench(&root, &args[2..]),
         Some("bench") if args.get(1).map(String::as_str) == Some("server") => bench_server::run_server_bench(&root, &args[2..]),
         Some("bench") => bench::run(&root, &args[1..]),
         _ => {
-            eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | dist [--site DIR] | bench [--quick] | bench server [--soak SECONDS] | bench play [--quick]>");
+            eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | dist [--site DIR] | bench [--quick] | bench server [--soak SECONDS] | bench play [--quick] | bench web>");
             bail!("unknown or missing step")
         }
     }
