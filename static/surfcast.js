@@ -131,9 +131,15 @@ export async function open(canvas, base, options = {}) {
     }
   }
 
+  // A frame's decoded texture; while it is still decoding, the nearest decoded one of the same
+  // motion up to two frames away (a texture a frame old is invisible, a stall is not).
   const bitmapOf = (m, f) => {
-    const v = images.get(`${m}:${f}`);
-    return v && (v.bitmap || v.old?.bitmap);
+    for (const d of [0, -1, 1, -2, 2]) {
+      const v = images.get(`${m}:${f + d}`);
+      const b = v && (v.bitmap || v.old?.bitmap);
+      if (b) return b;
+    }
+    return null;
   };
 
   // Controls: buttons per motion, keys per parameter, the dance queue, the camera.
@@ -255,12 +261,14 @@ export async function open(canvas, base, options = {}) {
       decodeTextures();
       // Catch up (up to three frames) when drawing is slower than the character's rate.
       let stepped = false;
+      let steps = 0;
       for (let i = 0; i < 3; i++) {
         const peek = JSON.parse(player.peek());
         const texturesReady = peek.samples.every(([m, f]) => !!bitmapOf(m, f));
         const r = player.step(now(), texturesReady);
         if (r !== 1) break;
         stepped = true;
+        steps += 1;
         if (!player.behind(now())) break;
         decodeTextures();
       }
@@ -269,7 +277,8 @@ export async function open(canvas, base, options = {}) {
         cur.forEach(([m, f], slot) => { const b = bitmapOf(m, f); if (b) player.set_texture(slot, b); });
         if (cur.length === 1) { const b = bitmapOf(cur[0][0], cur[0][1]); if (b) player.set_texture(1, b); }
       }
-      frameMs.push(performance.now() - work);
+      // Per engine frame: a catch-up display frame did several.
+      frameMs.push((performance.now() - work) / Math.max(1, steps));
       if (frameMs.length > 1200) frameMs.splice(0, 600);
       const [w, h] = fit();
       if (w !== canvas.width || h !== canvas.height) { canvas.width = w; canvas.height = h; player.resize(w, h); }
