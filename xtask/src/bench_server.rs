@@ -78,8 +78,12 @@ fn cpu_ticks(pid: u32) -> u64 {
 /// The pids that serve for a server: surfcast itself, nginx's worker processes.
 fn serving_pids(pid: u32, name: &str) -> Vec<u32> {
     if name == "nginx" {
-        let children = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
-        children.split_whitespace().filter_map(|p| p.parse().ok()).collect()
+        // The worker processes: every process whose parent is nginx's master.
+        let parent = |p: u32| -> Option<u32> {
+            let s = std::fs::read_to_string(format!("/proc/{p}/stat")).ok()?;
+            s[s.rfind(')')? + 2..].split(' ').nth(1)?.parse().ok()
+        };
+        std::fs::read_dir("/proc").into_iter().flatten().filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok()).filter(|&p| parent(p) == Some(pid)).collect()
     } else {
         vec![pid]
     }
@@ -122,10 +126,19 @@ pub fn run_server_bench(root: &Path, args: &[String]) -> Result<()> {
             work.display()
         ),
     )?;
+    for port in [18080, 18081] {
+        if std::net::TcpListener::bind(("127.0.0.1", port)).is_err() {
+            bail!("port {port} is taken (an earlier run's server still running?); free it and run again");
+        }
+    }
     let surfcast = Killed(Command::new(&bin).args(["serve", "--addr", "127.0.0.1:18080", "--root"]).arg(&work).env("RUST_LOG", "warn").stdout(Stdio::null()).stderr(Stdio::null()).spawn()?);
     let nginx = Killed(Command::new("nginx").args(["-g", "daemon off;", "-c"]).arg(&conf).stdout(Stdio::null()).stderr(Stdio::null()).spawn()?);
     wait_for(18080)?;
     wait_for(18081)?;
+    let mut nginx = nginx;
+    if nginx.0.try_wait()?.is_some() {
+        bail!("nginx exited at start (see its configuration in {})", conf.display());
+    }
     let pid = surfcast.0.id();
     let mut rows = Vec::new();
     let mut rss = vec![rss_kib(pid)];
