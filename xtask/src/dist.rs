@@ -80,7 +80,7 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
     run(Command::new(&bindgen).args(["--target", "web", "--no-typescript", "--out-dir"]).arg(&pkg).arg(&wasm))?;
     let bg = pkg.join("surfcast_client_bg.wasm");
     match wasm_opt(root) {
-        Ok(opt) => run(Command::new(opt).args(["-Oz", "--enable-bulk-memory", "--enable-nontrapping-float-to-int", "--enable-sign-ext", "--enable-mutable-globals", "-o"]).arg(&bg).arg(&bg))?,
+        Ok(opt) => run(Command::new(opt).args(["-Oz", "--strip-debug", "--strip-producers", "--enable-bulk-memory", "--enable-nontrapping-float-to-int", "--enable-sign-ext", "--enable-mutable-globals", "-o"]).arg(&bg).arg(&bg))?,
         Err(e) => eprintln!("warning: wasm-opt unavailable ({e:#}); the player is not size-optimised"),
     }
     for f in ["index.html", "embed.html", "surfcast.js", "player.css"] {
