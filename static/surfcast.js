@@ -83,14 +83,14 @@ export async function open(canvas, base, options = {}) {
         }
         inflight.delete(r.id);
         fetchLog.push({ t: now(), id: r.id, event: 'done' });
-        player.done(r.id, true, now(), now() - started, first ?? 0);
+        player.done(r.id, true, now(), first ?? 0);
         lastError = '';
       } catch (e) {
         if (controller.signal.aborted) return;
         inflight.delete(r.id);
         lastError = `${e.message || e}; playing on with what is loaded`;
         fetchLog.push({ t: now(), id: r.id, event: 'failed', detail: String(e.message || e) });
-        player.done(r.id, false, now(), now() - started, 0);
+        player.done(r.id, false, now(), 0);
       }
     })();
   }

@@ -4,14 +4,13 @@
 //! character, the engine, the stream and the renderer, and exchanges small JSON messages and
 //! byte arrays with it.
 
-use std::collections::HashMap;
 use std::sync::Arc;
 
 use wasm_bindgen::prelude::*;
 
 use crate::engine::{Engine, Event, MotionGraph, Tick};
 use crate::render::{Camera, Renderer, frame_vertices};
-use crate::stream::{Character, FetchRequest, Stream, StreamConfig};
+use crate::stream::{Character, Stream, StreamConfig};
 use surfcast_protocol::Limits;
 
 fn js_err(e: impl std::fmt::Display) -> JsValue {
@@ -100,7 +99,6 @@ pub struct WebPlayer {
     config: wgpu::SurfaceConfiguration,
     view_format: wgpu::TextureFormat,
     camera: Camera,
-    pending: HashMap<u64, (FetchRequest, Vec<u8>, usize)>,
     decoded: Vec<((u16, u32), Vec<Vec<f32>>, u32)>,
     current: Option<Tick>,
     backend: String,
@@ -160,7 +158,7 @@ impl WebPlayer {
         let bounds = (g.origin, hi);
         let renderer = Renderer::new(&device, &queue, view_format, &character.topology, bounds);
         let camera = Camera::framing(bounds.0, bounds.1);
-        Ok(WebPlayer { character, engine, stream, renderer, surface, config, view_format, camera, pending: HashMap::new(), decoded: Vec::new(), current: None, backend, frames_played: 0, stalls: 0, stall_s: 0.0, in_stall: false, last_step: None, log: Vec::new(), logged: 0 })
+        Ok(WebPlayer { character, engine, stream, renderer, surface, config, view_format, camera, decoded: Vec::new(), current: None, backend, frames_played: 0, stalls: 0, stall_s: 0.0, in_stall: false, last_step: None, log: Vec::new(), logged: 0 })
     }
 
     /// The graph as JSON: motions (name, frames, loop), the default, parametric nodes.
@@ -185,35 +183,19 @@ impl WebPlayer {
         for r in plan.start {
             let path = self.character.manifest.packs.get(usize::from(r.pack)).map(|p| p.path.clone()).unwrap_or_default();
             start.push(Value::Obj(vec![("id", num(r.id as f64)), ("path", Value::Str(path)), ("start", num(r.start as f64)), ("end", num(r.end as f64))]));
-            self.pending.insert(r.id, (r, Vec::new(), 0));
-        }
-        for id in &plan.cancel {
-            self.pending.remove(id);
         }
         json(&Value::Obj(vec![("start", Value::Arr(start)), ("cancel", Value::Arr(plan.cancel.iter().map(|&i| num(i as f64)).collect()))]))
     }
 
     /// Bytes of fetch `id`, in order; each chunk is handed to the stream when it is whole.
     pub fn data(&mut self, id: f64, bytes: &[u8]) {
-        let id = id as u64;
-        let Some((req, buf, handed)) = self.pending.get_mut(&id) else { return };
-        buf.extend_from_slice(bytes);
-        while *handed < req.chunks.len() {
-            let r = req.chunks[*handed].2;
-            let (a, b) = ((r.offset - req.start) as usize, (r.offset - req.start) as usize + r.length as usize);
-            if buf.len() < b {
-                break;
-            }
-            self.stream.on_chunk(&self.character, id, *handed, &buf[a..b], &self.engine);
-            *handed += 1;
-        }
+        self.stream.on_data(&self.character, id as u64, bytes, &self.engine);
     }
 
-    /// Fetch `id` ended: whole (`ok`) or failed (retried later with backoff).
-    pub fn done(&mut self, id: f64, ok: bool, now_s: f64, seconds: f64, first_byte_s: f64) {
-        let id = id as u64;
-        let bytes = self.pending.remove(&id).map_or(0, |p| p.1.len() as u64);
-        self.stream.on_done(id, if ok { Ok((bytes, seconds, first_byte_s)) } else { Err(()) }, now_s);
+    /// Fetch `id` ended: whole (`ok`, after `first_byte_s` waiting for its first byte) or failed
+    /// (retried later with backoff).
+    pub fn done(&mut self, id: f64, ok: bool, now_s: f64, first_byte_s: f64) {
+        self.stream.on_done(id as u64, if ok { Ok(first_byte_s) } else { Err(()) }, now_s);
     }
 
     /// The texture images the next frames need, as JSON `[[motion, frame, level], ...]` (the

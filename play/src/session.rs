@@ -3,12 +3,11 @@
 //! and cancel fetches, and draw the engine's next frame if everything it needs is in (a stall
 //! otherwise).
 
-use std::collections::HashMap;
 use std::sync::Arc;
 
 use serde::Serialize;
 use surfcast_client::engine::{Engine, Event, MotionGraph};
-use surfcast_client::stream::{Character, Fetch, FetchEvent, FetchRequest, Policy, Stream, StreamConfig};
+use surfcast_client::stream::{Character, Fetch, FetchEvent, Policy, Stream, StreamConfig};
 use surfcast_protocol::{Limits, Manifest};
 use thiserror::Error;
 
@@ -288,7 +287,6 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
         }
     }
     let packs: Vec<String> = character.manifest.packs.iter().map(|p| p.path.clone()).collect();
-    let mut pending: HashMap<u64, (FetchRequest, Vec<u8>, usize)> = HashMap::new();
     let mut logs = Logs::default();
     let mut ttff = None;
     let (mut stalls, mut stall_ms, mut in_stall, mut frames_played) = (0u64, 0.0f64, false, 0u64);
@@ -315,28 +313,12 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
         for e in link.poll(now) {
             match e {
                 FetchEvent::Data { id, bytes, .. } => {
-                    let Some((req, buf, handed)) = pending.get_mut(&id) else { continue };
-                    buf.extend(bytes);
-                    // Hand over each chunk as soon as its last byte is in.
-                    while *handed < req.chunks.len() {
-                        let r = req.chunks[*handed].2;
-                        let (a, b) = ((r.offset - req.start) as usize, (r.offset - req.start) as usize + r.length as usize);
-                        if buf.len() < b {
-                            break;
-                        }
-                        stream.on_chunk(&character, id, *handed, &buf[a..b], &engine);
-                        logs.chunks.push((now, req.chunks[*handed].0, req.chunks[*handed].1));
-                        *handed += 1;
+                    for (key, level) in stream.on_data(&character, id, &bytes, &engine) {
+                        logs.chunks.push((now, key, level));
                     }
                 }
-                FetchEvent::Done { id, seconds, first_byte_s } => {
-                    let bytes = pending.remove(&id).map_or(0, |p| p.1.len() as u64);
-                    stream.on_done(id, Ok((bytes, seconds, first_byte_s)), now);
-                }
-                FetchEvent::Failed { id, .. } => {
-                    pending.remove(&id);
-                    stream.on_done(id, Err(()), now);
-                }
+                FetchEvent::Done { id, first_byte_s, .. } => stream.on_done(id, Ok(first_byte_s), now),
+                FetchEvent::Failed { id, .. } => stream.on_done(id, Err(()), now),
             }
         }
         if let Some(f0) = first_frame_no {
@@ -352,12 +334,10 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
         let plan = stream.plan(&character, &engine, now);
         for id in plan.cancel {
             link.cancel(id);
-            pending.remove(&id);
         }
         for req in plan.start {
             let path = packs.get(usize::from(req.pack)).cloned().unwrap_or_default();
             link.start(req.id, &path, req.start, req.end);
-            pending.insert(req.id, (req, Vec::new(), 0));
         }
         let tick = engine.peek();
         let ready = match config.stream.policy {

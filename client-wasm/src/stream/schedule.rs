@@ -157,7 +157,7 @@ pub struct Plan {
 pub struct Stream {
     pub config: StreamConfig,
     store: HashMap<ChunkKey, Stored>,
-    in_flight: BTreeMap<u64, FetchRequest>,
+    in_flight: BTreeMap<u64, InFlight>,
     retry_at: HashMap<ChunkKey, (u32, f64)>,
     next_id: u64,
     cached: u64,
@@ -167,6 +167,15 @@ pub struct Stream {
     level_bytes_per_frame: Vec<f64>,
     geometry_bytes_per_frame: f64,
     fps: f32,
+}
+
+/// A fetch under way: the request and the bytes of its range received so far, of which the
+/// first `handed` chunks have been verified and stored.
+#[derive(Debug)]
+struct InFlight {
+    req: FetchRequest,
+    received: Vec<u8>,
+    handed: usize,
 }
 
 /// A chunk wanted now, with its place in the order.
@@ -318,7 +327,7 @@ impl Stream {
         if self.retry_at.get(&w.key).is_some_and(|&(_, at)| at > now) {
             return false;
         }
-        !self.in_flight.values().any(|r| r.chunks.iter().any(|(k, _, _)| *k == w.key))
+        !self.in_flight.values().any(|f| f.req.chunks.iter().any(|(k, _, _)| *k == w.key))
     }
 
     /// What to start and cancel now.
@@ -328,7 +337,7 @@ impl Stream {
         let mut plan = Plan::default();
         // Cancel fetches whose chunks are no longer wanted at all.
         let wanted: std::collections::HashSet<ChunkKey> = wants.iter().map(|w| w.key).collect();
-        let stale: Vec<u64> = self.in_flight.iter().filter(|(_, r)| r.chunks.iter().all(|(k, _, _)| !wanted.contains(k))).map(|(id, _)| *id).collect();
+        let stale: Vec<u64> = self.in_flight.iter().filter(|(_, f)| f.req.chunks.iter().all(|(k, _, _)| !wanted.contains(k))).map(|(id, _)| *id).collect();
         for id in stale {
             self.in_flight.remove(&id);
             self.stats.cancelled += 1;
@@ -362,19 +371,39 @@ impl Stream {
             self.next_id += 1;
             let req = FetchRequest { id, pack: first.pack, start, end, chunks };
             self.stats.requests += 1;
-            self.in_flight.insert(id, req.clone());
+            self.in_flight.insert(id, InFlight { req: req.clone(), received: Vec::new(), handed: 0 });
             plan.start.push(req);
         }
         plan
     }
 
-    /// A chunk of fetch `id` arrived (a range hands its chunks over one by one). Verified and
-    /// decoded before it is kept; a bad one is fetched again.
-    pub fn on_chunk(&mut self, c: &Character, id: u64, index: usize, bytes: &[u8], engine: &Engine) {
-        let Some((key, level, r)) = self.in_flight.get(&id).and_then(|req| req.chunks.get(index)).copied() else { return };
+    /// Bytes of fetch `id` arrived, in order. Each chunk of the range is handed over as soon as
+    /// its last byte is in: verified and decoded before it is kept (a bad one is fetched
+    /// again). Returns the chunks handed over now, with their texture level; bytes of a fetch
+    /// that was cancelled or is over are ignored.
+    pub fn on_data(&mut self, c: &Character, id: u64, bytes: &[u8], engine: &Engine) -> Vec<(ChunkKey, u8)> {
+        let Some(f) = self.in_flight.get_mut(&id) else { return Vec::new() };
+        f.received.extend_from_slice(bytes);
+        let mut whole = Vec::new();
+        while let Some(&(key, level, r)) = f.req.chunks.get(f.handed) {
+            let start = (r.offset - f.req.start) as usize;
+            let end = start + r.length as usize;
+            if f.received.len() < end {
+                break;
+            }
+            whole.push((key, level, r, f.received[start..end].to_vec()));
+            f.handed += 1;
+        }
+        whole.into_iter().map(|(key, level, r, data)| {
+            self.take_chunk(c, key, level, &r, data, engine);
+            (key, level)
+        }).collect()
+    }
+
+    fn take_chunk(&mut self, c: &Character, key: ChunkKey, level: u8, r: &ChunkRef, bytes: Vec<u8>, engine: &Engine) {
         let ok = match key.part {
-            Part::Geometry => c.decode_geometry(usize::from(key.motion), key.chunk as usize, bytes).is_ok(),
-            Part::Texture => c.texture_images(&r, usize::from(level), bytes).is_ok(),
+            Part::Geometry => c.decode_geometry(usize::from(key.motion), key.chunk as usize, &bytes).is_ok(),
+            Part::Texture => c.texture_images(r, usize::from(level), &bytes).is_ok(),
         };
         if !ok {
             self.stats.refetches += 1;
@@ -392,22 +421,22 @@ impl Stream {
                 }
             }
         }
-        if let Some(old) = self.store.insert(key, Stored { level, data: bytes.to_vec() }) {
+        self.cached += bytes.len() as u64;
+        if let Some(old) = self.store.insert(key, Stored { level, data: bytes }) {
             self.cached -= old.data.len() as u64;
         }
-        self.cached += bytes.len() as u64;
         if self.cached > self.config.memory_budget && self.config.policy == Policy::Stream {
             self.evict(c, engine);
         }
         self.stats.peak_cache_bytes = self.stats.peak_cache_bytes.max(self.cached);
     }
 
-    /// Fetch `id` is over: all its bytes came (`Ok`), or it failed and its missing chunks wait
-    /// for a retry with backoff.
-    pub fn on_done(&mut self, id: u64, result: Result<(u64, f64, f64), ()>, now: f64) {
-        let Some(req) = self.in_flight.remove(&id) else { return };
+    /// Fetch `id` is over: all its bytes came (`Ok`, with the seconds it waited for its first
+    /// byte), or it failed and its missing chunks wait for a retry with backoff.
+    pub fn on_done(&mut self, id: u64, result: Result<f64, ()>, now: f64) {
+        let Some(InFlight { req, .. }) = self.in_flight.remove(&id) else { return };
         match result {
-            Ok((_, _, first_byte)) => self.estimate.record_rtt(first_byte),
+            Ok(first_byte_s) => self.estimate.record_rtt(first_byte_s),
             Err(()) => {
                 self.stats.failures += 1;
                 for (key, level, _) in req.chunks {
