@@ -4,13 +4,12 @@
 //! client), side by side in one run. Writes `target/bench/play/report.json`.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 
-use crate::{output, run, surfcast_binary};
+use crate::{output, run, serve, surfcast_binary};
 
 const PORT: u16 = 18092;
 const SEED: &str = "42";
@@ -44,14 +43,8 @@ pub fn run_play_bench(root: &Path, args: &[String]) -> Result<()> {
     let work = root.join("target/bench");
     let presets: &[&str] = if quick { &["dan", "roxanne"] } else { &["dan", "roxanne", "ballet"] };
     let site = paper_site(root, &bin, presets)?;
-    let mut server = Command::new(&bin).args(["serve", "--addr", &format!("127.0.0.1:{PORT}"), "--root"]).arg(&site).env("RUST_LOG", "warn").stdout(Stdio::null()).stderr(Stdio::null()).spawn()?;
+    let server = serve(&bin, &site, PORT)?;
     let result = (|| -> Result<Vec<Value>> {
-        for _ in 0..100 {
-            if std::net::TcpStream::connect(("127.0.0.1", PORT)).is_ok() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
         let mut rows = Vec::new();
         for preset in presets {
             for (bandwidth, rtt) in [("8mbit", "50ms"), ("50mbit", "20ms")] {
@@ -64,8 +57,7 @@ pub fn run_play_bench(root: &Path, args: &[String]) -> Result<()> {
         }
         Ok(rows)
     })();
-    let _ = server.kill();
-    let _ = server.wait();
+    drop(server);
     let rows = result?;
     println!("\nplayer benchmark: seeded 120 s random sessions (seed {SEED}), paper scale, surfcast play over a modelled link");
     println!("{:<8} {:<7} {:<13} {:>9} {:>7} {:>9} {:>10} {:>10} {:>12} {:>12} {:>9}  levels", "char", "link", "policy", "ttff ms", "stalls", "stall ms", "MB", "peak MB", "trans mean", "ideal mean", "trans p95");

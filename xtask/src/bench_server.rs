@@ -4,13 +4,12 @@
 //! resident size across the rounds and a longer soak (`--soak SECONDS`, default 120).
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
-use std::time::Duration;
+use std::process::{Command, Stdio};
 
 use anyhow::{Context, Result, bail};
 use serde_json::json;
 
-use crate::{output, run, surfcast_binary};
+use crate::{Killed, output, run, serve, surfcast_binary, wait_for};
 
 const PACK: &str = "load.0123456789abcdef.pack";
 const SIZE: u64 = 64 << 20;
@@ -23,25 +22,6 @@ fn ensure_tools() -> Result<()> {
         run(Command::new("apt-get").args(["install", "-y", "-qq"]).args(&missing))?;
     }
     Ok(())
-}
-
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn wait_for(port: u16) -> Result<()> {
-    for _ in 0..100 {
-        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
-            return Ok(());
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    bail!("nothing listens on port {port}")
 }
 
 /// (requests/s, p99 in ms) of one wrk run.
@@ -131,11 +111,9 @@ pub fn run_server_bench(root: &Path, args: &[String]) -> Result<()> {
             bail!("port {port} is taken (an earlier run's server still running?); free it and run again");
         }
     }
-    let surfcast = Killed(Command::new(&bin).args(["serve", "--addr", "127.0.0.1:18080", "--root"]).arg(&work).env("RUST_LOG", "warn").stdout(Stdio::null()).stderr(Stdio::null()).spawn()?);
-    let nginx = Killed(Command::new("nginx").args(["-g", "daemon off;", "-c"]).arg(&conf).stdout(Stdio::null()).stderr(Stdio::null()).spawn()?);
-    wait_for(18080)?;
+    let surfcast = serve(&bin, &work, 18080)?;
+    let mut nginx = Killed(Command::new("nginx").args(["-g", "daemon off;", "-c"]).arg(&conf).stdout(Stdio::null()).stderr(Stdio::null()).spawn()?);
     wait_for(18081)?;
-    let mut nginx = nginx;
     if nginx.0.try_wait()?.is_some() {
         bail!("nginx exited at start (see its configuration in {})", conf.display());
     }

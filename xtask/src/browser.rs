@@ -4,12 +4,11 @@
 //! playwright-core. Screenshots go to `target/screenshots/`.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
-use crate::{cargo, dist, run};
+use crate::{cargo, dist, free_port, npm_tool, run, serve};
 
 pub const PLAYWRIGHT: &str = "playwright-core@1.66.0";
 
@@ -34,24 +33,10 @@ pub fn run_browser_tests(root: &Path) -> Result<()> {
         run(Command::new(&bin).args(["synth", "--if-changed", "-q", "--preset", preset, "--scale", "small", "--out"]).arg(&cap))?;
         run(Command::new(&bin).arg("bake").arg(&cap).arg("--out").arg(site.join("characters").join(preset)).args(["-q", "--texture-levels", "256,128"]))?;
     }
-    let tools = root.join("target/tools");
-    let pw = tools.join("node_modules/playwright-core/index.mjs");
-    if !pw.exists() {
-        std::fs::create_dir_all(&tools)?;
-        run(Command::new("npm").args(["install", "--no-audit", "--no-fund", "--silent", "--prefix"]).arg(&tools).arg(PLAYWRIGHT))?;
-    }
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
-    let mut server = Command::new(&bin).args(["serve", "--addr", &format!("127.0.0.1:{port}"), "--root"]).arg(&site).env("RUST_LOG", "warn").stdout(Stdio::null()).stderr(Stdio::inherit()).spawn().context("starting surfcast serve")?;
-    let up = (0..100).any(|_| {
-        std::thread::sleep(Duration::from_millis(50));
-        std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
-    });
-    let result = if up {
-        run(Command::new("node").arg(root.join("tests/browser/player.mjs")).arg(format!("http://127.0.0.1:{port}")).arg(root.join("target/screenshots")).arg(&site).env("PLAYWRIGHT_CORE", &pw).env("CHROMIUM", &chromium))
-    } else {
-        Err(anyhow::anyhow!("surfcast serve did not start on port {port}"))
-    };
-    let _ = server.kill();
-    let _ = server.wait();
+    let pw = npm_tool(root, PLAYWRIGHT, "playwright-core/index.mjs")?;
+    let port = free_port()?;
+    let server = serve(&bin, &site, port)?;
+    let result = run(Command::new("node").arg(root.join("tests/browser/player.mjs")).arg(format!("http://127.0.0.1:{port}")).arg(root.join("target/screenshots")).arg(&site).env("PLAYWRIGHT_CORE", &pw).env("CHROMIUM", &chromium));
+    drop(server);
     result.context("browser tests")
 }

@@ -40,13 +40,7 @@ fn wasm_bindgen(root: &Path) -> Result<PathBuf> {
 
 /// npm's binaryen (Debian's wasm-opt writes modules that fail to load), installed once.
 fn wasm_opt(root: &Path) -> Result<PathBuf> {
-    let tools = root.join("target/tools");
-    let bin = tools.join("node_modules/.bin/wasm-opt");
-    if !bin.exists() {
-        std::fs::create_dir_all(&tools)?;
-        run(Command::new("npm").args(["install", "--no-audit", "--no-fund", "--silent", "--prefix"]).arg(&tools).arg("binaryen@132"))?;
-    }
-    Ok(bin)
+    crate::npm_tool(root, "binaryen@132", ".bin/wasm-opt")
 }
 
 fn compress(path: &Path) -> Result<(u64, u64, u64)> {

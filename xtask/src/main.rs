@@ -91,6 +91,53 @@ fn test(root: &Path) -> Result<()> {
     Ok(())
 }
 
+/// A child process that is killed when dropped (the servers benchmarks and tests start).
+#[derive(Debug)]
+pub struct Killed(pub std::process::Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Waits (up to five seconds) until something accepts connections on 127.0.0.1:`port`.
+pub fn wait_for(port: u16) -> Result<()> {
+    for _ in 0..100 {
+        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            return Ok(());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    bail!("nothing listens on port {port}")
+}
+
+/// A port of 127.0.0.1 that is free now.
+pub fn free_port() -> Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+/// `surfcast serve` of `site` on 127.0.0.1:`port`, without the access log, once it accepts
+/// connections.
+pub fn serve(bin: &Path, site: &Path, port: u16) -> Result<Killed> {
+    let child = Command::new(bin).args(["serve", "--addr", &format!("127.0.0.1:{port}"), "--root"]).arg(site).env("RUST_LOG", "warn").stdout(std::process::Stdio::null()).spawn().context("starting surfcast serve")?;
+    let server = Killed(child);
+    wait_for(port).with_context(|| format!("surfcast serve {}", site.display()))?;
+    Ok(server)
+}
+
+/// `file` of npm package `package` (name@version), installed once under `target/tools`.
+pub fn npm_tool(root: &Path, package: &str, file: &str) -> Result<PathBuf> {
+    let tools = root.join("target/tools");
+    let path = tools.join("node_modules").join(file);
+    if !path.exists() {
+        std::fs::create_dir_all(&tools)?;
+        run(Command::new("npm").args(["install", "--no-audit", "--no-fund", "--silent", "--prefix"]).arg(&tools).arg(package))?;
+    }
+    Ok(path)
+}
+
 pub fn surfcast_binary(root: &Path) -> Result<PathBuf> {
     run(cargo().current_dir(root).args(["build", "--release", "--locked", "-p", "surfcast"]))?;
     Ok(root.join("target/release/surfcast"))
