@@ -2,14 +2,34 @@
 // the browser does best (fetch() with byte ranges, createImageBitmap, requestAnimationFrame, the
 // DOM); the wasm holds the character, the engine, the scheduler and the renderer.
 
-import init, { WebPlayer, topology_path } from './pkg/surfcast_client.js';
-
-let ready = null;
-let wasmMemory = null;
-function boot() {
-  if (!ready) ready = init({ module_or_path: new URL('./pkg/surfcast_client_bg.wasm', import.meta.url) }).then((w) => { wasmMemory = w.memory; return w; });
-  return ready;
+// Two builds of the player: WebGPU where the browser offers it (it hands our WGSL to the browser
+// as it is, so that build is small), WebGL2 otherwise. The page may insist with ?webgl or ?webgpu.
+// The choice and the download start as this module loads, before any character is opened.
+async function chooseBackend() {
+  const q = new URLSearchParams(typeof location === 'undefined' ? '' : location.search);
+  if (q.has('webgl')) return 'webgl';
+  if (!navigator.gpu) return 'webgl';
+  if (q.has('webgpu')) return 'webgpu';
+  try {
+    return (await navigator.gpu.requestAdapter()) ? 'webgpu' : 'webgl';
+  } catch {
+    return 'webgl';
+  }
 }
+
+const booted = new Map();
+function boot(backend) {
+  if (!booted.has(backend)) {
+    const dir = new URL(`./pkg/${backend}/`, import.meta.url);
+    booted.set(backend, import(new URL('surfcast_client.js', dir).href).then(async (mod) => {
+      const w = await mod.default({ module_or_path: new URL('surfcast_client_bg.wasm', dir) });
+      return { backend, mod, memory: w.memory };
+    }));
+  }
+  return booted.get(backend);
+}
+const preferred = chooseBackend();
+preferred.then(boot);
 
 /** Names of the characters the site's server lists (empty on a plain static host). */
 export async function catalog(base = '') {
@@ -26,10 +46,38 @@ async function bytes(url) {
 
 const now = () => performance.now() / 1000;
 
+// The topology's file name, read from the start of a manifest (protocol/SPEC.md section 2: the
+// postcard body opens with name, chunk_frames and the topology's FileRef, in both versions), so
+// that the topology downloads beside the wasm. The wasm checks the manifest and the topology's
+// CRC-32 in full; null when anything looks off, and then the wasm's reading is used.
+function topologyName(m) {
+  if (m.length < 12 || String.fromCharCode(...m.subarray(0, 4)) !== 'SCMF') return null;
+  let i = 12;
+  const varint = () => {
+    let v = 0;
+    for (let shift = 0; shift < 35 && i < m.length; shift += 7) {
+      const b = m[i++];
+      v += (b & 0x7f) * 2 ** shift;
+      if (b < 0x80) return v;
+    }
+    return -1;
+  };
+  const string = () => {
+    const n = varint();
+    if (n < 0 || i + n > m.length) return null;
+    i += n;
+    return new TextDecoder().decode(m.subarray(i - n, i));
+  };
+  if (string() === null || varint() < 0) return null;
+  const path = string();
+  return path && /^[A-Za-z0-9_-][A-Za-z0-9._-]{0,127}$/.test(path) ? path : null;
+}
+
 /**
  * Opens the character whose folder is `base` (a URL ending in '/') in `canvas`.
  * Options: ui (a document whose #motions, #keys, #buffer, #stats, #status, #dance elements the
- * player fills), webgpu (prefer WebGPU), budget (bytes of chunks held), onMotion (called with
+ * player fills), backend ('webgl' or 'webgpu'; by default WebGPU where the browser has it),
+ * budget (bytes of chunks held), onMotion (called with
  * the motion's name when it changes).
  */
 export async function open(canvas, base, options = {}) {
@@ -39,21 +87,22 @@ export async function open(canvas, base, options = {}) {
   const say = (text) => { if (status) status.textContent = text; };
   const baseUrl = new URL(base, location.href).href;
   say('loading the player…');
-  // The manifest comes while the wasm downloads and compiles.
+  // The manifest and the topology come while the wasm downloads and compiles.
   const manifestP = bytes(`${baseUrl}manifest.bin`);
-  await boot();
+  const topologyP = manifestP.then((m) => { const t = topologyName(m); return t ? bytes(`${baseUrl}${t}`) : null; });
+  topologyP.catch(() => {});
+  let wasm = await boot(options.backend || await preferred);
+  performance.mark('surfcast:wasm-ready');
   say('loading the character…');
   const manifest = await manifestP;
-  const topology = await bytes(`${baseUrl}${topology_path(manifest)}`);
+  const topology = (await topologyP) || await bytes(`${baseUrl}${wasm.mod.topology_path(manifest)}`);
+  performance.mark('surfcast:topology');
   const dpr = Math.min(window.devicePixelRatio || 1, 2);
   const fit = () => {
     const r = canvas.getBoundingClientRect();
     return [Math.max(1, Math.round(r.width * dpr)), Math.max(1, Math.round(r.height * dpr))];
   };
   [canvas.width, canvas.height] = fit();
-  const useWebgpu = !!options.webgpu && !!navigator.gpu;
-  const player = await WebPlayer.create(canvas, manifest, topology, useWebgpu, options.budget || 256e6);
-  const graph = JSON.parse(player.graph());
   const fetchLog = [];
   const inflight = new Map();
   const images = new Map(); // "motion:frame" -> { level, bitmap } or { level, pending: true }
@@ -63,6 +112,34 @@ export async function open(canvas, base, options = {}) {
   let fpsWindow = [];
   let lastMotion = -1;
   const frameMs = []; // time in the player's own work per display frame (not the GPU)
+  // The player plans and fetches at once; the GPU comes up while the first chunks download.
+  const budget = options.budget || 256e6;
+  let player = new wasm.mod.WebPlayer(manifest, topology, budget);
+  performance.mark('surfcast:player-created');
+  plan();
+  let gpu;
+  try {
+    gpu = await wasm.mod.Gpu.create(canvas);
+  } catch (e) {
+    if (wasm.backend !== 'webgpu' || options.backend === 'webgpu') throw e;
+    // An adapter but no device or surface: WebGL2 it is, from its own build, on a fresh canvas
+    // (one that gave out a WebGPU context gives no other), with a player of that build.
+    for (const c of inflight.values()) c.abort();
+    inflight.clear();
+    const fresh = canvas.cloneNode();
+    canvas.replaceWith(fresh);
+    canvas = fresh;
+    player.free();
+    wasm = await boot('webgl');
+    player = new wasm.mod.WebPlayer(manifest, topology, budget);
+    plan();
+    gpu = await wasm.mod.Gpu.create(canvas);
+  }
+  player.attach(gpu);
+  // The floor, while the character's first chunks come (this also readies the pipelines).
+  player.draw();
+  performance.mark('surfcast:gpu-ready');
+  const graph = JSON.parse(player.graph());
 
   function startFetch(r) {
     const controller = new AbortController();
@@ -85,6 +162,8 @@ export async function open(canvas, base, options = {}) {
         fetchLog.push({ t: now(), id: r.id, event: 'done' });
         player.done(r.id, true, now(), first ?? 0);
         lastError = '';
+        // Its textures start decoding now rather than at the next display frame.
+        decodeTextures();
       } catch (e) {
         if (controller.signal.aborted) return;
         inflight.delete(r.id);
@@ -250,7 +329,7 @@ export async function open(canvas, base, options = {}) {
     fpsWindow = fpsWindow.filter((x) => t - x < 1000);
     const sorted = frameMs.slice(-600).sort((a, b) => a - b);
     const heap = performance.memory ? performance.memory.usedJSHeapSize : null;
-    return { ...s, ttff_ms: firstFrameAt, fps: fpsWindow.length, frame_ms_median: sorted.length ? sorted[sorted.length >> 1] : null, js_heap_bytes: heap, wasm_memory_bytes: wasmMemory ? wasmMemory.buffer.byteLength : null, fetch_log: fetchLog.slice(), error: lastError || null };
+    return { ...s, ttff_ms: firstFrameAt, fps: fpsWindow.length, frame_ms_median: sorted.length ? sorted[sorted.length >> 1] : null, js_heap_bytes: heap, wasm_memory_bytes: wasm.memory.buffer.byteLength, fetch_log: fetchLog.slice(), error: lastError || null };
   }
 
   let uiTick = 0;
@@ -286,7 +365,10 @@ export async function open(canvas, base, options = {}) {
         player.draw();
         frames += 1;
         fpsWindow.push(performance.now());
-        if (firstFrameAt === null) firstFrameAt = performance.now();
+        if (firstFrameAt === null) {
+          firstFrameAt = performance.now();
+          performance.mark('surfcast:first-frame');
+        }
       }
       if (++uiTick % 6 === 0) updateUi();
     } catch (e) {

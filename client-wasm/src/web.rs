@@ -89,48 +89,31 @@ pub fn topology_path(manifest: &[u8]) -> Result<String, JsValue> {
     surfcast_protocol::Manifest::decode(manifest, &Limits::default()).map(|m| m.topology.path).map_err(js_err)
 }
 
+/// The browser's GPU: a device and the canvas's surface, made while the character's first chunks
+/// download (`Gpu.create`), then handed to the player (`WebPlayer.attach`). The backend is the
+/// build's: WebGPU in the `webgpu` build, WebGL2 in the `webgl` one.
 #[wasm_bindgen]
-pub struct WebPlayer {
-    character: Character,
-    engine: Engine,
-    stream: Stream,
-    renderer: Renderer,
+pub struct Gpu {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
     surface: wgpu::Surface<'static>,
     config: wgpu::SurfaceConfiguration,
     view_format: wgpu::TextureFormat,
-    camera: Camera,
-    decoded: Vec<((u16, u32), Vec<Vec<f32>>, u32)>,
-    current: Option<Tick>,
     backend: String,
-    frames_played: u64,
-    stalls: u64,
-    stall_s: f64,
-    in_stall: bool,
-    last_step: Option<f64>,
-    log: Vec<String>,
-    /// Engine log entries already copied into `log`.
-    logged: usize,
 }
 
-impl std::fmt::Debug for WebPlayer {
+impl std::fmt::Debug for Gpu {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("WebPlayer").field("character", &self.character.manifest.name).field("backend", &self.backend).field("frames_played", &self.frames_played).finish()
+        f.debug_struct("Gpu").field("backend", &self.backend).finish()
     }
 }
 
 #[wasm_bindgen]
-impl WebPlayer {
-    /// A player drawing into `canvas`, from the bytes of a character's manifest and topology.
-    /// `webgpu`: use the browser's WebGPU where it has it (WebGL2 otherwise).
-    pub async fn create(canvas: web_sys::HtmlCanvasElement, manifest: Vec<u8>, topology: Vec<u8>, webgpu: bool, memory_budget: f64) -> Result<WebPlayer, JsValue> {
-        let character = Character::load(&manifest, &topology, Limits::default()).map_err(js_err)?;
-        let graph = Arc::new(MotionGraph::from_manifest(&character.manifest));
-        let engine = Engine::new(graph, None);
-        let stream = Stream::new(&character, StreamConfig { memory_budget: memory_budget as u64, ..StreamConfig::default() });
+impl Gpu {
+    pub async fn create(canvas: web_sys::HtmlCanvasElement) -> Result<Gpu, JsValue> {
         let (w, h) = (canvas.width().max(1), canvas.height().max(1));
-        let backends = if webgpu { wgpu::Backends::BROWSER_WEBGPU } else { wgpu::Backends::GL };
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.backends = backends;
+        desc.backends = if cfg!(feature = "webgpu") { wgpu::Backends::BROWSER_WEBGPU } else { wgpu::Backends::GL };
         let instance = wgpu::Instance::new(desc);
         let surface = instance.create_surface(wgpu::SurfaceTarget::Canvas(canvas)).map_err(js_err)?;
         let adapter = instance.request_adapter(&wgpu::RequestAdapterOptions { power_preference: wgpu::PowerPreference::HighPerformance, force_fallback_adapter: false, compatible_surface: Some(&surface), apply_limit_buckets: false }).await.map_err(js_err)?;
@@ -153,12 +136,67 @@ impl WebPlayer {
             color_space: wgpu::SurfaceColorSpace::Auto,
         };
         surface.configure(&device, &config);
+        Ok(Gpu { device, queue, surface, config, view_format, backend })
+    }
+}
+
+/// What draws: the renderer on the GPU it was made for.
+struct Screen {
+    renderer: Renderer,
+    surface: wgpu::Surface<'static>,
+    config: wgpu::SurfaceConfiguration,
+    view_format: wgpu::TextureFormat,
+}
+
+#[wasm_bindgen]
+pub struct WebPlayer {
+    character: Character,
+    engine: Engine,
+    stream: Stream,
+    /// None until `attach`: the stream fetches meanwhile; frames step once it can draw them.
+    screen: Option<Screen>,
+    camera: Camera,
+    decoded: Vec<((u16, u32), Vec<Vec<f32>>, u32)>,
+    current: Option<Tick>,
+    backend: String,
+    frames_played: u64,
+    stalls: u64,
+    stall_s: f64,
+    in_stall: bool,
+    last_step: Option<f64>,
+    log: Vec<String>,
+    logged: usize,
+}
+
+impl std::fmt::Debug for WebPlayer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WebPlayer").field("character", &self.character.manifest.name).field("backend", &self.backend).field("frames_played", &self.frames_played).finish()
+    }
+}
+
+#[wasm_bindgen]
+impl WebPlayer {
+    /// A player from the bytes of a character's manifest and topology. It plans and takes data
+    /// at once; it draws after `attach`.
+    #[wasm_bindgen(constructor)]
+    pub fn new(manifest: Vec<u8>, topology: Vec<u8>, memory_budget: f64) -> Result<WebPlayer, JsValue> {
+        let character = Character::load(&manifest, &topology, Limits::default()).map_err(js_err)?;
+        let graph = Arc::new(MotionGraph::from_manifest(&character.manifest));
+        let engine = Engine::new(graph, None);
+        let stream = Stream::new(&character, StreamConfig { memory_budget: memory_budget as u64, ..StreamConfig::default() });
         let g = &character.manifest.geometry;
         let hi = [0, 1, 2].map(|i| g.origin[i] + g.grid_max[i] as f32 * g.step);
-        let bounds = (g.origin, hi);
-        let renderer = Renderer::new(&device, &queue, view_format, &character.topology, bounds);
-        let camera = Camera::framing(bounds.0, bounds.1);
-        Ok(WebPlayer { character, engine, stream, renderer, surface, config, view_format, camera, decoded: Vec::new(), current: None, backend, frames_played: 0, stalls: 0, stall_s: 0.0, in_stall: false, last_step: None, log: Vec::new(), logged: 0 })
+        let camera = Camera::framing(g.origin, hi);
+        Ok(WebPlayer { character, engine, stream, screen: None, camera, decoded: Vec::new(), current: None, backend: String::new(), frames_played: 0, stalls: 0, stall_s: 0.0, in_stall: false, last_step: None, log: Vec::new(), logged: 0 })
+    }
+
+    /// Gives the player its GPU: the topology goes up once, and frames step from now on.
+    pub fn attach(&mut self, gpu: Gpu) {
+        let g = &self.character.manifest.geometry;
+        let hi = [0, 1, 2].map(|i| g.origin[i] + g.grid_max[i] as f32 * g.step);
+        let renderer = Renderer::new(&gpu.device, &gpu.queue, gpu.view_format, &self.character.topology, (g.origin, hi));
+        self.backend = gpu.backend;
+        self.screen = Some(Screen { renderer, surface: gpu.surface, config: gpu.config, view_format: gpu.view_format });
     }
 
     /// The graph as JSON: motions (name, frames, loop), the default, parametric nodes.
@@ -166,7 +204,7 @@ impl WebPlayer {
         let g = self.engine.graph();
         let motions = g.motions.iter().map(|m| Value::Obj(vec![("name", Value::Str(m.name.clone())), ("frames", num(m.frames)), ("loop", Value::Bool(m.looping))])).collect();
         let nodes = g.parametric.iter().map(|p| Value::Obj(vec![("name", Value::Str(p.name.clone())), ("parameter", Value::Str(p.parameter.clone())), ("min", num(p.values[0])), ("max", num(p.values[p.values.len() - 1])), ("motions", Value::Arr(p.motions.iter().map(|&m| num(m)).collect()))])).collect();
-        json(&Value::Obj(vec![("name", Value::Str(self.character.manifest.name.clone())), ("fps", num(g.motions.first().map_or(25.0, |m| m.fps))), ("default", num(g.default_motion)), ("motions", Value::Arr(motions)), ("parametric", Value::Arr(nodes)), ("backend", Value::Str(self.backend.clone()))]))
+        json(&Value::Obj(vec![("name", Value::Str(self.character.manifest.name.clone())), ("fps", num(g.motions.first().map_or(25.0, |m| m.fps))), ("default", num(g.default_motion)), ("motions", Value::Arr(motions)), ("parametric", Value::Arr(nodes))]))
     }
 
     /// Motions reachable now (a path exists from the current motion), as JSON indices.
@@ -252,6 +290,9 @@ impl WebPlayer {
     /// character's rate calls it again while it returns 1 and `behind` is true, so that the
     /// character keeps real time.
     pub fn step(&mut self, now_s: f64, textures_ready: bool) -> u8 {
+        if self.screen.is_none() {
+            return 0;
+        }
         let fps = f64::from(self.engine.graph().motions.first().map_or(25.0, |m| m.fps)).max(1.0);
         if let Some(last) = self.last_step {
             if now_s - last < 1.0 / fps - 1e-4 {
@@ -320,9 +361,10 @@ impl WebPlayer {
                 streams.push((frame_vertices(&self.character.topology, &p, s.placement), s.weight));
             }
         }
+        let Some(screen) = &mut self.screen else { return };
         match streams.as_slice() {
-            [(a, _)] => self.renderer.set_frames(a, None),
-            [(a, _), (b, w)] => self.renderer.set_frames(a, Some((b, *w))),
+            [(a, _)] => screen.renderer.set_frames(a, None),
+            [(a, _), (b, w)] => screen.renderer.set_frames(a, Some((b, *w))),
             _ => {}
         }
     }
@@ -335,9 +377,10 @@ impl WebPlayer {
 
     /// Copies a decoded image into texture slot 0 (frame a) or 1 (frame b).
     pub fn set_texture(&mut self, slot: usize, bitmap: web_sys::ImageBitmap) {
+        let Some(screen) = &mut self.screen else { return };
         let (w, h) = (bitmap.width(), bitmap.height());
-        let queue = self.renderer.queue().clone();
-        let texture = self.renderer.texture_slot(slot, w, h);
+        let queue = screen.renderer.queue().clone();
+        let texture = screen.renderer.texture_slot(slot, w, h);
         queue.copy_external_image_to_texture(
             &wgpu::CopyExternalImageSourceInfo { source: wgpu::ExternalImageSource::ImageBitmap(bitmap), origin: wgpu::Origin2d::ZERO, flip_y: false },
             wgpu::CopyExternalImageDestInfo { texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All, color_space: wgpu::PredefinedColorSpace::Srgb, premultiplied_alpha: false },
@@ -347,24 +390,26 @@ impl WebPlayer {
 
     /// Draws the current frame to the canvas.
     pub fn draw(&mut self) -> Result<(), JsValue> {
-        let frame = match self.surface.get_current_texture() {
+        let Some(s) = &mut self.screen else { return Ok(()) };
+        let frame = match s.surface.get_current_texture() {
             wgpu::CurrentSurfaceTexture::Success(f) | wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
             other => {
-                self.surface.configure(self.renderer.device(), &self.config);
+                s.surface.configure(s.renderer.device(), &s.config);
                 return Err(js_err(format!("canvas frame unavailable: {other:?}")));
             }
         };
-        let view = frame.texture.create_view(&wgpu::TextureViewDescriptor { format: Some(self.view_format), ..Default::default() });
-        self.renderer.draw(&view, (self.config.width, self.config.height), &self.camera);
-        self.renderer.queue().present(frame);
+        let view = frame.texture.create_view(&wgpu::TextureViewDescriptor { format: Some(s.view_format), ..Default::default() });
+        s.renderer.draw(&view, (s.config.width, s.config.height), &self.camera);
+        s.renderer.queue().present(frame);
         Ok(())
     }
 
     pub fn resize(&mut self, width: u32, height: u32) {
-        if width > 0 && height > 0 && (width, height) != (self.config.width, self.config.height) {
-            self.config.width = width;
-            self.config.height = height;
-            self.surface.configure(self.renderer.device(), &self.config);
+        let Some(s) = &mut self.screen else { return };
+        if width > 0 && height > 0 && (width, height) != (s.config.width, s.config.height) {
+            s.config.width = width;
+            s.config.height = height;
+            s.surface.configure(s.renderer.device(), &s.config);
         }
     }
 

@@ -10,6 +10,7 @@ use surfcast_bake::synth::{self, Preset, Scale, SynthOptions};
 use surfcast_bake::{BakeOptions, Capture, bake};
 use surfcast_client::engine::Event;
 use surfcast_client::stream::{ChunkKey, Part, Policy, StreamConfig};
+use surfcast_play::link::FetchLogEntry;
 use surfcast_play::session::Logs;
 use surfcast_play::{Action, HttpSource, Input, LinkConfig, Report, SessionConfig, Source};
 use surfcast_protocol::{Limits, Manifest};
@@ -178,6 +179,11 @@ fn fetches_follow_the_priorities() {
     // The first chunks are the start of the default motion: geometry and texture of chunk 0.
     let first = &logs.chunks[..2];
     assert!(first.iter().all(|(_, k, _)| k.motion == def && k.chunk == 0), "{first:?}");
+    // ...and they have the link to themselves: no other range starts before both are in.
+    let ranges: Vec<&FetchLogEntry> = logs.fetches.iter().filter(|f| f.event == "start" && f.end != u64::MAX).collect();
+    assert!(ranges.len() > 2, "{ranges:?}");
+    let first_in = first.iter().map(|(t, _, _)| *t).fold(0.0, f64::max);
+    assert!(ranges[..2].iter().all(|f| f.t < first_in) && ranges[2].t >= first_in, "third range at {} s, first chunks in at {first_in} s: {ranges:?}", ranges[2].t);
     // The continuation within the margin comes before any alternative.
     let margin_chunks = (1.5 * m.motions[usize::from(def)].fps / f32::from(m.chunk_frames)).ceil() as u32;
     let last_margin = (0..margin_chunks.min(m.motions[usize::from(def)].geometry.len() as u32)).filter_map(|c| first_of(&|k: &ChunkKey| k.motion == def && k.chunk == c && k.part == Part::Geometry)).max().expect("continuation fetched");

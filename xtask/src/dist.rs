@@ -1,5 +1,5 @@
 //! `cargo xtask dist [--site DIR]`: the web player. Builds `surfcast-client` for wasm32 with the
-//! size-tuned `wasm` profile, runs wasm-bindgen (installed under `target/tools` at the version
+//! size-tuned `wasm` profile, once per browser backend (WebGL2, WebGPU), runs wasm-bindgen (installed under `target/tools` at the version
 //! Cargo.lock pins) and wasm-opt (npm's binaryen, under `target/tools`), copies the page from
 //! `static/`, and precompresses the text and wasm files (gzip and brotli) for the server.
 
@@ -63,33 +63,55 @@ fn compress(path: &Path) -> Result<(u64, u64, u64)> {
     Ok((data.len() as u64, gz.len() as u64, br.len() as u64))
 }
 
-/// Builds the player into `site` (the page at `/`, the wasm and its JS under `pkg/`).
+/// The player's builds: one per browser backend, each in `pkg/<backend>/`.
+pub const BACKENDS: [&str; 2] = ["webgl", "webgpu"];
+
+/// Builds the player into `site` (the page at `/`, each backend's wasm and its JS under
+/// `pkg/<backend>/`).
 pub fn dist(root: &Path, site: &Path) -> Result<()> {
     ensure_wasm_target()?;
-    run(cargo().current_dir(root).args(["build", "--locked", "-p", "surfcast-client", "--features", "web", "--target", "wasm32-unknown-unknown", "--profile", "wasm"]))?;
-    let wasm = root.join("target/wasm32-unknown-unknown/wasm/surfcast_client.wasm");
     let bindgen = wasm_bindgen(root)?;
-    let pkg = site.join("pkg");
-    std::fs::create_dir_all(&pkg)?;
-    run(Command::new(&bindgen).args(["--target", "web", "--no-typescript", "--out-dir"]).arg(&pkg).arg(&wasm))?;
-    let bg = pkg.join("surfcast_client_bg.wasm");
-    match wasm_opt(root) {
-        Ok(opt) => run(Command::new(opt).args(["-Oz", "--strip-debug", "--strip-producers", "--enable-bulk-memory", "--enable-nontrapping-float-to-int", "--enable-sign-ext", "--enable-mutable-globals", "-o"]).arg(&bg).arg(&bg))?,
-        Err(e) => eprintln!("warning: wasm-opt unavailable ({e:#}); the player is not size-optimised"),
+    let opt = wasm_opt(root);
+    if let Err(e) = &opt {
+        eprintln!("warning: wasm-opt unavailable ({e:#}); the player is not size-optimised");
+    }
+    let _ = std::fs::remove_dir_all(site.join("pkg"));
+    for backend in BACKENDS {
+        run(cargo().current_dir(root).args(["build", "--locked", "-p", "surfcast-client", "--features", backend, "--target", "wasm32-unknown-unknown", "--profile", "wasm"]))?;
+        let wasm = root.join("target/wasm32-unknown-unknown/wasm/surfcast_client.wasm");
+        let pkg = site.join("pkg").join(backend);
+        std::fs::create_dir_all(&pkg)?;
+        run(Command::new(&bindgen).args(["--target", "web", "--no-typescript", "--out-dir"]).arg(&pkg).arg(&wasm))?;
+        if let Ok(opt) = &opt {
+            let bg = pkg.join("surfcast_client_bg.wasm");
+            run(Command::new(opt).args(["-Oz", "--strip-debug", "--strip-producers", "--enable-bulk-memory", "--enable-nontrapping-float-to-int", "--enable-sign-ext", "--enable-mutable-globals", "-o"]).arg(&bg).arg(&bg))?;
+        }
     }
     for f in ["index.html", "embed.html", "surfcast.js", "player.css"] {
         std::fs::copy(root.join("static").join(f), site.join(f)).with_context(|| format!("copying static/{f}"))?;
     }
     let mut total = (0, 0, 0);
-    let mut player = 0;
-    for f in [site.join("index.html"), site.join("embed.html"), site.join("surfcast.js"), site.join("player.css"), pkg.join("surfcast_client.js"), bg.clone()] {
+    let mut player = [0; BACKENDS.len()];
+    let mut files = vec![site.join("index.html"), site.join("embed.html"), site.join("surfcast.js"), site.join("player.css")];
+    for backend in BACKENDS {
+        files.push(site.join("pkg").join(backend).join("surfcast_client.js"));
+        files.push(site.join("pkg").join(backend).join("surfcast_client_bg.wasm"));
+    }
+    for f in files {
         let (raw, gz, br) = compress(&f)?;
         total = (total.0 + raw, total.1 + gz, total.2 + br);
-        if f.extension().is_some_and(|e| e == "js" || e == "wasm") {
-            player += br;
+        let name = f.strip_prefix(site).unwrap_or(&f);
+        if let Some(i) = BACKENDS.iter().position(|b| name.starts_with(Path::new("pkg").join(b))) {
+            player[i] += br;
         }
-        eprintln!("  {:<40} {:>9} bytes, gzip {:>8}, brotli {:>8}", f.strip_prefix(site).unwrap_or(&f).display(), raw, gz, br);
+        if name == Path::new("surfcast.js") {
+            player.iter_mut().for_each(|p| *p += br);
+        }
+        eprintln!("  {:<40} {:>9} bytes, gzip {:>8}, brotli {:>8}", name.display(), raw, gz, br);
     }
-    eprintln!("site files in {}: {} bytes, {} gzip, {} brotli; the player's download (wasm + JS, brotli): {player} bytes (target: at most 700 KB)", site.display(), total.0, total.1, total.2);
+    eprintln!("site files in {}: {} bytes, {} gzip, {} brotli", site.display(), total.0, total.1, total.2);
+    for (backend, bytes) in BACKENDS.iter().zip(player) {
+        eprintln!("the player's download with {backend} (surfcast.js + wasm + its JS, brotli): {bytes} bytes (target: at most 700 KB)");
+    }
     Ok(())
 }

@@ -1,11 +1,14 @@
 //! `cargo xtask <step>`: the build steps a Makefile would hold.
 //!
-//! - `test`: every test of the workspace, and the protocol crate built for wasm32.
-//! - `demo`: builds `surfcast`, makes and bakes the demo characters into `site/`, and serves
-//!   the site on 127.0.0.1:8080.
+//! - `test`: every test of the workspace, the protocol crate built for wasm32, and the web
+//!   player in Chromium (`test browser`: only that part).
+//! - `demo`: builds `surfcast`, makes and bakes the demo characters into `site/`, builds the
+//!   player when it is missing or stale, and serves the site on 127.0.0.1:8080.
+//! - `dist [--site DIR]`: the web player (both backends' builds) into a site folder.
 //! - `bench`: the benchmarks behind the issue targets; prints figures and writes
-//!   `target/bench/report.json`. `bench server`: surfcast's server against nginx. `bench play`: the headless player
-//!   on the paper-scale characters over modelled links.
+//!   `target/bench/report.json`. `bench server`: surfcast's server against nginx. `bench play`:
+//!   the headless player on the paper-scale characters over modelled links. `bench web`: the web
+//!   player in headless Chromium.
 
 mod bench;
 mod bench_play;
@@ -23,6 +26,7 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let root = workspace_root();
     match args.first().map(String::as_str) {
+        Some("test") if args.get(1).map(String::as_str) == Some("browser") => browser::run_browser_tests(&root),
         Some("test") => test(&root),
         Some("demo") => demo(&root, &args[1..]),
         Some("dist") => {
@@ -163,7 +167,7 @@ fn demo(root: &Path, args: &[String]) -> Result<()> {
     }
     // The web player, built when missing or older than its sources.
     let newest = |dir: &Path| -> Option<std::time::SystemTime> { std::fs::read_dir(dir).ok()?.filter_map(|e| e.ok()?.metadata().ok()?.modified().ok()).max() };
-    let built = std::fs::metadata(site.join("pkg/surfcast_client_bg.wasm")).and_then(|m| m.modified()).ok();
+    let built = std::fs::metadata(site.join("pkg/webgl/surfcast_client_bg.wasm")).and_then(|m| m.modified()).ok();
     let sources = [root.join("static"), root.join("client-wasm/src"), root.join("client-wasm/src/render"), root.join("client-wasm/src/engine"), root.join("client-wasm/src/stream")].iter().filter_map(|d| newest(d)).max();
     if built.is_none() || sources > built {
         dist::dist(root, &site)?;

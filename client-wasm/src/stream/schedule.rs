@@ -333,7 +333,7 @@ impl Stream {
     /// What to start and cancel now.
     pub fn plan(&mut self, c: &Character, engine: &Engine, now: f64) -> Plan {
         self.estimate.tick(now, !self.in_flight.is_empty());
-        let wants = self.wants(c, engine);
+        let mut wants = self.wants(c, engine);
         let mut plan = Plan::default();
         // Cancel fetches whose chunks are no longer wanted at all.
         let wanted: std::collections::HashSet<ChunkKey> = wants.iter().map(|w| w.key).collect();
@@ -342,6 +342,12 @@ impl Stream {
             self.in_flight.remove(&id);
             self.stats.cancelled += 1;
             plan.cancel.push(id);
+        }
+        // While the frame due now is not in (the start, a stall), only its own chunks are
+        // started, so that they have the whole link instead of sharing it with later ones.
+        let due = |w: &Want| w.class == 0 && w.ticks == 0;
+        if wants.iter().any(|w| due(w) && !self.store.contains_key(&w.key)) {
+            wants.retain(due);
         }
         let mut i = 0;
         while i < wants.len() && self.in_flight.len() < self.config.max_in_flight {
