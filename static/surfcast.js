@@ -91,7 +91,10 @@ export async function open(canvas, base, options = {}) {
   const manifestP = bytes(`${baseUrl}manifest.bin`);
   const topologyP = manifestP.then((m) => { const t = topologyName(m); return t ? bytes(`${baseUrl}${t}`) : null; });
   topologyP.catch(() => {});
-  let wasm = await boot(options.backend || await preferred);
+  const backend = options.backend || await preferred;
+  // The WebGL2 context comes up while the wasm downloads (wgpu takes this one: same options).
+  if (backend === 'webgl') canvas.getContext('webgl2', { antialias: false });
+  let wasm = await boot(backend);
   performance.mark('surfcast:wasm-ready');
   say('loading the character…');
   const manifest = await manifestP;
@@ -221,6 +224,20 @@ export async function open(canvas, base, options = {}) {
     return null;
   };
 
+  // The images for a frame's samples ([motion, frame, weight] each), or null to wait. In a blend
+  // the lighter sample (weight under a half) borrows the heavier one's image while its own is
+  // still decoding: the first frames of a transition, right after a click, show the new motion's
+  // shape at once and its texture a few frames later, instead of a stall.
+  const texturesOf = (samples) => {
+    const got = samples.map(([m, f]) => bitmapOf(m, f));
+    if (got.length === 2 && !got.every(Boolean)) {
+      const heavy = samples[0][2] >= samples[1][2] ? 0 : 1;
+      if (!got[heavy] || samples[1 - heavy][2] >= 0.5) return null;
+      got[1 - heavy] = got[heavy];
+    }
+    return got.length && got.every(Boolean) ? got : null;
+  };
+
   // Controls: buttons per motion, keys per parameter, the dance queue, the camera.
   const buttons = [];
   const motionsEl = el('motions');
@@ -231,7 +248,7 @@ export async function open(canvas, base, options = {}) {
       b.textContent = m.name.replaceAll('_', ' ');
       b.dataset.motion = String(i);
       b.addEventListener('click', () => {
-        if (danceMode) { queue.push(i); drawQueue(); } else player.request(i);
+        if (danceMode) { queue.push(i); drawQueue(); } else player.request(i, now());
       });
       motionsEl.append(b);
       buttons.push(b);
@@ -329,7 +346,8 @@ export async function open(canvas, base, options = {}) {
     fpsWindow = fpsWindow.filter((x) => t - x < 1000);
     const sorted = frameMs.slice(-600).sort((a, b) => a - b);
     const heap = performance.memory ? performance.memory.usedJSHeapSize : null;
-    return { ...s, ttff_ms: firstFrameAt, fps: fpsWindow.length, frame_ms_median: sorted.length ? sorted[sorted.length >> 1] : null, js_heap_bytes: heap, wasm_memory_bytes: wasm.memory.buffer.byteLength, fetch_log: fetchLog.slice(), error: lastError || null };
+    // The link's figures are the headless player's settings; a page cannot know them.
+    return { ...s, duration_s: now(), bandwidth_bytes_per_s: null, rtt_ms: null, ttff_ms: firstFrameAt, fps: fpsWindow.length, frame_ms_median: sorted.length ? sorted[sorted.length >> 1] : null, js_heap_bytes: heap, wasm_memory_bytes: wasm.memory.buffer.byteLength, fetch_log: fetchLog.slice(), error: lastError || null };
   }
 
   let uiTick = 0;
@@ -343,7 +361,7 @@ export async function open(canvas, base, options = {}) {
       let steps = 0;
       for (let i = 0; i < 3; i++) {
         const peek = JSON.parse(player.peek());
-        const texturesReady = peek.samples.every(([m, f]) => !!bitmapOf(m, f));
+        const texturesReady = !!texturesOf(peek.samples);
         const r = player.step(now(), texturesReady);
         if (r !== 1) break;
         stepped = true;
@@ -353,8 +371,9 @@ export async function open(canvas, base, options = {}) {
       }
       if (stepped) {
         const cur = JSON.parse(player.current());
-        cur.forEach(([m, f], slot) => { const b = bitmapOf(m, f); if (b) player.set_texture(slot, b); });
-        if (cur.length === 1) { const b = bitmapOf(cur[0][0], cur[0][1]); if (b) player.set_texture(1, b); }
+        const bitmaps = texturesOf(cur) || [];
+        bitmaps.forEach((b, slot) => player.set_texture(slot, b));
+        if (bitmaps.length === 1) player.set_texture(1, bitmaps[0]);
       }
       // Per engine frame: a catch-up display frame did several.
       frameMs.push((performance.now() - work) / Math.max(1, steps));
@@ -381,7 +400,7 @@ export async function open(canvas, base, options = {}) {
   const api = {
     stats,
     graph,
-    request: (name) => { const i = graph.motions.findIndex((m) => m.name === name); if (i >= 0) player.request(i); return i >= 0; },
+    request: (name) => { const i = graph.motions.findIndex((m) => m.name === name); if (i >= 0) player.request(i, now()); return i >= 0; },
     setParameter: (node, value) => { const i = typeof node === 'number' ? node : graph.parametric.findIndex((p) => p.name === node || p.parameter === node); if (i >= 0) player.set_parameter(i, value); return i >= 0; },
     sequence: (names) => player.sequence(Uint16Array.from(names.map((n) => graph.motions.findIndex((m) => m.name === n)).filter((i) => i >= 0))),
   };

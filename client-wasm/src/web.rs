@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use wasm_bindgen::prelude::*;
 
+use crate::engine::latency::{Latency, latencies};
 use crate::engine::{Engine, Event, MotionGraph, Tick};
 use crate::render::{Camera, Renderer, frame_vertices};
 use crate::stream::{Character, Stream, StreamConfig};
@@ -81,6 +82,10 @@ use serde_json_lite::Value;
 
 fn num(x: impl Into<f64>) -> Value {
     Value::Num(x.into())
+}
+
+fn latency_json(l: &Latency) -> Value {
+    Value::Obj(vec![("count", num(l.count as f64)), ("mean", num(l.mean)), ("p95", num(l.p95)), ("max", num(l.max))])
 }
 
 /// The topology file a manifest names (the page fetches it before creating the player).
@@ -166,6 +171,12 @@ pub struct WebPlayer {
     last_step: Option<f64>,
     log: Vec<String>,
     logged: usize,
+    /// (time s, engine tick) of each request, and the engine's events with the time of the
+    /// frame they happened at: the transition latency, as `surfcast play` measures it.
+    requests: Vec<(f64, u64)>,
+    events: Vec<(f64, u64, Event)>,
+    /// Bytes of the manifest and the topology (the page fetched them).
+    start_bytes: (u64, u64),
 }
 
 impl std::fmt::Debug for WebPlayer {
@@ -187,7 +198,7 @@ impl WebPlayer {
         let g = &character.manifest.geometry;
         let hi = [0, 1, 2].map(|i| g.origin[i] + g.grid_max[i] as f32 * g.step);
         let camera = Camera::framing(g.origin, hi);
-        Ok(WebPlayer { character, engine, stream, screen: None, camera, decoded: Vec::new(), current: None, backend: String::new(), frames_played: 0, stalls: 0, stall_s: 0.0, in_stall: false, last_step: None, log: Vec::new(), logged: 0 })
+        Ok(WebPlayer { character, engine, stream, screen: None, camera, decoded: Vec::new(), current: None, backend: String::new(), frames_played: 0, stalls: 0, stall_s: 0.0, in_stall: false, last_step: None, log: Vec::new(), logged: 0, requests: Vec::new(), events: Vec::new(), start_bytes: (manifest.len() as u64, topology.len() as u64) })
     }
 
     /// Gives the player its GPU: the topology goes up once, and frames step from now on.
@@ -321,6 +332,7 @@ impl WebPlayer {
                 other => format!("{other:?}"),
             };
             self.log.push(format!("{now_s:.3} {what}"));
+            self.events.push((now_s, l.tick, l.event.clone()));
         }
         self.logged = self.engine.log().len();
         self.in_stall = false;
@@ -421,7 +433,9 @@ impl WebPlayer {
         self.camera.zoom(factor);
     }
 
-    pub fn request(&mut self, motion: u16) {
+    /// Asks for a motion at `now_s` (the page's clock, for the latency figures).
+    pub fn request(&mut self, motion: u16, now_s: f64) {
+        self.requests.push((now_s, self.engine.tick()));
         self.engine.request(motion);
     }
 
@@ -456,8 +470,15 @@ impl WebPlayer {
 
     /// The same fields as `surfcast play --json` where the page can know them (the page adds
     /// ttff_ms, fps and its fetch log).
+    /// `transition_latency_ms` is measured on the page's clock; `ideal_transition_latency_ms`
+    /// counts engine frames at the character's rate (what the same requests would wait with
+    /// every chunk in place).
     pub fn stats(&self) -> String {
         let st = &self.stream.stats;
+        let (m, t) = self.start_bytes;
+        let fps = f64::from(self.engine.graph().motions.first().map_or(25.0, |m| m.fps)).max(1.0);
+        let ideal_events: Vec<(f64, u64, Event)> = self.events.iter().map(|(_, k, e)| (*k as f64 / fps, *k, e.clone())).collect();
+        let ideal_requests: Vec<(f64, u64)> = self.requests.iter().map(|&(_, k)| (k as f64 / fps, k)).collect();
         json(&Value::Obj(vec![
             ("character", Value::Str(self.character.manifest.name.clone())),
             ("backend", Value::Str(self.backend.clone())),
@@ -465,7 +486,10 @@ impl WebPlayer {
             ("stalls", num(self.stalls as f64)),
             ("stall_ms", num(self.stall_s * 1000.0)),
             ("requests", num(st.requests as f64)),
-            ("bytes", Value::Obj(vec![("geometry", num(st.geometry_bytes as f64)), ("texture", num(st.texture_bytes as f64))])),
+            ("policy", Value::Str("stream".into())),
+            ("bytes", Value::Obj(vec![("manifest", num(m as f64)), ("topology", num(t as f64)), ("geometry", num(st.geometry_bytes as f64)), ("texture", num(st.texture_bytes as f64)), ("total", num((m + t + st.geometry_bytes + st.texture_bytes) as f64))])),
+            ("transition_latency_ms", latency_json(&Latency::of(latencies(&self.events, &self.requests)))),
+            ("ideal_transition_latency_ms", latency_json(&Latency::of(latencies(&ideal_events, &ideal_requests)))),
             ("peak_cache_bytes", num(st.peak_cache_bytes as f64)),
             ("cache_bytes", num(self.stream.cached_bytes() as f64)),
             ("refetches", num(st.refetches as f64)),

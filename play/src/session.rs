@@ -6,7 +6,7 @@
 use std::sync::Arc;
 
 use serde::Serialize;
-use surfcast_client::engine::{Engine, Event, MotionGraph};
+use surfcast_client::engine::{Engine, Event, MotionGraph, latency};
 use surfcast_client::stream::{Character, Fetch, FetchEvent, Policy, Stream, StreamConfig};
 use surfcast_protocol::{Limits, Manifest};
 use thiserror::Error;
@@ -66,14 +66,9 @@ pub struct Latency {
     pub max: f64,
 }
 
-impl Latency {
-    fn of(mut v: Vec<f64>) -> Self {
-        if v.is_empty() {
-            return Self::default();
-        }
-        v.sort_by(f64::total_cmp);
-        let p95 = v[((v.len() as f64 * 0.95).ceil() as usize).clamp(1, v.len()) - 1];
-        Self { count: v.len(), mean: v.iter().sum::<f64>() / v.len() as f64, p95, max: v[v.len() - 1] }
+impl From<latency::Latency> for Latency {
+    fn from(l: latency::Latency) -> Self {
+        Self { count: l.count, mean: l.mean, p95: l.p95, max: l.max }
     }
 }
 
@@ -228,14 +223,6 @@ fn apply(engine: &mut Engine, graph: &MotionGraph, action: &Action) -> Result<()
     Ok(())
 }
 
-/// Request-to-transition latencies (ms) from an engine log with the time of each tick.
-fn latencies(events: &[(f64, u64, Event)], request_times: &[(f64, u64)]) -> Vec<f64> {
-    request_times
-        .iter()
-        .filter_map(|&(t, tick)| events.iter().find(|(_, k, e)| *k >= tick && matches!(e, Event::TransitionStart { .. } | Event::Arrived { .. } | Event::Cut { .. } | Event::Unreachable { .. })).map(|(at, _, _)| ((at - t) * 1000.0).max(0.0)))
-        .collect()
-}
-
 /// The ideal: the same input with every frame available, one tick every 1/fps.
 fn ideal(graph: &Arc<MotionGraph>, actions: &[(f64, Action)], duration_s: f64, fps: f64) -> Result<Latency, PlayError> {
     let mut e = Engine::new(graph.clone(), None);
@@ -259,7 +246,7 @@ fn ideal(graph: &Arc<MotionGraph>, actions: &[(f64, Action)], duration_s: f64, f
         }
         seen = e.log().len();
     }
-    Ok(Latency::of(latencies(&events, &requests)))
+    Ok(latency::Latency::of(latency::latencies(&events, &requests)).into())
 }
 
 /// Runs a session against `source`.
@@ -372,7 +359,7 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
         seen = engine.log().len();
         frame_no += 1;
     }
-    let latency = Latency::of(latencies(&events, &requests));
+    let latency = latency::Latency::of(latency::latencies(&events, &requests)).into();
     let ideal = ideal(&graph, &actions, config.duration_s, fps)?;
     logs.fetches = std::mem::take(&mut link.log);
     let st = &stream.stats;

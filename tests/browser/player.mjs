@@ -1,11 +1,13 @@
 // Browser tests of the web player: headless Chromium (Debian's) driven by playwright-core,
 // against a real `surfcast serve` on 127.0.0.1 hosting synth characters. Run by
-// `cargo xtask test`: node player.mjs SITE_URL SCREENSHOT_DIR SITE_DIR
+// `cargo xtask test`: node player.mjs SITE_URL SCREENSHOT_DIR SITE_DIR (env: PLAYWRIGHT_CORE,
+// CHROMIUM, SURFCAST: the command, to compare stats() with `surfcast play --json`)
 //
 // Each check prints one line; the process exits non-zero on the first failure.
 
 import { inflateSync } from 'node:zlib';
 import { writeFileSync, mkdirSync } from 'node:fs';
+import { execFileSync } from 'node:child_process';
 
 const { chromium } = await import(process.env.PLAYWRIGHT_CORE || 'playwright-core');
 const [site, shots, siteDir] = process.argv.slice(2);
@@ -120,6 +122,16 @@ const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats();
   const log = walked.playback_log.filter((l) => l.includes('transition'));
   const edgesOk = log.every((l) => { const m = l.match(/transition (\d+)->(\d+)/); return m && graph.motions[Number(m[1])] && graph.motions[Number(m[2])]; });
   check(log.length >= 1 && edgesOk, 'the change went through a transition of the graph', log.join(' | '));
+  const lat = walked.transition_latency_ms;
+  const ideal = walked.ideal_transition_latency_ms;
+  check(lat.count === 1 && ideal.count === 1 && lat.mean > 0 && lat.mean >= ideal.mean - 50, 'the click\'s transition latency is measured beside the ideal', `${lat.mean.toFixed(0)} ms (ideal ${ideal.mean.toFixed(0)} ms)`);
+  // stats() carries every field of `surfcast play --json` (run here on the same server).
+  if (process.env.SURFCAST) {
+    const headless = JSON.parse(execFileSync(process.env.SURFCAST, ['play', `${site}/characters/dan/`, '--duration', '2s', '--json'], { encoding: 'utf8' }));
+    const missing = Object.keys(headless).filter((k) => !(k in walked));
+    const missingBytes = Object.keys(headless.bytes).filter((k) => !(k in walked.bytes));
+    check(missing.length === 0 && missingBytes.length === 0, 'stats() has the fields of surfcast play --json', missing.concat(missingBytes.map((k) => `bytes.${k}`)).join(', ') || `${Object.keys(headless).length} fields`);
+  }
   await page.waitForTimeout(500);
   const p0 = (await stats(page)).parameter;
   await page.keyboard.press('ArrowUp');

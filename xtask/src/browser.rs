@@ -36,7 +36,7 @@ pub fn run_browser_tests(root: &Path) -> Result<()> {
     let pw = npm_tool(root, PLAYWRIGHT, "playwright-core/index.mjs")?;
     let port = free_port()?;
     let server = serve(&bin, &site, port)?;
-    let result = run(Command::new("node").arg(root.join("tests/browser/player.mjs")).arg(format!("http://127.0.0.1:{port}")).arg(root.join("target/screenshots")).arg(&site).env("PLAYWRIGHT_CORE", &pw).env("CHROMIUM", &chromium));
+    let result = run(Command::new("node").arg(root.join("tests/browser/player.mjs")).arg(format!("http://127.0.0.1:{port}")).arg(root.join("target/screenshots")).arg(&site).env("PLAYWRIGHT_CORE", &pw).env("CHROMIUM", &chromium).env("SURFCAST", &bin));
     drop(server);
     result.context("browser tests")
 }

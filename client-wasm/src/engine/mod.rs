@@ -15,6 +15,7 @@
 //!   frames after each transition a click could take.
 
 pub mod graph;
+pub mod latency;
 
 use std::collections::VecDeque;
 use std::sync::Arc;
