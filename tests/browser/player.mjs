@@ -6,7 +6,8 @@
 // Each check prints one line; the process exits non-zero on the first failure.
 
 import { inflateSync } from 'node:zlib';
-import { writeFileSync, mkdirSync } from 'node:fs';
+import { writeFileSync, mkdirSync, readFileSync, statSync, existsSync } from 'node:fs';
+import { createServer } from 'node:http';
 import { execFileSync } from 'node:child_process';
 
 const { chromium } = await import(process.env.PLAYWRIGHT_CORE || 'playwright-core');
@@ -85,6 +86,7 @@ const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats();
   const { page, context, errors } = await openPage(`${site}/?character=dan`, true);
   const s = await stats(page);
   check(s.ttff_ms !== null && s.ttff_ms < 3000, 'dan: first frame within 3 s at 8 Mbit/s and 50 ms', `${s.ttff_ms?.toFixed(0)} ms (${s.backend})`);
+  check(s.backend === 'Gl', 'without WebGPU the page takes the WebGL2 build', s.backend);
   await page.waitForTimeout(1500);
   const box = await page.locator('#view').boundingBox();
   const png = await page.screenshot({ clip: box });
@@ -179,13 +181,43 @@ const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats();
   await context.close();
 }
 
+// 6. A plain static host (no /api/characters, no precompressed files, ranges only): the page
+// offers the characters named in its own config and plays the first one.
+{
+  const types = { '.html': 'text/html', '.js': 'text/javascript', '.wasm': 'application/wasm', '.css': 'text/css' };
+  const server = createServer((req, res) => {
+    const path = decodeURIComponent(new URL(req.url, 'http://host').pathname);
+    const file = `${siteDir}${path.endsWith('/') ? `${path}index.html` : path}`;
+    if (path.includes('..') || !existsSync(file) || !statSync(file).isFile()) { res.writeHead(404).end(); return; }
+    let body = readFileSync(file);
+    if (file.endsWith('/index.html')) body = Buffer.from(body.toString().replace('name="surfcast-characters" content=""', 'name="surfcast-characters" content="dan, ballet"'));
+    const type = types[file.slice(file.lastIndexOf('.'))] || 'application/octet-stream';
+    const range = /^bytes=(\d+)-(\d+)$/.exec(req.headers.range || '');
+    if (range) {
+      const [a, b] = [Number(range[1]), Math.min(Number(range[2]), body.length - 1)];
+      res.writeHead(206, { 'content-type': type, 'content-range': `bytes ${a}-${b}/${body.length}`, 'content-length': b - a + 1 }).end(body.subarray(a, b + 1));
+    } else {
+      res.writeHead(200, { 'content-type': type, 'content-length': body.length }).end(body);
+    }
+  });
+  await new Promise((r) => server.listen(0, '127.0.0.1', r));
+  const { page, context, errors } = await openPage(`http://127.0.0.1:${server.address().port}/`, false);
+  const options = await page.$$eval('#picker option', (os) => os.map((o) => o.value).filter(Boolean));
+  const s = await stats(page);
+  check(JSON.stringify(options) === '["dan","ballet"]' && s.character === 'dan' && s.frames_played > 0, 'on a plain static host the page lists its configured characters and plays the first', `${options.join(', ')}; playing ${s.character}, ${s.frames_played} frames`);
+  check(errors.length === 0, 'no page errors on the static host', errors.join('; '));
+  await context.close();
+  server.close();
+}
+
 await browser.close();
 
 // 5. The WebGPU path, with the flags that give headless Chromium a (software) WebGPU.
 {
   const gpu = await chromium.launch({ executablePath: process.env.CHROMIUM || '/usr/bin/chromium', args: [...flags.filter((f) => f !== '--disable-gpu'), '--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader'] });
   const page = await gpu.newPage({ viewport: { width: 1280, height: 800 } });
-  await page.goto(`${site}/?character=dan&webgpu`);
+  // No ?webgpu: the page takes the WebGPU build because this browser offers WebGPU.
+  await page.goto(`${site}/?character=dan`);
   const started = await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 30000 }).then(() => true, () => false);
   await page.waitForTimeout(1000);
   const s = started ? await stats(page) : {};
@@ -195,7 +227,7 @@ await browser.close();
   const img = decodePng(png);
   let colourful = 0;
   for (let y = 0; y < img.height; y += 2) for (let x = 0; x < img.width; x += 2) { const [r, g, b] = img.px(x, y); if (Math.max(r, g, b) - Math.min(r, g, b) > 60) colourful++; }
-  check(s.backend === 'BrowserWebGpu' && s.frames_played > 0 && colourful > 300, 'the WebGPU path draws the character', `${s.backend}, ${s.frames_played} frames, ${colourful} character pixels`);
+  check(s.backend === 'BrowserWebGpu' && s.frames_played > 0 && colourful > 300, 'where the browser offers WebGPU the page takes that build, and it draws the character', `${s.backend}, ${s.frames_played} frames, ${colourful} character pixels`);
   await gpu.close();
 }
 
