@@ -112,6 +112,7 @@ export async function open(canvas, base, options = {}) {
   let firstFrameAt = null;
   let lastError = '';
   let frames = 0;
+  let staleFrames = 0; // frames drawn in a row with the images of an earlier one
   let fpsWindow = [];
   let lastMotion = -1;
   const frameMs = []; // time in the player's own work per display frame (not the GPU)
@@ -361,7 +362,10 @@ export async function open(canvas, base, options = {}) {
       let steps = 0;
       for (let i = 0; i < 3; i++) {
         const peek = JSON.parse(player.peek());
-        const texturesReady = !!texturesOf(peek.samples);
+        // A frame whose image is still decoding may keep the images on the GPU for up to
+        // three frames (the same character, the same UV layout: after a cut or a click this
+        // is invisible, a stall is not).
+        const texturesReady = !!texturesOf(peek.samples) || (frames > 0 && staleFrames < 3);
         const r = player.step(now(), texturesReady);
         if (r !== 1) break;
         stepped = true;
@@ -371,9 +375,10 @@ export async function open(canvas, base, options = {}) {
       }
       if (stepped) {
         const cur = JSON.parse(player.current());
-        const bitmaps = texturesOf(cur) || [];
-        bitmaps.forEach((b, slot) => player.set_texture(slot, b));
-        if (bitmaps.length === 1) player.set_texture(1, bitmaps[0]);
+        const bitmaps = texturesOf(cur);
+        staleFrames = bitmaps ? 0 : staleFrames + 1;
+        (bitmaps || []).forEach((b, slot) => player.set_texture(slot, b));
+        if (bitmaps?.length === 1) player.set_texture(1, bitmaps[0]);
       }
       // Per engine frame: a catch-up display frame did several.
       frameMs.push((performance.now() - work) / Math.max(1, steps));
