@@ -77,7 +77,8 @@ function topologyName(m) {
  * Opens the character whose folder is `base` (a URL ending in '/') in `canvas`.
  * Options: ui (a document whose #motions, #keys, #buffer, #stats, #status, #dance elements the
  * player fills), backend ('webgl' or 'webgpu'; by default WebGPU where the browser has it),
- * budget (bytes of chunks held), onMotion (called with
+ * budget (bytes of chunks held), policy ('stream', or 'download-all': the paper's client, for
+ * comparisons), onMotion (called with
  * the motion's name when it changes).
  */
 export async function open(canvas, base, options = {}) {
@@ -118,7 +119,8 @@ export async function open(canvas, base, options = {}) {
   const frameMs = []; // time in the player's own work per display frame (not the GPU)
   // The player plans and fetches at once; the GPU comes up while the first chunks download.
   const budget = options.budget || 256e6;
-  let player = new wasm.mod.WebPlayer(manifest, topology, budget);
+  const downloadAll = options.policy === 'download-all';
+  let player = new wasm.mod.WebPlayer(manifest, topology, budget, downloadAll);
   performance.mark('surfcast:player-created');
   plan();
   let gpu;
@@ -135,7 +137,7 @@ export async function open(canvas, base, options = {}) {
     canvas = fresh;
     player.free();
     wasm = await boot('webgl');
-    player = new wasm.mod.WebPlayer(manifest, topology, budget);
+    player = new wasm.mod.WebPlayer(manifest, topology, budget, downloadAll);
     plan();
     gpu = await wasm.mod.Gpu.create(canvas);
   }
@@ -336,7 +338,7 @@ export async function open(canvas, base, options = {}) {
     const s = stats();
     const statsEl = el('stats');
     if (statsEl) {
-      statsEl.textContent = `${s.fps.toFixed(0)} fps · ${(s.estimated_bytes_per_s * 8 / 1e6).toFixed(1)} Mbit/s measured · ${(s.cache_bytes / 1e6).toFixed(1)} MB cached · first frame ${s.ttff_ms === null ? '…' : `${s.ttff_ms.toFixed(0)} ms`} · ${s.stalls} stalls · ${s.backend}`;
+      statsEl.textContent = `${s.fps.toFixed(0)} fps · ${(s.estimated_bytes_per_s * 8 / 1e6).toFixed(1)} Mbit/s measured · ${(s.cache_bytes / 1e6).toFixed(1)} MB cached · ${s.buffered_s.toFixed(1)} s buffered · first frame ${s.ttff_ms === null ? '…' : `${s.ttff_ms.toFixed(0)} ms`} · ${s.stalls} stalls · ${s.backend}`;
     }
     say(lastError || (firstFrameAt === null ? 'buffering…' : `${graph.name}: ${graph.motions[current].name}`));
   }

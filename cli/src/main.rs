@@ -105,7 +105,7 @@ struct PlayArgs {
     /// Print the report as one JSON object.
     #[arg(long)]
     json: bool,
-    /// Write the fetch log and the playback log to FILE as JSON lines.
+    /// Write the fetch log, the playback log and the seconds buffered (once a second) to FILE as JSON lines.
     #[arg(long)]
     log: Option<PathBuf>,
 }
@@ -222,6 +222,10 @@ struct SynthArgs {
     /// JPEG quality of the written textures (1-100).
     #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(u8).range(1..=100))]
     jpeg_quality: u8,
+    /// Keep this share of each motion's frames (0 < F <= 1, at least 6): smaller captures of
+    /// the same character, for measuring how bake time grows with frames.
+    #[arg(long, default_value_t = 1.0, value_parser = parse_fraction)]
+    frames_fraction: f32,
     /// Capture folder to write (replaced if it exists).
     #[arg(long)]
     out: PathBuf,
@@ -295,6 +299,13 @@ struct InspectArgs {
     decode: bool,
 }
 
+fn parse_fraction(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(f) if f > 0.0 && f <= 1.0 => Ok(f),
+        _ => Err(format!("{s:?} is not a fraction in (0, 1]")),
+    }
+}
+
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     match run(cli) {
@@ -352,6 +363,7 @@ fn run(cli: Cli) -> Result<()> {
             let mut o = SynthOptions::new(a.preset, a.scale);
             o.seed = a.seed;
             o.jpeg_quality = a.jpeg_quality;
+            o.frame_fraction = a.frames_fraction;
             o.progress = !a.quiet;
             if a.if_changed && synth::is_current(&o, &a.out) {
                 eprintln!("{} is up to date", a.out.display());
@@ -511,6 +523,10 @@ fn play(a: PlayArgs) -> Result<()> {
             out.push_str(&serde_json::to_string(&serde_json::json!({ "log": "frame", "t": f.t, "tick": f.tick, "samples": f.samples }))?);
             out.push('\n');
         }
+        for (t, s) in &logs.buffered {
+            out.push_str(&serde_json::to_string(&serde_json::json!({ "log": "buffered", "t": t, "seconds": s }))?);
+            out.push('\n');
+        }
         std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))?;
     }
     if a.json {
@@ -552,5 +568,8 @@ mod tests {
         assert_eq!(parse_bytes("256MB"), Ok(256_000_000));
         assert_eq!(parse_bytes("1MiB"), Ok(1 << 20));
         assert!(parse_bytes("12 parsecs").is_err());
+        assert_eq!(parse_fraction("0.25"), Ok(0.25));
+        assert_eq!(parse_fraction("1"), Ok(1.0));
+        assert!(parse_fraction("0").is_err() && parse_fraction("1.5").is_err() && parse_fraction("half").is_err());
     }
 }

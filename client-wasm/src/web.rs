@@ -11,7 +11,7 @@ use wasm_bindgen::prelude::*;
 use crate::engine::latency::{Latency, latencies};
 use crate::engine::{Engine, Event, MotionGraph, Tick};
 use crate::render::{Camera, Renderer, frame_vertices};
-use crate::stream::{Character, Stream, StreamConfig};
+use crate::stream::{Character, Policy, Stream, StreamConfig};
 use surfcast_protocol::Limits;
 
 fn js_err(e: impl std::fmt::Display) -> JsValue {
@@ -92,6 +92,42 @@ fn latency_json(l: &Latency) -> Value {
 #[wasm_bindgen]
 pub fn topology_path(manifest: &[u8]) -> Result<String, JsValue> {
     surfcast_protocol::Manifest::decode(manifest, &Limits::default()).map(|m| m.topology.path).map_err(js_err)
+}
+
+/// The geometry pack a manifest names (pack 0).
+#[wasm_bindgen]
+pub fn geometry_pack_path(manifest: &[u8]) -> Result<String, JsValue> {
+    let m = surfcast_protocol::Manifest::decode(manifest, &Limits::default()).map_err(js_err)?;
+    m.packs.first().map(|p| p.path.clone()).ok_or_else(|| js_err("the manifest names no packs"))
+}
+
+/// Geometry decoding speed here (frames/s): every geometry chunk of the character, verified,
+/// decoded and dequantised, repeated until a run lasts 0.2 s; the median of 5 runs (as
+/// `surfcast inspect --decode` measures natively, which skips the CRC check).
+#[wasm_bindgen]
+pub fn decode_rate(manifest: &[u8], topology: &[u8], pack: &[u8]) -> Result<f64, JsValue> {
+    let c = Character::load(manifest, topology, Limits::default()).map_err(js_err)?;
+    let mut chunks = Vec::new();
+    for (m, motion) in c.manifest.motions.iter().enumerate() {
+        for (k, r) in motion.geometry.iter().enumerate() {
+            let bytes = usize::try_from(r.offset).ok().and_then(|o| pack.get(o..o + r.length as usize)).ok_or_else(|| js_err("the pack is shorter than the manifest says"))?;
+            chunks.push((m, k, bytes));
+        }
+    }
+    let now = || js_sys::Date::now() / 1000.0;
+    let mut rates = Vec::new();
+    for _ in 0..5 {
+        let t = now();
+        let mut frames = 0usize;
+        while frames == 0 || now() - t < 0.2 {
+            for &(m, k, bytes) in &chunks {
+                frames += c.decode_geometry(m, k, bytes).map_err(js_err)?.positions.len();
+            }
+        }
+        rates.push(frames as f64 / (now() - t));
+    }
+    rates.sort_by(f64::total_cmp);
+    Ok(rates[2])
 }
 
 /// The browser's GPU: a device and the canvas's surface, made while the character's first chunks
@@ -189,12 +225,15 @@ impl std::fmt::Debug for WebPlayer {
 impl WebPlayer {
     /// A player from the bytes of a character's manifest and topology. It plans and takes data
     /// at once; it draws after `attach`.
+    /// `download_all`: the paper's client (everything at the best level before the first frame,
+    /// no memory budget), for comparisons.
     #[wasm_bindgen(constructor)]
-    pub fn new(manifest: Vec<u8>, topology: Vec<u8>, memory_budget: f64) -> Result<WebPlayer, JsValue> {
+    pub fn new(manifest: Vec<u8>, topology: Vec<u8>, memory_budget: f64, download_all: bool) -> Result<WebPlayer, JsValue> {
         let character = Character::load(&manifest, &topology, Limits::default()).map_err(js_err)?;
         let graph = Arc::new(MotionGraph::from_manifest(&character.manifest));
         let engine = Engine::new(graph, None);
-        let stream = Stream::new(&character, StreamConfig { memory_budget: memory_budget as u64, ..StreamConfig::default() });
+        let config = if download_all { StreamConfig { policy: Policy::DownloadAll, memory_budget: u64::MAX, ..StreamConfig::default() } } else { StreamConfig { memory_budget: memory_budget as u64, ..StreamConfig::default() } };
+        let stream = Stream::new(&character, config);
         let g = &character.manifest.geometry;
         let hi = [0, 1, 2].map(|i| g.origin[i] + g.grid_max[i] as f32 * g.step);
         let camera = Camera::framing(g.origin, hi);
@@ -301,7 +340,7 @@ impl WebPlayer {
     /// character's rate calls it again while it returns 1 and `behind` is true, so that the
     /// character keeps real time.
     pub fn step(&mut self, now_s: f64, textures_ready: bool) -> u8 {
-        if self.screen.is_none() {
+        if self.screen.is_none() || (self.current.is_none() && self.stream.config.policy == Policy::DownloadAll && !self.stream.complete(&self.character)) {
             return 0;
         }
         let fps = f64::from(self.engine.graph().motions.first().map_or(25.0, |m| m.fps)).max(1.0);
@@ -486,12 +525,13 @@ impl WebPlayer {
             ("stalls", num(self.stalls as f64)),
             ("stall_ms", num(self.stall_s * 1000.0)),
             ("requests", num(st.requests as f64)),
-            ("policy", Value::Str("stream".into())),
+            ("policy", Value::Str(if self.stream.config.policy == Policy::DownloadAll { "download-all" } else { "stream" }.into())),
             ("bytes", Value::Obj(vec![("manifest", num(m as f64)), ("topology", num(t as f64)), ("geometry", num(st.geometry_bytes as f64)), ("texture", num(st.texture_bytes as f64)), ("total", num((m + t + st.geometry_bytes + st.texture_bytes) as f64))])),
             ("transition_latency_ms", latency_json(&Latency::of(latencies(&self.events, &self.requests)))),
             ("ideal_transition_latency_ms", latency_json(&Latency::of(latencies(&ideal_events, &ideal_requests)))),
             ("peak_cache_bytes", num(st.peak_cache_bytes as f64)),
             ("cache_bytes", num(self.stream.cached_bytes() as f64)),
+            ("buffered_s", num(self.stream.buffered_s(&self.character, &self.engine))),
             ("refetches", num(st.refetches as f64)),
             ("failures", num(st.failures as f64)),
             ("evicted", num(st.evicted as f64)),

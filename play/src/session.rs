@@ -117,6 +117,8 @@ pub struct Logs {
     pub events: Vec<(f64, Event)>,
     /// (time, chunk, texture level) of every chunk handed to the stream.
     pub chunks: Vec<(f64, surfcast_client::stream::ChunkKey, u8)>,
+    /// (time, seconds of playback in hand), once a second from the first frame.
+    pub buffered: Vec<(f64, f64)>,
 }
 
 const MANIFEST_ID: u64 = u64::MAX - 1;
@@ -351,6 +353,11 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
                 in_stall = true;
             }
             stall_ms += dt * 1000.0;
+        }
+        if let Some(f0) = first_frame_no {
+            if (frame_no - f0) % (fps.round() as u64).max(1) == 0 {
+                logs.buffered.push((now, stream.buffered_s(&character, &engine)));
+            }
         }
         for l in &engine.log()[seen..] {
             events.push((now, l.tick, l.event.clone()));

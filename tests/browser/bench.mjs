@@ -1,46 +1,70 @@
-// `cargo xtask bench web`: the web player in headless Chromium, cold cache, CDP throttling to
-// 8 Mbit/s and 50 ms: per character, cold loads for the time to first frame (COLD_LOADS, default
-// 5, plus the session's own: median, min, max), then a scripted 60 s session (a motion button
-// every 2-5 s, from a seed) and the player's own figures. Usage: node bench.mjs SITE_URL OUT.json NAME...
+// `cargo xtask bench web`: the web player in headless Chromium, cold cache, CDP throttling.
+// Per character: the time to first frame over cold loads at 8 Mbit/s 50 ms (COLD_LOADS, default
+// 5, plus the session's own: median, min, max) and at 50 Mbit/s 20 ms (3 loads); a scripted
+// session at 8 Mbit/s (SESSION_SECONDS, default 60; a motion button every 2-5 s, from a seed)
+// with the player's own figures; the paper's client (?policy=download-all) for the characters
+// named in DOWNLOAD_ALL (default dan,roxanne: ballet's 520 MB would take 9 minutes at 8 Mbit/s);
+// and geometry decoding speed in this browser's wasm.
+// Usage: node bench.mjs SITE_URL OUT.json NAME...
 import { writeFileSync } from 'node:fs';
 
 const { chromium } = await import(process.env.PLAYWRIGHT_CORE || 'playwright-core');
 const [site, out, ...names] = process.argv.slice(2);
 const seconds = Number(process.env.SESSION_SECONDS || 60);
-const browser = await chromium.launch({ executablePath: process.env.CHROMIUM || '/usr/bin/chromium', args: ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--enable-precise-memory-info'] });
-const rows = [];
 const loads = Number(process.env.COLD_LOADS || 5);
-const throttle = async (context, page) => {
-  const cdp = await context.newCDPSession(page);
-  await cdp.send('Network.enable');
-  await cdp.send('Network.setCacheDisabled', { cacheDisabled: true });
-  await cdp.send('Network.emulateNetworkConditions', { offline: false, latency: 50, downloadThroughput: 1e6, uploadThroughput: 1e6 });
-};
+const downloadAll = (process.env.DOWNLOAD_ALL ?? 'dan,roxanne').split(',').filter(Boolean);
+const browser = await chromium.launch({ executablePath: process.env.CHROMIUM || '/usr/bin/chromium', args: ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--enable-precise-memory-info'] });
+const links = { '8mbit': { latency: 50, bytes: 1e6 }, '50mbit': { latency: 20, bytes: 6.25e6 } };
 const median = (v) => { const s = [...v].sort((a, b) => a - b); return s[s.length >> 1]; };
-for (const name of names) {
-  // Time to first frame: cold loads, each in a fresh browser context.
-  const ttffs = [];
-  for (let i = 0; i < loads; i++) {
-    const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
-    const page = await context.newPage();
-    await throttle(context, page);
-    await page.goto(`${site}/?character=${name}`);
-    await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 120000 });
-    ttffs.push(await page.evaluate(() => window.surfcast.stats().ttff_ms));
-    await context.close();
-  }
+const spread = (v) => ({ median: median(v), min: Math.min(...v), max: Math.max(...v), runs: v });
+
+async function openPage(url, link) {
   const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
   const page = await context.newPage();
-  await throttle(context, page);
-  await page.goto(`${site}/?character=${name}`);
+  if (link) {
+    const cdp = await context.newCDPSession(page);
+    await cdp.send('Network.enable');
+    await cdp.send('Network.setCacheDisabled', { cacheDisabled: true });
+    await cdp.send('Network.emulateNetworkConditions', { offline: false, latency: links[link].latency, downloadThroughput: links[link].bytes, uploadThroughput: links[link].bytes });
+  }
+  await page.goto(url);
+  return { context, page };
+}
+
+async function coldTtff(name, link, policy = 'stream') {
+  const { context, page } = await openPage(`${site}/?character=${name}&policy=${policy}`, link);
+  await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 900000, polling: 100 });
+  const s = await page.evaluate(() => { const s = window.surfcast.stats(); return { ttff_ms: s.ttff_ms, bytes: s.bytes.total, js_heap_bytes: s.js_heap_bytes, wasm_memory_bytes: s.wasm_memory_bytes }; });
+  await context.close();
+  return s;
+}
+
+const rows = [];
+for (const name of names) {
+  const ttff8 = [];
+  for (let i = 0; i < loads; i++) ttff8.push((await coldTtff(name, '8mbit')).ttff_ms);
+  const ttff50 = [];
+  for (let i = 0; i < 3; i++) ttff50.push((await coldTtff(name, '50mbit')).ttff_ms);
+
+  // The session.
+  const { context, page } = await openPage(`${site}/?character=${name}`, '8mbit');
   await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 120000 });
-  // The session: seeded clicks on the buttons enabled at the time (the page disables the rest).
   let state = 42;
   const rand = () => { state = (state * 1103515245 + 12345) % 2147483648; return state / 2147483648; };
   const startedAt = Date.now();
   const clicks = [];
+  const buffered = [];
+  let nextSample = 0;
   while (Date.now() - startedAt < seconds * 1000) {
-    await page.waitForTimeout(2000 + 3000 * rand());
+    const wait = 2000 + 3000 * rand();
+    const until = Date.now() + wait;
+    while (Date.now() < until) {
+      if (Date.now() - startedAt >= nextSample * 1000) {
+        buffered.push([nextSample, await page.evaluate(() => window.surfcast.stats().buffered_s)]);
+        nextSample += 1;
+      }
+      await page.waitForTimeout(Math.min(250, Math.max(1, until - Date.now())));
+    }
     const enabled = await page.$$eval('#motions button', (bs) => bs.map((b, i) => (b.disabled ? -1 : i)).filter((i) => i >= 0));
     if (enabled.length === 0) continue;
     const pick = enabled[Math.floor(rand() * enabled.length)];
@@ -48,16 +72,30 @@ for (const name of names) {
     clicks.push(pick);
   }
   const s = await page.evaluate(() => { const s = window.surfcast.stats(); s.requests_made = s.fetch_log.filter((f) => f.event === 'start').length; delete s.fetch_log; s.playback_log = s.playback_log.length; return s; });
+  // Decoding speed in this browser's wasm (the WebGL2 build, no throttling).
+  s.decode_frames_per_s = await page.evaluate(async (n) => {
+    const m = await import('/pkg/webgl/surfcast_client.js');
+    await m.default({ module_or_path: '/pkg/webgl/surfcast_client_bg.wasm' });
+    const get = async (p) => new Uint8Array(await (await fetch(`/characters/${n}/${p}`)).arrayBuffer());
+    const manifest = await get('manifest.bin');
+    const [topology, pack] = await Promise.all([get(m.topology_path(manifest)), get(m.geometry_pack_path(manifest))]);
+    return m.decode_rate(manifest, topology, pack);
+  }, name);
+  await context.close();
   s.character = name;
   s.session_ttff_ms = s.ttff_ms;
-  s.cold_ttff_ms = ttffs;
-  s.ttff_ms = median([...ttffs, s.session_ttff_ms]);
-  s.ttff_min_ms = Math.min(...ttffs, s.session_ttff_ms);
-  s.ttff_max_ms = Math.max(...ttffs, s.session_ttff_ms);
+  s.ttff_8mbit_ms = spread([...ttff8, s.session_ttff_ms]);
+  s.ttff_50mbit_ms = spread(ttff50);
+  s.ttff_ms = s.ttff_8mbit_ms.median;
   s.clicks = clicks.length;
+  s.buffered_s_series = buffered;
+  if (downloadAll.includes(name)) {
+    s.download_all = {};
+    for (const link of ['8mbit', '50mbit']) s.download_all[link] = await coldTtff(name, link, 'download-all');
+  }
   rows.push(s);
-  console.log(`${name}: first frame median ${s.ttff_ms.toFixed(0)} ms of ${ttffs.length + 1} cold loads (min ${s.ttff_min_ms.toFixed(0)}, max ${s.ttff_max_ms.toFixed(0)}), ${s.stalls} stalls (${s.stall_ms.toFixed(0)} ms), ${s.frames_played} frames, player work per frame median ${s.frame_ms_median?.toFixed(2)} ms, JS heap ${(s.js_heap_bytes / 1e6).toFixed(1)} MB + wasm ${(s.wasm_memory_bytes / 1e6).toFixed(1)} MB, cache peak ${(s.peak_cache_bytes / 1e6).toFixed(1)} MB, levels ${JSON.stringify(s.texture_level_histogram)}, ${clicks.length} clicks`);
-  await context.close();
+  const t8 = s.ttff_8mbit_ms;
+  console.log(`${name}: first frame at 8 Mbit/s median ${t8.median.toFixed(0)} ms of ${t8.runs.length} cold loads (min ${t8.min.toFixed(0)}, max ${t8.max.toFixed(0)}), at 50 Mbit/s ${s.ttff_50mbit_ms.median.toFixed(0)} ms; ${s.stalls} stalls (${s.stall_ms.toFixed(0)} ms) in ${seconds} s, ${s.frames_played} frames, player work per frame median ${s.frame_ms_median?.toFixed(2)} ms, JS heap ${(s.js_heap_bytes / 1e6).toFixed(1)} MB + wasm ${(s.wasm_memory_bytes / 1e6).toFixed(1)} MB, cache peak ${(s.peak_cache_bytes / 1e6).toFixed(1)} MB, levels ${JSON.stringify(s.texture_level_histogram)}, ${clicks.length} clicks, decode ${s.decode_frames_per_s.toFixed(0)} frames/s in wasm${s.download_all ? `; download-all first frame ${(s.download_all['8mbit'].ttff_ms / 1000).toFixed(1)} s at 8 Mbit/s, ${(s.download_all['50mbit'].ttff_ms / 1000).toFixed(1)} s at 50 Mbit/s` : ''}`);
 }
 await browser.close();
 writeFileSync(out, JSON.stringify(rows, null, 2));

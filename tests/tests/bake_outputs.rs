@@ -144,6 +144,18 @@ fn paper_scale_presets_match_table_1() {
 }
 
 #[test]
+fn a_frame_fraction_shrinks_every_motion_and_names_itself_in_the_stamp() {
+    let full = SynthOptions::new(Preset::Ballet, Scale::Paper);
+    let quarter = SynthOptions { frame_fraction: 0.25, ..SynthOptions::new(Preset::Ballet, Scale::Paper) };
+    let (m, f) = synth::Character::new(&quarter).motion_counts();
+    assert_eq!(m, 9);
+    assert!((f as f64 - 3301.0 / 4.0).abs() < 9.0, "{f} frames");
+    // Paper-scale captures made before the option existed stay current.
+    assert!(!synth::stamp(&full).contains("fraction"));
+    assert!(synth::stamp(&quarter).contains("frame-fraction 0.25"));
+}
+
+#[test]
 fn player_decodes_every_chunk_and_rejects_damaged_ones() {
     let tmp = tempdir();
     let cap = tmp.path().join("tiny");

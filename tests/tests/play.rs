@@ -115,6 +115,12 @@ fn every_played_frame_arrived_before_it_was_drawn() {
     let total: u64 = m.packs.iter().map(|p| p.length).sum();
     assert!(report.ttff_ms.expect("started") < 1500.0, "{report:?}");
     assert!(report.ttff_ms.expect("started") / 1000.0 < total as f64 / 250_000.0, "faster than downloading everything");
+    // Seconds in hand, once a second: within the horizon, and with no stall never down to 0
+    // for long (the stream keeps ahead of the engine).
+    assert!(logs.buffered.len() >= 39, "{} samples", logs.buffered.len());
+    assert!(logs.buffered.iter().all(|&(_, s)| (0.0..=8.0).contains(&s)), "{:?}", logs.buffered);
+    let mean = logs.buffered.iter().map(|b| b.1).sum::<f64>() / logs.buffered.len() as f64;
+    assert!(report.stalls > 0 || mean > 1.0, "mean {mean:.2} s buffered: {:?}", logs.buffered);
 }
 
 #[test]

@@ -1,177 +1,217 @@
-//! `cargo xtask bench`: measures what the issues set targets for, prints each figure next to
-//! its target, and writes them all to `target/bench/report.json`. Timings are medians of
-//! repeated runs where a run is short; long runs (whole bakes) are single and say so.
+//! `cargo xtask bench [NAME] [--quick]`: the benchmarks behind the issues' targets. Each part
+//! prints its figures next to their targets and writes `target/bench/NAME.json`; `cargo xtask
+//! bench` runs every part and then writes the report, `bench/REPORT.md` with its plots (with
+//! `--quick`: a small version into `target/bench/quick/`, leaving the real report alone). A part
+//! that cannot run fails the whole run: the report is never written with a missing or old figure.
+//!
+//! Parts: `codec` (geometry rate against the error bound, decoding speed, texture levels),
+//! `graph` (both similarity methods, k = 1 against the default, bake time against frames),
+//! `play` (the headless player), `web` (the web player in Chromium), `server` (against nginx),
+//! `scale-out` (the player streaming from a plain nginx).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 
-use crate::{output, surfcast_binary};
+use crate::{bench_play, bench_scale, bench_server, bench_web, output, report, surfcast_binary};
+
+pub const PARTS: [&str; 6] = ["codec", "graph", "play", "web", "server", "scale-out"];
+
+/// What every part gets: the command, where to work, whether to run small.
+pub struct Ctx {
+    pub root: PathBuf,
+    pub bin: PathBuf,
+    pub work: PathBuf,
+    pub quick: bool,
+}
+
+impl Ctx {
+    /// A synthetic capture (made again only when its options changed).
+    pub fn capture(&self, preset: &str, scale: &str, fraction: Option<f32>) -> Result<PathBuf> {
+        let name = match fraction {
+            Some(f) => format!("{preset}-{scale}-{f}"),
+            None => format!("{preset}-{scale}"),
+        };
+        let dir = self.work.join("captures").join(name);
+        let mut cmd = Command::new(&self.bin);
+        cmd.args(["synth", "--if-changed", "--preset", preset, "--scale", scale, "-q", "--out"]).arg(&dir);
+        if let Some(f) = fraction {
+            cmd.args(["--frames-fraction", &f.to_string()]);
+        }
+        crate::run(&mut cmd)?;
+        Ok(dir)
+    }
+
+    pub fn inspect(&self, dir: &Path, capture: Option<&Path>) -> Result<Value> {
+        let mut cmd = Command::new(&self.bin);
+        cmd.arg("inspect").arg(dir).arg("--json");
+        if let Some(c) = capture {
+            cmd.arg("--capture").arg(c);
+        }
+        Ok(serde_json::from_str(&output(&mut cmd)?)?)
+    }
+
+    pub fn bake(&self, capture: &Path, out: &Path, extra: &[&str]) -> Result<Value> {
+        let text = output(Command::new(&self.bin).arg("bake").arg(capture).arg("--out").arg(out).args(["-q", "--json"]).args(extra))?;
+        Ok(serde_json::from_str(&text)?)
+    }
+}
 
 pub fn run(root: &Path, args: &[String]) -> Result<()> {
     let quick = args.iter().any(|a| a == "--quick");
-    let bin = surfcast_binary(root)?;
-    let work = root.join("target/bench");
-    std::fs::create_dir_all(&work)?;
-    let mut report = serde_json::Map::new();
-    let mut lines = Vec::new();
-
-    // Captures.
-    let cap = |preset: &str, scale: &str| -> Result<std::path::PathBuf> {
-        let dir = work.join("captures").join(format!("{preset}-{scale}"));
-        crate::run(Command::new(&bin).args(["synth", "--if-changed", "--preset", preset, "--scale", scale, "-q", "--out"]).arg(&dir))?;
-        Ok(dir)
+    let names: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
+    let options: Vec<&String> = args.iter().filter(|a| a.starts_with("--") && *a != "--quick").collect();
+    let usage = format!("usage: cargo xtask bench [{}] [--quick]", PARTS.join(" | "));
+    if names.len() > 1 || names.iter().any(|n| !PARTS.contains(&n.as_str())) {
+        bail!("{usage}");
+    }
+    if let Some(o) = options.first() {
+        bail!("unknown option {o}; {usage}");
+    }
+    let ctx = Ctx { root: root.to_path_buf(), bin: surfcast_binary(root)?, work: root.join("target/bench"), quick };
+    std::fs::create_dir_all(&ctx.work)?;
+    let parts: Vec<&str> = match names.first() {
+        Some(n) => vec![n.as_str()],
+        None => PARTS.to_vec(),
     };
-    let inspect = |dir: &Path, capture: &Path| -> Result<Value> {
-        let text = output(Command::new(&bin).arg("inspect").arg(dir).arg("--json").arg("--capture").arg(capture))?;
-        Ok(serde_json::from_str(&text)?)
-    };
-    let bake = |capture: &Path, out: &Path, extra: &[&str]| -> Result<Value> {
-        let text = output(Command::new(&bin).arg("bake").arg(capture).arg("--out").arg(out).args(["-q", "--json"]).args(extra))?;
-        Ok(serde_json::from_str(&text)?)
-    };
+    let mut results = serde_json::Map::new();
+    for part in &parts {
+        let started = std::time::Instant::now();
+        eprintln!("\n== bench {part}{} ==", if quick { " (quick)" } else { "" });
+        let v = match *part {
+            "codec" => codec(&ctx),
+            "graph" => graph(&ctx),
+            "play" => bench_play::run(&ctx),
+            "web" => bench_web::run(&ctx),
+            "server" => bench_server::run(&ctx),
+            "scale-out" => bench_scale::run(&ctx),
+            _ => unreachable!(),
+        }
+        .with_context(|| format!("bench {part}"))?;
+        let path = ctx.work.join(format!("{part}{}.json", if quick { "-quick" } else { "" }));
+        std::fs::write(&path, serde_json::to_string_pretty(&v)?).with_context(|| path.display().to_string())?;
+        eprintln!("bench {part}: {:.0} s; figures in {}", started.elapsed().as_secs_f64(), path.display());
+        results.insert(part.to_string(), v);
+    }
+    if names.is_empty() {
+        let dir = if quick { ctx.work.join("quick") } else { root.join("bench") };
+        report::write(&ctx, &dir, &results)?;
+        println!("\nwrote {}", dir.join("REPORT.md").display());
+    }
+    Ok(())
+}
 
-    // 1. Geometry rate and error on dan at paper scale.
-    let dan = cap("dan", "paper")?;
-    let mut geo = serde_json::Map::new();
-    for mm in ["0.5", "1.0"] {
-        let out = work.join(format!("baked/dan-geometry-{mm}"));
-        bake(&dan, &out, &["--max-error-mm", mm, "--texture-levels", "64"])?;
-        let r = inspect(&out, &dan)?;
-        lines.push(format!(
-            "geometry dan paper @ {mm} mm: {:.2} bits/vertex/frame (target <= 6 at 0.5 mm), max error {:.3} mm, rms {:.3} mm, {} KiB for {} frames",
-            r["geometry_bpvf"].as_f64().unwrap_or(f64::NAN),
-            r["max_error_mm"].as_f64().unwrap_or(f64::NAN),
-            r["rms_error_mm"].as_f64().unwrap_or(f64::NAN),
-            r["bytes"]["geometry"].as_u64().unwrap_or(0) / 1024,
-            r["frames"]
-        ));
-        geo.insert(format!("dan_{mm}mm"), json!({ "bpvf": r["geometry_bpvf"], "max_error_mm": r["max_error_mm"], "rms_error_mm": r["rms_error_mm"], "bytes": r["bytes"]["geometry"] }));
-    }
-    for cf in ["8", "32"] {
-        let out = work.join(format!("baked/dan-geometry-cf{cf}"));
-        bake(&dan, &out, &["--chunk-frames", cf, "--texture-levels", "64"])?;
-        let r = inspect(&out, &dan)?;
-        lines.push(format!("geometry dan paper @ 0.5 mm, {cf} frames per chunk: {:.2} bits/vertex/frame", r["geometry_bpvf"].as_f64().unwrap_or(f64::NAN)));
-        geo.insert(format!("dan_0.5mm_chunk{cf}"), json!({ "bpvf": r["geometry_bpvf"] }));
-    }
-    report.insert("geometry".into(), Value::Object(geo));
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
+}
 
-    // 2. Decoding speed on one core: ballet's 5000-vertex mesh (its first segments, baked
-    //    without textures) and dan's.
-    let mut dec = serde_json::Map::new();
-    let ballet_small_geometry = cap("ballet", if quick { "small" } else { "paper" })?;
-    for (name, c) in [("ballet", &ballet_small_geometry), ("dan", &dan)] {
-        let out = work.join(format!("baked/{name}-decode"));
-        bake(c, &out, &["--texture-levels", "64"])?;
-        let text = output(Command::new(&bin).arg("inspect").arg(&out).args(["--json", "--decode"]))?;
-        let r: Value = serde_json::from_str(&text)?;
-        lines.push(format!(
-            "decode {name} ({} vertices): {:.0} frames/s on one core, median of 5 runs (target >= 1000 for 5000 vertices)",
-            r["vertices"], r["decode_frames_per_s"].as_f64().unwrap_or(f64::NAN)
-        ));
-        dec.insert(name.into(), json!({ "vertices": r["vertices"], "frames_per_s": r["decode_frames_per_s"] }));
+/// Geometry rate against the error bound, decoding speed, texture levels (dan at paper scale),
+/// and sydney, the real capture.
+fn codec(ctx: &Ctx) -> Result<Value> {
+    let dan = ctx.capture("dan", "paper", None)?;
+    let bounds: &[&str] = if ctx.quick { &["0.5", "2"] } else { &["0.25", "0.5", "1", "2"] };
+    let mut curve = Vec::new();
+    for mm in bounds {
+        let out = ctx.work.join(format!("baked/dan-geometry-{mm}"));
+        ctx.bake(&dan, &out, &["--max-error-mm", mm, "--texture-levels", "64"])?;
+        let r = ctx.inspect(&out, Some(&dan))?;
+        println!("geometry dan paper @ {mm} mm: {:.2} bits/vertex/frame (target <= 6 at 0.5 mm), max error {:.3} mm, rms {:.3} mm", f(&r["geometry_bpvf"]), f(&r["max_error_mm"]), f(&r["rms_error_mm"]));
+        curve.push(json!({ "bound_mm": mm.parse::<f64>()?, "bpvf": r["geometry_bpvf"], "max_error_mm": r["max_error_mm"], "rms_error_mm": r["rms_error_mm"], "bytes": r["bytes"]["geometry"], "frames": r["frames"], "vertices": r["vertices"] }));
     }
-    report.insert("decode".into(), Value::Object(dec));
-
-    // 3. Textures: a full default bake of dan.
-    let out = work.join("baked/dan");
-    let b = bake(&dan, &out, &[])?;
-    let r = inspect(&out, &dan)?;
-    for (level, db) in r["texture_psnr_db"].as_object().into_iter().flatten() {
-        lines.push(format!(
-            "textures dan @ {level}: PSNR {:.2} dB (worst frame {:.2}; target >= 38 at the top level), {:.1} KiB per frame",
-            db.as_f64().unwrap_or(f64::NAN),
-            r["texture_psnr_min_db"][level].as_f64().unwrap_or(f64::NAN),
-            r["texture_bytes_per_frame"][level].as_f64().unwrap_or(f64::NAN) / 1024.0
-        ));
-    }
-    lines.push(format!("dan baked total: {:.1} MiB (the paper's client downloaded 39-51 MB before the first frame); JPEG quality per level {}", r["bytes"]["total"].as_f64().unwrap_or(0.0) / 1048576.0, b["jpeg_qualities"]));
-    report.insert("textures".into(), json!({ "dan": { "psnr_db": r["texture_psnr_db"], "psnr_min_db": r["texture_psnr_min_db"], "bytes_per_frame": r["texture_bytes_per_frame"], "jpeg_qualities": b["jpeg_qualities"], "total_bytes": r["bytes"]["total"] } }));
-
-    // 4. Bake time by stage, small and paper ballet.
-    let mut times = serde_json::Map::new();
-    let scales: &[&str] = if quick { &["small"] } else { &["small", "paper"] };
-    for scale in scales {
-        let t = Instant::now();
-        let c = cap("ballet", scale)?;
-        let synth_s = t.elapsed().as_secs_f64();
-        let b = bake(&c, &work.join(format!("baked/ballet-{scale}")), &[])?;
-        let s = &b["stages"];
-        lines.push(format!(
-            "bake ballet {scale} ({} frames, single run): reading {:.2} s, geometry {:.2} s (target < 30 s at paper scale), textures {:.2} s, writing {:.2} s, total {:.2} s (target < 300 s)",
-            b["frames"],
-            s["reading_s"].as_f64().unwrap_or(f64::NAN),
-            s["geometry_s"].as_f64().unwrap_or(f64::NAN),
-            s["textures_s"].as_f64().unwrap_or(f64::NAN),
-            s["writing_s"].as_f64().unwrap_or(f64::NAN),
-            b["total_s"].as_f64().unwrap_or(f64::NAN)
-        ));
-        times.insert(scale.to_string(), json!({ "frames": b["frames"], "stages": s, "total_s": b["total_s"], "synth_s_if_made_now": synth_s }));
-    }
-    report.insert("bake_time_ballet".into(), Value::Object(times));
-
-    // 5. Motion graph: both similarity methods on every preset and sydney.
-    let mut graphs = serde_json::Map::new();
-    let sydney_dir = root.join("../shared/data/sydney");
-    let mut subjects: Vec<(String, std::path::PathBuf)> = vec![("dan".into(), dan.clone()), ("roxanne".into(), cap("roxanne", "paper")?), ("ballet-small".into(), cap("ballet", "small")?)];
-    if !quick {
-        subjects.push(("ballet-paper".into(), cap("ballet", "paper")?));
-    }
-    if sydney_dir.exists() {
-        subjects.push(("sydney".into(), sydney_dir.clone()));
-    }
-    for (name, c) in &subjects {
-        for method in ["vertex", "histogram"] {
-            let out = work.join(format!("baked/{name}-graph-{method}"));
-            let b = bake(c, &out, &["--similarity", method, "--texture-levels", "64", "--jpeg-quality", "50"])?;
-            let text = output(Command::new(&bin).arg("inspect").arg(&out).arg("--json"))?;
-            let r: Value = serde_json::from_str(&text)?;
-            let g = &r["graph"];
-            let (sm, rs) = (&g["smoothness"], &g["responsiveness"]);
-            let k1 = rs["k1_mean_frames"].as_f64().unwrap_or(f64::NAN);
-            let dk = rs["default_mean_frames"].as_f64().unwrap_or(f64::NAN);
-            lines.push(format!(
-                "graph {name} {method}: {:.2} s for {} frames; smoothness median {:.2} worst {:.2} (naive cut {:.2} / {:.2}; targets 2.0 / 4.0); responsiveness k=1 {:.1} frames, k=3 {:.1} ({:.0}% fewer; target 30% on dan)",
-                b["stages"]["graph_s"].as_f64().unwrap_or(f64::NAN),
-                b["frames"],
-                sm["median"].as_f64().unwrap_or(f64::NAN),
-                sm["worst"].as_f64().unwrap_or(f64::NAN),
-                sm["naive_median"].as_f64().unwrap_or(f64::NAN),
-                sm["naive_worst"].as_f64().unwrap_or(f64::NAN),
-                k1,
-                dk,
-                100.0 * (1.0 - dk / k1)
-            ));
-            graphs.insert(format!("{name}_{method}"), json!({ "graph_s": b["stages"]["graph_s"], "frames": b["frames"], "smoothness": sm, "responsiveness": rs }));
+    let mut chunking = Vec::new();
+    if !ctx.quick {
+        for cf in ["8", "16", "32"] {
+            let out = ctx.work.join(format!("baked/dan-geometry-cf{cf}"));
+            ctx.bake(&dan, &out, &["--chunk-frames", cf, "--texture-levels", "64"])?;
+            let r = ctx.inspect(&out, None)?;
+            println!("geometry dan paper @ 0.5 mm, {cf} frames per chunk: {:.2} bits/vertex/frame", f(&r["geometry_bpvf"]));
+            chunking.push(json!({ "chunk_frames": cf.parse::<u32>()?, "bpvf": r["geometry_bpvf"] }));
         }
     }
-    report.insert("graph".into(), Value::Object(graphs));
-
-    // 6. Sydney, the real capture.
-    let sydney = root.join("../shared/data/sydney");
-    if sydney.exists() {
-        let out = work.join("baked/sydney");
-        bake(&sydney, &out, &[])?;
-        let r = inspect(&out, &sydney)?;
-        lines.push(format!(
-            "sydney: max error {:.3} mm (bound 0.5), {:.2} bits/vertex/frame, texture PSNR {}",
-            r["max_error_mm"].as_f64().unwrap_or(f64::NAN),
-            r["geometry_bpvf"].as_f64().unwrap_or(f64::NAN),
-            r["texture_psnr_db"]
-        ));
-        report.insert("sydney".into(), json!({ "max_error_mm": r["max_error_mm"], "bpvf": r["geometry_bpvf"], "psnr_db": r["texture_psnr_db"], "total_bytes": r["bytes"]["total"] }));
+    // Decoding speed on one core (median of 5 runs); in wasm, `bench web` measures it.
+    let mut decode = serde_json::Map::new();
+    let ballet = ctx.capture("ballet", if ctx.quick { "small" } else { "paper" }, None)?;
+    for (name, c) in [("dan", &dan), ("ballet", &ballet)] {
+        let out = ctx.work.join(format!("baked/{name}-decode"));
+        ctx.bake(c, &out, &["--texture-levels", "64"])?;
+        let r: Value = serde_json::from_str(&output(Command::new(&ctx.bin).arg("inspect").arg(&out).args(["--json", "--decode"]))?)?;
+        println!("decode {name} ({} vertices): {:.0} frames/s on one core, median of 5 runs (target >= 1000 for 5000 vertices)", r["vertices"], f(&r["decode_frames_per_s"]));
+        decode.insert(name.into(), json!({ "vertices": r["vertices"], "frames_per_s": r["decode_frames_per_s"] }));
     }
-
-    println!("\nsurfcast benchmarks\n");
-    for l in &lines {
-        println!("  {l}");
+    // Textures: a full default bake of dan.
+    let out = ctx.work.join("baked/dan");
+    let b = ctx.bake(&dan, &out, &[])?;
+    let r = ctx.inspect(&out, Some(&dan))?;
+    let mut levels = Vec::new();
+    let mut psnr: Vec<(&String, &Value)> = r["texture_psnr_db"].as_object().into_iter().flatten().collect();
+    psnr.sort_by_key(|(level, _)| std::cmp::Reverse(level.parse::<u32>().unwrap_or(0)));
+    for (level, db) in psnr {
+        let per_frame = f(&r["texture_bytes_per_frame"][level]);
+        println!("textures dan @ {level}: PSNR {:.2} dB (worst frame {:.2}; target >= 38 at the top level), {:.1} KiB per frame", f(db), f(&r["texture_psnr_min_db"][level]), per_frame / 1024.0);
+        levels.push(json!({ "level": level.parse::<u32>()?, "psnr_db": db, "psnr_min_db": r["texture_psnr_min_db"][level], "bytes_per_frame": per_frame }));
     }
-    let path = work.join("report.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&Value::Object(report))?).with_context(|| path.display().to_string())?;
-    println!("\nfigures written to {}", path.display());
-    Ok(())
+    let textures = json!({ "levels": levels, "jpeg_qualities": b["jpeg_qualities"], "total_bytes": r["bytes"]["total"] });
+    let sydney_dir = ctx.root.join("../shared/data/sydney");
+    let sydney = if sydney_dir.join("character.toml").exists() {
+        let out = ctx.work.join("baked/sydney");
+        ctx.bake(&sydney_dir, &out, &[])?;
+        let r = ctx.inspect(&out, Some(&sydney_dir))?;
+        println!("sydney: max error {:.3} mm (bound 0.5), {:.2} bits/vertex/frame, texture PSNR {}", f(&r["max_error_mm"]), f(&r["geometry_bpvf"]), r["texture_psnr_db"]);
+        json!({ "max_error_mm": r["max_error_mm"], "bpvf": r["geometry_bpvf"], "psnr_db": r["texture_psnr_db"], "total_bytes": r["bytes"]["total"], "frames": r["frames"], "vertices": r["vertices"] })
+    } else {
+        Value::Null
+    };
+    Ok(json!({ "geometry_curve": curve, "chunking": chunking, "decode_native": decode, "textures": textures, "sydney": sydney }))
+}
+
+/// The motion graph with both similarity methods (smoothness, responsiveness at k = 1 and the
+/// default k), and bake time against frames (ballet at three sizes).
+fn graph(ctx: &Ctx) -> Result<Value> {
+    let mut subjects: Vec<(String, PathBuf)> = vec![("dan".into(), ctx.capture("dan", "paper", None)?), ("roxanne".into(), ctx.capture("roxanne", "paper", None)?)];
+    if !ctx.quick {
+        subjects.push(("ballet".into(), ctx.capture("ballet", "paper", None)?));
+    }
+    let sydney = ctx.root.join("../shared/data/sydney");
+    if sydney.join("character.toml").exists() {
+        subjects.push(("sydney".into(), sydney));
+    }
+    let mut graphs = Vec::new();
+    for (name, c) in &subjects {
+        // The histogram method compares every pair of frames with an EMD: on ballet's 3301
+        // frames that is hours, so ballet has the vertex method only.
+        let methods: &[&str] = if name == "ballet" { &["vertex"] } else { &["vertex", "histogram"] };
+        for method in methods {
+            let out = ctx.work.join(format!("baked/{name}-graph-{method}"));
+            let method = *method;
+            let b = ctx.bake(c, &out, &["--similarity", method, "--texture-levels", "64", "--jpeg-quality", "50"])?;
+            let r = ctx.inspect(&out, None)?;
+            let (sm, rs) = (&r["graph"]["smoothness"], &r["graph"]["responsiveness"]);
+            let (k1, dk) = (f(&rs["k1_mean_frames"]), f(&rs["default_mean_frames"]));
+            println!(
+                "graph {name} {method}: {:.2} s for {} frames; smoothness median {:.2} worst {:.2} (naive cut {:.2} / {:.2}; targets 2.0 / 4.0); responsiveness k=1 {k1:.1} frames, default k {dk:.1} ({:.0}% fewer; target 30% on dan)",
+                f(&b["stages"]["graph_s"]),
+                b["frames"],
+                f(&sm["median"]),
+                f(&sm["worst"]),
+                f(&sm["naive_median"]),
+                f(&sm["naive_worst"]),
+                100.0 * (1.0 - dk / k1)
+            );
+            graphs.push(json!({ "character": name, "method": method, "graph_s": b["stages"]["graph_s"], "frames": b["frames"], "smoothness": sm, "responsiveness": rs }));
+        }
+    }
+    // Bake time against frames: ballet at a quarter, half and all of the paper's frames (5, 10
+    // and 20% with --quick), default options, one run each.
+    let sizes: &[(&str, Option<f32>)] = if ctx.quick { &[("paper", Some(0.05)), ("paper", Some(0.1)), ("paper", Some(0.2))] } else { &[("paper", Some(0.25)), ("paper", Some(0.5)), ("paper", None)] };
+    let mut bake_time = Vec::new();
+    for &(scale, fraction) in sizes {
+        let c = ctx.capture("ballet", scale, fraction)?;
+        let b = ctx.bake(&c, &ctx.work.join("baked/ballet-bake-time"), &[])?;
+        let s = &b["stages"];
+        println!("bake ballet {scale}{} ({} frames, one run): geometry {:.2} s, textures {:.2} s, graph {:.2} s, total {:.2} s (target < 300 s at paper scale)", fraction.map_or(String::new(), |f| format!(" x{f}")), b["frames"], f(&s["geometry_s"]), f(&s["textures_s"]), f(&s["graph_s"]), f(&b["total_s"]));
+        bake_time.push(json!({ "frames": b["frames"], "stages": s, "total_s": b["total_s"] }));
+    }
+    Ok(json!({ "graphs": graphs, "bake_time_ballet": bake_time }))
 }

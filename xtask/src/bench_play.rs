@@ -1,15 +1,15 @@
 //! `cargo xtask bench play`: the headless player on dan, roxanne and ballet at the paper's
 //! scale, served by `surfcast serve`, over two modelled links (8 Mbit/s with 50 ms, 50 Mbit/s
 //! with 20 ms), a seeded 120 s random session each, streamed and downloaded whole (the paper's
-//! client), side by side in one run. Writes `target/bench/play/report.json`.
+//! client), side by side in one run.
 
 use std::path::Path;
 use std::process::Command;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use serde_json::{Value, json};
 
-use crate::{output, run, serve, surfcast_binary};
+use crate::{output, serve};
 
 const PORT: u16 = 18092;
 const SEED: &str = "42";
@@ -22,36 +22,38 @@ pub fn paper_site(root: &Path, bin: &Path, presets: &[&str]) -> Result<std::path
     std::fs::create_dir_all(site.join("characters"))?;
     for preset in presets {
         let cap = work.join("captures").join(format!("{preset}-paper"));
-        run(Command::new(bin).args(["synth", "--if-changed", "--preset", preset, "--scale", "paper", "-q", "--out"]).arg(&cap))?;
+        crate::run(Command::new(bin).args(["synth", "--if-changed", "--preset", preset, "--scale", "paper", "-q", "--out"]).arg(&cap))?;
         let out = site.join("characters").join(preset);
         // Bake again only when the capture is newer than the bake.
         let stamp = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
         if stamp(&out.join("manifest.bin")).is_none() || stamp(&cap.join("synth.stamp")) > stamp(&out.join("manifest.bin")) {
-            run(Command::new(bin).arg("bake").arg(&cap).arg("--out").arg(&out).arg("-q"))?;
+            crate::run(Command::new(bin).arg("bake").arg(&cap).arg("--out").arg(&out).arg("-q"))?;
         }
     }
     Ok(site)
 }
 
-pub fn run_play_bench(root: &Path, args: &[String]) -> Result<()> {
-    let quick = match args {
-        [] => false,
-        [q] if q == "--quick" => true,
-        _ => bail!("usage: cargo xtask bench play [--quick]"),
-    };
-    let bin = surfcast_binary(root)?;
-    let work = root.join("target/bench");
+pub fn run(ctx: &crate::bench::Ctx) -> Result<Value> {
+    let (root, bin, work, quick) = (&ctx.root, &ctx.bin, &ctx.work, ctx.quick);
     let presets: &[&str] = if quick { &["dan", "roxanne"] } else { &["dan", "roxanne", "ballet"] };
-    let site = paper_site(root, &bin, presets)?;
-    let server = serve(&bin, &site, PORT)?;
+    let site = paper_site(root, bin, presets)?;
+    let mut characters = serde_json::Map::new();
+    for preset in presets {
+        characters.insert(preset.to_string(), crate::output(Command::new(bin).arg("inspect").arg(site.join("characters").join(preset)).arg("--json")).and_then(|t| Ok(serde_json::from_str::<Value>(&t)?))?);
+    }
+    std::fs::create_dir_all(work.join("play"))?;
+    let server = serve(bin, &site, PORT)?;
     let result = (|| -> Result<Vec<Value>> {
         let mut rows = Vec::new();
         for preset in presets {
             for (bandwidth, rtt) in [("8mbit", "50ms"), ("50mbit", "20ms")] {
                 for policy in ["stream", "download-all"] {
-                    let text = output(Command::new(&bin).args(["play", &format!("http://127.0.0.1:{PORT}/characters/{preset}/"), "--bandwidth", bandwidth, "--rtt", rtt, "--random", SEED, "--duration", "120s", "--policy", policy, "--json"]))?;
+                    let log = work.join("play").join(format!("{preset}-{bandwidth}-{policy}.log"));
+                    let text = output(Command::new(bin).args(["play", &format!("http://127.0.0.1:{PORT}/characters/{preset}/"), "--bandwidth", bandwidth, "--rtt", rtt, "--random", SEED, "--duration", "120s", "--policy", policy, "--json", "--log"]).arg(&log))?;
                     let r: Value = serde_json::from_str(&text).context("surfcast play --json")?;
-                    rows.push(json!({ "character": preset, "bandwidth": bandwidth, "rtt": rtt, "policy": policy, "report": r }));
+                    // Seconds in hand over the session, from the log.
+                    let buffered: Vec<Value> = std::fs::read_to_string(&log)?.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()).filter(|v| v["log"] == "buffered").map(|v| json!([v["t"], v["seconds"]])).collect();
+                    rows.push(json!({ "character": preset, "bandwidth": bandwidth, "rtt": rtt, "policy": policy, "report": r, "buffered": buffered }));
                 }
             }
         }
@@ -89,8 +91,5 @@ pub fn run_play_bench(root: &Path, args: &[String]) -> Result<()> {
             }
         }
     }
-    let dir = work.join("play");
-    std::fs::write(dir.join("report.json"), serde_json::to_string_pretty(&rows)?)?;
-    println!("wrote {}", dir.join("report.json").display());
-    Ok(())
+    Ok(json!({ "seed": SEED, "session_s": 120, "characters": characters, "rows": rows }))
 }

@@ -1,7 +1,7 @@
 //! `cargo xtask bench server`: surfcast's server against nginx on the same files, side by side
 //! in one run on loopback: random 64 KiB range requests from wrk (64 connections), requests/s
 //! and p99 latency for each, the CPU time each server spends per request, and surfcast's
-//! resident size across the rounds and a longer soak (`--soak SECONDS`, default 120).
+//! resident size across the rounds and a soak of 120 s.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -9,17 +9,17 @@ use std::process::{Command, Stdio};
 use anyhow::{Context, Result, bail};
 use serde_json::json;
 
-use crate::{Killed, output, run, serve, surfcast_binary, wait_for};
+use crate::{Killed, output, serve, wait_for};
 
 const PACK: &str = "load.0123456789abcdef.pack";
 const SIZE: u64 = 64 << 20;
 const ROUNDS: usize = 3;
 
-fn ensure_tools() -> Result<()> {
+pub fn ensure_tools() -> Result<()> {
     let missing: Vec<&str> = ["wrk", "nginx"].into_iter().filter(|t| Command::new("sh").arg("-c").arg(format!("command -v {t}")).stdout(Stdio::null()).status().map_or(true, |s| !s.success())).collect();
     if !missing.is_empty() {
         eprintln!("installing {} (Debian packages) for the server benchmark", missing.join(", "));
-        run(Command::new("apt-get").args(["install", "-y", "-qq"]).args(&missing))?;
+        crate::run(Command::new("apt-get").args(["install", "-y", "-qq"]).args(&missing))?;
     }
     Ok(())
 }
@@ -73,15 +73,12 @@ fn rss_kib(pid: u32) -> u64 {
     std::fs::read_to_string(format!("/proc/{pid}/status")).ok().and_then(|s| s.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())).unwrap_or(0)
 }
 
-pub fn run_server_bench(root: &Path, args: &[String]) -> Result<()> {
-    let soak: u32 = match args {
-        [] => 120,
-        [flag, secs] if flag == "--soak" => secs.parse().context("--soak takes whole seconds")?,
-        _ => bail!("usage: cargo xtask bench server [--soak SECONDS]"),
-    };
+pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
+    // Quick: one round of 5 s and a 10 s soak, for checking the harness.
+    let (rounds, seconds, soak): (usize, u32, u32) = if ctx.quick { (1, 5, 10) } else { (ROUNDS, 10, 120) };
     ensure_tools()?;
-    let bin = surfcast_binary(root)?;
-    let work = root.join("target/bench/server");
+    let bin = &ctx.bin;
+    let work = ctx.work.join("server");
     std::fs::create_dir_all(&work)?;
     let pack = work.join(PACK);
     if std::fs::metadata(&pack).map(|m| m.len()).unwrap_or(0) != SIZE {
@@ -111,7 +108,7 @@ pub fn run_server_bench(root: &Path, args: &[String]) -> Result<()> {
             bail!("port {port} is taken (an earlier run's server still running?); free it and run again");
         }
     }
-    let surfcast = serve(&bin, &work, 18080)?;
+    let surfcast = serve(bin, &work, 18080)?;
     let mut nginx = Killed(Command::new("nginx").args(["-g", "daemon off;", "-c"]).arg(&conf).stdout(Stdio::null()).stderr(Stdio::null()).spawn()?);
     wait_for(18081)?;
     if nginx.0.try_wait()?.is_some() {
@@ -120,25 +117,25 @@ pub fn run_server_bench(root: &Path, args: &[String]) -> Result<()> {
     let pid = surfcast.0.id();
     let mut rows = Vec::new();
     let mut rss = vec![rss_kib(pid)];
-    for round in 0..ROUNDS {
+    for round in 0..rounds {
         // Alternate who goes first so that neither always gets the warmer machine.
         let order: [(&str, u16, u32); 2] = if round % 2 == 0 { [("surfcast", 18080, pid), ("nginx", 18081, nginx.0.id())] } else { [("nginx", 18081, nginx.0.id()), ("surfcast", 18080, pid)] };
         for (name, port, owner) in order {
             let pids = serving_pids(owner, name);
             let before: u64 = pids.iter().map(|&p| cpu_ticks(p)).sum();
-            let (rps, p99) = wrk(port, &script, 10)?;
+            let (rps, p99) = wrk(port, &script, seconds)?;
             let ticks = pids.iter().map(|&p| cpu_ticks(p)).sum::<u64>() - before;
-            // Ticks are 10 ms; requests = rps x 10 s.
-            let cpu_us = ticks as f64 * 10_000.0 / (rps * 10.0);
+            // Ticks are 10 ms; requests = rps x the run's seconds.
+            let cpu_us = ticks as f64 * 10_000.0 / (rps * f64::from(seconds));
             rows.push((name, rps, p99, cpu_us));
         }
         rss.push(rss_kib(pid));
     }
-    // The soak: surfcast alone under the same load, its resident size sampled every 30 s.
+    // The soak: surfcast alone under the same load, its resident size sampled every 10 s.
     let mut soak_rss = Vec::new();
     let mut left = soak;
     while left > 0 {
-        let slice = left.min(30);
+        let slice = left.min(10);
         wrk(18080, &script, slice)?;
         soak_rss.push(rss_kib(pid));
         left -= slice;
@@ -154,7 +151,7 @@ pub fn run_server_bench(root: &Path, args: &[String]) -> Result<()> {
     };
     let (s_rps, n_rps) = (median("surfcast", |r| r.1), median("nginx", |r| r.1));
     let (s_p99, n_p99) = (median("surfcast", |r| r.2), median("nginx", |r| r.2));
-    println!("\nserver benchmark: random 64 KiB ranges of a 64 MiB file, wrk -t2 -c64, {ROUNDS} rounds of 10 s each, medians");
+    println!("\nserver benchmark: random 64 KiB ranges of a 64 MiB file, wrk -t2 -c64, {rounds} rounds of {seconds} s each, medians");
     println!("  surfcast: {s_rps:.0} requests/s, p99 {s_p99:.2} ms");
     println!("  nginx:    {n_rps:.0} requests/s, p99 {n_p99:.2} ms");
     println!("  ratio: {:.2}x nginx's requests/s (target >= 1.0), p99 {:.2}x nginx's (target <= 1.0)", s_rps / n_rps, s_p99 / n_p99);
@@ -166,10 +163,9 @@ pub fn run_server_bench(root: &Path, args: &[String]) -> Result<()> {
     let (lo, hi) = (loaded.iter().copied().min().unwrap_or(0), loaded.iter().copied().max().unwrap_or(0));
     let spread = if lo > 0 { (hi - lo) as f64 / lo as f64 * 100.0 } else { 0.0 };
     if soak > 0 {
-        println!("  soak: {soak} s more of the same load on surfcast alone, resident size every 30 s (KiB): {soak_rss:?}");
+        println!("  soak: {soak} s more of the same load on surfcast alone, resident size every 10 s (KiB): {soak_rss:?}");
     }
     println!("  resident size under load: {lo}..{hi} KiB, spread {spread:.1}% (target <= 10%)");
-    let report = json!({ "surfcast": { "rps": s_rps, "p99_ms": s_p99, "cpu_us_per_request": s_cpu }, "nginx": { "rps": n_rps, "p99_ms": n_p99, "cpu_us_per_request": n_cpu }, "rss_kib": rss, "soak_seconds": soak, "soak_rss_kib": soak_rss, "rss_spread_percent": spread, "rounds": rows.iter().map(|r| json!({ "server": r.0, "rps": r.1, "p99_ms": r.2, "cpu_us_per_request": r.3 })).collect::<Vec<_>>() });
-    std::fs::write(work.join("report.json"), serde_json::to_string_pretty(&report)?)?;
-    Ok(())
+    let nginx_version = Command::new("nginx").arg("-v").output().map(|o| String::from_utf8_lossy(&o.stderr).trim().to_string()).unwrap_or_default();
+    Ok(json!({ "nginx": { "rps": n_rps, "p99_ms": n_p99, "cpu_us_per_request": n_cpu, "version": nginx_version }, "surfcast": { "rps": s_rps, "p99_ms": s_p99, "cpu_us_per_request": s_cpu }, "round_seconds": seconds, "rss_kib": rss, "soak_seconds": soak, "soak_sample_seconds": 10, "soak_rss_kib": soak_rss, "rss_spread_percent": spread, "rounds": rows.iter().map(|r| json!({ "server": r.0, "rps": r.1, "p99_ms": r.2, "cpu_us_per_request": r.3 })).collect::<Vec<_>>() }))
 }

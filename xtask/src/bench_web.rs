@@ -1,30 +1,37 @@
 //! `cargo xtask bench web`: the web player in headless Chromium on dan, roxanne and ballet at
-//! paper scale, cold cache, 8 Mbit/s and 50 ms (CDP throttling), a scripted 60 s session each
-//! (`tests/browser/bench.mjs`). Writes `target/bench/web/report.json`.
+//! paper scale, cold cache, CDP throttling (`tests/browser/bench.mjs`): time to first frame over
+//! cold loads at 8 Mbit/s 50 ms and 50 Mbit/s 20 ms, a scripted 60 s session each, the paper's
+//! client (download everything first) for dan and roxanne, and decoding speed in wasm.
 
-use std::path::Path;
 use std::process::Command;
 
 use anyhow::{Context, Result};
+use serde_json::{Value, json};
 
-use crate::{bench_play, dist, free_port, npm_tool, run, serve, surfcast_binary};
+use crate::bench::Ctx;
+use crate::{bench_play, dist, free_port, npm_tool, serve};
 
-pub fn run_web_bench(root: &Path) -> Result<()> {
-    let bin = surfcast_binary(root)?;
-    let presets = ["dan", "roxanne", "ballet"];
-    let site = bench_play::paper_site(root, &bin, &presets)?;
-    dist::dist(root, &site)?;
-    let pw = npm_tool(root, crate::browser::PLAYWRIGHT, "playwright-core/index.mjs")?;
+pub fn run(ctx: &Ctx) -> Result<Value> {
+    let presets: &[&str] = if ctx.quick { &["dan"] } else { &["dan", "roxanne", "ballet"] };
+    let site = bench_play::paper_site(&ctx.root, &ctx.bin, presets)?;
+    dist::dist(&ctx.root, &site)?;
+    let pw = npm_tool(&ctx.root, crate::browser::PLAYWRIGHT, "playwright-core/index.mjs")?;
     let port = free_port()?;
-    let server = serve(&bin, &site, port)?;
-    let out = root.join("target/bench/web");
+    let server = serve(&ctx.bin, &site, port)?;
+    let out = ctx.work.join("web");
     std::fs::create_dir_all(&out)?;
-    let report = out.join("report.json");
-    println!("\nweb player benchmark: headless Chromium (SwiftShader WebGL2), cold cache, 8 Mbit/s, 50 ms, a scripted 60 s session each");
-    let result = run(Command::new("node").arg(root.join("tests/browser/bench.mjs")).arg(format!("http://127.0.0.1:{port}")).arg(&report).args(presets).env("PLAYWRIGHT_CORE", &pw));
+    let rows = out.join("rows.json");
+    println!("\nweb player benchmark: headless Chromium (SwiftShader WebGL2), cold cache, CDP throttling");
+    let mut cmd = Command::new("node");
+    cmd.arg(ctx.root.join("tests/browser/bench.mjs")).arg(format!("http://127.0.0.1:{port}")).arg(&rows).args(presets).env("PLAYWRIGHT_CORE", &pw);
+    if ctx.quick {
+        cmd.env("COLD_LOADS", "2").env("SESSION_SECONDS", "20").env("DOWNLOAD_ALL", "dan");
+    }
+    let result = crate::run(&mut cmd);
     drop(server);
     result.context("the web benchmark")?;
-    println!("targets: first frame <= 1500 ms including the player's download; 0 stalls; player work per frame median < 4 ms; ballet JS heap + wasm memory < 300 MB");
-    println!("wrote {}", report.display());
-    Ok(())
+    println!("targets: first frame <= 1500 ms at 8 Mbit/s including the player's download; 0 stalls; player work per frame median < 4 ms; ballet JS heap + wasm memory < 300 MB");
+    let rows: Value = serde_json::from_str(&std::fs::read_to_string(&rows)?)?;
+    let chromium = crate::output(Command::new("/usr/bin/chromium").arg("--version")).unwrap_or_default().trim().to_string();
+    Ok(json!({ "browser": chromium, "session_s": if ctx.quick { 20 } else { 60 }, "player_download_bytes": dist::player_bytes(&site)?, "rows": rows }))
 }

@@ -63,6 +63,21 @@ fn compress(path: &Path) -> Result<(u64, u64, u64)> {
     Ok((data.len() as u64, gz.len() as u64, br.len() as u64))
 }
 
+/// The player's download per backend (surfcast.js, the wasm and its JS, brotli) in a built site.
+pub fn player_bytes(site: &Path) -> Result<serde_json::Value> {
+    let br = |p: PathBuf| -> Result<u64> {
+        let mut name = p.into_os_string();
+        name.push(".br");
+        Ok(std::fs::metadata(&name).with_context(|| format!("{}", Path::new(&name).display()))?.len())
+    };
+    let mut out = serde_json::Map::new();
+    for backend in BACKENDS {
+        let pkg = site.join("pkg").join(backend);
+        out.insert(backend.into(), (br(site.join("surfcast.js"))? + br(pkg.join("surfcast_client.js"))? + br(pkg.join("surfcast_client_bg.wasm"))?).into());
+    }
+    Ok(out.into())
+}
+
 /// The player's builds: one per browser backend, each in `pkg/<backend>/`.
 pub const BACKENDS: [&str; 2] = ["webgl", "webgpu"];
 

@@ -5,17 +5,18 @@
 //! - `demo`: builds `surfcast`, makes and bakes the demo characters into `site/`, builds the
 //!   player when it is missing or stale, and serves the site on 127.0.0.1:8080.
 //! - `dist [--site DIR]`: the web player (both backends' builds) into a site folder.
-//! - `bench`: the benchmarks behind the issue targets; prints figures and writes
-//!   `target/bench/report.json`. `bench server`: surfcast's server against nginx. `bench play`:
-//!   the headless player on the paper-scale characters over modelled links. `bench web`: the web
-//!   player in headless Chromium.
+//! - `bench [PART] [--quick]`: the benchmarks behind the issue targets (`bench.rs` lists the
+//!   parts); all of them write `bench/REPORT.md` with its plots.
 
 mod bench;
 mod bench_play;
+mod bench_scale;
 mod bench_server;
 mod bench_web;
 mod browser;
 mod dist;
+mod plot;
+mod report;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -37,9 +38,6 @@ fn main() -> Result<()> {
             };
             dist::dist(&root, &site)
         }
-        Some("bench") if args.get(1).map(String::as_str) == Some("web") => bench_web::run_web_bench(&root),
-        Some("bench") if args.get(1).map(String::as_str) == Some("play") => bench_play::run_play_bench(&root, &args[2..]),
-        Some("bench") if args.get(1).map(String::as_str) == Some("server") => bench_server::run_server_bench(&root, &args[2..]),
         Some("bench") => bench::run(&root, &args[1..]),
         _ => {
             eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | dist [--site DIR] | bench [--quick] | bench server [--soak SECONDS] | bench play [--quick] | bench web>");

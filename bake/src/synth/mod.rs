@@ -75,12 +75,15 @@ pub struct SynthOptions {
     pub seed: u64,
     /// JPEG quality of the written textures.
     pub jpeg_quality: u8,
+    /// The share of each motion's frames kept (0 < f <= 1; at least 6 frames): smaller captures
+    /// of the same character, for measuring how bake time grows with frames.
+    pub frame_fraction: f32,
     pub progress: bool,
 }
 
 impl SynthOptions {
     pub fn new(preset: Preset, scale: Scale) -> Self {
-        Self { preset, scale, seed: 1, jpeg_quality: 90, progress: false }
+        Self { preset, scale, seed: 1, jpeg_quality: 90, frame_fraction: 1.0, progress: false }
     }
 }
 
@@ -105,14 +108,15 @@ pub const STAMP_FILE: &str = "synth.stamp";
 /// What `synth` with these options writes into `STAMP_FILE`.
 pub fn stamp(options: &SynthOptions) -> String {
     format!(
-        "surfcast synth generator {GENERATOR} preset {} scale {} seed {} jpeg-quality {}\n",
+        "surfcast synth generator {GENERATOR} preset {} scale {} seed {} jpeg-quality {}{}\n",
         options.preset.name(),
         match options.scale {
             Scale::Small => "small",
             Scale::Paper => "paper",
         },
         options.seed,
-        options.jpeg_quality
+        options.jpeg_quality,
+        if options.frame_fraction < 1.0 { format!(" frame-fraction {}", options.frame_fraction) } else { String::new() }
     )
 }
 
@@ -258,7 +262,14 @@ impl Character {
     pub fn new(options: &SynthOptions) -> Self {
         let (shape, palette, mut motions, triangles) = spec(options.preset, options.seed);
         let (triangles, tex) = match options.scale {
-            Scale::Paper => (triangles, 1024),
+            Scale::Paper => {
+                if options.frame_fraction < 1.0 {
+                    for m in &mut motions {
+                        m.frames = ((m.frames as f32 * options.frame_fraction.max(0.0)).round() as usize).max(6);
+                    }
+                }
+                (triangles, 1024)
+            }
             Scale::Small => {
                 for m in &mut motions {
                     m.frames = if options.preset == Preset::Ballet { 24 } else { (m.frames / 4).max(6) };

@@ -231,6 +231,17 @@ impl Stream {
         self.store.contains_key(&Self::geometry_key(c, motion, frame)) && self.store.contains_key(&Self::texture_key(c, motion, frame))
     }
 
+    /// Seconds of playback in hand: from the next frame on, how many of the frames the engine
+    /// will draw as things stand (up to the horizon) have their chunks in, at the character's
+    /// rate.
+    pub fn buffered_s(&self, c: &Character, engine: &Engine) -> f64 {
+        let horizon = (self.config.horizon_s * self.fps) as u32;
+        let mut certain: Vec<(u32, bool)> = engine.plan(horizon, 1).into_iter().filter(|n| n.likelihood >= 1.0).map(|n| (n.ticks_ahead, self.ready(c, n.motion, n.frame))).collect();
+        certain.sort_unstable();
+        let held = certain.iter().position(|&(_, ready)| !ready).map_or(horizon, |i| certain[i].0);
+        f64::from(held) / f64::from(self.fps)
+    }
+
     /// The bytes and texture level of the geometry chunk holding a frame.
     pub fn geometry_chunk(&self, c: &Character, motion: u16, frame: u32) -> Option<(ChunkKey, &[u8])> {
         let key = Self::geometry_key(c, motion, frame);
