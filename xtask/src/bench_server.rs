@@ -167,5 +167,5 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
     }
     println!("  resident size under load: {lo}..{hi} KiB, spread {spread:.1}% (target <= 10%)");
     let nginx_version = Command::new("nginx").arg("-v").output().map(|o| String::from_utf8_lossy(&o.stderr).trim().to_string()).unwrap_or_default();
-    Ok(json!({ "nginx": { "rps": n_rps, "p99_ms": n_p99, "cpu_us_per_request": n_cpu, "version": nginx_version }, "surfcast": { "rps": s_rps, "p99_ms": s_p99, "cpu_us_per_request": s_cpu }, "round_seconds": seconds, "rss_kib": rss, "soak_seconds": soak, "soak_sample_seconds": 10, "soak_rss_kib": soak_rss, "rss_spread_percent": spread, "rounds": rows.iter().map(|r| json!({ "server": r.0, "rps": r.1, "p99_ms": r.2, "cpu_us_per_request": r.3 })).collect::<Vec<_>>() }))
+    Ok(json!({ "nginx": { "rps": n_rps, "p99_ms": n_p99, "cpu_us_per_request": n_cpu, "version": nginx_version.trim_start_matches("nginx version: ").to_string() }, "surfcast": { "rps": s_rps, "p99_ms": s_p99, "cpu_us_per_request": s_cpu }, "round_seconds": seconds, "rss_kib": rss, "soak_seconds": soak, "soak_sample_seconds": 10, "soak_rss_kib": soak_rss, "rss_spread_percent": spread, "rounds": rows.iter().map(|r| json!({ "server": r.0, "rps": r.1, "p99_ms": r.2, "cpu_us_per_request": r.3 })).collect::<Vec<_>>() }))
 }

@@ -12,6 +12,10 @@ use crate::bench::Ctx;
 use crate::{bench_play, dist, free_port, npm_tool, serve};
 
 pub fn run(ctx: &Ctx) -> Result<Value> {
+    if !std::path::Path::new("/usr/bin/chromium").exists() {
+        eprintln!("installing chromium (Debian) for the web benchmark");
+        crate::run(Command::new("apt-get").args(["install", "-y", "-qq", "chromium"]))?;
+    }
     let presets: &[&str] = if ctx.quick { &["dan"] } else { &["dan", "roxanne", "ballet"] };
     let site = bench_play::paper_site(&ctx.root, &ctx.bin, presets)?;
     dist::dist(&ctx.root, &site)?;
