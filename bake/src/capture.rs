@@ -4,6 +4,7 @@
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use rayon::prelude::*;
 use serde::Deserialize;
@@ -38,11 +39,56 @@ pub struct CaptureMotion {
     pub sources: Vec<PathBuf>,
 }
 
-/// An image in memory or on disk.
+/// An image in memory or on disk, or a texture to extract from camera images when loaded.
 #[derive(Debug, Clone)]
 pub enum Image {
     File(PathBuf),
     Memory { name: String, image: image::RgbImage },
+    Extract(Arc<Extraction>),
+}
+
+/// A frame's texture to extract (`crate::extract`) from the images of calibrated cameras.
+#[derive(Debug)]
+pub struct Extraction {
+    pub rig: Arc<Rig>,
+    /// The folder of this frame's camera images (one per camera, named as the camera).
+    pub frame_dir: PathBuf,
+    pub positions: Vec<[f32; 3]>,
+    /// The true texture, where the capture has one (synthetic captures do), to measure the
+    /// extraction against.
+    pub reference: Option<PathBuf>,
+}
+
+/// What every frame's extraction shares: the cameras, the topology, the options.
+#[derive(Debug)]
+pub struct Rig {
+    pub cameras: Vec<crate::cameras::Camera>,
+    pub topology: Topology,
+    pub options: crate::extract::Options,
+}
+
+impl Extraction {
+    /// The frame's camera images, each checked against its camera's size.
+    pub fn views(&self) -> Result<Vec<image::RgbImage>> {
+        self.rig
+            .cameras
+            .par_iter()
+            .map(|c| {
+                let path = crate::cameras::image_path(&self.frame_dir, c);
+                let img = image::open(&path).map_err(|e| BakeError::Texture { path: path.clone(), message: format!("cannot read camera image: {e}") })?.to_rgb8();
+                if img.dimensions() != (c.width, c.height) {
+                    return Err(BakeError::Texture { path, message: format!("{}x{} pixels, but camera '{}' is calibrated for {}x{}", img.width(), img.height(), c.name, c.width, c.height) });
+                }
+                Ok(img)
+            })
+            .collect()
+    }
+
+    pub fn run(&self) -> Result<crate::extract::Extracted> {
+        let images = self.views()?;
+        let views: Vec<crate::extract::View<'_>> = self.rig.cameras.iter().zip(&images).map(|(camera, image)| crate::extract::View { camera, image }).collect();
+        Ok(crate::extract::extract(&self.rig.topology, &self.positions, &views, &self.rig.options))
+    }
 }
 
 impl Image {
@@ -50,6 +96,7 @@ impl Image {
         match self {
             Image::File(p) => p.clone(),
             Image::Memory { name, .. } => PathBuf::from(name),
+            Image::Extract(e) => e.frame_dir.clone(),
         }
     }
 
@@ -60,6 +107,7 @@ impl Image {
                 let img = image::open(p).map_err(|e| BakeError::Texture { path: p.clone(), message: format!("cannot read image: {e}") })?;
                 Ok(img.to_rgb8())
             }
+            Image::Extract(e) => Ok(e.run()?.texture),
         }
     }
 
@@ -67,6 +115,7 @@ impl Image {
         match self {
             Image::Memory { image, .. } => Ok(image.dimensions()),
             Image::File(p) => image::image_dimensions(p).map_err(|e| BakeError::Texture { path: p.clone(), message: format!("cannot read image: {e}") }),
+            Image::Extract(e) => Ok((e.rig.options.size, e.rig.options.size)),
         }
     }
 }
@@ -149,6 +198,14 @@ pub struct Config {
     /// One texture for all frames. Without it, each frame has its own texture in
     /// `textures/<motion>/<frame stem>.jpg|png` (or the motion's `textures` folder).
     pub texture: Option<String>,
+    /// A folder of calibrated cameras (`cameras.toml`, or COLMAP's `cameras.txt` and
+    /// `images.txt`) with each frame's images in `<motion>/<frame stem>/`: the textures are
+    /// extracted from them instead of read from `textures/`.
+    pub cameras: Option<String>,
+    /// Side of the extracted textures in texels (default 1024).
+    pub texture_size: Option<u32>,
+    /// Cameras blended per texel when extracting (default 3).
+    pub extract_best: Option<usize>,
     /// An OBJ whose `vt` and `f` lines serve frames that hold only `v` lines.
     pub topology: Option<String>,
     /// Length unit of the OBJ coordinates: "m" (default), "cm" or "mm".
@@ -335,15 +392,50 @@ fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
     }
     bar.finish();
     // Textures.
-    let textures = match &config.texture {
-        Some(t) => {
+    let textures = match (&config.texture, &config.cameras) {
+        (Some(_), Some(_)) => return Err(cfg_err("'texture' and 'cameras' exclude each other: textures are either given or extracted".into())),
+        (None, Some(c)) => {
+            let folder = dir.join(c);
+            let cameras = crate::cameras::load(&folder)?;
+            let size = config.texture_size.unwrap_or(1024);
+            if !(16..=8192).contains(&size) {
+                return Err(cfg_err(format!("texture_size {size} must be in 16..=8192")));
+            }
+            let best = config.extract_best.unwrap_or(3);
+            if best == 0 {
+                return Err(cfg_err("extract_best must be at least 1".into()));
+            }
+            let rig = Arc::new(Rig { cameras, topology: topology.clone(), options: crate::extract::Options { size, best, ..Default::default() } });
+            let mut per = Vec::new();
+            for ((m, files), motion) in config.motions.iter().zip(&frame_files).zip(&motions) {
+                let mut list = Vec::with_capacity(files.len());
+                for (f, obj_path) in files.iter().enumerate() {
+                    let stem = obj_path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+                    let frame_dir = folder.join(&m.name).join(stem);
+                    // Every camera's image must be there and of its calibrated size.
+                    for cam in &rig.cameras {
+                        let path = crate::cameras::image_path(&frame_dir, cam);
+                        let d = image::image_dimensions(&path).map_err(|e| BakeError::Frame { path: path.clone(), motion: m.name.clone(), frame: f, message: format!("camera image missing or unreadable: {e}") })?;
+                        if d != (cam.width, cam.height) {
+                            return Err(BakeError::Frame { path, motion: m.name.clone(), frame: f, message: format!("{}x{} pixels, but camera '{}' is calibrated for {}x{}", d.0, d.1, cam.name, cam.width, cam.height) });
+                        }
+                    }
+                    let tex_folder = dir.join(m.textures.clone().unwrap_or_else(|| format!("textures/{}", m.name)));
+                    let reference = ["jpg", "jpeg", "png"].iter().map(|e| tex_folder.join(format!("{stem}.{e}"))).find(|p| p.is_file());
+                    list.push(Image::Extract(Arc::new(Extraction { rig: rig.clone(), frame_dir, positions: motion.frames[f].clone(), reference })));
+                }
+                per.push(list);
+            }
+            TextureSource::PerFrame(per)
+        }
+        (Some(t), None) => {
             let p = dir.join(t);
             if !p.is_file() {
                 return Err(BakeError::Texture { path: p, message: "texture file not found".into() });
             }
             TextureSource::Shared(Image::File(p))
         }
-        None => {
+        (None, None) => {
             let mut per = Vec::new();
             for (m, files) in config.motions.iter().zip(&frame_files) {
                 let folder = dir.join(m.textures.clone().unwrap_or_else(|| format!("textures/{}", m.name)));

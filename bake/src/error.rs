@@ -18,6 +18,9 @@ pub enum BakeError {
     Texture { path: PathBuf, message: String },
     #[error("{path}: {message}")]
     Gltf { path: PathBuf, message: String },
+    /// A camera calibration that cannot be used (`line` 0: the file as a whole).
+    #[error("{}{}: {message}", path.display(), if *line > 0 { format!(":{line}") } else { String::new() })]
+    Calibration { path: PathBuf, line: usize, message: String },
     #[error("motion '{motion}' has no frames (looked in {path})")]
     EmptyMotion { motion: String, path: PathBuf },
     #[error("{0}")]

@@ -140,8 +140,43 @@ pub struct Report {
     pub texture_psnr_db: Option<BTreeMap<String, f64>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub texture_psnr_min_db: Option<BTreeMap<String, f64>>,
+    /// For a capture whose textures are extracted from cameras and that keeps the true ones
+    /// (a synthetic capture): per frame, the PSNR of the extracted texture against the true one
+    /// over the texels at least one camera sees, and the share of texels seen.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub extraction_psnr_db: Option<Vec<ExtractionFigure>>,
     /// The motion graph and its figures, measured on the baked geometry.
     pub graph: crate::graph::metrics::GraphFigures,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ExtractionFigure {
+    pub motion: String,
+    pub frame: usize,
+    pub psnr_db: f64,
+    pub seen: f64,
+    pub seconds: f64,
+}
+
+/// Extracts every frame's texture of a camera capture again and measures it against the true
+/// texture the capture keeps (`extraction_psnr_db`); None for other captures.
+pub fn extraction(capture: &Capture) -> Result<Option<Vec<ExtractionFigure>>> {
+    let TextureSource::PerFrame(per) = &capture.textures else { return Ok(None) };
+    let mut figures = Vec::new();
+    for (m, frames) in per.iter().enumerate() {
+        for (f, img) in frames.iter().enumerate() {
+            let crate::capture::Image::Extract(e) = img else { return Ok(None) };
+            let Some(reference) = &e.reference else { continue };
+            let truth = crate::capture::Image::File(reference.clone()).load()?;
+            let t = std::time::Instant::now();
+            let x = e.run()?;
+            let seconds = t.elapsed().as_secs_f64();
+            let truth = if truth.dimensions() == x.texture.dimensions() { truth } else { image::imageops::resize(&truth, x.texture.width(), x.texture.height(), image::imageops::FilterType::Triangle) };
+            let seen = x.seen.iter().filter(|&&s| s).count() as f64 / x.seen.len().max(1) as f64;
+            figures.push(ExtractionFigure { motion: capture.motions[m].name.clone(), frame: f, psnr_db: round2(crate::extract::psnr(&x.texture, &truth, &x.seen)), seen: round2(seen), seconds: round2(seconds) });
+        }
+    }
+    Ok((!figures.is_empty()).then_some(figures))
 }
 
 fn level_key(w: u16, h: u16) -> String {
@@ -205,6 +240,7 @@ pub fn report(baked: &Baked) -> Result<Report> {
         rms_error_mm: None,
         texture_psnr_db: None,
         texture_psnr_min_db: None,
+        extraction_psnr_db: None,
         graph,
     })
 }

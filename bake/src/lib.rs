@@ -7,8 +7,10 @@
 //! - [`pipeline`]: the bake itself. [`levels`]: texture levels and JPEG. [`output`]: atomic publish.
 //! - [`inspect`]: reading a baked character back, and measuring it against its capture.
 
+pub mod cameras;
 pub mod capture;
 pub mod error;
+pub mod extract;
 pub mod gltf_import;
 pub mod graph;
 pub mod inspect;

@@ -226,6 +226,13 @@ struct SynthArgs {
     /// the same character, for measuring how bake time grows with frames.
     #[arg(long, default_value_t = 1.0, value_parser = parse_fraction)]
     frames_fraction: f32,
+    /// Also render every frame from this many virtual cameras around the character (lit as
+    /// captured) with their calibration, so that bake extracts the textures from them.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=64))]
+    cameras: u32,
+    /// Side of each camera image in pixels (default: the texture's size).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=8192))]
+    camera_size: u32,
     /// Capture folder to write (replaced if it exists).
     #[arg(long)]
     out: PathBuf,
@@ -364,6 +371,8 @@ fn run(cli: Cli) -> Result<()> {
             o.seed = a.seed;
             o.jpeg_quality = a.jpeg_quality;
             o.frame_fraction = a.frames_fraction;
+            o.cameras = a.cameras;
+            o.camera_size = a.camera_size;
             o.progress = !a.quiet;
             if a.if_changed && synth::is_current(&o, &a.out) {
                 eprintln!("{} is up to date", a.out.display());
@@ -435,6 +444,7 @@ fn run(cli: Cli) -> Result<()> {
                 let load = LoadOptions { gltf_fps: baked.manifest.motions[0].fps, progress: false };
                 let capture = Capture::load(c, &load).with_context(|| format!("reading capture {}", c.display()))?;
                 inspect::compare(&baked, &capture, &mut report).with_context(|| format!("comparing with {}", c.display()))?;
+                report.extraction_psnr_db = inspect::extraction(&capture).with_context(|| format!("extracting the textures of {} again", c.display()))?;
             }
             if a.decode {
                 inspect::decode_speed(&baked, &mut report).context("measuring decoding speed")?;
@@ -466,6 +476,12 @@ fn print_report(r: &inspect::Report) {
     }
     if let (Some(max), Some(rms)) = (r.max_error_mm, r.rms_error_mm) {
         println!("position error against the capture: max {max:.3} mm, rms {rms:.3} mm");
+    }
+    if let Some(x) = &r.extraction_psnr_db {
+        let mut db: Vec<f64> = x.iter().map(|e| e.psnr_db).collect();
+        db.sort_by(f64::total_cmp);
+        let secs: f64 = x.iter().map(|e| e.seconds).sum::<f64>() / x.len().max(1) as f64;
+        println!("texture extraction from the cameras: PSNR over the texels seen median {:.2} dB, worst {:.2} dB over {} frames; {:.2} s per frame", db[db.len() / 2], db[0], x.len(), secs);
     }
     let g = &r.graph;
     let transitions: usize = g.edges.iter().map(|e| e.transitions.len()).sum();

@@ -2,6 +2,7 @@
 
 mod bad_input;
 mod bake_outputs;
+mod extraction;
 mod graph;
 mod play;
 mod render;

@@ -78,12 +78,20 @@ pub struct SynthOptions {
     /// The share of each motion's frames kept (0 < f <= 1; at least 6 frames): smaller captures
     /// of the same character, for measuring how bake time grows with frames.
     pub frame_fraction: f32,
+    /// Virtual cameras around the character (0: none). With cameras, each frame is also
+    /// rendered from every camera, lit as captured (its texture's colours), into
+    /// `cameras/<motion>/<frame>/camN.jpg` with the calibration beside them, and the capture's
+    /// `character.toml` names the camera folder: bake extracts the textures, and `textures/`
+    /// keeps the true ones to measure the extraction against.
+    pub cameras: u32,
+    /// Side of each camera image in pixels (0: the texture's size).
+    pub camera_size: u32,
     pub progress: bool,
 }
 
 impl SynthOptions {
     pub fn new(preset: Preset, scale: Scale) -> Self {
-        Self { preset, scale, seed: 1, jpeg_quality: 90, frame_fraction: 1.0, progress: false }
+        Self { preset, scale, seed: 1, jpeg_quality: 90, frame_fraction: 1.0, cameras: 0, camera_size: 0, progress: false }
     }
 }
 
@@ -108,7 +116,7 @@ pub const STAMP_FILE: &str = "synth.stamp";
 /// What `synth` with these options writes into `STAMP_FILE`.
 pub fn stamp(options: &SynthOptions) -> String {
     format!(
-        "surfcast synth generator {GENERATOR} preset {} scale {} seed {} jpeg-quality {}{}\n",
+        "surfcast synth generator {GENERATOR} preset {} scale {} seed {} jpeg-quality {}{}{}\n",
         options.preset.name(),
         match options.scale {
             Scale::Small => "small",
@@ -116,7 +124,8 @@ pub fn stamp(options: &SynthOptions) -> String {
         },
         options.seed,
         options.jpeg_quality,
-        if options.frame_fraction < 1.0 { format!(" frame-fraction {}", options.frame_fraction) } else { String::new() }
+        if options.frame_fraction < 1.0 { format!(" frame-fraction {}", options.frame_fraction) } else { String::new() },
+        if options.cameras > 0 { format!(" cameras {} camera-size {}", options.cameras, options.camera_size) } else { String::new() }
     )
 }
 
@@ -295,6 +304,19 @@ impl Character {
     }
 }
 
+/// `n` cameras of `size` x `size` pixels on a ring around the character, alternately low and
+/// high, all looking at its middle.
+pub fn camera_ring(n: u32, size: u32) -> Vec<crate::cameras::Camera> {
+    (0..n)
+        .map(|i| {
+            let a = f64::from(i) / f64::from(n) * std::f64::consts::TAU;
+            let height = if i % 2 == 0 { 0.6 } else { 2.2 };
+            let eye = glam::DVec3::new(3.3 * a.sin(), height, 0.4 + 3.3 * a.cos());
+            crate::cameras::Camera::look_at(&format!("cam{i}.jpg"), eye, glam::DVec3::new(0.0, 1.0, 0.4), glam::DVec3::Y, size, size, 0.8)
+        })
+        .collect()
+}
+
 /// Writes a capture folder for a preset at `out` (via a temporary folder renamed at the end).
 pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
     let ch = Character::new(options);
@@ -321,6 +343,17 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
     if ch.motions.iter().any(|m| m.name == "idle") {
         toml.push_str("default_motion = \"idle\"\n");
     }
+    let camera_size = if options.camera_size == 0 { ch.atlas.size } else { options.camera_size };
+    let rig = (options.cameras > 0).then(|| camera_ring(options.cameras, camera_size));
+    if let Some(cams) = &rig {
+        let _ = write!(toml, "# Textures are extracted from the camera images; textures/ holds the true ones.\ncameras = \"cameras\"\ntexture_size = {}\n", ch.atlas.size);
+        let cam_dir = dir.join("cameras");
+        std::fs::create_dir_all(&cam_dir).map_err(crate::error::io(&cam_dir))?;
+        staging.write("cameras/cameras.toml", crate::cameras::to_toml(cams).as_bytes())?;
+        let (c, i) = crate::cameras::to_colmap(cams);
+        staging.write("cameras/cameras.txt", c.as_bytes())?;
+        staging.write("cameras/images.txt", i.as_bytes())?;
+    }
     let mut jobs = Vec::new();
     for (mi, m) in ch.motions.iter().enumerate() {
         let _ = write!(toml, "\n[[motion]]\nname = \"{}\"\nframes = \"motions/{}\"\nloop = {}\n", m.name, m.name, m.looping);
@@ -343,6 +376,14 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
     staging.write("character.toml", toml.as_bytes())?;
     staging.write(STAMP_FILE, stamp(options).as_bytes())?;
 
+    // The topology as bake will read it, for rendering the camera images.
+    let topology = match &rig {
+        Some(_) => {
+            let path = dir.join("topology.obj");
+            Some(crate::capture::topology_from_obj(&crate::obj::read(&path)?, &path)?)
+        }
+        None => None,
+    };
     let bar = Progress::new(options.progress, "synth", jobs.len() as u64);
     jobs.par_iter().try_for_each(|&(mi, f)| -> Result<()> {
         let m = &ch.motions[mi];
@@ -357,6 +398,16 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
         let jpeg = crate::levels::encode_jpeg(&img, options.jpeg_quality)?;
         let tex_path = dir.join(format!("textures/{}/{f:04}.jpg", m.name));
         std::fs::write(&tex_path, jpeg).map_err(crate::error::io(&tex_path))?;
+        if let (Some(cams), Some((topo, source))) = (&rig, &topology) {
+            let frame: Vec<[f32; 3]> = source.iter().map(|&v| positions[v as usize].into()).collect();
+            let folder = dir.join(format!("cameras/{}/{f:04}", m.name));
+            std::fs::create_dir_all(&folder).map_err(crate::error::io(&folder))?;
+            for cam in cams {
+                let view = crate::extract::render_view(topo, &frame, &img, cam, [32, 160, 48]);
+                let path = crate::cameras::image_path(&folder, cam);
+                std::fs::write(&path, crate::levels::encode_jpeg(&view, 95)?).map_err(crate::error::io(&path))?;
+            }
+        }
         bar.inc();
         Ok(())
     })?;
