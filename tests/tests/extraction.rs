@@ -5,7 +5,8 @@ use std::path::Path;
 use surfcast_bake::capture::LoadOptions;
 use surfcast_bake::synth::{self, Preset, Scale, SynthOptions};
 use surfcast_bake::{BakeOptions, Capture, bake, inspect};
-use surfcast_client::stream::Character;
+use surfcast_client::stream::{Character, StreamConfig};
+use surfcast_play::{BaseUrl, HttpSource, Input, LinkConfig, SessionConfig};
 use surfcast_protocol::Limits;
 use surfcast_tests::tempdir;
 
@@ -29,8 +30,8 @@ fn meshes_and_cameras_bake_into_a_character_whose_textures_match_the_true_ones()
         assert!(f.psnr_db >= 30.0, "{} frame {}: {:.1} dB over the texels seen", f.motion, f.frame, f.psnr_db);
         assert!(f.seen > 0.3, "{} frame {}: only {:.0}% of the texels seen", f.motion, f.frame, f.seen * 100.0);
     }
-    // And it bakes into a character the player decodes like one baked from textures.
-    let out = tmp.path().join("site/dan");
+    // And it bakes into a character the player decodes and plays like one baked from textures.
+    let out = tmp.path().join("site/characters/dan");
     bake(&capture, &out, &BakeOptions { texture_levels: vec![256, 128], ..BakeOptions::default() }).expect("bakes");
     let baked = inspect::Baked::open(&out).expect("opens");
     let manifest = std::fs::read(out.join("manifest.bin")).expect("manifest");
@@ -46,6 +47,12 @@ fn meshes_and_cameras_bake_into_a_character_whose_textures_match_the_true_ones()
             }
         }
     }
+    let server = crate::play::Server::start(&tmp.path().join("site"), "127.0.0.1:0".parse().expect("addr"));
+    let source = HttpSource { base: BaseUrl::parse(&format!("http://{}/characters/dan/", server.addr)).expect("url"), timeout: std::time::Duration::from_secs(10) };
+    let config = SessionConfig { link: LinkConfig { bytes_per_s: 250_000.0, rtt_s: 0.05 }, input: Input::Random { seed: 3 }, duration_s: 20.0, stream: StreamConfig::default() };
+    let (report, _) = surfcast_play::run(source, &config).expect("plays");
+    assert!(report.ttff_ms.is_some() && report.frames_played >= 490 && report.stalls == 0, "{report:?}");
+    assert!(report.transition_latency_ms.count >= 3, "{report:?}");
 }
 
 #[test]

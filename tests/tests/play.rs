@@ -17,14 +17,14 @@ use surfcast_protocol::{Limits, Manifest};
 use surfcast_server::{Config, serve_listener};
 
 /// A running server; dropping it stops it.
-struct Server {
-    addr: SocketAddr,
+pub(crate) struct Server {
+    pub(crate) addr: SocketAddr,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Server {
-    fn start(site: &Path, addr: SocketAddr) -> Self {
+    pub(crate) fn start(site: &Path, addr: SocketAddr) -> Self {
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let site = site.to_path_buf();

@@ -5,6 +5,7 @@
 //! that cannot run fails the whole run: the report is never written with a missing or old figure.
 //!
 //! Parts: `codec` (geometry rate against the error bound, decoding speed, texture levels),
+//! `extract` (texture extraction from cameras against camera count and cameras blended),
 //! `graph` (both similarity methods, k = 1 against the default, bake time against frames),
 //! `play` (the headless player), `web` (the web player in Chromium), `server` (against nginx),
 //! `scale-out` (the player streaming from a plain nginx).
@@ -15,9 +16,9 @@ use std::process::Command;
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 
-use crate::{bench_play, bench_scale, bench_server, bench_web, output, report, surfcast_binary};
+use crate::{bench_extract, bench_play, bench_scale, bench_server, bench_web, output, report, surfcast_binary};
 
-pub const PARTS: [&str; 6] = ["codec", "graph", "play", "web", "server", "scale-out"];
+pub const PARTS: [&str; 7] = ["codec", "extract", "graph", "play", "web", "server", "scale-out"];
 
 /// What every part gets: the command, where to work, whether to run small.
 pub struct Ctx {
@@ -82,6 +83,7 @@ pub fn run(root: &Path, args: &[String]) -> Result<()> {
         eprintln!("\n== bench {part}{} ==", if quick { " (quick)" } else { "" });
         let v = match *part {
             "codec" => codec(&ctx),
+            "extract" => bench_extract::run(&ctx),
             "graph" => graph(&ctx),
             "play" => bench_play::run(&ctx),
             "web" => bench_web::run(&ctx),

@@ -9,6 +9,7 @@
 //!   parts); all of them write `bench/REPORT.md` with its plots.
 
 mod bench;
+mod bench_extract;
 mod bench_play;
 mod bench_scale;
 mod bench_server;

@@ -62,7 +62,7 @@ fn ms(v: &Value) -> String {
 pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Result<()> {
     std::fs::create_dir_all(dir)?;
     let get = |k: &str| r.get(k).with_context(|| format!("the report needs the {k} part"));
-    let (codec, graph, play, web, server, scale) = (get("codec")?, get("graph")?, get("play")?, get("web")?, get("server")?, get("scale-out")?);
+    let (codec, graph, play, web, server, scale, extract) = (get("codec")?, get("graph")?, get("play")?, get("web")?, get("server")?, get("scale-out")?, get("extract")?);
     let quick = if ctx.quick { " --quick" } else { "" };
     let mut d = Doc { text: String::new() };
     d.line("# surfcast benchmark report");
@@ -183,6 +183,25 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
         d.line(format!("sydney (the real capture, {} frames, {} vertices): max error {:.3} mm at the 0.5 mm bound, {:.2} bits/vertex/frame, texture PSNR {}.", s["frames"], s["vertices"], f(&s["max_error_mm"]), f(&s["bpvf"]), s["psnr_db"]));
         d.line("");
     }
+
+    // Texture extraction.
+    d.line("## Texture extraction from cameras");
+    d.line("");
+    d.line(format!("Part `extract`: dan at paper scale ({}x{} textures), six frames of each motion rendered by `surfcast synth --cameras 16 --camera-size {}` (lit as captured), textures extracted by bake's `extract` and measured by `surfcast inspect --capture` against the true ones over the texels some camera sees; seconds per texture include reading the camera images. Targets: at least 30 dB from 8 cameras, under 1 s per texture.", extract["texture"], extract["texture"], extract["camera_size"]));
+    d.line("");
+    let xr = extract["rows"].as_array().cloned().unwrap_or_default();
+    let rows: Vec<Vec<String>> = xr.iter().map(|x| vec![format!("{}", x["cameras"]), format!("{}", x["best"]), format!("{:.2}", f(&x["psnr_median_db"])), format!("{:.2}", f(&x["psnr_worst_db"])), format!("{:.2} (max {:.2})", f(&x["seconds_median"]), f(&x["seconds_max"])), format!("{:.0}%", 100.0 * f(&x["seen"]))]).collect();
+    d.table(&["cameras", "blended per texel", "PSNR median, dB", "worst frame, dB", "seconds per texture", "texels seen"], &rows);
+    let mut series: Vec<Series> = Vec::new();
+    let mut bests: Vec<u64> = xr.iter().filter_map(|x| x["best"].as_u64()).collect();
+    bests.sort_unstable();
+    bests.dedup();
+    for b in bests {
+        series.push((format!("best {b}"), xr.iter().filter(|x| x["best"].as_u64() == Some(b)).map(|x| (f(&x["cameras"]), f(&x["psnr_median_db"]))).collect()));
+    }
+    plot::lines(&dir.join("extraction.png"), "Extracted texture PSNR against camera count (dan, 1024x1024)", "cameras", "PSNR over the texels seen (dB)", &series)?;
+    d.line("![PSNR against camera count](extraction.png)");
+    d.line("");
 
     // Motion graph.
     d.line("## Motion graph");

@@ -1,0 +1,69 @@
+//! `cargo xtask bench extract`: texture extraction from cameras (the paper's section 3.1.2) on
+//! dan at paper scale (1024x1024 textures, six frames of each motion), rendered by `surfcast
+//! synth --cameras 16 --camera-size 1024`: PSNR against the true textures over the texels seen,
+//! and seconds per texture, for 4, 8 and 16 of the cameras and 1, 3 and 5 blended per texel.
+
+use std::path::Path;
+use std::process::Command;
+
+use anyhow::{Context, Result};
+use serde_json::{Value, json};
+
+use crate::bench::Ctx;
+use crate::output;
+
+/// A capture beside `full` that uses a `1/step` share of its cameras and blends `best` per texel
+/// (links to the frames, textures and camera images; its own calibration and character.toml).
+fn variant(full: &Path, dir: &Path, step: usize, best: usize) -> Result<()> {
+    let _ = std::fs::remove_dir_all(dir);
+    std::fs::create_dir_all(dir.join("cameras"))?;
+    for entry in ["motions", "textures", "topology.obj"] {
+        std::os::unix::fs::symlink(full.join(entry), dir.join(entry))?;
+    }
+    let toml = std::fs::read_to_string(full.join("character.toml"))?;
+    std::fs::write(dir.join("character.toml"), format!("extract_best = {best}\n{toml}"))?;
+    let cams = std::fs::read_to_string(full.join("cameras/cameras.toml"))?;
+    let blocks: Vec<&str> = cams.split("[[camera]]").skip(1).collect();
+    // The ring alternates low and high cameras: keep every step-th, one position on every
+    // other time, so that a subset alternates too.
+    let kept: String = (0..blocks.len() / step).filter_map(|k| blocks.get(k * step + (k % 2) * usize::from(step > 1))).map(|b| format!("[[camera]]{b}")).collect();
+    std::fs::write(dir.join("cameras/cameras.toml"), kept)?;
+    for e in std::fs::read_dir(full.join("cameras"))? {
+        let e = e?;
+        if e.file_type()?.is_dir() {
+            std::os::unix::fs::symlink(e.path(), dir.join("cameras").join(e.file_name()))?;
+        }
+    }
+    Ok(())
+}
+
+pub fn run(ctx: &Ctx) -> Result<Value> {
+    let work = ctx.work.join("extract");
+    std::fs::create_dir_all(&work)?;
+    let (cameras, fraction) = (16u32, 0.03);
+    let full = work.join("dan-cameras");
+    crate::run(Command::new(&ctx.bin).args(["synth", "--if-changed", "--preset", "dan", "--scale", "paper", "-q", "--frames-fraction", &fraction.to_string(), "--cameras", &cameras.to_string(), "--camera-size", "1024", "--out"]).arg(&full))?;
+    // A baked character to inspect against (geometry only: the textures are what is measured).
+    let baked = work.join("baked");
+    crate::run(Command::new(&ctx.bin).arg("bake").arg(&full).arg("--out").arg(&baked).args(["-q", "--texture-levels", "64"]))?;
+    let counts: &[usize] = if ctx.quick { &[8] } else { &[4, 8, 16] };
+    let bests: &[usize] = if ctx.quick { &[1, 3] } else { &[1, 3, 5] };
+    let mut rows = Vec::new();
+    for &count in counts {
+        for &best in bests {
+            let dir = work.join(format!("c{count}-n{best}"));
+            variant(&full, &dir, cameras as usize / count, best)?;
+            let r: Value = serde_json::from_str(&output(Command::new(&ctx.bin).arg("inspect").arg(&baked).arg("--json").arg("--capture").arg(&dir))?)?;
+            let figures = r["extraction_psnr_db"].as_array().cloned().context("inspect gave no extraction figures")?;
+            let mut db: Vec<f64> = figures.iter().filter_map(|f| f["psnr_db"].as_f64()).collect();
+            let mut secs: Vec<f64> = figures.iter().filter_map(|f| f["seconds"].as_f64()).collect();
+            let seen: f64 = figures.iter().filter_map(|f| f["seen"].as_f64()).sum::<f64>() / figures.len().max(1) as f64;
+            db.sort_by(f64::total_cmp);
+            secs.sort_by(f64::total_cmp);
+            let (median, worst, s) = (db[db.len() / 2], db[0], secs[secs.len() / 2]);
+            println!("extraction dan 1024x1024 from {count} cameras of 1024x1024, best {best}: PSNR median {median:.2} dB, worst {worst:.2} dB over {} frames (target >= 30 dB at 8 cameras); {s:.2} s per texture, median (target < 1 s); {:.0}% of texels seen", db.len(), seen * 100.0);
+            rows.push(json!({ "cameras": count, "best": best, "psnr_median_db": median, "psnr_worst_db": worst, "seconds_median": s, "seconds_max": secs[secs.len() - 1], "seen": seen, "frames": db.len() }));
+        }
+    }
+    Ok(json!({ "texture": 1024, "camera_size": 1024, "rows": rows }))
+}
