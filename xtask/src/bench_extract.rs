@@ -40,12 +40,14 @@ fn variant(full: &Path, dir: &Path, step: usize, best: usize) -> Result<()> {
 pub fn run(ctx: &Ctx) -> Result<Value> {
     let work = ctx.work.join("extract");
     std::fs::create_dir_all(&work)?;
-    let (cameras, fraction) = (16u32, 0.03);
+    let (cameras, fraction) = (16u32, 0.03f32);
     let full = work.join("dan-cameras");
     crate::run(Command::new(&ctx.bin).args(["synth", "--if-changed", "--preset", "dan", "--scale", "paper", "-q", "--frames-fraction", &fraction.to_string(), "--cameras", &cameras.to_string(), "--camera-size", "1024", "--out"]).arg(&full))?;
-    // A baked character to inspect against (geometry only: the textures are what is measured).
+    // A baked character for inspect to open: the same frames from texture files (quick to bake;
+    // the textures measured are extracted again by inspect).
+    let plain = ctx.capture("dan", "paper", Some(fraction))?;
     let baked = work.join("baked");
-    crate::run(Command::new(&ctx.bin).arg("bake").arg(&full).arg("--out").arg(&baked).args(["-q", "--texture-levels", "64"]))?;
+    crate::run(Command::new(&ctx.bin).arg("bake").arg(&plain).arg("--out").arg(&baked).args(["-q", "--texture-levels", "64"]))?;
     let counts: &[usize] = if ctx.quick { &[8] } else { &[4, 8, 16] };
     let bests: &[usize] = if ctx.quick { &[1, 3] } else { &[1, 3, 5] };
     let mut rows = Vec::new();
