@@ -3,13 +3,14 @@
 //! the cache and CORS headers a CDN needs, `NGINX_SITE` below) beside `surfcast serve`, plays
 //! the same seeded sessions headless from both, and compares what the player saw.
 
-use std::process::{Command, Stdio};
+use std::process::Command;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use serde_json::{Value, json};
 
 use crate::bench::Ctx;
-use crate::{Killed, bench_play, bench_server, free_port, output, serve, wait_for};
+use crate::bench_server::Nginx;
+use crate::{bench_play, bench_server, free_port, output, serve};
 
 /// The nginx server block for a site of baked characters, as a CDN origin would be set up:
 /// content-addressed files (a 16-hex-digit hash in the name) cached for a year as immutable,
@@ -39,20 +40,8 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
     std::fs::create_dir_all(&work)?;
     let (ours, theirs) = (free_port()?, free_port()?);
     let server_block = NGINX_SITE.replace("PORT", &theirs.to_string()).replace("SITE", &site.display().to_string());
-    let conf = work.join("nginx.conf");
-    std::fs::write(
-        &conf,
-        format!(
-            "worker_processes 2;\npid {0}/nginx.pid;\nerror_log /dev/null;\nevents {{ worker_connections 1024; }}\nhttp {{\n  include /etc/nginx/mime.types;\n  default_type application/octet-stream;\n  access_log off;\n  sendfile on;\n  client_body_temp_path {0}; proxy_temp_path {0}; fastcgi_temp_path {0}; uwsgi_temp_path {0}; scgi_temp_path {0};\n{server_block}\n}}\n",
-            work.display()
-        ),
-    )?;
     let surfcast = serve(&ctx.bin, &site, ours)?;
-    let mut nginx = Killed(Command::new("nginx").args(["-g", "daemon off;", "-c"]).arg(&conf).stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("starting nginx")?);
-    wait_for(theirs)?;
-    if nginx.0.try_wait()?.is_some() {
-        bail!("nginx exited at start (its configuration: {})", conf.display());
-    }
+    let nginx = Nginx::start(&work, &format!("  include /etc/nginx/mime.types;\n  default_type application/octet-stream;\n{server_block}"), theirs)?;
     let result = (|| -> Result<Vec<Value>> {
         let mut rows = Vec::new();
         for preset in presets {
@@ -72,7 +61,6 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
         }
         Ok(rows)
     })();
-    let _ = Command::new("nginx").arg("-c").arg(&conf).args(["-s", "stop"]).stderr(Stdio::null()).status();
     drop(nginx);
     drop(surfcast);
     let rows = result?;

@@ -3,7 +3,7 @@
 //! and p99 latency for each, the CPU time each server spends per request, and surfcast's
 //! resident size across the rounds and a soak of 120 s.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use anyhow::{Context, Result, bail};
@@ -22,6 +22,53 @@ pub fn ensure_tools() -> Result<()> {
         crate::run(Command::new("apt-get").args(["install", "-y", "-qq"]).args(&missing))?;
     }
     Ok(())
+}
+
+/// nginx running a configuration written into `work` (pid file and temporary paths there too)
+/// whose `http` block holds `http` (server blocks and the like); stopped on drop, workers
+/// included.
+pub struct Nginx {
+    conf: PathBuf,
+    master: Killed,
+}
+
+impl Nginx {
+    /// Starts nginx and waits until it listens on `port` of 127.0.0.1.
+    pub fn start(work: &Path, http: &str, port: u16) -> Result<Nginx> {
+        let conf = work.join("nginx.conf");
+        std::fs::write(
+            &conf,
+            format!(
+                "worker_processes 2;\npid {0}/nginx.pid;\nerror_log /dev/null;\nevents {{ worker_connections 1024; }}\nhttp {{\n  access_log off;\n  sendfile on;\n  client_body_temp_path {0}; proxy_temp_path {0}; fastcgi_temp_path {0}; uwsgi_temp_path {0}; scgi_temp_path {0};\n{http}\n}}\n",
+                work.display()
+            ),
+        )?;
+        let mut master = Killed(Command::new("nginx").args(["-g", "daemon off;", "-c"]).arg(&conf).stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("starting nginx")?);
+        wait_for(port)?;
+        if master.0.try_wait()?.is_some() {
+            bail!("nginx exited at start (its configuration: {})", conf.display());
+        }
+        Ok(Nginx { conf, master })
+    }
+
+    /// The master process (its workers are its children).
+    pub fn pid(&self) -> u32 {
+        self.master.0.id()
+    }
+}
+
+impl Drop for Nginx {
+    fn drop(&mut self) {
+        // The workers outlive a killed master: ask it to stop, and give it five seconds to stop
+        // them before `master` is killed.
+        let _ = Command::new("nginx").arg("-c").arg(&self.conf).args(["-s", "stop"]).stderr(Stdio::null()).status();
+        for _ in 0..50 {
+            if self.master.0.try_wait().ok().flatten().is_some() {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+    }
 }
 
 /// (requests/s, p99 in ms) of one wrk run.
@@ -95,31 +142,19 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
     }
     let script = work.join("ranges.lua");
     std::fs::write(&script, format!("math.randomseed(42)\nrequest = function()\n  local s = math.random(0, {})\n  return wrk.format(\"GET\", nil, {{ Range = \"bytes=\" .. s .. \"-\" .. (s + 65535) }})\nend\n", SIZE - 65536))?;
-    let conf = work.join("nginx.conf");
-    std::fs::write(
-        &conf,
-        format!(
-            "worker_processes 2;\npid {}/nginx.pid;\nerror_log /dev/null;\nevents {{ worker_connections 1024; }}\nhttp {{\n  access_log off;\n  sendfile on;\n  client_body_temp_path {0}; proxy_temp_path {0}; fastcgi_temp_path {0}; uwsgi_temp_path {0}; scgi_temp_path {0};\n  server {{ listen 127.0.0.1:18081; root {0}; }}\n}}\n",
-            work.display()
-        ),
-    )?;
     for port in [18080, 18081] {
         if std::net::TcpListener::bind(("127.0.0.1", port)).is_err() {
             bail!("port {port} is taken (an earlier run's server still running?); free it and run again");
         }
     }
     let surfcast = serve(bin, &work, 18080)?;
-    let mut nginx = Killed(Command::new("nginx").args(["-g", "daemon off;", "-c"]).arg(&conf).stdout(Stdio::null()).stderr(Stdio::null()).spawn()?);
-    wait_for(18081)?;
-    if nginx.0.try_wait()?.is_some() {
-        bail!("nginx exited at start (see its configuration in {})", conf.display());
-    }
+    let nginx = Nginx::start(&work, &format!("  server {{ listen 127.0.0.1:18081; root {}; }}", work.display()), 18081)?;
     let pid = surfcast.0.id();
     let mut rows = Vec::new();
     let mut rss = vec![rss_kib(pid)];
     for round in 0..rounds {
         // Alternate who goes first so that neither always gets the warmer machine.
-        let order: [(&str, u16, u32); 2] = if round % 2 == 0 { [("surfcast", 18080, pid), ("nginx", 18081, nginx.0.id())] } else { [("nginx", 18081, nginx.0.id()), ("surfcast", 18080, pid)] };
+        let order: [(&str, u16, u32); 2] = if round % 2 == 0 { [("surfcast", 18080, pid), ("nginx", 18081, nginx.pid())] } else { [("nginx", 18081, nginx.pid()), ("surfcast", 18080, pid)] };
         for (name, port, owner) in order {
             let pids = serving_pids(owner, name);
             let before: u64 = pids.iter().map(|&p| cpu_ticks(p)).sum();
@@ -140,8 +175,6 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
         soak_rss.push(rss_kib(pid));
         left -= slice;
     }
-    // nginx's workers outlive a killed master: ask it to stop.
-    let _ = Command::new("nginx").arg("-c").arg(&conf).args(["-s", "stop"]).stderr(Stdio::null()).status();
     drop(nginx);
     drop(surfcast);
     let median = |name: &str, pick: fn(&(&str, f64, f64, f64)) -> f64| {
