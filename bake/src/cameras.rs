@@ -76,6 +76,14 @@ impl Camera {
         Some((self.fx * ad + self.cx, self.fy * bd + self.cy, c.z))
     }
 
+    /// An image for this camera must have its calibrated size.
+    pub fn check_image_size(&self, (w, h): (u32, u32)) -> std::result::Result<(), String> {
+        if (w, h) == (self.width, self.height) {
+            return Ok(());
+        }
+        Err(format!("{w}x{h} pixels, but camera '{}' is calibrated for {}x{}", self.name, self.width, self.height))
+    }
+
     /// A camera at `eye` looking at `target` with `up` roughly up, a pinhole of horizontal
     /// field of view `fov_x` (radians) and no distortion.
     pub fn look_at(name: &str, eye: DVec3, target: DVec3, up: DVec3, width: u32, height: u32, fov_x: f64) -> Camera {

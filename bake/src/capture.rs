@@ -76,9 +76,7 @@ impl Extraction {
             .map(|c| {
                 let path = crate::cameras::image_path(&self.frame_dir, c);
                 let img = image::open(&path).map_err(|e| BakeError::Texture { path: path.clone(), message: format!("cannot read camera image: {e}") })?.to_rgb8();
-                if img.dimensions() != (c.width, c.height) {
-                    return Err(BakeError::Texture { path, message: format!("{}x{} pixels, but camera '{}' is calibrated for {}x{}", img.width(), img.height(), c.name, c.width, c.height) });
-                }
+                c.check_image_size(img.dimensions()).map_err(|message| BakeError::Texture { path, message })?;
                 Ok(img)
             })
             .collect()
@@ -408,6 +406,7 @@ fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
             let rig = Arc::new(Rig { cameras, topology: topology.clone(), options: crate::extract::Options { size, best, ..Default::default() } });
             let mut per = Vec::new();
             for ((m, files), motion) in config.motions.iter().zip(&frame_files).zip(&motions) {
+                let tex_folder = texture_folder(dir, m);
                 let mut list = Vec::with_capacity(files.len());
                 for (f, obj_path) in files.iter().enumerate() {
                     let stem = obj_path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
@@ -416,12 +415,9 @@ fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
                     for cam in &rig.cameras {
                         let path = crate::cameras::image_path(&frame_dir, cam);
                         let d = image::image_dimensions(&path).map_err(|e| BakeError::Frame { path: path.clone(), motion: m.name.clone(), frame: f, message: format!("camera image missing or unreadable: {e}") })?;
-                        if d != (cam.width, cam.height) {
-                            return Err(BakeError::Frame { path, motion: m.name.clone(), frame: f, message: format!("{}x{} pixels, but camera '{}' is calibrated for {}x{}", d.0, d.1, cam.name, cam.width, cam.height) });
-                        }
+                        cam.check_image_size(d).map_err(|message| BakeError::Frame { path, motion: m.name.clone(), frame: f, message })?;
                     }
-                    let tex_folder = dir.join(m.textures.clone().unwrap_or_else(|| format!("textures/{}", m.name)));
-                    let reference = ["jpg", "jpeg", "png"].iter().map(|e| tex_folder.join(format!("{stem}.{e}"))).find(|p| p.is_file());
+                    let reference = frame_texture(&tex_folder, stem);
                     list.push(Image::Extract(Arc::new(Extraction { rig: rig.clone(), frame_dir, positions: motion.frames[f].clone(), reference })));
                 }
                 per.push(list);
@@ -438,12 +434,11 @@ fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
         (None, None) => {
             let mut per = Vec::new();
             for (m, files) in config.motions.iter().zip(&frame_files) {
-                let folder = dir.join(m.textures.clone().unwrap_or_else(|| format!("textures/{}", m.name)));
+                let folder = texture_folder(dir, m);
                 let mut list = Vec::with_capacity(files.len());
                 for (f, obj_path) in files.iter().enumerate() {
                     let stem = obj_path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
-                    let found = ["jpg", "jpeg", "png"].iter().map(|e| folder.join(format!("{stem}.{e}"))).find(|p| p.is_file());
-                    match found {
+                    match frame_texture(&folder, stem) {
                         Some(p) => list.push(Image::File(p)),
                         None => {
                             return Err(BakeError::Frame {
@@ -474,6 +469,16 @@ fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
         crate::graph::GraphSpec::from_names(&edges, &parametric, &names).map_err(cfg_err)?
     };
     Ok(Capture { name: config.name, topology, motions, textures, default_motion, graph })
+}
+
+/// The folder of a motion's per-frame textures.
+fn texture_folder(dir: &Path, m: &MotionConfig) -> PathBuf {
+    dir.join(m.textures.clone().unwrap_or_else(|| format!("textures/{}", m.name)))
+}
+
+/// A frame's texture in `folder`: named after the frame's OBJ, jpg, jpeg or png.
+fn frame_texture(folder: &Path, stem: &str) -> Option<PathBuf> {
+    ["jpg", "jpeg", "png"].iter().map(|e| folder.join(format!("{stem}.{e}"))).find(|p| p.is_file())
 }
 
 fn read_frame(path: &Path, motion: &str, f: usize, reference: &ObjMesh, obj_vertices: usize, source: &[u32], scale: f32) -> Result<Vec<[f32; 3]>> {

@@ -75,22 +75,28 @@ fn world(topology: &Topology, p: &[[f32; 3]], v: u32) -> DVec3 {
     Vec3::from(p[topology.position_of[v as usize] as usize]).as_dvec3()
 }
 
-/// The camera's depth map: per pixel the nearest depth of the mesh (infinity where empty).
-pub fn depth_map(topology: &Topology, positions: &[[f32; 3]], camera: &Camera) -> Vec<f32> {
-    let (w, h) = (camera.width, camera.height);
-    let mut depth = vec![f32::INFINITY; (w * h) as usize];
+/// Calls `f(triangle, x, y, z, w)` for every pixel of `camera` that a triangle wholly in front
+/// of it covers: `z` its depth there, `w` the perspective-correct weights of its corners.
+fn raster_view(topology: &Topology, positions: &[[f32; 3]], camera: &Camera, mut f: impl FnMut(&[u32; 3], u32, u32, f64, [f64; 3])) {
     for t in &topology.triangles {
         let Some(pr) = t.map(|v| camera.project(world(topology, positions, v))).into_iter().collect::<Option<Vec<_>>>() else { continue };
         let inv = [1.0 / pr[0].2, 1.0 / pr[1].2, 1.0 / pr[2].2];
-        raster([(pr[0].0, pr[0].1), (pr[1].0, pr[1].1), (pr[2].0, pr[2].1)], w, h, |x, y, b| {
+        raster([(pr[0].0, pr[0].1), (pr[1].0, pr[1].1), (pr[2].0, pr[2].1)], camera.width, camera.height, |x, y, b| {
             // 1/z is linear in screen space.
-            let z = (1.0 / (b[0] * inv[0] + b[1] * inv[1] + b[2] * inv[2])) as f32;
-            let d = &mut depth[(y * w + x) as usize];
-            if z < *d {
-                *d = z;
-            }
+            let iz = b[0] * inv[0] + b[1] * inv[1] + b[2] * inv[2];
+            f(t, x, y, 1.0 / iz, [b[0] * inv[0] / iz, b[1] * inv[1] / iz, b[2] * inv[2] / iz]);
         });
     }
+}
+
+/// The camera's depth map: per pixel the nearest depth of the mesh (infinity where empty).
+pub fn depth_map(topology: &Topology, positions: &[[f32; 3]], camera: &Camera) -> Vec<f32> {
+    let w = camera.width;
+    let mut depth = vec![f32::INFINITY; (w * camera.height) as usize];
+    raster_view(topology, positions, camera, |_, x, y, z, _| {
+        let d = &mut depth[(y * w + x) as usize];
+        *d = d.min(z as f32);
+    });
     depth
 }
 
@@ -213,25 +219,20 @@ pub fn render_view(topology: &Topology, positions: &[[f32; 3]], texture: &RgbIma
     let mut depth = vec![f64::INFINITY; (w * h) as usize];
     let mut out = RgbImage::from_pixel(w, h, Rgb(background));
     let (tw, th) = (f64::from(texture.width()), f64::from(texture.height()));
-    for t in &topology.triangles {
-        let Some(pr) = t.map(|v| camera.project(world(topology, positions, v))).into_iter().collect::<Option<Vec<_>>>() else { continue };
-        let inv = [1.0 / pr[0].2, 1.0 / pr[1].2, 1.0 / pr[2].2];
-        let uv = t.map(|v| uv_px(topology, v, 1));
-        raster([(pr[0].0, pr[0].1), (pr[1].0, pr[1].1), (pr[2].0, pr[2].1)], w, h, |x, y, b| {
-            let iz = b[0] * inv[0] + b[1] * inv[1] + b[2] * inv[2];
-            let z = 1.0 / iz;
-            let i = (y * w + x) as usize;
-            if z >= depth[i] {
-                return;
-            }
-            depth[i] = z;
-            // Perspective-correct UV.
-            let u = (b[0] * uv[0].0 * inv[0] + b[1] * uv[1].0 * inv[1] + b[2] * uv[2].0 * inv[2]) / iz;
-            let v = (b[0] * uv[0].1 * inv[0] + b[1] * uv[1].1 * inv[1] + b[2] * uv[2].1 * inv[2]) / iz;
-            let c = sample(texture, u * tw, v * th);
-            out.put_pixel(x, y, Rgb(c.map(|x| x.round().clamp(0.0, 255.0) as u8)));
-        });
-    }
+    let uvs: Vec<(f64, f64)> = (0..topology.uvs.len() as u32).map(|v| uv_px(topology, v, 1)).collect();
+    raster_view(topology, positions, camera, |t, x, y, z, wt| {
+        let i = (y * w + x) as usize;
+        if z >= depth[i] {
+            return;
+        }
+        depth[i] = z;
+        // Perspective-correct UV.
+        let uv = t.map(|v| uvs[v as usize]);
+        let u = wt[0] * uv[0].0 + wt[1] * uv[1].0 + wt[2] * uv[2].0;
+        let v = wt[0] * uv[0].1 + wt[1] * uv[1].1 + wt[2] * uv[2].1;
+        let c = sample(texture, u * tw, v * th);
+        out.put_pixel(x, y, Rgb(c.map(|x| x.round().clamp(0.0, 255.0) as u8)));
+    });
     out
 }
 
