@@ -234,17 +234,14 @@ impl WebPlayer {
         let engine = Engine::new(graph, None);
         let config = if download_all { StreamConfig { policy: Policy::DownloadAll, memory_budget: u64::MAX, ..StreamConfig::default() } } else { StreamConfig { memory_budget: memory_budget as u64, ..StreamConfig::default() } };
         let stream = Stream::new(&character, config);
-        let g = &character.manifest.geometry;
-        let hi = [0, 1, 2].map(|i| g.origin[i] + g.grid_max[i] as f32 * g.step);
-        let camera = Camera::framing(g.origin, hi);
+        let (lo, hi) = character.bounds();
+        let camera = Camera::framing(lo, hi);
         Ok(WebPlayer { character, engine, stream, screen: None, camera, decoded: Vec::new(), current: None, backend: String::new(), frames_played: 0, stalls: 0, stall_s: 0.0, in_stall: false, last_step: None, log: Vec::new(), logged: 0, requests: Vec::new(), events: Vec::new(), start_bytes: (manifest.len() as u64, topology.len() as u64) })
     }
 
     /// Gives the player its GPU: the topology goes up once, and frames step from now on.
     pub fn attach(&mut self, gpu: Gpu) {
-        let g = &self.character.manifest.geometry;
-        let hi = [0, 1, 2].map(|i| g.origin[i] + g.grid_max[i] as f32 * g.step);
-        let renderer = Renderer::new(&gpu.device, &gpu.queue, gpu.view_format, &self.character.topology, (g.origin, hi));
+        let renderer = Renderer::new(&gpu.device, &gpu.queue, gpu.view_format, &self.character.topology, self.character.bounds());
         self.backend = gpu.backend;
         self.screen = Some(Screen { renderer, surface: gpu.surface, config: gpu.config, view_format: gpu.view_format });
     }

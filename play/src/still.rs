@@ -90,9 +90,7 @@ pub fn render(dir: &Path, o: &StillOptions) -> Result<Still, StillError> {
     let packs = c.manifest.packs.iter().map(|p| read(&dir.join(&p.path))).collect::<Result<Vec<_>, _>>()?;
     let (pa, ta) = load_frame(&c, &packs, &o.frame, o.level)?;
     let b = o.blend.as_ref().map(|(f, w)| load_frame(&c, &packs, f, o.level).map(|x| (x, *w))).transpose()?;
-    let g = &c.manifest.geometry;
-    let hi = [0, 1, 2].map(|i| g.origin[i] + g.grid_max[i] as f32 * g.step);
-    let bounds = (g.origin, hi);
+    let bounds = c.bounds();
     let (device, queue, adapter) = offscreen::device().map_err(StillError::Gpu)?;
     let mut r = Renderer::new(&device, &queue, offscreen::FORMAT, &c.topology, bounds);
     let va = frame_vertices(&c.topology, &pa, Placement::default());

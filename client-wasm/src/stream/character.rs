@@ -51,6 +51,12 @@ impl Character {
         Ok(Self { manifest, topology, traversal, limits })
     }
 
+    /// The box every decoded position lies in (metres): the quantisation grid's corners.
+    pub fn bounds(&self) -> ([f32; 3], [f32; 3]) {
+        let g = &self.manifest.geometry;
+        (g.origin, [0, 1, 2].map(|i| g.origin[i] + g.grid_max[i] as f32 * g.step))
+    }
+
     pub fn quantizer(&self) -> Quantizer {
         let g = &self.manifest.geometry;
         Quantizer { origin: g.origin, step: g.step, grid_max: g.grid_max }
