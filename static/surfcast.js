@@ -28,7 +28,8 @@ function boot(backend) {
   }
   return booted.get(backend);
 }
-const preferred = chooseBackend();
+// The site's own page chose already (its head starts the download); other pages choose here.
+const preferred = globalThis.surfcastBackend ?? chooseBackend();
 preferred.then(boot);
 
 /** Names of the characters the site's server lists (empty on a plain static host). */

@@ -10,7 +10,6 @@ use anyhow::{Context, Result};
 use serde_json::{Value, json};
 
 use crate::bench::Ctx;
-use crate::output;
 
 /// A capture beside `full` that uses a `1/step` share of its cameras and blends `best` per texel
 /// (links to the frames, textures and camera images; its own calibration and character.toml).
@@ -47,7 +46,7 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
     // the textures measured are extracted again by inspect).
     let plain = ctx.capture("dan", "paper", Some(fraction))?;
     let baked = work.join("baked");
-    crate::run(Command::new(&ctx.bin).arg("bake").arg(&plain).arg("--out").arg(&baked).args(["-q", "--texture-levels", "64"]))?;
+    ctx.bake(&plain, &baked, &["--texture-levels", "64"])?;
     let counts: &[usize] = if ctx.quick { &[8] } else { &[4, 8, 16] };
     let bests: &[usize] = if ctx.quick { &[1, 3] } else { &[1, 3, 5] };
     let mut rows = Vec::new();
@@ -55,7 +54,7 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
         for &best in bests {
             let dir = work.join(format!("c{count}-n{best}"));
             variant(&full, &dir, cameras as usize / count, best)?;
-            let r: Value = serde_json::from_str(&output(Command::new(&ctx.bin).arg("inspect").arg(&baked).arg("--json").arg("--capture").arg(&dir))?)?;
+            let r = ctx.inspect(&baked, Some(&dir))?;
             let figures = r["extraction_psnr_db"].as_array().cloned().context("inspect gave no extraction figures")?;
             let mut db: Vec<f64> = figures.iter().filter_map(|f| f["psnr_db"].as_f64()).collect();
             let mut secs: Vec<f64> = figures.iter().filter_map(|f| f["seconds"].as_f64()).collect();

@@ -39,7 +39,7 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<Value> {
     let site = paper_site(root, bin, presets)?;
     let mut characters = serde_json::Map::new();
     for preset in presets {
-        characters.insert(preset.to_string(), crate::output(Command::new(bin).arg("inspect").arg(site.join("characters").join(preset)).arg("--json")).and_then(|t| Ok(serde_json::from_str::<Value>(&t)?))?);
+        characters.insert(preset.to_string(), ctx.inspect(&site.join("characters").join(preset), None)?);
     }
     std::fs::create_dir_all(work.join("play"))?;
     let server = serve(bin, &site, PORT)?;
