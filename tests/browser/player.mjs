@@ -126,7 +126,9 @@ const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats();
   check(log.length >= 1 && edgesOk, 'the change went through a transition of the graph', log.join(' | '));
   const lat = walked.transition_latency_ms;
   const ideal = walked.ideal_transition_latency_ms;
-  check(lat.count === 1 && ideal.count === 1 && lat.mean > 0 && lat.mean >= ideal.mean - 50, 'the click\'s transition latency is measured beside the ideal', `${lat.mean.toFixed(0)} ms (ideal ${ideal.mean.toFixed(0)} ms)`);
+  // On the page's clock the answer can come a little sooner than the ideal's engine frames
+  // (a page behind the character catches up, up to half a second) or later (a stall).
+  check(lat.count === 1 && ideal.count === 1 && lat.mean > 0 && Math.abs(lat.mean - ideal.mean) < 500, 'the click\'s transition latency is measured beside the ideal', `${lat.mean.toFixed(0)} ms (ideal ${ideal.mean.toFixed(0)} ms)`);
   // stats() carries every field of `surfcast play --json` (run here on the same server).
   if (process.env.SURFCAST) {
     const headless = JSON.parse(execFileSync(process.env.SURFCAST, ['play', `${site}/characters/dan/`, '--duration', '2s', '--json'], { encoding: 'utf8' }));
