@@ -128,6 +128,10 @@ pub struct Report {
     /// Texture bytes per frame by level (for shared textures: the one image).
     pub texture_bytes_per_frame: BTreeMap<String, f64>,
     pub texture_levels: Vec<[u16; 2]>,
+    /// Per level (as `texture_levels`), the displayed PSNR and the bitrate the manifest gives
+    /// (0: not given, before manifest version 3).
+    pub texture_displayed_psnr_db: Vec<f32>,
+    pub texture_bits_per_s: Vec<u32>,
     pub bounds_m: [[f32; 3]; 2],
     /// Geometry frames decoded (and dequantised) per second on one core, median of 5 runs.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -234,6 +238,8 @@ pub fn report(baked: &Baked) -> Result<Report> {
         geometry_bpvf: geometry as f64 * 8.0 / (frames as f64 * f64::from(m.geometry.positions)),
         texture_bytes_per_frame: per_frame,
         texture_levels: m.textures.levels.iter().map(|l| [l.width, l.height]).collect(),
+        texture_displayed_psnr_db: m.textures.levels.iter().map(|l| l.psnr_db).collect(),
+        texture_bits_per_s: m.textures.levels.iter().map(|l| l.bits_per_s).collect(),
         bounds_m: [lo, hi],
         decode_frames_per_s: None,
         max_error_mm: None,

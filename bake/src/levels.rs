@@ -57,6 +57,16 @@ pub fn squared_error(a: &RgbImage, b: &RgbImage) -> (f64, u64) {
     (sse, a.as_raw().len() as u64)
 }
 
+/// The squared error of a level's image as it is displayed: scaled up to the source's size
+/// (bilinear, as a GPU samples a smaller texture), against the source.
+pub fn displayed_error(source: &RgbImage, shown: &RgbImage) -> (f64, u64) {
+    let (w, h) = source.dimensions();
+    if shown.dimensions() == (w, h) {
+        return squared_error(source, shown);
+    }
+    squared_error(source, &image::imageops::resize(shown, w, h, FilterType::Triangle))
+}
+
 /// PSNR in dB of a mean squared error over 8-bit samples (infinite for identical images,
 /// reported as 99).
 pub fn psnr(sse: f64, samples: u64) -> f64 {

@@ -145,6 +145,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         Some(q) => vec![q; sizes.len()],
         None => choose_qualities(&images, &sizes, options.texture_psnr_db)?,
     };
+    let displayed_psnr = displayed_quality(&images, &sizes, &qualities)?;
     // The histogram similarity needs each triangle's colour per frame: sampled here, from the
     // images this stage decodes anyway.
     let histogram = options.graph.similarity == graph::Similarity::Histogram;
@@ -212,6 +213,15 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         }
         motions.push(Motion { name: mo.name.clone(), fps: mo.fps, frames: mo.frames.len() as u32, looping: mo.looping, geometry, textures });
     }
+    // Each level's bitrate at the character's rate (a shared texture has none).
+    let frames: usize = capture.motions.iter().map(|m| m.frames.len()).sum();
+    let fps = f64::from(capture.motions.first().map_or(25.0, |m| m.fps));
+    let level_bits_per_s: Vec<u32> = (0..sizes.len())
+        .map(|l| {
+            let bytes: u64 = motions.iter().flat_map(|m| m.textures.get(l).into_iter().flatten()).map(|c| u64::from(c.length)).sum();
+            (bytes as f64 * 8.0 * fps / frames.max(1) as f64).round().min(f64::from(u32::MAX)) as u32
+        })
+        .collect();
     let mut packs = Vec::new();
     let geo_name = hashed_name("geometry", "pack", &geo_pack.bytes);
     staging.write(&geo_name, &geo_pack.bytes)?;
@@ -240,7 +250,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         },
         textures: TextureInfo {
             codec_version: texture::TEXTURE_VERSION,
-            levels: sizes.iter().map(|&(w, h)| TextureLevel { width: w as u16, height: h as u16 }).collect(),
+            levels: sizes.iter().zip(&displayed_psnr).zip(level_bits_per_s).map(|((&(w, h), &psnr_db), bits_per_s)| TextureLevel { width: w as u16, height: h as u16, psnr_db, bits_per_s }).collect(),
             per_frame,
             shared,
         },
@@ -256,11 +266,35 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     Ok(BakeReport { manifest, stages, jpeg_qualities: qualities })
 }
 
+/// The sampled frames of a capture (up to five, spread over it) that the quality choice and
+/// measurement look at.
+fn sampled<'a>(images: &[&'a Image]) -> Vec<&'a Image> {
+    let samples = images.len().min(5);
+    (0..samples).map(|i| images[i * images.len() / samples]).collect()
+}
+
+/// Per level, the PSNR (dB) of its images as displayed (decoded, scaled up to the source size)
+/// against the source, over the sampled frames.
+fn displayed_quality(images: &[&Image], sizes: &[(u32, u32)], qualities: &[u8]) -> Result<Vec<f32>> {
+    let per_sample: Vec<Vec<(f64, u64)>> = sampled(images)
+        .par_iter()
+        .map(|img| {
+            let src = img.load()?;
+            levels::build_levels(&src, sizes).iter().zip(qualities).map(|(l, &q)| Ok(levels::displayed_error(&src, &levels::decode_jpeg(&levels::encode_jpeg(l, q)?)?))).collect()
+        })
+        .collect::<Result<_>>()?;
+    Ok((0..sizes.len())
+        .map(|l| {
+            let (sse, n) = per_sample.iter().map(|s| s[l]).fold((0.0, 0), |(a, b), (c, d)| (a + c, b + d));
+            levels::psnr(sse, n).min(99.0) as f32
+        })
+        .collect())
+}
+
 /// Per level, the lowest JPEG quality whose PSNR reaches `target` on every sampled frame (up to
 /// five, spread over the capture), found by bisection over 40..=98.
 fn choose_qualities(images: &[&Image], sizes: &[(u32, u32)], target: f32) -> Result<Vec<u8>> {
-    let samples = images.len().min(5);
-    let picked: Vec<&Image> = (0..samples).map(|i| images[i * images.len() / samples]).collect();
+    let picked = sampled(images);
     let sample_levels: Vec<Vec<image::RgbImage>> = picked.par_iter().map(|img| Ok(levels::build_levels(&img.load()?, sizes))).collect::<Result<_>>()?;
     let mut out = Vec::with_capacity(sizes.len());
     for l in 0..sizes.len() {

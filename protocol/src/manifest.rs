@@ -9,7 +9,7 @@ use crate::limits::Limits;
 
 pub const MANIFEST_MAGIC: [u8; 4] = *b"SCMF";
 /// The version this build writes. It reads every version from 1 up to this one.
-pub const MANIFEST_VERSION: u16 = 2;
+pub const MANIFEST_VERSION: u16 = 3;
 /// The manifest's fixed file name inside a baked character folder. Every other file it names
 /// carries a content hash in its name.
 pub const MANIFEST_FILE: &str = "manifest.bin";
@@ -62,10 +62,19 @@ pub struct TextureInfo {
     pub shared: Vec<ChunkRef>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// A texture level of detail, with what a player needs to choose between levels as adaptive
+/// video players choose between renditions (version 3; older manifests decode with both 0).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TextureLevel {
     pub width: u16,
     pub height: u16,
+    /// Quality as displayed: PSNR (dB, RGB) of the level's decoded images, scaled up to the
+    /// capture's texture size as a GPU samples them, against the capture's textures. 0: not
+    /// measured.
+    pub psnr_db: f32,
+    /// Mean bits per second of this level's texture chunks at the character's frame rate.
+    /// 0: not given.
+    pub bits_per_s: u32,
 }
 
 /// A pack file: chunks concatenated motion by motion, fetched with range requests.
@@ -147,11 +156,57 @@ pub struct Parametric {
     pub phase: Vec<Vec<f32>>,
 }
 
+/// The version 2 body (texture levels without quality or bitrate), kept for decoding.
+mod v2 {
+    use serde::Deserialize;
+
+    use super::{ChunkRef, FileRef, GeometryInfo, Graph, Motion, PackRef};
+
+    #[derive(Debug, Deserialize)]
+    pub struct Manifest {
+        pub name: String,
+        pub chunk_frames: u16,
+        pub topology: FileRef,
+        pub geometry: GeometryInfo,
+        pub textures: TextureInfo,
+        pub packs: Vec<PackRef>,
+        pub motions: Vec<Motion>,
+        pub graph: Graph,
+    }
+
+    #[derive(Debug, Deserialize)]
+    pub struct TextureInfo {
+        pub codec_version: u16,
+        pub levels: Vec<TextureLevel>,
+        pub per_frame: bool,
+        pub shared: Vec<ChunkRef>,
+    }
+
+    #[derive(Debug, Deserialize)]
+    pub struct TextureLevel {
+        pub width: u16,
+        pub height: u16,
+    }
+
+    impl From<TextureInfo> for super::TextureInfo {
+        fn from(t: TextureInfo) -> Self {
+            super::TextureInfo { codec_version: t.codec_version, levels: t.levels.into_iter().map(|l| super::TextureLevel { width: l.width, height: l.height, psnr_db: 0.0, bits_per_s: 0 }).collect(), per_frame: t.per_frame, shared: t.shared }
+        }
+    }
+
+    impl From<Manifest> for super::Manifest {
+        fn from(m: Manifest) -> Self {
+            super::Manifest { name: m.name, chunk_frames: m.chunk_frames, topology: m.topology, geometry: m.geometry, textures: m.textures.into(), packs: m.packs, motions: m.motions, graph: m.graph }
+        }
+    }
+}
+
 /// The version 1 body, kept for decoding old manifests.
 mod v1 {
     use serde::Deserialize;
 
-    use super::{FileRef, GeometryInfo, Motion, PackRef, TextureInfo};
+    use super::v2::TextureInfo;
+    use super::{FileRef, GeometryInfo, Motion, PackRef};
 
     #[derive(Debug, Deserialize)]
     pub struct Manifest {
@@ -184,7 +239,7 @@ mod v1 {
                 chunk_frames: m.chunk_frames,
                 topology: m.topology,
                 geometry: m.geometry,
-                textures: m.textures,
+                textures: m.textures.into(),
                 packs: m.packs,
                 motions: m.motions,
                 graph: super::Graph {
@@ -239,7 +294,7 @@ impl Manifest {
         let mut r = Reader::new(data);
         let version = r.header(MANIFEST_MAGIC, "manifest header")?;
         if !(1..=MANIFEST_VERSION).contains(&version) {
-            return Err(DecodeError::UnsupportedVersion { what: "manifest", found: version, supported: "1 and 2" });
+            return Err(DecodeError::UnsupportedVersion { what: "manifest", found: version, supported: "1 to 3" });
         }
         let flags = r.u16("manifest header")?;
         if flags != 0 {
@@ -256,6 +311,7 @@ impl Manifest {
         }
         let (manifest, rest): (Manifest, &[u8]) = match version {
             1 => postcard::take_from_bytes::<v1::Manifest>(body).map(|(m, rest)| (m.into(), rest)),
+            2 => postcard::take_from_bytes::<v2::Manifest>(body).map(|(m, rest)| (m.into(), rest)),
             _ => postcard::take_from_bytes(body),
         }
         .map_err(|e| DecodeError::Body(e.to_string()))?;
@@ -297,6 +353,9 @@ impl Manifest {
         for l in &t.levels {
             if l.width == 0 || l.height == 0 {
                 return Err(bad("texture level size"));
+            }
+            if !(l.psnr_db.is_finite() && (0.0..=99.0).contains(&l.psnr_db)) {
+                return Err(bad("texture level PSNR"));
             }
             check_limit("texture side", l.width.max(l.height).into(), limits.max_texture_side)?;
         }

@@ -42,14 +42,25 @@ pub fn texture_chunk() -> Vec<u8> {
     texture::encode(32, 16, &[a, b]).expect("encodes")
 }
 
+/// The manifest of the version 2 golden vector, as this build decodes it: texture levels
+/// without quality or bitrate.
+pub fn manifest_v2() -> Manifest {
+    let mut m = manifest();
+    for l in &mut m.textures.levels {
+        (l.psnr_db, l.bits_per_s) = (0.0, 0);
+    }
+    m
+}
+
 /// The manifest of the version 1 golden vector, as this build decodes it.
 pub fn manifest_v1() -> Manifest {
-    let mut m = manifest();
+    let mut m = manifest_v2();
     m.graph = Graph { default_motion: 0, similarity: "none".into(), edges: vec![Edge { from: 0, to: 1, transitions: vec![] }, Edge { from: 1, to: 0, transitions: vec![] }], parametric: vec![] };
     m
 }
 
-/// A version 2 manifest: transitions, a loop closure and a parametric node.
+/// A version 3 manifest: transitions, a loop closure, a parametric node, texture levels with
+/// their quality and bitrate.
 pub fn manifest() -> Manifest {
     let c = |pack: u16, offset: u64, length: u32, crc32: u32| ChunkRef { pack, offset, length, crc32 };
     Manifest {
@@ -57,7 +68,7 @@ pub fn manifest() -> Manifest {
         chunk_frames: 2,
         topology: FileRef { path: "topology.0011223344556677.bin".into(), length: 64, crc32: 0xdead_beef },
         geometry: GeometryInfo { codec_version: 1, positions: 6, vertices: 7, triangles: 4, origin: [-1.0, 0.0, -0.5], step: 0.000_577_35, grid_max: GRID, max_error_mm: 0.5 },
-        textures: TextureInfo { codec_version: 1, levels: vec![TextureLevel { width: 32, height: 16 }], per_frame: true, shared: vec![] },
+        textures: TextureInfo { codec_version: 1, levels: vec![TextureLevel { width: 32, height: 16, psnr_db: 38.5, bits_per_s: 96_000 }], per_frame: true, shared: vec![] },
         packs: vec![PackRef { path: "geometry.aa.pack".into(), length: 300 }, PackRef { path: "texture-32.bb.pack".into(), length: 200 }],
         motions: vec![
             Motion { name: "idle".into(), fps: 25.0, frames: 3, looping: true, geometry: vec![c(0, 0, 100, 1), c(0, 100, 50, 2)], textures: vec![vec![c(1, 0, 60, 3), c(1, 60, 40, 4)]] },

@@ -35,11 +35,53 @@ fn manifest_v1_golden_bytes_still_decode() {
 }
 
 #[test]
-fn manifest_v2_golden_bytes_decode_to_the_known_manifest() {
-    let m = common::manifest();
-    let bytes = golden("v2", "manifest.bin", &m.encode().expect("encodes"));
+fn manifest_v2_golden_bytes_still_decode() {
+    let bytes = old_golden("v2", "manifest.bin");
     assert_eq!(&bytes[..6], b"SCMF\x02\x00");
+    assert_eq!(Manifest::decode(&bytes, &Limits::default()).expect("decodes"), common::manifest_v2());
+}
+
+#[test]
+fn manifest_v3_golden_bytes_decode_to_the_known_manifest() {
+    let m = common::manifest();
+    let bytes = golden("v3", "manifest.bin", &m.encode().expect("encodes"));
+    assert_eq!(&bytes[..6], b"SCMF\x03\x00");
     assert_eq!(Manifest::decode(&bytes, &Limits::default()).expect("decodes"), m);
+}
+
+/// The stable prefix (SPEC.md section 2): a body opens with the name, chunk_frames and the
+/// topology's file name, in every version, so that a page can fetch the topology before the
+/// player is loaded. Read here as `static/manifest.js` reads it.
+fn topology_name_from_prefix(m: &[u8]) -> Option<String> {
+    fn varint(m: &[u8], i: &mut usize) -> Option<u64> {
+        let mut v = 0u64;
+        for shift in (0..35).step_by(7) {
+            let b = *m.get(*i)?;
+            *i += 1;
+            v |= u64::from(b & 0x7f) << shift;
+            if b < 0x80 {
+                return Some(v);
+            }
+        }
+        None
+    }
+    if m.len() < 12 || &m[..4] != b"SCMF" {
+        return None;
+    }
+    let mut i = 12;
+    let name_len = varint(m, &mut i)? as usize;
+    i += name_len;
+    varint(m, &mut i)?;
+    let path_len = varint(m, &mut i)? as usize;
+    String::from_utf8(m.get(i..i + path_len)?.to_vec()).ok()
+}
+
+#[test]
+fn the_topology_name_stays_in_the_manifests_stable_prefix_in_every_version() {
+    for (version, bytes) in [("v1", old_golden("v1", "manifest.bin")), ("v2", old_golden("v2", "manifest.bin")), ("v3", common::manifest().encode().expect("encodes"))] {
+        let decoded = Manifest::decode(&bytes, &Limits::default()).expect("decodes");
+        assert_eq!(topology_name_from_prefix(&bytes).as_deref(), Some(decoded.topology.path.as_str()), "{version}");
+    }
 }
 
 #[test]
