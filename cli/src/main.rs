@@ -470,6 +470,11 @@ fn print_report(r: &inspect::Report) {
     for (level, b) in &r.bytes.textures {
         println!("  textures {level:>5}: {:.1} KiB ({:.1} KiB per frame)", kb(*b), r.texture_bytes_per_frame[level] / 1024.0);
     }
+    for ((size, psnr), bits) in r.texture_levels.iter().zip(&r.texture_displayed_psnr_db).zip(&r.texture_bits_per_s) {
+        if *psnr > 0.0 {
+            println!("  level {}x{}: {:.1} Mbit/s at the character's rate, displayed PSNR {psnr:.2} dB", size[0], size[1], f64::from(*bits) / 1e6);
+        }
+    }
     println!("geometry: {:.2} bits per vertex per frame", r.geometry_bpvf);
     if let Some(fps) = r.decode_frames_per_s {
         println!("decoding: {fps:.0} frames per second on one core");
@@ -526,40 +531,13 @@ fn play(a: PlayArgs) -> Result<()> {
     let source = HttpSource { base, timeout: std::time::Duration::from_secs(10) };
     let (report, logs) = surfcast_play::run(source, &config).with_context(|| format!("playing {}", a.url))?;
     if let Some(path) = &a.log {
-        let mut out = String::new();
-        for f in &logs.fetches {
-            out.push_str(&serde_json::to_string(&serde_json::json!({ "log": "fetch", "t": f.t, "id": f.id, "event": f.event, "path": f.path, "start": f.start, "end": f.end, "detail": f.detail }))?);
-            out.push('\n');
-        }
-        for (t, e) in &logs.events {
-            out.push_str(&serde_json::to_string(&serde_json::json!({ "log": "engine", "t": t, "event": format!("{e:?}") }))?);
-            out.push('\n');
-        }
-        for f in &logs.frames {
-            out.push_str(&serde_json::to_string(&serde_json::json!({ "log": "frame", "t": f.t, "tick": f.tick, "samples": f.samples }))?);
-            out.push('\n');
-        }
-        for (t, s) in &logs.buffered {
-            out.push_str(&serde_json::to_string(&serde_json::json!({ "log": "buffered", "t": t, "seconds": s }))?);
-            out.push('\n');
-        }
-        std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))?;
+        std::fs::write(path, logs.to_json_lines()).with_context(|| format!("writing {}", path.display()))?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
-        return Ok(());
+    } else {
+        print!("{}", report.summary());
     }
-    let mb = |b: u64| b as f64 / 1e6;
-    println!("{} ({}) over {:.1} Mbit/s, {:.0} ms round trip, {:.0} s of play:", report.character, report.policy, report.bandwidth_bytes_per_s * 8.0 / 1e6, report.rtt_ms, report.duration_s);
-    match report.ttff_ms {
-        Some(t) => println!("  first frame after {t:.0} ms"),
-        None => println!("  no frame could be drawn"),
-    }
-    println!("  {} frames played, {} stalls ({:.0} ms)", report.frames_played, report.stalls, report.stall_ms);
-    println!("  {:.2} MB fetched in {} requests (geometry {:.2} MB, textures {:.2} MB); cache peak {:.1} MB", mb(report.bytes.total), report.requests, mb(report.bytes.geometry), mb(report.bytes.texture), mb(report.peak_cache_bytes));
-    let l = &report.transition_latency_ms;
-    println!("  transition latency: mean {:.0} ms, p95 {:.0} ms, max {:.0} ms over {} requests (ideal mean {:.0} ms)", l.mean, l.p95, l.max, l.count, report.ideal_transition_latency_ms.mean);
-    println!("  texture levels drawn (best first): {:?}; refetched {} bad chunks, {} failed fetches", report.texture_level_histogram, report.refetches, report.failures);
     Ok(())
 }
 

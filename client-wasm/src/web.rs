@@ -1,91 +1,21 @@
-//! The browser player: the only code that touches wasm-bindgen and web-sys. JavaScript (the
-//! page's `surfcast.js`) does what the browser does best: fetch() with byte ranges,
-//! createImageBitmap off the main thread, requestAnimationFrame and the DOM. This side holds the
-//! character, the engine, the stream and the renderer, and exchanges small JSON messages and
-//! byte arrays with it.
+//! The browser player's bindings: the only code that touches wasm-bindgen and web-sys. The
+//! playback loop, its rules and its figures are the [`Session`]'s (the same one `surfcast play`
+//! drives); this side adds the GPU (the renderer on a canvas) and turns calls from JavaScript into
+//! session calls. JavaScript (the page's modules) does what the browser does best: fetch() with
+//! byte ranges, createImageBitmap off the main thread, requestAnimationFrame and the DOM; they
+//! exchange small JSON messages and byte arrays.
 
-use std::sync::Arc;
-
+use serde_json::{Value, json};
 use wasm_bindgen::prelude::*;
 
-use crate::engine::latency::{Latency, latencies};
-use crate::engine::{Engine, Event, MotionGraph, Tick};
+use crate::engine::Event;
 use crate::render::{Camera, Renderer, frame_vertices};
-use crate::stream::{Character, Policy, Stream, StreamConfig};
+use crate::session::{ImageRef, Images, Session, SessionConfig, Step};
+use crate::stream::{Character, Policy, StreamConfig};
 use surfcast_protocol::Limits;
 
 fn js_err(e: impl std::fmt::Display) -> JsValue {
     JsValue::from_str(&e.to_string())
-}
-
-fn json(v: &serde_json_lite::Value) -> String {
-    v.to_string()
-}
-
-/// A tiny JSON writer (the player sends few, small messages; no serde in the wasm build).
-mod serde_json_lite {
-    #[derive(Debug, Clone)]
-    pub enum Value {
-        Null,
-        Bool(bool),
-        Num(f64),
-        Str(String),
-        Arr(Vec<Value>),
-        Obj(Vec<(&'static str, Value)>),
-    }
-
-    impl std::fmt::Display for Value {
-        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-            match self {
-                Value::Null => f.write_str("null"),
-                Value::Bool(b) => write!(f, "{b}"),
-                Value::Num(n) if n.is_finite() => write!(f, "{n}"),
-                Value::Num(_) => f.write_str("null"),
-                Value::Str(s) => {
-                    f.write_str("\"")?;
-                    for c in s.chars() {
-                        match c {
-                            '"' => f.write_str("\\\"")?,
-                            '\\' => f.write_str("\\\\")?,
-                            c if (c as u32) < 0x20 => write!(f, "\\u{:04x}", c as u32)?,
-                            c => write!(f, "{c}")?,
-                        }
-                    }
-                    f.write_str("\"")
-                }
-                Value::Arr(v) => {
-                    f.write_str("[")?;
-                    for (i, x) in v.iter().enumerate() {
-                        if i > 0 {
-                            f.write_str(",")?;
-                        }
-                        write!(f, "{x}")?;
-                    }
-                    f.write_str("]")
-                }
-                Value::Obj(v) => {
-                    f.write_str("{")?;
-                    for (i, (k, x)) in v.iter().enumerate() {
-                        if i > 0 {
-                            f.write_str(",")?;
-                        }
-                        write!(f, "\"{k}\":{x}")?;
-                    }
-                    f.write_str("}")
-                }
-            }
-        }
-    }
-}
-
-use serde_json_lite::Value;
-
-fn num(x: impl Into<f64>) -> Value {
-    Value::Num(x.into())
-}
-
-fn latency_json(l: &Latency) -> Value {
-    Value::Obj(vec![("count", num(l.count as f64)), ("mean", num(l.mean)), ("p95", num(l.p95)), ("max", num(l.max))])
 }
 
 /// The topology file a manifest names (the page fetches it before creating the player).
@@ -191,222 +121,128 @@ struct Screen {
 
 #[wasm_bindgen]
 pub struct WebPlayer {
-    character: Character,
-    engine: Engine,
-    stream: Stream,
-    /// None until `attach`: the stream fetches meanwhile; frames step once it can draw them.
+    session: Session,
+    /// None until `attach`: the session fetches meanwhile; frames step once it can draw them.
     screen: Option<Screen>,
     camera: Camera,
-    decoded: Vec<((u16, u32), Vec<Vec<f32>>, u32)>,
-    current: Option<Tick>,
     backend: String,
-    frames_played: u64,
-    stalls: u64,
-    stall_s: f64,
-    in_stall: bool,
-    last_step: Option<f64>,
-    log: Vec<String>,
-    logged: usize,
-    /// (time s, engine tick) of each request, and the engine's events with the time of the
-    /// frame they happened at: the transition latency, as `surfcast play` measures it.
-    requests: Vec<(f64, u64)>,
-    events: Vec<(f64, u64, Event)>,
-    /// Bytes of the manifest and the topology (the page fetched them).
-    start_bytes: (u64, u64),
 }
 
 impl std::fmt::Debug for WebPlayer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("WebPlayer").field("character", &self.character.manifest.name).field("backend", &self.backend).field("frames_played", &self.frames_played).finish()
+        f.debug_struct("WebPlayer").field("character", &self.session.character().manifest.name).field("backend", &self.backend).finish()
     }
+}
+
+fn images_json(v: &[ImageRef]) -> String {
+    Value::Array(v.iter().map(|i| json!([i.motion, i.frame, i.level])).collect()).to_string()
 }
 
 #[wasm_bindgen]
 impl WebPlayer {
-    /// A player from the bytes of a character's manifest and topology. It plans and takes data
-    /// at once; it draws after `attach`.
+    /// A player from the bytes of a character's manifest and topology, started at `now_s`. It
+    /// plans and takes data at once; it draws after `attach`.
     /// `download_all`: the paper's client (everything at the best level before the first frame,
     /// no memory budget), for comparisons.
     #[wasm_bindgen(constructor)]
-    pub fn new(manifest: Vec<u8>, topology: Vec<u8>, memory_budget: f64, download_all: bool) -> Result<WebPlayer, JsValue> {
-        let character = Character::load(&manifest, &topology, Limits::default()).map_err(js_err)?;
-        let graph = Arc::new(MotionGraph::from_manifest(&character.manifest));
-        let engine = Engine::new(graph, None);
-        let config = if download_all { StreamConfig { policy: Policy::DownloadAll, memory_budget: u64::MAX, ..StreamConfig::default() } } else { StreamConfig { memory_budget: memory_budget as u64, ..StreamConfig::default() } };
-        let stream = Stream::new(&character, config);
-        let (lo, hi) = character.bounds();
-        let camera = Camera::framing(lo, hi);
-        Ok(WebPlayer { character, engine, stream, screen: None, camera, decoded: Vec::new(), current: None, backend: String::new(), frames_played: 0, stalls: 0, stall_s: 0.0, in_stall: false, last_step: None, log: Vec::new(), logged: 0, requests: Vec::new(), events: Vec::new(), start_bytes: (manifest.len() as u64, topology.len() as u64) })
+    pub fn new(manifest: Vec<u8>, topology: Vec<u8>, memory_budget: f64, download_all: bool, now_s: f64) -> Result<WebPlayer, JsValue> {
+        let stream = if download_all { StreamConfig { policy: Policy::DownloadAll, memory_budget: u64::MAX, ..StreamConfig::default() } } else { StreamConfig { memory_budget: memory_budget as u64, ..StreamConfig::default() } };
+        let session = Session::new(&manifest, &topology, SessionConfig { stream, images: Images::Decoded, ..SessionConfig::default() }, now_s).map_err(js_err)?;
+        let (lo, hi) = session.character().bounds();
+        Ok(WebPlayer { session, screen: None, camera: Camera::framing(lo, hi), backend: String::new() })
     }
 
     /// Gives the player its GPU: the topology goes up once, and frames step from now on.
     pub fn attach(&mut self, gpu: Gpu) {
-        let renderer = Renderer::new(&gpu.device, &gpu.queue, gpu.view_format, &self.character.topology, self.character.bounds());
+        let c = self.session.character();
+        let renderer = Renderer::new(&gpu.device, &gpu.queue, gpu.view_format, &c.topology, c.bounds());
         self.backend = gpu.backend;
         self.screen = Some(Screen { renderer, surface: gpu.surface, config: gpu.config, view_format: gpu.view_format });
     }
 
-    /// The graph as JSON: motions (name, frames, loop), the default, parametric nodes.
+    /// The graph as JSON: motions (name, frames, loop), the default, parametric nodes, and the
+    /// texture levels (size, displayed PSNR, bitrate).
     pub fn graph(&self) -> String {
-        let g = self.engine.graph();
-        let motions = g.motions.iter().map(|m| Value::Obj(vec![("name", Value::Str(m.name.clone())), ("frames", num(m.frames)), ("loop", Value::Bool(m.looping))])).collect();
-        let nodes = g.parametric.iter().map(|p| Value::Obj(vec![("name", Value::Str(p.name.clone())), ("parameter", Value::Str(p.parameter.clone())), ("min", num(p.values[0])), ("max", num(p.values[p.values.len() - 1])), ("motions", Value::Arr(p.motions.iter().map(|&m| num(m)).collect()))])).collect();
-        json(&Value::Obj(vec![("name", Value::Str(self.character.manifest.name.clone())), ("fps", num(g.motions.first().map_or(25.0, |m| m.fps))), ("default", num(g.default_motion)), ("motions", Value::Arr(motions)), ("parametric", Value::Arr(nodes))]))
+        let g = self.session.graph();
+        let motions: Vec<Value> = g.motions.iter().map(|m| json!({ "name": m.name, "frames": m.frames, "loop": m.looping })).collect();
+        let nodes: Vec<Value> = g.parametric.iter().map(|p| json!({ "name": p.name, "parameter": p.parameter, "min": p.values[0], "max": p.values[p.values.len() - 1], "motions": p.motions })).collect();
+        let levels: Vec<Value> = self.session.character().manifest.textures.levels.iter().map(|l| json!({ "width": l.width, "height": l.height, "psnr_db": l.psnr_db, "bits_per_s": l.bits_per_s })).collect();
+        json!({ "name": self.session.character().manifest.name, "fps": self.session.fps(), "default": g.default_motion, "motions": motions, "parametric": nodes, "levels": levels }).to_string()
     }
 
     /// Motions reachable now (a path exists from the current motion), as JSON indices.
     pub fn reachable(&self) -> String {
-        let here = self.engine.current_motion();
-        let g = self.engine.graph();
-        json(&Value::Arr((0..g.motions.len() as u16).filter(|&m| m != here && g.path(here, m).is_some()).map(num).collect()))
+        let here = self.session.engine().current_motion();
+        let g = self.session.graph();
+        json!((0..g.motions.len() as u16).filter(|&m| m != here && g.path(here, m).is_some()).collect::<Vec<u16>>()).to_string()
     }
 
-    /// The fetches to start and cancel now: `{"start":[{id,pack,path,start,end}], "cancel":[id]}`.
+    /// The fetches to start and cancel now: `{"start":[{id,path,start,end}], "cancel":[id]}`.
     pub fn plan(&mut self, now_s: f64) -> String {
-        let plan = self.stream.plan(&self.character, &self.engine, now_s);
-        let mut start = Vec::new();
-        for r in plan.start {
-            let path = self.character.manifest.packs.get(usize::from(r.pack)).map(|p| p.path.clone()).unwrap_or_default();
-            start.push(Value::Obj(vec![("id", num(r.id as f64)), ("path", Value::Str(path)), ("start", num(r.start as f64)), ("end", num(r.end as f64))]));
-        }
-        json(&Value::Obj(vec![("start", Value::Arr(start)), ("cancel", Value::Arr(plan.cancel.iter().map(|&i| num(i as f64)).collect()))]))
+        let plan = self.session.plan(now_s);
+        let start: Vec<Value> = plan.start.iter().map(|r| json!({ "id": r.id, "path": self.session.pack_path(r.pack), "start": r.start, "end": r.end })).collect();
+        json!({ "start": start, "cancel": plan.cancel }).to_string()
     }
 
-    /// Bytes of fetch `id`, in order; each chunk is handed to the stream when it is whole.
+    /// Bytes of fetch `id`, in order; each chunk is handed to the session when it is whole.
     pub fn data(&mut self, id: f64, bytes: &[u8]) {
-        self.stream.on_data(&self.character, id as u64, bytes, &self.engine);
+        self.session.on_data(id as u64, bytes);
     }
 
     /// Fetch `id` ended: whole (`ok`, after `first_byte_s` waiting for its first byte) or failed
     /// (retried later with backoff).
     pub fn done(&mut self, id: f64, ok: bool, now_s: f64, first_byte_s: f64) {
-        self.stream.on_done(id as u64, if ok { Ok(first_byte_s) } else { Err(()) }, now_s);
+        self.session.on_done(id as u64, if ok { Ok(first_byte_s) } else { Err(()) }, now_s);
     }
 
-    /// The texture images the next frames need, as JSON `[[motion, frame, level], ...]` (the
-    /// current frame's first): the page decodes them with createImageBitmap ahead of time.
-    pub fn wanted_textures(&mut self, ahead: u32) -> String {
-        let mut out: Vec<(u16, u32, u8)> = Vec::new();
-        let mut alternatives: Vec<(u32, u16, u32)> = Vec::new();
-        for need in self.engine.plan(ahead * 4, 3) {
-            if need.likelihood >= 1.0 && need.ticks_ahead > ahead {
-                continue;
-            }
-            let Some(level) = self.stream.texture_level(&self.character, need.motion, need.frame) else { continue };
-            if need.likelihood >= 1.0 {
-                out.push((need.motion, need.frame, level));
-            } else {
-                alternatives.push((need.ticks_ahead, need.motion, need.frame));
-            }
-        }
-        // What a click would show first, soonest first, after the certain frames.
-        alternatives.sort_unstable();
-        for (_, m, f) in alternatives {
-            if out.len() >= 48 {
-                break;
-            }
-            if let Some(level) = self.stream.texture_level(&self.character, m, f) {
-                out.push((m, f, level));
-            }
-        }
-        out.dedup();
-        json(&Value::Arr(out.into_iter().map(|(m, f, l)| Value::Arr(vec![num(m), num(f), num(l)])).collect()))
+    /// The texture images to decode now, as JSON `[[motion, frame, level], ...]`, soonest
+    /// first; each is taken as being decoded until `image_decoded` or `image_failed`.
+    pub fn images_to_decode(&mut self, ahead: u32) -> String {
+        images_json(&self.session.images_to_decode(ahead))
     }
 
     /// The JPEG of a frame's texture at the level held (for createImageBitmap).
     pub fn texture_jpeg(&self, motion: u16, frame: u32) -> Option<Vec<u8>> {
-        let (_, level, bytes) = self.stream.texture_chunk(&self.character, motion, frame)?;
-        let m = &self.character.manifest;
-        let cf = u32::from(m.chunk_frames.max(1));
-        let r = if m.textures.per_frame { *m.motions.get(usize::from(motion))?.textures.get(usize::from(level))?.get((frame / cf) as usize)? } else { *m.textures.shared.get(usize::from(level))? };
-        let images = self.character.texture_images(&r, usize::from(level), bytes).ok()?;
-        let i = if m.textures.per_frame { (frame % cf) as usize } else { 0 };
-        images.get(i.min(images.len().saturating_sub(1))).map(|j| j.to_vec())
+        self.session.encoded_image(motion, frame).map(|(_, j)| j.to_vec())
     }
 
-    /// What the engine would draw now: `[[motion, frame, weight], ...]` and whether its chunks
-    /// are in.
-    pub fn peek(&mut self) -> String {
-        let t = self.engine.peek();
-        let ready = t.samples.iter().all(|s| self.stream.ready(&self.character, s.motion, s.frame));
-        json(&Value::Obj(vec![("ready", Value::Bool(ready)), ("samples", Value::Arr(t.samples.iter().map(|s| Value::Arr(vec![num(s.motion), num(s.frame), num(s.weight)])).collect()))]))
+    pub fn image_decoded(&mut self, motion: u16, frame: u32, level: u8) {
+        self.session.image_decoded(ImageRef { motion, frame, level });
     }
 
-    /// Moves the engine on a frame when one is due at `now_s` (at the character's rate) and its
-    /// chunks are in: 0 nothing due, 1 stepped, 2 a stall. A page drawing slower than the
-    /// character's rate calls it again while it returns 1 and `behind` is true, so that the
-    /// character keeps real time.
-    pub fn step(&mut self, now_s: f64, textures_ready: bool) -> u8 {
-        if self.screen.is_none() || (self.current.is_none() && self.stream.config.policy == Policy::DownloadAll && !self.stream.complete(&self.character)) {
+    pub fn image_failed(&mut self, motion: u16, frame: u32) {
+        self.session.image_failed(motion, frame);
+    }
+
+    /// Decoded images to free, as JSON `[[motion, frame], ...]`.
+    pub fn images_to_drop(&mut self, keep: usize) -> String {
+        json!(self.session.images_to_drop(keep)).to_string()
+    }
+
+    /// Plays the frames due at `now_s` (catching up when the page draws slower than the
+    /// character): 0 nothing due, 1 a frame was played (its geometry is on the GPU; bind the
+    /// images `current_images` names), 2 a stall.
+    pub fn step(&mut self, now_s: f64) -> u8 {
+        if self.screen.is_none() {
             return 0;
         }
-        let fps = f64::from(self.engine.graph().motions.first().map_or(25.0, |m| m.fps)).max(1.0);
-        if let Some(last) = self.last_step {
-            if now_s - last < 1.0 / fps - 1e-4 {
-                return 0;
+        match self.session.step(now_s) {
+            Step::Idle | Step::Drew(0) => 0,
+            Step::Drew(_) => {
+                self.upload_geometry();
+                1
             }
+            Step::Stalled => 2,
         }
-        let t = self.engine.peek();
-        let ready = textures_ready && t.samples.iter().all(|s| self.stream.ready(&self.character, s.motion, s.frame));
-        if !ready {
-            if self.current.is_some() {
-                if !self.in_stall {
-                    self.stalls += 1;
-                    self.in_stall = true;
-                }
-                self.stall_s += self.last_step.map_or(0.0, |l| (now_s - l).min(1.0 / fps));
-                self.last_step = Some(now_s);
-            }
-            return 2;
-        }
-        let tick = self.engine.step();
-        for l in &self.engine.log()[self.logged..] {
-            let what = match &l.event {
-                Event::Requested { motion } => format!("requested {motion}"),
-                Event::TransitionStart { from, to, from_frame, to_frame, half_window } => format!("transition {from}->{to} {from_frame}->{to_frame} L={half_window}"),
-                Event::Arrived { motion } => format!("arrived {motion}"),
-                other => format!("{other:?}"),
-            };
-            self.log.push(format!("{now_s:.3} {what}"));
-            self.events.push((now_s, l.tick, l.event.clone()));
-        }
-        self.logged = self.engine.log().len();
-        self.in_stall = false;
-        self.frames_played += 1;
-        self.last_step = Some(self.last_step.map_or(now_s, |l| if now_s - l > 0.5 { now_s } else { l + 1.0 / fps }));
-        self.upload_geometry(&tick);
-        self.current = Some(tick);
-        1
     }
 
-    /// Whether another frame is already due at `now_s` (the page draws slower than the
-    /// character plays).
-    pub fn behind(&self, now_s: f64) -> bool {
-        let fps = f64::from(self.engine.graph().motions.first().map_or(25.0, |m| m.fps)).max(1.0);
-        self.last_step.is_some_and(|l| now_s - l >= 1.0 / fps - 1e-4)
-    }
-
-    fn positions(&mut self, motion: u16, frame: u32) -> Option<Vec<[f32; 3]>> {
-        let cf = u32::from(self.character.manifest.chunk_frames.max(1));
-        let chunk = frame / cf;
-        if !self.decoded.iter().any(|(k, _, _)| *k == (motion, chunk)) {
-            let (_, bytes) = self.stream.geometry_chunk(&self.character, motion, frame)?;
-            let d = self.character.decode_geometry(usize::from(motion), chunk as usize, bytes).ok()?;
-            if self.decoded.len() >= 8 {
-                self.decoded.remove(0);
-            }
-            self.decoded.push(((motion, chunk), d.positions, d.first_frame));
-        }
-        let (_, frames, first) = self.decoded.iter().find(|(k, _, _)| *k == (motion, chunk))?;
-        let p = frames.get(frame.checked_sub(*first)? as usize)?;
-        Some(p.chunks_exact(3).map(|v| [v[0], v[1], v[2]]).collect())
-    }
-
-    fn upload_geometry(&mut self, tick: &Tick) {
+    fn upload_geometry(&mut self) {
+        let Some(tick) = self.session.current().map(|f| f.tick.clone()) else { return };
         let mut streams = Vec::new();
         for s in &tick.samples {
-            if let Some(p) = self.positions(s.motion, s.frame) {
-                streams.push((frame_vertices(&self.character.topology, &p, s.placement), s.weight));
+            if let Some(p) = self.session.positions(s.motion, s.frame) {
+                let p: Vec<[f32; 3]> = p.chunks_exact(3).map(|v| [v[0], v[1], v[2]]).collect();
+                streams.push((frame_vertices(&self.session.character().topology, &p, s.placement), s.weight));
             }
         }
         let Some(screen) = &mut self.screen else { return };
@@ -417,10 +253,20 @@ impl WebPlayer {
         }
     }
 
-    /// The current frame's samples as `[[motion, frame, weight], ...]` (for texture uploads).
-    pub fn current(&self) -> String {
-        let samples = self.current.as_ref().map(|t| t.samples.iter().map(|s| Value::Arr(vec![num(s.motion), num(s.frame), num(s.weight)])).collect()).unwrap_or_default();
-        json(&Value::Arr(samples))
+    /// The images to bind for the frame played last, one per sample, as JSON
+    /// `[[motion, frame, level], ...]`; `null` to keep the images on the GPU.
+    pub fn current_images(&self) -> String {
+        self.session.current().and_then(|f| f.images.as_deref()).map_or_else(|| "null".to_string(), images_json)
+    }
+
+    /// Engine frames played so far.
+    pub fn frames_played(&self) -> f64 {
+        self.session.frames_played() as f64
+    }
+
+    /// Whether a frame has been played (the canvas shows the character).
+    pub fn playing(&self) -> bool {
+        self.session.current().is_some()
     }
 
     /// Copies a decoded image into texture slot 0 (frame a) or 1 (frame b).
@@ -471,72 +317,51 @@ impl WebPlayer {
 
     /// Asks for a motion at `now_s` (the page's clock, for the latency figures).
     pub fn request(&mut self, motion: u16, now_s: f64) {
-        self.requests.push((now_s, self.engine.tick()));
-        self.engine.request(motion);
+        self.session.request(motion, now_s);
     }
 
     pub fn set_parameter(&mut self, node: usize, value: f32) {
-        self.engine.set_parameter(node, value);
+        self.session.set_parameter(node, value);
     }
 
-    pub fn sequence(&mut self, motions: Vec<u16>) {
-        self.engine.sequence(&motions);
+    pub fn sequence(&mut self, motions: Vec<u16>, now_s: f64) {
+        self.session.sequence(&motions, now_s);
     }
 
     /// The current parameter of the node playing, or NaN.
     pub fn parameter(&self) -> f32 {
-        self.current.as_ref().and_then(|t| t.parameter).unwrap_or(f32::NAN)
+        self.session.current().and_then(|f| f.tick.parameter).unwrap_or(f32::NAN)
     }
 
     pub fn current_motion(&self) -> u16 {
-        self.engine.current_motion()
+        self.session.engine().current_motion()
     }
 
     /// Per motion, per chunk: the texture level held (-1: nothing), as JSON, for the buffer bars.
     pub fn buffer(&self) -> String {
-        let m = &self.character.manifest;
-        let cf = u32::from(m.chunk_frames.max(1));
-        let rows = m.motions.iter().enumerate().map(|(i, x)| Value::Arr((0..x.chunk_count(m.chunk_frames)).map(|c| {
-            let frame = c as u32 * cf;
-            let level = if self.stream.ready(&self.character, i as u16, frame) { self.stream.texture_level(&self.character, i as u16, frame).map_or(-1.0, f64::from) } else { -1.0 };
-            num(level)
-        }).collect())).collect();
-        json(&Value::Arr(rows))
+        json!(self.session.buffer().iter().map(|row| row.iter().map(|l| l.map_or(-1, i32::from)).collect::<Vec<i32>>()).collect::<Vec<_>>()).to_string()
     }
 
-    /// The same fields as `surfcast play --json` where the page can know them (the page adds
-    /// ttff_ms, fps and its fetch log).
-    /// `transition_latency_ms` is measured on the page's clock; `ideal_transition_latency_ms`
-    /// counts engine frames at the character's rate (what the same requests would wait with
-    /// every chunk in place).
-    pub fn stats(&self) -> String {
-        let st = &self.stream.stats;
-        let (m, t) = self.start_bytes;
-        let fps = f64::from(self.engine.graph().motions.first().map_or(25.0, |m| m.fps)).max(1.0);
-        let ideal_events: Vec<(f64, u64, Event)> = self.events.iter().map(|(_, k, e)| (*k as f64 / fps, *k, e.clone())).collect();
-        let ideal_requests: Vec<(f64, u64)> = self.requests.iter().map(|&(_, k)| (k as f64 / fps, k)).collect();
-        json(&Value::Obj(vec![
-            ("character", Value::Str(self.character.manifest.name.clone())),
-            ("backend", Value::Str(self.backend.clone())),
-            ("frames_played", num(self.frames_played as f64)),
-            ("stalls", num(self.stalls as f64)),
-            ("stall_ms", num(self.stall_s * 1000.0)),
-            ("requests", num(st.requests as f64)),
-            ("policy", Value::Str(if self.stream.config.policy == Policy::DownloadAll { "download-all" } else { "stream" }.into())),
-            ("bytes", Value::Obj(vec![("manifest", num(m as f64)), ("topology", num(t as f64)), ("geometry", num(st.geometry_bytes as f64)), ("texture", num(st.texture_bytes as f64)), ("total", num((m + t + st.geometry_bytes + st.texture_bytes) as f64))])),
-            ("transition_latency_ms", latency_json(&Latency::of(latencies(&self.events, &self.requests)))),
-            ("ideal_transition_latency_ms", latency_json(&Latency::of(latencies(&ideal_events, &ideal_requests)))),
-            ("peak_cache_bytes", num(st.peak_cache_bytes as f64)),
-            ("cache_bytes", num(self.stream.cached_bytes() as f64)),
-            ("buffered_s", num(self.stream.buffered_s(&self.character, &self.engine))),
-            ("refetches", num(st.refetches as f64)),
-            ("failures", num(st.failures as f64)),
-            ("evicted", num(st.evicted as f64)),
-            ("estimated_bytes_per_s", num(self.stream.estimate.bytes_per_s)),
-            ("texture_level_histogram", Value::Arr(st.texture_levels.iter().map(|&x| num(x as f64)).collect())),
-            ("current_motion", num(self.engine.current_motion())),
-            ("parameter", self.current.as_ref().and_then(|t| t.parameter).map_or(Value::Null, num)),
-            ("playback_log", Value::Arr(self.log.iter().map(|l| Value::Str(l.clone())).collect())),
-        ]))
+    /// The session's report at `now_s` (the fields of `surfcast play --json`; the page adds
+    /// its own ttff_ms, fps and fetch log), with the backend, the level drawn now and the
+    /// playback log.
+    pub fn stats(&self, now_s: f64) -> String {
+        let mut v = serde_json::to_value(self.session.report(now_s)).unwrap_or(Value::Null);
+        let log: Vec<String> = self.session.events().iter().map(|(t, _, e)| {
+            let what = match e {
+                Event::Requested { motion } => format!("requested {motion}"),
+                Event::TransitionStart { from, to, from_frame, to_frame, half_window } => format!("transition {from}->{to} {from_frame}->{to_frame} L={half_window}"),
+                Event::Arrived { motion } => format!("arrived {motion}"),
+                other => format!("{other:?}"),
+            };
+            format!("{t:.3} {what}")
+        }).collect();
+        let level = self.session.current().and_then(|f| f.levels.first().copied());
+        if let Value::Object(o) = &mut v {
+            o.insert("backend".into(), json!(self.backend));
+            o.insert("texture_level_drawn".into(), json!(level));
+            o.insert("playback_log".into(), json!(log));
+        }
+        v.to_string()
     }
 }

@@ -3,11 +3,10 @@
 //! and cancel fetches, and draw the engine's next frame if everything it needs is in (a stall
 //! otherwise).
 
-use std::sync::Arc;
-
 use serde::Serialize;
-use surfcast_client::engine::{Engine, Event, MotionGraph, latency};
-use surfcast_client::stream::{Character, Fetch, FetchEvent, Policy, Stream, StreamConfig};
+use surfcast_client::engine::{Event, MotionGraph};
+use surfcast_client::session::{Images, Session, Step};
+use surfcast_client::stream::{Fetch, FetchEvent, StreamConfig};
 use surfcast_protocol::{Limits, Manifest};
 use thiserror::Error;
 
@@ -49,55 +48,39 @@ pub struct SessionConfig {
     pub stream: StreamConfig,
 }
 
-#[derive(Debug, Clone, Default, Serialize, PartialEq)]
-pub struct Bytes {
-    pub manifest: u64,
-    pub topology: u64,
-    pub geometry: u64,
-    pub texture: u64,
-    pub total: u64,
+/// `surfcast play`'s report: the session's figures (the same struct as the web player's
+/// `stats()`) and the modelled link's settings.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Report {
+    #[serde(flatten)]
+    pub session: surfcast_client::session::Report,
+    pub bandwidth_bytes_per_s: f64,
+    pub rtt_ms: f64,
 }
 
-#[derive(Debug, Clone, Default, Serialize, PartialEq)]
-pub struct Latency {
-    pub count: usize,
-    pub mean: f64,
-    pub p95: f64,
-    pub max: f64,
-}
-
-impl From<latency::Latency> for Latency {
-    fn from(l: latency::Latency) -> Self {
-        Self { count: l.count, mean: l.mean, p95: l.p95, max: l.max }
+impl std::ops::Deref for Report {
+    type Target = surfcast_client::session::Report;
+    fn deref(&self) -> &Self::Target {
+        &self.session
     }
 }
 
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct Report {
-    pub character: String,
-    pub policy: &'static str,
-    pub duration_s: f64,
-    pub bandwidth_bytes_per_s: f64,
-    pub rtt_ms: f64,
-    /// First request to the first frame ready to draw.
-    pub ttff_ms: Option<f64>,
-    pub stalls: u64,
-    pub stall_ms: f64,
-    pub bytes: Bytes,
-    pub requests: u64,
-    pub peak_cache_bytes: u64,
-    pub frames_played: u64,
-    /// Request to the start of the transition that answers it.
-    pub transition_latency_ms: Latency,
-    /// The same input with every chunk in place (infinite bandwidth).
-    pub ideal_transition_latency_ms: Latency,
-    pub refetches: u64,
-    pub failures: u64,
-    pub evicted: u64,
-    /// The player's own estimate of the link's throughput at the end.
-    pub estimated_bytes_per_s: f64,
-    /// Frames drawn, by the texture level they were drawn with (0 = the best).
-    pub texture_level_histogram: Vec<u64>,
+impl Report {
+    /// The report as `surfcast play` prints it without `--json`.
+    pub fn summary(&self) -> String {
+        let mb = |b: u64| b as f64 / 1e6;
+        let mut out = format!("{} ({}) over {:.1} Mbit/s, {:.0} ms round trip, {:.0} s of play:\n", self.character, self.policy, self.bandwidth_bytes_per_s * 8.0 / 1e6, self.rtt_ms, self.duration_s);
+        match self.ttff_ms {
+            Some(t) => out += &format!("  first frame after {t:.0} ms\n"),
+            None => out += "  no frame could be drawn\n",
+        }
+        out += &format!("  {} frames played, {} stalls ({:.0} ms)\n", self.frames_played, self.stalls, self.stall_ms);
+        out += &format!("  {:.2} MB fetched in {} requests (geometry {:.2} MB, textures {:.2} MB); cache peak {:.1} MB\n", mb(self.bytes.total), self.requests, mb(self.bytes.geometry), mb(self.bytes.texture), mb(self.peak_cache_bytes));
+        let l = &self.transition_latency_ms;
+        out += &format!("  transition latency: mean {:.0} ms, p95 {:.0} ms, max {:.0} ms over {} requests (ideal mean {:.0} ms)\n", l.mean, l.p95, l.max, l.count, self.ideal_transition_latency_ms.mean);
+        out += &format!("  texture levels drawn (best first): {:?}; refetched {} bad chunks, {} failed fetches\n", self.texture_level_histogram, self.refetches, self.failures);
+        out
+    }
 }
 
 /// One drawn frame, for the playback log.
@@ -119,6 +102,31 @@ pub struct Logs {
     pub chunks: Vec<(f64, surfcast_client::stream::ChunkKey, u8)>,
     /// (time, seconds of playback in hand), once a second from the first frame.
     pub buffered: Vec<(f64, f64)>,
+}
+
+impl Logs {
+    /// The logs as JSON lines (`surfcast play --log`): `{"log": "fetch" | "engine" | "frame" |
+    /// "buffered", "t": seconds, ...}`.
+    pub fn to_json_lines(&self) -> String {
+        let mut out = String::new();
+        let mut line = |v: serde_json::Value| {
+            out.push_str(&v.to_string());
+            out.push('\n');
+        };
+        for f in &self.fetches {
+            line(serde_json::json!({ "log": "fetch", "t": f.t, "id": f.id, "event": f.event, "path": f.path, "start": f.start, "end": f.end, "detail": f.detail }));
+        }
+        for (t, e) in &self.events {
+            line(serde_json::json!({ "log": "engine", "t": t, "event": format!("{e:?}") }));
+        }
+        for f in &self.frames {
+            line(serde_json::json!({ "log": "frame", "t": f.t, "tick": f.tick, "samples": f.samples }));
+        }
+        for (t, s) in &self.buffered {
+            line(serde_json::json!({ "log": "buffered", "t": t, "seconds": s }));
+        }
+        out
+    }
 }
 
 const MANIFEST_ID: u64 = u64::MAX - 1;
@@ -209,46 +217,20 @@ pub fn parse_script(text: &str) -> Result<Vec<(f64, Action)>, PlayError> {
     Ok(out)
 }
 
-fn apply(engine: &mut Engine, graph: &MotionGraph, action: &Action) -> Result<(), PlayError> {
+/// The motion, node or motions an action names, checked against the graph.
+fn resolve(graph: &MotionGraph, action: &Action) -> Result<Resolved, PlayError> {
     let motion = |name: &str| graph.motion(name).ok_or_else(|| PlayError::Motion(name.into()));
-    match action {
-        Action::Request(m) => engine.request(motion(m)?),
-        Action::Parameter(node, v) => {
-            let i = graph.parametric.iter().position(|p| &p.name == node || &p.parameter == node).ok_or_else(|| PlayError::Motion(node.clone()))?;
-            engine.set_parameter(i, *v);
-        }
-        Action::Sequence(list) => {
-            let ids = list.iter().map(|m| motion(m)).collect::<Result<Vec<u16>, _>>()?;
-            engine.sequence(&ids);
-        }
-    }
-    Ok(())
+    Ok(match action {
+        Action::Request(m) => Resolved::Request(motion(m)?),
+        Action::Parameter(node, v) => Resolved::Parameter(graph.parametric.iter().position(|p| &p.name == node || &p.parameter == node).ok_or_else(|| PlayError::Motion(node.clone()))?, *v),
+        Action::Sequence(list) => Resolved::Sequence(list.iter().map(|m| motion(m)).collect::<Result<Vec<u16>, _>>()?),
+    })
 }
 
-/// The ideal: the same input with every frame available, one tick every 1/fps.
-fn ideal(graph: &Arc<MotionGraph>, actions: &[(f64, Action)], duration_s: f64, fps: f64) -> Result<Latency, PlayError> {
-    let mut e = Engine::new(graph.clone(), None);
-    let mut next = 0;
-    let mut requests = Vec::new();
-    let ticks = (duration_s * fps) as u64;
-    let mut seen = 0;
-    let mut events = Vec::new();
-    for k in 0..ticks {
-        let now = k as f64 / fps;
-        while next < actions.len() && actions[next].0 <= now {
-            if matches!(actions[next].1, Action::Request(_)) {
-                requests.push((now, e.tick()));
-            }
-            apply(&mut e, graph, &actions[next].1)?;
-            next += 1;
-        }
-        e.step();
-        for l in &e.log()[seen..] {
-            events.push((now, l.tick, l.event.clone()));
-        }
-        seen = e.log().len();
-    }
-    Ok(latency::Latency::of(latency::latencies(&events, &requests)).into())
+enum Resolved {
+    Request(u16),
+    Parameter(usize, f32),
+    Sequence(Vec<u16>),
 }
 
 /// Runs a session against `source`.
@@ -259,41 +241,29 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
     let (manifest_bytes, t) = fetch_whole(&mut link, MANIFEST_ID, "manifest.bin", 0.0, step, "manifest.bin")?;
     let manifest = Manifest::decode(&manifest_bytes, &limits).map_err(|e| PlayError::Load(format!("manifest.bin: {e}")))?;
     let (topology_bytes, boot_end) = fetch_whole(&mut link, TOPOLOGY_ID, &manifest.topology.path, t, step, &manifest.topology.path)?;
-    let character = Character::load(&manifest_bytes, &topology_bytes, limits).map_err(|e| PlayError::Load(e.to_string()))?;
-    let graph = Arc::new(MotionGraph::from_manifest(&character.manifest));
-    let fps = f64::from(character.manifest.motions.first().map_or(25.0, |m| m.fps)).max(1.0);
-    let mut engine = Engine::new(graph.clone(), None);
-    let mut stream = Stream::new(&character, config.stream.clone());
+    let session_config = surfcast_client::session::SessionConfig { stream: config.stream.clone(), images: Images::Immediate, ..Default::default() };
+    // The session starts at 0, when the manifest was asked for: its first frame counts the boot.
+    let mut session = Session::new(&manifest_bytes, &topology_bytes, session_config, 0.0).map_err(|e| PlayError::Load(e.to_string()))?;
+    let graph = session.graph().clone();
+    let fps = session.fps();
     let actions = match &config.input {
         Input::Script(a) => a.clone(),
         Input::Random { seed } => random_actions(&graph, *seed, config.duration_s),
     };
     // Names are checked before the session starts, not when first used.
-    {
-        let mut probe = Engine::new(graph.clone(), None);
-        for (_, a) in &actions {
-            apply(&mut probe, &graph, a)?;
-        }
-    }
-    let packs: Vec<String> = character.manifest.packs.iter().map(|p| p.path.clone()).collect();
+    let resolved = actions.iter().map(|(t, a)| resolve(&graph, a).map(|r| (*t, r))).collect::<Result<Vec<_>, _>>()?;
     let mut logs = Logs::default();
-    let mut ttff = None;
-    let (mut stalls, mut stall_ms, mut in_stall, mut frames_played) = (0u64, 0.0f64, false, 0u64);
-    let mut level_hist = vec![0u64; character.manifest.textures.levels.len().max(1)];
     let mut next_action = 0;
-    let mut requests: Vec<(f64, u64)> = Vec::new();
-    let mut events: Vec<(f64, u64, Event)> = Vec::new();
-    let mut seen = 0;
     let dt = 1.0 / fps;
     // The session runs `duration_s` from the first frame (input is timed from there too); a
     // character that never starts gives up after ten minutes of virtual time.
-    // Time runs on a grid of display frames (integers, so that input lands on the same frame
-    // as in the ideal run).
+    // Time runs on a grid of display frames (integers, so that input lands on engine frames).
     let mut frame_no: u64 = 0;
     let mut first_frame_no: Option<u64> = None;
     let ticks_per_session = (config.duration_s * fps).round() as u64;
+    let mut now;
     loop {
-        let now = boot_end + frame_no as f64 * dt;
+        now = boot_end + frame_no as f64 * dt;
         match first_frame_no {
             Some(f0) if frame_no >= f0 + ticks_per_session => break,
             None if frame_no as f64 * dt >= 600.0 => break,
@@ -302,100 +272,56 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
         for e in link.poll(now) {
             match e {
                 FetchEvent::Data { id, bytes, .. } => {
-                    for (key, level) in stream.on_data(&character, id, &bytes, &engine) {
+                    for (key, level) in session.on_data(id, &bytes) {
                         logs.chunks.push((now, key, level));
                     }
                 }
-                FetchEvent::Done { id, first_byte_s, .. } => stream.on_done(id, Ok(first_byte_s), now),
-                FetchEvent::Failed { id, .. } => stream.on_done(id, Err(()), now),
+                FetchEvent::Done { id, first_byte_s, .. } => session.on_done(id, Ok(first_byte_s), now),
+                FetchEvent::Failed { id, .. } => session.on_done(id, Err(()), now),
             }
         }
         if let Some(f0) = first_frame_no {
             let elapsed = (frame_no - f0) as f64 / fps;
-            while next_action < actions.len() && actions[next_action].0 <= elapsed {
-                if matches!(actions[next_action].1, Action::Request(_)) {
-                    requests.push((now, engine.tick()));
+            while next_action < resolved.len() && resolved[next_action].0 <= elapsed {
+                match &resolved[next_action].1 {
+                    Resolved::Request(m) => session.request(*m, now),
+                    Resolved::Parameter(node, v) => session.set_parameter(*node, *v),
+                    Resolved::Sequence(list) => session.sequence(list, now),
                 }
-                apply(&mut engine, &graph, &actions[next_action].1)?;
                 next_action += 1;
             }
         }
-        let plan = stream.plan(&character, &engine, now);
+        let plan = session.plan(now);
         for id in plan.cancel {
             link.cancel(id);
         }
         for req in plan.start {
-            let path = packs.get(usize::from(req.pack)).cloned().unwrap_or_default();
+            let path = session.pack_path(req.pack).to_string();
             link.start(req.id, &path, req.start, req.end);
         }
-        let tick = engine.peek();
-        let ready = match config.stream.policy {
-            Policy::DownloadAll if ttff.is_none() => stream.complete(&character),
-            _ => tick.samples.iter().all(|s| stream.ready(&character, s.motion, s.frame)),
-        };
-        if ready {
-            if ttff.is_none() {
-                ttff = Some(now * 1000.0);
+        let events_before = session.events().len();
+        if let Step::Drew(_) = session.step(now) {
+            if first_frame_no.is_none() {
                 first_frame_no = Some(frame_no);
             }
-            let tick = engine.step();
-            let samples: Vec<(u16, u32, f32, u8)> = tick.samples.iter().map(|s| (s.motion, s.frame, s.weight, stream.texture_level(&character, s.motion, s.frame).unwrap_or(0))).collect();
-            let best = samples.iter().max_by(|a, b| a.2.total_cmp(&b.2)).map_or(0, |s| usize::from(s.3));
-            if let Some(h) = level_hist.get_mut(best) {
-                *h += 1;
+            if let Some(f) = session.current() {
+                let samples = f.tick.samples.iter().zip(&f.levels).map(|(s, &l)| (s.motion, s.frame, s.weight, l)).collect();
+                logs.frames.push(PlayedFrame { t: now, tick: f.tick.tick, samples });
             }
-            logs.frames.push(PlayedFrame { t: now, tick: tick.tick, samples });
-            frames_played += 1;
-            in_stall = false;
-        } else if ttff.is_some() {
-            if !in_stall {
-                stalls += 1;
-                in_stall = true;
-            }
-            stall_ms += dt * 1000.0;
         }
         if let Some(f0) = first_frame_no {
             if (frame_no - f0) % (fps.round() as u64).max(1) == 0 {
-                logs.buffered.push((now, stream.buffered_s(&character, &engine)));
+                logs.buffered.push((now, session.buffered_s()));
             }
         }
-        for l in &engine.log()[seen..] {
-            events.push((now, l.tick, l.event.clone()));
-            logs.events.push((now, l.event.clone()));
-        }
-        seen = engine.log().len();
+        logs.events.extend(session.events()[events_before..].iter().map(|(t, _, e)| (*t, e.clone())));
         frame_no += 1;
     }
-    let latency = latency::Latency::of(latency::latencies(&events, &requests)).into();
-    let ideal = ideal(&graph, &actions, config.duration_s, fps)?;
     logs.fetches = std::mem::take(&mut link.log);
-    let st = &stream.stats;
-    let bytes = Bytes { manifest: manifest_bytes.len() as u64, topology: topology_bytes.len() as u64, geometry: st.geometry_bytes, texture: st.texture_bytes, total: manifest_bytes.len() as u64 + topology_bytes.len() as u64 + st.geometry_bytes + st.texture_bytes };
-    let report = Report {
-        character: character.manifest.name.clone(),
-        policy: match config.stream.policy {
-            Policy::Stream => "stream",
-            Policy::DownloadAll => "download-all",
-        },
-        duration_s: config.duration_s,
-        bandwidth_bytes_per_s: config.link.bytes_per_s,
-        rtt_ms: config.link.rtt_s * 1000.0,
-        ttff_ms: ttff,
-        stalls,
-        stall_ms,
-        bytes,
-        requests: st.requests + 2,
-        peak_cache_bytes: st.peak_cache_bytes,
-        frames_played,
-        transition_latency_ms: latency,
-        ideal_transition_latency_ms: ideal,
-        refetches: st.refetches,
-        failures: st.failures,
-        evicted: st.evicted,
-        estimated_bytes_per_s: stream.estimate.bytes_per_s,
-        texture_level_histogram: level_hist,
-    };
-    Ok((report, logs))
+    let mut report = session.report(now);
+    // The manifest and the topology were fetched here, before the session.
+    report.requests += 2;
+    Ok((Report { session: report, bandwidth_bytes_per_s: config.link.bytes_per_s, rtt_ms: config.link.rtt_s * 1000.0 }, logs))
 }
 
 #[cfg(test)]

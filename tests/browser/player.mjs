@@ -212,6 +212,37 @@ const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats();
   server.close();
 }
 
+// 7. A phone: a 390 px wide touch screen. The page fits its width, and a parameter changes by
+// tapping its slider (no keyboard), taking effect in the parametric node playing.
+{
+  const context = await browser.newContext({ viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true, deviceScaleFactor: 2 });
+  const page = await context.newPage();
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(e.message));
+  await page.goto(`${site}/?character=dan`);
+  await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 30000 });
+  const width = await page.evaluate(() => document.documentElement.scrollWidth);
+  const graph = await page.evaluate(() => window.surfcast.graph);
+  const node = graph.parametric[0];
+  const member = graph.motions[node.motions[0]].name;
+  await page.tap(`#motions button[data-motion="${node.motions[0]}"]`);
+  await page.waitForFunction(() => window.surfcast.stats().parameter !== null, null, { timeout: 15000 }).catch(() => {});
+  const before = (await stats(page)).parameter;
+  const slider = page.locator('#parameters input[type=range]').first();
+  await slider.scrollIntoViewIfNeeded();
+  const box = await slider.boundingBox();
+  await page.touchscreen.tap(box.x + box.width * 0.9, box.y + box.height / 2);
+  const target = node.min + 0.6 * (node.max - node.min);
+  await page.waitForFunction((t) => (window.surfcast.stats().parameter ?? -1) >= t, target, { timeout: 5000 }).catch(() => {});
+  const after = (await stats(page)).parameter;
+  await page.screenshot({ path: `${shots}/browser-phone.png`, fullPage: true });
+  check(width <= 390, 'on a 390 px phone the page fits its width', `${width} px wide`);
+  check(box.width >= 150 && box.height >= 20 && box.x >= 0 && box.x + box.width <= 390, 'each parameter has a slider big enough for a finger', `${box.width.toFixed(0)}x${box.height.toFixed(0)} at x ${box.x.toFixed(0)}`);
+  check(before !== null && after !== null && after >= target && after > before, `tapping the ${node.parameter} slider changes the parameter of ${member} by touch`, `${before} -> ${after} (wanted >= ${target.toFixed(2)})`);
+  check(errors.length === 0, 'no page errors on the phone', errors.join('; '));
+  await context.close();
+}
+
 await browser.close();
 
 // 5. The WebGPU path, with the flags that give headless Chromium a (software) WebGPU.

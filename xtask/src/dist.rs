@@ -63,17 +63,30 @@ fn compress(path: &Path) -> Result<(u64, u64, u64)> {
     Ok((data.len() as u64, gz.len() as u64, br.len() as u64))
 }
 
-/// The player's download per backend (surfcast.js, the wasm and its JS, brotli) in a built site.
+/// Whether a site file is one of the page's ES modules (part of the player's download).
+fn is_page_module(name: &Path) -> bool {
+    name.parent() == Some(Path::new("")) && name.extension().is_some_and(|e| e == "js")
+}
+
+/// The player's download per backend (the page's modules, the wasm and its JS, brotli) in a
+/// built site.
 pub fn player_bytes(site: &Path) -> Result<serde_json::Value> {
     let br = |p: PathBuf| -> Result<u64> {
         let mut name = p.into_os_string();
         name.push(".br");
         Ok(std::fs::metadata(&name).with_context(|| format!("{}", Path::new(&name).display()))?.len())
     };
+    let mut modules = 0;
+    for e in std::fs::read_dir(site).with_context(|| format!("reading {}", site.display()))? {
+        let p = e?.path();
+        if p.strip_prefix(site).is_ok_and(is_page_module) {
+            modules += br(p)?;
+        }
+    }
     let mut out = serde_json::Map::new();
     for backend in BACKENDS {
         let pkg = site.join("pkg").join(backend);
-        out.insert(backend.into(), (br(site.join("surfcast.js"))? + br(pkg.join("surfcast_client.js"))? + br(pkg.join("surfcast_client_bg.wasm"))?).into());
+        out.insert(backend.into(), (modules + br(pkg.join("surfcast_client.js"))? + br(pkg.join("surfcast_client_bg.wasm"))?).into());
     }
     Ok(out.into())
 }
@@ -102,12 +115,18 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
             run(Command::new(opt).args(["-Oz", "--strip-debug", "--strip-producers", "--enable-bulk-memory", "--enable-nontrapping-float-to-int", "--enable-sign-ext", "--enable-mutable-globals", "-o"]).arg(&bg).arg(&bg))?;
         }
     }
-    for f in ["index.html", "embed.html", "surfcast.js", "player.css"] {
-        std::fs::copy(root.join("static").join(f), site.join(f)).with_context(|| format!("copying static/{f}"))?;
+    // The page: every file of static/ (HTML, CSS and the ES modules).
+    let mut files = Vec::new();
+    let mut page: Vec<PathBuf> = std::fs::read_dir(root.join("static")).context("reading static/")?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.is_file()).collect();
+    page.sort();
+    for from in page {
+        let Some(name) = from.file_name() else { continue };
+        let to = site.join(name);
+        std::fs::copy(&from, &to).with_context(|| format!("copying {}", from.display()))?;
+        files.push(to);
     }
     let mut total = (0, 0, 0);
     let mut player = [0; BACKENDS.len()];
-    let mut files = vec![site.join("index.html"), site.join("embed.html"), site.join("surfcast.js"), site.join("player.css")];
     for backend in BACKENDS {
         files.push(site.join("pkg").join(backend).join("surfcast_client.js"));
         files.push(site.join("pkg").join(backend).join("surfcast_client_bg.wasm"));
@@ -119,14 +138,14 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
         if let Some(i) = BACKENDS.iter().position(|b| name.starts_with(Path::new("pkg").join(b))) {
             player[i] += br;
         }
-        if name == Path::new("surfcast.js") {
+        if is_page_module(name) {
             player.iter_mut().for_each(|p| *p += br);
         }
         eprintln!("  {:<40} {:>9} bytes, gzip {:>8}, brotli {:>8}", name.display(), raw, gz, br);
     }
     eprintln!("site files in {}: {} bytes, {} gzip, {} brotli", site.display(), total.0, total.1, total.2);
     for (backend, bytes) in BACKENDS.iter().zip(player) {
-        eprintln!("the player's download with {backend} (surfcast.js + wasm + its JS, brotli): {bytes} bytes (target: at most 700 KB)");
+        eprintln!("the player's download with {backend} (the page's modules + wasm + its JS, brotli): {bytes} bytes (target: at most 700 KB)");
     }
     Ok(())
 }

@@ -4,7 +4,7 @@
 use super::Event;
 
 /// A summary of latencies in milliseconds.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct Latency {
     pub count: usize,
     pub mean: f64,

@@ -57,6 +57,26 @@ impl Character {
         (g.origin, [0, 1, 2].map(|i| g.origin[i] + g.grid_max[i] as f32 * g.step))
     }
 
+    /// The chunk of a motion that holds `frame`.
+    pub fn chunk_of(&self, frame: u32) -> u32 {
+        frame / u32::from(self.manifest.chunk_frames.max(1))
+    }
+
+    /// Where `frame` lies in its chunk.
+    pub fn frame_in_chunk(&self, frame: u32) -> u32 {
+        frame % u32::from(self.manifest.chunk_frames.max(1))
+    }
+
+    /// The first frame of chunk `chunk`.
+    pub fn chunk_start(&self, chunk: u32) -> u32 {
+        chunk.saturating_mul(u32::from(self.manifest.chunk_frames.max(1)))
+    }
+
+    /// Display frames per second (the first motion's rate; bake gives every motion the same).
+    pub fn fps(&self) -> f64 {
+        f64::from(self.manifest.motions.first().map_or(25.0, |m| m.fps)).max(1.0)
+    }
+
     pub fn quantizer(&self) -> Quantizer {
         let g = &self.manifest.geometry;
         Quantizer { origin: g.origin, step: g.step, grid_max: g.grid_max }

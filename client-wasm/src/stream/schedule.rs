@@ -4,15 +4,22 @@
 //!
 //! Order (DESIGN.md, "The scheduler"): the continuation of the current motion up to a safety
 //! margin; then the first chunks after each reachable transition, likelier and sooner first;
-//! then the rest of the continuation up to the horizon; then deeper alternatives. Texture levels
-//! follow the measured bandwidth, as adaptive video players choose bitrates: the best level whose
-//! bitrate fits, the smallest one when the buffer runs low, upgrades when there is slack.
+//! then the rest of the continuation up to the horizon; then deeper alternatives ([`Priority`]).
+//!
+//! Texture levels are chosen as adaptive video players choose bitrates (throughput- and
+//! buffer-based, as dash.js and BOLA do), quality first: a missing chunk gets the best level
+//! whose bitrate the measured throughput sustains *and* whose bytes, behind everything already
+//! in flight, arrive before the chunk is drawn (so a short buffer degrades the level instead of
+//! stalling); a chunk already held is upgraded when the link has slack and the better level
+//! arrives while the chunk is still to be drawn (a loop's chunks are drawn again and again, so
+//! they are upgraded too). The first frame comes first: before any estimate, the smallest level.
 
 use std::collections::{BTreeMap, HashMap};
 
 use surfcast_protocol::manifest::ChunkRef;
 
 use super::character::Character;
+use super::chunk::DecodedGeometry;
 use crate::engine::Engine;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -96,8 +103,9 @@ struct Stored {
 }
 
 /// Throughput and latency from the player's own transfers. Throughput is what arrived while
-/// anything was in flight, over that busy time, in windows of half a second (so that several
-/// transfers sharing the link add up); exponentially weighted.
+/// bytes were flowing, over that busy time (round trips waiting for a first byte left out), in
+/// windows of half a second (so that several transfers sharing the link add up); exponentially
+/// weighted.
 #[derive(Debug, Clone, Copy)]
 pub struct Estimate {
     pub bytes_per_s: f64,
@@ -122,7 +130,9 @@ impl Estimate {
         }
         // A full window, or the link falling idle after a short burst (fast links finish a
         // whole plan in less than a window).
-        if self.window_busy_s >= 0.5 || (!busy && self.window_busy_s >= 0.05 && self.window_bytes > 0) {
+        // The first burst counts however short, so that a fast start is measured at all.
+        let burst = if self.samples == 0 { 0.0 } else { 0.05 };
+        if self.window_busy_s >= 0.5 || (!busy && self.window_busy_s > burst && self.window_bytes > 0) {
             let rate = self.window_bytes as f64 / self.window_busy_s;
             let a = if self.samples == 0 { 1.0 } else { 0.3 };
             self.bytes_per_s = self.bytes_per_s * (1.0 - a) + rate * a;
@@ -143,6 +153,17 @@ impl Estimate {
 
     pub fn known(&self) -> bool {
         self.samples > 0
+    }
+
+    /// The throughput now: the estimate, or before one, what the bytes flowing so far show.
+    pub fn rate_now(&self) -> Option<f64> {
+        if self.known() {
+            Some(self.bytes_per_s)
+        } else if self.window_busy_s >= 0.02 && self.window_bytes > 0 {
+            Some(self.window_bytes as f64 / self.window_busy_s)
+        } else {
+            None
+        }
     }
 }
 
@@ -167,6 +188,9 @@ pub struct Stream {
     level_bytes_per_frame: Vec<f64>,
     geometry_bytes_per_frame: f64,
     fps: f32,
+    /// Whether bytes flowed since the last plan (for the throughput estimate: time waiting for
+    /// a first byte is not the link's throughput).
+    busy: bool,
 }
 
 /// A fetch under way: the request and the bytes of its range received so far, of which the
@@ -176,16 +200,84 @@ struct InFlight {
     req: FetchRequest,
     received: Vec<u8>,
     handed: usize,
+    /// Fetched to replace a chunk held at a worse level.
+    upgrade: bool,
+    /// When each chunk is first drawn (seconds on the player's clock; infinite for upgrades).
+    deadlines: Vec<f64>,
+    /// Drawn for certain (the continuation), not only if the user acts.
+    certain: bool,
 }
 
-/// A chunk wanted now, with its place in the order.
+impl InFlight {
+    /// The transfer as the level choice sees it.
+    fn flight(&self) -> Flight {
+        let got = self.received.len() as f64;
+        let rest = ((self.req.end - self.req.start) as f64 - got).max(0.0);
+        let marks = self.req.chunks.iter().zip(&self.deadlines).skip(self.handed).map(|((_, _, r), &d)| (((r.offset + u64::from(r.length) - self.req.start) as f64 - got).max(0.0), d)).collect();
+        Flight { rest, marks, certain: self.certain }
+    }
+}
+
+/// A transfer under way (or about to start): bytes still to come and, for each chunk not yet
+/// whole, the bytes until it is and when it is first drawn.
+#[derive(Debug, Clone)]
+struct Flight {
+    rest: f64,
+    marks: Vec<(f64, f64)>,
+    certain: bool,
+}
+
+impl Flight {
+    /// Whether a chunk of this transfer drawn at `mine` goes before one drawn at `deadline`
+    /// (`certain` or not): the continuation before what a click might need, then the sooner.
+    fn before(&self, mine: f64, deadline: f64, certain: bool) -> bool {
+        (self.certain && !certain) || (self.certain == certain && mine < deadline)
+    }
+}
+
+/// Why a chunk is wanted, in fetch order (earlier variants first).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Priority {
+    /// The continuation within the margin: drawn next, certainly. Never evicted.
+    Imminent,
+    /// The first chunks after a transition a click could take, within half the horizon.
+    Alternative,
+    /// The rest of the continuation, up to the horizon.
+    Continuation,
+    /// Alternatives farther ahead.
+    Distant,
+}
+
+impl Priority {
+    fn certain(self) -> bool {
+        matches!(self, Priority::Imminent | Priority::Continuation)
+    }
+}
+
+/// A chunk wanted now, with its place in the order: first drawn in `ticks` display frames,
+/// last drawn (as things stand, within the horizon) in `last_ticks`.
 #[derive(Debug, Clone, Copy)]
 struct Want {
     key: ChunkKey,
-    level: u8,
-    class: u8,
+    priority: Priority,
     ticks: u32,
+    last_ticks: u32,
 }
+
+/// A chunk handed over by [`Stream::on_data`]: verified, and for geometry decoded (so the
+/// player need not decode it again).
+#[derive(Debug)]
+pub struct Arrival {
+    pub key: ChunkKey,
+    pub level: u8,
+    pub geometry: Option<DecodedGeometry>,
+}
+
+/// Share of the measured throughput the level choice counts on (the rest absorbs its error).
+const SAFE_SHARE: f64 = 0.7;
+/// Upgrade fetches in flight at once (each one chunk), so that a chunk that goes missing finds
+/// the link almost free.
+const MAX_UPGRADES: usize = 2;
 
 impl Stream {
     pub fn new(character: &Character, config: StreamConfig) -> Self {
@@ -202,8 +294,8 @@ impl Stream {
             })
             .collect();
         let geometry_bytes_per_frame = m.motions.iter().flat_map(|x| &x.geometry).map(|c| c.length as f64).sum::<f64>() / frames as f64;
-        let fps = m.motions.first().map_or(25.0, |x| x.fps.max(1.0));
-        Self { config, store: HashMap::new(), in_flight: BTreeMap::new(), retry_at: HashMap::new(), next_id: 1, cached: 0, estimate: Estimate::new(), stats: StreamStats { texture_levels: vec![0; levels], ..StreamStats::default() }, level_bytes_per_frame, geometry_bytes_per_frame, fps }
+        let fps = character.fps() as f32;
+        Self { config, store: HashMap::new(), in_flight: BTreeMap::new(), retry_at: HashMap::new(), next_id: 1, cached: 0, estimate: Estimate::new(), stats: StreamStats { texture_levels: vec![0; levels], ..StreamStats::default() }, level_bytes_per_frame, geometry_bytes_per_frame, fps, busy: false }
     }
 
     pub fn cached_bytes(&self) -> u64 {
@@ -214,16 +306,16 @@ impl Stream {
         self.in_flight.len()
     }
 
-    fn texture_key(c: &Character, motion: u16, frame: u32) -> ChunkKey {
+    pub fn texture_key(c: &Character, motion: u16, frame: u32) -> ChunkKey {
         if c.manifest.textures.per_frame {
-            ChunkKey { part: Part::Texture, motion, chunk: frame / u32::from(c.manifest.chunk_frames.max(1)) }
+            ChunkKey { part: Part::Texture, motion, chunk: c.chunk_of(frame) }
         } else {
             ChunkKey { part: Part::Texture, motion: SHARED, chunk: 0 }
         }
     }
 
-    fn geometry_key(c: &Character, motion: u16, frame: u32) -> ChunkKey {
-        ChunkKey { part: Part::Geometry, motion, chunk: frame / u32::from(c.manifest.chunk_frames.max(1)) }
+    pub fn geometry_key(c: &Character, motion: u16, frame: u32) -> ChunkKey {
+        ChunkKey { part: Part::Geometry, motion, chunk: c.chunk_of(frame) }
     }
 
     /// Whether frame `frame` of `motion` can be drawn: its geometry and a texture level are in.
@@ -235,7 +327,7 @@ impl Stream {
     /// will draw as things stand (up to the horizon) have their chunks in, at the character's
     /// rate.
     pub fn buffered_s(&self, c: &Character, engine: &Engine) -> f64 {
-        let horizon = (self.config.horizon_s * self.fps) as u32;
+        let horizon = self.frames_in(self.config.horizon_s);
         let mut certain: Vec<(u32, bool)> = engine.plan(horizon, 1).into_iter().filter(|n| n.likelihood >= 1.0).map(|n| (n.ticks_ahead, self.ready(c, n.motion, n.frame))).collect();
         certain.sort_unstable();
         let held = certain.iter().position(|&(_, ready)| !ready).map_or(horizon, |i| certain[i].0);
@@ -273,77 +365,155 @@ impl Stream {
         }
     }
 
-    /// The level for a texture chunk needed in `ticks` frames: the best whose bitrate fits the
-    /// bandwidth (with room for geometry and a margin), the smallest before any estimate or
-    /// when it is needed within the margin.
-    fn level_for(&self, ticks: u32, certain: bool, levels: usize) -> u8 {
+    /// The best level whose bitrate (with geometry) fits `share` of the throughput counted on.
+    fn sustainable_level(&self, levels: usize, share: f64) -> u8 {
+        let budget = self.safe_rate() * share;
+        (0..levels).find(|&l| (self.level_bytes_per_frame[l] + self.geometry_bytes_per_frame) * f64::from(self.fps) <= budget).unwrap_or(levels.max(1) - 1) as u8
+    }
+
+    /// Bytes per second the level choice counts on (before an estimate, what the bytes
+    /// flowing so far show; a guess of 1 MB/s before any byte, which only `eta` and `harms`
+    /// see, and they are consulted only with a measured rate).
+    fn safe_rate(&self) -> f64 {
+        (self.estimate.rate_now().unwrap_or(1e6) * SAFE_SHARE).max(1.0)
+    }
+
+    fn measured(&self) -> bool {
+        self.estimate.rate_now().is_some()
+    }
+
+    /// When the first `bytes` of a new transfer would be in, the link shared evenly with the
+    /// transfers `flights` (each takes its share until it is over).
+    fn eta(&self, flights: &[Flight], now: f64, bytes: f64) -> f64 {
+        now + self.estimate.rtt_s + (flights.iter().map(|f| f.rest.min(bytes)).sum::<f64>() + bytes) / self.safe_rate()
+    }
+
+    /// Whether a new transfer of `bytes`, first drawn at `deadline` (`certain` or not), would
+    /// make one under way that goes before it late: sharing the link delays it by up to `bytes`
+    /// at the rate. One already late (the frame due now, whose stall rules apply) is not counted.
+    fn harms(&self, flights: &[Flight], now: f64, bytes: f64, deadline: f64, certain: bool) -> bool {
+        let rate = self.safe_rate();
+        flights.iter().any(|f| {
+            f.marks.iter().filter(|&&(upto, due)| f.before(due, deadline, certain) && upto > 0.0 && due > now).any(|&(upto, due)| {
+                let eta = now + flights.iter().map(|g| g.rest.min(upto)).sum::<f64>() / rate;
+                eta + bytes.min(upto) / rate > due
+            })
+        })
+    }
+
+    fn bytes_at(c: &Character, key: ChunkKey, level: u8) -> u64 {
+        Self::chunk_ref(c, key, level).map_or(u64::MAX / 4, |r| u64::from(r.length))
+    }
+
+    /// Display frames in `seconds`.
+    fn frames_in(&self, seconds: f32) -> u32 {
+        (seconds * self.fps) as u32
+    }
+
+    fn deadline(&self, now: f64, ticks: u32) -> f64 {
+        now + f64::from(ticks) / f64::from(self.fps)
+    }
+
+    /// The level to fetch a missing chunk at, beside the transfers `flights`: the best the
+    /// throughput sustains whose bytes arrive before the chunk is drawn without making a
+    /// sooner transfer late; the smallest when none arrives in time, before any estimate, or
+    /// for the frame due now. None: wait, starting it now would make a sooner chunk late.
+    fn level_for_missing(&self, c: &Character, w: &Want, flights: &[Flight], now: f64) -> Option<u8> {
+        let levels = c.manifest.textures.levels.len();
         let smallest = (levels.max(1) - 1) as u8;
-        if self.config.policy == Policy::DownloadAll {
-            return 0;
+        let urgent = w.priority == Priority::Imminent && w.ticks == 0;
+        if self.config.policy == Policy::DownloadAll || !self.measured() {
+            return Some(if self.config.policy == Policy::DownloadAll || w.key.part == Part::Geometry { 0 } else { smallest });
         }
-        if !self.estimate.known() || (ticks as f32) < self.config.margin_s * self.fps {
-            return smallest;
+        let deadline = self.deadline(now, w.ticks);
+        let ok = |l: u8| {
+            let bytes = Self::bytes_at(c, w.key, l) as f64;
+            urgent || !self.harms(flights, now, bytes, deadline, w.priority.certain())
+        };
+        if w.key.part == Part::Geometry || levels <= 1 {
+            return ok(0).then_some(0);
         }
-        // Alternatives share the link with the continuation: budget them a smaller rate.
-        let share = if certain { 0.7 } else { 0.35 };
-        let budget = self.estimate.bytes_per_s * share;
-        for l in 0..levels {
-            let rate = (self.level_bytes_per_frame[l] + self.geometry_bytes_per_frame) * f64::from(self.fps);
-            if rate <= budget {
-                return l as u8;
-            }
+        let cap = self.sustainable_level(levels, if w.priority.certain() { 1.0 } else { 0.5 });
+        (cap..smallest).find(|&l| ok(l) && self.eta(flights, now, Self::bytes_at(c, w.key, l) as f64) <= deadline).or_else(|| ok(smallest).then_some(smallest))
+    }
+
+    /// The level to upgrade a held texture chunk to: the best that arrives before the chunk is
+    /// last drawn without making any transfer under way late, if better than the one held.
+    fn level_for_upgrade(&self, c: &Character, w: &Want, held: u8, flights: &[Flight], now: f64) -> Option<u8> {
+        if self.config.policy == Policy::DownloadAll || w.key.part == Part::Geometry || !self.estimate.known() || held == 0 {
+            return None;
         }
-        smallest
+        let last = self.deadline(now, w.last_ticks);
+        (0..held).find(|&l| {
+            let bytes = Self::bytes_at(c, w.key, l) as f64;
+            self.eta(flights, now, bytes) <= last && !self.harms(flights, now, bytes, f64::INFINITY, false)
+        })
     }
 
     /// The wanted chunks in fetch order.
     fn wants(&self, c: &Character, engine: &Engine) -> Vec<Want> {
-        let levels = c.manifest.textures.levels.len();
         if self.config.policy == Policy::DownloadAll {
-            return all_chunks(c).into_iter().enumerate().map(|(i, key)| Want { key, level: 0, class: 0, ticks: i as u32 }).collect();
+            return all_chunks(c).into_iter().enumerate().map(|(i, key)| Want { key, priority: Priority::Imminent, ticks: i as u32, last_ticks: i as u32 }).collect();
         }
-        let horizon = (self.config.horizon_s * self.fps) as u32;
-        let margin = (self.config.margin_s * self.fps) as u32;
+        let horizon = self.frames_in(self.config.horizon_s);
+        let margin = self.frames_in(self.config.margin_s);
         let window = u32::from(c.manifest.chunk_frames).max(8);
         let mut best: HashMap<ChunkKey, Want> = HashMap::new();
         for need in engine.plan(horizon, window) {
-            let class = match (need.likelihood >= 1.0, need.ticks_ahead <= margin) {
-                (true, true) => 0,
-                (false, _) if need.ticks_ahead <= horizon / 2 => 1,
-                (true, false) => 2,
-                (false, _) => 3,
+            let priority = match (need.likelihood >= 1.0, need.ticks_ahead <= margin) {
+                (true, true) => Priority::Imminent,
+                (false, _) if need.ticks_ahead <= horizon / 2 => Priority::Alternative,
+                (true, false) => Priority::Continuation,
+                (false, _) => Priority::Distant,
             };
             for key in [Self::geometry_key(c, need.motion, need.frame), Self::texture_key(c, need.motion, need.frame)] {
-                let level = if key.part == Part::Texture { self.level_for(need.ticks_ahead, need.likelihood >= 1.0, levels) } else { 0 };
-                let w = Want { key, level, class, ticks: need.ticks_ahead };
-                best.entry(key).and_modify(|b| {
-                    if (w.class, w.ticks) < (b.class, b.ticks) {
-                        *b = w;
-                    }
-                }).or_insert(w);
+                let w = Want { key, priority, ticks: need.ticks_ahead, last_ticks: need.ticks_ahead };
+                best.entry(key)
+                    .and_modify(|b| {
+                        let last = b.last_ticks.max(w.last_ticks);
+                        if (w.priority, w.ticks) < (b.priority, b.ticks) {
+                            *b = w;
+                        }
+                        b.last_ticks = last;
+                    })
+                    .or_insert(w);
             }
         }
         let mut v: Vec<Want> = best.into_values().collect();
-        v.sort_by_key(|w| (w.class, w.ticks, w.key));
+        v.sort_by_key(|w| (w.priority, w.ticks, w.key));
         v
     }
 
-    fn wanted_now(&self, w: &Want, now: f64) -> bool {
-        if let Some(s) = self.store.get(&w.key) {
-            // Held: fetch again only to upgrade a texture with time to spare.
-            if w.key.part == Part::Geometry || s.level <= w.level || w.class == 0 || self.in_flight.len() >= self.config.max_in_flight / 2 {
-                return false;
-            }
-        }
-        if self.retry_at.get(&w.key).is_some_and(|&(_, at)| at > now) {
-            return false;
-        }
-        !self.in_flight.values().any(|f| f.req.chunks.iter().any(|(k, _, _)| *k == w.key))
+    fn fetching(&self, key: ChunkKey) -> bool {
+        self.in_flight.values().any(|f| f.req.chunks.iter().any(|(k, _, _)| *k == key))
+    }
+
+    fn backing_off(&self, key: ChunkKey, now: f64) -> bool {
+        self.retry_at.get(&key).is_some_and(|&(_, at)| at > now)
+    }
+
+    /// Whether a missing chunk can start now.
+    fn startable(&self, w: &Want, now: f64) -> bool {
+        !self.store.contains_key(&w.key) && !self.backing_off(w.key, now) && !self.fetching(w.key)
+    }
+
+    fn start(&mut self, chunks: Vec<(ChunkKey, u8, ChunkRef)>, deadlines: Vec<f64>, certain: bool, upgrade: bool, plan: &mut Plan) -> Flight {
+        let (first, last) = (chunks[0].2, chunks[chunks.len() - 1].2);
+        let (start, end) = (first.offset, last.offset + u64::from(last.length));
+        let id = self.next_id;
+        self.next_id += 1;
+        let req = FetchRequest { id, pack: first.pack, start, end, chunks };
+        self.stats.requests += 1;
+        let f = InFlight { req: req.clone(), received: Vec::new(), handed: 0, upgrade, deadlines, certain };
+        let flight = f.flight();
+        self.in_flight.insert(id, f);
+        plan.start.push(req);
+        flight
     }
 
     /// What to start and cancel now.
     pub fn plan(&mut self, c: &Character, engine: &Engine, now: f64) -> Plan {
-        self.estimate.tick(now, !self.in_flight.is_empty());
+        self.estimate.tick(now, self.busy);
         let mut wants = self.wants(c, engine);
         let mut plan = Plan::default();
         // Cancel fetches whose chunks are no longer wanted at all.
@@ -356,41 +526,98 @@ impl Stream {
         }
         // While the frame due now is not in (the start, a stall), only its own chunks are
         // started, so that they have the whole link instead of sharing it with later ones.
-        let due = |w: &Want| w.class == 0 && w.ticks == 0;
-        if wants.iter().any(|w| due(w) && !self.store.contains_key(&w.key)) {
-            wants.retain(due);
+        let due = |w: &Want| w.priority == Priority::Imminent && w.ticks == 0;
+        // Once their last bytes are less than a round trip away, what plays next is asked for,
+        // so that its first byte comes as theirs end.
+        let stalled = wants.iter().any(|w| due(w) && !self.store.contains_key(&w.key));
+        if stalled {
+            let missing: Vec<ChunkKey> = wants.iter().filter(|w| due(w) && !self.store.contains_key(&w.key)).map(|w| w.key).collect();
+            let flights: Vec<&InFlight> = self.in_flight.values().filter(|f| f.req.chunks.iter().any(|(k, _, _)| missing.contains(k))).collect();
+            let all_coming = missing.iter().all(|k| self.fetching(*k));
+            let rest: f64 = flights.iter().map(|f| f.flight().rest).sum();
+            let tail = all_coming && self.estimate.rate_now().is_some_and(|r| rest / r <= 0.5 * self.estimate.rtt_s);
+            wants.retain(|w| due(w) || (tail && w.priority == Priority::Imminent));
         }
-        let mut i = 0;
-        while i < wants.len() && self.in_flight.len() < self.config.max_in_flight {
+        let mut flights: Vec<Flight> = self.in_flight.values().map(InFlight::flight).collect();
+        // Missing chunks first, in order.
+        let index: HashMap<ChunkKey, usize> = wants.iter().enumerate().map(|(i, w)| (w.key, i)).collect();
+        let mut taken: std::collections::HashSet<ChunkKey> = std::collections::HashSet::new();
+        let mut missing_left = false;
+        for i in 0..wants.len() {
             let w = wants[i];
-            i += 1;
-            if !self.wanted_now(&w, now) {
+            if taken.contains(&w.key) || !self.startable(&w, now) {
                 continue;
             }
-            let Some(first) = Self::chunk_ref(c, w.key, w.level).copied() else { continue };
-            let mut chunks = vec![(w.key, w.level, first)];
+            if self.in_flight.len() >= self.config.max_in_flight {
+                missing_left = true;
+                break;
+            }
+            // Until the link is measured, nothing speculative shares it with what plays next.
+            if !self.estimate.known() && !w.priority.certain() {
+                missing_left = true;
+                continue;
+            }
+            let Some(level) = self.level_for_missing(c, &w, &flights, now) else {
+                missing_left = true;
+                continue;
+            };
+            let Some(first) = Self::chunk_ref(c, w.key, level).copied() else { continue };
+            let first_deadline = self.deadline(now, w.ticks);
+            let mut chunks = vec![(w.key, level, first)];
+            let mut deadlines = vec![first_deadline];
             // The continuation in one range: the following chunks of the motion that are
-            // wanted too and lie next in the same pack.
-            if w.class != 1 && w.class != 3 {
-                while let Some(next) = wants.get(i).copied() {
-                    let Some((_, _, last)) = chunks.last() else { break };
-                    let fits = next.key.part == w.key.part && next.key.motion == w.key.motion && next.key.chunk == chunks.len() as u32 + w.key.chunk && next.level == w.level;
-                    let Some(r) = Self::chunk_ref(c, next.key, next.level) else { break };
-                    if !fits || r.pack != last.pack || r.offset != last.offset + u64::from(last.length) || r.offset + u64::from(r.length) - first.offset > self.config.max_range_bytes || !self.wanted_now(&next, now) {
+            // wanted for certain too, lie next in the same pack, and arrive in time at the
+            // same level without making a sooner transfer late.
+            if w.priority.certain() {
+                loop {
+                    let Some(&(last_key, _, last)) = chunks.last() else { break };
+                    let key = ChunkKey { chunk: last_key.chunk + 1, ..last_key };
+                    let Some(next) = index.get(&key).map(|&j| wants[j]) else { break };
+                    if !next.priority.certain() || taken.contains(&key) || !self.startable(&next, now) {
                         break;
                     }
-                    chunks.push((next.key, next.level, *r));
-                    i += 1;
+                    let Some(r) = Self::chunk_ref(c, key, level) else { break };
+                    let bytes = (r.offset + u64::from(r.length)).saturating_sub(first.offset);
+                    if r.pack != last.pack || r.offset != last.offset + u64::from(last.length) || bytes > self.config.max_range_bytes {
+                        break;
+                    }
+                    let deadline = self.deadline(now, next.ticks);
+                    if self.measured() && (self.eta(&flights, now, bytes as f64) > deadline || self.harms(&flights, now, bytes as f64, first_deadline, true)) {
+                        break;
+                    }
+                    chunks.push((key, level, *r));
+                    deadlines.push(deadline);
                 }
             }
-            let (start, end) = (first.offset, chunks.last().map_or(first.offset, |(_, _, r)| r.offset + u64::from(r.length)));
-            let id = self.next_id;
-            self.next_id += 1;
-            let req = FetchRequest { id, pack: first.pack, start, end, chunks };
-            self.stats.requests += 1;
-            self.in_flight.insert(id, InFlight { req: req.clone(), received: Vec::new(), handed: 0 });
-            plan.start.push(req);
+            taken.extend(chunks.iter().map(|(k, _, _)| *k));
+            flights.push(self.start(chunks, deadlines, w.priority.certain(), false, &mut plan));
         }
+        // Then upgrades of what is held, when the link has slack: one chunk each, soonest
+        // first, never more than a few at once.
+        if !stalled && !missing_left {
+            let mut upgrades = self.in_flight.values().filter(|f| f.upgrade).count();
+            for w in &wants {
+                if upgrades >= MAX_UPGRADES || self.in_flight.len() >= self.config.max_in_flight {
+                    break;
+                }
+                let Some(held) = self.store.get(&w.key).map(|s| s.level) else { continue };
+                if self.fetching(w.key) || self.backing_off(w.key, now) {
+                    continue;
+                }
+                let Some(level) = self.level_for_upgrade(c, w, held, &flights, now) else { continue };
+                let Some(r) = Self::chunk_ref(c, w.key, level).copied() else { continue };
+                // Never at the price of evicting something else.
+                let held_bytes = self.store.get(&w.key).map_or(0, |s| s.data.len() as u64);
+                if self.cached + u64::from(r.length) > self.config.memory_budget.saturating_add(held_bytes) {
+                    continue;
+                }
+                flights.push(self.start(vec![(w.key, level, r)], vec![f64::INFINITY], false, true, &mut plan));
+                upgrades += 1;
+            }
+        }
+        // The next interval counts as busy when a transfer is in its body (its first byte came);
+        // bytes arriving in the interval make it busy too (`on_data`).
+        self.busy = self.in_flight.values().any(|f| !f.received.is_empty());
         plan
     }
 
@@ -398,9 +625,11 @@ impl Stream {
     /// its last byte is in: verified and decoded before it is kept (a bad one is fetched
     /// again). Returns the chunks handed over now, with their texture level; bytes of a fetch
     /// that was cancelled or is over are ignored.
-    pub fn on_data(&mut self, c: &Character, id: u64, bytes: &[u8], engine: &Engine) -> Vec<(ChunkKey, u8)> {
+    pub fn on_data(&mut self, c: &Character, id: u64, bytes: &[u8], engine: &Engine) -> Vec<Arrival> {
         let Some(f) = self.in_flight.get_mut(&id) else { return Vec::new() };
         f.received.extend_from_slice(bytes);
+        self.estimate.arrived(bytes.len() as u64);
+        self.busy |= !bytes.is_empty();
         let mut whole = Vec::new();
         while let Some(&(key, level, r)) = f.req.chunks.get(f.handed) {
             let start = (r.offset - f.req.start) as usize;
@@ -411,24 +640,20 @@ impl Stream {
             whole.push((key, level, r, f.received[start..end].to_vec()));
             f.handed += 1;
         }
-        whole.into_iter().map(|(key, level, r, data)| {
-            self.take_chunk(c, key, level, &r, data, engine);
-            (key, level)
-        }).collect()
+        whole.into_iter().filter_map(|(key, level, r, data)| self.take_chunk(c, key, level, &r, data, engine)).collect()
     }
 
-    fn take_chunk(&mut self, c: &Character, key: ChunkKey, level: u8, r: &ChunkRef, bytes: Vec<u8>, engine: &Engine) {
-        let ok = match key.part {
-            Part::Geometry => c.decode_geometry(usize::from(key.motion), key.chunk as usize, &bytes).is_ok(),
-            Part::Texture => c.texture_images(r, usize::from(level), &bytes).is_ok(),
+    /// Verifies and decodes a chunk and keeps it (a better level held stays).
+    fn take_chunk(&mut self, c: &Character, key: ChunkKey, level: u8, r: &ChunkRef, bytes: Vec<u8>, engine: &Engine) -> Option<Arrival> {
+        let geometry = match key.part {
+            Part::Geometry => c.decode_geometry(usize::from(key.motion), key.chunk as usize, &bytes).map(Some),
+            Part::Texture => c.texture_images(r, usize::from(level), &bytes).map(|_| None),
         };
-        if !ok {
-            self.stats.refetches += 1;
-            self.retry_at.remove(&key);
-            return;
-        }
         self.retry_at.remove(&key);
-        self.estimate.arrived(bytes.len() as u64);
+        let Ok(geometry) = geometry else {
+            self.stats.refetches += 1;
+            return None;
+        };
         match key.part {
             Part::Geometry => self.stats.geometry_bytes += bytes.len() as u64,
             Part::Texture => {
@@ -438,6 +663,9 @@ impl Stream {
                 }
             }
         }
+        if self.store.get(&key).is_some_and(|s| s.level < level) {
+            return None;
+        }
         self.cached += bytes.len() as u64;
         if let Some(old) = self.store.insert(key, Stored { level, data: bytes }) {
             self.cached -= old.data.len() as u64;
@@ -446,6 +674,7 @@ impl Stream {
             self.evict(c, engine);
         }
         self.stats.peak_cache_bytes = self.stats.peak_cache_bytes.max(self.cached);
+        Some(Arrival { key, level, geometry })
     }
 
     /// Fetch `id` is over: all its bytes came (`Ok`, with the seconds it waited for its first
@@ -473,7 +702,7 @@ impl Stream {
     /// of the plan's. The continuation within the margin is never evicted.
     fn evict(&mut self, c: &Character, engine: &Engine) {
         let wants = self.wants(c, engine);
-        let rank: HashMap<ChunkKey, (u8, u32)> = wants.iter().map(|w| (w.key, (w.class, w.ticks))).collect();
+        let rank: HashMap<ChunkKey, (Priority, u32)> = wants.iter().map(|w| (w.key, (w.priority, w.ticks))).collect();
         let here = engine.current_motion();
         let graph = engine.graph();
         let distance = |m: u16| if m == SHARED { 0 } else { graph.path(here, m).map_or(u32::MAX, |p| p.len() as u32) };
@@ -481,8 +710,8 @@ impl Stream {
             .store
             .keys()
             .filter_map(|k| match rank.get(k) {
-                Some(&(0, _)) => None,
-                Some(&(class, ticks)) => Some((1, u32::from(class), ticks, *k)),
+                Some(&(Priority::Imminent, _)) => None,
+                Some(&(priority, ticks)) => Some((1, priority as u32, ticks, *k)),
                 None => Some((2, distance(k.motion), k.chunk, *k)),
             })
             .collect();
@@ -519,3 +748,6 @@ fn all_chunks(c: &Character) -> Vec<ChunkKey> {
     }
     v
 }
+
+#[cfg(test)]
+mod tests;

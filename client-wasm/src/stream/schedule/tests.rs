@@ -1,0 +1,178 @@
+//! The scheduler on a virtual clock, without HTTP: a session over the in-memory link.
+
+use std::sync::Arc;
+
+use super::*;
+use crate::engine::{Engine, MotionGraph};
+use crate::session::{Images, Session, SessionConfig};
+use crate::testing::{Baked, VirtualLink, dan, drive};
+
+fn session(config: StreamConfig) -> Session {
+    let b = dan();
+    Session::new(&b.manifest, &b.topology, SessionConfig { stream: config, images: Images::Immediate, ..SessionConfig::default() }, 0.0).expect("session")
+}
+
+/// Bytes per second that playing at `level` takes (textures and geometry), on average.
+fn rate(s: &Session, level: usize) -> f64 {
+    let st = s.stream();
+    (st.level_bytes_per_frame[level] + st.geometry_bytes_per_frame) * f64::from(st.fps)
+}
+
+fn link_for(b: &Baked, s: &Session, factor: f64, level: usize) -> VirtualLink {
+    let _ = b;
+    VirtualLink::new(rate(s, level) * factor, 0.05)
+}
+
+#[test]
+fn the_first_plan_asks_only_for_frame_zero_at_the_smallest_level() {
+    let b = dan();
+    let mut s = session(StreamConfig::default());
+    let plan = s.plan(0.0);
+    let smallest = (s.character().manifest.textures.levels.len() - 1) as u8;
+    let def = s.graph().default_motion;
+    assert_eq!(plan.start.len(), 2, "{:?}", plan.start);
+    for r in &plan.start {
+        assert_eq!(r.chunks.len(), 1);
+        let (key, level, _) = r.chunks[0];
+        assert_eq!((key.motion, key.chunk), (def, 0));
+        if key.part == Part::Texture {
+            assert_eq!(level, smallest);
+        }
+    }
+    let _ = b;
+}
+
+#[test]
+fn the_estimate_follows_the_links_throughput() {
+    let b = dan();
+    let mut s = session(StreamConfig::default());
+    let mut link = link_for(b, &s, 3.0, 0);
+    drive(&mut s, &mut link, b, 0.0, 15.0);
+    let (est, real) = (s.stream().estimate.bytes_per_s, link.bytes_per_s);
+    assert!(est > real * 0.5 && est < real * 1.2, "estimate {est:.0} B/s on a {real:.0} B/s link");
+}
+
+#[test]
+fn with_headroom_a_loop_shorter_than_the_margin_is_upgraded_to_the_best_level() {
+    let b = dan();
+    let mut s = session(StreamConfig::default());
+    let mut link = link_for(b, &s, 3.0, 0);
+    drive(&mut s, &mut link, b, 0.0, 30.0);
+    let c = s.character();
+    let here = s.engine().current_motion();
+    let m = &c.manifest.motions[usize::from(here)];
+    assert!(m.looping);
+    let frames = m.frames;
+    assert!(f64::from(frames) / c.fps() < 8.0);
+    for f in (0..frames).step_by(usize::from(c.manifest.chunk_frames)) {
+        assert_eq!(s.stream().texture_level(c, here, f), Some(0), "frame {f} of the loop");
+    }
+    let r = s.report(30.0);
+    assert_eq!(r.stalls, 0, "{r:?}");
+    let h = &r.texture_level_histogram;
+    assert!(h[0] as f64 >= 0.8 * r.frames_played as f64, "{h:?}");
+    // Upgrades: more texture chunks came than the loop has, some of them at other levels first.
+    assert!(r.texture_chunks_fetched.iter().skip(1).sum::<u64>() > 0, "{r:?}");
+}
+
+#[test]
+fn without_headroom_the_level_degrades_and_play_never_stalls() {
+    let b = dan();
+    let mut s = session(StreamConfig::default());
+    let smallest = s.character().manifest.textures.levels.len() - 1;
+    // A little more than the smallest level takes: the best level would not keep up.
+    let mut link = link_for(b, &s, 1.3, smallest);
+    assert!(link.bytes_per_s < rate(&s, 0));
+    let mut t = 0.0;
+    for k in 0..10 {
+        let names: Vec<u16> = (0..s.graph().motions.len() as u16).collect();
+        drive(&mut s, &mut link, b, t, t + 4.0);
+        t += 4.0;
+        s.request(names[(k * 3 + 1) % names.len()], t);
+    }
+    let r = s.report(t);
+    assert_eq!(r.stalls, 0, "{r:?}");
+    // Some frames at the smallest level, not all at the best: it degraded instead of stalling.
+    let h = &r.texture_level_histogram;
+    assert!(h[smallest] > 0 && h[0] < r.frames_played, "{h:?}");
+}
+
+#[test]
+fn consecutive_chunks_of_the_continuation_share_one_range() {
+    let b = dan();
+    let mut s = session(StreamConfig::default());
+    let mut link = link_for(b, &s, 4.0, 0);
+    drive(&mut s, &mut link, b, 0.0, 5.0);
+    let multi: Vec<&FetchRequest> = link.started.iter().map(|(_, r)| r).filter(|r| r.chunks.len() > 1).collect();
+    assert!(!multi.is_empty(), "no range held more than one chunk");
+    for r in multi {
+        let mut at = r.start;
+        for (key, level, c) in &r.chunks {
+            assert_eq!(c.offset, at, "chunks of one range lie next to each other");
+            assert_eq!((key.part, key.motion, *level), (r.chunks[0].0.part, r.chunks[0].0.motion, r.chunks[0].1));
+            at += u64::from(c.length);
+        }
+        assert_eq!(at, r.end);
+        assert!(r.end - r.start <= s.stream().config.max_range_bytes);
+    }
+}
+
+#[test]
+fn fetches_that_no_longer_lead_anywhere_wanted_are_cancelled() {
+    let b = dan();
+    let c = b.character();
+    let graph = Arc::new(MotionGraph::from_manifest(&c.manifest));
+    let mut stream = Stream::new(&c, StreamConfig::default());
+    let here = Engine::new(graph.clone(), None);
+    let started = stream.plan(&c, &here, 0.0).start;
+    assert!(!started.is_empty());
+    // The player is somewhere else now, far from what it asked for (no path back within the
+    // horizon would need frame 0 of the default motion first).
+    let elsewhere = (0..graph.motions.len() as u16).map(|m| Engine::new(graph.clone(), Some(m))).find(|e| {
+        let wanted: Vec<ChunkKey> = stream.wants(&c, e).into_iter().map(|w| w.key).collect();
+        started.iter().all(|r| r.chunks.iter().all(|(k, _, _)| !wanted.contains(k)))
+    });
+    let Some(elsewhere) = elsewhere else { panic!("every motion of dan leads back to frame 0 of the default one within the horizon") };
+    let plan = stream.plan(&c, &elsewhere, 0.1);
+    let mut cancelled = plan.cancel.clone();
+    cancelled.sort_unstable();
+    let mut ids: Vec<u64> = started.iter().map(|r| r.id).collect();
+    ids.sort_unstable();
+    assert_eq!(cancelled, ids);
+    assert_eq!(stream.stats.cancelled, ids.len() as u64);
+    // Bytes of a cancelled fetch are ignored.
+    let r = &started[0];
+    let bytes = &b.packs[usize::from(r.pack)][r.start as usize..r.end as usize];
+    assert!(stream.on_data(&c, r.id, bytes, &elsewhere).is_empty());
+}
+
+#[test]
+fn over_the_memory_budget_what_the_plan_does_not_reach_goes_first_and_the_imminent_stays() {
+    let b = dan();
+    let full = {
+        let mut s = session(StreamConfig::default());
+        let mut link = link_for(b, &s, 4.0, 0);
+        drive(&mut s, &mut link, b, 0.0, 20.0);
+        s.report(20.0).peak_cache_bytes
+    };
+    let budget = full / 3;
+    let mut s = session(StreamConfig { memory_budget: budget, ..StreamConfig::default() });
+    let mut link = link_for(b, &s, 4.0, 0);
+    let mut t = 0.0;
+    for m in [1u16, 2, 3, 0] {
+        drive(&mut s, &mut link, b, t, t + 5.0);
+        t += 5.0;
+        // What plays next is always held.
+        let c = s.character();
+        let e = s.engine();
+        let margin = (s.stream().config.margin_s * s.stream().fps) as u32;
+        for need in e.plan(margin, 1).into_iter().filter(|n| n.likelihood >= 1.0 && n.ticks_ahead <= margin / 2) {
+            assert!(s.stream().ready(c, need.motion, need.frame), "motion {} frame {} due in {} frames is not held", need.motion, need.frame, need.ticks_ahead);
+        }
+        s.request(m % s.graph().motions.len() as u16, t);
+    }
+    let r = s.report(t);
+    assert!(r.peak_cache_bytes <= budget + full / 10, "peak {} over the budget {budget}", r.peak_cache_bytes);
+    assert!(r.evicted > 0, "{r:?}");
+    assert_eq!(r.stalls, 0, "{r:?}");
+}

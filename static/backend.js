@@ -1,0 +1,35 @@
+// Which build of the player: WebGPU where the browser offers it (it hands our WGSL to the
+// browser as it is, so that build is small), WebGL2 otherwise. The page may insist with ?webgl
+// or ?webgpu. The choice and the download start as this module loads, before any character is
+// opened.
+
+async function chooseBackend() {
+  const q = new URLSearchParams(typeof location === 'undefined' ? '' : location.search);
+  if (q.has('webgl')) return 'webgl';
+  if (!navigator.gpu) return 'webgl';
+  if (q.has('webgpu')) return 'webgpu';
+  try {
+    return (await navigator.gpu.requestAdapter()) ? 'webgpu' : 'webgl';
+  } catch {
+    return 'webgl';
+  }
+}
+
+const booted = new Map();
+
+/** The wasm module of a build ('webgl' or 'webgpu'), loaded once: { backend, mod, memory }. */
+export function boot(backend) {
+  if (!booted.has(backend)) {
+    const dir = new URL(`./pkg/${backend}/`, import.meta.url);
+    booted.set(backend, import(new URL('surfcast_client.js', dir).href).then(async (mod) => {
+      const w = await mod.default({ module_or_path: new URL('surfcast_client_bg.wasm', dir) });
+      return { backend, mod, memory: w.memory };
+    }));
+  }
+  return booted.get(backend);
+}
+
+/** The build this browser gets. The site's own page chose already (its head starts the
+ * download); other pages choose here. */
+export const preferred = globalThis.surfcastBackend ?? chooseBackend();
+preferred.then(boot);

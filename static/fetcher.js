@@ -1,0 +1,69 @@
+// The network side of the player: the fetches the session plans, as fetch() with a byte range,
+// each response body handed over as it arrives.
+
+const now = () => performance.now() / 1000;
+
+export class Fetcher {
+  /**
+   * base: the character's folder (a URL ending in '/'); player: () => the WebPlayer now;
+   * onDone: called when a fetch is whole (its textures can start decoding).
+   */
+  constructor(base, player, onDone) {
+    this.base = base;
+    this.player = player;
+    this.onDone = onDone;
+    this.inflight = new Map();
+    this.log = [];
+    this.error = '';
+  }
+
+  /** Starts and cancels what the session asks for now. */
+  plan() {
+    const p = JSON.parse(this.player().plan(now()));
+    for (const id of p.cancel) {
+      this.inflight.get(id)?.abort();
+      this.inflight.delete(id);
+      this.log.push({ t: now(), id, event: 'cancel' });
+    }
+    for (const r of p.start) this.start(r);
+  }
+
+  /** Drops every fetch (the player is being replaced). */
+  abortAll() {
+    for (const c of this.inflight.values()) c.abort();
+    this.inflight.clear();
+  }
+
+  start(r) {
+    const controller = new AbortController();
+    const started = now();
+    const player = this.player();
+    this.inflight.set(r.id, controller);
+    this.log.push({ t: started, id: r.id, event: 'start', path: r.path, start: r.start, end: r.end });
+    (async () => {
+      let first = null;
+      try {
+        const res = await fetch(`${this.base}${r.path}`, { headers: { Range: `bytes=${r.start}-${r.end - 1}` }, signal: controller.signal });
+        if (res.status !== 206) throw new Error(`${r.path}: HTTP ${res.status}`);
+        const reader = res.body.getReader();
+        for (;;) {
+          const { done, value } = await reader.read();
+          if (done) break;
+          if (first === null) first = now() - started;
+          player.data(r.id, value);
+        }
+        this.inflight.delete(r.id);
+        this.log.push({ t: now(), id: r.id, event: 'done' });
+        player.done(r.id, true, now(), first ?? 0);
+        this.error = '';
+        this.onDone();
+      } catch (e) {
+        if (controller.signal.aborted) return;
+        this.inflight.delete(r.id);
+        this.error = `${e.message || e}; playing on with what is loaded`;
+        this.log.push({ t: now(), id: r.id, event: 'failed', detail: String(e.message || e) });
+        player.done(r.id, false, now(), 0);
+      }
+    })();
+  }
+}
