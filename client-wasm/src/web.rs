@@ -5,17 +5,73 @@
 //! byte ranges, createImageBitmap off the main thread, requestAnimationFrame and the DOM; they
 //! exchange small JSON messages and byte arrays.
 
-use serde_json::{Value, json};
+use serde::Serialize;
 use wasm_bindgen::prelude::*;
 
 use crate::engine::Event;
 use crate::render::{Camera, Renderer, frame_vertices};
-use crate::session::{ImageRef, Images, Session, SessionConfig, Step};
+use crate::session::{ImageRef, Images, Report, Session, SessionConfig, Step};
 use crate::stream::{Character, Policy, StreamConfig};
 use surfcast_protocol::Limits;
 
 fn js_err(e: impl std::fmt::Display) -> JsValue {
     JsValue::from_str(&e.to_string())
+}
+
+/// A message to the page (serde_json's serializer only: no `Value` in the build, which keeps it
+/// small).
+fn json(v: &impl Serialize) -> String {
+    serde_json::to_string(v).unwrap_or_default()
+}
+
+#[derive(Serialize)]
+struct GraphMsg<'a> {
+    name: &'a str,
+    fps: f64,
+    default: u16,
+    motions: Vec<MotionMsg<'a>>,
+    parametric: Vec<NodeMsg<'a>>,
+    levels: &'a [surfcast_protocol::manifest::TextureLevel],
+}
+
+#[derive(Serialize)]
+struct MotionMsg<'a> {
+    name: &'a str,
+    frames: u32,
+    #[serde(rename = "loop")]
+    looping: bool,
+}
+
+#[derive(Serialize)]
+struct NodeMsg<'a> {
+    name: &'a str,
+    parameter: &'a str,
+    min: f32,
+    max: f32,
+    motions: &'a [u16],
+}
+
+#[derive(Serialize)]
+struct FetchMsg<'a> {
+    id: u64,
+    path: &'a str,
+    start: u64,
+    end: u64,
+}
+
+#[derive(Serialize)]
+struct PlanMsg<'a> {
+    start: Vec<FetchMsg<'a>>,
+    cancel: Vec<u64>,
+}
+
+#[derive(Serialize)]
+struct StatsMsg<'a> {
+    #[serde(flatten)]
+    report: Report,
+    backend: &'a str,
+    texture_level_drawn: Option<u8>,
+    playback_log: Vec<String>,
 }
 
 /// The topology file a manifest names (the page fetches it before creating the player).
@@ -135,7 +191,7 @@ impl std::fmt::Debug for WebPlayer {
 }
 
 fn images_json(v: &[ImageRef]) -> String {
-    Value::Array(v.iter().map(|i| json!([i.motion, i.frame, i.level])).collect()).to_string()
+    json(&v.iter().map(|i| (i.motion, i.frame, i.level)).collect::<Vec<_>>())
 }
 
 #[wasm_bindgen]
@@ -164,24 +220,28 @@ impl WebPlayer {
     /// texture levels (size, displayed PSNR, bitrate).
     pub fn graph(&self) -> String {
         let g = self.session.graph();
-        let motions: Vec<Value> = g.motions.iter().map(|m| json!({ "name": m.name, "frames": m.frames, "loop": m.looping })).collect();
-        let nodes: Vec<Value> = g.parametric.iter().map(|p| json!({ "name": p.name, "parameter": p.parameter, "min": p.values[0], "max": p.values[p.values.len() - 1], "motions": p.motions })).collect();
-        let levels: Vec<Value> = self.session.character().manifest.textures.levels.iter().map(|l| json!({ "width": l.width, "height": l.height, "psnr_db": l.psnr_db, "bits_per_s": l.bits_per_s })).collect();
-        json!({ "name": self.session.character().manifest.name, "fps": self.session.fps(), "default": g.default_motion, "motions": motions, "parametric": nodes, "levels": levels }).to_string()
+        let m = &self.session.character().manifest;
+        json(&GraphMsg {
+            name: &m.name,
+            fps: self.session.fps(),
+            default: g.default_motion,
+            motions: g.motions.iter().map(|m| MotionMsg { name: &m.name, frames: m.frames, looping: m.looping }).collect(),
+            parametric: g.parametric.iter().map(|p| NodeMsg { name: &p.name, parameter: &p.parameter, min: p.values[0], max: p.values[p.values.len() - 1], motions: &p.motions }).collect(),
+            levels: &m.textures.levels,
+        })
     }
 
     /// Motions reachable now (a path exists from the current motion), as JSON indices.
     pub fn reachable(&self) -> String {
         let here = self.session.engine().current_motion();
         let g = self.session.graph();
-        json!((0..g.motions.len() as u16).filter(|&m| m != here && g.path(here, m).is_some()).collect::<Vec<u16>>()).to_string()
+        json(&(0..g.motions.len() as u16).filter(|&m| m != here && g.path(here, m).is_some()).collect::<Vec<u16>>())
     }
 
     /// The fetches to start and cancel now: `{"start":[{id,path,start,end}], "cancel":[id]}`.
     pub fn plan(&mut self, now_s: f64) -> String {
         let plan = self.session.plan(now_s);
-        let start: Vec<Value> = plan.start.iter().map(|r| json!({ "id": r.id, "path": self.session.pack_path(r.pack), "start": r.start, "end": r.end })).collect();
-        json!({ "start": start, "cancel": plan.cancel }).to_string()
+        json(&PlanMsg { start: plan.start.iter().map(|r| FetchMsg { id: r.id, path: self.session.pack_path(r.pack), start: r.start, end: r.end }).collect(), cancel: plan.cancel })
     }
 
     /// Bytes of fetch `id`, in order; each chunk is handed to the session when it is whole.
@@ -216,7 +276,7 @@ impl WebPlayer {
 
     /// Decoded images to free, as JSON `[[motion, frame], ...]`.
     pub fn images_to_drop(&mut self, keep: usize) -> String {
-        json!(self.session.images_to_drop(keep)).to_string()
+        json(&self.session.images_to_drop(keep))
     }
 
     /// Plays the frames due at `now_s` (catching up when the page draws slower than the
@@ -339,29 +399,31 @@ impl WebPlayer {
 
     /// Per motion, per chunk: the texture level held (-1: nothing), as JSON, for the buffer bars.
     pub fn buffer(&self) -> String {
-        json!(self.session.buffer().iter().map(|row| row.iter().map(|l| l.map_or(-1, i32::from)).collect::<Vec<i32>>()).collect::<Vec<_>>()).to_string()
+        json(&self.session.buffer().iter().map(|row| row.iter().map(|l| l.map_or(-1, i32::from)).collect::<Vec<i32>>()).collect::<Vec<_>>())
     }
 
     /// The session's report at `now_s` (the fields of `surfcast play --json`; the page adds
     /// its own ttff_ms, fps and fetch log), with the backend, the level drawn now and the
     /// playback log.
     pub fn stats(&self, now_s: f64) -> String {
-        let mut v = serde_json::to_value(self.session.report(now_s)).unwrap_or(Value::Null);
-        let log: Vec<String> = self.session.events().iter().map(|(t, _, e)| {
-            let what = match e {
-                Event::Requested { motion } => format!("requested {motion}"),
-                Event::TransitionStart { from, to, from_frame, to_frame, half_window } => format!("transition {from}->{to} {from_frame}->{to_frame} L={half_window}"),
-                Event::Arrived { motion } => format!("arrived {motion}"),
-                other => format!("{other:?}"),
-            };
-            format!("{t:.3} {what}")
-        }).collect();
-        let level = self.session.current().and_then(|f| f.levels.first().copied());
-        if let Value::Object(o) = &mut v {
-            o.insert("backend".into(), json!(self.backend));
-            o.insert("texture_level_drawn".into(), json!(level));
-            o.insert("playback_log".into(), json!(log));
-        }
-        v.to_string()
+        let playback_log = self
+            .session
+            .events()
+            .iter()
+            .map(|(t, _, e)| {
+                let what = match e {
+                    Event::Requested { motion } => format!("requested {motion}"),
+                    Event::TransitionStart { from, to, from_frame, to_frame, half_window } => format!("transition {from}->{to} {from_frame}->{to_frame} L={half_window}"),
+                    Event::Arrived { motion } => format!("arrived {motion}"),
+                    other => format!("{other:?}"),
+                };
+                // Milliseconds as "s.mmm", in integers: no fixed-precision float formatting in
+                // the build for one log line.
+                let ms = (t.max(0.0) * 1000.0).round() as u64;
+                format!("{}.{:03} {what}", ms / 1000, ms % 1000)
+            })
+            .collect();
+        let texture_level_drawn = self.session.current().and_then(|f| f.levels.first().copied());
+        json(&StatsMsg { report: self.session.report(now_s), backend: &self.backend, texture_level_drawn, playback_log })
     }
 }
