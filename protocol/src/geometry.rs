@@ -38,11 +38,14 @@ impl Traversal {
         let tris: Vec<[u32; 3]> = topology.position_triangles().filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]).collect();
         let mut adjacency: Vec<Vec<u32>> = vec![Vec::new(); n];
         let mut tris_of: Vec<Vec<u32>> = vec![Vec::new(); n];
+        // The triangles on each edge, in index order: what `find_parallelogram` looks across.
+        let mut edge_tris: std::collections::HashMap<(u32, u32), Vec<u32>> = std::collections::HashMap::with_capacity(tris.len() * 3 / 2);
         for (ti, t) in tris.iter().enumerate() {
             for k in 0..3 {
                 adjacency[t[k] as usize].push(t[(k + 1) % 3]);
                 adjacency[t[k] as usize].push(t[(k + 2) % 3]);
                 tris_of[t[k] as usize].push(ti as u32);
+                edge_tris.entry(edge(t[k], t[(k + 1) % 3])).or_default().push(ti as u32);
             }
         }
         for a in &mut adjacency {
@@ -78,7 +81,7 @@ impl Traversal {
                     refs.push(prev);
                 }
                 ref_start.push(refs.len() as u32);
-                parallelogram.push(find_parallelogram(v, &tris, &tris_of, &slot));
+                parallelogram.push(find_parallelogram(v, &tris, &tris_of, &edge_tris, &slot));
                 slot[vi] = order.len() as u32;
                 order.push(v);
                 for &u in &adjacency[vi] {
@@ -97,8 +100,16 @@ impl Traversal {
     }
 }
 
-/// A triangle (v, a, b) with a and b coded, and a coded c across the edge (a, b).
-fn find_parallelogram(v: u32, tris: &[[u32; 3]], tris_of: &[Vec<u32>], slot: &[u32]) -> [u32; 3] {
+/// An undirected edge's key.
+fn edge(a: u32, b: u32) -> (u32, u32) {
+    (a.min(b), a.max(b))
+}
+
+/// A triangle (v, a, b) with a and b coded, and a coded c across the edge (a, b): the first such
+/// in triangle order. The triangles across an edge come from the edge's own list (the same
+/// triangles, in the same order, as those of `a` that hold `b`), so that a vertex shared by many
+/// triangles (a fan) costs no more than its own triangles.
+fn find_parallelogram(v: u32, tris: &[[u32; 3]], tris_of: &[Vec<u32>], edge_tris: &std::collections::HashMap<(u32, u32), Vec<u32>>, slot: &[u32]) -> [u32; 3] {
     let coded = |x: u32| slot[x as usize] != NONE;
     for &ti in &tris_of[v as usize] {
         let t = tris[ti as usize];
@@ -107,9 +118,9 @@ fn find_parallelogram(v: u32, tris: &[[u32; 3]], tris_of: &[Vec<u32>], slot: &[u
         if !(coded(a) && coded(b)) {
             continue;
         }
-        for &tj in &tris_of[a as usize] {
+        for &tj in edge_tris.get(&edge(a, b)).map_or(&[][..], Vec::as_slice) {
             let s = tris[tj as usize];
-            if tj == ti || !s.contains(&b) {
+            if tj == ti {
                 continue;
             }
             if let Some(&c) = s.iter().find(|&&x| x != a && x != b)
@@ -359,10 +370,13 @@ pub fn decode(data: &[u8], trav: &Traversal, grid_max: [u32; 3], limits: &Limits
     let payload = &data[HEADER_BYTES..];
     // A coordinate costs at least one coded bit, which the adaptive model can make no cheaper
     // than about 0.022 bits: a payload this small cannot hold them (checked before allocating).
-    let values = usize::from(h.frames) * trav.positions() * 3;
-    if (payload.len() as u64) * 512 < values as u64 {
+    // In u64 and checked: on a 32-bit target the product of two limits can wrap in usize.
+    let values = u64::from(h.frames).checked_mul(trav.positions() as u64).and_then(|v| v.checked_mul(3)).ok_or(DecodeError::Invalid { what: "geometry chunk size", offset: 6 })?;
+    check_limit("decoded geometry values", values, limits.max_decoded_values)?;
+    if (payload.len() as u64) * 512 < values {
         return Err(DecodeError::Invalid { what: "geometry payload shorter than its frames", offset: HEADER_BYTES });
     }
+    let values = usize::try_from(values).map_err(|_| DecodeError::Invalid { what: "geometry chunk size", offset: 6 })?;
     let mut frames_data = vec![0i32; values];
     let mut coder = Decode(rangecoder::Decoder::new(payload, HEADER_BYTES)?);
     run(&mut coder, trav, usize::from(h.frames), &mut frames_data, grid_max)?;

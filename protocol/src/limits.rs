@@ -24,6 +24,8 @@ pub struct Limits {
     pub max_texture_side: u64,
     /// Largest chunk, in bytes.
     pub max_chunk_bytes: u64,
+    /// Most values (frames x positions x 3 coordinates) one geometry chunk may decode to.
+    pub max_decoded_values: u64,
 }
 
 impl Default for Limits {
@@ -39,6 +41,7 @@ impl Default for Limits {
             max_grid: 1 << 24,
             max_texture_side: 8192,
             max_chunk_bytes: 256 << 20,
+            max_decoded_values: 1 << 25,
         }
     }
 }

@@ -57,6 +57,9 @@ impl Topology {
             put_svarint(&mut out, (i64::from(p) - next_new) as i32);
             next_new = next_new.max(i64::from(p) + 1);
         }
+        if next_new != i64::from(self.positions) {
+            return Err(EncodeError::Invalid(format!("{} positions, but the vertices use {next_new}: every position must belong to a vertex", self.positions)));
+        }
         let mut prev = [0i32; 2];
         for uv in &self.uvs {
             for a in 0..2 {
@@ -124,6 +127,11 @@ impl Topology {
             }
             next_new = next_new.max(p + 1);
             position_of.push(p as u32);
+        }
+        // In order of first use, the vertices use positions 0..next_new: a count beyond that
+        // claims positions no vertex has (and would size every structure built on it).
+        if next_new != i64::from(positions) {
+            return Err(DecodeError::Invalid { what: "position count (positions no vertex uses)", offset: 8 });
         }
         let mut uvs = Vec::with_capacity(vertices as usize);
         let mut prev = [0i64; 2];
