@@ -1,7 +1,8 @@
 //! `cargo xtask bench play`: the headless player on dan, roxanne and ballet at the paper's
-//! scale, served by `surfcast serve`, over two modelled links (8 Mbit/s with 50 ms, 50 Mbit/s
-//! with 20 ms), a seeded 120 s random session each, streamed and downloaded whole (the paper's
-//! client), side by side in one run.
+//! scale, served by `surfcast serve`, over modelled links (3 Mbit/s with 100 ms, 8 with 50, 20
+//! with 30, 50 with 20), a seeded 120 s random session each, streamed; and downloaded whole (the
+//! paper's client) at 8 and 50 Mbit/s, side by side in one run. Each row gives the texture levels
+//! drawn and the displayed PSNR, the figures a visitor sees.
 
 use std::path::Path;
 use std::process::Command;
@@ -12,7 +13,10 @@ use serde_json::{Value, json};
 use crate::{output, serve};
 
 const PORT: u16 = 18092;
-const SEED: &str = "42";
+const SEED: &str = "7";
+/// (bandwidth, round trip, whether the download-all client runs there too).
+const LINKS: [(&str, &str, bool); 4] =
+    [("3mbit", "100ms", false), ("8mbit", "50ms", true), ("20mbit", "30ms", false), ("50mbit", "20ms", true)];
 
 /// The paper-scale characters baked into `target/bench/play/site` (again only when a capture
 /// changed).
@@ -46,13 +50,37 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<Value> {
     let result = (|| -> Result<Vec<Value>> {
         let mut rows = Vec::new();
         for preset in presets {
-            for (bandwidth, rtt) in [("8mbit", "50ms"), ("50mbit", "20ms")] {
-                for policy in ["stream", "download-all"] {
+            for (bandwidth, rtt, whole) in LINKS {
+                for policy in if whole { &["stream", "download-all"][..] } else { &["stream"][..] } {
                     let log = work.join("play").join(format!("{preset}-{bandwidth}-{policy}.log"));
-                    let text = output(Command::new(bin).args(["play", &format!("http://127.0.0.1:{PORT}/characters/{preset}/"), "--bandwidth", bandwidth, "--rtt", rtt, "--random", SEED, "--duration", "120s", "--policy", policy, "--json", "--log"]).arg(&log))?;
+                    let text = output(
+                        Command::new(bin)
+                            .args([
+                                "play",
+                                &format!("http://127.0.0.1:{PORT}/characters/{preset}/"),
+                                "--bandwidth",
+                                bandwidth,
+                                "--rtt",
+                                rtt,
+                                "--random",
+                                SEED,
+                                "--duration",
+                                "120s",
+                                "--policy",
+                                policy,
+                                "--json",
+                                "--log",
+                            ])
+                            .arg(&log),
+                    )?;
                     let r: Value = serde_json::from_str(&text).context("surfcast play --json")?;
                     // Seconds in hand over the session, from the log.
-                    let buffered: Vec<Value> = std::fs::read_to_string(&log)?.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()).filter(|v| v["log"] == "buffered").map(|v| json!([v["t"], v["seconds"]])).collect();
+                    let buffered: Vec<Value> = std::fs::read_to_string(&log)?
+                        .lines()
+                        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+                        .filter(|v| v["log"] == "buffered")
+                        .map(|v| json!([v["t"], v["seconds"]]))
+                        .collect();
                     rows.push(json!({ "character": preset, "bandwidth": bandwidth, "rtt": rtt, "policy": policy, "report": r, "buffered": buffered }));
                 }
             }
@@ -62,12 +90,29 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<Value> {
     drop(server);
     let rows = result?;
     println!("\nplayer benchmark: seeded 120 s random sessions (seed {SEED}), paper scale, surfcast play over a modelled link");
-    println!("{:<8} {:<7} {:<13} {:>9} {:>7} {:>9} {:>10} {:>10} {:>12} {:>12} {:>9}  levels", "char", "link", "policy", "ttff ms", "stalls", "stall ms", "MB", "peak MB", "trans mean", "ideal mean", "trans p95");
+    println!(
+        "{:<8} {:<7} {:<13} {:>9} {:>7} {:>9} {:>10} {:>10} {:>12} {:>12} {:>9} {:>6} {:>6} {:>8}  levels drawn",
+        "char",
+        "link",
+        "policy",
+        "ttff ms",
+        "stalls",
+        "stall ms",
+        "MB",
+        "peak MB",
+        "trans mean",
+        "ideal mean",
+        "trans p95",
+        "top %",
+        "2nd+ %",
+        "PSNR dB"
+    );
     let f = |v: &Value, k: &str| v.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
     for row in &rows {
         let r = &row["report"];
+        let (top, second) = level_shares(&r["texture_level_histogram"]);
         println!(
-            "{:<8} {:<7} {:<13} {:>9.0} {:>7} {:>9.0} {:>10.2} {:>10.2} {:>12.0} {:>12.0} {:>9.0}  {}",
+            "{:<8} {:<7} {:<13} {:>9.0} {:>7} {:>9.0} {:>10.2} {:>10.2} {:>12.0} {:>12.0} {:>9.0} {:>6.1} {:>6.1} {:>8.2}  {}",
             row["character"].as_str().unwrap_or(""),
             row["bandwidth"].as_str().unwrap_or(""),
             row["policy"].as_str().unwrap_or(""),
@@ -79,17 +124,34 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<Value> {
             f(&r["transition_latency_ms"], "mean"),
             f(&r["ideal_transition_latency_ms"], "mean"),
             f(&r["transition_latency_ms"], "p95"),
+            top,
+            second,
+            f(r, "displayed_texture_psnr_db"),
             r["texture_level_histogram"]
         );
     }
-    println!("targets: ttff <= 1000 ms at 8 Mbit/s, 0 stalls at 8 Mbit/s, ballet peak cache <= 256 MB; the ratio to download-all:");
+    println!(
+        "targets: 0 stalls on every link; ttff <= 400 ms at 8 Mbit/s; at 20 Mbit/s dan and roxanne >= 90% of frames at the top level, ballet >= 90% at the second or better; at 8 Mbit/s dan and roxanne >= 90% at the second or better and >= 50% at the top; ballet peak cache <= 256 MB; the ratio to download-all:"
+    );
     for preset in presets {
-        for bandwidth in ["8mbit", "50mbit"] {
-            let pick = |policy: &str| rows.iter().find(|r| r["character"] == *preset && r["bandwidth"] == bandwidth && r["policy"] == policy).map(|r| f(&r["report"], "ttff_ms"));
+        for (bandwidth, _, _) in LINKS.iter().filter(|l| l.2) {
+            let pick = |policy: &str| {
+                rows.iter()
+                    .find(|r| r["character"] == *preset && r["bandwidth"] == *bandwidth && r["policy"] == policy)
+                    .map(|r| f(&r["report"], "ttff_ms"))
+            };
             if let (Some(s), Some(d)) = (pick("stream"), pick("download-all")) {
                 println!("  {preset} {bandwidth}: ttff {s:.0} ms streamed vs {d:.0} ms downloading everything: {:.1}x sooner", d / s);
             }
         }
     }
     Ok(json!({ "seed": SEED, "session_s": 120, "characters": characters, "rows": rows }))
+}
+
+/// Percent of the frames drawn at the top level, and at the second level or better.
+pub fn level_shares(histogram: &Value) -> (f64, f64) {
+    let h: Vec<f64> = histogram.as_array().map(|a| a.iter().filter_map(Value::as_f64).collect()).unwrap_or_default();
+    let n: f64 = h.iter().sum::<f64>().max(1.0);
+    let top = h.first().copied().unwrap_or(0.0);
+    (100.0 * top / n, 100.0 * (top + h.get(1).copied().unwrap_or(0.0)) / n)
 }

@@ -15,21 +15,37 @@ fn f(v: &Value) -> f64 {
 }
 
 fn first_line(cmd: &mut Command) -> String {
-    cmd.output().ok().map(|o| {
-        let text = if o.stdout.is_empty() { o.stderr } else { o.stdout };
-        String::from_utf8_lossy(&text).lines().next().unwrap_or("").trim().to_string()
-    }).unwrap_or_else(|| "unknown".into())
+    cmd.output()
+        .ok()
+        .map(|o| {
+            let text = if o.stdout.is_empty() { o.stderr } else { o.stdout };
+            String::from_utf8_lossy(&text).lines().next().unwrap_or("").trim().to_string()
+        })
+        .unwrap_or_else(|| "unknown".into())
 }
 
 /// The machine the figures come from.
 pub fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|s| s.lines().find_map(|l| l.strip_prefix("model name").map(|v| v.trim_start_matches([' ', '\t', ':']).to_string()))).unwrap_or_else(|| "unknown CPU".into());
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| s.lines().find_map(|l| l.strip_prefix("model name").map(|v| v.trim_start_matches([' ', '\t', ':']).to_string())))
+        .unwrap_or_else(|| "unknown CPU".into());
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
-    let mem_gib = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| s.lines().find_map(|l| l.strip_prefix("MemTotal:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())).map_or(f64::NAN, |k| k / 1048576.0);
-    let os = std::fs::read_to_string("/etc/os-release").ok().and_then(|s| s.lines().find_map(|l| l.strip_prefix("PRETTY_NAME=").map(|v| v.trim_matches('"').to_string()))).unwrap_or_default();
+    let mem_gib = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            s.lines().find_map(|l| l.strip_prefix("MemTotal:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |k| k / 1048576.0);
+    let os = std::fs::read_to_string("/etc/os-release")
+        .ok()
+        .and_then(|s| s.lines().find_map(|l| l.strip_prefix("PRETTY_NAME=").map(|v| v.trim_matches('"').to_string())))
+        .unwrap_or_default();
     let kernel = first_line(Command::new("uname").arg("-r"));
     let rustc = first_line(Command::new("rustc").arg("--version"));
-    format!("{cpu}, {cores} cores available, {mem_gib:.1} GiB memory; {os}, Linux {kernel}; {rustc}. A shared machine: timings are medians where a part repeats them, and ratios are measured side by side in one run.")
+    format!(
+        "{cpu}, {cores} cores available, {mem_gib:.1} GiB memory; {os}, Linux {kernel}; {rustc}. A shared machine: timings are medians where a part repeats them, and ratios are measured side by side in one run."
+    )
 }
 
 struct Doc {
@@ -62,7 +78,8 @@ fn ms(v: &Value) -> String {
 pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Result<()> {
     std::fs::create_dir_all(dir)?;
     let get = |k: &str| r.get(k).with_context(|| format!("the report needs the {k} part"));
-    let (codec, graph, play, web, server, scale, extract) = (get("codec")?, get("graph")?, get("play")?, get("web")?, get("server")?, get("scale-out")?, get("extract")?);
+    let (codec, graph, play, web, server, scale, extract) =
+        (get("codec")?, get("graph")?, get("play")?, get("web")?, get("server")?, get("scale-out")?, get("extract")?);
     let quick = if ctx.quick { " --quick" } else { "" };
     let mut d = Doc { text: String::new() };
     d.line("# surfcast benchmark report");
@@ -75,7 +92,9 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     // Table 1.
     let web_rows = web["rows"].as_array().cloned().unwrap_or_default();
     let play_rows = play["rows"].as_array().cloned().unwrap_or_default();
-    let play_row = |c: &str, bw: &str, policy: &str| play_rows.iter().find(|x| x["character"] == c && x["bandwidth"] == bw && x["policy"] == policy).map(|x| x["report"].clone());
+    let play_row = |c: &str, bw: &str, policy: &str| {
+        play_rows.iter().find(|x| x["character"] == c && x["bandwidth"] == bw && x["policy"] == policy).map(|x| x["report"].clone())
+    };
     let web_row = |c: &str| web_rows.iter().find(|x| x["character"] == c).cloned();
     d.line("## Against the paper's Table 1");
     d.line("");
@@ -94,16 +113,42 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
         let s8 = play_row(c, "8mbit", "stream");
         let w = web_row(c);
         let mem = match (&s8, &w) {
-            (Some(s), Some(w)) => format!("{} MB of chunks held (headless, 8 Mbit/s); browser: {} MB JS heap + {} MB wasm", mb(f(&s["peak_cache_bytes"])), mb(f(&w["js_heap_bytes"])), mb(f(&w["wasm_memory_bytes"]))),
+            (Some(s), Some(w)) => format!(
+                "{} MB of chunks held (headless, 8 Mbit/s); browser: {} MB JS heap + {} MB wasm",
+                mb(f(&s["peak_cache_bytes"])),
+                mb(f(&w["js_heap_bytes"])),
+                mb(f(&w["wasm_memory_bytes"]))
+            ),
             (Some(s), None) => format!("{} MB of chunks held", mb(f(&s["peak_cache_bytes"]))),
             _ => "not measured".into(),
         };
         let load = match (&s8, &w) {
-            (Some(s), Some(w)) => format!("{} ms headless; {} ms in Chromium (median of {} cold loads, {}-{})", ms(&s["ttff_ms"]), ms(&w["ttff_8mbit_ms"]["median"]), w["ttff_8mbit_ms"]["runs"].as_array().map_or(0, Vec::len), ms(&w["ttff_8mbit_ms"]["min"]), ms(&w["ttff_8mbit_ms"]["max"])),
+            (Some(s), Some(w)) => format!(
+                "{} ms headless; {} ms in Chromium (median of {} cold loads, {}-{})",
+                ms(&s["ttff_ms"]),
+                ms(&w["ttff_8mbit_ms"]["median"]),
+                w["ttff_8mbit_ms"]["runs"].as_array().map_or(0, Vec::len),
+                ms(&w["ttff_8mbit_ms"]["min"]),
+                ms(&w["ttff_8mbit_ms"]["max"])
+            ),
             (Some(s), None) => format!("{} ms headless", ms(&s["ttff_ms"])),
             _ => "not measured".into(),
         };
-        rows.push(vec![c.to_string(), format!("{}", i["motions"].as_array().map_or(0, Vec::len)), format!("{}", i["frames"]), format!("{}", i["triangles"]), format!("{} geometry + {} textures (all levels) = {} MB; paper: {}", mb(f(&b["geometry"])), mb(tex), mb(f(&b["total"])), paper_data(c)), format!("{mem}; paper: 220 MB to 1.7 GB"), format!("first frame {load} at 8 Mbit/s, 50 ms; paper: {}", paper_load(c))]);
+        rows.push(vec![
+            c.to_string(),
+            format!("{}", i["motions"].as_array().map_or(0, Vec::len)),
+            format!("{}", i["frames"]),
+            format!("{}", i["triangles"]),
+            format!(
+                "{} geometry + {} textures (all levels) = {} MB; paper: {}",
+                mb(f(&b["geometry"])),
+                mb(tex),
+                mb(f(&b["total"])),
+                paper_data(c)
+            ),
+            format!("{mem}; paper: 220 MB to 1.7 GB"),
+            format!("first frame {load} at 8 Mbit/s, 50 ms; paper: {}", paper_load(c)),
+        ]);
     }
     d.table(&["character", "motions", "frames", "triangles", "processed data", "runtime memory", "load time"], &rows);
 
@@ -119,29 +164,111 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
             let set = f(&play["characters"][*c]["bytes"]["total"]);
             let w = web_row(c);
             let key = if bw == "8mbit" { "ttff_8mbit_ms" } else { "ttff_50mbit_ms" };
-            let browser = w.as_ref().map_or("-".into(), |w| format!("{} ({}-{})", ms(&w[key]["median"]), ms(&w[key]["min"]), ms(&w[key]["max"])));
-            let browser_all = w.as_ref().and_then(|w| w["download_all"][bw]["ttff_ms"].as_f64()).map_or("-".into(), |x| format!("{:.1} s", x / 1000.0));
+            let browser =
+                w.as_ref().map_or("-".into(), |w| format!("{} ({}-{})", ms(&w[key]["median"]), ms(&w[key]["min"]), ms(&w[key]["max"])));
+            let browser_all =
+                w.as_ref().and_then(|w| w["download_all"][bw]["ttff_ms"].as_f64()).map_or("-".into(), |x| format!("{:.1} s", x / 1000.0));
             let stalls = if bw == "8mbit" { w.as_ref().map_or("-".into(), |w| format!("{}", w["stalls"])) } else { "-".into() };
-            rows.push(vec![c.to_string(), format!("{bw}, {rtt}"), ms(&s["ttff_ms"]), format!("{:.1} s", f(&a["ttff_ms"]) / 1000.0), format!("{:.0}x", f(&a["ttff_ms"]) / f(&s["ttff_ms"])), format!("{}", s["stalls"]), browser, browser_all, stalls, format!("{} of {} ({:.0}%)", mb(f(&s["bytes"]["total"])), mb(set), 100.0 * f(&s["bytes"]["total"]) / set), format!("{:.0} / {:.0}", f(&s["transition_latency_ms"]["mean"]), f(&s["ideal_transition_latency_ms"]["mean"]))]);
+            rows.push(vec![
+                c.to_string(),
+                format!("{bw}, {rtt}"),
+                ms(&s["ttff_ms"]),
+                format!("{:.1} s", f(&a["ttff_ms"]) / 1000.0),
+                format!("{:.0}x", f(&a["ttff_ms"]) / f(&s["ttff_ms"])),
+                format!("{}", s["stalls"]),
+                browser,
+                browser_all,
+                stalls,
+                format!("{} of {} ({:.0}%)", mb(f(&s["bytes"]["total"])), mb(set), 100.0 * f(&s["bytes"]["total"]) / set),
+                format!("{:.0} / {:.0}", f(&s["transition_latency_ms"]["mean"]), f(&s["ideal_transition_latency_ms"]["mean"])),
+            ]);
         }
     }
-    d.table(&["character", "link", "headless first frame, ms", "download-all", "sooner", "headless stalls", "Chromium first frame, ms", "Chromium download-all", "Chromium stalls", "MB fetched of the set (120 s)", "transition latency mean / ideal, ms"], &rows);
+    d.table(
+        &[
+            "character",
+            "link",
+            "headless first frame, ms",
+            "download-all",
+            "sooner",
+            "headless stalls",
+            "Chromium first frame, ms",
+            "Chromium download-all",
+            "Chromium stalls",
+            "MB fetched of the set (120 s)",
+            "transition latency mean / ideal, ms",
+        ],
+        &rows,
+    );
     d.line("Targets: first frame at most 1000 ms headless and 1500 ms in Chromium (player download included) at 8 Mbit/s; no stalls. Chromium's download-all is measured for the characters the part names (ballet's 520 MB would take nine minutes at 8 Mbit/s; its headless figure stands).");
     d.line("");
+    // What a visitor sees: the texture levels drawn and their displayed quality.
+    d.line("### Texture quality drawn");
+    d.line("");
+    d.line("Frames drawn by texture level (best first) and the mean displayed PSNR (each level's `psnr_db` from the manifest: its images scaled up to the capture's size against the capture), over the same seeded 120 s sessions (headless) and the scripted Chromium session at 8 Mbit/s (part `web`).");
+    d.line("");
+    let mut rows = Vec::new();
+    for c in &chars {
+        for row in play_rows.iter().filter(|x| x["character"] == c.to_string() && x["policy"] == "stream") {
+            let r = &row["report"];
+            let (top, second) = crate::bench_play::level_shares(&r["texture_level_histogram"]);
+            rows.push(vec![
+                c.to_string(),
+                format!("{}, {}", row["bandwidth"].as_str().unwrap_or(""), row["rtt"].as_str().unwrap_or("")),
+                "headless".into(),
+                r["texture_level_histogram"].to_string(),
+                format!("{top:.0}%"),
+                format!("{second:.0}%"),
+                format!("{:.2}", f(&r["displayed_texture_psnr_db"])),
+                format!("{}", r["stalls"]),
+            ]);
+        }
+        if let Some(w) = web_row(c) {
+            let (top, second) = crate::bench_play::level_shares(&w["texture_level_histogram"]);
+            rows.push(vec![
+                c.to_string(),
+                "8mbit, 50ms".into(),
+                "Chromium".into(),
+                w["texture_level_histogram"].to_string(),
+                format!("{top:.0}%"),
+                format!("{second:.0}%"),
+                format!("{:.2}", f(&w["displayed_texture_psnr_db"])),
+                format!("{}", w["stalls"]),
+            ]);
+        }
+    }
+    d.table(
+        &["character", "link", "player", "frames drawn by level", "top level", "second or better", "displayed PSNR, dB", "stalls"],
+        &rows,
+    );
+    d.line("Targets: at 20 Mbit/s dan and roxanne at least 90% at the top level and ballet 90% at the second or better; at 8 Mbit/s dan and roxanne 90% at the second or better and 50% at the top; no stalls on any link.");
+    d.line("");
     let bytes = &web["player_download_bytes"];
-    d.line(format!("The player's own download (surfcast.js, wasm and its JS, brotli): {} bytes with WebGL2, {} bytes with WebGPU (target: at most 700 KB).", bytes["webgl"], bytes["webgpu"]));
+    d.line(format!("The player's own download (the page's modules, wasm and its JS, brotli): {} bytes with WebGL2, {} bytes with WebGPU (target: at most 700 KB).", bytes["webgl"], bytes["webgpu"]));
     d.line("");
     let mut series: Vec<Series> = Vec::new();
     for c in &chars {
         if let Some(row) = play_rows.iter().find(|x| x["character"] == *c && x["bandwidth"] == "8mbit" && x["policy"] == "stream") {
             let t0 = row["buffered"][0][0].as_f64().unwrap_or(0.0);
-            series.push((format!("{c} (headless)"), row["buffered"].as_array().into_iter().flatten().map(|p| (f(&p[0]) - t0, f(&p[1]))).collect()));
+            series.push((
+                format!("{c} (headless)"),
+                row["buffered"].as_array().into_iter().flatten().map(|p| (f(&p[0]) - t0, f(&p[1]))).collect(),
+            ));
         }
         if let Some(w) = web_row(c) {
-            series.push((format!("{c} (Chromium)"), w["buffered_s_series"].as_array().into_iter().flatten().map(|p| (f(&p[0]), f(&p[1]))).collect()));
+            series.push((
+                format!("{c} (Chromium)"),
+                w["buffered_s_series"].as_array().into_iter().flatten().map(|p| (f(&p[0]), f(&p[1]))).collect(),
+            ));
         }
     }
-    plot::lines(&dir.join("buffered.png"), "Seconds of playback in hand, 8 Mbit/s 50 ms, seeded random sessions", "seconds since the first frame", "buffered seconds", &series)?;
+    plot::lines(
+        &dir.join("buffered.png"),
+        "Seconds of playback in hand, 8 Mbit/s 50 ms, seeded random sessions",
+        "seconds since the first frame",
+        "buffered seconds",
+        &series,
+    )?;
     d.line("![buffered seconds over a session](buffered.png)");
     d.line("");
 
@@ -151,9 +278,26 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line("Part `codec`: dan at paper scale baked with `--max-error-mm B` and read back with `surfcast inspect --json --capture` (bits per vertex per frame, the largest and RMS error against the capture).");
     d.line("");
     let curve = codec["geometry_curve"].as_array().cloned().unwrap_or_default();
-    let rows: Vec<Vec<String>> = curve.iter().map(|p| vec![format!("{}", p["bound_mm"]), format!("{:.2}", f(&p["bpvf"])), format!("{:.3}", f(&p["max_error_mm"])), format!("{:.3}", f(&p["rms_error_mm"])), mb(f(&p["bytes"]))]).collect();
+    let rows: Vec<Vec<String>> = curve
+        .iter()
+        .map(|p| {
+            vec![
+                format!("{}", p["bound_mm"]),
+                format!("{:.2}", f(&p["bpvf"])),
+                format!("{:.3}", f(&p["max_error_mm"])),
+                format!("{:.3}", f(&p["rms_error_mm"])),
+                mb(f(&p["bytes"])),
+            ]
+        })
+        .collect();
     d.table(&["error bound, mm", "bits/vertex/frame", "max error, mm", "RMS error, mm", "geometry MB"], &rows);
-    plot::lines(&dir.join("geometry.png"), "Geometry rate against the error bound (dan, paper scale)", "error bound (mm)", "bits per vertex per frame", &[("dan".into(), curve.iter().map(|p| (f(&p["bound_mm"]), f(&p["bpvf"]))).collect())])?;
+    plot::lines(
+        &dir.join("geometry.png"),
+        "Geometry rate against the error bound (dan, paper scale)",
+        "error bound (mm)",
+        "bits per vertex per frame",
+        &[("dan".into(), curve.iter().map(|p| (f(&p["bound_mm"]), f(&p["bpvf"]))).collect())],
+    )?;
     d.line("![bits per vertex per frame against the error bound](geometry.png)");
     d.line("");
     let mut rows = Vec::new();
@@ -168,14 +312,32 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     // Textures.
     d.line("## Textures");
     d.line("");
-    d.line("Part `codec`: dan at paper scale, default bake; PSNR of each level against the capture's textures (mean, and the worst frame).");
+    d.line(
+        "Part `codec`: dan at paper scale, default bake; PSNR of each level against the capture's textures (mean, and the worst frame).",
+    );
     d.line("");
     let levels = codec["textures"]["levels"].as_array().cloned().unwrap_or_default();
-    let rows: Vec<Vec<String>> = levels.iter().map(|l| vec![format!("{}x{}", l["level"], l["level"]), format!("{:.1}", f(&l["bytes_per_frame"]) / 1024.0), format!("{:.2}", f(&l["psnr_db"])), format!("{:.2}", f(&l["psnr_min_db"]))]).collect();
+    let rows: Vec<Vec<String>> = levels
+        .iter()
+        .map(|l| {
+            vec![
+                format!("{}x{}", l["level"], l["level"]),
+                format!("{:.1}", f(&l["bytes_per_frame"]) / 1024.0),
+                format!("{:.2}", f(&l["psnr_db"])),
+                format!("{:.2}", f(&l["psnr_min_db"])),
+            ]
+        })
+        .collect();
     d.table(&["level", "KiB per frame", "PSNR dB", "worst frame dB"], &rows);
     d.line(format!("JPEG quality per level: {}.", codec["textures"]["jpeg_qualities"]));
     d.line("");
-    plot::lines(&dir.join("textures.png"), "Texture levels: bytes per frame against PSNR (dan)", "KiB per frame", "PSNR (dB)", &[("dan".into(), levels.iter().map(|l| (f(&l["bytes_per_frame"]) / 1024.0, f(&l["psnr_db"]))).collect())])?;
+    plot::lines(
+        &dir.join("textures.png"),
+        "Texture levels: bytes per frame against PSNR (dan)",
+        "KiB per frame",
+        "PSNR (dB)",
+        &[("dan".into(), levels.iter().map(|l| (f(&l["bytes_per_frame"]) / 1024.0, f(&l["psnr_db"]))).collect())],
+    )?;
     d.line("![bytes per frame against PSNR](textures.png)");
     d.line("");
     if !codec["sydney"].is_null() {
@@ -190,16 +352,37 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line(format!("Part `extract`: dan at paper scale ({}x{} textures), six frames of each motion rendered by `surfcast synth --cameras 16 --camera-size {}` (lit as captured), textures extracted by bake's `extract` and measured by `surfcast inspect --capture` against the true ones over the texels some camera sees; seconds per texture include reading the camera images. Targets: at least 30 dB from 8 cameras, under 1 s per texture.", extract["texture"], extract["texture"], extract["camera_size"]));
     d.line("");
     let xr = extract["rows"].as_array().cloned().unwrap_or_default();
-    let rows: Vec<Vec<String>> = xr.iter().map(|x| vec![format!("{}", x["cameras"]), format!("{}", x["best"]), format!("{:.2}", f(&x["psnr_median_db"])), format!("{:.2}", f(&x["psnr_worst_db"])), format!("{:.2} (max {:.2})", f(&x["seconds_median"]), f(&x["seconds_max"])), format!("{:.0}%", 100.0 * f(&x["seen"]))]).collect();
+    let rows: Vec<Vec<String>> = xr
+        .iter()
+        .map(|x| {
+            vec![
+                format!("{}", x["cameras"]),
+                format!("{}", x["best"]),
+                format!("{:.2}", f(&x["psnr_median_db"])),
+                format!("{:.2}", f(&x["psnr_worst_db"])),
+                format!("{:.2} (max {:.2})", f(&x["seconds_median"]), f(&x["seconds_max"])),
+                format!("{:.0}%", 100.0 * f(&x["seen"])),
+            ]
+        })
+        .collect();
     d.table(&["cameras", "blended per texel", "PSNR median, dB", "worst frame, dB", "seconds per texture", "texels seen"], &rows);
     let mut series: Vec<Series> = Vec::new();
     let mut bests: Vec<u64> = xr.iter().filter_map(|x| x["best"].as_u64()).collect();
     bests.sort_unstable();
     bests.dedup();
     for b in bests {
-        series.push((format!("best {b}"), xr.iter().filter(|x| x["best"].as_u64() == Some(b)).map(|x| (f(&x["cameras"]), f(&x["psnr_median_db"]))).collect()));
+        series.push((
+            format!("best {b}"),
+            xr.iter().filter(|x| x["best"].as_u64() == Some(b)).map(|x| (f(&x["cameras"]), f(&x["psnr_median_db"]))).collect(),
+        ));
     }
-    plot::lines(&dir.join("extraction.png"), "Extracted texture PSNR against camera count (dan, 1024x1024)", "cameras", "PSNR over the texels seen (dB)", &series)?;
+    plot::lines(
+        &dir.join("extraction.png"),
+        "Extracted texture PSNR against camera count (dan, 1024x1024)",
+        "cameras",
+        "PSNR over the texels seen (dB)",
+        &series,
+    )?;
     d.line("![PSNR against camera count](extraction.png)");
     d.line("");
 
@@ -208,19 +391,68 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line("");
     d.line("Part `graph`: each character baked with `--similarity vertex` and `--similarity histogram`; smoothness is the largest per-frame jump through a transition against the motions' own frame-to-frame motion (median and worst over transitions; a naive cut for comparison), responsiveness the mean frames from a request to the transition's start with one transition per edge (k = 1) and with the default k.");
     d.line("");
-    let rows: Vec<Vec<String>> = graph["graphs"].as_array().into_iter().flatten().map(|g| {
-        let (sm, rs) = (&g["smoothness"], &g["responsiveness"]);
-        let (k1, dk) = (f(&rs["k1_mean_frames"]), f(&rs["default_mean_frames"]));
-        vec![g["character"].as_str().unwrap_or("").into(), g["method"].as_str().unwrap_or("").into(), format!("{:.2} s", f(&g["graph_s"])), format!("{:.2} / {:.2}", f(&sm["median"]), f(&sm["worst"])), format!("{:.2} / {:.2}", f(&sm["naive_median"]), f(&sm["naive_worst"])), format!("{k1:.1}"), format!("{dk:.1}"), format!("{:.0}%", 100.0 * (1.0 - dk / k1))]
-    }).collect();
-    d.table(&["character", "similarity", "graph time", "smoothness median / worst", "naive cut", "frames to respond, k = 1", "default k", "fewer"], &rows);
+    let rows: Vec<Vec<String>> = graph["graphs"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|g| {
+            let (sm, rs) = (&g["smoothness"], &g["responsiveness"]);
+            let (k1, dk) = (f(&rs["k1_mean_frames"]), f(&rs["default_mean_frames"]));
+            vec![
+                g["character"].as_str().unwrap_or("").into(),
+                g["method"].as_str().unwrap_or("").into(),
+                format!("{:.2} s", f(&g["graph_s"])),
+                format!("{:.2} / {:.2}", f(&sm["median"]), f(&sm["worst"])),
+                format!("{:.2} / {:.2}", f(&sm["naive_median"]), f(&sm["naive_worst"])),
+                format!("{k1:.1}"),
+                format!("{dk:.1}"),
+                format!("{:.0}%", 100.0 * (1.0 - dk / k1)),
+            ]
+        })
+        .collect();
+    d.table(
+        &[
+            "character",
+            "similarity",
+            "graph time",
+            "smoothness median / worst",
+            "naive cut",
+            "frames to respond, k = 1",
+            "default k",
+            "fewer",
+        ],
+        &rows,
+    );
     let bt = graph["bake_time_ballet"].as_array().cloned().unwrap_or_default();
-    let rows: Vec<Vec<String>> = bt.iter().map(|b| vec![format!("{}", b["frames"]), format!("{:.1}", f(&b["stages"]["geometry_s"])), format!("{:.1}", f(&b["stages"]["textures_s"])), format!("{:.1}", f(&b["stages"]["graph_s"])), format!("{:.1}", f(&b["total_s"]))]).collect();
+    let rows: Vec<Vec<String>> = bt
+        .iter()
+        .map(|b| {
+            vec![
+                format!("{}", b["frames"]),
+                format!("{:.1}", f(&b["stages"]["geometry_s"])),
+                format!("{:.1}", f(&b["stages"]["textures_s"])),
+                format!("{:.1}", f(&b["stages"]["graph_s"])),
+                format!("{:.1}", f(&b["total_s"])),
+            ]
+        })
+        .collect();
     d.line("Bake time against frames: ballet (paper scale, a share of each segment's frames with `surfcast synth --frames-fraction`), default options, one run each, seconds:");
     d.line("");
     d.table(&["frames", "geometry", "textures", "graph", "total"], &rows);
-    let stage = |k: &str| -> Series { (k.trim_end_matches("_s").into(), bt.iter().map(|b| (f(&b["frames"]), f(&b["stages"][k]))).collect()) };
-    plot::lines(&dir.join("bake_time.png"), "Bake time against frames (ballet)", "frames", "seconds", &[("total".into(), bt.iter().map(|b| (f(&b["frames"]), f(&b["total_s"]))).collect()), stage("geometry_s"), stage("textures_s"), stage("graph_s")])?;
+    let stage =
+        |k: &str| -> Series { (k.trim_end_matches("_s").into(), bt.iter().map(|b| (f(&b["frames"]), f(&b["stages"][k]))).collect()) };
+    plot::lines(
+        &dir.join("bake_time.png"),
+        "Bake time against frames (ballet)",
+        "frames",
+        "seconds",
+        &[
+            ("total".into(), bt.iter().map(|b| (f(&b["frames"]), f(&b["total_s"]))).collect()),
+            stage("geometry_s"),
+            stage("textures_s"),
+            stage("graph_s"),
+        ],
+    )?;
     d.line("![bake time against frames](bake_time.png)");
     d.line("");
 
@@ -230,13 +462,47 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line(format!("Part `server`: `surfcast serve` and {} on the same 64 MiB file, random 64 KiB ranges from `wrk -t2 -c64`, {} alternating rounds of {} s each (medians), then a {} s soak of surfcast alone.", server["nginx"]["version"].as_str().unwrap_or("nginx"), server["rounds"].as_array().map_or(0, |r| r.len() / 2), server["round_seconds"], server["soak_seconds"]));
     d.line("");
     let (s, n) = (&server["surfcast"], &server["nginx"]);
-    d.table(&["server", "requests/s", "p99, ms", "CPU per request, us"], &[vec!["surfcast".into(), format!("{:.0}", f(&s["rps"])), format!("{:.2}", f(&s["p99_ms"])), format!("{:.1}", f(&s["cpu_us_per_request"]))], vec!["nginx".into(), format!("{:.0}", f(&n["rps"])), format!("{:.2}", f(&n["p99_ms"])), format!("{:.1}", f(&n["cpu_us_per_request"]))], vec!["ratio".into(), format!("{:.2}x", f(&s["rps"]) / f(&n["rps"])), format!("{:.2}x", f(&s["p99_ms"]) / f(&n["p99_ms"])), format!("{:.2}x", f(&s["cpu_us_per_request"]) / f(&n["cpu_us_per_request"]))]]);
-    let rounds: Vec<String> = server["rounds"].as_array().into_iter().flatten().map(|x| format!("{} {:.0}", x["server"].as_str().unwrap_or(""), f(&x["rps"]))).collect();
+    d.table(
+        &["server", "requests/s", "p99, ms", "CPU per request, us"],
+        &[
+            vec![
+                "surfcast".into(),
+                format!("{:.0}", f(&s["rps"])),
+                format!("{:.2}", f(&s["p99_ms"])),
+                format!("{:.1}", f(&s["cpu_us_per_request"])),
+            ],
+            vec![
+                "nginx".into(),
+                format!("{:.0}", f(&n["rps"])),
+                format!("{:.2}", f(&n["p99_ms"])),
+                format!("{:.1}", f(&n["cpu_us_per_request"])),
+            ],
+            vec![
+                "ratio".into(),
+                format!("{:.2}x", f(&s["rps"]) / f(&n["rps"])),
+                format!("{:.2}x", f(&s["p99_ms"]) / f(&n["p99_ms"])),
+                format!("{:.2}x", f(&s["cpu_us_per_request"]) / f(&n["cpu_us_per_request"])),
+            ],
+        ],
+    );
+    let rounds: Vec<String> = server["rounds"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|x| format!("{} {:.0}", x["server"].as_str().unwrap_or(""), f(&x["rps"])))
+        .collect();
     d.line(format!("Rounds (requests/s, in order): {}. Targets: requests/s at least nginx's, p99 at most nginx's.", rounds.join(", ")));
     d.line("");
     let step = f(&server["soak_sample_seconds"]);
-    let mem: Vec<(f64, f64)> = server["soak_rss_kib"].as_array().into_iter().flatten().enumerate().map(|(i, v)| ((i + 1) as f64 * step, f(v) / 1024.0)).collect();
-    plot::lines(&dir.join("server_memory.png"), "surfcast serve: resident size under load", "seconds of load (soak)", "MiB resident", &[("surfcast serve".into(), mem)])?;
+    let mem: Vec<(f64, f64)> =
+        server["soak_rss_kib"].as_array().into_iter().flatten().enumerate().map(|(i, v)| ((i + 1) as f64 * step, f(v) / 1024.0)).collect();
+    plot::lines(
+        &dir.join("server_memory.png"),
+        "surfcast serve: resident size under load",
+        "seconds of load (soak)",
+        "MiB resident",
+        &[("surfcast serve".into(), mem)],
+    )?;
     d.line(format!("Resident size under load: spread {:.1}% (target at most 10%).", f(&server["rss_spread_percent"])));
     d.line("");
     d.line("![resident size over time](server_memory.png)");
@@ -258,10 +524,22 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line(scale["nginx_server_block"].as_str().unwrap_or(""));
     d.line("```");
     d.line("");
-    let rows: Vec<Vec<String>> = scale["rows"].as_array().into_iter().flatten().map(|x| {
-        let (a, b) = (&x["surfcast"], &x["nginx"]);
-        vec![x["character"].as_str().unwrap_or("").into(), format!("{} / {}", ms(&a["ttff_ms"]), ms(&b["ttff_ms"])), format!("{} / {}", a["stalls"], b["stalls"]), format!("{} / {}", a["frames_played"], b["frames_played"]), format!("{} / {}", mb(f(&a["bytes"]["total"])), mb(f(&b["bytes"]["total"]))), if x["same"] == true { "yes".into() } else { "no".into() }]
-    }).collect();
+    let rows: Vec<Vec<String>> = scale["rows"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|x| {
+            let (a, b) = (&x["surfcast"], &x["nginx"]);
+            vec![
+                x["character"].as_str().unwrap_or("").into(),
+                format!("{} / {}", ms(&a["ttff_ms"]), ms(&b["ttff_ms"])),
+                format!("{} / {}", a["stalls"], b["stalls"]),
+                format!("{} / {}", a["frames_played"], b["frames_played"]),
+                format!("{} / {}", mb(f(&a["bytes"]["total"])), mb(f(&b["bytes"]["total"]))),
+                if x["same"] == true { "yes".into() } else { "no".into() },
+            ]
+        })
+        .collect();
     d.table(&["character", "first frame, ms (surfcast / nginx)", "stalls", "frames played", "MB fetched", "the same session"], &rows);
     d.line("The page itself also runs from a plain static host (no `/api/characters`): `cargo xtask test` checks it in Chromium against a bare range-serving static server.");
     let path = dir.join("REPORT.md");
