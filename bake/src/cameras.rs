@@ -95,7 +95,21 @@ impl Camera {
         let q = DQuat::from_mat3(&r).normalize();
         let t = -(r * eye);
         let f = f64::from(width) / 2.0 / (fov_x / 2.0).tan();
-        Camera { name: name.into(), width, height, fx: f, fy: f, cx: f64::from(width) / 2.0, cy: f64::from(height) / 2.0, k1: 0.0, k2: 0.0, p1: 0.0, p2: 0.0, rotation: [q.w, q.x, q.y, q.z], translation: t.into() }
+        Camera {
+            name: name.into(),
+            width,
+            height,
+            fx: f,
+            fy: f,
+            cx: f64::from(width) / 2.0,
+            cy: f64::from(height) / 2.0,
+            k1: 0.0,
+            k2: 0.0,
+            p1: 0.0,
+            p2: 0.0,
+            rotation: [q.w, q.x, q.y, q.z],
+            translation: t.into(),
+        }
     }
 }
 
@@ -170,9 +184,12 @@ pub fn from_colmap(cameras_txt: &str, cameras_path: &Path, images_txt: &str, ima
             return Err(bad(cameras_path, n, "expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS..."));
         }
         let id: u64 = f[0].parse().map_err(|_| bad(cameras_path, n, format!("camera id {:?} is not a number", f[0])))?;
-        let (w, h): (u32, u32) = (f[2].parse().map_err(|_| bad(cameras_path, n, "bad width"))?, f[3].parse().map_err(|_| bad(cameras_path, n, "bad height"))?);
+        let (w, h): (u32, u32) =
+            (f[2].parse().map_err(|_| bad(cameras_path, n, "bad width"))?, f[3].parse().map_err(|_| bad(cameras_path, n, "bad height"))?);
         let p = numbers(&f[4..], cameras_path, n)?;
-        let want = |k: usize| if p.len() == k { Ok(()) } else { Err(bad(cameras_path, n, format!("{} takes {k} parameters, found {}", f[1], p.len()))) };
+        let want = |k: usize| {
+            if p.len() == k { Ok(()) } else { Err(bad(cameras_path, n, format!("{} takes {k} parameters, found {}", f[1], p.len()))) }
+        };
         // (fx, fy, cx, cy, k1, k2, p1, p2)
         let k = match f[1] {
             "SIMPLE_PINHOLE" => want(3).map(|_| [p[0], p[0], p[1], p[2], 0.0, 0.0, 0.0, 0.0])?,
@@ -180,7 +197,13 @@ pub fn from_colmap(cameras_txt: &str, cameras_path: &Path, images_txt: &str, ima
             "SIMPLE_RADIAL" => want(4).map(|_| [p[0], p[0], p[1], p[2], p[3], 0.0, 0.0, 0.0])?,
             "RADIAL" => want(5).map(|_| [p[0], p[0], p[1], p[2], p[3], p[4], 0.0, 0.0])?,
             "OPENCV" => want(8).map(|_| [p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]])?,
-            other => return Err(bad(cameras_path, n, format!("camera model {other} is not supported (SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV are)"))),
+            other => {
+                return Err(bad(
+                    cameras_path,
+                    n,
+                    format!("camera model {other} is not supported (SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV are)"),
+                ));
+            }
         };
         intrinsics.insert(id, (w, h, k));
     }
@@ -205,8 +228,23 @@ pub fn from_colmap(cameras_txt: &str, cameras_path: &Path, images_txt: &str, ima
         }
         let v = numbers(&f[1..8], images_path, n)?;
         let cam: u64 = f[8].parse().map_err(|_| bad(images_path, n, format!("camera id {:?} is not a number", f[8])))?;
-        let &(width, height, k) = intrinsics.get(&cam).ok_or_else(|| bad(images_path, n, format!("camera {cam} is not in {}", cameras_path.display())))?;
-        let c = Camera { name: f[9..].join(" "), width, height, fx: k[0], fy: k[1], cx: k[2], cy: k[3], k1: k[4], k2: k[5], p1: k[6], p2: k[7], rotation: [v[0], v[1], v[2], v[3]], translation: [v[4], v[5], v[6]] };
+        let &(width, height, k) =
+            intrinsics.get(&cam).ok_or_else(|| bad(images_path, n, format!("camera {cam} is not in {}", cameras_path.display())))?;
+        let c = Camera {
+            name: f[9..].join(" "),
+            width,
+            height,
+            fx: k[0],
+            fy: k[1],
+            cx: k[2],
+            cy: k[3],
+            k1: k[4],
+            k2: k[5],
+            p1: k[6],
+            p2: k[7],
+            rotation: [v[0], v[1], v[2], v[3]],
+            translation: [v[4], v[5], v[6]],
+        };
         check(&c).map_err(|m| bad(images_path, n, m))?;
         out.push(c);
         expect_points = true;
@@ -221,10 +259,15 @@ pub fn from_colmap(cameras_txt: &str, cameras_path: &Path, images_txt: &str, ima
 /// image.
 pub fn to_colmap(cameras: &[Camera]) -> (String, String) {
     let mut c = String::from("# Camera list with one line of data per camera:\n#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n");
-    let mut i = String::from("# Image list with two lines of data per image:\n#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n#   POINTS2D[] as (X, Y, POINT3D_ID)\n");
+    let mut i = String::from(
+        "# Image list with two lines of data per image:\n#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n#   POINTS2D[] as (X, Y, POINT3D_ID)\n",
+    );
     for (n, cam) in cameras.iter().enumerate() {
         let id = n + 1;
-        c.push_str(&format!("{id} OPENCV {} {} {} {} {} {} {} {} {} {}\n", cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, cam.k1, cam.k2, cam.p1, cam.p2));
+        c.push_str(&format!(
+            "{id} OPENCV {} {} {} {} {} {} {} {} {} {}\n",
+            cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, cam.k1, cam.k2, cam.p1, cam.p2
+        ));
         let [w, x, y, z] = cam.rotation;
         let [tx, ty, tz] = cam.translation;
         i.push_str(&format!("{id} {w} {x} {y} {z} {tx} {ty} {tz} {id} {}\n\n", cam.name));
@@ -242,13 +285,23 @@ mod tests {
     use super::*;
 
     fn ring() -> Vec<Camera> {
-        (0..3).map(|i| {
-            let a = f64::from(i) * 2.1;
-            let mut c = Camera::look_at(&format!("cam{i}.png"), DVec3::new(3.0 * a.cos(), 1.2, 3.0 * a.sin()), DVec3::new(0.0, 0.9, 0.0), DVec3::Y, 640, 480, 0.8);
-            c.k1 = -0.01 * f64::from(i);
-            c.p2 = 0.001;
-            c
-        }).collect()
+        (0..3)
+            .map(|i| {
+                let a = f64::from(i) * 2.1;
+                let mut c = Camera::look_at(
+                    &format!("cam{i}.png"),
+                    DVec3::new(3.0 * a.cos(), 1.2, 3.0 * a.sin()),
+                    DVec3::new(0.0, 0.9, 0.0),
+                    DVec3::Y,
+                    640,
+                    480,
+                    0.8,
+                );
+                c.k1 = -0.01 * f64::from(i);
+                c.p2 = 0.001;
+                c
+            })
+            .collect()
     }
 
     #[test]

@@ -75,7 +75,9 @@ impl Extraction {
             .par_iter()
             .map(|c| {
                 let path = crate::cameras::image_path(&self.frame_dir, c);
-                let img = image::open(&path).map_err(|e| BakeError::Texture { path: path.clone(), message: format!("cannot read camera image: {e}") })?.to_rgb8();
+                let img = image::open(&path)
+                    .map_err(|e| BakeError::Texture { path: path.clone(), message: format!("cannot read camera image: {e}") })?
+                    .to_rgb8();
                 c.check_image_size(img.dimensions()).map_err(|message| BakeError::Texture { path, message })?;
                 Ok(img)
             })
@@ -84,7 +86,8 @@ impl Extraction {
 
     pub fn run(&self) -> Result<crate::extract::Extracted> {
         let images = self.views()?;
-        let views: Vec<crate::extract::View<'_>> = self.rig.cameras.iter().zip(&images).map(|(camera, image)| crate::extract::View { camera, image }).collect();
+        let views: Vec<crate::extract::View<'_>> =
+            self.rig.cameras.iter().zip(&images).map(|(camera, image)| crate::extract::View { camera, image }).collect();
         Ok(crate::extract::extract(&self.rig.topology, &self.positions, &views, &self.rig.options))
     }
 }
@@ -112,7 +115,9 @@ impl Image {
     pub fn dimensions(&self) -> Result<(u32, u32)> {
         match self {
             Image::Memory { image, .. } => Ok(image.dimensions()),
-            Image::File(p) => image::image_dimensions(p).map_err(|e| BakeError::Texture { path: p.clone(), message: format!("cannot read image: {e}") }),
+            Image::File(p) => {
+                image::image_dimensions(p).map_err(|e| BakeError::Texture { path: p.clone(), message: format!("cannot read image: {e}") })
+            }
             Image::Extract(e) => Ok((e.rig.options.size, e.rig.options.size)),
         }
     }
@@ -164,7 +169,10 @@ impl Capture {
             }
             _ if path.is_dir() => load_folder(path, options.progress),
             _ if !path.exists() => Err(BakeError::Config { path: path.into(), message: "no such file or folder".into() }),
-            _ => Err(BakeError::Config { path: path.into(), message: format!("not a capture: expected a folder with {CONFIG_FILE} or a .gltf/.glb file") }),
+            _ => Err(BakeError::Config {
+                path: path.into(),
+                message: format!("not a capture: expected a folder with {CONFIG_FILE} or a .gltf/.glb file"),
+            }),
         }
     }
 
@@ -291,7 +299,11 @@ pub fn topology_from_obj(mesh: &ObjMesh, path: &Path) -> Result<(Topology, Vec<u
         let [u, v] = mesh.uvs[t as usize];
         const EPS: f32 = 1e-4;
         if !(-EPS..=1.0 + EPS).contains(&u) || !(-EPS..=1.0 + EPS).contains(&v) {
-            return Err(BakeError::Obj { path: path.into(), line: 0, message: format!("texture coordinate {} ({u}, {v}) is outside 0..1", t + 1) });
+            return Err(BakeError::Obj {
+                path: path.into(),
+                line: 0,
+                message: format!("texture coordinate {} ({u}, {v}) is outside 0..1", t + 1),
+            });
         }
         // OBJ's v points up the image; ours points down.
         quantized.push([quantize_uv(u), quantize_uv(1.0 - v)]);
@@ -386,12 +398,20 @@ fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
                 r
             })
             .collect::<Result<Vec<_>>>()?;
-        motions.push(CaptureMotion { name: m.name.clone(), fps: m.fps.unwrap_or(config.fps), looping: m.looping, frames, sources: files.clone() });
+        motions.push(CaptureMotion {
+            name: m.name.clone(),
+            fps: m.fps.unwrap_or(config.fps),
+            looping: m.looping,
+            frames,
+            sources: files.clone(),
+        });
     }
     bar.finish();
     // Textures.
     let textures = match (&config.texture, &config.cameras) {
-        (Some(_), Some(_)) => return Err(cfg_err("'texture' and 'cameras' exclude each other: textures are either given or extracted".into())),
+        (Some(_), Some(_)) => {
+            return Err(cfg_err("'texture' and 'cameras' exclude each other: textures are either given or extracted".into()));
+        }
         (None, Some(c)) => {
             let folder = dir.join(c);
             let cameras = crate::cameras::load(&folder)?;
@@ -403,7 +423,11 @@ fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
             if best == 0 {
                 return Err(cfg_err("extract_best must be at least 1".into()));
             }
-            let rig = Arc::new(Rig { cameras, topology: topology.clone(), options: crate::extract::Options { size, best, ..Default::default() } });
+            let rig = Arc::new(Rig {
+                cameras,
+                topology: topology.clone(),
+                options: crate::extract::Options { size, best, ..Default::default() },
+            });
             let mut per = Vec::new();
             for ((m, files), motion) in config.motions.iter().zip(&frame_files).zip(&motions) {
                 let tex_folder = texture_folder(dir, m);
@@ -414,11 +438,21 @@ fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
                     // Every camera's image must be there and of its calibrated size.
                     for cam in &rig.cameras {
                         let path = crate::cameras::image_path(&frame_dir, cam);
-                        let d = image::image_dimensions(&path).map_err(|e| BakeError::Frame { path: path.clone(), motion: m.name.clone(), frame: f, message: format!("camera image missing or unreadable: {e}") })?;
+                        let d = image::image_dimensions(&path).map_err(|e| BakeError::Frame {
+                            path: path.clone(),
+                            motion: m.name.clone(),
+                            frame: f,
+                            message: format!("camera image missing or unreadable: {e}"),
+                        })?;
                         cam.check_image_size(d).map_err(|message| BakeError::Frame { path, motion: m.name.clone(), frame: f, message })?;
                     }
                     let reference = frame_texture(&tex_folder, stem);
-                    list.push(Image::Extract(Arc::new(Extraction { rig: rig.clone(), frame_dir, positions: motion.frames[f].clone(), reference })));
+                    list.push(Image::Extract(Arc::new(Extraction {
+                        rig: rig.clone(),
+                        frame_dir,
+                        positions: motion.frames[f].clone(),
+                        reference,
+                    })));
                 }
                 per.push(list);
             }
@@ -457,15 +491,22 @@ fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
     };
     check_texture_sizes(&textures)?;
     let default_motion = match &config.default_motion {
-        Some(n) => config.motions.iter().position(|m| &m.name == n).ok_or_else(|| cfg_err(format!("default_motion '{n}' is not a motion")))?,
+        Some(n) => {
+            config.motions.iter().position(|m| &m.name == n).ok_or_else(|| cfg_err(format!("default_motion '{n}' is not a motion")))?
+        }
         None => config.motions.iter().position(|m| m.looping).unwrap_or(0),
     };
     let names: Vec<&str> = config.motions.iter().map(|m| m.name.as_str()).collect();
     let graph = if config.edges.is_empty() && config.parametric.is_empty() {
         crate::graph::GraphSpec::all_pairs(names.len())
     } else {
-        let edges: Vec<(String, String)> = if config.edges.is_empty() { vec![("*".into(), "*".into())] } else { config.edges.iter().map(|e| (e.from.clone(), e.to.clone())).collect() };
-        let parametric: Vec<_> = config.parametric.iter().map(|p| (p.name.clone(), p.parameter.clone(), p.motions.clone(), p.values.clone())).collect();
+        let edges: Vec<(String, String)> = if config.edges.is_empty() {
+            vec![("*".into(), "*".into())]
+        } else {
+            config.edges.iter().map(|e| (e.from.clone(), e.to.clone())).collect()
+        };
+        let parametric: Vec<_> =
+            config.parametric.iter().map(|p| (p.name.clone(), p.parameter.clone(), p.motions.clone(), p.values.clone())).collect();
         crate::graph::GraphSpec::from_names(&edges, &parametric, &names).map_err(cfg_err)?
     };
     Ok(Capture { name: config.name, topology, motions, textures, default_motion, graph })
@@ -481,7 +522,15 @@ fn frame_texture(folder: &Path, stem: &str) -> Option<PathBuf> {
     ["jpg", "jpeg", "png"].iter().map(|e| folder.join(format!("{stem}.{e}"))).find(|p| p.is_file())
 }
 
-fn read_frame(path: &Path, motion: &str, f: usize, reference: &ObjMesh, obj_vertices: usize, source: &[u32], scale: f32) -> Result<Vec<[f32; 3]>> {
+fn read_frame(
+    path: &Path,
+    motion: &str,
+    f: usize,
+    reference: &ObjMesh,
+    obj_vertices: usize,
+    source: &[u32],
+    scale: f32,
+) -> Result<Vec<[f32; 3]>> {
     let mesh = obj::read(path)?;
     let frame_err = |message: String| BakeError::Frame { path: path.into(), motion: motion.into(), frame: f, message };
     if mesh.positions.len() != obj_vertices {
@@ -512,7 +561,10 @@ pub fn check_texture_sizes(textures: &TextureSource) -> Result<()> {
         per.par_iter().flatten().try_for_each(|img| {
             let d = img.dimensions()?;
             if d != (w, h) {
-                return Err(BakeError::Texture { path: img.describe(), message: format!("size {}x{} differs from the first texture's {w}x{h}", d.0, d.1) });
+                return Err(BakeError::Texture {
+                    path: img.describe(),
+                    message: format!("size {}x{} differs from the first texture's {w}x{h}", d.0, d.1),
+                });
             }
             Ok(())
         })?;

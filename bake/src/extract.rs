@@ -190,15 +190,20 @@ fn fill(texels: &[Option<[f32; 3]>], size: u32) -> Vec<[f32; 3]> {
     let mut colour: Vec<Option<[f32; 3]>> = texels.to_vec();
     let neighbours = |i: usize| {
         let (x, y) = (i as i64 % s, i as i64 / s);
-        (-1..=1).flat_map(move |dy| (-1..=1).map(move |dx| (x + dx, y + dy))).filter(move |&(nx, ny)| (nx, ny) != (x, y) && nx >= 0 && ny >= 0 && nx < s && ny < s).map(move |(nx, ny)| (ny * s + nx) as usize)
+        (-1..=1)
+            .flat_map(move |dy| (-1..=1).map(move |dx| (x + dx, y + dy)))
+            .filter(move |&(nx, ny)| (nx, ny) != (x, y) && nx >= 0 && ny >= 0 && nx < s && ny < s)
+            .map(move |(nx, ny)| (ny * s + nx) as usize)
     };
-    let mut frontier: Vec<usize> = (0..colour.len()).filter(|&i| colour[i].is_none() && neighbours(i).any(|j| colour[j].is_some())).collect();
+    let mut frontier: Vec<usize> =
+        (0..colour.len()).filter(|&i| colour[i].is_none() && neighbours(i).any(|j| colour[j].is_some())).collect();
     while !frontier.is_empty() {
         let values: Vec<(usize, [f32; 3])> = frontier
             .iter()
             .filter_map(|&i| {
                 let c: Vec<[f32; 3]> = neighbours(i).filter_map(|j| colour[j]).collect();
-                (!c.is_empty() && colour[i].is_none()).then(|| (i, std::array::from_fn(|k| c.iter().map(|x| x[k]).sum::<f32>() / c.len() as f32)))
+                (!c.is_empty() && colour[i].is_none())
+                    .then(|| (i, std::array::from_fn(|k| c.iter().map(|x| x[k]).sum::<f32>() / c.len() as f32)))
             })
             .collect();
         for &(i, c) in &values {
@@ -262,7 +267,8 @@ mod tests {
     /// An axis-aligned box from `lo` to `hi` whose six faces each own a cell of a 3x2 atlas in
     /// the UV square `[u0, u0 + du] x [0, 1]`, appended to the mesh.
     fn add_box(t: &mut Topology, p: &mut Vec<[f32; 3]>, lo: Vec3, hi: Vec3, u0: f32, du: f32) {
-        let corner = |i: usize| [if i & 1 == 0 { lo.x } else { hi.x }, if i & 2 == 0 { lo.y } else { hi.y }, if i & 4 == 0 { lo.z } else { hi.z }];
+        let corner =
+            |i: usize| [if i & 1 == 0 { lo.x } else { hi.x }, if i & 2 == 0 { lo.y } else { hi.y }, if i & 4 == 0 { lo.z } else { hi.z }];
         let base = p.len() as u32;
         p.extend((0..8).map(corner));
         // Faces as corner indices, counter-clockwise seen from outside.
@@ -270,7 +276,12 @@ mod tests {
         for (f, q) in faces.iter().enumerate() {
             let (cu, cv) = ((f % 3) as f32, (f / 3) as f32);
             let inset = 0.06;
-            let uv = |a: f32, b: f32| [((u0 + du * (cu + inset + a * (1.0 - 2.0 * inset)) / 3.0) * UV_SCALE as f32) as u16, (((cv + inset + b * (1.0 - 2.0 * inset)) / 2.0) * UV_SCALE as f32) as u16];
+            let uv = |a: f32, b: f32| {
+                [
+                    ((u0 + du * (cu + inset + a * (1.0 - 2.0 * inset)) / 3.0) * UV_SCALE as f32) as u16,
+                    (((cv + inset + b * (1.0 - 2.0 * inset)) / 2.0) * UV_SCALE as f32) as u16,
+                ]
+            };
             let first = t.position_of.len() as u32;
             for (k, &c) in q.iter().enumerate() {
                 t.position_of.push(base + c as u32);
@@ -288,16 +299,30 @@ mod tests {
     }
 
     fn ring(n: usize, size: u32, radius: f64, height: f64) -> Vec<Camera> {
-        (0..n).map(|i| {
-            let a = i as f64 / n as f64 * std::f64::consts::TAU + 0.3;
-            Camera::look_at(&format!("cam{i}.png"), DVec3::new(radius * a.cos(), height, radius * a.sin()), DVec3::new(0.0, 0.5, 0.0), DVec3::Y, size, size, 0.9)
-        }).collect()
+        (0..n)
+            .map(|i| {
+                let a = i as f64 / n as f64 * std::f64::consts::TAU + 0.3;
+                Camera::look_at(
+                    &format!("cam{i}.png"),
+                    DVec3::new(radius * a.cos(), height, radius * a.sin()),
+                    DVec3::new(0.0, 0.5, 0.0),
+                    DVec3::Y,
+                    size,
+                    size,
+                    0.9,
+                )
+            })
+            .collect()
     }
 
     fn smooth_texture(size: u32) -> RgbImage {
         RgbImage::from_fn(size, size, |x, y| {
             let (u, v) = (f64::from(x) / f64::from(size), f64::from(y) / f64::from(size));
-            Rgb([(128.0 + 90.0 * (u * 9.0).sin()) as u8, (128.0 + 90.0 * (v * 7.0).cos()) as u8, (100.0 + 80.0 * ((u + v) * 5.0).sin()) as u8])
+            Rgb([
+                (128.0 + 90.0 * (u * 9.0).sin()) as u8,
+                (128.0 + 90.0 * (v * 7.0).cos()) as u8,
+                (100.0 + 80.0 * ((u + v) * 5.0).sin()) as u8,
+            ])
         })
     }
 

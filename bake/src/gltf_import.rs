@@ -46,7 +46,13 @@ struct Vertex {
 pub fn load(path: &Path, fps: f32) -> Result<Capture> {
     let gerr = |message: String| BakeError::Gltf { path: path.into(), message };
     let (doc, buffers, images) = gltf::import(path).map_err(|e| gerr(format!("cannot read: {e}")))?;
-    let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("character").chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect::<String>();
+    let name = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("character")
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .collect::<String>();
 
     // Merge every triangle primitive of every mesh node into one mesh.
     let mut vertices: Vec<Vertex> = Vec::new();
@@ -74,7 +80,8 @@ pub fn load(path: &Path, fps: f32) -> Result<Capture> {
                 continue;
             }
             let reader = prim.reader(|b| Some(&buffers[b.index()]));
-            let positions: Vec<[f32; 3]> = reader.read_positions().ok_or_else(|| gerr(format!("mesh {} has a primitive without positions", mesh.index())))?.collect();
+            let positions: Vec<[f32; 3]> =
+                reader.read_positions().ok_or_else(|| gerr(format!("mesh {} has a primitive without positions", mesh.index())))?.collect();
             let base = vertices.len() as u32;
             let tex: Vec<[f32; 2]> = match reader.read_tex_coords(0) {
                 Some(t) => t.into_f32().collect(),
@@ -88,7 +95,10 @@ pub fn load(path: &Path, fps: f32) -> Result<Capture> {
                 Some(w) => w.into_f32().collect(),
                 None => vec![[0.0; 4]; positions.len()],
             };
-            let morph_sets: Vec<Vec<[f32; 3]>> = reader.read_morph_targets().map(|(p, _, _)| p.map(|it| it.collect()).unwrap_or_else(|| vec![[0.0; 3]; positions.len()])).collect();
+            let morph_sets: Vec<Vec<[f32; 3]>> = reader
+                .read_morph_targets()
+                .map(|(p, _, _)| p.map(|it| it.collect()).unwrap_or_else(|| vec![[0.0; 3]; positions.len()]))
+                .collect();
             if tex.len() != positions.len() || joints.len() != positions.len() || weights.len() != positions.len() {
                 return Err(gerr(format!("mesh {}: attribute counts differ", mesh.index())));
             }
@@ -118,7 +128,10 @@ pub fn load(path: &Path, fps: f32) -> Result<Capture> {
                 base_color = [f[0], f[1], f[2]].map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8);
                 if let Some(info) = pbr.base_color_texture() {
                     let data = &images[info.texture().source().index()];
-                    texture = Some(Image::Memory { name: format!("{}#image{}", path.display(), info.texture().source().index()), image: to_rgb(data).ok_or_else(|| gerr("unsupported texture pixel format".into()))? });
+                    texture = Some(Image::Memory {
+                        name: format!("{}#image{}", path.display(), info.texture().source().index()),
+                        image: to_rgb(data).ok_or_else(|| gerr("unsupported texture pixel format".into()))?,
+                    });
                 }
             }
         }
@@ -188,13 +201,27 @@ pub fn load(path: &Path, fps: f32) -> Result<Capture> {
                 })
                 .collect();
             if frame.iter().flatten().any(|c| !c.is_finite()) {
-                return Err(BakeError::Frame { path: path.into(), motion: clip.name.clone(), frame: k, message: "non-finite position after skinning".into() });
+                return Err(BakeError::Frame {
+                    path: path.into(),
+                    motion: clip.name.clone(),
+                    frame: k,
+                    message: "non-finite position after skinning".into(),
+                });
             }
             frames.push(frame);
         }
-        motions.push(CaptureMotion { name: clip.name.clone(), fps, looping: true, sources: vec![path.to_path_buf(); frames.len()], frames });
+        motions.push(CaptureMotion {
+            name: clip.name.clone(),
+            fps,
+            looping: true,
+            sources: vec![path.to_path_buf(); frames.len()],
+            frames,
+        });
     }
-    let image = texture.unwrap_or_else(|| Image::Memory { name: format!("{}#base-color", path.display()), image: image::RgbImage::from_pixel(64, 64, image::Rgb(base_color)) });
+    let image = texture.unwrap_or_else(|| Image::Memory {
+        name: format!("{}#base-color", path.display()),
+        image: image::RgbImage::from_pixel(64, 64, image::Rgb(base_color)),
+    });
     let graph = crate::graph::GraphSpec::all_pairs(motions.len());
     Ok(Capture { name, topology, motions, textures: TextureSource::Shared(image), default_motion: 0, graph })
 }

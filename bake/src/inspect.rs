@@ -49,7 +49,8 @@ impl Baked {
             }
             packs.push(bytes);
         }
-        let baked = Self { dir: dir.into(), manifest, manifest_bytes: mbytes.len() as u64, topology, packs, frames: std::sync::OnceLock::new() };
+        let baked =
+            Self { dir: dir.into(), manifest, manifest_bytes: mbytes.len() as u64, topology, packs, frames: std::sync::OnceLock::new() };
         for c in baked.all_chunks() {
             baked.chunk(&c)?;
         }
@@ -58,7 +59,12 @@ impl Baked {
 
     fn all_chunks(&self) -> Vec<ChunkRef> {
         let m = &self.manifest;
-        m.textures.shared.iter().copied().chain(m.motions.iter().flat_map(|mo| mo.geometry.iter().chain(mo.textures.iter().flatten()).copied())).collect()
+        m.textures
+            .shared
+            .iter()
+            .copied()
+            .chain(m.motions.iter().flat_map(|mo| mo.geometry.iter().chain(mo.textures.iter().flatten()).copied()))
+            .collect()
     }
 
     /// A chunk's bytes, checked against the manifest's CRC.
@@ -66,7 +72,10 @@ impl Baked {
         let pack = &self.packs[usize::from(c.pack)];
         let bytes = &pack[c.offset as usize..c.offset as usize + c.length as usize];
         if crc32(bytes) != c.crc32 {
-            return Err(BakeError::Baked { path: self.dir.join(&self.manifest.packs[usize::from(c.pack)].path), message: format!("chunk at byte {} fails its checksum", c.offset) });
+            return Err(BakeError::Baked {
+                path: self.dir.join(&self.manifest.packs[usize::from(c.pack)].path),
+                message: format!("chunk at byte {} fails its checksum", c.offset),
+            });
         }
         Ok(bytes)
     }
@@ -81,7 +90,8 @@ impl Baked {
         let q = self.quantizer();
         let mut out = Vec::new();
         for c in &self.manifest.motions[motion].geometry {
-            let frames = geometry::decode(self.chunk(c)?, traversal, q.grid_max, &Limits::default()).map_err(|error| BakeError::Decode { path: self.dir.clone(), error })?;
+            let frames = geometry::decode(self.chunk(c)?, traversal, q.grid_max, &Limits::default())
+                .map_err(|error| BakeError::Decode { path: self.dir.clone(), error })?;
             for f in 0..frames.frames {
                 let mut v = Vec::new();
                 q.dequantize(frames.frame(f), &mut v);
@@ -175,9 +185,19 @@ pub fn extraction(capture: &Capture) -> Result<Option<Vec<ExtractionFigure>>> {
             let t = std::time::Instant::now();
             let x = e.run()?;
             let seconds = t.elapsed().as_secs_f64();
-            let truth = if truth.dimensions() == x.texture.dimensions() { truth } else { image::imageops::resize(&truth, x.texture.width(), x.texture.height(), image::imageops::FilterType::Triangle) };
+            let truth = if truth.dimensions() == x.texture.dimensions() {
+                truth
+            } else {
+                image::imageops::resize(&truth, x.texture.width(), x.texture.height(), image::imageops::FilterType::Triangle)
+            };
             let seen = x.seen.iter().filter(|&&s| s).count() as f64 / x.seen.len().max(1) as f64;
-            figures.push(ExtractionFigure { motion: capture.motions[m].name.clone(), frame: f, psnr_db: round2(crate::extract::psnr(&x.texture, &truth, &x.seen)), seen: round2(seen), seconds: round2(seconds) });
+            figures.push(ExtractionFigure {
+                motion: capture.motions[m].name.clone(),
+                frame: f,
+                psnr_db: round2(crate::extract::psnr(&x.texture, &truth, &x.seen)),
+                seen: round2(seen),
+                seconds: round2(seconds),
+            });
         }
     }
     Ok((!figures.is_empty()).then_some(figures))
@@ -197,7 +217,13 @@ impl Baked {
         let traversal = Traversal::new(&self.topology);
         let decoded = (0..self.manifest.motions.len())
             .into_par_iter()
-            .map(|m| Ok(self.decode_motion(m, &traversal)?.into_iter().map(|f| f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()).collect()))
+            .map(|m| {
+                Ok(self
+                    .decode_motion(m, &traversal)?
+                    .into_iter()
+                    .map(|f| f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+                    .collect())
+            })
             .collect::<Result<Vec<_>>>()?;
         Ok(self.frames.get_or_init(|| decoded))
     }
@@ -220,14 +246,19 @@ pub fn report(baked: &Baked) -> Result<Report> {
         per_frame.insert(level_key(lv.width, lv.height), bytes as f64 / n);
     }
     let total = baked.manifest_bytes + u64::from(m.topology.length) + baked.packs.iter().map(|p| p.len() as u64).sum::<u64>();
-    let chunks = m.textures.shared.len() + m.motions.iter().map(|mo| mo.geometry.len() + mo.textures.iter().map(Vec::len).sum::<usize>()).sum::<usize>();
+    let chunks = m.textures.shared.len()
+        + m.motions.iter().map(|mo| mo.geometry.len() + mo.textures.iter().map(Vec::len).sum::<usize>()).sum::<usize>();
     let (lo, hi) = m.bounds();
     let names: Vec<String> = m.motions.iter().map(|mo| mo.name.clone()).collect();
     let looping: Vec<bool> = m.motions.iter().map(|mo| mo.looping).collect();
     let graph = crate::graph::metrics::figures(&m.graph, &names, baked.frames()?, &looping);
     Ok(Report {
         name: m.name.clone(),
-        motions: m.motions.iter().map(|mo| MotionSummary { name: mo.name.clone(), frames: mo.frames, fps: mo.fps, looping: mo.looping }).collect(),
+        motions: m
+            .motions
+            .iter()
+            .map(|mo| MotionSummary { name: mo.name.clone(), frames: mo.frames, fps: mo.fps, looping: mo.looping })
+            .collect(),
         frames,
         vertices: m.geometry.positions,
         render_vertices: m.geometry.vertices,
@@ -255,7 +286,10 @@ pub fn report(baked: &Baked) -> Result<Report> {
 pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<()> {
     let m = &baked.manifest;
     if capture.motions.len() != m.motions.len() || capture.topology != baked.topology {
-        return Err(BakeError::Invalid(format!("{}: the capture's motions or topology differ from the baked character's", baked.dir.display())));
+        return Err(BakeError::Invalid(format!(
+            "{}: the capture's motions or topology differ from the baked character's",
+            baked.dir.display()
+        )));
     }
     let mut max_err = 0f64;
     let mut sse = 0f64;
@@ -283,7 +317,9 @@ pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<
     // nothing in particular.
     let images: Vec<(&crate::capture::Image, usize, usize)> = match &capture.textures {
         TextureSource::Shared(img) => vec![(img, 0, 0)],
-        TextureSource::PerFrame(per) => per.iter().enumerate().flat_map(|(mi, frames)| frames.iter().enumerate().map(move |(f, img)| (img, mi, f))).collect(),
+        TextureSource::PerFrame(per) => {
+            per.iter().enumerate().flat_map(|(mi, frames)| frames.iter().enumerate().map(move |(f, img)| (img, mi, f))).collect()
+        }
     };
     let cf = usize::from(m.chunk_frames);
     let per_image: Vec<Vec<(f64, u64)>> = images
@@ -296,7 +332,8 @@ pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<
                     TextureSource::Shared(_) => (m.textures.shared[l], 0),
                     TextureSource::PerFrame(_) => (m.motions[mi].textures[l][f / cf], f % cf),
                 };
-                let chunk = texture::decode(baked.chunk(&chunk_ref)?, &Limits::default()).map_err(|error| BakeError::Decode { path: baked.dir.clone(), error })?;
+                let chunk = texture::decode(baked.chunk(&chunk_ref)?, &Limits::default())
+                    .map_err(|error| BakeError::Decode { path: baked.dir.clone(), error })?;
                 let jpeg = chunk.images.get(slot).ok_or_else(|| BakeError::Invalid("texture chunk has too few images".into()))?;
                 let decoded = levels::decode_jpeg(jpeg)?;
                 if decoded.dimensions() != r.dimensions() {
@@ -334,7 +371,8 @@ pub fn decode_speed(baked: &Baked, report: &mut Report) -> Result<()> {
         let mut frames = 0usize;
         while frames == 0 || t.elapsed().as_secs_f64() < 0.2 {
             for c in &chunks {
-                let f = geometry::decode(c, &traversal, q.grid_max, &limits).map_err(|error| BakeError::Decode { path: baked.dir.clone(), error })?;
+                let f = geometry::decode(c, &traversal, q.grid_max, &limits)
+                    .map_err(|error| BakeError::Decode { path: baked.dir.clone(), error })?;
                 for k in 0..f.frames {
                     q.dequantize(f.frame(k), &mut out);
                 }

@@ -16,7 +16,8 @@ pub struct ObjMesh {
 
 pub fn read(path: &Path) -> Result<ObjMesh> {
     let text = std::fs::read(path).map_err(crate::error::io(path))?;
-    let text = std::str::from_utf8(&text).map_err(|e| BakeError::Obj { path: path.into(), line: 0, message: format!("not UTF-8 text: {e}") })?;
+    let text =
+        std::str::from_utf8(&text).map_err(|e| BakeError::Obj { path: path.into(), line: 0, message: format!("not UTF-8 text: {e}") })?;
     parse(text, path)
 }
 
@@ -38,8 +39,9 @@ pub fn parse(text: &str, path: &Path) -> Result<ObjMesh> {
                     let v = parse_index(parts.next().unwrap_or(""), mesh.positions.len())
                         .ok_or_else(|| err(line_no, format!("bad vertex index in '{s}' ({} vertices so far)", mesh.positions.len())))?;
                     let t = match parts.next() {
-                        Some(t) if !t.is_empty() => parse_index(t, mesh.uvs.len())
-                            .ok_or_else(|| err(line_no, format!("bad texture index in '{s}' ({} texture coordinates so far)", mesh.uvs.len())))?,
+                        Some(t) if !t.is_empty() => parse_index(t, mesh.uvs.len()).ok_or_else(|| {
+                            err(line_no, format!("bad texture index in '{s}' ({} texture coordinates so far)", mesh.uvs.len()))
+                        })?,
                         _ => return Err(err(line_no, format!("face corner '{s}' has no texture coordinate (v/vt needed)"))),
                     };
                     corners.push((v, t));
@@ -73,7 +75,13 @@ fn floats<'a, const N: usize>(it: &mut impl Iterator<Item = &'a str>, element: &
 /// 1-based (or negative, relative) OBJ index to 0-based, checked against the count so far.
 fn parse_index(s: &str, count: usize) -> Option<u32> {
     let i: i64 = s.parse().ok()?;
-    let idx = if i > 0 { i - 1 } else if i < 0 { count as i64 + i } else { return None };
+    let idx = if i > 0 {
+        i - 1
+    } else if i < 0 {
+        count as i64 + i
+    } else {
+        return None;
+    };
     (0..count as i64).contains(&idx).then_some(idx as u32)
 }
 
@@ -83,7 +91,8 @@ mod tests {
 
     #[test]
     fn parses_quads_negative_indices_and_ignores_normals() {
-        let m = parse("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 1\nvn 0 0 1\nf 1/1/1 2/2/1 3/2/1 -1/1/1\n", Path::new("q.obj")).unwrap();
+        let m = parse("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 1\nvn 0 0 1\nf 1/1/1 2/2/1 3/2/1 -1/1/1\n", Path::new("q.obj"))
+            .unwrap();
         assert_eq!(m.positions.len(), 4);
         assert_eq!(m.faces, vec![[(0, 0), (1, 1), (2, 1)], [(0, 0), (2, 1), (3, 0)]]);
     }

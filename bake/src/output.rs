@@ -19,7 +19,10 @@ pub const STAGING_PREFIX: &str = ".surfcast-tmp-";
 
 impl Staging {
     pub fn new(dest: &Path) -> Result<Self> {
-        let name = dest.file_name().and_then(|n| n.to_str()).ok_or_else(|| BakeError::Invalid(format!("{}: output needs a folder name", dest.display())))?;
+        let name = dest
+            .file_name()
+            .and_then(|n| n.to_str())
+            .ok_or_else(|| BakeError::Invalid(format!("{}: output needs a folder name", dest.display())))?;
         let parent = match dest.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),

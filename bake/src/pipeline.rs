@@ -36,7 +36,15 @@ pub struct BakeOptions {
 
 impl Default for BakeOptions {
     fn default() -> Self {
-        Self { max_error_mm: 0.5, chunk_frames: 16, texture_levels: vec![1024, 512, 256], jpeg_quality: None, texture_psnr_db: 40.0, graph: GraphOptions::default(), progress: false }
+        Self {
+            max_error_mm: 0.5,
+            chunk_frames: 16,
+            texture_levels: vec![1024, 512, 256],
+            jpeg_quality: None,
+            texture_psnr_db: 40.0,
+            graph: GraphOptions::default(),
+            progress: false,
+        }
     }
 }
 
@@ -111,7 +119,8 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     let (min, max) = capture.bounds();
     let quant = Quantizer::for_bounds(min, max, options.max_error_mm / 1000.0)?;
     let traversal = Traversal::new(&capture.topology);
-    let jobs: Vec<(usize, usize)> = capture.motions.iter().enumerate().flat_map(|(m, mo)| (0..mo.frames.len().div_ceil(cf)).map(move |c| (m, c))).collect();
+    let jobs: Vec<(usize, usize)> =
+        capture.motions.iter().enumerate().flat_map(|(m, mo)| (0..mo.frames.len().div_ceil(cf)).map(move |c| (m, c))).collect();
     let bar = Progress::new(options.progress, "geometry", jobs.len() as u64);
     let geometry_chunks: Vec<Vec<u8>> = jobs
         .par_iter()
@@ -170,7 +179,15 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     // Per motion and frame; a shared texture gives every frame its one list.
     let colours: Option<Vec<Vec<Vec<[u8; 3]>>>> = histogram.then(|| {
         let mut each = encoded.iter().map(|(_, c)| c);
-        capture.motions.iter().map(|m| (0..m.frames.len()).map(|_| if per_frame { each.next().cloned().unwrap_or_default() } else { encoded[0].1.clone() }).collect()).collect()
+        capture
+            .motions
+            .iter()
+            .map(|m| {
+                (0..m.frames.len())
+                    .map(|_| if per_frame { each.next().cloned().unwrap_or_default() } else { encoded[0].1.clone() })
+                    .collect()
+            })
+            .collect()
     });
     let encoded: Vec<Vec<Vec<u8>>> = encoded.into_iter().map(|(e, _)| e).collect();
     // Motion graph.
@@ -211,7 +228,14 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
             }
             frame_base += mo.frames.len();
         }
-        motions.push(Motion { name: mo.name.clone(), fps: mo.fps, frames: mo.frames.len() as u32, looping: mo.looping, geometry, textures });
+        motions.push(Motion {
+            name: mo.name.clone(),
+            fps: mo.fps,
+            frames: mo.frames.len() as u32,
+            looping: mo.looping,
+            geometry,
+            textures,
+        });
     }
     // Each level's bitrate at the character's rate (a shared texture has none).
     let frames: usize = capture.motions.iter().map(|m| m.frames.len()).sum();
@@ -250,7 +274,12 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         },
         textures: TextureInfo {
             codec_version: texture::TEXTURE_VERSION,
-            levels: sizes.iter().zip(&displayed_psnr).zip(level_bits_per_s).map(|((&(w, h), &psnr_db), bits_per_s)| TextureLevel { width: w as u16, height: h as u16, psnr_db, bits_per_s }).collect(),
+            levels: sizes
+                .iter()
+                .zip(&displayed_psnr)
+                .zip(level_bits_per_s)
+                .map(|((&(w, h), &psnr_db), bits_per_s)| TextureLevel { width: w as u16, height: h as u16, psnr_db, bits_per_s })
+                .collect(),
             per_frame,
             shared,
         },
@@ -280,7 +309,11 @@ fn displayed_quality(images: &[&Image], sizes: &[(u32, u32)], qualities: &[u8]) 
         .par_iter()
         .map(|img| {
             let src = img.load()?;
-            levels::build_levels(&src, sizes).iter().zip(qualities).map(|(l, &q)| Ok(levels::displayed_error(&src, &levels::decode_jpeg(&levels::encode_jpeg(l, q)?)?))).collect()
+            levels::build_levels(&src, sizes)
+                .iter()
+                .zip(qualities)
+                .map(|(l, &q)| Ok(levels::displayed_error(&src, &levels::decode_jpeg(&levels::encode_jpeg(l, q)?)?)))
+                .collect()
         })
         .collect::<Result<_>>()?;
     Ok((0..sizes.len())
@@ -295,7 +328,8 @@ fn displayed_quality(images: &[&Image], sizes: &[(u32, u32)], qualities: &[u8]) 
 /// five, spread over the capture), found by bisection over 40..=98.
 fn choose_qualities(images: &[&Image], sizes: &[(u32, u32)], target: f32) -> Result<Vec<u8>> {
     let picked = sampled(images);
-    let sample_levels: Vec<Vec<image::RgbImage>> = picked.par_iter().map(|img| Ok(levels::build_levels(&img.load()?, sizes))).collect::<Result<_>>()?;
+    let sample_levels: Vec<Vec<image::RgbImage>> =
+        picked.par_iter().map(|img| Ok(levels::build_levels(&img.load()?, sizes))).collect::<Result<_>>()?;
     let mut out = Vec::with_capacity(sizes.len());
     for l in 0..sizes.len() {
         let meets = |q: u8| -> Result<bool> {

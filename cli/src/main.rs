@@ -5,10 +5,10 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use surfcast_bake::synth::{self, Preset, Scale, SynthOptions};
 use surfcast_bake::capture::LoadOptions;
 use surfcast_bake::graph::transitions::Search;
 use surfcast_bake::graph::{GraphOptions, Similarity};
+use surfcast_bake::synth::{self, Preset, Scale, SynthOptions};
 use surfcast_bake::{BakeOptions, Capture, inspect};
 
 #[derive(Parser)]
@@ -347,8 +347,13 @@ fn run(cli: Cli) -> Result<()> {
                 eprintln!("warning: not serving {}: {}", s.path.display(), s.reason);
             }
             // The access log: RUST_LOG=surfcast::access=info (on by default), off with RUST_LOG=warn.
-            let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-            tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr())).init();
+            let filter =
+                tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+            tracing_subscriber::fmt()
+                .with_env_filter(filter)
+                .with_writer(std::io::stderr)
+                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+                .init();
             eprintln!("serving {} ({} characters) on http://{} (Ctrl-C stops)", a.root.display(), entries.len(), a.addr);
             let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             surfcast_server::run(a.addr, config, threads).with_context(|| format!("serving on {}", a.addr))?;
@@ -360,7 +365,14 @@ fn run(cli: Cli) -> Result<()> {
             if a.width == 0 || a.height == 0 || a.width > 8192 || a.height > 8192 {
                 anyhow::bail!("--width and --height must be in 1..=8192");
             }
-            let o = StillOptions { frame: FrameRef { motion: a.motion.clone(), frame: a.frame }, blend: a.blend.map(|(m, f, w)| (FrameRef { motion: m, frame: f }, w)), width: a.width, height: a.height, level: a.level, yaw: a.yaw.to_radians() };
+            let o = StillOptions {
+                frame: FrameRef { motion: a.motion.clone(), frame: a.frame },
+                blend: a.blend.map(|(m, f, w)| (FrameRef { motion: m, frame: f }, w)),
+                width: a.width,
+                height: a.height,
+                level: a.level,
+                yaw: a.yaw.to_radians(),
+            };
             let still = render(&a.dir, &o).with_context(|| format!("rendering {}", a.dir.display()))?;
             let img = image::RgbaImage::from_raw(still.width, still.height, still.rgba).context("frame size")?;
             img.save(&a.out).with_context(|| format!("writing {}", a.out.display()))?;
@@ -406,7 +418,10 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
             let reading = t.elapsed();
-            let graph = GraphOptions { similarity: a.similarity, search: Search { min_half_window: a.half_window[0], max_half_window: a.half_window[1], per_edge: a.transitions_per_edge } };
+            let graph = GraphOptions {
+                similarity: a.similarity,
+                search: Search { min_half_window: a.half_window[0], max_half_window: a.half_window[1], per_edge: a.transitions_per_edge },
+            };
             let options = BakeOptions {
                 max_error_mm: a.max_error_mm,
                 chunk_frames: a.chunk_frames,
@@ -416,12 +431,17 @@ fn run(cli: Cli) -> Result<()> {
                 graph,
                 progress: !a.quiet,
             };
-            let report = surfcast_bake::bake(&capture, &a.out, &options).with_context(|| format!("baking {} into {}", a.capture.display(), a.out.display()))?;
+            let report = surfcast_bake::bake(&capture, &a.out, &options)
+                .with_context(|| format!("baking {} into {}", a.capture.display(), a.out.display()))?;
             let mut stages = vec![("reading", reading)];
             stages.extend(report.stages.iter().copied());
             if a.json {
-                let obj: serde_json::Map<String, serde_json::Value> = stages.iter().map(|(k, d)| (format!("{k}_s"), serde_json::json!(d.as_secs_f64()))).collect();
-                println!("{}", serde_json::json!({ "name": capture.name, "frames": capture.total_frames(), "stages": obj, "total_s": t.elapsed().as_secs_f64(), "jpeg_qualities": report.jpeg_qualities }));
+                let obj: serde_json::Map<String, serde_json::Value> =
+                    stages.iter().map(|(k, d)| (format!("{k}_s"), serde_json::json!(d.as_secs_f64()))).collect();
+                println!(
+                    "{}",
+                    serde_json::json!({ "name": capture.name, "frames": capture.total_frames(), "stages": obj, "total_s": t.elapsed().as_secs_f64(), "jpeg_qualities": report.jpeg_qualities })
+                );
             } else {
                 let times: Vec<String> = stages.iter().map(|(k, d)| format!("{k} {:.2} s", d.as_secs_f64())).collect();
                 eprintln!(
@@ -444,7 +464,8 @@ fn run(cli: Cli) -> Result<()> {
                 let load = LoadOptions { gltf_fps: baked.manifest.motions[0].fps, progress: false };
                 let capture = Capture::load(c, &load).with_context(|| format!("reading capture {}", c.display()))?;
                 inspect::compare(&baked, &capture, &mut report).with_context(|| format!("comparing with {}", c.display()))?;
-                report.extraction_psnr_db = inspect::extraction(&capture).with_context(|| format!("extracting the textures of {} again", c.display()))?;
+                report.extraction_psnr_db =
+                    inspect::extraction(&capture).with_context(|| format!("extracting the textures of {} again", c.display()))?;
             }
             if a.decode {
                 inspect::decode_speed(&baked, &mut report).context("measuring decoding speed")?;
@@ -460,19 +481,38 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn print_report(r: &inspect::Report) {
-    println!("{}: {} motions, {} frames, {} vertices ({} with UV seams), {} triangles", r.name, r.motions.len(), r.frames, r.vertices, r.render_vertices, r.triangles);
+    println!(
+        "{}: {} motions, {} frames, {} vertices ({} with UV seams), {} triangles",
+        r.name,
+        r.motions.len(),
+        r.frames,
+        r.vertices,
+        r.render_vertices,
+        r.triangles
+    );
     for m in &r.motions {
         println!("  {:<16} {:>5} frames  {:>5.1} fps{}", m.name, m.frames, m.fps, if m.looping { "  loop" } else { "" });
     }
     println!("chunks: {} ({} frames each)", r.chunks, r.chunk_frames);
     let kb = |b: u64| b as f64 / 1024.0;
-    println!("bytes: manifest {:.1} KiB, topology {:.1} KiB, geometry {:.1} KiB, total {:.1} KiB", kb(r.bytes.manifest), kb(r.bytes.topology), kb(r.bytes.geometry), kb(r.bytes.total));
+    println!(
+        "bytes: manifest {:.1} KiB, topology {:.1} KiB, geometry {:.1} KiB, total {:.1} KiB",
+        kb(r.bytes.manifest),
+        kb(r.bytes.topology),
+        kb(r.bytes.geometry),
+        kb(r.bytes.total)
+    );
     for (level, b) in &r.bytes.textures {
         println!("  textures {level:>5}: {:.1} KiB ({:.1} KiB per frame)", kb(*b), r.texture_bytes_per_frame[level] / 1024.0);
     }
     for ((size, psnr), bits) in r.texture_levels.iter().zip(&r.texture_displayed_psnr_db).zip(&r.texture_bits_per_s) {
         if *psnr > 0.0 {
-            println!("  level {}x{}: {:.1} Mbit/s at the character's rate, displayed PSNR {psnr:.2} dB", size[0], size[1], f64::from(*bits) / 1e6);
+            println!(
+                "  level {}x{}: {:.1} Mbit/s at the character's rate, displayed PSNR {psnr:.2} dB",
+                size[0],
+                size[1],
+                f64::from(*bits) / 1e6
+            );
         }
     }
     println!("geometry: {:.2} bits per vertex per frame", r.geometry_bpvf);
@@ -486,20 +526,33 @@ fn print_report(r: &inspect::Report) {
         let mut db: Vec<f64> = x.iter().map(|e| e.psnr_db).collect();
         db.sort_by(f64::total_cmp);
         let secs: f64 = x.iter().map(|e| e.seconds).sum::<f64>() / x.len().max(1) as f64;
-        println!("texture extraction from the cameras: PSNR over the texels seen median {:.2} dB, worst {:.2} dB over {} frames; {:.2} s per frame", db[db.len() / 2], db[0], x.len(), secs);
+        println!(
+            "texture extraction from the cameras: PSNR over the texels seen median {:.2} dB, worst {:.2} dB over {} frames; {:.2} s per frame",
+            db[db.len() / 2],
+            db[0],
+            x.len(),
+            secs
+        );
     }
     let g = &r.graph;
     let transitions: usize = g.edges.iter().map(|e| e.transitions.len()).sum();
     println!("graph ({} similarity): {} edges, {transitions} transitions", g.similarity, g.edges.len());
     for e in &g.edges {
-        let ts: Vec<String> = e.transitions.iter().map(|t| format!("{}->{} L={} cost {:.4} smooth {:.2} (cut {:.2})", t.m, t.n, t.l, t.cost, t.smoothness, t.naive_smoothness)).collect();
+        let ts: Vec<String> = e
+            .transitions
+            .iter()
+            .map(|t| format!("{}->{} L={} cost {:.4} smooth {:.2} (cut {:.2})", t.m, t.n, t.l, t.cost, t.smoothness, t.naive_smoothness))
+            .collect();
         println!("  {:>14} -> {:<14} {}", e.from, e.to, ts.join("; "));
     }
     for p in &g.parametric {
         println!("  parametric {p}");
     }
     let s = &g.smoothness;
-    println!("smoothness: median {:.2}, worst {:.2} (naive cut: median {:.2}, worst {:.2}; 1.0 = as smooth as the capture)", s.median, s.worst, s.naive_median, s.naive_worst);
+    println!(
+        "smoothness: median {:.2}, worst {:.2} (naive cut: median {:.2}, worst {:.2}; 1.0 = as smooth as the capture)",
+        s.median, s.worst, s.naive_median, s.naive_worst
+    );
     let q = &g.responsiveness;
     println!(
         "responsiveness: frames from a request to a transition: k=1 mean {:.1} worst {}; default k mean {:.1} worst {}",
@@ -517,11 +570,15 @@ fn play(a: PlayArgs) -> Result<()> {
     use surfcast_play::{HttpSource, Input, LinkConfig, SessionConfig};
     let base = surfcast_play::BaseUrl::parse(&a.url)?;
     let input = match (&a.script, a.random) {
-        (Some(path), _) => Input::Script(surfcast_play::parse_script(&std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?).with_context(|| format!("{}", path.display()))?),
+        (Some(path), _) => Input::Script(
+            surfcast_play::parse_script(&std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?)
+                .with_context(|| format!("{}", path.display()))?,
+        ),
         (None, Some(seed)) => Input::Random { seed },
         (None, None) => Input::Script(Vec::new()),
     };
-    let policy = if a.policy == "download-all" { surfcast_client::stream::Policy::DownloadAll } else { surfcast_client::stream::Policy::Stream };
+    let policy =
+        if a.policy == "download-all" { surfcast_client::stream::Policy::DownloadAll } else { surfcast_client::stream::Policy::Stream };
     let config = SessionConfig {
         link: LinkConfig { bytes_per_s: a.bandwidth, rtt_s: a.rtt },
         input,

@@ -412,7 +412,8 @@ impl Session {
             }
             None => self.stale += 1,
         }
-        let levels: Vec<u8> = (0..tick.samples.len()).map(|i| self.bound_levels.get(i).or(self.bound_levels.first()).copied().unwrap_or(0)).collect();
+        let levels: Vec<u8> =
+            (0..tick.samples.len()).map(|i| self.bound_levels.get(i).or(self.bound_levels.first()).copied().unwrap_or(0)).collect();
         let heavy = tick.samples.iter().enumerate().max_by(|a, b| a.1.weight.total_cmp(&b.1.weight)).map_or(0, |(i, _)| i);
         if let Some(h) = levels.get(heavy).and_then(|&l| self.level_histogram.get_mut(usize::from(l))) {
             *h += 1;
@@ -486,7 +487,11 @@ impl Session {
     pub fn encoded_image(&self, motion: u16, frame: u32) -> Option<(u8, &[u8])> {
         let (_, level, bytes) = self.stream.texture_chunk(&self.character, motion, frame)?;
         let m = &self.character.manifest;
-        let r = if m.textures.per_frame { m.motions.get(usize::from(motion))?.textures.get(usize::from(level))?.get(self.character.chunk_of(frame) as usize)? } else { m.textures.shared.get(usize::from(level))? };
+        let r = if m.textures.per_frame {
+            m.motions.get(usize::from(motion))?.textures.get(usize::from(level))?.get(self.character.chunk_of(frame) as usize)?
+        } else {
+            m.textures.shared.get(usize::from(level))?
+        };
         let images = self.character.texture_images(r, usize::from(level), bytes).ok()?;
         let i = if m.textures.per_frame { self.character.frame_in_chunk(frame) as usize } else { 0 };
         images.get(i.min(images.len().saturating_sub(1))).map(|j| (level, *j))
@@ -533,7 +538,12 @@ impl Session {
         m.motions
             .iter()
             .enumerate()
-            .map(|(i, x)| (0..x.chunk_count(m.chunk_frames) as u32).map(|k| c.chunk_start(k)).map(|f| if self.stream.ready(c, i as u16, f) { self.stream.texture_level(c, i as u16, f) } else { None }).collect())
+            .map(|(i, x)| {
+                (0..x.chunk_count(m.chunk_frames) as u32)
+                    .map(|k| c.chunk_start(k))
+                    .map(|f| if self.stream.ready(c, i as u16, f) { self.stream.texture_level(c, i as u16, f) } else { None })
+                    .collect()
+            })
             .collect()
     }
 
@@ -553,7 +563,13 @@ impl Session {
             ttff_ms: self.first_frame_s.map(|f| (f - self.started_s) * 1000.0),
             stalls: self.stalls,
             stall_ms: self.stall_s * 1000.0,
-            bytes: Bytes { manifest: m, topology: t, geometry: st.geometry_bytes, texture: st.texture_bytes, total: m + t + st.geometry_bytes + st.texture_bytes },
+            bytes: Bytes {
+                manifest: m,
+                topology: t,
+                geometry: st.geometry_bytes,
+                texture: st.texture_bytes,
+                total: m + t + st.geometry_bytes + st.texture_bytes,
+            },
             requests: st.requests,
             peak_cache_bytes: st.peak_cache_bytes,
             cache_bytes: self.stream.cached_bytes(),

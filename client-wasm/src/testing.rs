@@ -116,7 +116,13 @@ impl VirtualLink {
 
 /// Runs `session` over `link` on a grid of display frames from `from` to `to` seconds, as
 /// `surfcast play` does: arrivals, then the plan, then a step. Returns each frame's step.
-pub fn drive(session: &mut crate::session::Session, link: &mut VirtualLink, baked: &Baked, from: f64, to: f64) -> Vec<(f64, crate::session::Step)> {
+pub fn drive(
+    session: &mut crate::session::Session,
+    link: &mut VirtualLink,
+    baked: &Baked,
+    from: f64,
+    to: f64,
+) -> Vec<(f64, crate::session::Step)> {
     let dt = 1.0 / session.fps();
     let mut out = Vec::new();
     let mut k = 0u64;

@@ -96,7 +96,10 @@ pub fn decode_rate(manifest: &[u8], topology: &[u8], pack: &[u8]) -> Result<f64,
     let mut chunks = Vec::new();
     for (m, motion) in c.manifest.motions.iter().enumerate() {
         for (k, r) in motion.geometry.iter().enumerate() {
-            let bytes = usize::try_from(r.offset).ok().and_then(|o| pack.get(o..o + r.length as usize)).ok_or_else(|| js_err("the pack is shorter than the manifest says"))?;
+            let bytes = usize::try_from(r.offset)
+                .ok()
+                .and_then(|o| pack.get(o..o + r.length as usize))
+                .ok_or_else(|| js_err("the pack is shorter than the manifest says"))?;
             chunks.push((m, k, bytes));
         }
     }
@@ -143,12 +146,29 @@ impl Gpu {
         desc.backends = if cfg!(feature = "webgpu") { wgpu::Backends::BROWSER_WEBGPU } else { wgpu::Backends::GL };
         let instance = wgpu::Instance::new(desc);
         let surface = instance.create_surface(wgpu::SurfaceTarget::Canvas(canvas)).map_err(js_err)?;
-        let adapter = instance.request_adapter(&wgpu::RequestAdapterOptions { power_preference: wgpu::PowerPreference::HighPerformance, force_fallback_adapter: false, compatible_surface: Some(&surface), apply_limit_buckets: false }).await.map_err(js_err)?;
+        let adapter = instance
+            .request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::HighPerformance,
+                force_fallback_adapter: false,
+                compatible_surface: Some(&surface),
+                apply_limit_buckets: false,
+            })
+            .await
+            .map_err(js_err)?;
         let backend = format!("{:?}", adapter.get_info().backend);
         let limits = wgpu::Limits::downlevel_webgl2_defaults().using_resolution(adapter.limits());
-        let (device, queue) = adapter.request_device(&wgpu::DeviceDescriptor { label: Some("surfcast"), required_limits: limits, ..Default::default() }).await.map_err(js_err)?;
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor { label: Some("surfcast"), required_limits: limits, ..Default::default() })
+            .await
+            .map_err(js_err)?;
         let caps = surface.get_capabilities(&adapter);
-        let format = caps.formats.iter().copied().find(wgpu::TextureFormat::is_srgb).or_else(|| caps.formats.first().copied()).ok_or_else(|| js_err("the canvas offers no format"))?;
+        let format = caps
+            .formats
+            .iter()
+            .copied()
+            .find(wgpu::TextureFormat::is_srgb)
+            .or_else(|| caps.formats.first().copied())
+            .ok_or_else(|| js_err("the canvas offers no format"))?;
         // WebGPU canvases are not sRGB: draw through an sRGB view of them.
         let view_format = format.add_srgb_suffix();
         let config = wgpu::SurfaceConfiguration {
@@ -202,8 +222,14 @@ impl WebPlayer {
     /// no memory budget), for comparisons.
     #[wasm_bindgen(constructor)]
     pub fn new(manifest: Vec<u8>, topology: Vec<u8>, memory_budget: f64, download_all: bool, now_s: f64) -> Result<WebPlayer, JsValue> {
-        let stream = if download_all { StreamConfig { policy: Policy::DownloadAll, memory_budget: u64::MAX, ..StreamConfig::default() } } else { StreamConfig { memory_budget: memory_budget as u64, ..StreamConfig::default() } };
-        let session = Session::new(&manifest, &topology, SessionConfig { stream, images: Images::Decoded, ..SessionConfig::default() }, now_s).map_err(js_err)?;
+        let stream = if download_all {
+            StreamConfig { policy: Policy::DownloadAll, memory_budget: u64::MAX, ..StreamConfig::default() }
+        } else {
+            StreamConfig { memory_budget: memory_budget as u64, ..StreamConfig::default() }
+        };
+        let session =
+            Session::new(&manifest, &topology, SessionConfig { stream, images: Images::Decoded, ..SessionConfig::default() }, now_s)
+                .map_err(js_err)?;
         let (lo, hi) = session.character().bounds();
         Ok(WebPlayer { session, screen: None, camera: Camera::framing(lo, hi), backend: String::new() })
     }
@@ -226,7 +252,17 @@ impl WebPlayer {
             fps: self.session.fps(),
             default: g.default_motion,
             motions: g.motions.iter().map(|m| MotionMsg { name: &m.name, frames: m.frames, looping: m.looping }).collect(),
-            parametric: g.parametric.iter().map(|p| NodeMsg { name: &p.name, parameter: &p.parameter, min: p.values[0], max: p.values[p.values.len() - 1], motions: &p.motions }).collect(),
+            parametric: g
+                .parametric
+                .iter()
+                .map(|p| NodeMsg {
+                    name: &p.name,
+                    parameter: &p.parameter,
+                    min: p.values[0],
+                    max: p.values[p.values.len() - 1],
+                    motions: &p.motions,
+                })
+                .collect(),
             levels: &m.textures.levels,
         })
     }
@@ -241,7 +277,14 @@ impl WebPlayer {
     /// The fetches to start and cancel now: `{"start":[{id,path,start,end}], "cancel":[id]}`.
     pub fn plan(&mut self, now_s: f64) -> String {
         let plan = self.session.plan(now_s);
-        json(&PlanMsg { start: plan.start.iter().map(|r| FetchMsg { id: r.id, path: self.session.pack_path(r.pack), start: r.start, end: r.end }).collect(), cancel: plan.cancel })
+        json(&PlanMsg {
+            start: plan
+                .start
+                .iter()
+                .map(|r| FetchMsg { id: r.id, path: self.session.pack_path(r.pack), start: r.start, end: r.end })
+                .collect(),
+            cancel: plan.cancel,
+        })
     }
 
     /// Bytes of fetch `id`, in order; each chunk is handed to the session when it is whole.
@@ -336,8 +379,19 @@ impl WebPlayer {
         let queue = screen.renderer.queue().clone();
         let texture = screen.renderer.texture_slot(slot, w, h);
         queue.copy_external_image_to_texture(
-            &wgpu::CopyExternalImageSourceInfo { source: wgpu::ExternalImageSource::ImageBitmap(bitmap), origin: wgpu::Origin2d::ZERO, flip_y: false },
-            wgpu::CopyExternalImageDestInfo { texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All, color_space: wgpu::PredefinedColorSpace::Srgb, premultiplied_alpha: false },
+            &wgpu::CopyExternalImageSourceInfo {
+                source: wgpu::ExternalImageSource::ImageBitmap(bitmap),
+                origin: wgpu::Origin2d::ZERO,
+                flip_y: false,
+            },
+            wgpu::CopyExternalImageDestInfo {
+                texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+                color_space: wgpu::PredefinedColorSpace::Srgb,
+                premultiplied_alpha: false,
+            },
             wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
         );
     }
@@ -413,7 +467,9 @@ impl WebPlayer {
             .map(|(t, _, e)| {
                 let what = match e {
                     Event::Requested { motion } => format!("requested {motion}"),
-                    Event::TransitionStart { from, to, from_frame, to_frame, half_window } => format!("transition {from}->{to} {from_frame}->{to_frame} L={half_window}"),
+                    Event::TransitionStart { from, to, from_frame, to_frame, half_window } => {
+                        format!("transition {from}->{to} {from_frame}->{to_frame} L={half_window}")
+                    }
                     Event::Arrived { motion } => format!("arrived {motion}"),
                     other => format!("{other:?}"),
                 };

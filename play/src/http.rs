@@ -51,7 +51,11 @@ impl BaseUrl {
 pub fn get(base: &BaseUrl, rel: &str, start: u64, end: u64, timeout: Duration) -> Result<Vec<u8>, HttpError> {
     let url = base.join(rel);
     let io = |e: std::io::Error| HttpError::Io { url: url.clone(), reason: e.to_string() };
-    let addr = (base.host.as_str(), base.port).to_socket_addrs().map_err(io)?.next().ok_or_else(|| HttpError::Io { url: url.clone(), reason: "no address".into() })?;
+    let addr = (base.host.as_str(), base.port)
+        .to_socket_addrs()
+        .map_err(io)?
+        .next()
+        .ok_or_else(|| HttpError::Io { url: url.clone(), reason: "no address".into() })?;
     let mut s = TcpStream::connect_timeout(&addr, timeout).map_err(io)?;
     s.set_read_timeout(Some(timeout)).map_err(io)?;
     s.set_write_timeout(Some(timeout)).map_err(io)?;
@@ -68,7 +72,9 @@ pub fn get(base: &BaseUrl, rel: &str, start: u64, end: u64, timeout: Duration) -
         return Err(HttpError::Status { url, status });
     }
     let body = buf[split + 4..].to_vec();
-    let length = head.lines().find_map(|l| l.split_once(':').filter(|(k, _)| k.trim().eq_ignore_ascii_case("content-length")).and_then(|(_, v)| v.trim().parse::<usize>().ok()));
+    let length = head.lines().find_map(|l| {
+        l.split_once(':').filter(|(k, _)| k.trim().eq_ignore_ascii_case("content-length")).and_then(|(_, v)| v.trim().parse::<usize>().ok())
+    });
     if length.is_some_and(|n| n != body.len()) {
         return Err(malformed("body shorter than its Content-Length"));
     }

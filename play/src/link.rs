@@ -92,7 +92,11 @@ impl<S: Source> Link<S> {
         let bw = self.config.bytes_per_s.max(1.0);
         while self.clock < to {
             let t = self.clock;
-            let active: Vec<usize> = (0..self.transfers.len()).filter(|&i| self.transfers[i].finished_at.is_none() && self.transfers[i].first_byte_at <= t && self.transfers[i].body.is_ok()).collect();
+            let active: Vec<usize> = (0..self.transfers.len())
+                .filter(|&i| {
+                    self.transfers[i].finished_at.is_none() && self.transfers[i].first_byte_at <= t && self.transfers[i].body.is_ok()
+                })
+                .collect();
             let share = bw / active.len().max(1) as f64;
             // The next moment something changes: a transfer starts receiving or finishes.
             let mut next = to;
@@ -132,7 +136,15 @@ impl<S: Source> Fetch for Link<S> {
         self.paths.insert(id, (path.to_string(), start, end));
         self.note(id, "start", String::new());
         // A request costs a round trip before its first byte (a failure is known after one too).
-        self.transfers.push(Transfer { id, started: self.clock, first_byte_at: self.clock + self.config.rtt_s, body, sent: 0.0, handed: 0, finished_at: None });
+        self.transfers.push(Transfer {
+            id,
+            started: self.clock,
+            first_byte_at: self.clock + self.config.rtt_s,
+            body,
+            sent: 0.0,
+            handed: 0,
+            finished_at: None,
+        });
     }
 
     fn cancel(&mut self, id: u64) {

@@ -37,7 +37,9 @@ pub enum Action {
 pub enum Input {
     Script(Vec<(f64, Action)>),
     /// A request every 2-5 s (and now and then a parameter change), from a seed.
-    Random { seed: u64 },
+    Random {
+        seed: u64,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -69,16 +71,36 @@ impl Report {
     /// The report as `surfcast play` prints it without `--json`.
     pub fn summary(&self) -> String {
         let mb = |b: u64| b as f64 / 1e6;
-        let mut out = format!("{} ({}) over {:.1} Mbit/s, {:.0} ms round trip, {:.0} s of play:\n", self.character, self.policy, self.bandwidth_bytes_per_s * 8.0 / 1e6, self.rtt_ms, self.duration_s);
+        let mut out = format!(
+            "{} ({}) over {:.1} Mbit/s, {:.0} ms round trip, {:.0} s of play:\n",
+            self.character,
+            self.policy,
+            self.bandwidth_bytes_per_s * 8.0 / 1e6,
+            self.rtt_ms,
+            self.duration_s
+        );
         match self.ttff_ms {
             Some(t) => out += &format!("  first frame after {t:.0} ms\n"),
             None => out += "  no frame could be drawn\n",
         }
         out += &format!("  {} frames played, {} stalls ({:.0} ms)\n", self.frames_played, self.stalls, self.stall_ms);
-        out += &format!("  {:.2} MB fetched in {} requests (geometry {:.2} MB, textures {:.2} MB); cache peak {:.1} MB\n", mb(self.bytes.total), self.requests, mb(self.bytes.geometry), mb(self.bytes.texture), mb(self.peak_cache_bytes));
+        out += &format!(
+            "  {:.2} MB fetched in {} requests (geometry {:.2} MB, textures {:.2} MB); cache peak {:.1} MB\n",
+            mb(self.bytes.total),
+            self.requests,
+            mb(self.bytes.geometry),
+            mb(self.bytes.texture),
+            mb(self.peak_cache_bytes)
+        );
         let l = &self.transition_latency_ms;
-        out += &format!("  transition latency: mean {:.0} ms, p95 {:.0} ms, max {:.0} ms over {} requests (ideal mean {:.0} ms)\n", l.mean, l.p95, l.max, l.count, self.ideal_transition_latency_ms.mean);
-        out += &format!("  texture levels drawn (best first): {:?}; refetched {} bad chunks, {} failed fetches\n", self.texture_level_histogram, self.refetches, self.failures);
+        out += &format!(
+            "  transition latency: mean {:.0} ms, p95 {:.0} ms, max {:.0} ms over {} requests (ideal mean {:.0} ms)\n",
+            l.mean, l.p95, l.max, l.count, self.ideal_transition_latency_ms.mean
+        );
+        out += &format!(
+            "  texture levels drawn (best first): {:?}; refetched {} bad chunks, {} failed fetches\n",
+            self.texture_level_histogram, self.refetches, self.failures
+        );
         out
     }
 }
@@ -114,7 +136,9 @@ impl Logs {
             out.push('\n');
         };
         for f in &self.fetches {
-            line(serde_json::json!({ "log": "fetch", "t": f.t, "id": f.id, "event": f.event, "path": f.path, "start": f.start, "end": f.end, "detail": f.detail }));
+            line(
+                serde_json::json!({ "log": "fetch", "t": f.t, "id": f.id, "event": f.event, "path": f.path, "start": f.start, "end": f.end, "detail": f.detail }),
+            );
         }
         for (t, e) in &self.events {
             line(serde_json::json!({ "log": "engine", "t": t, "event": format!("{e:?}") }));
@@ -204,10 +228,16 @@ pub fn parse_script(text: &str) -> Result<Vec<(f64, Action)>, PlayError> {
         }
         let err = |reason: &str| PlayError::Script { line: i + 1, reason: reason.into() };
         let parts: Vec<&str> = line.split_whitespace().collect();
-        let t: f64 = parts.first().and_then(|t| t.trim_end_matches('s').parse().ok()).filter(|t: &f64| t.is_finite() && *t >= 0.0).ok_or_else(|| err("expected a time in seconds first"))?;
+        let t: f64 = parts
+            .first()
+            .and_then(|t| t.trim_end_matches('s').parse().ok())
+            .filter(|t: &f64| t.is_finite() && *t >= 0.0)
+            .ok_or_else(|| err("expected a time in seconds first"))?;
         let action = match parts.get(1..) {
             Some(["request", m]) => Action::Request((*m).to_string()),
-            Some(["parameter", node, v]) => Action::Parameter((*node).to_string(), v.parse().map_err(|_| err("the value is not a number"))?),
+            Some(["parameter", node, v]) => {
+                Action::Parameter((*node).to_string(), v.parse().map_err(|_| err("the value is not a number"))?)
+            }
             Some(["sequence", list]) => Action::Sequence(list.split(',').map(str::to_string).collect()),
             _ => return Err(err("expected `request MOTION`, `parameter NODE VALUE` or `sequence A,B,C`")),
         };
@@ -222,7 +252,10 @@ fn resolve(graph: &MotionGraph, action: &Action) -> Result<Resolved, PlayError> 
     let motion = |name: &str| graph.motion(name).ok_or_else(|| PlayError::Motion(name.into()));
     Ok(match action {
         Action::Request(m) => Resolved::Request(motion(m)?),
-        Action::Parameter(node, v) => Resolved::Parameter(graph.parametric.iter().position(|p| &p.name == node || &p.parameter == node).ok_or_else(|| PlayError::Motion(node.clone()))?, *v),
+        Action::Parameter(node, v) => Resolved::Parameter(
+            graph.parametric.iter().position(|p| &p.name == node || &p.parameter == node).ok_or_else(|| PlayError::Motion(node.clone()))?,
+            *v,
+        ),
         Action::Sequence(list) => Resolved::Sequence(list.iter().map(|m| motion(m)).collect::<Result<Vec<u16>, _>>()?),
     })
 }
@@ -241,7 +274,8 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
     let (manifest_bytes, t) = fetch_whole(&mut link, MANIFEST_ID, "manifest.bin", 0.0, step, "manifest.bin")?;
     let manifest = Manifest::decode(&manifest_bytes, &limits).map_err(|e| PlayError::Load(format!("manifest.bin: {e}")))?;
     let (topology_bytes, boot_end) = fetch_whole(&mut link, TOPOLOGY_ID, &manifest.topology.path, t, step, &manifest.topology.path)?;
-    let session_config = surfcast_client::session::SessionConfig { stream: config.stream.clone(), images: Images::Immediate, ..Default::default() };
+    let session_config =
+        surfcast_client::session::SessionConfig { stream: config.stream.clone(), images: Images::Immediate, ..Default::default() };
     // The session starts at 0, when the manifest was asked for: its first frame counts the boot.
     let mut session = Session::new(&manifest_bytes, &topology_bytes, session_config, 0.0).map_err(|e| PlayError::Load(e.to_string()))?;
     let graph = session.graph().clone();
@@ -331,7 +365,14 @@ mod tests {
     #[test]
     fn scripts_parse_in_time_order_and_errors_name_the_line() {
         let s = parse_script("# a dance\n2.5 request walk\n1 parameter speed 2.2\n\n3s sequence a,b,c # then\n").expect("valid");
-        assert_eq!(s, vec![(1.0, Action::Parameter("speed".into(), 2.2)), (2.5, Action::Request("walk".into())), (3.0, Action::Sequence(vec!["a".into(), "b".into(), "c".into()]))]);
+        assert_eq!(
+            s,
+            vec![
+                (1.0, Action::Parameter("speed".into(), 2.2)),
+                (2.5, Action::Request("walk".into())),
+                (3.0, Action::Sequence(vec!["a".into(), "b".into(), "c".into()]))
+            ]
+        );
         let e = parse_script("1 request walk\nsoon request run\n").expect_err("bad time").to_string();
         assert!(e.contains("line 2"), "{e}");
         assert!(parse_script("1 jump\n").is_err());
@@ -340,7 +381,16 @@ mod tests {
 
     #[test]
     fn random_sessions_are_seeded_and_paced_2_to_5_seconds() {
-        let graph = MotionGraph { motions: vec![surfcast_client::engine::MotionNode { name: "idle".into(), frames: 10, fps: 25.0, looping: true }, surfcast_client::engine::MotionNode { name: "walk".into(), frames: 10, fps: 25.0, looping: true }], out: vec![Vec::new(), Vec::new()], default_motion: 0, parametric: Vec::new(), member_of: vec![None, None] };
+        let graph = MotionGraph {
+            motions: vec![
+                surfcast_client::engine::MotionNode { name: "idle".into(), frames: 10, fps: 25.0, looping: true },
+                surfcast_client::engine::MotionNode { name: "walk".into(), frames: 10, fps: 25.0, looping: true },
+            ],
+            out: vec![Vec::new(), Vec::new()],
+            default_motion: 0,
+            parametric: Vec::new(),
+            member_of: vec![None, None],
+        };
         let a = random_actions(&graph, 7, 120.0);
         assert_eq!(a, random_actions(&graph, 7, 120.0));
         assert_ne!(a, random_actions(&graph, 8, 120.0));

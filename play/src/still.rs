@@ -61,7 +61,13 @@ fn chunk<'a>(packs: &'a [Vec<u8>], r: &ChunkRef, what: &str) -> Result<&'a [u8],
 /// Positions and texture (RGBA8) of one frame.
 fn load_frame(c: &Character, packs: &[Vec<u8>], f: &FrameRef, level: usize) -> Result<(Vec<[f32; 3]>, (u32, u32, Vec<u8>)), StillError> {
     let m = &c.manifest;
-    let mi = m.motions.iter().position(|x| x.name == f.motion).ok_or_else(|| StillError::Character(format!("no motion {:?} (motions: {})", f.motion, m.motions.iter().map(|x| x.name.as_str()).collect::<Vec<_>>().join(", "))))?;
+    let mi = m.motions.iter().position(|x| x.name == f.motion).ok_or_else(|| {
+        StillError::Character(format!(
+            "no motion {:?} (motions: {})",
+            f.motion,
+            m.motions.iter().map(|x| x.name.as_str()).collect::<Vec<_>>().join(", ")
+        ))
+    })?;
     let motion = &m.motions[mi];
     if f.frame >= motion.frames {
         return Err(StillError::Character(format!("{} has {} frames; frame {} does not exist", f.motion, motion.frames, f.frame)));
@@ -69,12 +75,16 @@ fn load_frame(c: &Character, packs: &[Vec<u8>], f: &FrameRef, level: usize) -> R
     let cf = u32::from(m.chunk_frames.max(1));
     let ci = (f.frame / cf) as usize;
     let what = format!("{} frame {}", f.motion, f.frame);
-    let geo = c.decode_geometry(mi, ci, chunk(packs, &motion.geometry[ci], &what)?).map_err(|e| StillError::Character(format!("{what}: {e}")))?;
-    let positions: Vec<[f32; 3]> = geo.positions[(f.frame - geo.first_frame) as usize].chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+    let geo =
+        c.decode_geometry(mi, ci, chunk(packs, &motion.geometry[ci], &what)?).map_err(|e| StillError::Character(format!("{what}: {e}")))?;
+    let positions: Vec<[f32; 3]> =
+        geo.positions[(f.frame - geo.first_frame) as usize].chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
     let level = level.min(m.textures.levels.len().saturating_sub(1));
-    let (r, index) = if m.textures.per_frame { (motion.textures[level][ci], (f.frame % cf) as usize) } else { (m.textures.shared[level], 0) };
+    let (r, index) =
+        if m.textures.per_frame { (motion.textures[level][ci], (f.frame % cf) as usize) } else { (m.textures.shared[level], 0) };
     let images = c.texture_images(&r, level, chunk(packs, &r, &what)?).map_err(|e| StillError::Character(format!("{what}: {e}")))?;
-    let jpeg = images.get(index.min(images.len().saturating_sub(1))).ok_or_else(|| StillError::Character(format!("{what}: no texture image")))?;
+    let jpeg =
+        images.get(index.min(images.len().saturating_sub(1))).ok_or_else(|| StillError::Character(format!("{what}: no texture image")))?;
     let img = image::load_from_memory(jpeg).map_err(|e| StillError::Character(format!("{what}: texture: {e}")))?.to_rgba8();
     let (w, h) = img.dimensions();
     Ok((positions, (w, h, img.into_raw())))
@@ -84,7 +94,8 @@ fn load_frame(c: &Character, packs: &[Vec<u8>], f: &FrameRef, level: usize) -> R
 pub fn render(dir: &Path, o: &StillOptions) -> Result<Still, StillError> {
     let limits = Limits::default();
     let manifest = read(&dir.join("manifest.bin"))?;
-    let m = surfcast_protocol::Manifest::decode(&manifest, &limits).map_err(|e| StillError::Character(format!("{}: {e}", dir.join("manifest.bin").display())))?;
+    let m = surfcast_protocol::Manifest::decode(&manifest, &limits)
+        .map_err(|e| StillError::Character(format!("{}: {e}", dir.join("manifest.bin").display())))?;
     let topology = read(&dir.join(&m.topology.path))?;
     let c = Character::load(&manifest, &topology, limits).map_err(|e| StillError::Character(format!("{}: {e}", dir.display())))?;
     let packs = c.manifest.packs.iter().map(|p| read(&dir.join(&p.path))).collect::<Result<Vec<_>, _>>()?;

@@ -109,7 +109,13 @@ fn edge(a: u32, b: u32) -> (u32, u32) {
 /// in triangle order. The triangles across an edge come from the edge's own list (the same
 /// triangles, in the same order, as those of `a` that hold `b`), so that a vertex shared by many
 /// triangles (a fan) costs no more than its own triangles.
-fn find_parallelogram(v: u32, tris: &[[u32; 3]], tris_of: &[Vec<u32>], edge_tris: &std::collections::HashMap<(u32, u32), Vec<u32>>, slot: &[u32]) -> [u32; 3] {
+fn find_parallelogram(
+    v: u32,
+    tris: &[[u32; 3]],
+    tris_of: &[Vec<u32>],
+    edge_tris: &std::collections::HashMap<(u32, u32), Vec<u32>>,
+    slot: &[u32],
+) -> [u32; 3] {
     let coded = |x: u32| slot[x as usize] != NONE;
     for &ti in &tris_of[v as usize] {
         let t = tris[ti as usize];
@@ -268,11 +274,8 @@ fn run<R: Residual>(coder: &mut R, trav: &Traversal, frames: usize, data: &mut [
                         }
                     }
                     1 => {
-                        let motion = if refs.is_empty() {
-                            0
-                        } else {
-                            mean(refs.iter().map(|&u| at(t, u) - at(t - 1, u)).sum(), refs.len() as i64)
-                        };
+                        let motion =
+                            if refs.is_empty() { 0 } else { mean(refs.iter().map(|&u| at(t, u) - at(t - 1, u)).sum(), refs.len() as i64) };
                         at(t - 1, v) + motion
                     }
                     _ => {
@@ -365,13 +368,20 @@ pub fn decode(data: &[u8], trav: &Traversal, grid_max: [u32; 3], limits: &Limits
         return Err(DecodeError::Truncated { offset: data.len(), needed: payload_len - available, what: "geometry payload" });
     }
     if payload_len < available {
-        return Err(DecodeError::TrailingBytes { offset: HEADER_BYTES + payload_len, count: available - payload_len, what: "geometry chunk" });
+        return Err(DecodeError::TrailingBytes {
+            offset: HEADER_BYTES + payload_len,
+            count: available - payload_len,
+            what: "geometry chunk",
+        });
     }
     let payload = &data[HEADER_BYTES..];
     // A coordinate costs at least one coded bit, which the adaptive model can make no cheaper
     // than about 0.022 bits: a payload this small cannot hold them (checked before allocating).
     // In u64 and checked: on a 32-bit target the product of two limits can wrap in usize.
-    let values = u64::from(h.frames).checked_mul(trav.positions() as u64).and_then(|v| v.checked_mul(3)).ok_or(DecodeError::Invalid { what: "geometry chunk size", offset: 6 })?;
+    let values = u64::from(h.frames)
+        .checked_mul(trav.positions() as u64)
+        .and_then(|v| v.checked_mul(3))
+        .ok_or(DecodeError::Invalid { what: "geometry chunk size", offset: 6 })?;
     check_limit("decoded geometry values", values, limits.max_decoded_values)?;
     if (payload.len() as u64) * 512 < values {
         return Err(DecodeError::Invalid { what: "geometry payload shorter than its frames", offset: HEADER_BYTES });

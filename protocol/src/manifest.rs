@@ -190,13 +190,31 @@ mod v2 {
 
     impl From<TextureInfo> for super::TextureInfo {
         fn from(t: TextureInfo) -> Self {
-            super::TextureInfo { codec_version: t.codec_version, levels: t.levels.into_iter().map(|l| super::TextureLevel { width: l.width, height: l.height, psnr_db: 0.0, bits_per_s: 0 }).collect(), per_frame: t.per_frame, shared: t.shared }
+            super::TextureInfo {
+                codec_version: t.codec_version,
+                levels: t
+                    .levels
+                    .into_iter()
+                    .map(|l| super::TextureLevel { width: l.width, height: l.height, psnr_db: 0.0, bits_per_s: 0 })
+                    .collect(),
+                per_frame: t.per_frame,
+                shared: t.shared,
+            }
         }
     }
 
     impl From<Manifest> for super::Manifest {
         fn from(m: Manifest) -> Self {
-            super::Manifest { name: m.name, chunk_frames: m.chunk_frames, topology: m.topology, geometry: m.geometry, textures: m.textures.into(), packs: m.packs, motions: m.motions, graph: m.graph }
+            super::Manifest {
+                name: m.name,
+                chunk_frames: m.chunk_frames,
+                topology: m.topology,
+                geometry: m.geometry,
+                textures: m.textures.into(),
+                packs: m.packs,
+                motions: m.motions,
+                graph: m.graph,
+            }
         }
     }
 }

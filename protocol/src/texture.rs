@@ -40,7 +40,14 @@ pub fn encode(width: u16, height: u16, images: &[Vec<u8>]) -> Result<Vec<u8>, En
         if !img.starts_with(&[0xFF, 0xD8, 0xFF]) {
             return Err(EncodeError::Invalid("texture image is not a JPEG".into()));
         }
-        put_u32(&mut out, u32::try_from(img.len()).map_err(|_| EncodeError::TooLarge { what: "image bytes", value: img.len() as u64, limit: u64::from(u32::MAX) })?);
+        put_u32(
+            &mut out,
+            u32::try_from(img.len()).map_err(|_| EncodeError::TooLarge {
+                what: "image bytes",
+                value: img.len() as u64,
+                limit: u64::from(u32::MAX),
+            })?,
+        );
     }
     for img in images {
         out.extend_from_slice(img);

@@ -52,13 +52,18 @@ impl Topology {
                 return Err(EncodeError::Invalid(format!("position index {p} >= {}", self.positions)));
             }
             if i64::from(p) > next_new {
-                return Err(EncodeError::Invalid(format!("position {p} used before position {next_new}: positions must be numbered in order of first use")));
+                return Err(EncodeError::Invalid(format!(
+                    "position {p} used before position {next_new}: positions must be numbered in order of first use"
+                )));
             }
             put_svarint(&mut out, (i64::from(p) - next_new) as i32);
             next_new = next_new.max(i64::from(p) + 1);
         }
         if next_new != i64::from(self.positions) {
-            return Err(EncodeError::Invalid(format!("{} positions, but the vertices use {next_new}: every position must belong to a vertex", self.positions)));
+            return Err(EncodeError::Invalid(format!(
+                "{} positions, but the vertices use {next_new}: every position must belong to a vertex",
+                self.positions
+            )));
         }
         let mut prev = [0i32; 2];
         for uv in &self.uvs {
@@ -75,7 +80,9 @@ impl Topology {
                     return Err(EncodeError::Invalid(format!("vertex index {i} >= {v}")));
                 }
                 if i64::from(i) > next_new {
-                    return Err(EncodeError::Invalid(format!("vertex {i} used before vertex {next_new}: vertices must be numbered in order of first use")));
+                    return Err(EncodeError::Invalid(format!(
+                        "vertex {i} used before vertex {next_new}: vertices must be numbered in order of first use"
+                    )));
                 }
                 put_svarint(&mut out, (next_new - i64::from(i)) as i32);
                 next_new = next_new.max(i64::from(i) + 1);
@@ -115,7 +122,11 @@ impl Topology {
         // Every varint takes at least one byte: reject counts the body cannot hold before allocating.
         let min_bytes = u64::from(vertices) * 3 + u64::from(triangles) * 3;
         if min_bytes > r.remaining() as u64 {
-            return Err(DecodeError::Truncated { offset: data.len(), needed: (min_bytes - r.remaining() as u64) as usize, what: "topology body" });
+            return Err(DecodeError::Truncated {
+                offset: data.len(),
+                needed: (min_bytes - r.remaining() as u64) as usize,
+                what: "topology body",
+            });
         }
         let mut position_of = Vec::with_capacity(vertices as usize);
         let mut next_new = 0i64;

@@ -55,7 +55,12 @@ pub fn manifest_v2() -> Manifest {
 /// The manifest of the version 1 golden vector, as this build decodes it.
 pub fn manifest_v1() -> Manifest {
     let mut m = manifest_v2();
-    m.graph = Graph { default_motion: 0, similarity: "none".into(), edges: vec![Edge { from: 0, to: 1, transitions: vec![] }, Edge { from: 1, to: 0, transitions: vec![] }], parametric: vec![] };
+    m.graph = Graph {
+        default_motion: 0,
+        similarity: "none".into(),
+        edges: vec![Edge { from: 0, to: 1, transitions: vec![] }, Edge { from: 1, to: 0, transitions: vec![] }],
+        parametric: vec![],
+    };
     m
 }
 
@@ -67,22 +72,64 @@ pub fn manifest() -> Manifest {
         name: "golden".into(),
         chunk_frames: 2,
         topology: FileRef { path: "topology.0011223344556677.bin".into(), length: 64, crc32: 0xdead_beef },
-        geometry: GeometryInfo { codec_version: 1, positions: 6, vertices: 7, triangles: 4, origin: [-1.0, 0.0, -0.5], step: 0.000_577_35, grid_max: GRID, max_error_mm: 0.5 },
-        textures: TextureInfo { codec_version: 1, levels: vec![TextureLevel { width: 32, height: 16, psnr_db: 38.5, bits_per_s: 96_000 }], per_frame: true, shared: vec![] },
+        geometry: GeometryInfo {
+            codec_version: 1,
+            positions: 6,
+            vertices: 7,
+            triangles: 4,
+            origin: [-1.0, 0.0, -0.5],
+            step: 0.000_577_35,
+            grid_max: GRID,
+            max_error_mm: 0.5,
+        },
+        textures: TextureInfo {
+            codec_version: 1,
+            levels: vec![TextureLevel { width: 32, height: 16, psnr_db: 38.5, bits_per_s: 96_000 }],
+            per_frame: true,
+            shared: vec![],
+        },
         packs: vec![PackRef { path: "geometry.aa.pack".into(), length: 300 }, PackRef { path: "texture-32.bb.pack".into(), length: 200 }],
         motions: vec![
-            Motion { name: "idle".into(), fps: 25.0, frames: 3, looping: true, geometry: vec![c(0, 0, 100, 1), c(0, 100, 50, 2)], textures: vec![vec![c(1, 0, 60, 3), c(1, 60, 40, 4)]] },
-            Motion { name: "wave".into(), fps: 30.0, frames: 1, looping: false, geometry: vec![c(0, 150, 150, 5)], textures: vec![vec![c(1, 100, 100, 6)]] },
+            Motion {
+                name: "idle".into(),
+                fps: 25.0,
+                frames: 3,
+                looping: true,
+                geometry: vec![c(0, 0, 100, 1), c(0, 100, 50, 2)],
+                textures: vec![vec![c(1, 0, 60, 3), c(1, 60, 40, 4)]],
+            },
+            Motion {
+                name: "wave".into(),
+                fps: 30.0,
+                frames: 1,
+                looping: false,
+                geometry: vec![c(0, 150, 150, 5)],
+                textures: vec![vec![c(1, 100, 100, 6)]],
+            },
         ],
         graph: Graph {
             default_motion: 0,
             similarity: "vertex".into(),
             edges: vec![
-                Edge { from: 0, to: 1, transitions: vec![Transition { from_frame: 1, to_frame: 0, half_window: 0, cost: 0.25, yaw: 0.5, offset: [0.1, -0.2] }] },
+                Edge {
+                    from: 0,
+                    to: 1,
+                    transitions: vec![Transition { from_frame: 1, to_frame: 0, half_window: 0, cost: 0.25, yaw: 0.5, offset: [0.1, -0.2] }],
+                },
                 Edge { from: 1, to: 0, transitions: vec![] },
-                Edge { from: 0, to: 0, transitions: vec![Transition { from_frame: 2, to_frame: 0, half_window: 0, cost: 0.0, yaw: 0.0, offset: [0.0, 0.0] }] },
+                Edge {
+                    from: 0,
+                    to: 0,
+                    transitions: vec![Transition { from_frame: 2, to_frame: 0, half_window: 0, cost: 0.0, yaw: 0.0, offset: [0.0, 0.0] }],
+                },
             ],
-            parametric: vec![Parametric { name: "both".into(), parameter: "speed".into(), motions: vec![0, 1], values: vec![1.0, 2.0], phase: vec![vec![0.0, 0.33, 0.67], vec![0.0]] }],
+            parametric: vec![Parametric {
+                name: "both".into(),
+                parameter: "speed".into(),
+                motions: vec![0, 1],
+                values: vec![1.0, 2.0],
+                phase: vec![vec![0.0, 0.33, 0.67], vec![0.0]],
+            }],
         },
     }
 }

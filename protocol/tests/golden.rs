@@ -78,7 +78,11 @@ fn topology_name_from_prefix(m: &[u8]) -> Option<String> {
 
 #[test]
 fn the_topology_name_stays_in_the_manifests_stable_prefix_in_every_version() {
-    for (version, bytes) in [("v1", old_golden("v1", "manifest.bin")), ("v2", old_golden("v2", "manifest.bin")), ("v3", common::manifest().encode().expect("encodes"))] {
+    for (version, bytes) in [
+        ("v1", old_golden("v1", "manifest.bin")),
+        ("v2", old_golden("v2", "manifest.bin")),
+        ("v3", common::manifest().encode().expect("encodes")),
+    ] {
         let decoded = Manifest::decode(&bytes, &Limits::default()).expect("decodes");
         assert_eq!(topology_name_from_prefix(&bytes).as_deref(), Some(decoded.topology.path.as_str()), "{version}");
     }

@@ -88,14 +88,25 @@ pub(crate) async fn serve(mut stream: TcpStream, router: Router, limits: ServerL
 
 /// Section 9.3 of RFC 9112: HTTP/1.1 persists unless "close"; HTTP/1.0 only with "keep-alive".
 fn wants_keep_alive(req: &Request<()>) -> bool {
-    let has = |token: &str| req.headers().get_all(header::CONNECTION).iter().filter_map(|v| v.to_str().ok()).any(|v| v.split(',').any(|t| t.trim().eq_ignore_ascii_case(token)));
+    let has = |token: &str| {
+        req.headers()
+            .get_all(header::CONNECTION)
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .any(|v| v.split(',').any(|t| t.trim().eq_ignore_ascii_case(token)))
+    };
     match req.version() {
         Version::HTTP_11 => !has("close"),
         _ => has("keep-alive"),
     }
 }
 
-async fn read_head(stream: &mut TcpStream, buf: &mut BytesMut, limits: &ServerLimits, shutdown: &mut watch::Receiver<bool>) -> Result<Head, Refusal> {
+async fn read_head(
+    stream: &mut TcpStream,
+    buf: &mut BytesMut,
+    limits: &ServerLimits,
+    shutdown: &mut watch::Receiver<bool>,
+) -> Result<Head, Refusal> {
     let deadline = tokio::time::Instant::now() + limits.header_timeout;
     let cap = limits.max_header_bytes.max(8192);
     loop {
@@ -190,7 +201,12 @@ async fn discard_body(stream: &mut TcpStream, buf: &mut BytesMut, len: u64, time
 
 async fn write_error(stream: &mut TcpStream, status: StatusCode) -> io::Result<()> {
     let reason = status.canonical_reason().unwrap_or("");
-    let text = format!("HTTP/1.1 {} {reason}\r\ncontent-type: text/plain; charset=utf-8\r\ncontent-length: {}\r\nconnection: close\r\ndate: {}\r\n\r\n{reason}\n", status.as_u16(), reason.len() + 1, httpdate::fmt_http_date(std::time::SystemTime::now()));
+    let text = format!(
+        "HTTP/1.1 {} {reason}\r\ncontent-type: text/plain; charset=utf-8\r\ncontent-length: {}\r\nconnection: close\r\ndate: {}\r\n\r\n{reason}\n",
+        status.as_u16(),
+        reason.len() + 1,
+        httpdate::fmt_http_date(std::time::SystemTime::now())
+    );
     stream.write_all(text.as_bytes()).await?;
     stream.shutdown().await
 }
@@ -216,7 +232,14 @@ fn bodiless(status: StatusCode) -> bool {
     status.is_informational() || status == StatusCode::NO_CONTENT || status == StatusCode::NOT_MODIFIED
 }
 
-async fn write_response(stream: &mut TcpStream, response: Response<Body>, version: Version, keep_alive: bool, head_only: bool, idle: Duration) -> io::Result<()> {
+async fn write_response(
+    stream: &mut TcpStream,
+    response: Response<Body>,
+    version: Version,
+    keep_alive: bool,
+    head_only: bool,
+    idle: Duration,
+) -> io::Result<()> {
     let (parts, body) = response.into_parts();
     let region = parts.extensions.get::<FileRegion>().cloned();
     let no_body = head_only || bodiless(parts.status);
@@ -316,7 +339,9 @@ async fn send_file(stream: &mut TcpStream, region: &FileRegion, idle: Duration) 
     let mut last_progress = Instant::now();
     while offset < end {
         let want = ((end - offset) as usize).min(1 << 30);
-        let sent = stream.try_io(Interest::WRITABLE, || rustix::fs::sendfile(stream.as_fd(), file.as_fd(), Some(&mut offset), want).map_err(io::Error::from));
+        let sent = stream.try_io(Interest::WRITABLE, || {
+            rustix::fs::sendfile(stream.as_fd(), file.as_fd(), Some(&mut offset), want).map_err(io::Error::from)
+        });
         match sent {
             Ok(0) => return Err(io::ErrorKind::UnexpectedEof.into()),
             Ok(_) => last_progress = Instant::now(),

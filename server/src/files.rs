@@ -95,7 +95,10 @@ pub fn not_found() -> Response<Body> {
 
 /// Text-like types worth compressing; packs and JPEGs are compressed already.
 fn compressible(path: &Path) -> bool {
-    matches!(path.extension().and_then(|e| e.to_str()).unwrap_or(""), "html" | "js" | "mjs" | "css" | "json" | "wasm" | "xml" | "svg" | "txt" | "md")
+    matches!(
+        path.extension().and_then(|e| e.to_str()).unwrap_or(""),
+        "html" | "js" | "mjs" | "css" | "json" | "wasm" | "xml" | "svg" | "txt" | "md"
+    )
 }
 
 /// Whether Accept-Encoding (section 12.5.3) accepts `coding` (q > 0).
@@ -175,12 +178,10 @@ pub async fn serve(opened: Opened, root: &Root, method: &Method, req: &HeaderMap
     }
 
     // Section 13.1.5: If-Range with a strong match serves the range, otherwise the whole file.
-    let range_header = header_str(req, header::RANGE).filter(|_| {
-        match header_str(req, header::IF_RANGE) {
-            None => true,
-            Some(v) if v.trim_start().starts_with('"') => v.trim() == tag,
-            Some(v) => httpdate::parse_http_date(v).is_ok_and(|d| httpdate::fmt_http_date(d) == last_modified),
-        }
+    let range_header = header_str(req, header::RANGE).filter(|_| match header_str(req, header::IF_RANGE) {
+        None => true,
+        Some(v) if v.trim_start().starts_with('"') => v.trim() == tag,
+        Some(v) => httpdate::parse_http_date(v).is_ok_and(|d| httpdate::fmt_http_date(d) == last_modified),
     });
     let ranges = range_header.map_or(Ranges::Full, |h| range::resolve(h, len));
     let head = method == Method::HEAD;
@@ -204,7 +205,15 @@ pub async fn serve(opened: Opened, root: &Root, method: &Method, req: &HeaderMap
             // The entity tag never occurs inside the file's bytes' part headers, and is stable.
             let boundary = format!("surfcast-{}", tag.trim_matches('"'));
             let ctype = content_type(path);
-            let parts: Vec<(String, std::ops::Range<u64>)> = r.iter().map(|x| (format!("--{boundary}\r\nContent-Type: {ctype}\r\nContent-Range: bytes {}-{}/{len}\r\n\r\n", x.start, x.end - 1), x.clone())).collect();
+            let parts: Vec<(String, std::ops::Range<u64>)> = r
+                .iter()
+                .map(|x| {
+                    (
+                        format!("--{boundary}\r\nContent-Type: {ctype}\r\nContent-Range: bytes {}-{}/{len}\r\n\r\n", x.start, x.end - 1),
+                        x.clone(),
+                    )
+                })
+                .collect();
             let file = opened.file;
             let assembled = tokio::task::spawn_blocking(move || -> std::io::Result<Vec<u8>> {
                 let mut body = Vec::new();

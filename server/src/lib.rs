@@ -30,7 +30,6 @@ use axum::routing::get;
 pub use catalog::{CatalogEntry, CatalogError, scan};
 pub use files::CachePolicy;
 
-
 /// Which origins may read the site from another site's page (CORS, fetch standard).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Cors {
@@ -63,13 +62,23 @@ pub struct ServerLimits {
 
 impl Default for ServerLimits {
     fn default() -> Self {
-        Self { header_timeout: std::time::Duration::from_secs(10), request_timeout: std::time::Duration::from_secs(30), max_header_bytes: 16 << 10, max_connections: 1024 }
+        Self {
+            header_timeout: std::time::Duration::from_secs(10),
+            request_timeout: std::time::Duration::from_secs(30),
+            max_header_bytes: 16 << 10,
+            max_connections: 1024,
+        }
     }
 }
 
 impl Config {
     pub fn new(root: PathBuf) -> Self {
-        Self { root, cors: Cors::Any, cache: CachePolicy { immutable_max_age: 31_536_000, other_max_age: 0 }, limits: ServerLimits::default() }
+        Self {
+            root,
+            cors: Cors::Any,
+            cache: CachePolicy { immutable_max_age: 31_536_000, other_max_age: 0 },
+            limits: ServerLimits::default(),
+        }
     }
 }
 
@@ -126,10 +135,17 @@ async fn around(State(s): State<AppState>, req: Request, next: Next) -> Response
     let method = req.method().clone();
     let is_range = req.headers().contains_key(header::RANGE);
     // The line's fields are copied only when the access log is on.
-    let logged = tracing::enabled!(target: "surfcast::access", tracing::Level::INFO).then(|| (req.uri().path().to_owned(), req.headers().get(header::RANGE).and_then(|v| v.to_str().ok()).map(str::to_owned)));
+    let logged = tracing::enabled!(target: "surfcast::access", tracing::Level::INFO)
+        .then(|| (req.uri().path().to_owned(), req.headers().get(header::RANGE).and_then(|v| v.to_str().ok()).map(str::to_owned)));
     let res = cors(&s, req, |req| deadline(&s, req, next)).await;
     let took = started.elapsed();
-    let bytes = res.headers().get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok()).or_else(|| http_body::Body::size_hint(res.body()).exact()).unwrap_or(0);
+    let bytes = res
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok())
+        .or_else(|| http_body::Body::size_hint(res.body()).exact())
+        .unwrap_or(0);
     let status = res.status().as_u16();
     s.metrics.record(status, if method == Method::HEAD { 0 } else { bytes }, is_range, took);
     if let Some((path, range)) = logged {
@@ -204,7 +220,11 @@ async fn file(State(cfg): State<AppState>, req: Request) -> Response<Body> {
 
 /// CORS (fetch standard): answers preflights and marks every response readable by the allowed
 /// origins, exposing the headers a range-requesting player needs.
-async fn cors<F: std::future::Future<Output = Response<Body>>>(cfg: &Shared, req: Request, inner: impl FnOnce(Request) -> F) -> Response<Body> {
+async fn cors<F: std::future::Future<Output = Response<Body>>>(
+    cfg: &Shared,
+    req: Request,
+    inner: impl FnOnce(Request) -> F,
+) -> Response<Body> {
     let origin = req.headers().get(header::ORIGIN).and_then(|v| v.to_str().ok());
     let allowed: Option<HeaderValue> = match (&cfg.cors, origin) {
         (Cors::Any, _) => Some(HeaderValue::from_static("*")),
@@ -270,7 +290,11 @@ pub fn run(addr: SocketAddr, config: Config, threads: usize) -> std::io::Result<
 
 /// Serves on a bound listener, on the current runtime, until `shutdown` completes, then waits
 /// for open connections to finish their requests.
-pub async fn serve_listener(listener: tokio::net::TcpListener, config: Config, shutdown: impl std::future::Future<Output = ()>) -> std::io::Result<()> {
+pub async fn serve_listener(
+    listener: tokio::net::TcpListener,
+    config: Config,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> std::io::Result<()> {
     let server = Server::new(config);
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let serving = server.accept_loop(listener, stop_rx);

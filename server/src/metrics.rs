@@ -57,7 +57,9 @@ impl Metrics {
         }
         s.push_str("# HELP surfcast_http_response_bytes_total Body bytes sent (as announced by Content-Length).\n# TYPE surfcast_http_response_bytes_total counter\n");
         s.push_str(&format!("surfcast_http_response_bytes_total {}\n", self.bytes.load(Ordering::Relaxed)));
-        s.push_str("# HELP surfcast_http_range_requests_total Requests with a Range header.\n# TYPE surfcast_http_range_requests_total counter\n");
+        s.push_str(
+            "# HELP surfcast_http_range_requests_total Requests with a Range header.\n# TYPE surfcast_http_range_requests_total counter\n",
+        );
         s.push_str(&format!("surfcast_http_range_requests_total {}\n", self.ranges.load(Ordering::Relaxed)));
         s.push_str("# HELP surfcast_http_request_duration_seconds Time from request to response header.\n# TYPE surfcast_http_request_duration_seconds histogram\n");
         for (b, le) in self.buckets.iter().zip(BUCKETS) {

@@ -18,7 +18,12 @@ impl Root {
     /// The root as it is now (a root that does not exist yet serves nothing).
     pub fn new(root: &Path) -> Self {
         let path = root.canonicalize().unwrap_or_else(|_| root.to_path_buf());
-        let dir = rustix::fs::open(&path, rustix::fs::OFlags::PATH | rustix::fs::OFlags::DIRECTORY | rustix::fs::OFlags::CLOEXEC, rustix::fs::Mode::empty()).ok();
+        let dir = rustix::fs::open(
+            &path,
+            rustix::fs::OFlags::PATH | rustix::fs::OFlags::DIRECTORY | rustix::fs::OFlags::CLOEXEC,
+            rustix::fs::Mode::empty(),
+        )
+        .ok();
         Self { path, dir }
     }
 
@@ -34,7 +39,13 @@ impl Root {
         use rustix::fs::{Mode, OFlags, ResolveFlags};
         let path = self.path.join(rel);
         if let Some(dir) = &self.dir {
-            match rustix::fs::openat2(dir, rel, OFlags::RDONLY | OFlags::CLOEXEC | OFlags::NOCTTY, Mode::empty(), ResolveFlags::BENEATH | ResolveFlags::NO_MAGICLINKS) {
+            match rustix::fs::openat2(
+                dir,
+                rel,
+                OFlags::RDONLY | OFlags::CLOEXEC | OFlags::NOCTTY,
+                Mode::empty(),
+                ResolveFlags::BENEATH | ResolveFlags::NO_MAGICLINKS,
+            ) {
                 Ok(fd) => {
                     let file = std::fs::File::from(fd);
                     let meta = file.metadata().ok()?;

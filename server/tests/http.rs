@@ -94,7 +94,8 @@ async fn range_past_the_end_is_clipped() {
 #[tokio::test]
 async fn several_ranges_return_multipart_byteranges_coalesced() {
     let t = site();
-    let (s, hd, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=0-9,10-19,500-509").body(Body::empty()).unwrap()).await;
+    let (s, hd, body) =
+        send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=0-9,10-19,500-509").body(Body::empty()).unwrap()).await;
     assert_eq!(s, StatusCode::PARTIAL_CONTENT);
     let ct = h(&hd, header::CONTENT_TYPE);
     assert!(ct.starts_with("multipart/byteranges; boundary="), "{ct}");
@@ -150,7 +151,9 @@ async fn if_modified_since_returns_304_when_not_newer() {
     let lm = h(&hd, header::LAST_MODIFIED).to_string();
     let (s, _, _) = send(&t, get(&format!("/{PACK}")).header(header::IF_MODIFIED_SINCE, &lm).body(Body::empty()).unwrap()).await;
     assert_eq!(s, StatusCode::NOT_MODIFIED);
-    let (s, _, _) = send(&t, get(&format!("/{PACK}")).header(header::IF_MODIFIED_SINCE, "Thu, 01 Jan 1970 00:00:00 GMT").body(Body::empty()).unwrap()).await;
+    let (s, _, _) =
+        send(&t, get(&format!("/{PACK}")).header(header::IF_MODIFIED_SINCE, "Thu, 01 Jan 1970 00:00:00 GMT").body(Body::empty()).unwrap())
+            .await;
     assert_eq!(s, StatusCode::OK);
 }
 
@@ -159,14 +162,20 @@ async fn if_range_with_matching_etag_serves_the_range() {
     let t = site();
     let (_, hd, _) = send(&t, get(&format!("/{PACK}")).body(Body::empty()).unwrap()).await;
     let tag = h(&hd, header::ETAG).to_string();
-    let (s, _, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=0-9").header(header::IF_RANGE, tag).body(Body::empty()).unwrap()).await;
+    let (s, _, body) =
+        send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=0-9").header(header::IF_RANGE, tag).body(Body::empty()).unwrap())
+            .await;
     assert_eq!((s, body.len()), (StatusCode::PARTIAL_CONTENT, 10));
 }
 
 #[tokio::test]
 async fn if_range_with_stale_etag_returns_full_body() {
     let t = site();
-    let (s, _, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, "bytes=0-9").header(header::IF_RANGE, "\"stale\"").body(Body::empty()).unwrap()).await;
+    let (s, _, body) = send(
+        &t,
+        get(&format!("/{PACK}")).header(header::RANGE, "bytes=0-9").header(header::IF_RANGE, "\"stale\"").body(Body::empty()).unwrap(),
+    )
+    .await;
     assert_eq!((s, body.len()), (StatusCode::OK, 10_000));
 }
 
@@ -177,7 +186,9 @@ async fn head_gives_the_headers_of_get_and_no_body() {
     let (s, hd, body) = send(&t, get(&format!("/{PACK}")).method("HEAD").body(Body::empty()).unwrap()).await;
     assert_eq!(s, StatusCode::OK);
     assert!(body.is_empty());
-    for k in [header::ETAG, header::CONTENT_LENGTH, header::CONTENT_TYPE, header::ACCEPT_RANGES, header::CACHE_CONTROL, header::LAST_MODIFIED] {
+    for k in
+        [header::ETAG, header::CONTENT_LENGTH, header::CONTENT_TYPE, header::ACCEPT_RANGES, header::CACHE_CONTROL, header::LAST_MODIFIED]
+    {
         assert_eq!(h(&hd, k.clone()), h(&g, k.clone()), "{k}");
     }
 }
@@ -194,13 +205,23 @@ async fn content_addressed_files_are_immutable_and_manifests_revalidate() {
 #[tokio::test]
 async fn any_origin_may_read_and_sees_the_range_headers() {
     let t = site();
-    let (_, hd, _) = send(&t, get(&format!("/{PACK}")).header(header::ORIGIN, "https://elsewhere.example").body(Body::empty()).unwrap()).await;
+    let (_, hd, _) =
+        send(&t, get(&format!("/{PACK}")).header(header::ORIGIN, "https://elsewhere.example").body(Body::empty()).unwrap()).await;
     assert_eq!(h(&hd, header::ACCESS_CONTROL_ALLOW_ORIGIN), "*");
     let exposed = h(&hd, header::ACCESS_CONTROL_EXPOSE_HEADERS);
     for k in ["Content-Range", "Content-Length", "ETag", "Accept-Ranges"] {
         assert!(exposed.contains(k), "{exposed}");
     }
-    let (s, hd, _) = send(&t, get(&format!("/{PACK}")).method("OPTIONS").header(header::ORIGIN, "https://a.example").header(header::ACCESS_CONTROL_REQUEST_METHOD, "GET").body(Body::empty()).unwrap()).await;
+    let (s, hd, _) = send(
+        &t,
+        get(&format!("/{PACK}"))
+            .method("OPTIONS")
+            .header(header::ORIGIN, "https://a.example")
+            .header(header::ACCESS_CONTROL_REQUEST_METHOD, "GET")
+            .body(Body::empty())
+            .unwrap(),
+    )
+    .await;
     assert_eq!(s, StatusCode::NO_CONTENT);
     assert!(h(&hd, header::ACCESS_CONTROL_ALLOW_HEADERS).contains("Range"));
 }
@@ -209,9 +230,11 @@ async fn any_origin_may_read_and_sees_the_range_headers() {
 async fn restricted_cors_names_only_listed_origins() {
     let t = site();
     let cfg = || Config { cors: Cors::Only(vec!["https://ok.example".into()]), ..Config::new(t.path().to_path_buf()) };
-    let (_, hd, _) = send_with(cfg(), get(&format!("/{PACK}")).header(header::ORIGIN, "https://ok.example").body(Body::empty()).unwrap()).await;
+    let (_, hd, _) =
+        send_with(cfg(), get(&format!("/{PACK}")).header(header::ORIGIN, "https://ok.example").body(Body::empty()).unwrap()).await;
     assert_eq!(h(&hd, header::ACCESS_CONTROL_ALLOW_ORIGIN), "https://ok.example");
-    let (_, hd, _) = send_with(cfg(), get(&format!("/{PACK}")).header(header::ORIGIN, "https://evil.example").body(Body::empty()).unwrap()).await;
+    let (_, hd, _) =
+        send_with(cfg(), get(&format!("/{PACK}")).header(header::ORIGIN, "https://evil.example").body(Body::empty()).unwrap()).await;
     assert!(hd.get(header::ACCESS_CONTROL_ALLOW_ORIGIN).is_none());
 }
 
@@ -219,7 +242,14 @@ async fn restricted_cors_names_only_listed_origins() {
 async fn no_path_leaves_the_root_and_dotfiles_are_not_served() {
     let t = site();
     std::fs::write(t.path().parent().expect("parent").join("surfcast-outside.txt"), b"outside").ok();
-    for p in ["/../surfcast-outside.txt", "/%2e%2e/surfcast-outside.txt", "/characters%2f..%2f..%2fsurfcast-outside.txt", "/.hidden", "/characters/dan/", "/characters\\..\\.hidden"] {
+    for p in [
+        "/../surfcast-outside.txt",
+        "/%2e%2e/surfcast-outside.txt",
+        "/characters%2f..%2f..%2fsurfcast-outside.txt",
+        "/.hidden",
+        "/characters/dan/",
+        "/characters\\..\\.hidden",
+    ] {
         let (s, _, body) = send(&t, get(p).body(Body::empty()).unwrap()).await;
         assert_eq!(s, StatusCode::NOT_FOUND, "{p}");
         assert!(!body.starts_with(b"outside") && !body.starts_with(b"secret"), "{p}");
@@ -265,7 +295,8 @@ async fn metrics_count_requests_by_status_ranges_and_bytes() {
     ] {
         assert!(text.lines().any(|l| l == line), "missing {line:?} in\n{text}");
     }
-    let bytes: u64 = text.lines().find_map(|l| l.strip_prefix("surfcast_http_response_bytes_total ")).and_then(|v| v.parse().ok()).expect("bytes line");
+    let bytes: u64 =
+        text.lines().find_map(|l| l.strip_prefix("surfcast_http_response_bytes_total ")).and_then(|v| v.parse().ok()).expect("bytes line");
     assert!(bytes >= 10_100, "{bytes}");
 }
 
@@ -293,6 +324,8 @@ async fn a_range_is_never_of_a_compressed_representation() {
     let t = site();
     std::fs::write(t.path().join("app.js"), b"console.log('identity')").expect("write");
     std::fs::write(t.path().join("app.js.gz"), b"\x1f\x8bpretend-gzip").expect("write");
-    let (s, hd, body) = send(&t, get("/app.js").header(header::ACCEPT_ENCODING, "gzip").header(header::RANGE, "bytes=0-6").body(Body::empty()).unwrap()).await;
+    let (s, hd, body) =
+        send(&t, get("/app.js").header(header::ACCEPT_ENCODING, "gzip").header(header::RANGE, "bytes=0-6").body(Body::empty()).unwrap())
+            .await;
     assert_eq!((s, h(&hd, header::CONTENT_ENCODING), body.as_slice()), (StatusCode::PARTIAL_CONTENT, "", &b"console"[..]));
 }

@@ -7,7 +7,10 @@ use surfcast_server::{Config, ServerLimits, serve_listener};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 
-async fn start(root: &std::path::Path, limits: ServerLimits) -> (std::net::SocketAddr, tokio::sync::oneshot::Sender<()>, tokio::task::JoinHandle<std::io::Result<()>>) {
+async fn start(
+    root: &std::path::Path,
+    limits: ServerLimits,
+) -> (std::net::SocketAddr, tokio::sync::oneshot::Sender<()>, tokio::task::JoinHandle<std::io::Result<()>>) {
     let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind loopback");
     let addr = listener.local_addr().expect("addr");
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
@@ -112,7 +115,8 @@ async fn bounded_load_with_a_slowloris_alongside() {
                     state ^= state << 17;
                     let start = (state % (data.len() as u64 - 16_384)) as usize;
                     let t = std::time::Instant::now();
-                    let (status, body) = request(addr, "/big.0123456789abcdef.pack", &format!("Range: bytes={start}-{}\r\n", start + 16_383)).await;
+                    let (status, body) =
+                        request(addr, "/big.0123456789abcdef.pack", &format!("Range: bytes={start}-{}\r\n", start + 16_383)).await;
                     latencies.push(t.elapsed());
                     assert!(status.contains("206"), "{status}");
                     assert_eq!(body, data[start..start + 16_384]);
@@ -128,7 +132,12 @@ async fn bounded_load_with_a_slowloris_alongside() {
     let wall = started.elapsed();
     all.sort();
     let p = |q: f64| all[((all.len() as f64 * q) as usize).min(all.len() - 1)];
-    println!("20000 range requests of 16 KiB, 200 clients: {:.0} requests/s, p50 {:?}, p99 {:?}", all.len() as f64 / wall.as_secs_f64(), p(0.5), p(0.99));
+    println!(
+        "20000 range requests of 16 KiB, 200 clients: {:.0} requests/s, p50 {:?}, p99 {:?}",
+        all.len() as f64 / wall.as_secs_f64(),
+        p(0.5),
+        p(0.99)
+    );
     // The slowloris connection was dropped.
     let mut buf = Vec::new();
     assert!(tokio::time::timeout(Duration::from_secs(5), slow.read_to_end(&mut buf)).await.is_ok(), "slowloris still connected");
@@ -154,7 +163,10 @@ async fn read_response(s: &mut TcpStream, pending: &mut Vec<u8>) -> (String, Vec
     loop {
         if let Some(split) = pending.windows(4).position(|w| w == b"\r\n\r\n") {
             let head = String::from_utf8_lossy(&pending[..split]).into_owned();
-            let len: usize = head.lines().find_map(|l| l.to_ascii_lowercase().strip_prefix("content-length:").map(|v| v.trim().parse().expect("length"))).unwrap_or(0);
+            let len: usize = head
+                .lines()
+                .find_map(|l| l.to_ascii_lowercase().strip_prefix("content-length:").map(|v| v.trim().parse().expect("length")))
+                .unwrap_or(0);
             while pending.len() < split + 4 + len {
                 let mut chunk = vec![0u8; 65536];
                 let n = tokio::time::timeout(Duration::from_secs(10), s.read(&mut chunk)).await.expect("in time").expect("read");
@@ -238,7 +250,12 @@ async fn http_1_0_closes_and_request_bodies_with_a_transfer_coding_are_refused()
     let tmp = tempfile::tempdir().expect("tmp");
     std::fs::write(tmp.path().join("index.html"), b"<!doctype html>").expect("write");
     let (addr, stop, task) = start(tmp.path(), ServerLimits::default()).await;
-    for (request, status) in [("GET / HTTP/1.0\r\n\r\n", "HTTP/1.1 200"), ("POST / HTTP/1.1\r\nHost: t\r\nTransfer-Encoding: chunked\r\n\r\n5\r\nhello\r\n0\r\n\r\n", "HTTP/1.1 501"), ("GET / HTTP/1.1\r\nHost: t\r\nContent-Length: 999999999\r\n\r\n", "HTTP/1.1 413"), ("GARBAGE\r\n\r\n", "HTTP/1.1 400")] {
+    for (request, status) in [
+        ("GET / HTTP/1.0\r\n\r\n", "HTTP/1.1 200"),
+        ("POST / HTTP/1.1\r\nHost: t\r\nTransfer-Encoding: chunked\r\n\r\n5\r\nhello\r\n0\r\n\r\n", "HTTP/1.1 501"),
+        ("GET / HTTP/1.1\r\nHost: t\r\nContent-Length: 999999999\r\n\r\n", "HTTP/1.1 413"),
+        ("GARBAGE\r\n\r\n", "HTTP/1.1 400"),
+    ] {
         let mut s = TcpStream::connect(addr).await.expect("connect");
         s.write_all(request.as_bytes()).await.expect("write");
         let mut buf = Vec::new();

@@ -62,7 +62,8 @@ fn unreadable_frame_is_named() {
 
 #[test]
 fn malformed_obj_line_is_named_with_its_line_number() {
-    let (_t, e) = with_tiny(|c| std::fs::write(c.join("motions/idle/0002.obj"), tetra_obj(0.0).replacen("v 0 0 0", "v 0 zero 0", 1)).expect("write"));
+    let (_t, e) =
+        with_tiny(|c| std::fs::write(c.join("motions/idle/0002.obj"), tetra_obj(0.0).replacen("v 0 0 0", "v 0 zero 0", 1)).expect("write"));
     assert!(e.contains("motions/idle/0002.obj:1") && e.contains("zero"), "{e}");
 }
 
@@ -74,21 +75,25 @@ fn vertex_count_different_from_frame_0_names_the_frame() {
 
 #[test]
 fn face_count_different_from_frame_0_names_the_frame() {
-    let (_t, e) = with_tiny(|c| std::fs::write(c.join("motions/idle/0002.obj"), format!("{}f 1/1 2/2 3/3\n", tetra_obj(0.0))).expect("write"));
+    let (_t, e) =
+        with_tiny(|c| std::fs::write(c.join("motions/idle/0002.obj"), format!("{}f 1/1 2/2 3/3\n", tetra_obj(0.0))).expect("write"));
     assert!(e.contains("frame 2 of motion 'idle'") && e.contains("5 faces"), "{e}");
 }
 
 #[test]
 fn nan_and_infinite_coordinates_are_named() {
     for bad in ["nan", "inf", "-inf"] {
-        let (_t, e) = with_tiny(|c| std::fs::write(c.join("motions/idle/0001.obj"), tetra_obj(0.0).replacen("v 1 0 0", &format!("v 1 {bad} 0"), 1)).expect("write"));
+        let (_t, e) = with_tiny(|c| {
+            std::fs::write(c.join("motions/idle/0001.obj"), tetra_obj(0.0).replacen("v 1 0 0", &format!("v 1 {bad} 0"), 1)).expect("write")
+        });
         assert!(e.contains("motions/idle/0001.obj:2") && e.contains("not finite"), "{bad}: {e}");
     }
 }
 
 #[test]
 fn uvs_out_of_range_are_named() {
-    let (_t, e) = with_tiny(|c| std::fs::write(c.join("motions/idle/0000.obj"), tetra_obj(0.0).replace("vt 1 1", "vt 1.5 1")).expect("write"));
+    let (_t, e) =
+        with_tiny(|c| std::fs::write(c.join("motions/idle/0000.obj"), tetra_obj(0.0).replace("vt 1 1", "vt 1.5 1")).expect("write"));
     assert!(e.contains("motions/idle/0000.obj") && e.contains("outside 0..1"), "{e}");
 }
 
@@ -134,7 +139,10 @@ fn failed_bake_leaves_the_old_character_intact_and_no_temporary_folder() {
     let before = std::fs::read(out.join(MANIFEST_FILE)).expect("manifest");
     // A texture that cannot be decoded fails the bake half-way (after geometry).
     std::fs::write(cap.join("texture.png"), b"\x89PNG\r\n\x1a\n broken").expect("write");
-    let capture = surfcast_bake::Capture { textures: surfcast_bake::capture::TextureSource::Shared(surfcast_bake::capture::Image::File(cap.join("texture.png"))), ..capture };
+    let capture = surfcast_bake::Capture {
+        textures: surfcast_bake::capture::TextureSource::Shared(surfcast_bake::capture::Image::File(cap.join("texture.png"))),
+        ..capture
+    };
     let e = bake(&capture, &out, &BakeOptions { max_error_mm: 0.1, ..BakeOptions::default() }).expect_err("broken texture").to_string();
     assert!(e.contains("texture.png"), "{e}");
     assert_eq!(std::fs::read(out.join(MANIFEST_FILE)).expect("manifest"), before, "old character replaced");

@@ -1,7 +1,7 @@
 use std::path::Path;
 
-use surfcast_bake::synth::{self, Preset, Scale, SynthOptions};
 use surfcast_bake::capture::LoadOptions;
+use surfcast_bake::synth::{self, Preset, Scale, SynthOptions};
 use surfcast_bake::{BakeOptions, Capture, bake, inspect};
 use surfcast_client::stream::{Character, ChunkError};
 use surfcast_protocol::Limits;
@@ -111,7 +111,10 @@ fn synth_is_deterministic_for_a_seed() {
     }
     let c = tmp.path().join("c");
     synth::synth(&SynthOptions { seed: 2, ..opts }, &c).expect("synth");
-    assert_ne!(std::fs::read(a.join("motions/plie/0010.obj")).expect("read"), std::fs::read(c.join("motions/plie/0010.obj")).expect("read"));
+    assert_ne!(
+        std::fs::read(a.join("motions/plie/0010.obj")).expect("read"),
+        std::fs::read(c.join("motions/plie/0010.obj")).expect("read")
+    );
 }
 
 #[test]
@@ -134,7 +137,9 @@ fn ballet_segments_start_and_end_in_the_neutral_pose() {
 
 #[test]
 fn paper_scale_presets_match_table_1() {
-    for (preset, motions, frames, triangles) in [(Preset::Dan, 8, 254, 5330), (Preset::Roxanne, 10, 432, 4950), (Preset::Ballet, 9, 3301, 9996)] {
+    for (preset, motions, frames, triangles) in
+        [(Preset::Dan, 8, 254, 5330), (Preset::Roxanne, 10, 432, 4950), (Preset::Ballet, 9, 3301, 9996)]
+    {
         let ch = synth::Character::new(&SynthOptions::new(preset, Scale::Paper));
         let (m, f) = ch.motion_counts();
         assert_eq!((m, f), (motions, frames), "{preset:?}");
@@ -240,12 +245,17 @@ fn rebaking_is_byte_identical() {
     bake(&capture, &tmp.path().join("a"), &quick()).expect("bakes");
     bake(&capture, &tmp.path().join("b"), &quick()).expect("bakes");
     let names = |d: &Path| {
-        let mut v: Vec<String> = std::fs::read_dir(d).expect("ls").map(|e| e.expect("e").file_name().to_string_lossy().into_owned()).collect();
+        let mut v: Vec<String> =
+            std::fs::read_dir(d).expect("ls").map(|e| e.expect("e").file_name().to_string_lossy().into_owned()).collect();
         v.sort();
         v
     };
     assert_eq!(names(&tmp.path().join("a")), names(&tmp.path().join("b")));
     for n in names(&tmp.path().join("a")) {
-        assert_eq!(std::fs::read(tmp.path().join("a").join(&n)).expect("a"), std::fs::read(tmp.path().join("b").join(&n)).expect("b"), "{n}");
+        assert_eq!(
+            std::fs::read(tmp.path().join("a").join(&n)).expect("a"),
+            std::fs::read(tmp.path().join("b").join(&n)).expect("b"),
+            "{n}"
+        );
     }
 }

@@ -20,7 +20,11 @@ fn meshes_and_cameras_bake_into_a_character_whose_textures_match_the_true_ones()
     let tmp = tempdir();
     let cap = tmp.path().join("dan-cams");
     camera_capture(&cap, 8, 512);
-    assert!(cap.join("cameras/cameras.toml").is_file() && cap.join("cameras/cameras.txt").is_file() && cap.join("cameras/idle/0000/cam7.jpg").is_file());
+    assert!(
+        cap.join("cameras/cameras.toml").is_file()
+            && cap.join("cameras/cameras.txt").is_file()
+            && cap.join("cameras/idle/0000/cam7.jpg").is_file()
+    );
     let capture = Capture::load(&cap, &LoadOptions::default()).expect("capture loads");
     // Extraction against the true textures the synthetic capture keeps, per frame.
     let figures = inspect::extraction(&capture).expect("extracts").expect("a camera capture with true textures is measured");
@@ -48,8 +52,16 @@ fn meshes_and_cameras_bake_into_a_character_whose_textures_match_the_true_ones()
         }
     }
     let server = crate::play::Server::start(&tmp.path().join("site"), "127.0.0.1:0".parse().expect("addr"));
-    let source = HttpSource { base: BaseUrl::parse(&format!("http://{}/characters/dan/", server.addr)).expect("url"), timeout: std::time::Duration::from_secs(10) };
-    let config = SessionConfig { link: LinkConfig { bytes_per_s: 250_000.0, rtt_s: 0.05 }, input: Input::Random { seed: 3 }, duration_s: 20.0, stream: StreamConfig::default() };
+    let source = HttpSource {
+        base: BaseUrl::parse(&format!("http://{}/characters/dan/", server.addr)).expect("url"),
+        timeout: std::time::Duration::from_secs(10),
+    };
+    let config = SessionConfig {
+        link: LinkConfig { bytes_per_s: 250_000.0, rtt_s: 0.05 },
+        input: Input::Random { seed: 3 },
+        duration_s: 20.0,
+        stream: StreamConfig::default(),
+    };
     let (report, _) = surfcast_play::run(source, &config).expect("plays");
     assert!(report.ttff_ms.is_some() && report.frames_played >= 490 && report.stalls == 0, "{report:?}");
     assert!(report.transition_latency_ms.count >= 3, "{report:?}");

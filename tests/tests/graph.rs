@@ -15,7 +15,13 @@ fn capture_with(motions: Vec<(&str, Vec<Vec<[f32; 3]>>, bool)>) -> Capture {
     let mut c = Capture::load(tmp.path(), &LoadOptions::default()).expect("loads");
     c.motions = motions
         .into_iter()
-        .map(|(name, frames, looping)| CaptureMotion { name: name.into(), fps: 25.0, looping, sources: vec![tmp.path().to_path_buf(); frames.len()], frames })
+        .map(|(name, frames, looping)| CaptureMotion {
+            name: name.into(),
+            fps: 25.0,
+            looping,
+            sources: vec![tmp.path().to_path_buf(); frames.len()],
+            frames,
+        })
         .collect();
     c.graph = GraphSpec::all_pairs(c.motions.len());
     c.default_motion = 0;
@@ -46,11 +52,13 @@ fn a_time_shifted_copy_gives_the_shift() {
 fn a_pose_that_never_recurs_gives_no_cheap_transition() {
     let a: Vec<_> = (0..40).map(|f| wave_frame(f as f32)).collect();
     // The same motion with one arm stretched 40 cm further: nothing in it matches a.
-    let b: Vec<_> = (0..40).map(|f| {
-        let mut p = wave_frame(f as f32);
-        p[1][0] += 0.4;
-        p
-    }).collect();
+    let b: Vec<_> = (0..40)
+        .map(|f| {
+            let mut p = wave_frame(f as f32);
+            p[1][0] += 0.4;
+            p
+        })
+        .collect();
     let c = capture_with(vec![("a", a.clone(), false), ("b", b, false), ("a_again", a, false)]);
     let g = graph::build(&c, &GraphOptions::default()).expect("builds");
     let cost = |from: u16, to: u16| g.edges.iter().find(|e| (e.from, e.to) == (from, to)).expect("edge").transitions[0].cost;
@@ -64,7 +72,8 @@ fn a_pose_that_never_recurs_gives_no_cheap_transition() {
 fn rotated_and_moved_copy_is_aligned_back() {
     let a: Vec<_> = (0..40).map(|f| wave_frame(f as f32)).collect();
     let (s, co) = 0.8f32.sin_cos();
-    let b: Vec<_> = a.iter().map(|fr| fr.iter().map(|p| [p[0] * co - p[2] * s + 1.5, p[1], p[0] * s + p[2] * co - 0.5]).collect()).collect();
+    let b: Vec<_> =
+        a.iter().map(|fr| fr.iter().map(|p| [p[0] * co - p[2] * s + 1.5, p[1], p[0] * s + p[2] * co - 0.5]).collect()).collect();
     let c = capture_with(vec![("a", a.clone(), false), ("b", b.clone(), false)]);
     let g = graph::build(&c, &GraphOptions::default()).expect("builds");
     let t = g.edges.iter().find(|e| (e.from, e.to) == (0, 1)).expect("edge").transitions[0];
@@ -149,7 +158,18 @@ fn a_hand_edited_transition_is_kept_and_an_impossible_one_is_refused() {
     assert_eq!((kept.len(), kept[0].from_frame, kept[0].yaw), (1, 1, 0.25));
     assert!(!g.edges[1].transitions.is_empty(), "an edge without transitions gets them computed");
     // A window that does not fit the motion.
-    c.graph.edges = vec![EdgeSpec { from: 0, to: 1, fixed: vec![surfcast_protocol::manifest::Transition { from_frame: 2, to_frame: 0, half_window: 3, cost: 0.0, yaw: 0.0, offset: [0.0, 0.0] }] }];
+    c.graph.edges = vec![EdgeSpec {
+        from: 0,
+        to: 1,
+        fixed: vec![surfcast_protocol::manifest::Transition {
+            from_frame: 2,
+            to_frame: 0,
+            half_window: 3,
+            cost: 0.0,
+            yaw: 0.0,
+            offset: [0.0, 0.0],
+        }],
+    }];
     let e = graph::build(&c, &GraphOptions::default()).expect_err("does not fit").to_string();
     assert!(e.contains("idle -> wave") && e.contains("does not fit"), "{e}");
 }
@@ -157,9 +177,17 @@ fn a_hand_edited_transition_is_kept_and_an_impossible_one_is_refused() {
 #[test]
 fn a_graph_naming_a_missing_motion_is_refused_with_where() {
     let names = ["idle", "wave"];
-    let e = graph::xml::read(r#"<graph version="1"><edge from="idle" to="dance"/></graph>"#, Path::new("g.xml"), &names).expect_err("no dance").to_string();
+    let e = graph::xml::read(r#"<graph version="1"><edge from="idle" to="dance"/></graph>"#, Path::new("g.xml"), &names)
+        .expect_err("no dance")
+        .to_string();
     assert!(e.contains("g.xml") && e.contains("byte ") && e.contains("'dance'"), "{e}");
-    let e = graph::xml::read(r#"<graph version="1"><edge from="idle" to="wave"><transition from-frame="x" to-frame="0" half-window="0"/></edge></graph>"#, Path::new("g.xml"), &names).expect_err("bad number").to_string();
+    let e = graph::xml::read(
+        r#"<graph version="1"><edge from="idle" to="wave"><transition from-frame="x" to-frame="0" half-window="0"/></edge></graph>"#,
+        Path::new("g.xml"),
+        &names,
+    )
+    .expect_err("bad number")
+    .to_string();
     assert!(e.contains("from-frame"), "{e}");
     // And in character.toml.
     let tmp = tempdir();
@@ -195,7 +223,9 @@ fn histogram_distance_is_invariant_to_rotation_about_the_vertical() {
     colours.push(colours[walk].clone());
     let feats = graph::histogram::features(&c, &colours);
     let (w, t) = (&feats[walk], &feats[c.motions.len() - 1]);
-    let scale_free = |a: &graph::histogram::HistogramFeatures, i: usize, b: &graph::histogram::HistogramFeatures, j: usize| graph::histogram::distance(&a.frames[i], &b.frames[j], a.scale()).0;
+    let scale_free = |a: &graph::histogram::HistogramFeatures, i: usize, b: &graph::histogram::HistogramFeatures, j: usize| {
+        graph::histogram::distance(&a.frames[i], &b.frames[j], a.scale()).0
+    };
     let same_turned = scale_free(w, 0, t, 0);
     let other_pose = scale_free(w, 0, w, 3);
     assert!(same_turned < 0.25 * other_pose, "turned copy {same_turned} vs another pose {other_pose}");

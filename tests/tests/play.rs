@@ -76,11 +76,15 @@ pub(crate) fn site() -> &'static Path {
 }
 
 fn manifest(name: &str) -> Manifest {
-    Manifest::decode(&std::fs::read(site().join("characters").join(name).join("manifest.bin")).expect("manifest"), &Limits::default()).expect("decodes")
+    Manifest::decode(&std::fs::read(site().join("characters").join(name).join("manifest.bin")).expect("manifest"), &Limits::default())
+        .expect("decodes")
 }
 
 fn source(server: &Server, name: &str) -> HttpSource {
-    HttpSource { base: surfcast_play::BaseUrl::parse(&format!("http://{}/characters/{name}/", server.addr)).expect("url"), timeout: std::time::Duration::from_secs(10) }
+    HttpSource {
+        base: surfcast_play::BaseUrl::parse(&format!("http://{}/characters/{name}/", server.addr)).expect("url"),
+        timeout: std::time::Duration::from_secs(10),
+    }
 }
 
 /// A modest link for these small characters: 2 Mbit/s, 50 ms.
@@ -132,8 +136,16 @@ fn playback_follows_only_graph_edges_and_manifest_transitions() {
     for (_, e) in &logs.events {
         if let Event::TransitionStart { from, to, from_frame, to_frame, half_window } = e {
             transitions += 1;
-            let edge = m.graph.edges.iter().find(|x| x.from == *from && x.to == *to).unwrap_or_else(|| panic!("no edge {from} -> {to} in the manifest"));
-            assert!(edge.transitions.iter().any(|t| t.from_frame == *from_frame && t.to_frame == *to_frame && t.half_window == *half_window), "transition {from_frame}->{to_frame} L={half_window} is not the manifest's");
+            let edge = m
+                .graph
+                .edges
+                .iter()
+                .find(|x| x.from == *from && x.to == *to)
+                .unwrap_or_else(|| panic!("no edge {from} -> {to} in the manifest"));
+            assert!(
+                edge.transitions.iter().any(|t| t.from_frame == *from_frame && t.to_frame == *to_frame && t.half_window == *half_window),
+                "transition {from_frame}->{to_frame} L={half_window} is not the manifest's"
+            );
         }
     }
     assert!(transitions >= 5, "only {transitions} transitions in a minute of random requests");
@@ -153,7 +165,8 @@ fn a_click_is_answered_at_the_soonest_transition_and_sequences_play_in_order() {
     let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
     let m = manifest("dan");
     let names: Vec<String> = m.motions.iter().map(|x| x.name.clone()).collect();
-    let script = vec![(1.0, Action::Request(names[1].clone())), (4.0, Action::Request(names[2].clone())), (8.0, Action::Request(names[0].clone()))];
+    let script =
+        vec![(1.0, Action::Request(names[1].clone())), (4.0, Action::Request(names[2].clone())), (8.0, Action::Request(names[0].clone()))];
     let (report, logs) = play(source(&server, "dan"), &config(Input::Script(script), 12.0));
     assert_eq!(report.stalls, 0, "{report:?}");
     // With no stall, every answer comes exactly when the engine alone would give it.
@@ -165,10 +178,15 @@ fn a_click_is_answered_at_the_soonest_transition_and_sequences_play_in_order() {
     let seq = vec![(0.5, Action::Sequence(vec![names[1].clone(), names[0].clone(), names[2].clone()]))];
     let (_, logs) = play(source(&server, "dan"), &config(Input::Script(seq), 30.0));
     let ids: Vec<u16> = [1u16, 0, 2].to_vec();
-    let arrived: Vec<u16> = logs.events.iter().skip_while(|(_, e)| !matches!(e, Event::Requested { .. })).filter_map(|(_, e)| match e {
-        Event::Arrived { motion } => Some(*motion),
-        _ => None,
-    }).collect();
+    let arrived: Vec<u16> = logs
+        .events
+        .iter()
+        .skip_while(|(_, e)| !matches!(e, Event::Requested { .. }))
+        .filter_map(|(_, e)| match e {
+            Event::Arrived { motion } => Some(*motion),
+            _ => None,
+        })
+        .collect();
     let order: Vec<u16> = arrived.iter().copied().filter(|m| ids.contains(m)).collect();
     let mut dedup = order.clone();
     dedup.dedup();
@@ -189,10 +207,17 @@ fn fetches_follow_the_priorities() {
     let ranges: Vec<&FetchLogEntry> = logs.fetches.iter().filter(|f| f.event == "start" && f.end != u64::MAX).collect();
     assert!(ranges.len() > 2, "{ranges:?}");
     let first_in = first.iter().map(|(t, _, _)| *t).fold(0.0, f64::max);
-    assert!(ranges[..2].iter().all(|f| f.t < first_in) && ranges[2].t >= first_in, "third range at {} s, first chunks in at {first_in} s: {ranges:?}", ranges[2].t);
+    assert!(
+        ranges[..2].iter().all(|f| f.t < first_in) && ranges[2].t >= first_in,
+        "third range at {} s, first chunks in at {first_in} s: {ranges:?}",
+        ranges[2].t
+    );
     // The continuation within the margin comes before any alternative.
     let margin_chunks = (1.5 * m.motions[usize::from(def)].fps / f32::from(m.chunk_frames)).ceil() as u32;
-    let last_margin = (0..margin_chunks.min(m.motions[usize::from(def)].geometry.len() as u32)).filter_map(|c| first_of(&|k: &ChunkKey| k.motion == def && k.chunk == c && k.part == Part::Geometry)).max().expect("continuation fetched");
+    let last_margin = (0..margin_chunks.min(m.motions[usize::from(def)].geometry.len() as u32))
+        .filter_map(|c| first_of(&|k: &ChunkKey| k.motion == def && k.chunk == c && k.part == Part::Geometry))
+        .max()
+        .expect("continuation fetched");
     let first_other = first_of(&|k: &ChunkKey| k.motion != def).expect("alternatives fetched");
     assert!(last_margin < first_other, "continuation chunk #{last_margin} came after alternative #{first_other}");
     // Alternatives sooner in time came first: the fetch order of other motions' first chunks
@@ -248,7 +273,10 @@ impl Source for Outage<'_> {
         } else if now >= self.up && self.server.is_none() {
             self.server = Some(Server::start(self.site, self.addr));
         }
-        let mut http = HttpSource { base: surfcast_play::BaseUrl::parse(&format!("http://{}/characters/{}/", self.addr, self.name)).expect("url"), timeout: std::time::Duration::from_secs(5) };
+        let mut http = HttpSource {
+            base: surfcast_play::BaseUrl::parse(&format!("http://{}/characters/{}/", self.addr, self.name)).expect("url"),
+            timeout: std::time::Duration::from_secs(5),
+        };
         http.get(path, start, end, now)
     }
 }
@@ -259,7 +287,10 @@ fn play_resumes_when_the_server_comes_back() {
     let addr = server.addr;
     let outage = Outage { site: site(), server: Some(server), addr, down: 3.0, up: 9.0, name: "ballet" };
     // A small cache so that streaming must go on through the outage.
-    let cfg = SessionConfig { stream: StreamConfig { memory_budget: 400_000, ..StreamConfig::default() }, ..config(Input::Random { seed: 9 }, 30.0) };
+    let cfg = SessionConfig {
+        stream: StreamConfig { memory_budget: 400_000, ..StreamConfig::default() },
+        ..config(Input::Random { seed: 9 }, 30.0)
+    };
     let (report, logs) = play(outage, &cfg);
     assert!(report.failures >= 1, "the outage was seen: {report:?}");
     let after = logs.chunks.iter().filter(|(t, _, _)| *t > 9.5).count();
@@ -271,10 +302,16 @@ fn play_resumes_when_the_server_comes_back() {
 fn the_memory_budget_holds_on_ballet() {
     let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
     // The download-all client holds everything at the best level.
-    let all = SessionConfig { stream: StreamConfig { policy: Policy::DownloadAll, ..StreamConfig::default() }, ..config(Input::Random { seed: 2 }, 10.0) };
+    let all = SessionConfig {
+        stream: StreamConfig { policy: Policy::DownloadAll, ..StreamConfig::default() },
+        ..config(Input::Random { seed: 2 }, 10.0)
+    };
     let (full, _) = play(source(&server, "ballet"), &all);
     let budget = full.peak_cache_bytes / 4;
-    let cfg = SessionConfig { stream: StreamConfig { memory_budget: budget, ..StreamConfig::default() }, ..config(Input::Random { seed: 2 }, 60.0) };
+    let cfg = SessionConfig {
+        stream: StreamConfig { memory_budget: budget, ..StreamConfig::default() },
+        ..config(Input::Random { seed: 2 }, 60.0)
+    };
     let (report, _) = play(source(&server, "ballet"), &cfg);
     assert!(report.peak_cache_bytes <= budget, "peak {} over the budget {budget}", report.peak_cache_bytes);
     assert!(report.evicted > 0, "{report:?}");

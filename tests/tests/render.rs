@@ -8,7 +8,14 @@ use crate::play::site;
 
 fn still(motion: &str, frame: u32, blend: Option<(&str, u32, f32)>) -> Still {
     let dir = site().join("characters/dan");
-    let o = StillOptions { frame: FrameRef { motion: motion.into(), frame }, blend: blend.map(|(m, f, w)| (FrameRef { motion: m.into(), frame: f }, w)), width: 320, height: 240, level: 0, yaw: 0.0 };
+    let o = StillOptions {
+        frame: FrameRef { motion: motion.into(), frame },
+        blend: blend.map(|(m, f, w)| (FrameRef { motion: m.into(), frame: f }, w)),
+        width: 320,
+        height: 240,
+        level: 0,
+        yaw: 0.0,
+    };
     render(&dir, &o).expect("renders offscreen")
 }
 

@@ -32,7 +32,8 @@ async fn a_published_bake_appears_and_its_pack_reassembles_from_ranges() {
     assert_eq!((s, body.as_slice()), (StatusCode::OK, &b"[]"[..]));
 
     let capture = Capture::load(&cap, &LoadOptions::default()).expect("loads");
-    let report = bake(&capture, &site.join("characters/tiny"), &BakeOptions { texture_levels: vec![16], ..BakeOptions::default() }).expect("bakes");
+    let report =
+        bake(&capture, &site.join("characters/tiny"), &BakeOptions { texture_levels: vec![16], ..BakeOptions::default() }).expect("bakes");
     let (_, body) = get(&router, "/api/characters", None).await;
     let list: serde_json::Value = serde_json::from_slice(&body).expect("json");
     assert_eq!(list[0]["name"], "tiny", "{list}");
@@ -65,7 +66,8 @@ async fn the_catalog_is_gzipped_for_clients_that_accept_it() {
     let site = tmp.path().join("site");
     let capture = Capture::load(&cap, &LoadOptions::default()).expect("loads");
     for name in ["a", "b", "c", "d", "e"] {
-        bake(&capture, &site.join("characters").join(name), &BakeOptions { texture_levels: vec![16], ..BakeOptions::default() }).expect("bakes");
+        bake(&capture, &site.join("characters").join(name), &BakeOptions { texture_levels: vec![16], ..BakeOptions::default() })
+            .expect("bakes");
     }
     let router = app(Config::new(site));
     let req = Request::builder().uri("/api/characters").header(header::ACCEPT_ENCODING, "gzip").body(Body::empty()).expect("request");

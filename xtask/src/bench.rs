@@ -119,7 +119,12 @@ fn codec(ctx: &Ctx) -> Result<Value> {
         let out = ctx.work.join(format!("baked/dan-geometry-{mm}"));
         ctx.bake(&dan, &out, &["--max-error-mm", mm, "--texture-levels", "64"])?;
         let r = ctx.inspect(&out, Some(&dan))?;
-        println!("geometry dan paper @ {mm} mm: {:.2} bits/vertex/frame (target <= 6 at 0.5 mm), max error {:.3} mm, rms {:.3} mm", f(&r["geometry_bpvf"]), f(&r["max_error_mm"]), f(&r["rms_error_mm"]));
+        println!(
+            "geometry dan paper @ {mm} mm: {:.2} bits/vertex/frame (target <= 6 at 0.5 mm), max error {:.3} mm, rms {:.3} mm",
+            f(&r["geometry_bpvf"]),
+            f(&r["max_error_mm"]),
+            f(&r["rms_error_mm"])
+        );
         curve.push(json!({ "bound_mm": mm.parse::<f64>()?, "bpvf": r["geometry_bpvf"], "max_error_mm": r["max_error_mm"], "rms_error_mm": r["rms_error_mm"], "bytes": r["bytes"]["geometry"], "frames": r["frames"], "vertices": r["vertices"] }));
     }
     let mut chunking = Vec::new();
@@ -139,7 +144,11 @@ fn codec(ctx: &Ctx) -> Result<Value> {
         let out = ctx.work.join(format!("baked/{name}-decode"));
         ctx.bake(c, &out, &["--texture-levels", "64"])?;
         let r: Value = serde_json::from_str(&output(Command::new(&ctx.bin).arg("inspect").arg(&out).args(["--json", "--decode"]))?)?;
-        println!("decode {name} ({} vertices): {:.0} frames/s on one core, median of 5 runs (target >= 1000 for 5000 vertices)", r["vertices"], f(&r["decode_frames_per_s"]));
+        println!(
+            "decode {name} ({} vertices): {:.0} frames/s on one core, median of 5 runs (target >= 1000 for 5000 vertices)",
+            r["vertices"],
+            f(&r["decode_frames_per_s"])
+        );
         decode.insert(name.into(), json!({ "vertices": r["vertices"], "frames_per_s": r["decode_frames_per_s"] }));
     }
     // Textures: a full default bake of dan.
@@ -151,7 +160,12 @@ fn codec(ctx: &Ctx) -> Result<Value> {
     psnr.sort_by_key(|(level, _)| std::cmp::Reverse(level.parse::<u32>().unwrap_or(0)));
     for (level, db) in psnr {
         let per_frame = f(&r["texture_bytes_per_frame"][level]);
-        println!("textures dan @ {level}: PSNR {:.2} dB (worst frame {:.2}; target >= 38 at the top level), {:.1} KiB per frame", f(db), f(&r["texture_psnr_min_db"][level]), per_frame / 1024.0);
+        println!(
+            "textures dan @ {level}: PSNR {:.2} dB (worst frame {:.2}; target >= 38 at the top level), {:.1} KiB per frame",
+            f(db),
+            f(&r["texture_psnr_min_db"][level]),
+            per_frame / 1024.0
+        );
         levels.push(json!({ "level": level.parse::<u32>()?, "psnr_db": db, "psnr_min_db": r["texture_psnr_min_db"][level], "bytes_per_frame": per_frame }));
     }
     let textures = json!({ "levels": levels, "jpeg_qualities": b["jpeg_qualities"], "total_bytes": r["bytes"]["total"] });
@@ -160,7 +174,12 @@ fn codec(ctx: &Ctx) -> Result<Value> {
         let out = ctx.work.join("baked/sydney");
         ctx.bake(&sydney_dir, &out, &[])?;
         let r = ctx.inspect(&out, Some(&sydney_dir))?;
-        println!("sydney: max error {:.3} mm (bound 0.5), {:.2} bits/vertex/frame, texture PSNR {}", f(&r["max_error_mm"]), f(&r["geometry_bpvf"]), r["texture_psnr_db"]);
+        println!(
+            "sydney: max error {:.3} mm (bound 0.5), {:.2} bits/vertex/frame, texture PSNR {}",
+            f(&r["max_error_mm"]),
+            f(&r["geometry_bpvf"]),
+            r["texture_psnr_db"]
+        );
         json!({ "max_error_mm": r["max_error_mm"], "bpvf": r["geometry_bpvf"], "psnr_db": r["texture_psnr_db"], "total_bytes": r["bytes"]["total"], "frames": r["frames"], "vertices": r["vertices"] })
     } else {
         Value::Null
@@ -171,7 +190,8 @@ fn codec(ctx: &Ctx) -> Result<Value> {
 /// The motion graph with both similarity methods (smoothness, responsiveness at k = 1 and the
 /// default k), and bake time against frames (ballet at three sizes).
 fn graph(ctx: &Ctx) -> Result<Value> {
-    let mut subjects: Vec<(String, PathBuf)> = vec![("dan".into(), ctx.capture("dan", "paper", None)?), ("roxanne".into(), ctx.capture("roxanne", "paper", None)?)];
+    let mut subjects: Vec<(String, PathBuf)> =
+        vec![("dan".into(), ctx.capture("dan", "paper", None)?), ("roxanne".into(), ctx.capture("roxanne", "paper", None)?)];
     if !ctx.quick {
         subjects.push(("ballet".into(), ctx.capture("ballet", "paper", None)?));
     }
@@ -206,13 +226,25 @@ fn graph(ctx: &Ctx) -> Result<Value> {
     }
     // Bake time against frames: ballet at a quarter, half and all of the paper's frames (5, 10
     // and 20% with --quick), default options, one run each.
-    let sizes: &[(&str, Option<f32>)] = if ctx.quick { &[("paper", Some(0.05)), ("paper", Some(0.1)), ("paper", Some(0.2))] } else { &[("paper", Some(0.25)), ("paper", Some(0.5)), ("paper", None)] };
+    let sizes: &[(&str, Option<f32>)] = if ctx.quick {
+        &[("paper", Some(0.05)), ("paper", Some(0.1)), ("paper", Some(0.2))]
+    } else {
+        &[("paper", Some(0.25)), ("paper", Some(0.5)), ("paper", None)]
+    };
     let mut bake_time = Vec::new();
     for &(scale, fraction) in sizes {
         let c = ctx.capture("ballet", scale, fraction)?;
         let b = ctx.bake(&c, &ctx.work.join("baked/ballet-bake-time"), &[])?;
         let s = &b["stages"];
-        println!("bake ballet {scale}{} ({} frames, one run): geometry {:.2} s, textures {:.2} s, graph {:.2} s, total {:.2} s (target < 300 s at paper scale)", fraction.map_or(String::new(), |f| format!(" x{f}")), b["frames"], f(&s["geometry_s"]), f(&s["textures_s"]), f(&s["graph_s"]), f(&b["total_s"]));
+        println!(
+            "bake ballet {scale}{} ({} frames, one run): geometry {:.2} s, textures {:.2} s, graph {:.2} s, total {:.2} s (target < 300 s at paper scale)",
+            fraction.map_or(String::new(), |f| format!(" x{f}")),
+            b["frames"],
+            f(&s["geometry_s"]),
+            f(&s["textures_s"]),
+            f(&s["graph_s"]),
+            f(&b["total_s"])
+        );
         bake_time.push(json!({ "frames": b["frames"], "stages": s, "total_s": b["total_s"] }));
     }
     Ok(json!({ "graphs": graphs, "bake_time_ballet": bake_time }))

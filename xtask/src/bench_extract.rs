@@ -25,7 +25,10 @@ fn variant(full: &Path, dir: &Path, step: usize, best: usize) -> Result<()> {
     let blocks: Vec<&str> = cams.split("[[camera]]").skip(1).collect();
     // The ring alternates low and high cameras: keep every step-th, one position on every
     // other time, so that a subset alternates too.
-    let kept: String = (0..blocks.len() / step).filter_map(|k| blocks.get(k * step + (k % 2) * usize::from(step > 1))).map(|b| format!("[[camera]]{b}")).collect();
+    let kept: String = (0..blocks.len() / step)
+        .filter_map(|k| blocks.get(k * step + (k % 2) * usize::from(step > 1)))
+        .map(|b| format!("[[camera]]{b}"))
+        .collect();
     std::fs::write(dir.join("cameras/cameras.toml"), kept)?;
     for e in std::fs::read_dir(full.join("cameras"))? {
         let e = e?;
@@ -41,7 +44,26 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
     std::fs::create_dir_all(&work)?;
     let (cameras, fraction) = (16u32, 0.03f32);
     let full = work.join("dan-cameras");
-    crate::run(Command::new(&ctx.bin).args(["synth", "--if-changed", "--preset", "dan", "--scale", "paper", "-q", "--frames-fraction", &fraction.to_string(), "--cameras", &cameras.to_string(), "--camera-size", "1024", "--out"]).arg(&full))?;
+    crate::run(
+        Command::new(&ctx.bin)
+            .args([
+                "synth",
+                "--if-changed",
+                "--preset",
+                "dan",
+                "--scale",
+                "paper",
+                "-q",
+                "--frames-fraction",
+                &fraction.to_string(),
+                "--cameras",
+                &cameras.to_string(),
+                "--camera-size",
+                "1024",
+                "--out",
+            ])
+            .arg(&full),
+    )?;
     // A baked character for inspect to open: the same frames from texture files (quick to bake;
     // the textures measured are extracted again by inspect).
     let plain = ctx.capture("dan", "paper", Some(fraction))?;
@@ -62,7 +84,11 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
             db.sort_by(f64::total_cmp);
             secs.sort_by(f64::total_cmp);
             let (median, worst, s) = (db[db.len() / 2], db[0], secs[secs.len() / 2]);
-            println!("extraction dan 1024x1024 from {count} cameras of 1024x1024, best {best}: PSNR median {median:.2} dB, worst {worst:.2} dB over {} frames (target >= 30 dB at 8 cameras); {s:.2} s per texture, median (target < 1 s); {:.0}% of texels seen", db.len(), seen * 100.0);
+            println!(
+                "extraction dan 1024x1024 from {count} cameras of 1024x1024, best {best}: PSNR median {median:.2} dB, worst {worst:.2} dB over {} frames (target >= 30 dB at 8 cameras); {s:.2} s per texture, median (target < 1 s); {:.0}% of texels seen",
+                db.len(),
+                seen * 100.0
+            );
             rows.push(json!({ "cameras": count, "best": best, "psnr_median_db": median, "psnr_worst_db": worst, "seconds_median": s, "seconds_max": secs[secs.len() - 1], "seen": seen, "frames": db.len() }));
         }
     }

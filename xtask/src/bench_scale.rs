@@ -41,20 +41,43 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
     let (ours, theirs) = (free_port()?, free_port()?);
     let server_block = NGINX_SITE.replace("PORT", &theirs.to_string()).replace("SITE", &site.display().to_string());
     let surfcast = serve(&ctx.bin, &site, ours)?;
-    let nginx = Nginx::start(&work, &format!("  include /etc/nginx/mime.types;\n  default_type application/octet-stream;\n{server_block}"), theirs)?;
+    let nginx = Nginx::start(
+        &work,
+        &format!("  include /etc/nginx/mime.types;\n  default_type application/octet-stream;\n{server_block}"),
+        theirs,
+    )?;
     let result = (|| -> Result<Vec<Value>> {
         let mut rows = Vec::new();
         for preset in presets {
             let mut reports = Vec::new();
             for port in [ours, theirs] {
-                let text = output(Command::new(&ctx.bin).args(["play", &format!("http://127.0.0.1:{port}/characters/{preset}/"), "--bandwidth", "8mbit", "--rtt", "50ms", "--random", "42", "--duration", "60s", "--json"]))?;
+                let text = output(Command::new(&ctx.bin).args([
+                    "play",
+                    &format!("http://127.0.0.1:{port}/characters/{preset}/"),
+                    "--bandwidth",
+                    "8mbit",
+                    "--rtt",
+                    "50ms",
+                    "--random",
+                    "42",
+                    "--duration",
+                    "60s",
+                    "--json",
+                ]))?;
                 reports.push(serde_json::from_str::<Value>(&text)?);
             }
             let keys = ["ttff_ms", "stalls", "frames_played", "requests"];
             let same = keys.iter().all(|k| reports[0][k] == reports[1][k]) && reports[0]["bytes"]["total"] == reports[1]["bytes"]["total"];
             println!(
                 "{preset}: from surfcast serve ttff {} ms, {} stalls, {} bytes, {} requests; from nginx ttff {} ms, {} stalls, {} bytes, {} requests: {}",
-                reports[0]["ttff_ms"], reports[0]["stalls"], reports[0]["bytes"]["total"], reports[0]["requests"], reports[1]["ttff_ms"], reports[1]["stalls"], reports[1]["bytes"]["total"], reports[1]["requests"],
+                reports[0]["ttff_ms"],
+                reports[0]["stalls"],
+                reports[0]["bytes"]["total"],
+                reports[0]["requests"],
+                reports[1]["ttff_ms"],
+                reports[1]["stalls"],
+                reports[1]["bytes"]["total"],
+                reports[1]["requests"],
                 if same { "the same session" } else { "DIFFERENT" }
             );
             rows.push(json!({ "character": preset, "surfcast": reports[0], "nginx": reports[1], "same": same }));

@@ -16,7 +16,12 @@ const SIZE: u64 = 64 << 20;
 const ROUNDS: usize = 3;
 
 pub fn ensure_tools() -> Result<()> {
-    let missing: Vec<&str> = ["wrk", "nginx"].into_iter().filter(|t| Command::new("sh").arg("-c").arg(format!("command -v {t}")).stdout(Stdio::null()).status().map_or(true, |s| !s.success())).collect();
+    let missing: Vec<&str> = ["wrk", "nginx"]
+        .into_iter()
+        .filter(|t| {
+            Command::new("sh").arg("-c").arg(format!("command -v {t}")).stdout(Stdio::null()).status().map_or(true, |s| !s.success())
+        })
+        .collect();
     if !missing.is_empty() {
         eprintln!("installing {} (Debian packages) for the server benchmark", missing.join(", "));
         crate::run(Command::new("apt-get").args(["install", "-y", "-qq"]).args(&missing))?;
@@ -43,7 +48,15 @@ impl Nginx {
                 work.display()
             ),
         )?;
-        let mut master = Killed(Command::new("nginx").args(["-g", "daemon off;", "-c"]).arg(&conf).stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("starting nginx")?);
+        let mut master = Killed(
+            Command::new("nginx")
+                .args(["-g", "daemon off;", "-c"])
+                .arg(&conf)
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .context("starting nginx")?,
+        );
         wait_for(port)?;
         if master.0.try_wait()?.is_some() {
             bail!("nginx exited at start (its configuration: {})", conf.display());
@@ -73,9 +86,19 @@ impl Drop for Nginx {
 
 /// (requests/s, p99 in ms) of one wrk run.
 fn wrk(port: u16, script: &Path, seconds: u32) -> Result<(f64, f64)> {
-    let text = output(Command::new("wrk").args(["-t2", "-c64", &format!("-d{seconds}s"), "--latency", "-s"]).arg(script).arg(format!("http://127.0.0.1:{port}/{PACK}")))?;
-    let rps = text.lines().find_map(|l| l.trim().strip_prefix("Requests/sec:")).and_then(|v| v.trim().parse::<f64>().ok()).context("wrk printed no Requests/sec")?;
-    let p99 = text.lines().find_map(|l| l.trim().strip_prefix("99%")).map(|v| v.trim().to_string()).context("wrk printed no 99% latency")?;
+    let text = output(
+        Command::new("wrk")
+            .args(["-t2", "-c64", &format!("-d{seconds}s"), "--latency", "-s"])
+            .arg(script)
+            .arg(format!("http://127.0.0.1:{port}/{PACK}")),
+    )?;
+    let rps = text
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("Requests/sec:"))
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .context("wrk printed no Requests/sec")?;
+    let p99 =
+        text.lines().find_map(|l| l.trim().strip_prefix("99%")).map(|v| v.trim().to_string()).context("wrk printed no 99% latency")?;
     let ms = if let Some(v) = p99.strip_suffix("ms") {
         v.parse::<f64>()?
     } else if let Some(v) = p99.strip_suffix("us") {
@@ -94,12 +117,15 @@ fn wrk(port: u16, script: &Path, seconds: u32) -> Result<(f64, f64)> {
 
 /// CPU time (user + system, in clock ticks of 10 ms) of a process and all its threads.
 fn cpu_ticks(pid: u32) -> u64 {
-    std::fs::read_to_string(format!("/proc/{pid}/stat")).ok().and_then(|s| {
-        // Fields after the parenthesised command name; utime and stime are the 14th and 15th.
-        let rest = &s[s.rfind(')')? + 2..];
-        let f: Vec<&str> = rest.split(' ').collect();
-        Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
-    }).unwrap_or(0)
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| {
+            // Fields after the parenthesised command name; utime and stime are the 14th and 15th.
+            let rest = &s[s.rfind(')')? + 2..];
+            let f: Vec<&str> = rest.split(' ').collect();
+            Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+        })
+        .unwrap_or(0)
 }
 
 /// The pids that serve for a server: surfcast itself, nginx's worker processes.
@@ -110,14 +136,22 @@ fn serving_pids(pid: u32, name: &str) -> Vec<u32> {
             let s = std::fs::read_to_string(format!("/proc/{p}/stat")).ok()?;
             s[s.rfind(')')? + 2..].split(' ').nth(1)?.parse().ok()
         };
-        std::fs::read_dir("/proc").into_iter().flatten().filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok()).filter(|&p| parent(p) == Some(pid)).collect()
+        std::fs::read_dir("/proc")
+            .into_iter()
+            .flatten()
+            .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+            .filter(|&p| parent(p) == Some(pid))
+            .collect()
     } else {
         vec![pid]
     }
 }
 
 fn rss_kib(pid: u32) -> u64 {
-    std::fs::read_to_string(format!("/proc/{pid}/status")).ok().and_then(|s| s.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())).unwrap_or(0)
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| s.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok()))
+        .unwrap_or(0)
 }
 
 pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
@@ -141,7 +175,13 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
         std::fs::write(&pack, data)?;
     }
     let script = work.join("ranges.lua");
-    std::fs::write(&script, format!("math.randomseed(42)\nrequest = function()\n  local s = math.random(0, {})\n  return wrk.format(\"GET\", nil, {{ Range = \"bytes=\" .. s .. \"-\" .. (s + 65535) }})\nend\n", SIZE - 65536))?;
+    std::fs::write(
+        &script,
+        format!(
+            "math.randomseed(42)\nrequest = function()\n  local s = math.random(0, {})\n  return wrk.format(\"GET\", nil, {{ Range = \"bytes=\" .. s .. \"-\" .. (s + 65535) }})\nend\n",
+            SIZE - 65536
+        ),
+    )?;
     for port in [18080, 18081] {
         if std::net::TcpListener::bind(("127.0.0.1", port)).is_err() {
             bail!("port {port} is taken (an earlier run's server still running?); free it and run again");
@@ -154,7 +194,11 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
     let mut rss = vec![rss_kib(pid)];
     for round in 0..rounds {
         // Alternate who goes first so that neither always gets the warmer machine.
-        let order: [(&str, u16, u32); 2] = if round % 2 == 0 { [("surfcast", 18080, pid), ("nginx", 18081, nginx.pid())] } else { [("nginx", 18081, nginx.pid()), ("surfcast", 18080, pid)] };
+        let order: [(&str, u16, u32); 2] = if round % 2 == 0 {
+            [("surfcast", 18080, pid), ("nginx", 18081, nginx.pid())]
+        } else {
+            [("nginx", 18081, nginx.pid()), ("surfcast", 18080, pid)]
+        };
         for (name, port, owner) in order {
             let pids = serving_pids(owner, name);
             let before: u64 = pids.iter().map(|&p| cpu_ticks(p)).sum();
@@ -199,6 +243,9 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
         println!("  soak: {soak} s more of the same load on surfcast alone, resident size every 10 s (KiB): {soak_rss:?}");
     }
     println!("  resident size under load: {lo}..{hi} KiB, spread {spread:.1}% (target <= 10%)");
-    let nginx_version = Command::new("nginx").arg("-v").output().map(|o| String::from_utf8_lossy(&o.stderr).trim().to_string()).unwrap_or_default();
-    Ok(json!({ "nginx": { "rps": n_rps, "p99_ms": n_p99, "cpu_us_per_request": n_cpu, "version": nginx_version.trim_start_matches("nginx version: ").to_string() }, "surfcast": { "rps": s_rps, "p99_ms": s_p99, "cpu_us_per_request": s_cpu }, "round_seconds": seconds, "rss_kib": rss, "soak_seconds": soak, "soak_sample_seconds": 10, "soak_rss_kib": soak_rss, "rss_spread_percent": spread, "rounds": rows.iter().map(|r| json!({ "server": r.0, "rps": r.1, "p99_ms": r.2, "cpu_us_per_request": r.3 })).collect::<Vec<_>>() }))
+    let nginx_version =
+        Command::new("nginx").arg("-v").output().map(|o| String::from_utf8_lossy(&o.stderr).trim().to_string()).unwrap_or_default();
+    Ok(
+        json!({ "nginx": { "rps": n_rps, "p99_ms": n_p99, "cpu_us_per_request": n_cpu, "version": nginx_version.trim_start_matches("nginx version: ").to_string() }, "surfcast": { "rps": s_rps, "p99_ms": s_p99, "cpu_us_per_request": s_cpu }, "round_seconds": seconds, "rss_kib": rss, "soak_seconds": soak, "soak_sample_seconds": 10, "soak_rss_kib": soak_rss, "rss_spread_percent": spread, "rounds": rows.iter().map(|r| json!({ "server": r.0, "rps": r.1, "p99_ms": r.2, "cpu_us_per_request": r.3 })).collect::<Vec<_>>() }),
+    )
 }

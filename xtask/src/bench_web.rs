@@ -27,15 +27,23 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
     let rows = out.join("rows.json");
     println!("\nweb player benchmark: headless Chromium (SwiftShader WebGL2), cold cache, CDP throttling");
     let mut cmd = Command::new("node");
-    cmd.arg(ctx.root.join("tests/browser/bench.mjs")).arg(format!("http://127.0.0.1:{port}")).arg(&rows).args(presets).env("PLAYWRIGHT_CORE", &pw);
+    cmd.arg(ctx.root.join("tests/browser/bench.mjs"))
+        .arg(format!("http://127.0.0.1:{port}"))
+        .arg(&rows)
+        .args(presets)
+        .env("PLAYWRIGHT_CORE", &pw);
     if ctx.quick {
         cmd.env("COLD_LOADS", "2").env("SESSION_SECONDS", "20").env("DOWNLOAD_ALL", "dan");
     }
     let result = crate::run(&mut cmd);
     drop(server);
     result.context("the web benchmark")?;
-    println!("targets: first frame <= 1500 ms at 8 Mbit/s including the player's download; 0 stalls; player work per frame median < 4 ms; ballet JS heap + wasm memory < 300 MB");
+    println!(
+        "targets: first frame <= 1500 ms at 8 Mbit/s including the player's download; 0 stalls; player work per frame median < 4 ms; ballet JS heap + wasm memory < 300 MB"
+    );
     let rows: Value = serde_json::from_str(&std::fs::read_to_string(&rows)?)?;
     let chromium = crate::output(Command::new("/usr/bin/chromium").arg("--version")).unwrap_or_default().trim().to_string();
-    Ok(json!({ "browser": chromium, "session_s": if ctx.quick { 20 } else { 60 }, "player_download_bytes": dist::player_bytes(&site)?, "rows": rows }))
+    Ok(
+        json!({ "browser": chromium, "session_s": if ctx.quick { 20 } else { 60 }, "player_download_bytes": dist::player_bytes(&site)?, "rows": rows }),
+    )
 }

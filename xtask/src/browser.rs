@@ -31,12 +31,23 @@ pub fn run_browser_tests(root: &Path) -> Result<()> {
     for preset in ["dan", "ballet"] {
         let cap = root.join("target/browser-captures").join(preset);
         run(Command::new(&bin).args(["synth", "--if-changed", "-q", "--preset", preset, "--scale", "small", "--out"]).arg(&cap))?;
-        run(Command::new(&bin).arg("bake").arg(&cap).arg("--out").arg(site.join("characters").join(preset)).args(["-q", "--texture-levels", "256,128"]))?;
+        run(Command::new(&bin).arg("bake").arg(&cap).arg("--out").arg(site.join("characters").join(preset)).args([
+            "-q",
+            "--texture-levels",
+            "256,128",
+        ]))?;
     }
     let pw = npm_tool(root, PLAYWRIGHT, "playwright-core/index.mjs")?;
     let port = free_port()?;
     let server = serve(&bin, &site, port)?;
-    let result = run(Command::new("node").arg(root.join("tests/browser/player.mjs")).arg(format!("http://127.0.0.1:{port}")).arg(root.join("target/screenshots")).arg(&site).env("PLAYWRIGHT_CORE", &pw).env("CHROMIUM", &chromium).env("SURFCAST", &bin));
+    let result = run(Command::new("node")
+        .arg(root.join("tests/browser/player.mjs"))
+        .arg(format!("http://127.0.0.1:{port}"))
+        .arg(root.join("target/screenshots"))
+        .arg(&site)
+        .env("PLAYWRIGHT_CORE", &pw)
+        .env("CHROMIUM", &chromium)
+        .env("SURFCAST", &bin));
     drop(server);
     result.context("browser tests")
 }

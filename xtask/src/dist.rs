@@ -105,19 +105,46 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
     }
     let _ = std::fs::remove_dir_all(site.join("pkg"));
     for backend in BACKENDS {
-        run(cargo().current_dir(root).args(["build", "--locked", "-p", "surfcast-client", "--features", backend, "--target", "wasm32-unknown-unknown", "--profile", "wasm"]))?;
+        run(cargo().current_dir(root).args([
+            "build",
+            "--locked",
+            "-p",
+            "surfcast-client",
+            "--features",
+            backend,
+            "--target",
+            "wasm32-unknown-unknown",
+            "--profile",
+            "wasm",
+        ]))?;
         let wasm = root.join("target/wasm32-unknown-unknown/wasm/surfcast_client.wasm");
         let pkg = site.join("pkg").join(backend);
         std::fs::create_dir_all(&pkg)?;
         run(Command::new(&bindgen).args(["--target", "web", "--no-typescript", "--out-dir"]).arg(&pkg).arg(&wasm))?;
         if let Ok(opt) = &opt {
             let bg = pkg.join("surfcast_client_bg.wasm");
-            run(Command::new(opt).args(["-Oz", "--strip-debug", "--strip-producers", "--enable-bulk-memory", "--enable-nontrapping-float-to-int", "--enable-sign-ext", "--enable-mutable-globals", "-o"]).arg(&bg).arg(&bg))?;
+            run(Command::new(opt)
+                .args([
+                    "-Oz",
+                    "--strip-debug",
+                    "--strip-producers",
+                    "--enable-bulk-memory",
+                    "--enable-nontrapping-float-to-int",
+                    "--enable-sign-ext",
+                    "--enable-mutable-globals",
+                    "-o",
+                ])
+                .arg(&bg)
+                .arg(&bg))?;
         }
     }
     // The page: every file of static/ (HTML, CSS and the ES modules).
     let mut files = Vec::new();
-    let mut page: Vec<PathBuf> = std::fs::read_dir(root.join("static")).context("reading static/")?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.is_file()).collect();
+    let mut page: Vec<PathBuf> = std::fs::read_dir(root.join("static"))
+        .context("reading static/")?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file())
+        .collect();
     page.sort();
     for from in page {
         let Some(name) = from.file_name() else { continue };
@@ -145,7 +172,9 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
     }
     eprintln!("site files in {}: {} bytes, {} gzip, {} brotli", site.display(), total.0, total.1, total.2);
     for (backend, bytes) in BACKENDS.iter().zip(player) {
-        eprintln!("the player's download with {backend} (the page's modules + wasm + its JS, brotli): {bytes} bytes (target: at most 700 KB)");
+        eprintln!(
+            "the player's download with {backend} (the page's modules + wasm + its JS, brotli): {bytes} bytes (target: at most 700 KB)"
+        );
     }
     Ok(())
 }

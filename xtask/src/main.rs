@@ -41,7 +41,9 @@ fn main() -> Result<()> {
         }
         Some("bench") => bench::run(&root, &args[1..]),
         _ => {
-            eprintln!("usage: cargo xtask <test | demo [--scale small|paper] | dist [--site DIR] | bench [--quick] | bench server [--soak SECONDS] | bench play [--quick] | bench web>");
+            eprintln!(
+                "usage: cargo xtask <test | demo [--scale small|paper] | dist [--site DIR] | bench [--quick] | bench server [--soak SECONDS] | bench play [--quick] | bench web>"
+            );
             bail!("unknown or missing step")
         }
     }
@@ -70,7 +72,10 @@ pub fn output(cmd: &mut Command) -> Result<String> {
 }
 
 fn format_command(cmd: &Command) -> String {
-    std::iter::once(cmd.get_program().to_string_lossy().into_owned()).chain(cmd.get_args().map(|a| a.to_string_lossy().into_owned())).collect::<Vec<_>>().join(" ")
+    std::iter::once(cmd.get_program().to_string_lossy().into_owned())
+        .chain(cmd.get_args().map(|a| a.to_string_lossy().into_owned()))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn cargo() -> Command {
@@ -124,7 +129,13 @@ pub fn free_port() -> Result<u16> {
 /// `surfcast serve` of `site` on 127.0.0.1:`port`, without the access log, once it accepts
 /// connections.
 pub fn serve(bin: &Path, site: &Path, port: u16) -> Result<Killed> {
-    let child = Command::new(bin).args(["serve", "--addr", &format!("127.0.0.1:{port}"), "--root"]).arg(site).env("RUST_LOG", "warn").stdout(std::process::Stdio::null()).spawn().context("starting surfcast serve")?;
+    let child = Command::new(bin)
+        .args(["serve", "--addr", &format!("127.0.0.1:{port}"), "--root"])
+        .arg(site)
+        .env("RUST_LOG", "warn")
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .context("starting surfcast serve")?;
     let server = Killed(child);
     wait_for(port).with_context(|| format!("surfcast serve {}", site.display()))?;
     Ok(server)
@@ -165,9 +176,20 @@ fn demo(root: &Path, args: &[String]) -> Result<()> {
         run(Command::new(&bin).arg("bake").arg(&sydney).arg("--out").arg(site.join("characters/sydney")))?;
     }
     // The web player, built when missing or older than its sources.
-    let newest = |dir: &Path| -> Option<std::time::SystemTime> { std::fs::read_dir(dir).ok()?.filter_map(|e| e.ok()?.metadata().ok()?.modified().ok()).max() };
+    let newest = |dir: &Path| -> Option<std::time::SystemTime> {
+        std::fs::read_dir(dir).ok()?.filter_map(|e| e.ok()?.metadata().ok()?.modified().ok()).max()
+    };
     let built = std::fs::metadata(site.join("pkg/webgl/surfcast_client_bg.wasm")).and_then(|m| m.modified()).ok();
-    let sources = [root.join("static"), root.join("client-wasm/src"), root.join("client-wasm/src/render"), root.join("client-wasm/src/engine"), root.join("client-wasm/src/stream")].iter().filter_map(|d| newest(d)).max();
+    let sources = [
+        root.join("static"),
+        root.join("client-wasm/src"),
+        root.join("client-wasm/src/render"),
+        root.join("client-wasm/src/engine"),
+        root.join("client-wasm/src/stream"),
+    ]
+    .iter()
+    .filter_map(|d| newest(d))
+    .max();
     if built.is_none() || sources > built {
         dist::dist(root, &site)?;
     }

@@ -7,7 +7,11 @@ use std::sync::OnceLock;
 use anyhow::{Context, Result, bail};
 use plotters::prelude::*;
 
-const FONTS: [&str; 3] = ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf", "/usr/share/fonts/TTF/DejaVuSans.ttf"];
+const FONTS: [&str; 3] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+];
 
 /// Registers a sans-serif font once (installing Debian's DejaVu fonts when none is there).
 fn font() -> Result<()> {
@@ -17,7 +21,10 @@ fn font() -> Result<()> {
             eprintln!("installing fonts-dejavu-core (Debian) for the report's plots");
             let _ = std::process::Command::new("apt-get").args(["install", "-y", "-qq", "fonts-dejavu-core"]).status();
         }
-        let path = FONTS.iter().find(|f| Path::new(f).exists()).ok_or_else(|| format!("no TrueType font found (looked for {})", FONTS.join(", ")))?;
+        let path = FONTS
+            .iter()
+            .find(|f| Path::new(f).exists())
+            .ok_or_else(|| format!("no TrueType font found (looked for {})", FONTS.join(", ")))?;
         let bytes: &'static [u8] = Box::leak(std::fs::read(path).map_err(|e| format!("{path}: {e}"))?.into_boxed_slice());
         plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).map_err(|_| format!("{path}: not a usable font"))
     })
@@ -43,7 +50,14 @@ pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[S
     let mut draw = || -> Result<(), Box<dyn std::error::Error>> {
         let root = BitMapBackend::new(path, (900, 540)).into_drawing_area();
         root.fill(&WHITE)?;
-        let colours = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189), RGBColor(255, 127, 14), RGBColor(23, 190, 207)];
+        let colours = [
+            RGBColor(31, 119, 180),
+            RGBColor(214, 39, 40),
+            RGBColor(44, 160, 44),
+            RGBColor(148, 103, 189),
+            RGBColor(255, 127, 14),
+            RGBColor(23, 190, 207),
+        ];
         let mut builder = ChartBuilder::on(&root);
         builder.caption(title, ("sans-serif", 22)).margin(16).x_label_area_size(44).y_label_area_size(64);
         macro_rules! body {
@@ -54,10 +68,19 @@ pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[S
                     let c = colours[i % colours.len()];
                     let mut pts: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
                     pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                    chart.draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))?.label(name.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+                    chart
+                        .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))?
+                        .label(name.as_str())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
                     chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))?;
                 }
-                chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK.mix(0.3)).label_font(("sans-serif", 14)).position(SeriesLabelPosition::UpperRight).draw()?;
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK.mix(0.3))
+                    .label_font(("sans-serif", 14))
+                    .position(SeriesLabelPosition::UpperRight)
+                    .draw()?;
             }};
         }
         let pad = ((y1 - y0).abs() * 0.08).max(1e-9);

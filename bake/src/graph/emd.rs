@@ -71,7 +71,11 @@ pub fn emd(a: &[f64], b: &[f64], cost: &[f64]) -> f64 {
                 continue;
             }
             seen[root] = true;
-            if root < n { u[root] = 0.0 } else { v[root - n] = 0.0 }
+            if root < n {
+                u[root] = 0.0
+            } else {
+                v[root - n] = 0.0
+            }
             stack.push(root);
             while let Some(x) = stack.pop() {
                 for &y in &adj[x] {

@@ -103,10 +103,12 @@ pub fn features(capture: &Capture, colours: &[Vec<Vec<[u8; 3]>>]) -> Vec<Histogr
         .flat_map(|m| m.frames.par_iter())
         .map(|f| {
             let c = centroid(f, &tris);
-            tris.iter().map(|t| {
-                let p = tri_centre(f, t);
-                ((p[0] - c[0]).powi(2) + (p[2] - c[1]).powi(2)).sqrt()
-            }).fold(0.0f32, f32::max)
+            tris.iter()
+                .map(|t| {
+                    let p = tri_centre(f, t);
+                    ((p[0] - c[0]).powi(2) + (p[2] - c[1]).powi(2)).sqrt()
+                })
+                .fold(0.0f32, f32::max)
         })
         .reduce(|| 0.0, f32::max)
         .max(1e-3);
@@ -115,7 +117,10 @@ pub fn features(capture: &Capture, colours: &[Vec<Vec<[u8; 3]>>]) -> Vec<Histogr
         .motions
         .iter()
         .zip(colours)
-        .map(|(m, cols)| HistogramFeatures { frames: m.frames.par_iter().zip(cols).map(|(f, c)| frame_histogram(f, &tris, c, scale)).collect(), scale })
+        .map(|(m, cols)| HistogramFeatures {
+            frames: m.frames.par_iter().zip(cols).map(|(f, c)| frame_histogram(f, &tris, c, scale)).collect(),
+            scale,
+        })
         .collect()
 }
 
@@ -191,7 +196,14 @@ fn bin_point(bin: u32, scale: (f32, f32, f32)) -> [f32; 6] {
     let rad = (r as f32 + 0.5) * scale.0;
     let phi = (ang as f32 + 0.5) / ANGLE as f32 * std::f32::consts::TAU;
     let level = |k: usize| (k as f32 + 0.5) / LEVELS as f32 * COLOUR_SCALE;
-    [rad * phi.cos(), (h as f32 + 0.5) * scale.1, rad * phi.sin(), level(colour / (LEVELS * LEVELS)), level((colour / LEVELS) % LEVELS), level(colour % LEVELS)]
+    [
+        rad * phi.cos(),
+        (h as f32 + 0.5) * scale.1,
+        rad * phi.sin(),
+        level(colour / (LEVELS * LEVELS)),
+        level((colour / LEVELS) % LEVELS),
+        level(colour % LEVELS),
+    ]
 }
 
 fn histogram_emd(a: &[(u32, f64)], b: &[(u32, f64)], scale: (f32, f32, f32)) -> f64 {
@@ -235,7 +247,8 @@ pub fn matrix(a: &HistogramFeatures, b: &HistogramFeatures) -> Vec<f32> {
     let (na, nb) = (a.frames.len(), b.frames.len());
     let stride = ((na * nb) as f64 / PAIR_BUDGET as f64).sqrt().ceil().max(1.0) as usize;
     let (gi, gj) = (grid(na, stride), grid(nb, stride));
-    let exact: Vec<Vec<f32>> = gi.par_iter().map(|&i| gj.iter().map(|&j| distance(&a.frames[i], &b.frames[j], a.scale).0).collect()).collect();
+    let exact: Vec<Vec<f32>> =
+        gi.par_iter().map(|&i| gj.iter().map(|&j| distance(&a.frames[i], &b.frames[j], a.scale).0).collect()).collect();
     let locate = |g: &[usize], x: usize| -> (usize, f32) {
         let k = g.partition_point(|&v| v <= x).saturating_sub(1).min(g.len().saturating_sub(2));
         if g.len() < 2 {

@@ -173,14 +173,26 @@ pub fn figures(graph: &Graph, names: &[String], motions: &[Vec<Vec<[f32; 3]>>], 
                     let (s, nv) = smoothness(a, b, t);
                     smooth.push(s);
                     naive.push(nv);
-                    TransitionFigures { m: t.from_frame, n: t.to_frame, l: t.half_window, cost: t.cost, smoothness: round3(s), naive_smoothness: round3(nv) }
+                    TransitionFigures {
+                        m: t.from_frame,
+                        n: t.to_frame,
+                        l: t.half_window,
+                        cost: t.cost,
+                        smoothness: round3(s),
+                        naive_smoothness: round3(nv),
+                    }
                 })
                 .collect();
             EdgeFigures { from: names[usize::from(e.from)].clone(), to: names[usize::from(e.to)].clone(), transitions }
         })
         .collect();
     let worst = |v: &[f32]| v.iter().copied().fold(0.0, f32::max);
-    let smoothness = Smoothness { median: round3(median(smooth.clone())), worst: round3(worst(&smooth)), naive_median: round3(median(naive.clone())), naive_worst: round3(worst(&naive)) };
+    let smoothness = Smoothness {
+        median: round3(median(smooth.clone())),
+        worst: round3(worst(&smooth)),
+        naive_median: round3(median(naive.clone())),
+        naive_worst: round3(worst(&naive)),
+    };
     let frames: Vec<usize> = motions.iter().map(Vec::len).collect();
     let parametric = graph
         .parametric
@@ -190,7 +202,13 @@ pub fn figures(graph: &Graph, names: &[String], motions: &[Vec<Vec<[f32; 3]>>], 
             format!("{} ({}): {}", p.name, p.parameter, members.join(", "))
         })
         .collect();
-    GraphFigures { similarity: graph.similarity.clone(), edges, smoothness, responsiveness: responsiveness(graph, &frames, looping), parametric }
+    GraphFigures {
+        similarity: graph.similarity.clone(),
+        edges,
+        smoothness,
+        responsiveness: responsiveness(graph, &frames, looping),
+        parametric,
+    }
 }
 
 fn round3(x: f32) -> f32 {
@@ -208,7 +226,12 @@ mod tests {
 
     #[test]
     fn more_transitions_answer_sooner() {
-        let one = Graph { default_motion: 0, similarity: "vertex".into(), edges: vec![Edge { from: 0, to: 1, transitions: vec![t(10, 2)] }], parametric: vec![] };
+        let one = Graph {
+            default_motion: 0,
+            similarity: "vertex".into(),
+            edges: vec![Edge { from: 0, to: 1, transitions: vec![t(10, 2)] }],
+            parametric: vec![],
+        };
         let r = responsiveness(&one, &[20, 20], &[true, true]);
         // A request at frame f waits (8 - f) mod 20 frames: 0..19, mean 9.5.
         assert_eq!((r.k1_mean_frames, r.k1_worst_frames), (9.5, 19));

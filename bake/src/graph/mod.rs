@@ -90,13 +90,24 @@ pub struct ParametricSpec {
 impl GraphSpec {
     /// Every motion may follow every other.
     pub fn all_pairs(motions: usize) -> Self {
-        let edges = (0..motions).flat_map(|a| (0..motions).filter(move |&b| b != a).map(move |b| EdgeSpec { from: a, to: b, fixed: vec![] })).collect();
+        let edges = (0..motions)
+            .flat_map(|a| (0..motions).filter(move |&b| b != a).map(move |b| EdgeSpec { from: a, to: b, fixed: vec![] }))
+            .collect();
         Self { edges, parametric: vec![] }
     }
 
     /// From names (`*` stands for every motion), checking that each names a motion.
-    pub fn from_names(edges: &[(String, String)], parametric: &[(String, String, Vec<String>, Vec<f32>)], names: &[&str]) -> Result<Self, String> {
-        let find = |n: &str, what: &str| names.iter().position(|m| *m == n).ok_or_else(|| format!("{what} names motion '{n}', which does not exist (motions: {})", names.join(", ")));
+    pub fn from_names(
+        edges: &[(String, String)],
+        parametric: &[(String, String, Vec<String>, Vec<f32>)],
+        names: &[&str],
+    ) -> Result<Self, String> {
+        let find = |n: &str, what: &str| {
+            names
+                .iter()
+                .position(|m| *m == n)
+                .ok_or_else(|| format!("{what} names motion '{n}', which does not exist (motions: {})", names.join(", ")))
+        };
         let mut spec = GraphSpec::default();
         let mut seen = std::collections::HashSet::new();
         for (from, to) in edges {
@@ -114,7 +125,13 @@ impl GraphSpec {
             if motions.len() < 2 || motions.len() != values.len() {
                 return Err(format!("parametric node '{name}' needs two or more motions, each with a value"));
             }
-            let mut members: Vec<(usize, f32)> = motions.iter().map(|m| find(m, "a parametric node")).collect::<Result<Vec<_>, _>>()?.into_iter().zip(values.iter().copied()).collect();
+            let mut members: Vec<(usize, f32)> = motions
+                .iter()
+                .map(|m| find(m, "a parametric node"))
+                .collect::<Result<Vec<_>, _>>()?
+                .into_iter()
+                .zip(values.iter().copied())
+                .collect();
             if members.iter().any(|(_, v)| !v.is_finite()) {
                 return Err(format!("parametric node '{name}': values must be finite"));
             }
@@ -122,7 +139,12 @@ impl GraphSpec {
             if members.windows(2).any(|w| w[0].1 == w[1].1 || w[0].0 == w[1].0) {
                 return Err(format!("parametric node '{name}': two members share a motion or a value"));
             }
-            spec.parametric.push(ParametricSpec { name: name.clone(), parameter: parameter.clone(), motions: members.iter().map(|m| m.0).collect(), values: members.iter().map(|m| m.1).collect() });
+            spec.parametric.push(ParametricSpec {
+                name: name.clone(),
+                parameter: parameter.clone(),
+                motions: members.iter().map(|m| m.0).collect(),
+                values: members.iter().map(|m| m.1).collect(),
+            });
         }
         Ok(spec)
     }
@@ -232,7 +254,8 @@ pub fn build_with(capture: &Capture, options: &GraphOptions, colours: Option<&[V
         }
     };
     // Every matrix needed, each unordered pair once.
-    let mut pairs: Vec<(usize, usize)> = edges.iter().filter(|e| e.fixed.is_empty()).map(|e| (e.from.min(e.to), e.from.max(e.to))).collect();
+    let mut pairs: Vec<(usize, usize)> =
+        edges.iter().filter(|e| e.fixed.is_empty()).map(|e| (e.from.min(e.to), e.from.max(e.to))).collect();
     for p in &spec.parametric {
         pairs.extend(p.motions[1..].iter().map(|&m| (p.motions[0].min(m), p.motions[0].max(m))));
     }
@@ -263,14 +286,18 @@ pub fn build_with(capture: &Capture, options: &GraphOptions, colours: Option<&[V
             let c = matrix(e.from, e.to);
             let found = transitions::best(&c, na, nb, &options.search, e.from == e.to);
             if found.is_empty() {
-                return Err(BakeError::Invalid(format!("edge {} -> {}: no transition fits these motions", capture.motions[e.from].name, capture.motions[e.to].name)));
+                return Err(BakeError::Invalid(format!(
+                    "edge {} -> {}: no transition fits these motions",
+                    capture.motions[e.from].name, capture.motions[e.to].name
+                )));
             }
             let (a, b) = (&capture.motions[e.from].frames, &capture.motions[e.to].frames);
             found
                 .into_iter()
                 .map(|t| {
                     let (yaw, offset) = features.alignment(e.from, t.m, e.to, t.n);
-                    let tr = Transition { from_frame: t.m as u32, to_frame: t.n as u32, half_window: t.l as u16, cost: t.cost, yaw, offset };
+                    let tr =
+                        Transition { from_frame: t.m as u32, to_frame: t.n as u32, half_window: t.l as u16, cost: t.cost, yaw, offset };
                     if t.l == 0 { tr } else { refine_window(tr, a, b, &c, nb, &options.search) }
                 })
                 .collect()
@@ -282,7 +309,13 @@ pub fn build_with(capture: &Capture, options: &GraphOptions, colours: Option<&[V
         .iter()
         .map(|p| {
             let phase = parametric::align(&p.motions, &capture.motions, &|a, b| matrix(a, b));
-            Parametric { name: p.name.clone(), parameter: p.parameter.clone(), motions: p.motions.iter().map(|&m| m as u16).collect(), values: p.values.clone(), phase }
+            Parametric {
+                name: p.name.clone(),
+                parameter: p.parameter.clone(),
+                motions: p.motions.iter().map(|&m| m as u16).collect(),
+                values: p.values.clone(),
+                phase,
+            }
         })
         .collect();
     Ok(Graph { default_motion: capture.default_motion as u16, similarity: options.similarity.name().into(), edges: out_edges, parametric })

@@ -17,7 +17,11 @@ pub fn align(members: &[usize], motions: &[CaptureMotion], matrix: &dyn Fn(usize
     for &m in &members[1..] {
         let nm = motions[m].frames.len();
         let c = matrix(r, m);
-        let phase = if ref_looping && motions[m].looping { cyclic(&c, nr, nm) } else { warp(&c, nr, nm).into_iter().map(|i| ref_phase_from(i, nr, ref_looping)).collect() };
+        let phase = if ref_looping && motions[m].looping {
+            cyclic(&c, nr, nm)
+        } else {
+            warp(&c, nr, nm).into_iter().map(|i| ref_phase_from(i, nr, ref_looping)).collect()
+        };
         out.push(phase);
     }
     out
@@ -94,11 +98,13 @@ mod tests {
     fn cyclic_offset_is_recovered() {
         // Member frame f looks like reference frame (f + 3) mod 10 (both 10 frames).
         let (nr, nm) = (10, 10);
-        let c: Vec<f32> = (0..nr * nm).map(|x| {
-            let (i, j) = (x / nm, x % nm);
-            let d = (i as i32 - ((j + 3) % 10) as i32).rem_euclid(10);
-            d.min(10 - d) as f32
-        }).collect();
+        let c: Vec<f32> = (0..nr * nm)
+            .map(|x| {
+                let (i, j) = (x / nm, x % nm);
+                let d = (i as i32 - ((j + 3) % 10) as i32).rem_euclid(10);
+                d.min(10 - d) as f32
+            })
+            .collect();
         let p = cyclic(&c, nr, nm);
         // Member frame 0 matches reference frame 3: phase 0.3.
         assert!((p[0] - 0.3).abs() < 1e-6, "{p:?}");

@@ -58,7 +58,13 @@ impl VertexFeatures {
                     cz += cur[i][2];
                 }
                 let centre = [cx / k as f32, cz / k as f32];
-                let mut fr = VertexFrame { x: Vec::with_capacity(2 * k), z: Vec::with_capacity(2 * k), y: Vec::with_capacity(2 * k), norm: 0.0, centre };
+                let mut fr = VertexFrame {
+                    x: Vec::with_capacity(2 * k),
+                    z: Vec::with_capacity(2 * k),
+                    y: Vec::with_capacity(2 * k),
+                    norm: 0.0,
+                    centre,
+                };
                 for &i in samples {
                     fr.x.push(cur[i][0] - centre[0]);
                     fr.z.push(cur[i][2] - centre[1]);
@@ -130,10 +136,12 @@ mod tests {
     use super::*;
 
     fn blob(t: f32) -> Vec<[f32; 3]> {
-        (0..40).map(|i| {
-            let a = i as f32 * 0.7 + t;
-            [0.3 * a.cos() + 0.05 * (3.0 * a).sin(), 1.0 + 0.02 * i as f32, 0.2 * a.sin()]
-        }).collect()
+        (0..40)
+            .map(|i| {
+                let a = i as f32 * 0.7 + t;
+                [0.3 * a.cos() + 0.05 * (3.0 * a).sin(), 1.0 + 0.02 * i as f32, 0.2 * a.sin()]
+            })
+            .collect()
     }
 
     fn turned(frame: &[[f32; 3]], yaw: f32, dx: f32, dz: f32) -> Vec<[f32; 3]> {

@@ -57,7 +57,12 @@ pub struct ReadGraph {
 pub fn read(text: &str, path: &Path, motions: &[&str]) -> Result<ReadGraph> {
     let mut reader = quick_xml::Reader::from_str(text);
     let err = |pos: u64, message: String| BakeError::Config { path: path.into(), message: format!("byte {pos}: {message}") };
-    let find = |name: &str, pos: u64| motions.iter().position(|m| *m == name).ok_or_else(|| err(pos, format!("names motion '{name}', which does not exist (motions: {})", motions.join(", "))));
+    let find = |name: &str, pos: u64| {
+        motions
+            .iter()
+            .position(|m| *m == name)
+            .ok_or_else(|| err(pos, format!("names motion '{name}', which does not exist (motions: {})", motions.join(", "))))
+    };
     let mut out = ReadGraph { spec: GraphSpec::default(), default_motion: None };
     let mut in_edge: Option<usize> = None;
     let mut in_param: Option<(String, String, Vec<(usize, f32)>)> = None;
@@ -98,7 +103,10 @@ pub fn read(text: &str, path: &Path, motions: &[&str]) -> Result<ReadGraph> {
                         let Some(ei) = in_edge else { return Err(err(pos, "<transition> outside an <edge>".into())) };
                         let num = |k: &str| -> Result<f64> {
                             let v = need(attr(k)?, "transition", k, pos, path)?;
-                            v.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| err(pos, format!("transition {k}=\"{v}\" is not a number")))
+                            v.parse::<f64>()
+                                .ok()
+                                .filter(|x| x.is_finite())
+                                .ok_or_else(|| err(pos, format!("transition {k}=\"{v}\" is not a number")))
                         };
                         let int = |k: &str, max: f64| -> Result<f64> {
                             let x = num(k)?;
@@ -126,7 +134,11 @@ pub fn read(text: &str, path: &Path, motions: &[&str]) -> Result<ReadGraph> {
                         let Some(p) = in_param.as_mut() else { return Err(err(pos, "<member> outside a <parametric>".into())) };
                         let m = find(&need(attr("motion")?, "member", "motion", pos, path)?, pos)?;
                         let v = need(attr("value")?, "member", "value", pos, path)?;
-                        let v: f32 = v.parse().ok().filter(|x: &f32| x.is_finite()).ok_or_else(|| err(pos, format!("member value \"{v}\" is not a number")))?;
+                        let v: f32 = v
+                            .parse()
+                            .ok()
+                            .filter(|x: &f32| x.is_finite())
+                            .ok_or_else(|| err(pos, format!("member value \"{v}\" is not a number")))?;
                         p.2.push((m, v));
                     }
                     other => return Err(err(pos, format!("unknown element <{other}>"))),
@@ -138,9 +150,17 @@ pub fn read(text: &str, path: &Path, motions: &[&str]) -> Result<ReadGraph> {
                     if let Some((name, parameter, mut members)) = in_param.take() {
                         members.sort_by(|a, b| a.1.total_cmp(&b.1));
                         if members.len() < 2 || members.windows(2).any(|w| w[0].1 == w[1].1 || w[0].0 == w[1].0) {
-                            return Err(err(pos, format!("parametric node '{name}' needs two or more distinct members with distinct values")));
+                            return Err(err(
+                                pos,
+                                format!("parametric node '{name}' needs two or more distinct members with distinct values"),
+                            ));
                         }
-                        out.spec.parametric.push(ParametricSpec { name, parameter, motions: members.iter().map(|m| m.0).collect(), values: members.iter().map(|m| m.1).collect() });
+                        out.spec.parametric.push(ParametricSpec {
+                            name,
+                            parameter,
+                            motions: members.iter().map(|m| m.0).collect(),
+                            values: members.iter().map(|m| m.1).collect(),
+                        });
                     }
                 }
                 _ => {}
@@ -159,7 +179,9 @@ fn attribute(e: &BytesStart, key: &str, pos: u64, path: &Path) -> Result<Option<
     for a in e.attributes() {
         let a = a.map_err(|x| BakeError::Config { path: path.into(), message: format!("byte {pos}: bad attribute: {x}") })?;
         if a.key.as_ref() == key.as_bytes() {
-            let v = a.unescape_value().map_err(|x| BakeError::Config { path: path.into(), message: format!("byte {pos}: bad attribute value: {x}") })?;
+            let v = a
+                .unescape_value()
+                .map_err(|x| BakeError::Config { path: path.into(), message: format!("byte {pos}: bad attribute value: {x}") })?;
             return Ok(Some(v.into_owned()));
         }
     }

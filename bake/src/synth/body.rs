@@ -22,7 +22,25 @@ pub const R_KNEE: usize = 15;
 pub const R_ANKLE: usize = 16;
 pub const JOINTS: usize = 17;
 
-const PARENT: [usize; JOINTS] = [usize::MAX, PELVIS, SPINE, CHEST, NECK, CHEST, L_SHOULDER, L_ELBOW, CHEST, R_SHOULDER, R_ELBOW, PELVIS, L_HIP, L_KNEE, PELVIS, R_HIP, R_KNEE];
+const PARENT: [usize; JOINTS] = [
+    usize::MAX,
+    PELVIS,
+    SPINE,
+    CHEST,
+    NECK,
+    CHEST,
+    L_SHOULDER,
+    L_ELBOW,
+    CHEST,
+    R_SHOULDER,
+    R_ELBOW,
+    PELVIS,
+    L_HIP,
+    L_KNEE,
+    PELVIS,
+    R_HIP,
+    R_KNEE,
+];
 
 /// Body proportions of one character.
 #[derive(Debug, Clone, Copy)]
@@ -240,16 +258,75 @@ pub fn parts(skel: &Skeleton, shape: &Shape) -> Vec<Part> {
         segments: segs,
         rings,
     };
-    for (i, (sh, el, wr, hip, kn, an)) in [(L_SHOULDER, L_ELBOW, L_WRIST, L_HIP, L_KNEE, L_ANKLE), (R_SHOULDER, R_ELBOW, R_WRIST, R_HIP, R_KNEE, R_ANKLE)].into_iter().enumerate() {
+    for (i, (sh, el, wr, hip, kn, an)) in
+        [(L_SHOULDER, L_ELBOW, L_WRIST, L_HIP, L_KNEE, L_ANKLE), (R_SHOULDER, R_ELBOW, R_WRIST, R_HIP, R_KNEE, R_ANKLE)]
+            .into_iter()
+            .enumerate()
+    {
         let off = i as f32 * 0.125;
         let hand_end = r[wr] + (r[wr] - r[el]).normalize() * 0.17 * s;
-        v.push(limb(Material::Sleeve, Rect { x: 0.5 + off, y: 0.25, w: 0.125, h: 0.2 }, r[sh] + Vec3::Y * 0.02 * s, r[el], limb_radius, 0.055 * s * b, (sh, el), (0.8, 1.0), 12, 10));
-        v.push(limb(Material::Arm, Rect { x: 0.75 + off, y: 0.25, w: 0.125, h: 0.2 }, r[el], hand_end, hand_radius, 0.045 * s * b, (el, wr), (0.72, 0.82), 12, 12));
+        v.push(limb(
+            Material::Sleeve,
+            Rect { x: 0.5 + off, y: 0.25, w: 0.125, h: 0.2 },
+            r[sh] + Vec3::Y * 0.02 * s,
+            r[el],
+            limb_radius,
+            0.055 * s * b,
+            (sh, el),
+            (0.8, 1.0),
+            12,
+            10,
+        ));
+        v.push(limb(
+            Material::Arm,
+            Rect { x: 0.75 + off, y: 0.25, w: 0.125, h: 0.2 },
+            r[el],
+            hand_end,
+            hand_radius,
+            0.045 * s * b,
+            (el, wr),
+            (0.72, 0.82),
+            12,
+            12,
+        ));
         let off = i as f32 * 0.2;
-        v.push(limb(Material::Trousers, Rect { x: off, y: 0.45, w: 0.2, h: 0.3 }, r[hip] + Vec3::Y * 0.04 * s, r[kn], thigh_radius, 0.085 * s * b, (hip, kn), (0.82, 1.0), 14, 12));
+        v.push(limb(
+            Material::Trousers,
+            Rect { x: off, y: 0.45, w: 0.2, h: 0.3 },
+            r[hip] + Vec3::Y * 0.04 * s,
+            r[kn],
+            thigh_radius,
+            0.085 * s * b,
+            (hip, kn),
+            (0.82, 1.0),
+            14,
+            12,
+        ));
         let off = i as f32 * 0.15;
-        v.push(limb(Material::Trousers, Rect { x: 0.4 + off, y: 0.45, w: 0.15, h: 0.3 }, r[kn], r[an], limb_radius, 0.06 * s * b, (kn, an), (0.9, 1.0), 12, 12));
-        v.push(limb(Material::Shoe, Rect { x: 0.7 + off, y: 0.45, w: 0.15, h: 0.15 }, r[an] + Vec3::new(0.0, -0.03 * s, -0.05 * s), r[an] + Vec3::new(0.0, -0.05 * s, 0.19 * s), foot_radius, 0.05 * s, (an, an), (0.0, 1.0), 10, 6));
+        v.push(limb(
+            Material::Trousers,
+            Rect { x: 0.4 + off, y: 0.45, w: 0.15, h: 0.3 },
+            r[kn],
+            r[an],
+            limb_radius,
+            0.06 * s * b,
+            (kn, an),
+            (0.9, 1.0),
+            12,
+            12,
+        ));
+        v.push(limb(
+            Material::Shoe,
+            Rect { x: 0.7 + off, y: 0.45, w: 0.15, h: 0.15 },
+            r[an] + Vec3::new(0.0, -0.03 * s, -0.05 * s),
+            r[an] + Vec3::new(0.0, -0.05 * s, 0.19 * s),
+            foot_radius,
+            0.05 * s,
+            (an, an),
+            (0.0, 1.0),
+            10,
+            6,
+        ));
     }
     v
 }
@@ -272,10 +349,13 @@ fn resolution_of(p: &Part, k: (f32, f32)) -> (u32, u32) {
 
 /// Triangles of the mesh `build` makes with the same factors.
 pub fn triangle_count(parts_in: &[Part], k: (f32, f32)) -> u32 {
-    parts_in.iter().map(|p| {
-        let (s, r) = resolution_of(p, k);
-        2 * s * r
-    }).sum()
+    parts_in
+        .iter()
+        .map(|p| {
+            let (s, r) = resolution_of(p, k);
+            2 * s * r
+        })
+        .sum()
 }
 
 fn add_tube(mesh: &mut Mesh, p: &Part) {
@@ -289,7 +369,13 @@ fn add_tube(mesh: &mut Mesh, p: &Part) {
     let uv = |u: f32, v: f32| [p.rect.x + 0.01 + u * (p.rect.w - 0.02), p.rect.y + 0.01 + v * (p.rect.h - 0.02)];
     let weight = |s: f32| {
         let (a, b) = p.blend;
-        let t = if b > a { ((s - a) / (b - a)).clamp(0.0, 1.0) } else if s >= a { 1.0 } else { 0.0 };
+        let t = if b > a {
+            ((s - a) / (b - a)).clamp(0.0, 1.0)
+        } else if s >= a {
+            1.0
+        } else {
+            0.0
+        };
         let t = t * t * (3.0 - 2.0 * t);
         [(p.bones.0, 1.0 - t), (p.bones.1, t)]
     };

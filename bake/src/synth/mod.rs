@@ -144,7 +144,17 @@ struct GraphTemplate {
 fn graph_template(preset: Preset) -> GraphTemplate {
     match preset {
         Preset::Dan => {
-            let mut edges = vec![("idle", "walk"), ("walk", "idle"), ("idle", "jog"), ("jog", "idle"), ("walk", "jog"), ("jog", "walk"), ("idle", "hit"), ("walk", "hit"), ("hit", "idle")];
+            let mut edges = vec![
+                ("idle", "walk"),
+                ("walk", "idle"),
+                ("idle", "jog"),
+                ("jog", "idle"),
+                ("walk", "jog"),
+                ("jog", "walk"),
+                ("idle", "hit"),
+                ("walk", "hit"),
+                ("hit", "idle"),
+            ];
             for j in ["jump_low", "jump_high", "jump_short", "jump_long"] {
                 for m in ["idle", "walk", "jog"] {
                     edges.push((m, j));
@@ -168,7 +178,10 @@ fn graph_template(preset: Preset) -> GraphTemplate {
             }
             GraphTemplate {
                 edges,
-                parametric: vec![("locomotion", "speed", vec![("walk", 1.3), ("jog", 2.8)]), ("turn", "angle", vec![("turn_right", -90.0), ("turn_left", 90.0)])],
+                parametric: vec![
+                    ("locomotion", "speed", vec![("walk", 1.3), ("jog", 2.8)]),
+                    ("turn", "angle", vec![("turn_right", -90.0), ("turn_left", 90.0)]),
+                ],
             }
         }
         // Every segment may follow every other, through their neutral start and end poses.
@@ -188,7 +201,14 @@ fn spec(preset: Preset, seed: u64) -> (Shape, texture::Palette, Vec<MotionSpec>,
     match preset {
         Preset::Dan => (
             Shape { height: 1.78, build: 1.08, hips: 0.95 },
-            texture::Palette { shirt: [0.55, 0.12, 0.1], stripe: [0.15, 0.15, 0.35], trousers: [0.18, 0.25, 0.42], skin: [0.85, 0.66, 0.52], hair: [0.2, 0.13, 0.08], shoe: [0.25, 0.2, 0.18] },
+            texture::Palette {
+                shirt: [0.55, 0.12, 0.1],
+                stripe: [0.15, 0.15, 0.35],
+                trousers: [0.18, 0.25, 0.42],
+                skin: [0.85, 0.66, 0.52],
+                hair: [0.2, 0.13, 0.08],
+                shoe: [0.25, 0.2, 0.18],
+            },
             vec![
                 m("idle", 40, true, Kind::Idle),
                 m("walk", 28, true, Kind::Locomotion { vigour: 0.45 }),
@@ -203,7 +223,14 @@ fn spec(preset: Preset, seed: u64) -> (Shape, texture::Palette, Vec<MotionSpec>,
         ),
         Preset::Roxanne => (
             Shape { height: 1.68, build: 0.92, hips: 1.12 },
-            texture::Palette { shirt: [0.2, 0.45, 0.35], stripe: [0.85, 0.8, 0.55], trousers: [0.12, 0.12, 0.14], skin: [0.78, 0.58, 0.45], hair: [0.45, 0.22, 0.1], shoe: [0.5, 0.1, 0.12] },
+            texture::Palette {
+                shirt: [0.2, 0.45, 0.35],
+                stripe: [0.85, 0.8, 0.55],
+                trousers: [0.12, 0.12, 0.14],
+                skin: [0.78, 0.58, 0.45],
+                hair: [0.45, 0.22, 0.1],
+                shoe: [0.5, 0.1, 0.12],
+            },
             vec![
                 m("idle", 50, true, Kind::Idle),
                 m("walk", 30, true, Kind::Locomotion { vigour: 0.4 }),
@@ -223,11 +250,20 @@ fn spec(preset: Preset, seed: u64) -> (Shape, texture::Palette, Vec<MotionSpec>,
             let motions = names
                 .iter()
                 .enumerate()
-                .map(|(i, n)| m(n, if i == 8 { 365 } else { 367 }, false, Kind::Dance { seed: seed.wrapping_mul(1000).wrapping_add(i as u64 + 1) }))
+                .map(|(i, n)| {
+                    m(n, if i == 8 { 365 } else { 367 }, false, Kind::Dance { seed: seed.wrapping_mul(1000).wrapping_add(i as u64 + 1) })
+                })
                 .collect();
             (
                 Shape { height: 1.65, build: 0.86, hips: 1.0 },
-                texture::Palette { shirt: [0.12, 0.1, 0.2], stripe: [0.6, 0.5, 0.75], trousers: [0.85, 0.72, 0.75], skin: [0.86, 0.7, 0.6], hair: [0.1, 0.07, 0.05], shoe: [0.9, 0.75, 0.72] },
+                texture::Palette {
+                    shirt: [0.12, 0.1, 0.2],
+                    stripe: [0.6, 0.5, 0.75],
+                    trousers: [0.85, 0.72, 0.75],
+                    skin: [0.86, 0.7, 0.6],
+                    hair: [0.1, 0.07, 0.05],
+                    shoe: [0.9, 0.75, 0.72],
+                },
                 motions,
                 9996,
             )
@@ -339,14 +375,21 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
     }
     staging.write("topology.obj", topo.as_bytes())?;
 
-    let mut toml = format!("# Synthetic character '{}' (surfcast synth, seed {}).\nname = \"{}\"\nfps = {}\ntopology = \"topology.obj\"\n", ch.name, options.seed, ch.name, FPS);
+    let mut toml = format!(
+        "# Synthetic character '{}' (surfcast synth, seed {}).\nname = \"{}\"\nfps = {}\ntopology = \"topology.obj\"\n",
+        ch.name, options.seed, ch.name, FPS
+    );
     if ch.motions.iter().any(|m| m.name == "idle") {
         toml.push_str("default_motion = \"idle\"\n");
     }
     let camera_size = if options.camera_size == 0 { ch.atlas.size } else { options.camera_size };
     let rig = (options.cameras > 0).then(|| camera_ring(options.cameras, camera_size));
     if let Some(cams) = &rig {
-        let _ = write!(toml, "# Textures are extracted from the camera images; textures/ holds the true ones.\ncameras = \"cameras\"\ntexture_size = {}\n", ch.atlas.size);
+        let _ = write!(
+            toml,
+            "# Textures are extracted from the camera images; textures/ holds the true ones.\ncameras = \"cameras\"\ntexture_size = {}\n",
+            ch.atlas.size
+        );
         let cam_dir = dir.join("cameras");
         std::fs::create_dir_all(&cam_dir).map_err(crate::error::io(&cam_dir))?;
         staging.write("cameras/cameras.toml", crate::cameras::to_toml(cams).as_bytes())?;
@@ -371,7 +414,12 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
     for (name, parameter, members) in &template.parametric {
         let motions: Vec<String> = members.iter().map(|(m, _)| format!("\"{m}\"")).collect();
         let values: Vec<String> = members.iter().map(|(_, v)| format!("{v:?}")).collect();
-        let _ = write!(toml, "\n[[parametric]]\nname = \"{name}\"\nparameter = \"{parameter}\"\nmotions = [{}]\nvalues = [{}]\n", motions.join(", "), values.join(", "));
+        let _ = write!(
+            toml,
+            "\n[[parametric]]\nname = \"{name}\"\nparameter = \"{parameter}\"\nmotions = [{}]\nvalues = [{}]\n",
+            motions.join(", "),
+            values.join(", ")
+        );
     }
     staging.write("character.toml", toml.as_bytes())?;
     staging.write(STAMP_FILE, stamp(options).as_bytes())?;

@@ -11,17 +11,26 @@ use super::body::*;
 pub enum Kind {
     Idle,
     /// Stride amplitude 0..1 (walk about 0.5, jog 1).
-    Locomotion { vigour: f32 },
+    Locomotion {
+        vigour: f32,
+    },
     /// Jump of height `h` metres covering `d` metres forward.
-    Jump { h: f32, d: f32 },
+    Jump {
+        h: f32,
+        d: f32,
+    },
     Hit,
     Stagger,
     Wave,
     Kick,
     /// Turn on the spot by `angle` radians.
-    Turn { angle: f32 },
+    Turn {
+        angle: f32,
+    },
     /// A dance phrase from seeded figures; starts and ends neutral.
-    Dance { seed: u64 },
+    Dance {
+        seed: u64,
+    },
 }
 
 fn smooth(t: f32) -> f32 {
@@ -77,7 +86,8 @@ pub fn pose(kind: Kind, t: f32, duration: f32) -> Pose {
             let t_off = t_push + 0.1;
             let t_land = t_off + flight;
             // Crouch before take-off and after landing.
-            let crouch = envelope(t, 0.05 * duration, t_off, 0.2 * duration) * 0.9 + envelope(t, t_land - 0.02, duration * 0.95, 0.12 * duration);
+            let crouch =
+                envelope(t, 0.05 * duration, t_off, 0.2 * duration) * 0.9 + envelope(t, t_land - 0.02, duration * 0.95, 0.12 * duration);
             let crouch = crouch.min(1.0);
             p.joints[L_HIP][0] -= 0.9 * crouch;
             p.joints[R_HIP][0] -= 0.9 * crouch;
@@ -213,7 +223,11 @@ fn dance(p: &mut Pose, seed: u64, t: f32, duration: f32) {
             continue;
         }
         let u = ((t - a) / (b - a)).clamp(0.0, 1.0);
-        let (hip, knee, ankle, sh, el, o_sh) = if side > 0.0 { (L_HIP, L_KNEE, L_ANKLE, L_SHOULDER, L_ELBOW, R_SHOULDER) } else { (R_HIP, R_KNEE, R_ANKLE, R_SHOULDER, R_ELBOW, L_SHOULDER) };
+        let (hip, knee, ankle, sh, el, o_sh) = if side > 0.0 {
+            (L_HIP, L_KNEE, L_ANKLE, L_SHOULDER, L_ELBOW, R_SHOULDER)
+        } else {
+            (R_HIP, R_KNEE, R_ANKLE, R_SHOULDER, R_ELBOW, L_SHOULDER)
+        };
         let j = &mut acc.joints;
         let w = e * amp;
         match kind {

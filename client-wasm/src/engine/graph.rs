@@ -27,7 +27,11 @@ pub struct MotionGraph {
 
 impl MotionGraph {
     pub fn from_manifest(m: &Manifest) -> Self {
-        let motions: Vec<MotionNode> = m.motions.iter().map(|x| MotionNode { name: x.name.clone(), frames: x.frames.max(1), fps: x.fps, looping: x.looping }).collect();
+        let motions: Vec<MotionNode> = m
+            .motions
+            .iter()
+            .map(|x| MotionNode { name: x.name.clone(), frames: x.frames.max(1), fps: x.fps, looping: x.looping })
+            .collect();
         let n = motions.len();
         let mut out: Vec<Vec<(u16, Vec<Transition>)>> = vec![Vec::new(); n];
         for e in &m.graph.edges {
@@ -39,13 +43,29 @@ impl MotionGraph {
             let playable: Vec<Transition> = e
                 .transitions
                 .iter()
-                .filter(|t| t.from_frame >= u32::from(t.half_window) && t.from_frame + u32::from(t.half_window) < motions[from].frames && t.to_frame >= u32::from(t.half_window) && t.to_frame + u32::from(t.half_window) < motions[to].frames)
+                .filter(|t| {
+                    t.from_frame >= u32::from(t.half_window)
+                        && t.from_frame + u32::from(t.half_window) < motions[from].frames
+                        && t.to_frame >= u32::from(t.half_window)
+                        && t.to_frame + u32::from(t.half_window) < motions[to].frames
+                })
                 .copied()
                 .collect();
             out[from].push((e.to, playable));
         }
         let mut member_of = vec![None; n];
-        let parametric: Vec<Parametric> = m.graph.parametric.iter().filter(|p| p.motions.len() >= 2 && p.motions.len() == p.values.len() && p.motions.len() == p.phase.len() && p.motions.iter().all(|&x| usize::from(x) < n)).cloned().collect();
+        let parametric: Vec<Parametric> = m
+            .graph
+            .parametric
+            .iter()
+            .filter(|p| {
+                p.motions.len() >= 2
+                    && p.motions.len() == p.values.len()
+                    && p.motions.len() == p.phase.len()
+                    && p.motions.iter().all(|&x| usize::from(x) < n)
+            })
+            .cloned()
+            .collect();
         for (i, p) in parametric.iter().enumerate() {
             for &x in &p.motions {
                 member_of[usize::from(x)] = Some(i);

@@ -29,7 +29,18 @@ impl Latency {
 pub fn latencies(events: &[(f64, u64, Event)], requests: &[(f64, u64)]) -> Vec<f64> {
     requests
         .iter()
-        .filter_map(|&(t, tick)| events.iter().find(|(_, k, e)| *k >= tick && matches!(e, Event::TransitionStart { .. } | Event::Arrived { .. } | Event::Cut { .. } | Event::Unreachable { .. })).map(|(at, _, _)| ((at - t) * 1000.0).max(0.0)))
+        .filter_map(|&(t, tick)| {
+            events
+                .iter()
+                .find(|(_, k, e)| {
+                    *k >= tick
+                        && matches!(
+                            e,
+                            Event::TransitionStart { .. } | Event::Arrived { .. } | Event::Cut { .. } | Event::Unreachable { .. }
+                        )
+                })
+                .map(|(at, _, _)| ((at - t) * 1000.0).max(0.0))
+        })
         .collect()
 }
 
@@ -40,7 +51,12 @@ mod tests {
     #[test]
     fn a_request_waits_for_its_answer_and_the_summary_orders_them() {
         let start = Event::TransitionStart { from: 0, to: 1, from_frame: 4, to_frame: 2, half_window: 2 };
-        let events = vec![(0.0, 0, Event::Requested { motion: 1 }), (0.5, 12, start), (2.0, 50, Event::Arrived { motion: 1 }), (3.0, 75, Event::Unreachable { motion: 3 })];
+        let events = vec![
+            (0.0, 0, Event::Requested { motion: 1 }),
+            (0.5, 12, start),
+            (2.0, 50, Event::Arrived { motion: 1 }),
+            (3.0, 75, Event::Unreachable { motion: 3 }),
+        ];
         // Requested at tick 0 (t 0.1): answered by the transition at 0.5 s. At tick 40: by the
         // arrival at 2.0 s. At tick 75: unreachable, found at once. After every event: none.
         let v = latencies(&events, &[(0.1, 0), (1.5, 40), (3.0, 75), (4.0, 90)]);

@@ -74,15 +74,33 @@ pub struct Tick {
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
-    Requested { motion: u16 },
+    Requested {
+        motion: u16,
+    },
     /// No path leads there from where the engine was: the request is dropped.
-    Unreachable { motion: u16 },
-    Parameter { node: usize, value: f32 },
-    TransitionStart { from: u16, to: u16, from_frame: u32, to_frame: u32, half_window: u16 },
+    Unreachable {
+        motion: u16,
+    },
+    Parameter {
+        node: usize,
+        value: f32,
+    },
+    TransitionStart {
+        from: u16,
+        to: u16,
+        from_frame: u32,
+        to_frame: u32,
+        half_window: u16,
+    },
     /// The motion (or its parametric node) is playing now; a queued request is answered.
-    Arrived { motion: u16 },
+    Arrived {
+        motion: u16,
+    },
     /// A non-loop motion ended with no transition reachable: the next motion starts at frame 0.
-    Cut { from: u16, to: u16 },
+    Cut {
+        from: u16,
+        to: u16,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -125,7 +143,15 @@ impl Engine {
     pub fn new(graph: Arc<MotionGraph>, start: Option<u16>) -> Self {
         let start = start.filter(|&m| usize::from(m) < graph.motions.len()).unwrap_or(graph.default_motion);
         let desired = vec![None; graph.parametric.len()];
-        let mut e = Self { graph, state: State::Play { motion: start, frame: 0 }, queue: VecDeque::new(), placement: Placement::default(), desired, tick: 0, log: Vec::new() };
+        let mut e = Self {
+            graph,
+            state: State::Play { motion: start, frame: 0 },
+            queue: VecDeque::new(),
+            placement: Placement::default(),
+            desired,
+            tick: 0,
+            log: Vec::new(),
+        };
         e.enter(start, 0);
         e.note(Event::Arrived { motion: start });
         e
@@ -219,7 +245,9 @@ impl Engine {
             return Some(g);
         }
         match &self.state {
-            State::Play { motion, .. } if !self.graph.motions[usize::from(*motion)].looping && *motion != self.graph.default_motion => Some(self.graph.default_motion),
+            State::Play { motion, .. } if !self.graph.motions[usize::from(*motion)].looping && *motion != self.graph.default_motion => {
+                Some(self.graph.default_motion)
+            }
             _ => None,
         }
     }
@@ -248,7 +276,13 @@ impl Engine {
                     };
                     if let Some((0, t)) = self.soonest(motion, hop, frame) {
                         self.state = State::Blend { from: motion, to: hop, t, k: 0 };
-                        self.note(Event::TransitionStart { from: motion, to: hop, from_frame: t.from_frame, to_frame: t.to_frame, half_window: t.half_window });
+                        self.note(Event::TransitionStart {
+                            from: motion,
+                            to: hop,
+                            from_frame: t.from_frame,
+                            to_frame: t.to_frame,
+                            half_window: t.half_window,
+                        });
                     }
                     return;
                 }
@@ -264,7 +298,13 @@ impl Engine {
                         continue;
                     }
                     // Leave through the member closest (in edges) to the goal.
-                    let exit = p.motions.iter().copied().filter_map(|m| self.graph.path(m, goal).map(|path| (path.len(), m))).min().map(|(_, m)| m);
+                    let exit = p
+                        .motions
+                        .iter()
+                        .copied()
+                        .filter_map(|m| self.graph.path(m, goal).map(|path| (path.len(), m)))
+                        .min()
+                        .map(|(_, m)| m);
                     let Some(exit) = exit else {
                         self.queue.pop_front();
                         self.note(Event::Unreachable { motion: goal });
@@ -315,7 +355,14 @@ impl Engine {
                     (vec![sample(*from, t.from_frame, 1.0, self.placement)], Node::Motion(*from), None)
                 } else {
                     let w = (*k + 1) as f32 / (2 * l + 2) as f32;
-                    (vec![sample(*from, t.from_frame - l + k, 1.0 - w, self.placement), sample(*to, t.to_frame - l + k, w, self.placement.then(t))], Node::Motion(*to), None)
+                    (
+                        vec![
+                            sample(*from, t.from_frame - l + k, 1.0 - w, self.placement),
+                            sample(*to, t.to_frame - l + k, w, self.placement.then(t)),
+                        ],
+                        Node::Motion(*to),
+                        None,
+                    )
                 }
             }
             State::Param { node, phase, value, .. } => {
@@ -339,7 +386,13 @@ impl Engine {
     /// Plays `motion` from `frame` (its parametric node, if it has one).
     fn enter(&mut self, motion: u16, frame: u32) {
         let frames = self.graph.motions[usize::from(motion)].frames;
-        let frame = if frame < frames { frame } else if self.graph.motions[usize::from(motion)].looping { frame % frames } else { frames - 1 };
+        let frame = if frame < frames {
+            frame
+        } else if self.graph.motions[usize::from(motion)].looping {
+            frame % frames
+        } else {
+            frames - 1
+        };
         self.state = match self.graph.member_of[usize::from(motion)] {
             Some(node) => {
                 let p = &self.graph.parametric[node];
@@ -357,7 +410,9 @@ impl Engine {
                 let m = &self.graph.motions[usize::from(motion)];
                 if frame + 1 < m.frames {
                     self.state = State::Play { motion, frame: frame + 1 };
-                } else if let Some(next) = self.goal().filter(|_| !m.looping).and_then(|g| if g == motion { None } else { self.hop(motion, g).or(Some(g)) }) {
+                } else if let Some(next) =
+                    self.goal().filter(|_| !m.looping).and_then(|g| if g == motion { None } else { self.hop(motion, g).or(Some(g)) })
+                {
                     self.note(Event::Cut { from: motion, to: next });
                     self.arrive(next, 0);
                 } else {
@@ -426,7 +481,15 @@ impl Engine {
 
     /// A copy without the log, for looking ahead.
     fn shadow(&self) -> Engine {
-        Engine { graph: self.graph.clone(), state: self.state.clone(), queue: self.queue.clone(), placement: self.placement, desired: self.desired.clone(), tick: self.tick, log: Vec::new() }
+        Engine {
+            graph: self.graph.clone(),
+            state: self.state.clone(),
+            queue: self.queue.clone(),
+            placement: self.placement,
+            desired: self.desired.clone(),
+            tick: self.tick,
+            log: Vec::new(),
+        }
     }
 
     /// What the next `horizon` display frames need: every sample the engine will draw as
@@ -445,7 +508,12 @@ impl Engine {
                 State::Play { motion, frame } => vec![(*motion, *frame, 0)],
                 State::Param { node, phase, .. } => {
                     let p = &self.graph.parametric[*node];
-                    let members: Vec<(u16, u32, u32)> = p.motions.iter().zip(&p.phase).map(|(&m, ph)| (m, frame_at_phase(ph, *phase), self.graph.motions[usize::from(m)].fps.max(1.0) as u32)).collect();
+                    let members: Vec<(u16, u32, u32)> = p
+                        .motions
+                        .iter()
+                        .zip(&p.phase)
+                        .map(|(&m, ph)| (m, frame_at_phase(ph, *phase), self.graph.motions[usize::from(m)].fps.max(1.0) as u32))
+                        .collect();
                     if i % window.max(1) == 0 {
                         let share = 0.5 / members.len() as f32;
                         for &(m, f, _) in &members {

@@ -12,7 +12,8 @@ fn node(name: &str, frames: u32, looping: bool) -> MotionNode {
 /// idle (0, loop, 20) <-> walk (1, loop, 20) -> run (2, loop, 20); jump (3, non-loop, 10) from
 /// and back to idle; jog (4, loop, 20) with walk in a parametric node "speed".
 fn graph() -> Arc<MotionGraph> {
-    let motions = vec![node("idle", 20, true), node("walk", 20, true), node("run", 20, true), node("jump", 10, false), node("jog", 20, true)];
+    let motions =
+        vec![node("idle", 20, true), node("walk", 20, true), node("run", 20, true), node("jump", 10, false), node("jog", 20, true)];
     let mut out = vec![Vec::new(); 5];
     out[0].push((1, vec![t(5, 4, 2), t(15, 4, 2)]));
     out[0].push((3, vec![t(10, 2, 1)]));
@@ -25,7 +26,13 @@ fn graph() -> Arc<MotionGraph> {
 fn with_speed_node() -> Arc<MotionGraph> {
     let mut g = (*graph()).clone();
     let phase: Vec<f32> = (0..20).map(|f| f as f32 / 20.0).collect();
-    g.parametric.push(Parametric { name: "locomotion".into(), parameter: "speed".into(), motions: vec![1, 4], values: vec![1.4, 3.0], phase: vec![phase.clone(), phase] });
+    g.parametric.push(Parametric {
+        name: "locomotion".into(),
+        parameter: "speed".into(),
+        motions: vec![1, 4],
+        values: vec![1.4, 3.0],
+        phase: vec![phase.clone(), phase],
+    });
     g.member_of[1] = Some(0);
     g.member_of[4] = Some(0);
     Arc::new(g)
@@ -89,10 +96,14 @@ fn a_request_without_an_edge_walks_the_shortest_path() {
     let mut e = Engine::new(graph(), None);
     e.request(2);
     let _: Vec<Tick> = (0..80).map(|_| e.step()).collect();
-    let starts: Vec<(u16, u16)> = e.log().iter().filter_map(|l| match l.event {
-        Event::TransitionStart { from, to, .. } => Some((from, to)),
-        _ => None,
-    }).collect();
+    let starts: Vec<(u16, u16)> = e
+        .log()
+        .iter()
+        .filter_map(|l| match l.event {
+            Event::TransitionStart { from, to, .. } => Some((from, to)),
+            _ => None,
+        })
+        .collect();
     assert_eq!(starts, vec![(0, 1), (1, 2)]);
     assert_eq!(e.current_motion(), 2);
     assert_eq!(e.queue().count(), 0);
@@ -141,10 +152,15 @@ fn sequence_mode_plays_segments_in_order() {
     let mut e = Engine::new(graph(), None);
     e.sequence(&[3, 0, 1, 0]);
     let _: Vec<Tick> = (0..150).map(|_| e.step()).collect();
-    let arrived: Vec<u16> = e.log().iter().filter(|l| l.tick > 0).filter_map(|l| match l.event {
-        Event::Arrived { motion } => Some(motion),
-        _ => None,
-    }).collect();
+    let arrived: Vec<u16> = e
+        .log()
+        .iter()
+        .filter(|l| l.tick > 0)
+        .filter_map(|l| match l.event {
+            Event::Arrived { motion } => Some(motion),
+            _ => None,
+        })
+        .collect();
     assert_eq!(arrived, vec![3, 0, 1, 0]);
 }
 

@@ -187,32 +187,87 @@ fn texture(device: &wgpu::Device, width: u32, height: u32) -> (wgpu::Texture, wg
 impl Renderer {
     /// Uploads the topology; `format` is the colour target's format, `bounds` the character's
     /// box (min, max) over all frames, which places the floor and the light.
-    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, format: wgpu::TextureFormat, topology: &Topology, bounds: ([f32; 3], [f32; 3])) -> Self {
-        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("surfcast"), source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()) });
-        let uniform = |binding| wgpu::BindGroupLayoutEntry { binding, visibility: wgpu::ShaderStages::VERTEX_FRAGMENT, ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }, count: None };
-        let globals_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("globals"), entries: &[uniform(0)] });
+    pub fn new(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        format: wgpu::TextureFormat,
+        topology: &Topology,
+        bounds: ([f32; 3], [f32; 3]),
+    ) -> Self {
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("surfcast"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
+        });
+        let uniform = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+            ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+            count: None,
+        };
+        let globals_layout =
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("globals"), entries: &[uniform(0)] });
         let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("scene"),
             entries: &[
                 uniform(0),
-                wgpu::BindGroupLayoutEntry { binding: 1, visibility: wgpu::ShaderStages::FRAGMENT, ty: wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Depth, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false }, count: None },
-                wgpu::BindGroupLayoutEntry { binding: 2, visibility: wgpu::ShaderStages::FRAGMENT, ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison), count: None },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                    count: None,
+                },
             ],
         });
-        let texture_entry = |binding| wgpu::BindGroupLayoutEntry { binding, visibility: wgpu::ShaderStages::FRAGMENT, ty: wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: true }, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false }, count: None };
+        let texture_entry = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Texture {
+                sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                view_dimension: wgpu::TextureViewDimension::D2,
+                multisampled: false,
+            },
+            count: None,
+        };
         let texture_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("textures"),
-            entries: &[texture_entry(0), texture_entry(1), wgpu::BindGroupLayoutEntry { binding: 2, visibility: wgpu::ShaderStages::FRAGMENT, ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering), count: None }],
+            entries: &[
+                texture_entry(0),
+                texture_entry(1),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
         });
-        let layout = |groups: &[Option<&wgpu::BindGroupLayout>]| device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: None, bind_group_layouts: groups, immediate_size: 0 });
+        let layout = |groups: &[Option<&wgpu::BindGroupLayout>]| {
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: None, bind_group_layouts: groups, immediate_size: 0 })
+        };
         let scene_pipeline_layout = layout(&[Some(&scene_layout), Some(&texture_layout)]);
         let floor_pipeline_layout = layout(&[Some(&scene_layout)]);
         let shadow_pipeline_layout = layout(&[Some(&globals_layout)]);
 
         let f3 = wgpu::VertexFormat::Float32x3;
         let uv_attrs = [wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x2, offset: 0, shader_location: 0 }];
-        let a_attrs = [wgpu::VertexAttribute { format: f3, offset: 0, shader_location: 1 }, wgpu::VertexAttribute { format: f3, offset: 12, shader_location: 2 }];
-        let b_attrs = [wgpu::VertexAttribute { format: f3, offset: 0, shader_location: 3 }, wgpu::VertexAttribute { format: f3, offset: 12, shader_location: 4 }];
+        let a_attrs = [
+            wgpu::VertexAttribute { format: f3, offset: 0, shader_location: 1 },
+            wgpu::VertexAttribute { format: f3, offset: 12, shader_location: 2 },
+        ];
+        let b_attrs = [
+            wgpu::VertexAttribute { format: f3, offset: 0, shader_location: 3 },
+            wgpu::VertexAttribute { format: f3, offset: 12, shader_location: 4 },
+        ];
         let stride = (FRAME_STRIDE * 4) as u64;
         let character_buffers = [
             Some(wgpu::VertexBufferLayout { array_stride: 8, step_mode: wgpu::VertexStepMode::Vertex, attributes: &uv_attrs }),
@@ -220,10 +275,24 @@ impl Renderer {
             Some(wgpu::VertexBufferLayout { array_stride: stride, step_mode: wgpu::VertexStepMode::Vertex, attributes: &b_attrs }),
         ];
         let floor_attrs = [wgpu::VertexAttribute { format: f3, offset: 0, shader_location: 0 }];
-        let floor_buffers = [Some(wgpu::VertexBufferLayout { array_stride: 12, step_mode: wgpu::VertexStepMode::Vertex, attributes: &floor_attrs })];
-        let depth_state = |bias: wgpu::DepthBiasState| Some(wgpu::DepthStencilState { format: DEPTH, depth_write_enabled: Some(true), depth_compare: Some(wgpu::CompareFunction::LessEqual), stencil: wgpu::StencilState::default(), bias });
+        let floor_buffers =
+            [Some(wgpu::VertexBufferLayout { array_stride: 12, step_mode: wgpu::VertexStepMode::Vertex, attributes: &floor_attrs })];
+        let depth_state = |bias: wgpu::DepthBiasState| {
+            Some(wgpu::DepthStencilState {
+                format: DEPTH,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                stencil: wgpu::StencilState::default(),
+                bias,
+            })
+        };
         let primitive = wgpu::PrimitiveState { cull_mode: None, ..wgpu::PrimitiveState::default() };
-        let pipeline = |label: &str, layout: &wgpu::PipelineLayout, vs: &str, fs: Option<&str>, buffers: &[Option<wgpu::VertexBufferLayout<'_>>], bias: wgpu::DepthBiasState| {
+        let pipeline = |label: &str,
+                        layout: &wgpu::PipelineLayout,
+                        vs: &str,
+                        fs: Option<&str>,
+                        buffers: &[Option<wgpu::VertexBufferLayout<'_>>],
+                        bias: wgpu::DepthBiasState| {
             let targets = [Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })];
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
@@ -232,16 +301,41 @@ impl Renderer {
                 primitive,
                 depth_stencil: depth_state(bias),
                 multisample: wgpu::MultisampleState::default(),
-                fragment: fs.map(|fs| wgpu::FragmentState { module: &shader, entry_point: Some(fs), compilation_options: Default::default(), targets: &targets }),
+                fragment: fs.map(|fs| wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &targets,
+                }),
                 multiview_mask: None,
                 cache: None,
             })
         };
-        let character = pipeline("character", &scene_pipeline_layout, "vs_character", Some("fs_character"), &character_buffers, wgpu::DepthBiasState::default());
-        let floor = pipeline("floor", &floor_pipeline_layout, "vs_floor", Some("fs_floor"), &floor_buffers, wgpu::DepthBiasState::default());
-        let shadow = pipeline("shadow", &shadow_pipeline_layout, "vs_shadow", None, &character_buffers, wgpu::DepthBiasState { constant: 2, slope_scale: 2.0, clamp: 0.0 });
+        let character = pipeline(
+            "character",
+            &scene_pipeline_layout,
+            "vs_character",
+            Some("fs_character"),
+            &character_buffers,
+            wgpu::DepthBiasState::default(),
+        );
+        let floor =
+            pipeline("floor", &floor_pipeline_layout, "vs_floor", Some("fs_floor"), &floor_buffers, wgpu::DepthBiasState::default());
+        let shadow = pipeline(
+            "shadow",
+            &shadow_pipeline_layout,
+            "vs_shadow",
+            None,
+            &character_buffers,
+            wgpu::DepthBiasState { constant: 2, slope_scale: 2.0, clamp: 0.0 },
+        );
 
-        let globals = device.create_buffer(&wgpu::BufferDescriptor { label: Some("globals"), size: 160, usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let globals = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("globals"),
+            size: 160,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let shadow_texture = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("shadow map"),
             size: wgpu::Extent3d { width: SHADOW_SIZE, height: SHADOW_SIZE, depth_or_array_layers: 1 },
@@ -253,7 +347,13 @@ impl Renderer {
             view_formats: &[],
         });
         let shadow_view = shadow_texture.create_view(&wgpu::TextureViewDescriptor::default());
-        let shadow_sampler = device.create_sampler(&wgpu::SamplerDescriptor { label: Some("shadow"), mag_filter: wgpu::FilterMode::Linear, min_filter: wgpu::FilterMode::Linear, compare: Some(wgpu::CompareFunction::LessEqual), ..Default::default() });
+        let shadow_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("shadow"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            compare: Some(wgpu::CompareFunction::LessEqual),
+            ..Default::default()
+        });
         let scene_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("scene"),
             layout: &scene_layout,
@@ -263,23 +363,60 @@ impl Renderer {
                 wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&shadow_sampler) },
             ],
         });
-        let shadow_group = device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("globals"), layout: &globals_layout, entries: &[wgpu::BindGroupEntry { binding: 0, resource: globals.as_entire_binding() }] });
-        let texture_sampler = device.create_sampler(&wgpu::SamplerDescriptor { label: Some("texture"), mag_filter: wgpu::FilterMode::Linear, min_filter: wgpu::FilterMode::Linear, address_mode_u: wgpu::AddressMode::ClampToEdge, address_mode_v: wgpu::AddressMode::ClampToEdge, ..Default::default() });
+        let shadow_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("globals"),
+            layout: &globals_layout,
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: globals.as_entire_binding() }],
+        });
+        let texture_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("texture"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            ..Default::default()
+        });
         let textures = [texture(device, 1, 1), texture(device, 1, 1)];
         let texture_group = Self::texture_group(device, &texture_layout, &textures, &texture_sampler);
 
         let uvs: Vec<f32> = topology.uvs.iter().flat_map(|[u, v]| [f32::from(*u) / UV_SCALE, f32::from(*v) / UV_SCALE]).collect();
-        let uv = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("uv"), contents: &f32_bytes(&uvs), usage: wgpu::BufferUsages::VERTEX });
+        let uv = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("uv"),
+            contents: &f32_bytes(&uvs),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
         let indices: Vec<u8> = topology.triangles.iter().flatten().flat_map(|i| i.to_le_bytes()).collect();
-        let index = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("indices"), contents: &indices, usage: wgpu::BufferUsages::INDEX });
+        let index = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("indices"),
+            contents: &indices,
+            usage: wgpu::BufferUsages::INDEX,
+        });
         let frame_bytes = (topology.vertices() * FRAME_STRIDE * 4).max(4) as u64;
-        let frame = |label| device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: frame_bytes, usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let frame = |label| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: frame_bytes,
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
         let frames = [frame("frame a"), frame("frame b")];
         let (lo, hi) = (Vec3::from(bounds.0), Vec3::from(bounds.1));
         let floor_size = ((hi - lo).max_element() * 4.0).max(2.0);
         let (cx, cz, y) = ((lo.x + hi.x) * 0.5, (lo.z + hi.z) * 0.5, lo.y);
-        let corners = [[cx - floor_size, y, cz - floor_size], [cx + floor_size, y, cz - floor_size], [cx + floor_size, y, cz + floor_size], [cx - floor_size, y, cz - floor_size], [cx + floor_size, y, cz + floor_size], [cx - floor_size, y, cz + floor_size]];
-        let floor_vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("floor"), contents: &f32_bytes(&corners.concat()), usage: wgpu::BufferUsages::VERTEX });
+        let corners = [
+            [cx - floor_size, y, cz - floor_size],
+            [cx + floor_size, y, cz - floor_size],
+            [cx + floor_size, y, cz + floor_size],
+            [cx - floor_size, y, cz - floor_size],
+            [cx + floor_size, y, cz + floor_size],
+            [cx - floor_size, y, cz + floor_size],
+        ];
+        let floor_vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("floor"),
+            contents: &f32_bytes(&corners.concat()),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
         Self {
             device: device.clone(),
             queue: queue.clone(),
@@ -307,7 +444,12 @@ impl Renderer {
         }
     }
 
-    fn texture_group(device: &wgpu::Device, layout: &wgpu::BindGroupLayout, t: &[(wgpu::Texture, wgpu::TextureView); 2], sampler: &wgpu::Sampler) -> wgpu::BindGroup {
+    fn texture_group(
+        device: &wgpu::Device,
+        layout: &wgpu::BindGroupLayout,
+        t: &[(wgpu::Texture, wgpu::TextureView); 2],
+        sampler: &wgpu::Sampler,
+    ) -> wgpu::BindGroup {
         device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("textures"),
             layout,
@@ -398,7 +540,11 @@ impl Renderer {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("shadow"),
                 color_attachments: &[],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment { view: &self.shadow_view, depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }), stencil_ops: None }),
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.shadow_view,
+                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
+                    stencil_ops: None,
+                }),
                 timestamp_writes: None,
                 occlusion_query_set: None,
                 multiview_mask: None,
@@ -412,8 +558,20 @@ impl Renderer {
             let depth = self.depth.as_ref().map(|d| &d.0);
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("scene"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment { view: target, depth_slice: None, resolve_target: None, ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color { r: SKY[0], g: SKY[1], b: SKY[2], a: 1.0 }), store: wgpu::StoreOp::Store } })],
-                depth_stencil_attachment: depth.map(|view| wgpu::RenderPassDepthStencilAttachment { view, depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }), stencil_ops: None }),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: target,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r: SKY[0], g: SKY[1], b: SKY[2], a: 1.0 }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: depth.map(|view| wgpu::RenderPassDepthStencilAttachment {
+                    view,
+                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
+                    stencil_ops: None,
+                }),
                 timestamp_writes: None,
                 occlusion_query_set: None,
                 multiview_mask: None,

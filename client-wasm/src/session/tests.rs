@@ -107,11 +107,20 @@ fn in_a_blend_the_lighter_sample_borrows_the_heavier_ones_image_but_never_the_he
     let a = s.graph().default_motion;
     assert!(s.stream().ready(s.character(), a, 0));
     let g = s.graph().clone();
-    let (b, fb) = (0..g.motions.len() as u16).filter(|&m| m != a).flat_map(|m| (0..g.motions[usize::from(m)].frames).map(move |f| (m, f))).find(|&(m, f)| s.stream().ready(s.character(), m, f)).expect("another motion's chunk is in after 3 s");
+    let (b, fb) = (0..g.motions.len() as u16)
+        .filter(|&m| m != a)
+        .flat_map(|m| (0..g.motions[usize::from(m)].frames).map(move |f| (m, f)))
+        .find(|&(m, f)| s.stream().ready(s.character(), m, f))
+        .expect("another motion's chunk is in after 3 s");
     let level = |s: &Session, motion, frame| s.stream().texture_level(s.character(), motion, frame).expect("held");
     let ia = ImageRef { motion: a, frame: 0, level: level(&s, a, 0) };
     s.image_decoded(ia);
-    let blend = |wa: f32| Tick { tick: 0, samples: vec![sample(a, 0, wa), sample(b, fb, 1.0 - wa)], node: crate::engine::Node::Motion(a), parameter: None };
+    let blend = |wa: f32| Tick {
+        tick: 0,
+        samples: vec![sample(a, 0, wa), sample(b, fb, 1.0 - wa)],
+        node: crate::engine::Node::Motion(a),
+        parameter: None,
+    };
     // Motion a weighs more: b borrows a's image.
     assert_eq!(s.images_of(&blend(0.7)), Some(vec![ia, ia]));
     // b weighs more and has no image: wait.
@@ -152,7 +161,27 @@ fn the_report_serialises_with_the_fields_every_platform_shows() {
     s.request(1, 3.0);
     drive(&mut s, &mut link, b, 3.0, 8.0);
     let v = serde_json::to_value(s.report(8.0)).expect("serialises");
-    for k in ["character", "policy", "duration_s", "ttff_ms", "stalls", "stall_ms", "bytes", "requests", "peak_cache_bytes", "cache_bytes", "buffered_s", "frames_played", "transition_latency_ms", "ideal_transition_latency_ms", "texture_level_histogram", "displayed_texture_psnr_db", "texture_chunks_fetched", "current_motion", "parameter"] {
+    for k in [
+        "character",
+        "policy",
+        "duration_s",
+        "ttff_ms",
+        "stalls",
+        "stall_ms",
+        "bytes",
+        "requests",
+        "peak_cache_bytes",
+        "cache_bytes",
+        "buffered_s",
+        "frames_played",
+        "transition_latency_ms",
+        "ideal_transition_latency_ms",
+        "texture_level_histogram",
+        "displayed_texture_psnr_db",
+        "texture_chunks_fetched",
+        "current_motion",
+        "parameter",
+    ] {
         assert!(v.get(k).is_some(), "{k} missing: {v}");
     }
     assert_eq!(v["character"], serde_json::json!(s.character().manifest.name));
@@ -165,6 +194,7 @@ fn the_report_serialises_with_the_fields_every_platform_shows() {
     assert_eq!(v["transition_latency_ms"]["count"], 1, "{v}");
     // No stall: the click was answered when an engine that never waits would answer it.
     assert_eq!(v["stalls"], 0);
-    let (lat, ideal) = (v["transition_latency_ms"]["mean"].as_f64().unwrap_or(-1.0), v["ideal_transition_latency_ms"]["mean"].as_f64().unwrap_or(-2.0));
+    let (lat, ideal) =
+        (v["transition_latency_ms"]["mean"].as_f64().unwrap_or(-1.0), v["ideal_transition_latency_ms"]["mean"].as_f64().unwrap_or(-2.0));
     assert!((lat - ideal).abs() < 1.0, "{lat} vs {ideal} ({names:?})");
 }

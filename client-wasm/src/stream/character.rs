@@ -33,14 +33,28 @@ impl Character {
     pub fn load(manifest: &[u8], topology: &[u8], limits: Limits) -> Result<Self, LoadError> {
         let manifest = Manifest::decode(manifest, &limits).map_err(LoadError::Manifest)?;
         if manifest.geometry.codec_version != geometry::GEOMETRY_VERSION {
-            return Err(LoadError::Unsupported { what: "geometry codec", found: manifest.geometry.codec_version, supported: geometry::GEOMETRY_VERSION });
+            return Err(LoadError::Unsupported {
+                what: "geometry codec",
+                found: manifest.geometry.codec_version,
+                supported: geometry::GEOMETRY_VERSION,
+            });
         }
         if manifest.textures.codec_version != texture::TEXTURE_VERSION {
-            return Err(LoadError::Unsupported { what: "texture container", found: manifest.textures.codec_version, supported: texture::TEXTURE_VERSION });
+            return Err(LoadError::Unsupported {
+                what: "texture container",
+                found: manifest.textures.codec_version,
+                supported: texture::TEXTURE_VERSION,
+            });
         }
         let t = &manifest.topology;
         if topology.len() != t.length as usize || crc32(topology) != t.crc32 {
-            return Err(LoadError::TopologyMismatch(format!("{} bytes with CRC-32 {:#010x}; the manifest says {} bytes, {:#010x}", topology.len(), crc32(topology), t.length, t.crc32)));
+            return Err(LoadError::TopologyMismatch(format!(
+                "{} bytes with CRC-32 {:#010x}; the manifest says {} bytes, {:#010x}",
+                topology.len(),
+                crc32(topology),
+                t.length,
+                t.crc32
+            )));
         }
         let topology = Topology::decode(topology, &limits).map_err(LoadError::Topology)?;
         let g = &manifest.geometry;
@@ -88,10 +102,18 @@ impl Character {
         let r: &ChunkRef = &m.geometry[chunk];
         verify(r, bytes)?;
         let q = self.quantizer();
-        let frames = geometry::decode(bytes, &self.traversal, q.grid_max, &self.limits).map_err(|source| ChunkError::Decode { pack: r.pack, offset: r.offset, source })?;
+        let frames = geometry::decode(bytes, &self.traversal, q.grid_max, &self.limits).map_err(|source| ChunkError::Decode {
+            pack: r.pack,
+            offset: r.offset,
+            source,
+        })?;
         let range = m.chunk_frames(self.manifest.chunk_frames, chunk);
         if frames.frames != range.len() {
-            return Err(ChunkError::Mismatch { pack: r.pack, offset: r.offset, what: format!("{} frames, expected {}", frames.frames, range.len()) });
+            return Err(ChunkError::Mismatch {
+                pack: r.pack,
+                offset: r.offset,
+                what: format!("{} frames, expected {}", frames.frames, range.len()),
+            });
         }
         let positions = (0..frames.frames)
             .map(|f| {
@@ -107,9 +129,17 @@ impl Character {
     pub fn texture_images<'a>(&self, r: &ChunkRef, level: usize, bytes: &'a [u8]) -> Result<Vec<&'a [u8]>, ChunkError> {
         verify(r, bytes)?;
         let c = texture::decode(bytes, &self.limits).map_err(|source| ChunkError::Decode { pack: r.pack, offset: r.offset, source })?;
-        let l = self.manifest.textures.levels.get(level).ok_or_else(|| ChunkError::Mismatch { pack: r.pack, offset: r.offset, what: format!("no texture level {level}") })?;
+        let l = self.manifest.textures.levels.get(level).ok_or_else(|| ChunkError::Mismatch {
+            pack: r.pack,
+            offset: r.offset,
+            what: format!("no texture level {level}"),
+        })?;
         if (c.width, c.height) != (l.width, l.height) {
-            return Err(ChunkError::Mismatch { pack: r.pack, offset: r.offset, what: format!("{}x{} images in a {}x{} level", c.width, c.height, l.width, l.height) });
+            return Err(ChunkError::Mismatch {
+                pack: r.pack,
+                offset: r.offset,
+                what: format!("{}x{} images in a {}x{} level", c.width, c.height, l.width, l.height),
+            });
         }
         Ok(c.images)
     }

@@ -213,7 +213,14 @@ impl InFlight {
     fn flight(&self) -> Flight {
         let got = self.received.len() as f64;
         let rest = ((self.req.end - self.req.start) as f64 - got).max(0.0);
-        let marks = self.req.chunks.iter().zip(&self.deadlines).skip(self.handed).map(|((_, _, r), &d)| (((r.offset + u64::from(r.length) - self.req.start) as f64 - got).max(0.0), d)).collect();
+        let marks = self
+            .req
+            .chunks
+            .iter()
+            .zip(&self.deadlines)
+            .skip(self.handed)
+            .map(|((_, _, r), &d)| (((r.offset + u64::from(r.length) - self.req.start) as f64 - got).max(0.0), d))
+            .collect();
         Flight { rest, marks, certain: self.certain }
     }
 }
@@ -287,7 +294,8 @@ impl Stream {
         let level_bytes_per_frame = (0..levels)
             .map(|l| {
                 if m.textures.per_frame {
-                    m.motions.iter().flat_map(|x| x.textures.get(l).into_iter().flatten()).map(|c| c.length as f64).sum::<f64>() / frames as f64
+                    m.motions.iter().flat_map(|x| x.textures.get(l).into_iter().flatten()).map(|c| c.length as f64).sum::<f64>()
+                        / frames as f64
                 } else {
                     0.0
                 }
@@ -295,7 +303,20 @@ impl Stream {
             .collect();
         let geometry_bytes_per_frame = m.motions.iter().flat_map(|x| &x.geometry).map(|c| c.length as f64).sum::<f64>() / frames as f64;
         let fps = character.fps() as f32;
-        Self { config, store: HashMap::new(), in_flight: BTreeMap::new(), retry_at: HashMap::new(), next_id: 1, cached: 0, estimate: Estimate::new(), stats: StreamStats { texture_levels: vec![0; levels], ..StreamStats::default() }, level_bytes_per_frame, geometry_bytes_per_frame, fps, busy: false }
+        Self {
+            config,
+            store: HashMap::new(),
+            in_flight: BTreeMap::new(),
+            retry_at: HashMap::new(),
+            next_id: 1,
+            cached: 0,
+            estimate: Estimate::new(),
+            stats: StreamStats { texture_levels: vec![0; levels], ..StreamStats::default() },
+            level_bytes_per_frame,
+            geometry_bytes_per_frame,
+            fps,
+            busy: false,
+        }
     }
 
     pub fn cached_bytes(&self) -> u64 {
@@ -328,7 +349,12 @@ impl Stream {
     /// rate.
     pub fn buffered_s(&self, c: &Character, engine: &Engine) -> f64 {
         let horizon = self.frames_in(self.config.horizon_s);
-        let mut certain: Vec<(u32, bool)> = engine.plan(horizon, 1).into_iter().filter(|n| n.likelihood >= 1.0).map(|n| (n.ticks_ahead, self.ready(c, n.motion, n.frame))).collect();
+        let mut certain: Vec<(u32, bool)> = engine
+            .plan(horizon, 1)
+            .into_iter()
+            .filter(|n| n.likelihood >= 1.0)
+            .map(|n| (n.ticks_ahead, self.ready(c, n.motion, n.frame)))
+            .collect();
         certain.sort_unstable();
         let held = certain.iter().position(|&(_, ready)| !ready).map_or(horizon, |i| certain[i].0);
         f64::from(held) / f64::from(self.fps)
@@ -368,7 +394,9 @@ impl Stream {
     /// The best level whose bitrate (with geometry) fits `share` of the throughput counted on.
     fn sustainable_level(&self, levels: usize, share: f64) -> u8 {
         let budget = self.safe_rate() * share;
-        (0..levels).find(|&l| (self.level_bytes_per_frame[l] + self.geometry_bytes_per_frame) * f64::from(self.fps) <= budget).unwrap_or(levels.max(1) - 1) as u8
+        (0..levels)
+            .find(|&l| (self.level_bytes_per_frame[l] + self.geometry_bytes_per_frame) * f64::from(self.fps) <= budget)
+            .unwrap_or(levels.max(1) - 1) as u8
     }
 
     /// Bytes per second the level choice counts on (before an estimate, what the bytes
@@ -434,7 +462,9 @@ impl Stream {
             return ok(0).then_some(0);
         }
         let cap = self.sustainable_level(levels, if w.priority.certain() { 1.0 } else { 0.5 });
-        (cap..smallest).find(|&l| ok(l) && self.eta(flights, now, Self::bytes_at(c, w.key, l) as f64) <= deadline).or_else(|| ok(smallest).then_some(smallest))
+        (cap..smallest)
+            .find(|&l| ok(l) && self.eta(flights, now, Self::bytes_at(c, w.key, l) as f64) <= deadline)
+            .or_else(|| ok(smallest).then_some(smallest))
     }
 
     /// The level to upgrade a held texture chunk to: the best that arrives before the chunk is
@@ -453,7 +483,11 @@ impl Stream {
     /// The wanted chunks in fetch order.
     fn wants(&self, c: &Character, engine: &Engine) -> Vec<Want> {
         if self.config.policy == Policy::DownloadAll {
-            return all_chunks(c).into_iter().enumerate().map(|(i, key)| Want { key, priority: Priority::Imminent, ticks: i as u32, last_ticks: i as u32 }).collect();
+            return all_chunks(c)
+                .into_iter()
+                .enumerate()
+                .map(|(i, key)| Want { key, priority: Priority::Imminent, ticks: i as u32, last_ticks: i as u32 })
+                .collect();
         }
         let horizon = self.frames_in(self.config.horizon_s);
         let margin = self.frames_in(self.config.margin_s);
@@ -497,7 +531,14 @@ impl Stream {
         !self.store.contains_key(&w.key) && !self.backing_off(w.key, now) && !self.fetching(w.key)
     }
 
-    fn start(&mut self, chunks: Vec<(ChunkKey, u8, ChunkRef)>, deadlines: Vec<f64>, certain: bool, upgrade: bool, plan: &mut Plan) -> Flight {
+    fn start(
+        &mut self,
+        chunks: Vec<(ChunkKey, u8, ChunkRef)>,
+        deadlines: Vec<f64>,
+        certain: bool,
+        upgrade: bool,
+        plan: &mut Plan,
+    ) -> Flight {
         let (first, last) = (chunks[0].2, chunks[chunks.len() - 1].2);
         let (start, end) = (first.offset, last.offset + u64::from(last.length));
         let id = self.next_id;
@@ -518,7 +559,8 @@ impl Stream {
         let mut plan = Plan::default();
         // Cancel fetches whose chunks are no longer wanted at all.
         let wanted: std::collections::HashSet<ChunkKey> = wants.iter().map(|w| w.key).collect();
-        let stale: Vec<u64> = self.in_flight.iter().filter(|(_, f)| f.req.chunks.iter().all(|(k, _, _)| !wanted.contains(k))).map(|(id, _)| *id).collect();
+        let stale: Vec<u64> =
+            self.in_flight.iter().filter(|(_, f)| f.req.chunks.iter().all(|(k, _, _)| !wanted.contains(k))).map(|(id, _)| *id).collect();
         for id in stale {
             self.in_flight.remove(&id);
             self.stats.cancelled += 1;
@@ -532,7 +574,8 @@ impl Stream {
         let stalled = wants.iter().any(|w| due(w) && !self.store.contains_key(&w.key));
         if stalled {
             let missing: Vec<ChunkKey> = wants.iter().filter(|w| due(w) && !self.store.contains_key(&w.key)).map(|w| w.key).collect();
-            let flights: Vec<&InFlight> = self.in_flight.values().filter(|f| f.req.chunks.iter().any(|(k, _, _)| missing.contains(k))).collect();
+            let flights: Vec<&InFlight> =
+                self.in_flight.values().filter(|f| f.req.chunks.iter().any(|(k, _, _)| missing.contains(k))).collect();
             let all_coming = missing.iter().all(|k| self.fetching(*k));
             let rest: f64 = flights.iter().map(|f| f.flight().rest).sum();
             let tail = all_coming && self.estimate.rate_now().is_some_and(|r| rest / r <= 0.5 * self.estimate.rtt_s);
@@ -582,7 +625,10 @@ impl Stream {
                         break;
                     }
                     let deadline = self.deadline(now, next.ticks);
-                    if self.measured() && (self.eta(&flights, now, bytes as f64) > deadline || self.harms(&flights, now, bytes as f64, first_deadline, true)) {
+                    if self.measured()
+                        && (self.eta(&flights, now, bytes as f64) > deadline
+                            || self.harms(&flights, now, bytes as f64, first_deadline, true))
+                    {
                         break;
                     }
                     chunks.push((key, level, *r));

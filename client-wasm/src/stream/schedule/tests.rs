@@ -9,7 +9,8 @@ use crate::testing::{Baked, VirtualLink, dan, drive};
 
 fn session(config: StreamConfig) -> Session {
     let b = dan();
-    Session::new(&b.manifest, &b.topology, SessionConfig { stream: config, images: Images::Immediate, ..SessionConfig::default() }, 0.0).expect("session")
+    Session::new(&b.manifest, &b.topology, SessionConfig { stream: config, images: Images::Immediate, ..SessionConfig::default() }, 0.0)
+        .expect("session")
 }
 
 /// Bytes per second that playing at `level` takes (textures and geometry), on average.
@@ -167,7 +168,13 @@ fn over_the_memory_budget_what_the_plan_does_not_reach_goes_first_and_the_immine
         let e = s.engine();
         let margin = (s.stream().config.margin_s * s.stream().fps) as u32;
         for need in e.plan(margin, 1).into_iter().filter(|n| n.likelihood >= 1.0 && n.ticks_ahead <= margin / 2) {
-            assert!(s.stream().ready(c, need.motion, need.frame), "motion {} frame {} due in {} frames is not held", need.motion, need.frame, need.ticks_ahead);
+            assert!(
+                s.stream().ready(c, need.motion, need.frame),
+                "motion {} frame {} due in {} frames is not held",
+                need.motion,
+                need.frame,
+                need.ticks_ahead
+            );
         }
         s.request(m % s.graph().motions.len() as u16, t);
     }
