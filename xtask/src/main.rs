@@ -15,6 +15,7 @@ mod bench_scale;
 mod bench_server;
 mod bench_web;
 mod browser;
+mod deps;
 mod dist;
 mod plot;
 mod report;
@@ -91,6 +92,9 @@ fn ensure_wasm_target() -> Result<()> {
 }
 
 fn test(root: &Path) -> Result<()> {
+    // Hygiene first, it is quick: the tree formatted, no dependency declared in vain.
+    run(cargo().current_dir(root).args(["fmt", "--all", "--", "--check"])).context("the tree is not formatted: run cargo fmt --all")?;
+    deps::check(root)?;
     run(cargo().current_dir(root).args(["test", "--workspace", "--locked"]))?;
     ensure_wasm_target()?;
     run(cargo().current_dir(root).args(["build", "--locked", "-p", "surfcast-protocol", "--target", "wasm32-unknown-unknown"]))?;

@@ -1,0 +1,107 @@
+//! The unused-dependency check of `cargo xtask test`: every dependency a member crate declares
+//! must be named somewhere in its Rust files (`src/`, `tests/`, ...; the end-to-end crate's
+//! dependencies serve its tests), as `name::` or `use name` would name it. A declared crate that nothing
+//! names only costs build time and hides what a crate really touches (ARCHITECTURE.md's "may
+//! use" column).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+
+/// Dependencies used without being named in the code, with the reason.
+const IMPLICIT: &[(&str, &str, &str)] = &[("client-wasm", "wasm-bindgen-futures", "#[wasm_bindgen] async fns expand to it")];
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let p = e.path();
+        if p.is_dir() && p.file_name().is_some_and(|n| n != "target" && n != "fuzz") {
+            rust_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+fn names(text: &str, crate_name: &str) -> bool {
+    let bytes = text.as_bytes();
+    let word = |b: u8| b.is_ascii_alphanumeric() || b == b'_';
+    text.match_indices(crate_name).any(|(i, _)| {
+        let end = i + crate_name.len();
+        (i == 0 || !word(bytes[i - 1])) && (end == bytes.len() || !word(bytes[end]))
+    })
+}
+
+fn declared(table: Option<&toml::Value>) -> Vec<String> {
+    table.and_then(toml::Value::as_table).map(|t| t.keys().cloned().collect()).unwrap_or_default()
+}
+
+/// The members' unused dependencies, as "crate: dependency" lines.
+pub fn unused(root: &Path) -> Result<Vec<String>> {
+    let workspace: toml::Value = toml::from_str(&std::fs::read_to_string(root.join("Cargo.toml"))?).context("Cargo.toml")?;
+    let members: Vec<String> = workspace["workspace"]["members"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|m| m.as_str().map(str::to_string)).collect())
+        .unwrap_or_default();
+    let mut found = Vec::new();
+    for member in members {
+        let dir = root.join(&member);
+        let manifest = dir.join("Cargo.toml");
+        let t: toml::Value = toml::from_str(&std::fs::read_to_string(&manifest)?).with_context(|| manifest.display().to_string())?;
+        let mut deps = declared(t.get("dependencies"));
+        if let Some(targets) = t.get("target").and_then(toml::Value::as_table) {
+            for target in targets.values() {
+                deps.extend(declared(target.get("dependencies")));
+            }
+        }
+        let dev = declared(t.get("dev-dependencies"));
+        let read =
+            |files: Vec<PathBuf>| -> String { files.iter().filter_map(|f| std::fs::read_to_string(f).ok()).collect::<Vec<_>>().join("\n") };
+        let mut files = Vec::new();
+        rust_files(&dir, &mut files);
+        let all = read(files);
+        let implicit = |d: &str| IMPLICIT.iter().any(|(m, dep, _)| *m == member && *dep == d);
+        for d in deps.iter().filter(|d| !implicit(d)) {
+            if !names(&all, &d.replace('-', "_")) {
+                found.push(format!("{member}: {d}"));
+            }
+        }
+        for d in dev.iter().filter(|d| !implicit(d)) {
+            if !names(&all, &d.replace('-', "_")) {
+                found.push(format!("{member}: {d} (dev)"));
+            }
+        }
+    }
+    Ok(found)
+}
+
+pub fn check(root: &Path) -> Result<()> {
+    let found = unused(root)?;
+    if !found.is_empty() {
+        bail!(
+            "dependencies declared but never named in the code (remove them, or list them in xtask/src/deps.rs with the reason):\n  {}",
+            found.join("\n  ")
+        );
+    }
+    eprintln!("every declared dependency is used");
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_crate_is_named_only_as_a_whole_word() {
+        assert!(names("use serde_json::json;", "serde_json"));
+        assert!(names("x = tokio::spawn(f);", "tokio"));
+        assert!(!names("use serde::Serialize;", "serde_json"));
+        assert!(!names("let my_tokio_thing = 1;", "tokio"));
+    }
+
+    #[test]
+    fn the_workspace_declares_no_unused_dependency() {
+        let root = crate::workspace_root();
+        assert_eq!(unused(&root).expect("reads the manifests"), Vec::<String>::new());
+    }
+}
