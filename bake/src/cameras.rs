@@ -160,7 +160,9 @@ fn check(c: &Camera) -> std::result::Result<(), String> {
         return Err("focal lengths must be positive".into());
     }
     let n = c.rotation.iter().map(|x| x * x).sum::<f64>();
-    if !(n.is_finite() && n > 1e-12) || !c.translation.iter().chain([&c.cx, &c.cy, &c.k1, &c.k2, &c.p1, &c.p2]).all(|x| x.is_finite()) {
+    let finite =
+        n.is_finite() && n > 1e-12 && c.translation.iter().chain([&c.cx, &c.cy, &c.k1, &c.k2, &c.p1, &c.p2]).all(|x| x.is_finite());
+    if !finite {
         return Err("rotation, translation and intrinsics must be finite (and the rotation non-zero)".into());
     }
     Ok(())

@@ -278,8 +278,8 @@ mod tests {
             let inset = 0.06;
             let uv = |a: f32, b: f32| {
                 [
-                    ((u0 + du * (cu + inset + a * (1.0 - 2.0 * inset)) / 3.0) * UV_SCALE as f32) as u16,
-                    (((cv + inset + b * (1.0 - 2.0 * inset)) / 2.0) * UV_SCALE as f32) as u16,
+                    ((u0 + du * (cu + inset + a * (1.0 - 2.0 * inset)) / 3.0) * UV_SCALE) as u16,
+                    (((cv + inset + b * (1.0 - 2.0 * inset)) / 2.0) * UV_SCALE) as u16,
                 ]
             };
             let first = t.position_of.len() as u32;

@@ -150,10 +150,10 @@ impl GeometryCache {
     }
 
     fn remove(&mut self, key: (u16, u32)) {
-        if let Some(i) = self.chunks.iter().position(|(k, _)| *k == key) {
-            if let Some((_, old)) = self.chunks.remove(i) {
-                self.bytes -= old.memory_bytes();
-            }
+        if let Some(i) = self.chunks.iter().position(|(k, _)| *k == key)
+            && let Some((_, old)) = self.chunks.remove(i)
+        {
+            self.bytes -= old.memory_bytes();
         }
     }
 

@@ -206,10 +206,10 @@ mod tests {
         loop {
             t += 0.001;
             for e in link.poll(t) {
-                if let FetchEvent::Done { id: d, seconds, .. } = e {
-                    if d == id {
-                        return seconds;
-                    }
+                if let FetchEvent::Done { id: d, seconds, .. } = e
+                    && d == id
+                {
+                    return seconds;
                 }
             }
             assert!(t < 100.0);

@@ -201,7 +201,7 @@ pub fn random_actions(graph: &MotionGraph, seed: u64, duration_s: f64) -> Vec<(f
         if t >= duration_s {
             return out;
         }
-        if !graph.parametric.is_empty() && rng.next() % 4 == 0 {
+        if !graph.parametric.is_empty() && rng.next().is_multiple_of(4) {
             let p = &graph.parametric[(rng.next() % graph.parametric.len() as u64) as usize];
             let (lo, hi) = (p.values[0], p.values[p.values.len() - 1]);
             out.push((t, Action::Parameter(p.name.clone(), lo + (hi - lo) * rng.unit() as f32)));
@@ -343,10 +343,10 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
                 logs.frames.push(PlayedFrame { t: now, tick: f.tick.tick, samples });
             }
         }
-        if let Some(f0) = first_frame_no {
-            if (frame_no - f0) % (fps.round() as u64).max(1) == 0 {
-                logs.buffered.push((now, session.buffered_s()));
-            }
+        if let Some(f0) = first_frame_no
+            && (frame_no - f0).is_multiple_of((fps.round() as u64).max(1))
+        {
+            logs.buffered.push((now, session.buffered_s()));
         }
         logs.events.extend(session.events()[events_before..].iter().map(|(t, _, e)| (*t, e.clone())));
         frame_no += 1;

@@ -440,7 +440,9 @@ impl Manifest {
             if p.motions.len() < 2 || p.values.len() != p.motions.len() || p.phase.len() != p.motions.len() {
                 return Err(bad("parametric node members"));
             }
-            if p.values.windows(2).any(|w| !(w[0] < w[1])) || p.values.iter().any(|v| !v.is_finite()) {
+            if p.values.windows(2).any(|w| w[0].partial_cmp(&w[1]) != Some(std::cmp::Ordering::Less))
+                || p.values.iter().any(|v| !v.is_finite())
+            {
                 return Err(bad("parametric values (finite, increasing)"));
             }
             for (&m, phase) in p.motions.iter().zip(&p.phase) {

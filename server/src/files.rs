@@ -78,7 +78,7 @@ pub(crate) fn weak_match(list: &str, tag: &str) -> bool {
     list.split(',').any(|t| t.trim() == "*" || strip(t) == strip(tag))
 }
 
-fn header_str<'a>(h: &'a HeaderMap, name: header::HeaderName) -> Option<&'a str> {
+fn header_str(h: &HeaderMap, name: header::HeaderName) -> Option<&str> {
     h.get(name).and_then(|v| v.to_str().ok())
 }
 
@@ -140,7 +140,7 @@ pub async fn serve(opened: Opened, root: &Root, method: &Method, req: &HeaderMap
     let (opened, coding) = representation(opened, req, root);
     let meta = &opened.meta;
     let len = meta.len();
-    let tag = etag(&meta);
+    let tag = etag(meta);
     let modified = meta.modified().unwrap_or(SystemTime::UNIX_EPOCH);
     let last_modified = httpdate::fmt_http_date(modified);
     let mut headers = HeaderMap::new();

@@ -87,6 +87,8 @@ pub fn resolve(header: &str, len: u64) -> Ranges {
 }
 
 #[cfg(test)]
+// A Vec holding one range is what a single-range request resolves to.
+#[allow(clippy::single_range_in_vec_init)]
 mod tests {
     use super::*;
 
@@ -118,7 +120,7 @@ mod tests {
     #[test]
     fn too_many_or_too_much_is_the_whole_file() {
         // CVE-2011-3192: many overlapping ranges asking for more than the file.
-        let dos = format!("bytes={}", vec!["0-"; 10].join(","));
+        let dos = format!("bytes={}", ["0-"; 10].join(","));
         assert_eq!(resolve(&dos, 1000), Ranges::Full);
         let many = format!("bytes={}", (0..17).map(|i| format!("{}-{}", i * 10, i * 10 + 1)).collect::<Vec<_>>().join(","));
         assert_eq!(resolve(&many, 1000), Ranges::Full);

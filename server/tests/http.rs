@@ -40,7 +40,7 @@ fn get(path: &str) -> axum::http::request::Builder {
     Request::builder().uri(path)
 }
 
-fn h<'a>(headers: &'a axum::http::HeaderMap, k: header::HeaderName) -> &'a str {
+fn h(headers: &axum::http::HeaderMap, k: header::HeaderName) -> &str {
     headers.get(k).and_then(|v| v.to_str().ok()).unwrap_or("")
 }
 
@@ -108,7 +108,7 @@ async fn several_ranges_return_multipart_byteranges_coalesced() {
 #[tokio::test]
 async fn overlapping_range_flood_returns_the_whole_file_cve_2011_3192() {
     let t = site();
-    let flood = format!("bytes={}", vec!["0-"; 12].join(","));
+    let flood = format!("bytes={}", ["0-"; 12].join(","));
     let (s, _, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, flood).body(Body::empty()).unwrap()).await;
     assert_eq!(s, StatusCode::OK);
     assert_eq!(body.len(), 10_000);

@@ -233,7 +233,7 @@ fn histogram_distance_is_invariant_to_rotation_about_the_vertical() {
     // And the alignment found turns it back by about the same angle.
     let (yaw, _) = graph::histogram::alignment(w, 0, t, 0);
     let d = (yaw + 0.65).rem_euclid(std::f32::consts::TAU);
-    assert!(d < 0.2 || d > std::f32::consts::TAU - 0.2, "yaw {yaw}");
+    assert!(!(0.2..=std::f32::consts::TAU - 0.2).contains(&d), "yaw {yaw}");
 }
 
 #[test]

@@ -237,7 +237,7 @@ impl<S: Source> Source for Corrupting<S> {
         let mut body = self.inner.get(path, start, end, now)?;
         if end != u64::MAX {
             self.count += 1;
-            if self.count % self.every == 0 && !body.is_empty() {
+            if self.count.is_multiple_of(self.every) && !body.is_empty() {
                 let i = body.len() / 2;
                 body[i] ^= 0x5a;
             }

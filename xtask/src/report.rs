@@ -209,7 +209,7 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line("");
     let mut rows = Vec::new();
     for c in &chars {
-        for row in play_rows.iter().filter(|x| x["character"] == c.to_string() && x["policy"] == "stream") {
+        for row in play_rows.iter().filter(|x| x["character"].as_str() == Some(&**c) && x["policy"] == "stream") {
             let r = &row["report"];
             let (top, second) = crate::bench_play::level_shares(&r["texture_level_histogram"]);
             rows.push(vec![

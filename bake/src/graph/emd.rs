@@ -100,10 +100,10 @@ pub fn emd(a: &[f64], b: &[f64], cost: &[f64]) -> f64 {
         for step in 0..n {
             let i = (start_row + step) % n;
             let mut found = false;
-            for j in 0..m {
+            for (j, &vj) in v.iter().enumerate().take(m) {
                 let cell = i * m + j;
                 if !basic[cell] {
-                    let r = cost[cell] - u[i] - v[j];
+                    let r = cost[cell] - u[i] - vj;
                     if r < -1e-12 {
                         found = true;
                         if r < best {
@@ -178,6 +178,7 @@ mod tests {
     /// The optimum over every plan that moves mass in units of 1/k (exact for integer
     /// marginals: the transportation polytope has integral vertices).
     fn brute(a: &[u32], b: &[u32], cost: &[f64], k: u32) -> f64 {
+        #[allow(clippy::too_many_arguments)] // the recursion's state, in a test
         fn rec(cell: usize, n: usize, m: usize, rows: &mut Vec<u32>, cols: &mut Vec<u32>, cost: &[f64], acc: f64, best: &mut f64) {
             if cell == n * m {
                 if rows.iter().all(|&r| r == 0) && cols.iter().all(|&c| c == 0) {

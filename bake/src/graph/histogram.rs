@@ -58,8 +58,8 @@ pub fn triangle_uvs(topo: &surfcast_protocol::Topology) -> Vec<[f32; 2]> {
         .map(|t| {
             let mut uv = [0f32; 2];
             for &c in t {
-                for a in 0..2 {
-                    uv[a] += f32::from(topo.uvs[c as usize][a]) / surfcast_protocol::topology::UV_SCALE / 3.0;
+                for (acc, &x) in uv.iter_mut().zip(&topo.uvs[c as usize]) {
+                    *acc += f32::from(x) / surfcast_protocol::topology::UV_SCALE / 3.0;
                 }
             }
             uv

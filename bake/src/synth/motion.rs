@@ -214,7 +214,7 @@ fn dance(p: &mut Pose, seed: u64, t: f32, duration: f32) {
     let mut acc = neutral;
     for i in 0..figures {
         let kind = rng.next_u64() % 7;
-        let side = if rng.next_u64() % 2 == 0 { 1.0 } else { -1.0 };
+        let side = if rng.next_u64().is_multiple_of(2) { 1.0 } else { -1.0 };
         let amp = rng.range(0.7, 1.0);
         let a = lead + i as f32 * span - 0.25 * span;
         let b = a + span * 1.5;

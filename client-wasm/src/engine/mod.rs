@@ -212,10 +212,10 @@ impl Engine {
         let (lo, hi) = (p.values[0], p.values[p.values.len() - 1]);
         let v = if value.is_finite() { value.clamp(lo.min(hi), hi.max(lo)) } else { lo };
         self.desired[node] = Some(v);
-        if let State::Param { node: n, value, exit: None, .. } = &mut self.state {
-            if *n == node {
-                *value = v;
-            }
+        if let State::Param { node: n, value, exit: None, .. } = &mut self.state
+            && *n == node
+        {
+            *value = v;
         }
         self.note(Event::Parameter { node, value: v });
     }
@@ -459,22 +459,22 @@ impl Engine {
     fn arrive(&mut self, motion: u16, frame: u32) {
         self.enter(motion, frame);
         let node = self.graph.member_of[usize::from(motion)];
-        if let Some(&g) = self.queue.front() {
-            if g == motion || (node.is_some() && self.graph.member_of[usize::from(g)] == node) {
-                self.queue.pop_front();
-                if node.is_some() && g != motion {
-                    // Entered the node for another member: that member's value.
-                    let p = &self.graph.parametric[node.unwrap_or(0)];
-                    if let Some(i) = p.motions.iter().position(|&m| m == g) {
-                        self.desired[node.unwrap_or(0)] = Some(p.values[i]);
-                        if let State::Param { value, .. } = &mut self.state {
-                            *value = p.values[i];
-                        }
+        if let Some(&g) = self.queue.front()
+            && (g == motion || (node.is_some() && self.graph.member_of[usize::from(g)] == node))
+        {
+            self.queue.pop_front();
+            if node.is_some() && g != motion {
+                // Entered the node for another member: that member's value.
+                let p = &self.graph.parametric[node.unwrap_or(0)];
+                if let Some(i) = p.motions.iter().position(|&m| m == g) {
+                    self.desired[node.unwrap_or(0)] = Some(p.values[i]);
+                    if let State::Param { value, .. } = &mut self.state {
+                        *value = p.values[i];
                     }
                 }
-                self.note(Event::Arrived { motion: g });
-                return;
             }
+            self.note(Event::Arrived { motion: g });
+            return;
         }
         self.note(Event::Arrived { motion });
     }

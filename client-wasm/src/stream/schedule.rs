@@ -382,7 +382,7 @@ impl Stream {
         all_chunks(c).iter().all(|k| self.store.get(k).is_some_and(|s| s.level == 0))
     }
 
-    fn chunk_ref<'a>(c: &'a Character, key: ChunkKey, level: u8) -> Option<&'a ChunkRef> {
+    fn chunk_ref(c: &Character, key: ChunkKey, level: u8) -> Option<&ChunkRef> {
         let t = &c.manifest.textures;
         match key.part {
             Part::Geometry => c.manifest.motions.get(usize::from(key.motion))?.geometry.get(key.chunk as usize),
@@ -612,8 +612,7 @@ impl Stream {
             // wanted for certain too, lie next in the same pack, and arrive in time at the
             // same level without making a sooner transfer late.
             if w.priority.certain() {
-                loop {
-                    let Some(&(last_key, _, last)) = chunks.last() else { break };
+                while let Some(&(last_key, _, last)) = chunks.last() {
                     let key = ChunkKey { chunk: last_key.chunk + 1, ..last_key };
                     let Some(next) = index.get(&key).map(|&j| wants[j]) else { break };
                     if !next.priority.certain() || taken.contains(&key) || !self.startable(&next, now) {
