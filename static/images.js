@@ -37,8 +37,8 @@ export class Images {
     if (!chosen) return;
     const bitmaps = chosen.map(([m, f]) => this.bitmaps.get(`${m}:${f}`));
     if (!bitmaps.every(Boolean)) return;
+    // One sample draws from slot 0 only (the blend weight of slot 1 is 0).
     bitmaps.forEach((b, slot) => p.set_texture(slot, b));
-    if (bitmaps.length === 1) p.set_texture(1, bitmaps[0]);
   }
 
   clear() {

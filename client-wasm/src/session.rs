@@ -28,6 +28,8 @@ use crate::stream::{Arrival, Character, ChunkKey, DecodedGeometry, LoadError, Pl
 pub const MAX_CATCH_UP: usize = 3;
 /// Frames in a row that may be drawn with an earlier frame's images while the exact one decodes.
 pub const MAX_STALE: u32 = 3;
+/// Images of alternatives (what a click would show first) decoded ahead.
+pub const MAX_ALTERNATIVE_IMAGES: usize = 12;
 
 /// Where texture images come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,12 +62,14 @@ pub struct ImageRef {
     pub level: u8,
 }
 
-/// What a step drew: the engine's tick, and per sample the image to bind (`None`: keep the
-/// images on the GPU, an earlier frame's).
+/// What a step drew: the engine's tick, and per sample the image it is drawn with (`None`: the
+/// images on the GPU, an earlier frame's, kept while this one's decode).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
     pub tick: Tick,
     pub images: Option<Vec<ImageRef>>,
+    /// Whether the platform must bind `images` (false: they are on the GPU already, or kept).
+    pub rebind: bool,
     /// The texture level each sample is drawn with.
     pub levels: Vec<u8>,
 }
@@ -185,8 +189,8 @@ pub struct Session {
     /// Images wanted at the last `images_to_decode`, kept from `images_to_drop`.
     wanted_images: HashSet<(u16, u32)>,
     current: Option<Frame>,
-    /// Levels of the images on the GPU, per slot.
-    bound_levels: Vec<u8>,
+    /// The images on the GPU, per slot.
+    bound: Vec<ImageRef>,
     stale: u32,
     last_step: Option<f64>,
     first_frame_s: Option<f64>,
@@ -225,7 +229,7 @@ impl Session {
             images: HashMap::new(),
             wanted_images: HashSet::new(),
             current: None,
-            bound_levels: Vec::new(),
+            bound: Vec::new(),
             stale: 0,
             last_step: None,
             first_frame_s: None,
@@ -405,15 +409,20 @@ impl Session {
             self.events.push((now, l.tick, l.event.clone()));
         }
         self.seen = self.engine.log().len();
-        match &images {
+        // An image the GPU holds already is not uploaded again (a 1024 texture is 4 MB a slot).
+        let rebind = match &images {
             Some(v) => {
                 self.stale = 0;
-                self.bound_levels = v.iter().map(|x| x.level).collect();
+                let fresh = *v != self.bound;
+                self.bound.clone_from(v);
+                fresh
             }
-            None => self.stale += 1,
-        }
-        let levels: Vec<u8> =
-            (0..tick.samples.len()).map(|i| self.bound_levels.get(i).or(self.bound_levels.first()).copied().unwrap_or(0)).collect();
+            None => {
+                self.stale += 1;
+                false
+            }
+        };
+        let levels: Vec<u8> = (0..tick.samples.len()).map(|i| self.bound.get(i).or(self.bound.first()).map_or(0, |x| x.level)).collect();
         let heavy = tick.samples.iter().enumerate().max_by(|a, b| a.1.weight.total_cmp(&b.1.weight)).map_or(0, |(i, _)| i);
         if let Some(h) = levels.get(heavy).and_then(|&l| self.level_histogram.get_mut(usize::from(l))) {
             *h += 1;
@@ -426,7 +435,7 @@ impl Session {
         // On the character's grid while keeping up; a page that fell far behind (a hidden
         // tab) starts again from now.
         self.last_step = Some(self.last_step.map_or(now, |l| if now - l > 0.5 { now } else { l + 1.0 / self.fps }));
-        self.current = Some(Frame { tick, images, levels });
+        self.current = Some(Frame { tick, images, rebind, levels });
     }
 
     /// Dequantised positions (`[x, y, z]` per position, metres) of a frame whose geometry chunk
@@ -457,10 +466,12 @@ impl Session {
                 alternatives.push((need.ticks_ahead, need.motion, need.frame));
             }
         }
-        // What a click would show first, soonest first, after the certain frames.
+        // What a click would show first, soonest first, after the certain frames: a few images
+        // (decoding a 1024 JPEG costs milliseconds of a core; most alternatives are never taken).
         alternatives.sort_unstable();
+        let certain = wanted.len();
         for (_, m, f) in alternatives {
-            if wanted.len() >= 48 {
+            if wanted.len() >= certain + MAX_ALTERNATIVE_IMAGES {
                 break;
             }
             wanted.push((m, f));

@@ -24,6 +24,9 @@ fn json(v: &impl Serialize) -> String {
     serde_json::to_string(v).unwrap_or_default()
 }
 
+/// Seconds between a chunk's arrival and its first frame that a browser needs to decode its images.
+const WEB_DECODE_LEAD_S: f64 = 0.2;
+
 #[derive(Serialize)]
 struct GraphMsg<'a> {
     name: &'a str,
@@ -222,10 +225,13 @@ impl WebPlayer {
     /// no memory budget), for comparisons.
     #[wasm_bindgen(constructor)]
     pub fn new(manifest: Vec<u8>, topology: Vec<u8>, memory_budget: f64, download_all: bool, now_s: f64) -> Result<WebPlayer, JsValue> {
+        // A browser decodes a chunk's JPEGs after it arrives (createImageBitmap, a few ms each at
+        // 1024): a chunk is due that much before its first frame.
+        let lead = StreamConfig { decode_lead_s: WEB_DECODE_LEAD_S, ..StreamConfig::default() };
         let stream = if download_all {
-            StreamConfig { policy: Policy::DownloadAll, memory_budget: u64::MAX, ..StreamConfig::default() }
+            StreamConfig { policy: Policy::DownloadAll, memory_budget: u64::MAX, ..lead }
         } else {
-            StreamConfig { memory_budget: memory_budget as u64, ..StreamConfig::default() }
+            StreamConfig { memory_budget: memory_budget as u64, ..lead }
         };
         let session =
             Session::new(&manifest, &topology, SessionConfig { stream, images: Images::Decoded, ..SessionConfig::default() }, now_s)
@@ -357,9 +363,10 @@ impl WebPlayer {
     }
 
     /// The images to bind for the frame played last, one per sample, as JSON
-    /// `[[motion, frame, level], ...]`; `null` to keep the images on the GPU.
+    /// `[[motion, frame, level], ...]`; `null` to keep the images on the GPU (the same images,
+    /// or an earlier frame's while this one's decode).
     pub fn current_images(&self) -> String {
-        self.session.current().and_then(|f| f.images.as_deref()).map_or_else(|| "null".to_string(), images_json)
+        self.session.current().filter(|f| f.rebind).and_then(|f| f.images.as_deref()).map_or_else(|| "null".to_string(), images_json)
     }
 
     /// Engine frames played so far.

@@ -95,7 +95,8 @@ fn test(root: &Path) -> Result<()> {
     // Hygiene first: the tree formatted, no dependency declared in vain, no clippy warning.
     run(cargo().current_dir(root).args(["fmt", "--all", "--", "--check"])).context("the tree is not formatted: run cargo fmt --all")?;
     deps::check(root)?;
-    run(cargo().current_dir(root).args(["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"])).context("clippy found something (cargo clippy --workspace --all-targets)")?;
+    run(cargo().current_dir(root).args(["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"]))
+        .context("clippy found something (cargo clippy --workspace --all-targets)")?;
     run(cargo().current_dir(root).args(["test", "--workspace", "--locked"]))?;
     ensure_wasm_target()?;
     run(cargo().current_dir(root).args(["build", "--locked", "-p", "surfcast-protocol", "--target", "wasm32-unknown-unknown"]))?;

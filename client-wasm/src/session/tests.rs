@@ -71,11 +71,14 @@ fn decoded_images_gate_the_first_frame_and_the_nearest_one_stands_in_while_the_n
     assert_eq!(s.step(1.0), Step::Drew(1));
     let f = s.current().expect("drawn");
     assert_eq!(f.images.as_deref(), Some(&[first][..]));
-    // The next frame's image is not decoded: the one a frame earlier stands in.
+    assert!(f.rebind);
+    // The next frame's image is not decoded: the one a frame earlier stands in, and as the GPU
+    // holds it already, it is not bound again.
     assert_eq!(s.step(1.04), Step::Drew(1));
     let f = s.current().expect("drawn");
     assert_eq!(f.tick.samples[0].frame, first.frame + 1);
     assert_eq!(f.images.as_deref(), Some(&[first][..]));
+    assert!(!f.rebind);
     // Three frames on, nothing within two frames is decoded: the GPU keeps its images for
     // MAX_STALE frames, then the session waits (a stall).
     let mut t = 1.04;

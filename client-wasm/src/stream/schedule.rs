@@ -71,11 +71,22 @@ pub struct StreamConfig {
     pub max_in_flight: usize,
     /// Longest range for a run of consecutive chunks.
     pub max_range_bytes: u64,
+    /// Seconds the platform needs between a chunk's arrival and drawing it (decoding its
+    /// images): deadlines come that much sooner. 0 for a headless player.
+    pub decode_lead_s: f64,
 }
 
 impl Default for StreamConfig {
     fn default() -> Self {
-        Self { policy: Policy::Stream, memory_budget: 256 << 20, horizon_s: 8.0, margin_s: 1.5, max_in_flight: 4, max_range_bytes: 1 << 20 }
+        Self {
+            policy: Policy::Stream,
+            memory_budget: 256 << 20,
+            horizon_s: 8.0,
+            margin_s: 1.5,
+            max_in_flight: 4,
+            max_range_bytes: 1 << 20,
+            decode_lead_s: 0.0,
+        }
     }
 }
 
@@ -439,7 +450,7 @@ impl Stream {
     }
 
     fn deadline(&self, now: f64, ticks: u32) -> f64 {
-        now + f64::from(ticks) / f64::from(self.fps)
+        now + f64::from(ticks) / f64::from(self.fps) - self.config.decode_lead_s
     }
 
     /// The level to fetch a missing chunk at, beside the transfers `flights`: the best the
