@@ -14,9 +14,12 @@ import { boot, preferred } from './backend.js';
 import { topologyName } from './manifest.js';
 import { Fetcher } from './fetcher.js';
 import { Images } from './images.js';
-import { controls } from './controls.js';
-import { panel } from './panel.js';
-import './element.js';
+
+// Off the way to the first frame: the controls and the panel are loaded while the wasm and the
+// character download (open() awaits them once the GPU is up), the custom element after this
+// module has run (elements on the page upgrade when it is defined).
+const uiModules = Promise.all([import('./controls.js'), import('./panel.js')]);
+import('./element.js');
 
 /** Names of the characters the site's server lists (empty on a plain static host). */
 export async function catalog(base = '') {
@@ -101,6 +104,7 @@ export async function open(canvas, base, options = {}) {
   player.draw();
   performance.mark('surfcast:gpu-ready');
   const graph = JSON.parse(player.graph());
+  const [{ controls }, { panel }] = await uiModules;
   const ctl = controls(ui, canvas, graph, () => player, now);
   const shown = panel(ui, graph);
 
