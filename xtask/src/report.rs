@@ -209,32 +209,27 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line("");
     let mut rows = Vec::new();
     for c in &chars {
-        for row in play_rows.iter().filter(|x| x["character"].as_str() == Some(&**c) && x["policy"] == "stream") {
-            let r = &row["report"];
+        // One row: a session's report (headless or the page's stats), on a link, by a player.
+        let quality_row = |link: String, player: &str, r: &Value| {
             let (top, second) = crate::bench_play::level_shares(&r["texture_level_histogram"]);
-            rows.push(vec![
+            let h = r["texture_level_histogram"].to_string();
+            vec![
                 c.to_string(),
-                format!("{}, {}", row["bandwidth"].as_str().unwrap_or(""), row["rtt"].as_str().unwrap_or("")),
-                "headless".into(),
-                r["texture_level_histogram"].to_string(),
+                link,
+                player.into(),
+                h,
                 format!("{top:.0}%"),
                 format!("{second:.0}%"),
                 format!("{:.2}", f(&r["displayed_texture_psnr_db"])),
                 format!("{}", r["stalls"]),
-            ]);
+            ]
+        };
+        for row in play_rows.iter().filter(|x| x["character"].as_str() == Some(&**c) && x["policy"] == "stream") {
+            let link = format!("{}, {}", row["bandwidth"].as_str().unwrap_or(""), row["rtt"].as_str().unwrap_or(""));
+            rows.push(quality_row(link, "headless", &row["report"]));
         }
         if let Some(w) = web_row(c) {
-            let (top, second) = crate::bench_play::level_shares(&w["texture_level_histogram"]);
-            rows.push(vec![
-                c.to_string(),
-                "8mbit, 50ms".into(),
-                "Chromium".into(),
-                w["texture_level_histogram"].to_string(),
-                format!("{top:.0}%"),
-                format!("{second:.0}%"),
-                format!("{:.2}", f(&w["displayed_texture_psnr_db"])),
-                format!("{}", w["stalls"]),
-            ]);
+            rows.push(quality_row("8mbit, 50ms".into(), "Chromium", &w));
         }
     }
     d.table(
