@@ -137,7 +137,6 @@ fn in_a_blend_the_lighter_sample_borrows_the_heavier_ones_image_but_never_the_he
 
 #[test]
 fn a_slow_page_catches_up_at_most_three_frames_a_call_and_keeps_the_characters_rate() {
-    let b = dan();
     let mut s = session(Images::Immediate);
     let mut link = VirtualLink::new(4e6, 0.02);
     fill(&mut s, &mut link, 3.0);
@@ -151,7 +150,6 @@ fn a_slow_page_catches_up_at_most_three_frames_a_call_and_keeps_the_characters_r
     assert_eq!(s.step(3.4), Step::Drew(MAX_CATCH_UP));
     assert!(s.behind(3.4));
     assert!(matches!(s.step(3.4), Step::Drew(_)));
-    let _ = b;
 }
 
 #[test]

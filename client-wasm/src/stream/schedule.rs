@@ -402,12 +402,16 @@ impl Stream {
         }
     }
 
+    /// Bytes per second that playing at texture level `level` takes, geometry included, on
+    /// average over the character.
+    fn level_rate(&self, level: usize) -> f64 {
+        (self.level_bytes_per_frame[level] + self.geometry_bytes_per_frame) * f64::from(self.fps)
+    }
+
     /// The best level whose bitrate (with geometry) fits `share` of the throughput counted on.
     fn sustainable_level(&self, levels: usize, share: f64) -> u8 {
         let budget = self.safe_rate() * share;
-        (0..levels)
-            .find(|&l| (self.level_bytes_per_frame[l] + self.geometry_bytes_per_frame) * f64::from(self.fps) <= budget)
-            .unwrap_or(levels.max(1) - 1) as u8
+        (0..levels).find(|&l| self.level_rate(l) <= budget).unwrap_or(levels.max(1) - 1) as u8
     }
 
     /// Bytes per second the level choice counts on (before an estimate, what the bytes

@@ -5,7 +5,7 @@ use std::sync::Arc;
 use super::*;
 use crate::engine::{Engine, MotionGraph};
 use crate::session::{Images, Session, SessionConfig};
-use crate::testing::{Baked, VirtualLink, dan, drive};
+use crate::testing::{VirtualLink, dan, drive};
 
 fn session(config: StreamConfig) -> Session {
     let b = dan();
@@ -13,20 +13,13 @@ fn session(config: StreamConfig) -> Session {
         .expect("session")
 }
 
-/// Bytes per second that playing at `level` takes (textures and geometry), on average.
-fn rate(s: &Session, level: usize) -> f64 {
-    let st = s.stream();
-    (st.level_bytes_per_frame[level] + st.geometry_bytes_per_frame) * f64::from(st.fps)
-}
-
-fn link_for(b: &Baked, s: &Session, factor: f64, level: usize) -> VirtualLink {
-    let _ = b;
-    VirtualLink::new(rate(s, level) * factor, 0.05)
+/// A link `factor` times what playing at `level` takes.
+fn link_for(s: &Session, factor: f64, level: usize) -> VirtualLink {
+    VirtualLink::new(s.stream().level_rate(level) * factor, 0.05)
 }
 
 #[test]
 fn the_first_plan_asks_only_for_frame_zero_at_the_smallest_level() {
-    let b = dan();
     let mut s = session(StreamConfig::default());
     let plan = s.plan(0.0);
     let smallest = (s.character().manifest.textures.levels.len() - 1) as u8;
@@ -40,14 +33,13 @@ fn the_first_plan_asks_only_for_frame_zero_at_the_smallest_level() {
             assert_eq!(level, smallest);
         }
     }
-    let _ = b;
 }
 
 #[test]
 fn the_estimate_follows_the_links_throughput() {
     let b = dan();
     let mut s = session(StreamConfig::default());
-    let mut link = link_for(b, &s, 3.0, 0);
+    let mut link = link_for(&s, 3.0, 0);
     drive(&mut s, &mut link, b, 0.0, 15.0);
     let (est, real) = (s.stream().estimate.bytes_per_s, link.bytes_per_s);
     assert!(est > real * 0.5 && est < real * 1.2, "estimate {est:.0} B/s on a {real:.0} B/s link");
@@ -57,7 +49,7 @@ fn the_estimate_follows_the_links_throughput() {
 fn with_headroom_a_loop_shorter_than_the_margin_is_upgraded_to_the_best_level() {
     let b = dan();
     let mut s = session(StreamConfig::default());
-    let mut link = link_for(b, &s, 3.0, 0);
+    let mut link = link_for(&s, 3.0, 0);
     drive(&mut s, &mut link, b, 0.0, 30.0);
     let c = s.character();
     let here = s.engine().current_motion();
@@ -82,8 +74,8 @@ fn without_headroom_the_level_degrades_and_play_never_stalls() {
     let mut s = session(StreamConfig::default());
     let smallest = s.character().manifest.textures.levels.len() - 1;
     // A little more than the smallest level takes: the best level would not keep up.
-    let mut link = link_for(b, &s, 1.3, smallest);
-    assert!(link.bytes_per_s < rate(&s, 0));
+    let mut link = link_for(&s, 1.3, smallest);
+    assert!(link.bytes_per_s < s.stream().level_rate(0));
     let mut t = 0.0;
     for k in 0..10 {
         let names: Vec<u16> = (0..s.graph().motions.len() as u16).collect();
@@ -102,7 +94,7 @@ fn without_headroom_the_level_degrades_and_play_never_stalls() {
 fn consecutive_chunks_of_the_continuation_share_one_range() {
     let b = dan();
     let mut s = session(StreamConfig::default());
-    let mut link = link_for(b, &s, 4.0, 0);
+    let mut link = link_for(&s, 4.0, 0);
     drive(&mut s, &mut link, b, 0.0, 5.0);
     let multi: Vec<&FetchRequest> = link.started.iter().map(|(_, r)| r).filter(|r| r.chunks.len() > 1).collect();
     assert!(!multi.is_empty(), "no range held more than one chunk");
@@ -152,13 +144,13 @@ fn over_the_memory_budget_what_the_plan_does_not_reach_goes_first_and_the_immine
     let b = dan();
     let full = {
         let mut s = session(StreamConfig::default());
-        let mut link = link_for(b, &s, 4.0, 0);
+        let mut link = link_for(&s, 4.0, 0);
         drive(&mut s, &mut link, b, 0.0, 20.0);
         s.report(20.0).peak_cache_bytes
     };
     let budget = full / 3;
     let mut s = session(StreamConfig { memory_budget: budget, ..StreamConfig::default() });
-    let mut link = link_for(b, &s, 4.0, 0);
+    let mut link = link_for(&s, 4.0, 0);
     let mut t = 0.0;
     for m in [1u16, 2, 3, 0] {
         drive(&mut s, &mut link, b, t, t + 5.0);
