@@ -9,7 +9,7 @@ use crate::limits::Limits;
 
 pub const MANIFEST_MAGIC: [u8; 4] = *b"SCMF";
 /// The version this build writes. It reads every version from 1 up to this one.
-pub const MANIFEST_VERSION: u16 = 3;
+pub const MANIFEST_VERSION: u16 = 4;
 /// The manifest's fixed file name inside a baked character folder. Every other file it names
 /// carries a content hash in its name.
 pub const MANIFEST_FILE: &str = "manifest.bin";
@@ -63,8 +63,9 @@ pub struct TextureInfo {
 }
 
 /// A texture level of detail, with what a player needs to choose between levels as adaptive
-/// video players choose between renditions (version 3; older manifests decode with both 0).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// video players choose between renditions (quality and bitrate since version 3, older
+/// manifests decode with both 0; the codec since version 4, older ones decode as JPEG).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TextureLevel {
     pub width: u16,
     pub height: u16,
@@ -75,6 +76,36 @@ pub struct TextureLevel {
     /// Mean bits per second of this level's texture chunks at the character's frame rate.
     /// 0: not given.
     pub bits_per_s: u32,
+    /// How the level's images are coded.
+    pub codec: TextureCodec,
+    /// The codec string a browser checks support with (`VideoDecoder.isConfigSupported`), e.g.
+    /// `av01.1.05M.08`; `image/jpeg` for JPEG levels.
+    pub codec_string: String,
+}
+
+/// How a texture level's images are coded (the texture chunk's image format).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum TextureCodec {
+    /// Each frame a complete JPEG.
+    Jpeg,
+    /// The chunk's frames one closed AV1 group of pictures (texture chunk version 2).
+    Av1,
+}
+
+impl TextureCodec {
+    pub fn name(self) -> &'static str {
+        match self {
+            TextureCodec::Jpeg => "jpeg",
+            TextureCodec::Av1 => "av1",
+        }
+    }
+}
+
+impl TextureInfo {
+    /// The levels coded with `codec`, largest first, as indices into `levels`.
+    pub fn ladder(&self, codec: TextureCodec) -> Vec<usize> {
+        self.levels.iter().enumerate().filter(|(_, l)| l.codec == codec).map(|(i, _)| i).collect()
+    }
 }
 
 /// A pack file: chunks concatenated motion by motion, fetched with range requests.
@@ -156,6 +187,77 @@ pub struct Parametric {
     pub phase: Vec<Vec<f32>>,
 }
 
+/// The version 3 body (texture levels without a codec: JPEG), kept for decoding.
+mod v3 {
+    use serde::Deserialize;
+
+    use super::{ChunkRef, FileRef, GeometryInfo, Graph, Motion, PackRef};
+
+    #[derive(Debug, Deserialize)]
+    pub struct Manifest {
+        pub name: String,
+        pub chunk_frames: u16,
+        pub topology: FileRef,
+        pub geometry: GeometryInfo,
+        pub textures: TextureInfo,
+        pub packs: Vec<PackRef>,
+        pub motions: Vec<Motion>,
+        pub graph: Graph,
+    }
+
+    #[derive(Debug, Deserialize)]
+    pub struct TextureInfo {
+        pub codec_version: u16,
+        pub levels: Vec<TextureLevel>,
+        pub per_frame: bool,
+        pub shared: Vec<ChunkRef>,
+    }
+
+    #[derive(Debug, Deserialize)]
+    pub struct TextureLevel {
+        pub width: u16,
+        pub height: u16,
+        pub psnr_db: f32,
+        pub bits_per_s: u32,
+    }
+
+    impl From<TextureInfo> for super::TextureInfo {
+        fn from(t: TextureInfo) -> Self {
+            super::TextureInfo {
+                codec_version: t.codec_version,
+                levels: t.levels.into_iter().map(|l| super::TextureLevel::jpeg(l.width, l.height, l.psnr_db, l.bits_per_s)).collect(),
+                per_frame: t.per_frame,
+                shared: t.shared,
+            }
+        }
+    }
+
+    impl From<Manifest> for super::Manifest {
+        fn from(m: Manifest) -> Self {
+            super::Manifest {
+                name: m.name,
+                chunk_frames: m.chunk_frames,
+                topology: m.topology,
+                geometry: m.geometry,
+                textures: m.textures.into(),
+                packs: m.packs,
+                motions: m.motions,
+                graph: m.graph,
+            }
+        }
+    }
+}
+
+impl TextureLevel {
+    /// A JPEG level.
+    pub fn jpeg(width: u16, height: u16, psnr_db: f32, bits_per_s: u32) -> Self {
+        Self { width, height, psnr_db, bits_per_s, codec: TextureCodec::Jpeg, codec_string: JPEG_CODEC_STRING.into() }
+    }
+}
+
+/// The codec string of JPEG levels (a media type).
+pub const JPEG_CODEC_STRING: &str = "image/jpeg";
+
 /// The version 2 body (texture levels without quality or bitrate), kept for decoding.
 mod v2 {
     use serde::Deserialize;
@@ -192,11 +294,7 @@ mod v2 {
         fn from(t: TextureInfo) -> Self {
             super::TextureInfo {
                 codec_version: t.codec_version,
-                levels: t
-                    .levels
-                    .into_iter()
-                    .map(|l| super::TextureLevel { width: l.width, height: l.height, psnr_db: 0.0, bits_per_s: 0 })
-                    .collect(),
+                levels: t.levels.into_iter().map(|l| super::TextureLevel::jpeg(l.width, l.height, 0.0, 0)).collect(),
                 per_frame: t.per_frame,
                 shared: t.shared,
             }
@@ -312,7 +410,7 @@ impl Manifest {
         let mut r = Reader::new(data);
         let version = r.header(MANIFEST_MAGIC, "manifest header")?;
         if !(1..=MANIFEST_VERSION).contains(&version) {
-            return Err(DecodeError::UnsupportedVersion { what: "manifest", found: version, supported: "1 to 3" });
+            return Err(DecodeError::UnsupportedVersion { what: "manifest", found: version, supported: "1 to 4" });
         }
         let flags = r.u16("manifest header")?;
         if flags != 0 {
@@ -330,6 +428,7 @@ impl Manifest {
         let (manifest, rest): (Manifest, &[u8]) = match version {
             1 => postcard::take_from_bytes::<v1::Manifest>(body).map(|(m, rest)| (m.into(), rest)),
             2 => postcard::take_from_bytes::<v2::Manifest>(body).map(|(m, rest)| (m.into(), rest)),
+            3 => postcard::take_from_bytes::<v3::Manifest>(body).map(|(m, rest)| (m.into(), rest)),
             _ => postcard::take_from_bytes(body),
         }
         .map_err(|e| DecodeError::Body(e.to_string()))?;
@@ -376,6 +475,23 @@ impl Manifest {
                 return Err(bad("texture level PSNR"));
             }
             check_limit("texture side", l.width.max(l.height).into(), limits.max_texture_side)?;
+            let string_ok = match l.codec {
+                TextureCodec::Jpeg => l.codec_string == JPEG_CODEC_STRING,
+                TextureCodec::Av1 => {
+                    l.codec_string.len() <= 64
+                        && l.codec_string.starts_with("av01.")
+                        && l.codec_string.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'.')
+                }
+            };
+            if !string_ok {
+                return Err(bad("texture level codec string"));
+            }
+            if l.codec == TextureCodec::Av1 && (!t.per_frame || t.codec_version < 2) {
+                return Err(bad("AV1 texture level (needs per-frame textures and texture chunk version 2)"));
+            }
+        }
+        if t.levels.windows(2).any(|w| w[0].codec == w[1].codec && w[0].width.max(w[0].height) <= w[1].width.max(w[1].height)) {
+            return Err(bad("texture levels of one codec must be largest first"));
         }
         let chunk_ok = |c: &ChunkRef| -> Result<(), DecodeError> {
             let pack = self.packs.get(usize::from(c.pack)).ok_or(bad("chunk pack index"))?;

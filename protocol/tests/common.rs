@@ -42,10 +42,47 @@ pub fn texture_chunk() -> Vec<u8> {
     texture::encode(32, 16, &[a, b]).expect("encodes")
 }
 
+/// The AV1 texture chunk of the version 2 golden vector: three temporal units of OBUs with
+/// size fields (temporal delimiter, a sequence header in the first, a frame OBU).
+pub fn texture_chunk_av1() -> Vec<u8> {
+    let unit = |first: bool, n: u8| {
+        let mut u = vec![0x12, 0x00];
+        if first {
+            u.extend_from_slice(&[0x0A, 0x03, 0x00, 0x00, 0x00]);
+        }
+        u.extend_from_slice(&[0x32, n]);
+        u.extend((0..n).map(|i| i.wrapping_mul(37)));
+        u
+    };
+    texture::encode_av1(32, 16, &[unit(true, 6), unit(false, 2), unit(false, 3)]).expect("encodes")
+}
+
+/// A version 4 manifest: the version 3 one with an AV1 ladder and a JPEG fallback level.
+pub fn manifest() -> Manifest {
+    let mut m = manifest_v3();
+    m.textures.codec_version = 2;
+    m.textures.levels = vec![
+        TextureLevel {
+            width: 32,
+            height: 16,
+            psnr_db: 40.25,
+            bits_per_s: 24_000,
+            codec: TextureCodec::Av1,
+            codec_string: "av01.1.00M.08".into(),
+        },
+        TextureLevel::jpeg(16, 8, 36.5, 48_000),
+    ];
+    for motion in &mut m.motions {
+        let fallback = motion.textures[0].clone();
+        motion.textures.push(fallback);
+    }
+    m
+}
+
 /// The manifest of the version 2 golden vector, as this build decodes it: texture levels
 /// without quality or bitrate.
 pub fn manifest_v2() -> Manifest {
-    let mut m = manifest();
+    let mut m = manifest_v3();
     for l in &mut m.textures.levels {
         (l.psnr_db, l.bits_per_s) = (0.0, 0);
     }
@@ -66,7 +103,7 @@ pub fn manifest_v1() -> Manifest {
 
 /// A version 3 manifest: transitions, a loop closure, a parametric node, texture levels with
 /// their quality and bitrate.
-pub fn manifest() -> Manifest {
+pub fn manifest_v3() -> Manifest {
     let c = |pack: u16, offset: u64, length: u32, crc32: u32| ChunkRef { pack, offset, length, crc32 };
     Manifest {
         name: "golden".into(),
@@ -82,12 +119,7 @@ pub fn manifest() -> Manifest {
             grid_max: GRID,
             max_error_mm: 0.5,
         },
-        textures: TextureInfo {
-            codec_version: 1,
-            levels: vec![TextureLevel { width: 32, height: 16, psnr_db: 38.5, bits_per_s: 96_000 }],
-            per_frame: true,
-            shared: vec![],
-        },
+        textures: TextureInfo { codec_version: 1, levels: vec![TextureLevel::jpeg(32, 16, 38.5, 96_000)], per_frame: true, shared: vec![] },
         packs: vec![PackRef { path: "geometry.aa.pack".into(), length: 300 }, PackRef { path: "texture-32.bb.pack".into(), length: 200 }],
         motions: vec![
             Motion {

@@ -42,10 +42,17 @@ fn manifest_v2_golden_bytes_still_decode() {
 }
 
 #[test]
-fn manifest_v3_golden_bytes_decode_to_the_known_manifest() {
-    let m = common::manifest();
-    let bytes = golden("v3", "manifest.bin", &m.encode().expect("encodes"));
+fn manifest_v3_golden_bytes_still_decode() {
+    let bytes = old_golden("v3", "manifest.bin");
     assert_eq!(&bytes[..6], b"SCMF\x03\x00");
+    assert_eq!(Manifest::decode(&bytes, &Limits::default()).expect("decodes"), common::manifest_v3());
+}
+
+#[test]
+fn manifest_v4_golden_bytes_decode_to_the_known_manifest() {
+    let m = common::manifest();
+    let bytes = golden("v4", "manifest.bin", &m.encode().expect("encodes"));
+    assert_eq!(&bytes[..6], b"SCMF\x04\x00");
     assert_eq!(Manifest::decode(&bytes, &Limits::default()).expect("decodes"), m);
 }
 
@@ -81,7 +88,8 @@ fn the_topology_name_stays_in_the_manifests_stable_prefix_in_every_version() {
     for (version, bytes) in [
         ("v1", old_golden("v1", "manifest.bin")),
         ("v2", old_golden("v2", "manifest.bin")),
-        ("v3", common::manifest().encode().expect("encodes")),
+        ("v3", old_golden("v3", "manifest.bin")),
+        ("v4", common::manifest().encode().expect("encodes")),
     ] {
         let decoded = Manifest::decode(&bytes, &Limits::default()).expect("decodes");
         assert_eq!(topology_name_from_prefix(&bytes).as_deref(), Some(decoded.topology.path.as_str()), "{version}");
@@ -108,4 +116,13 @@ fn texture_v1_golden_bytes_decode_to_the_known_images() {
     let c = texture::decode(&bytes, &Limits::default()).expect("decodes");
     assert_eq!((c.width, c.height, c.images.len()), (32, 16, 2));
     assert_eq!(c.images[1], &[0xFF, 0xD8, 0xFF, 0xDB, 0x01, 0x02, 0x03, 0xFF, 0xD9]);
+}
+
+#[test]
+fn texture_v2_golden_bytes_decode_to_the_known_units() {
+    let bytes = golden("v2", "texture.bin", &common::texture_chunk_av1());
+    assert_eq!(&bytes[..6], b"SCTX\x02\x00");
+    let c = texture::decode(&bytes, &Limits::default()).expect("decodes");
+    assert_eq!((c.width, c.height, c.images.len(), c.format), (32, 16, 3, texture::ImageFormat::Av1));
+    assert_eq!(c.images[1], &[0x12, 0x00, 0x32, 0x02, 0x00, 0x25]);
 }
