@@ -138,6 +138,8 @@ pub struct Report {
     /// Texture bytes per frame by level (for shared textures: the one image).
     pub texture_bytes_per_frame: BTreeMap<String, f64>,
     pub texture_levels: Vec<[u16; 2]>,
+    /// Per level, its codec string (`image/jpeg`, `av01.1.05M.08`).
+    pub texture_codecs: Vec<String>,
     /// Per level (as `texture_levels`), the displayed PSNR and the bitrate the manifest gives
     /// (0: not given, before manifest version 3).
     pub texture_displayed_psnr_db: Vec<f32>,
@@ -203,8 +205,12 @@ pub fn extraction(capture: &Capture) -> Result<Option<Vec<ExtractionFigure>>> {
     Ok((!figures.is_empty()).then_some(figures))
 }
 
-fn level_key(w: u16, h: u16) -> String {
-    w.max(h).to_string()
+/// A level's name in reports: its longest side, with `-jpeg` for the JPEG fallback of a
+/// character whose first levels are AV1 (so that sides of the two ladders never collide).
+fn level_key(m: &Manifest, l: usize) -> String {
+    let lv = &m.textures.levels[l];
+    let side = lv.width.max(lv.height);
+    if m.textures.levels[0].codec == lv.codec { side.to_string() } else { format!("{side}-{}", lv.codec.name()) }
 }
 
 impl Baked {
@@ -235,15 +241,15 @@ pub fn report(baked: &Baked) -> Result<Report> {
     let mut textures = BTreeMap::new();
     let mut per_frame = BTreeMap::new();
     let frames = m.total_frames();
-    for (l, lv) in m.textures.levels.iter().enumerate() {
+    for l in 0..m.textures.levels.len() {
         let bytes: u64 = if m.textures.per_frame {
             m.motions.iter().flat_map(|mo| &mo.textures[l]).map(|c| u64::from(c.length)).sum()
         } else {
             u64::from(m.textures.shared[l].length)
         };
-        textures.insert(level_key(lv.width, lv.height), bytes);
+        textures.insert(level_key(m, l), bytes);
         let n = if m.textures.per_frame { frames as f64 } else { 1.0 };
-        per_frame.insert(level_key(lv.width, lv.height), bytes as f64 / n);
+        per_frame.insert(level_key(m, l), bytes as f64 / n);
     }
     let total = baked.manifest_bytes + u64::from(m.topology.length) + baked.packs.iter().map(|p| p.len() as u64).sum::<u64>();
     let chunks = m.textures.shared.len()
@@ -269,6 +275,7 @@ pub fn report(baked: &Baked) -> Result<Report> {
         geometry_bpvf: geometry as f64 * 8.0 / (frames as f64 * f64::from(m.geometry.positions)),
         texture_bytes_per_frame: per_frame,
         texture_levels: m.textures.levels.iter().map(|l| [l.width, l.height]).collect(),
+        texture_codecs: m.textures.levels.iter().map(|l| l.codec_string.clone()).collect(),
         texture_displayed_psnr_db: m.textures.levels.iter().map(|l| l.psnr_db).collect(),
         texture_bits_per_s: m.textures.levels.iter().map(|l| l.bits_per_s).collect(),
         bounds_m: [lo, hi],
@@ -313,44 +320,56 @@ pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<
     // Texture PSNR per level against the source, each level against the source brought to that
     // level the way bake does it.
     let sizes: Vec<(u32, u32)> = m.textures.levels.iter().map(|l| (u32::from(l.width), u32::from(l.height))).collect();
-    // Every source image with the (motion, frame) it textures; a shared texture is frame 0 of
-    // nothing in particular.
-    let images: Vec<(&crate::capture::Image, usize, usize)> = match &capture.textures {
-        TextureSource::Shared(img) => vec![(img, 0, 0)],
+    // Per chunk of frames (a shared texture is one chunk of one image): every level's chunk
+    // decoded once, each image against the source brought to that level.
+    let cf = usize::from(m.chunk_frames);
+    let jobs: Vec<(usize, usize)> = match &capture.textures {
+        TextureSource::Shared(_) => vec![(0, 0)],
         TextureSource::PerFrame(per) => {
-            per.iter().enumerate().flat_map(|(mi, frames)| frames.iter().enumerate().map(move |(f, img)| (img, mi, f))).collect()
+            per.iter().enumerate().flat_map(|(mi, frames)| (0..frames.len().div_ceil(cf)).map(move |c| (mi, c))).collect()
         }
     };
-    let cf = usize::from(m.chunk_frames);
-    let per_image: Vec<Vec<(f64, u64)>> = images
+    let per_image: Vec<Vec<(f64, u64)>> = jobs
         .par_iter()
-        .map(|&(img, mi, f)| {
-            let reference = levels::build_levels(&img.load()?, &sizes);
-            let mut out = Vec::new();
-            for (l, r) in reference.iter().enumerate() {
-                let (chunk_ref, slot) = match &capture.textures {
-                    TextureSource::Shared(_) => (m.textures.shared[l], 0),
-                    TextureSource::PerFrame(_) => (m.motions[mi].textures[l][f / cf], f % cf),
+        .map(|&(mi, c)| {
+            let sources: Vec<&crate::capture::Image> = match &capture.textures {
+                TextureSource::Shared(img) => vec![img],
+                TextureSource::PerFrame(per) => per[mi][c * cf..((c + 1) * cf).min(per[mi].len())].iter().collect(),
+            };
+            let references: Vec<Vec<image::RgbImage>> =
+                sources.iter().map(|img| Ok(levels::build_levels(&img.load()?, &sizes))).collect::<Result<_>>()?;
+            let mut out = vec![Vec::with_capacity(sizes.len()); sources.len()];
+            for l in 0..sizes.len() {
+                let chunk_ref = match &capture.textures {
+                    TextureSource::Shared(_) => m.textures.shared[l],
+                    TextureSource::PerFrame(_) => m.motions[mi].textures[l][c],
                 };
                 let chunk = texture::decode(baked.chunk(&chunk_ref)?, &Limits::default())
                     .map_err(|error| BakeError::Decode { path: baked.dir.clone(), error })?;
-                let jpeg = chunk.images.get(slot).ok_or_else(|| BakeError::Invalid("texture chunk has too few images".into()))?;
-                let decoded = levels::decode_jpeg(jpeg)?;
-                if decoded.dimensions() != r.dimensions() {
-                    return Err(BakeError::Invalid("texture level size differs from the manifest".into()));
+                let decoded = crate::av1::decode_images(&chunk, None)?;
+                if decoded.len() < sources.len() {
+                    return Err(BakeError::Invalid("texture chunk has too few images".into()));
                 }
-                out.push(levels::squared_error(&decoded, r));
+                for (i, r) in references.iter().enumerate() {
+                    if decoded[i].dimensions() != r[l].dimensions() {
+                        return Err(BakeError::Invalid("texture level size differs from the manifest".into()));
+                    }
+                    out[i].push(levels::squared_error(&decoded[i], &r[l]));
+                }
             }
             Ok(out)
         })
-        .collect::<Result<_>>()?;
+        .collect::<Result<Vec<Vec<Vec<(f64, u64)>>>>>()?
+        .into_iter()
+        .flatten()
+        .collect();
     let mut mean = BTreeMap::new();
     let mut min = BTreeMap::new();
-    for (l, lv) in m.textures.levels.iter().enumerate() {
+    for l in 0..m.textures.levels.len() {
         let (sse, n) = per_image.iter().fold((0.0, 0u64), |(s, k), v| (s + v[l].0, k + v[l].1));
-        mean.insert(level_key(lv.width, lv.height), round2(levels::psnr(sse, n)));
+        mean.insert(level_key(m, l), round2(levels::psnr(sse, n)));
         let worst = per_image.iter().map(|v| levels::psnr(v[l].0, v[l].1)).fold(f64::INFINITY, f64::min);
-        min.insert(level_key(lv.width, lv.height), round2(worst));
+        min.insert(level_key(m, l), round2(worst));
     }
     report.texture_psnr_db = Some(mean);
     report.texture_psnr_min_db = Some(min);

@@ -7,6 +7,7 @@
 //! - [`pipeline`]: the bake itself. [`levels`]: texture levels and JPEG. [`output`]: atomic publish.
 //! - [`inspect`]: reading a baked character back, and measuring it against its capture.
 
+pub mod av1;
 pub mod cameras;
 pub mod capture;
 pub mod error;
@@ -24,3 +25,4 @@ pub mod synth;
 pub use capture::Capture;
 pub use error::BakeError;
 pub use pipeline::{BakeOptions, BakeReport, bake};
+pub use surfcast_protocol::manifest::TextureCodec;

@@ -5,16 +5,17 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use rayon::prelude::*;
+use surfcast_protocol::bytes::crc32;
 use surfcast_protocol::geometry::{self, Frames, Quantizer, Traversal};
-use surfcast_protocol::manifest::{ChunkRef, FileRef, GeometryInfo, Manifest, Motion, PackRef, TextureInfo, TextureLevel};
-use surfcast_protocol::{bytes::crc32, texture};
+use surfcast_protocol::manifest::{ChunkRef, FileRef, GeometryInfo, Manifest, Motion, PackRef, TextureCodec, TextureInfo, TextureLevel};
+use surfcast_protocol::texture::{self, ImageFormat};
 
 use crate::capture::{Capture, Image, TextureSource};
 use crate::error::{BakeError, Result};
 use crate::graph::{self, GraphOptions};
-use crate::levels;
 use crate::output::Staging;
 use crate::progress::Progress;
+use crate::{av1, levels};
 
 #[derive(Debug, Clone)]
 pub struct BakeOptions {
@@ -29,6 +30,13 @@ pub struct BakeOptions {
     pub jpeg_quality: Option<u8>,
     /// Target PSNR of the automatic quality choice, in dB.
     pub texture_psnr_db: f32,
+    /// How per-frame textures are coded: AV1 levels plus a JPEG fallback, or JPEG only.
+    /// (A shared texture is always JPEG.)
+    pub texture_codec: TextureCodec,
+    /// Longest side of each JPEG fallback level of an AV1 bake, for players without AV1.
+    pub fallback_levels: Vec<u32>,
+    /// rav1e speed preset, 0 (slowest, smallest) ..= 10.
+    pub av1_speed: u8,
     /// How the motion graph is built.
     pub graph: GraphOptions,
     pub progress: bool,
@@ -42,6 +50,9 @@ impl Default for BakeOptions {
             texture_levels: vec![1024, 512, 256],
             jpeg_quality: None,
             texture_psnr_db: 40.0,
+            texture_codec: TextureCodec::Av1,
+            fallback_levels: vec![256],
+            av1_speed: 10,
             graph: GraphOptions::default(),
             progress: false,
         }
@@ -56,8 +67,10 @@ pub const GRAPH_XML: &str = "graph.xml";
 pub struct BakeReport {
     pub manifest: Manifest,
     pub stages: Vec<(&'static str, Duration)>,
-    /// JPEG quality used for each texture level.
+    /// JPEG quality used for each JPEG texture level.
     pub jpeg_qualities: Vec<u8>,
+    /// The AV1 settings chosen for each AV1 level, with what the search measured.
+    pub av1: Vec<av1::Av1Choice>,
 }
 
 fn check_options(o: &BakeOptions) -> Result<()> {
@@ -69,6 +82,12 @@ fn check_options(o: &BakeOptions) -> Result<()> {
     }
     if o.texture_levels.is_empty() || o.texture_levels.iter().any(|&l| l == 0 || l > 8192) {
         return Err(BakeError::Invalid("--texture-levels needs sizes in 1..=8192".into()));
+    }
+    if o.texture_codec == TextureCodec::Av1 && (o.fallback_levels.is_empty() || o.fallback_levels.iter().any(|&l| l == 0 || l > 8192)) {
+        return Err(BakeError::Invalid("--fallback-levels needs sizes in 1..=8192".into()));
+    }
+    if o.av1_speed > 10 {
+        return Err(BakeError::Invalid(format!("--av1-speed {} must be in 0..=10", o.av1_speed)));
     }
     if let Some(q) = o.jpeg_quality
         && !(1..=100).contains(&q)
@@ -144,52 +163,115 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     // Textures: every source image is decoded once and gives every level.
     let t0 = Instant::now();
     let source_size = capture.textures.first().dimensions()?;
-    let sizes = levels::level_sizes(source_size, &options.texture_levels);
     let per_frame = matches!(capture.textures, TextureSource::PerFrame(_));
+    // AV1 levels (per-frame textures only: a shared texture is one image) come first, then the
+    // JPEG levels: the whole ladder for a JPEG bake, the fallback for an AV1 one.
+    let av1 = per_frame && options.texture_codec == TextureCodec::Av1;
+    let av1_sizes = if av1 { levels::level_sizes(source_size, &options.texture_levels) } else { Vec::new() };
+    let jpeg_sizes = levels::level_sizes(source_size, if av1 { &options.fallback_levels } else { &options.texture_levels });
     let images: Vec<&Image> = match &capture.textures {
         TextureSource::Shared(i) => vec![i],
         TextureSource::PerFrame(per) => per.iter().flatten().collect(),
     };
     let qualities = match options.jpeg_quality {
-        Some(q) => vec![q; sizes.len()],
-        None => choose_qualities(&images, &sizes, options.texture_psnr_db)?,
+        Some(q) => vec![q; jpeg_sizes.len()],
+        None => choose_qualities(&images, &jpeg_sizes, options.texture_psnr_db)?,
     };
-    let displayed_psnr = displayed_quality(&images, &sizes, &qualities)?;
+    let jpeg_psnr = displayed_quality(&images, &jpeg_sizes, &qualities)?;
+    // Texture jobs: one per chunk of frames (a shared texture is one job of one image).
+    let texture_jobs: Vec<(usize, std::ops::Range<usize>)> = if per_frame { chunk_ranges(capture, cf) } else { vec![(0, 0..1)] };
+    let image_of = |m: usize, f: usize| -> &Image {
+        match &capture.textures {
+            TextureSource::Shared(i) => i,
+            TextureSource::PerFrame(per) => &per[m][f],
+        }
+    };
+    let load = |m: usize, f: usize| -> Result<image::RgbImage> {
+        let img = image_of(m, f);
+        let src = img.load()?;
+        if src.dimensions() != source_size {
+            return Err(BakeError::Texture { path: img.describe(), message: "size differs from the first texture".into() });
+        }
+        Ok(src)
+    };
+    let sample_jobs: Vec<usize> = {
+        let n = texture_jobs.len().min(2);
+        (0..n).map(|i| i * texture_jobs.len() / n).collect()
+    };
+    let av1_choices = if av1 {
+        let samples: Vec<Vec<Vec<image::RgbImage>>> = sample_jobs
+            .par_iter()
+            .map(|&j| {
+                let (m, frames) = &texture_jobs[j];
+                let per_image: Vec<Vec<image::RgbImage>> =
+                    frames.clone().map(|f| Ok(levels::build_levels(&load(*m, f)?, &av1_sizes))).collect::<Result<_>>()?;
+                Ok((0..av1_sizes.len()).map(|l| per_image.iter().map(|lv| lv[l].clone()).collect()).collect())
+            })
+            .collect::<Result<_>>()?;
+        av1::choose(&samples, av1_sizes.len(), f64::from(options.texture_psnr_db), options.av1_speed)?
+    } else {
+        Vec::new()
+    };
     // The histogram similarity needs each triangle's colour per frame: sampled here, from the
     // images this stage decodes anyway.
     let histogram = options.graph.similarity == graph::Similarity::Histogram;
     let uvs = if histogram { graph::histogram::triangle_uvs(&capture.topology) } else { Vec::new() };
     let bar = Progress::new(options.progress, "textures", images.len() as u64);
-    let encoded: Vec<(Vec<Vec<u8>>, Vec<[u8; 3]>)> = images
+    let all_sizes: Vec<(u32, u32)> = av1_sizes.iter().chain(&jpeg_sizes).copied().collect();
+    let coded: Vec<TextureJob> = texture_jobs
         .par_iter()
-        .map(|img| {
-            let src = img.load()?;
-            if src.dimensions() != source_size {
-                return Err(BakeError::Texture { path: img.describe(), message: "size differs from the first texture".into() });
+        .enumerate()
+        .map(|(j, (m, frames))| {
+            let sources: Vec<image::RgbImage> = frames.clone().map(|f| load(*m, f)).collect::<Result<_>>()?;
+            let colours =
+                sources.iter().map(|src| if histogram { graph::histogram::sample_colours(src, &uvs) } else { Vec::new() }).collect();
+            let per_image: Vec<Vec<image::RgbImage>> = sources.iter().map(|src| levels::build_levels(src, &all_sizes)).collect();
+            let mut chunks = Vec::with_capacity(all_sizes.len());
+            let mut displayed = Vec::new();
+            for (l, choice) in av1_choices.iter().enumerate() {
+                let (w, h) = all_sizes[l];
+                let level: Vec<image::RgbImage> = per_image.iter().map(|lv| lv[l].clone()).collect();
+                let c = av1::encode(&level, choice.settings)?;
+                if sample_jobs.contains(&j) {
+                    let rec = av1::reconstruction(&c, w, h)?;
+                    displayed.push(
+                        sources.iter().zip(&rec).map(|(s, r)| levels::displayed_error(s, r)).fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1)),
+                    );
+                }
+                chunks.push(texture::encode_av1(w as u16, h as u16, &c.frames)?);
             }
-            let colours = if histogram { graph::histogram::sample_colours(&src, &uvs) } else { Vec::new() };
-            let lv = levels::build_levels(&src, &sizes);
-            let r = lv.iter().zip(&qualities).map(|(l, &q)| levels::encode_jpeg(l, q)).collect::<Result<Vec<_>>>()?;
-            bar.inc();
-            Ok((r, colours))
+            for (k, &q) in qualities.iter().enumerate() {
+                let l = av1_choices.len() + k;
+                let (w, h) = all_sizes[l];
+                let imgs: Vec<Vec<u8>> = per_image.iter().map(|lv| levels::encode_jpeg(&lv[l], q)).collect::<Result<_>>()?;
+                chunks.push(texture::encode(w as u16, h as u16, &imgs)?);
+            }
+            for _ in frames.clone() {
+                bar.inc();
+            }
+            Ok(TextureJob { chunks, colours, displayed })
         })
         .collect::<Result<_>>()?;
     bar.finish();
     stages.push(("textures", t0.elapsed()));
+    // Displayed PSNR per level: AV1 levels over the sampled chunks' frames, JPEG levels over the
+    // sampled frames.
+    let mut displayed_psnr: Vec<f32> = (0..av1_choices.len())
+        .map(|l| {
+            let (sse, n) = coded.iter().filter_map(|c| c.displayed.get(l)).fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+            levels::psnr(sse, n).min(99.0) as f32
+        })
+        .collect();
+    displayed_psnr.extend(jpeg_psnr);
     // Per motion and frame; a shared texture gives every frame its one list.
     let colours: Option<Vec<Vec<Vec<[u8; 3]>>>> = histogram.then(|| {
-        let mut each = encoded.iter().map(|(_, c)| c);
-        capture
-            .motions
-            .iter()
-            .map(|m| {
-                (0..m.frames.len())
-                    .map(|_| if per_frame { each.next().cloned().unwrap_or_default() } else { encoded[0].1.clone() })
-                    .collect()
-            })
-            .collect()
+        if per_frame {
+            let mut each = coded.iter().flat_map(|c| c.colours.iter());
+            capture.motions.iter().map(|m| (0..m.frames.len()).map(|_| each.next().cloned().unwrap_or_default()).collect()).collect()
+        } else {
+            capture.motions.iter().map(|m| vec![coded[0].colours[0].clone(); m.frames.len()]).collect()
+        }
     });
-    let encoded: Vec<Vec<Vec<u8>>> = encoded.into_iter().map(|(e, _)| e).collect();
     // Motion graph.
     let t0 = Instant::now();
     let graph = graph::build_with(capture, &options.graph, colours.as_deref())?;
@@ -199,34 +281,29 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     let t0 = Instant::now();
     let staging = Staging::new(out)?;
     let mut geo_pack = PackBuilder { bytes: Vec::new(), index: 0 };
-    let mut tex_packs: Vec<PackBuilder> = (0..sizes.len()).map(|i| PackBuilder { bytes: Vec::new(), index: (i + 1) as u16 }).collect();
+    let mut tex_packs: Vec<PackBuilder> = (0..all_sizes.len()).map(|i| PackBuilder { bytes: Vec::new(), index: (i + 1) as u16 }).collect();
     let mut shared = Vec::new();
     if !per_frame {
         for (l, pack) in tex_packs.iter_mut().enumerate() {
-            let (w, h) = sizes[l];
-            shared.push(pack.push(&texture::encode(w as u16, h as u16, std::slice::from_ref(&encoded[0][l]))?));
+            shared.push(pack.push(&coded[0].chunks[l]));
         }
     }
     let mut motions = Vec::new();
     let mut job = 0;
-    let mut frame_base = 0;
+    let mut texture_job = coded.iter();
     for mo in &capture.motions {
         let chunks = mo.frames.len().div_ceil(cf);
         let geometry: Vec<ChunkRef> = (0..chunks).map(|c| geo_pack.push(&geometry_chunks[job + c])).collect();
         job += chunks;
-        let mut textures = Vec::new();
+        let mut textures: Vec<Vec<ChunkRef>> = Vec::new();
         if per_frame {
-            for (l, pack) in tex_packs.iter_mut().enumerate() {
-                let (w, h) = sizes[l];
-                let mut refs = Vec::with_capacity(chunks);
-                for c in 0..chunks {
-                    let frames = c * cf..((c + 1) * cf).min(mo.frames.len());
-                    let imgs: Vec<Vec<u8>> = frames.map(|f| encoded[frame_base + f][l].clone()).collect();
-                    refs.push(pack.push(&texture::encode(w as u16, h as u16, &imgs)?));
+            textures = vec![Vec::with_capacity(chunks); all_sizes.len()];
+            for _ in 0..chunks {
+                let Some(t) = texture_job.next() else { return Err(BakeError::Invalid("texture chunks out of step".into())) };
+                for (l, pack) in tex_packs.iter_mut().enumerate() {
+                    textures[l].push(pack.push(&t.chunks[l]));
                 }
-                textures.push(refs);
             }
-            frame_base += mo.frames.len();
         }
         motions.push(Motion {
             name: mo.name.clone(),
@@ -240,10 +317,28 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     // Each level's bitrate at the character's rate (a shared texture has none).
     let frames: usize = capture.motions.iter().map(|m| m.frames.len()).sum();
     let fps = f64::from(capture.motions.first().map_or(25.0, |m| m.fps));
-    let level_bits_per_s: Vec<u32> = (0..sizes.len())
+    let level_bits_per_s: Vec<u32> = (0..all_sizes.len())
         .map(|l| {
             let bytes: u64 = motions.iter().flat_map(|m| m.textures.get(l).into_iter().flatten()).map(|c| u64::from(c.length)).sum();
             (bytes as f64 * 8.0 * fps / frames.max(1) as f64).round().min(f64::from(u32::MAX)) as u32
+        })
+        .collect();
+    let texture_levels: Vec<TextureLevel> = all_sizes
+        .iter()
+        .enumerate()
+        .map(|(l, &(w, h))| {
+            let (w16, h16, psnr, bits) = (w as u16, h as u16, displayed_psnr[l], level_bits_per_s[l]);
+            match av1_choices.get(l) {
+                Some(c) => TextureLevel {
+                    width: w16,
+                    height: h16,
+                    psnr_db: psnr,
+                    bits_per_s: bits,
+                    codec: TextureCodec::Av1,
+                    codec_string: surfcast_video::codec_string(c.settings.chroma, w, h),
+                },
+                None => TextureLevel::jpeg(w16, h16, psnr, bits),
+            }
         })
         .collect();
     let mut packs = Vec::new();
@@ -251,7 +346,8 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     staging.write(&geo_name, &geo_pack.bytes)?;
     packs.push(PackRef { path: geo_name, length: geo_pack.bytes.len() as u64 });
     for (l, p) in tex_packs.iter().enumerate() {
-        let name = hashed_name(&format!("texture-{}", sizes[l].0.max(sizes[l].1)), "pack", &p.bytes);
+        let codec = if l < av1_choices.len() { "av1-" } else { "" };
+        let name = hashed_name(&format!("texture-{codec}{}", all_sizes[l].0.max(all_sizes[l].1)), "pack", &p.bytes);
         staging.write(&name, &p.bytes)?;
         packs.push(PackRef { path: name, length: p.bytes.len() as u64 });
     }
@@ -273,13 +369,8 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
             max_error_mm: options.max_error_mm,
         },
         textures: TextureInfo {
-            codec_version: texture::TEXTURE_VERSION,
-            levels: sizes
-                .iter()
-                .zip(&displayed_psnr)
-                .zip(level_bits_per_s)
-                .map(|((&(w, h), &psnr_db), bits_per_s)| TextureLevel { width: w as u16, height: h as u16, psnr_db, bits_per_s })
-                .collect(),
+            codec_version: if av1 { ImageFormat::Av1.version() } else { ImageFormat::Jpeg.version() },
+            levels: texture_levels,
             per_frame,
             shared,
         },
@@ -292,7 +383,26 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     staging.write(surfcast_protocol::manifest::MANIFEST_FILE, &manifest_bytes)?;
     staging.publish()?;
     stages.push(("writing", t0.elapsed()));
-    Ok(BakeReport { manifest, stages, jpeg_qualities: qualities })
+    Ok(BakeReport { manifest, stages, jpeg_qualities: qualities, av1: av1_choices })
+}
+
+/// What one texture job (a chunk of frames) produced: its chunk per level, each frame's
+/// triangle colours (histogram similarity), and for sampled chunks the displayed squared error
+/// per AV1 level.
+struct TextureJob {
+    chunks: Vec<Vec<u8>>,
+    colours: Vec<Vec<[u8; 3]>>,
+    displayed: Vec<(f64, u64)>,
+}
+
+/// Every motion's chunks as (motion, frame range), in pack order.
+fn chunk_ranges(capture: &Capture, cf: usize) -> Vec<(usize, std::ops::Range<usize>)> {
+    capture
+        .motions
+        .iter()
+        .enumerate()
+        .flat_map(|(m, mo)| (0..mo.frames.len().div_ceil(cf)).map(move |c| (m, c * cf..((c + 1) * cf).min(mo.frames.len()))))
+        .collect()
 }
 
 /// The sampled frames of a capture (up to five, spread over it) that the quality choice and

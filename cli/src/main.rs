@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use surfcast_bake::TextureCodec;
 use surfcast_bake::capture::LoadOptions;
 use surfcast_bake::graph::transitions::Search;
 use surfcast_bake::graph::{GraphOptions, Similarity};
@@ -96,6 +97,10 @@ struct PlayArgs {
     /// How long to play after the first frame, e.g. 120s or 2m.
     #[arg(long, default_value = "120s", value_parser = parse_seconds)]
     duration: f64,
+    /// Texture ladder: av1 (a browser with WebCodecs AV1; the JPEG fallback where the character
+    /// has no AV1 levels) or jpeg (a browser without AV1 decoding).
+    #[arg(long, default_value = "av1", value_parser = ["av1", "jpeg"])]
+    textures: String,
     /// stream: along the likely paths, first frame as soon as it is in; download-all: everything first (the paper's client).
     #[arg(long, default_value = "stream", value_parser = ["stream", "download-all"])]
     policy: String,
@@ -264,9 +269,20 @@ struct BakeArgs {
     /// quality that reaches --texture-psnr-db on sampled frames.
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=100))]
     jpeg_quality: Option<u8>,
-    /// Target texture PSNR in dB for the automatic JPEG quality.
+    /// Target texture PSNR in dB for the automatic quality choice (JPEG quality, AV1
+    /// quantizer and chroma format), per level on sampled frames.
     #[arg(long, default_value_t = 40.0)]
     texture_psnr_db: f32,
+    /// How per-frame textures are coded: av1 (each chunk one AV1 group of pictures, decoded by
+    /// the browser's WebCodecs, plus the JPEG --fallback-levels) or jpeg (one JPEG per frame).
+    #[arg(long, default_value = "av1")]
+    texture_codec: TextureCodecArg,
+    /// Longest side of each JPEG level an AV1 bake adds for browsers without AV1 decoding.
+    #[arg(long, value_delimiter = ',', default_value = "256")]
+    fallback_levels: Vec<u32>,
+    /// AV1 encoder speed, 0 (slowest, smallest) to 10 (fastest).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u8).range(0..=10))]
+    av1_speed: u8,
     /// How frames are compared to find transitions.
     #[arg(long, default_value = "vertex")]
     similarity: Similarity,
@@ -428,6 +444,12 @@ fn run(cli: Cli) -> Result<()> {
                 texture_levels: a.texture_levels,
                 jpeg_quality: a.jpeg_quality,
                 texture_psnr_db: a.texture_psnr_db,
+                texture_codec: match a.texture_codec {
+                    TextureCodecArg::Av1 => TextureCodec::Av1,
+                    TextureCodecArg::Jpeg => TextureCodec::Jpeg,
+                },
+                fallback_levels: a.fallback_levels,
+                av1_speed: a.av1_speed,
                 graph,
                 progress: !a.quiet,
             };
@@ -440,19 +462,37 @@ fn run(cli: Cli) -> Result<()> {
                     stages.iter().map(|(k, d)| (format!("{k}_s"), serde_json::json!(d.as_secs_f64()))).collect();
                 println!(
                     "{}",
-                    serde_json::json!({ "name": capture.name, "frames": capture.total_frames(), "stages": obj, "total_s": t.elapsed().as_secs_f64(), "jpeg_qualities": report.jpeg_qualities })
+                    serde_json::json!({ "name": capture.name, "frames": capture.total_frames(), "stages": obj, "total_s": t.elapsed().as_secs_f64(), "jpeg_qualities": report.jpeg_qualities, "av1": av1_json(&report.av1) })
                 );
             } else {
                 let times: Vec<String> = stages.iter().map(|(k, d)| format!("{k} {:.2} s", d.as_secs_f64())).collect();
                 eprintln!(
-                    "baked '{}' ({} motions, {} frames) into {}: {}; total {:.2} s; JPEG quality per level {:?}",
+                    "baked '{}' ({} motions, {} frames) into {}: {}; total {:.2} s; JPEG quality per level {:?}{}",
                     capture.name,
                     capture.motions.len(),
                     capture.total_frames(),
                     a.out.display(),
                     times.join(", "),
                     t.elapsed().as_secs_f64(),
-                    report.jpeg_qualities
+                    report.jpeg_qualities,
+                    if report.av1.is_empty() {
+                        String::new()
+                    } else {
+                        let each: Vec<String> = report
+                            .av1
+                            .iter()
+                            .map(|c| {
+                                format!(
+                                    "q{} {} ({:.1} dB{})",
+                                    c.settings.quantizer,
+                                    c.settings.chroma.name(),
+                                    c.psnr_db,
+                                    if c.meets_target { "" } else { ", below the target" }
+                                )
+                            })
+                            .collect();
+                        format!("; AV1 per level {}", each.join(", "))
+                    }
                 );
             }
         }
@@ -505,10 +545,12 @@ fn print_report(r: &inspect::Report) {
     for (level, b) in &r.bytes.textures {
         println!("  textures {level:>5}: {:.1} KiB ({:.1} KiB per frame)", kb(*b), r.texture_bytes_per_frame[level] / 1024.0);
     }
-    for ((size, psnr), bits) in r.texture_levels.iter().zip(&r.texture_displayed_psnr_db).zip(&r.texture_bits_per_s) {
+    for (((size, psnr), bits), codec) in
+        r.texture_levels.iter().zip(&r.texture_displayed_psnr_db).zip(&r.texture_bits_per_s).zip(&r.texture_codecs)
+    {
         if *psnr > 0.0 {
             println!(
-                "  level {}x{}: {:.1} Mbit/s at the character's rate, displayed PSNR {psnr:.2} dB",
+                "  level {}x{} {codec}: {:.2} Mbit/s at the character's rate, displayed PSNR {psnr:.2} dB",
                 size[0],
                 size[1],
                 f64::from(*bits) / 1e6
@@ -583,7 +625,12 @@ fn play(a: PlayArgs) -> Result<()> {
         link: LinkConfig { bytes_per_s: a.bandwidth, rtt_s: a.rtt },
         input,
         duration_s: a.duration,
-        stream: surfcast_client::stream::StreamConfig { policy, memory_budget: a.memory_budget, ..Default::default() },
+        stream: surfcast_client::stream::StreamConfig {
+            policy,
+            memory_budget: a.memory_budget,
+            texture_codecs: if a.textures == "jpeg" { vec![TextureCodec::Jpeg] } else { vec![TextureCodec::Av1, TextureCodec::Jpeg] },
+            ..Default::default()
+        },
     };
     let source = HttpSource { base, timeout: std::time::Duration::from_secs(10) };
     let (report, logs) = surfcast_play::run(source, &config).with_context(|| format!("playing {}", a.url))?;
@@ -623,4 +670,28 @@ mod tests {
         assert_eq!(parse_fraction("1"), Ok(1.0));
         assert!(parse_fraction("0").is_err() && parse_fraction("1.5").is_err() && parse_fraction("half").is_err());
     }
+}
+
+/// `--texture-codec`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum TextureCodecArg {
+    Av1,
+    Jpeg,
+}
+
+/// The AV1 settings per level, as bake's JSON report gives them.
+fn av1_json(choices: &[surfcast_bake::av1::Av1Choice]) -> serde_json::Value {
+    choices
+        .iter()
+        .map(|c| {
+            serde_json::json!({
+                "quantizer": c.settings.quantizer,
+                "chroma": c.settings.chroma.name(),
+                "speed": c.settings.speed,
+                "psnr_db": c.psnr_db,
+                "bytes_per_frame": c.bytes_per_frame,
+                "meets_target": c.meets_target,
+            })
+        })
+        .collect()
 }

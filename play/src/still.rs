@@ -7,6 +7,7 @@ use std::path::Path;
 use surfcast_client::engine::Placement;
 use surfcast_client::render::{Camera, Renderer, frame_vertices, offscreen};
 use surfcast_client::stream::Character;
+use surfcast_protocol::manifest::TextureCodec;
 use surfcast_protocol::{Limits, manifest::ChunkRef};
 use thiserror::Error;
 
@@ -83,9 +84,21 @@ fn load_frame(c: &Character, packs: &[Vec<u8>], f: &FrameRef, level: usize) -> R
     let (r, index) =
         if m.textures.per_frame { (motion.textures[level][ci], (f.frame % cf) as usize) } else { (m.textures.shared[level], 0) };
     let images = c.texture_images(&r, level, chunk(packs, &r, &what)?).map_err(|e| StillError::Character(format!("{what}: {e}")))?;
-    let jpeg =
-        images.get(index.min(images.len().saturating_sub(1))).ok_or_else(|| StillError::Character(format!("{what}: no texture image")))?;
-    let img = image::load_from_memory(jpeg).map_err(|e| StillError::Character(format!("{what}: texture: {e}")))?.to_rgba8();
+    let index = index.min(images.len().saturating_sub(1));
+    let img = match m.textures.levels[level].codec {
+        TextureCodec::Jpeg => {
+            let jpeg = images.get(index).ok_or_else(|| StillError::Character(format!("{what}: no texture image")))?;
+            image::load_from_memory(jpeg).map_err(|e| StillError::Character(format!("{what}: texture: {e}")))?.to_rgba8()
+        }
+        TextureCodec::Av1 => {
+            // A video chunk decodes from its key frame up to the frame drawn.
+            let mut frames = surfcast_video::decode_chunk(&images, Some(index + 1))
+                .map_err(|e| StillError::Character(format!("{what}: texture: {e}")))?;
+            let (w, h, rgb) = frames.pop().ok_or_else(|| StillError::Character(format!("{what}: no texture image")))?;
+            let rgb = image::RgbImage::from_raw(w, h, rgb).ok_or_else(|| StillError::Character(format!("{what}: texture size")))?;
+            image::DynamicImage::ImageRgb8(rgb).to_rgba8()
+        }
+    };
     let (w, h) = img.dimensions();
     Ok((positions, (w, h, img.into_raw())))
 }

@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 
 use surfcast_bake::capture::LoadOptions;
 use surfcast_bake::synth::{self, Preset, Scale, SynthOptions};
-use surfcast_bake::{BakeOptions, Capture, bake};
+use surfcast_bake::{BakeOptions, Capture, TextureCodec, bake};
 use surfcast_client::engine::Event;
 use surfcast_client::stream::{ChunkKey, Part, Policy, StreamConfig};
 use surfcast_play::link::FetchLogEntry;
@@ -286,9 +286,10 @@ fn play_resumes_when_the_server_comes_back() {
     let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
     let addr = server.addr;
     let outage = Outage { site: site(), server: Some(server), addr, down: 3.0, up: 9.0, name: "ballet" };
-    // A small cache so that streaming must go on through the outage.
+    // A small cache so that streaming must go on through the outage (on the JPEG ladder: the
+    // AV1 one of this small character fits in it whole).
     let cfg = SessionConfig {
-        stream: StreamConfig { memory_budget: 400_000, ..StreamConfig::default() },
+        stream: StreamConfig { memory_budget: 400_000, texture_codecs: vec![TextureCodec::Jpeg], ..StreamConfig::default() },
         ..config(Input::Random { seed: 9 }, 30.0)
     };
     let (report, logs) = play(outage, &cfg);
