@@ -1,27 +1,51 @@
-// Texture images: the session says which to decode and which to free; they decode here with
-// createImageBitmap, off the main thread. Which image a frame draws with is the session's rule
-// (client-wasm's session module), not this file's.
+// Texture images: the session says which to decode and which to free; they decode here, JPEGs
+// with createImageBitmap and AV1 chunks with WebCodecs (video.js), off the main thread. Which
+// image a frame draws with is the session's rule (client-wasm's session module), not this file's.
+
+import { VideoChunks } from './video.js';
 
 export class Images {
-  /** player: () => the WebPlayer now. */
-  constructor(player) {
+  /** player: () => the WebPlayer now; graph: its graph() (texture codec, levels, chunk frames). */
+  constructor(player, graph) {
     this.player = player;
     this.bitmaps = new Map(); // "motion:frame" -> ImageBitmap
+    this.av1 = graph.texture_codec === 'av1';
+    this.chunkFrames = graph.chunk_frames;
+    this.video = this.av1
+      ? new VideoChunks(
+        (level) => graph.levels[level].codec_string,
+        (m, f, level, bitmap) => this.decoded(this.player(), m, f, level, bitmap),
+        (m, f) => this.player().image_failed(m, f),
+        (m, f) => this.player().image_cancelled(m, f),
+      )
+      : null;
+  }
+
+  decoded(p, m, f, level, bitmap) {
+    if (p !== this.player()) { bitmap.close(); return; }
+    const key = `${m}:${f}`;
+    this.bitmaps.get(key)?.close();
+    this.bitmaps.set(key, bitmap);
+    p.image_decoded(m, f, level);
   }
 
   /** Starts decoding what the session wants next; frees what it no longer wants. */
   decode() {
     const p = this.player();
     for (const [m, f, level] of JSON.parse(p.images_to_decode(12))) {
+      if (this.av1) {
+        const units = p.texture_units(m, f);
+        if (!units.length) { p.image_cancelled(m, f); continue; }
+        const first = f - (f % this.chunkFrames);
+        this.video.want(m, f, level, first, units);
+        continue;
+      }
       const jpeg = p.texture_jpeg(m, f);
-      if (!jpeg) { p.image_failed(m, f); continue; }
-      createImageBitmap(new Blob([jpeg], { type: 'image/jpeg' })).then((bitmap) => {
-        if (p !== this.player()) { bitmap.close(); return; }
-        const key = `${m}:${f}`;
-        this.bitmaps.get(key)?.close();
-        this.bitmaps.set(key, bitmap);
-        p.image_decoded(m, f, level);
-      }, () => { if (p === this.player()) p.image_failed(m, f); });
+      if (!jpeg) { p.image_cancelled(m, f); continue; }
+      createImageBitmap(new Blob([jpeg], { type: 'image/jpeg' })).then(
+        (bitmap) => this.decoded(p, m, f, level, bitmap),
+        () => { if (p === this.player()) p.image_failed(m, f); },
+      );
     }
     for (const [m, f] of JSON.parse(p.images_to_drop(64))) {
       const key = `${m}:${f}`;
@@ -41,7 +65,14 @@ export class Images {
     bitmaps.forEach((b, slot) => p.set_texture(slot, b));
   }
 
+  /** Frames the video decoders gave out, and their mean time from input to output (ms). */
+  videoStats() {
+    if (!this.video) return null;
+    return { frames: this.video.decoded, mean_decode_ms: this.video.decoded ? this.video.decodeMs / this.video.decoded : null, streams: this.video.streams.size };
+  }
+
   clear() {
+    this.video?.clear();
     for (const b of this.bitmaps.values()) b.close();
     this.bitmaps.clear();
   }

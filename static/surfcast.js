@@ -4,7 +4,8 @@
 //   backend.js  which build (WebGPU or WebGL2) and its download
 //   manifest.js what the page reads of a manifest before the wasm is in
 //   fetcher.js  fetch() with byte ranges, bodies handed over as they arrive
-//   images.js   createImageBitmap for the images the session asks for
+//   images.js   the images the session asks for: JPEGs by createImageBitmap, AV1 by video.js
+//   video.js    AV1 texture chunks through WebCodecs' VideoDecoder
 //   controls.js motion buttons, parameter sliders and keys, the dance queue, the camera
 //   panel.js    buffer bars and the stats line
 //   element.js  the <surfcast-player> custom element
@@ -14,6 +15,7 @@ import { boot, preferred } from './backend.js';
 import { topologyName } from './manifest.js';
 import { Fetcher } from './fetcher.js';
 import { Images } from './images.js';
+import { decodesAll } from './video.js';
 
 // Off the way to the first frame: the controls and the panel are loaded while the wasm and the
 // character download (open() awaits them once the GPU is up), the custom element after this
@@ -61,6 +63,10 @@ export async function open(canvas, base, options = {}) {
   performance.mark('surfcast:wasm-ready');
   say('loading the character…');
   const manifest = await manifestP;
+  // AV1 where WebCodecs decodes every AV1 level, else the JPEG ladder (options.textures: 'jpeg'
+  // forces it).
+  const av1 = options.textures !== 'jpeg' && await decodesAll(JSON.parse(wasm.mod.av1_codec_strings(manifest)));
+  const codecs = av1 ? 'av1,jpeg' : 'jpeg';
   const topology = (await topologyP) || await bytes(`${baseUrl}${wasm.mod.topology_path(manifest)}`);
   performance.mark('surfcast:topology');
   const dpr = Math.min(window.devicePixelRatio || 1, 2);
@@ -76,9 +82,9 @@ export async function open(canvas, base, options = {}) {
   // The player plans and fetches at once; the GPU comes up while the first chunks download.
   const budget = options.budget || 256e6;
   const downloadAll = options.policy === 'download-all';
-  let player = new wasm.mod.WebPlayer(manifest, topology, budget, downloadAll, now());
+  let player = new wasm.mod.WebPlayer(manifest, topology, budget, downloadAll, codecs, now());
   performance.mark('surfcast:player-created');
-  const images = new Images(() => player);
+  const images = new Images(() => player, JSON.parse(player.graph()));
   const fetcher = new Fetcher(baseUrl, () => player, () => images.decode());
   fetcher.plan();
   let gpu;
@@ -95,7 +101,7 @@ export async function open(canvas, base, options = {}) {
     player.free();
     images.clear();
     wasm = await boot('webgl');
-    player = new wasm.mod.WebPlayer(manifest, topology, budget, downloadAll, now());
+    player = new wasm.mod.WebPlayer(manifest, topology, budget, downloadAll, codecs, now());
     fetcher.plan();
     gpu = await wasm.mod.Gpu.create(canvas);
   }
@@ -115,7 +121,7 @@ export async function open(canvas, base, options = {}) {
     const sorted = frameMs.slice(-600).sort((a, b) => a - b);
     const heap = performance.memory ? performance.memory.usedJSHeapSize : null;
     // The link's figures are the headless player's settings; a page cannot know them.
-    return { ...s, duration_s: now(), bandwidth_bytes_per_s: null, rtt_ms: null, ttff_ms: firstFrameAt, fps: fpsWindow.length, frame_ms_median: sorted.length ? sorted[sorted.length >> 1] : null, js_heap_bytes: heap, wasm_memory_bytes: wasm.memory.buffer.byteLength, fetch_log: fetcher.log.slice(), error: fetcher.error || null };
+    return { ...s, duration_s: now(), bandwidth_bytes_per_s: null, rtt_ms: null, ttff_ms: firstFrameAt, fps: fpsWindow.length, frame_ms_median: sorted.length ? sorted[sorted.length >> 1] : null, js_heap_bytes: heap, wasm_memory_bytes: wasm.memory.buffer.byteLength, video: images.videoStats(), fetch_log: fetcher.log.slice(), error: fetcher.error || null };
   }
 
   function updateUi() {

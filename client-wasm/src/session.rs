@@ -122,6 +122,8 @@ pub struct Report {
     pub evicted: u64,
     /// The player's estimate of the link's throughput.
     pub estimated_bytes_per_s: f64,
+    /// The texture ladder played: "av1" or "jpeg".
+    pub texture_codec: &'static str,
     /// Frames drawn, by the texture level of their heaviest sample (0 = the best).
     pub texture_level_histogram: Vec<u64>,
     /// Mean over the frames drawn of the displayed PSNR of the level each was drawn with (the
@@ -211,7 +213,11 @@ impl Session {
     /// A session from the bytes of a character's manifest and topology, started at `now`
     /// seconds (the time of its first request: the first frame is counted from there).
     pub fn new(manifest: &[u8], topology: &[u8], config: SessionConfig, now: f64) -> Result<Self, LoadError> {
-        let character = Character::load(manifest, topology, Limits::default())?;
+        let mut character = Character::load(manifest, topology, Limits::default())?;
+        if character.keep_ladder(&config.stream.texture_codecs).is_none() {
+            let has: Vec<&str> = character.manifest.textures.levels.iter().map(|l| l.codec.name()).collect();
+            return Err(LoadError::NoLadder(format!("the character's textures are {}; this player decodes none of them", has.join(", "))));
+        }
         let graph = Arc::new(MotionGraph::from_manifest(&character.manifest));
         let engine = Engine::new(graph, None);
         let stream = Stream::new(&character, config.stream.clone());
@@ -515,11 +521,36 @@ impl Session {
         s.ready = Some(image.level);
     }
 
-    /// The platform could not decode an image.
+    /// The platform could not decode an image: the chunk that holds it is dropped and fetched
+    /// again (as one with a bad checksum), and the image is asked for once it is back.
     pub fn image_failed(&mut self, motion: u16, frame: u32) {
         if let Some(s) = self.images.get_mut(&(motion, frame)) {
             s.pending = None;
         }
+        self.stream.reject_texture(&self.character, motion, frame);
+    }
+
+    /// The platform gave up decoding an image (not the bytes' fault): it is asked for again.
+    pub fn image_cancelled(&mut self, motion: u16, frame: u32) {
+        if let Some(s) = self.images.get_mut(&(motion, frame)) {
+            s.pending = None;
+        }
+    }
+
+    /// Every temporal unit (or image) of the texture chunk holding a frame, at the level held,
+    /// with the chunk's first frame: a video decoder starts at the chunk's key frame.
+    pub fn encoded_chunk(&self, motion: u16, frame: u32) -> Option<(u8, u32, Vec<&[u8]>)> {
+        let (_, level, bytes) = self.stream.texture_chunk(&self.character, motion, frame)?;
+        let m = &self.character.manifest;
+        let chunk = self.character.chunk_of(frame);
+        let r = if m.textures.per_frame {
+            m.motions.get(usize::from(motion))?.textures.get(usize::from(level))?.get(chunk as usize)?
+        } else {
+            m.textures.shared.get(usize::from(level))?
+        };
+        let images = self.character.texture_images(r, usize::from(level), bytes).ok()?;
+        let first = if m.textures.per_frame { self.character.chunk_start(chunk) } else { frame };
+        Some((level, first, images))
     }
 
     /// Decoded images the platform should free: beyond `keep` held, those not wanted at the
@@ -582,6 +613,7 @@ impl Session {
                 total: m + t + st.geometry_bytes + st.texture_bytes,
             },
             requests: st.requests,
+            texture_codec: self.character.texture_codec().name(),
             peak_cache_bytes: st.peak_cache_bytes,
             cache_bytes: self.stream.cached_bytes(),
             buffered_s: self.buffered_s(),

@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 
 use surfcast_bake::capture::LoadOptions;
 use surfcast_bake::synth::{self, Preset, SynthOptions};
-use surfcast_bake::{BakeOptions, Capture, bake};
+use surfcast_bake::{BakeOptions, Capture, TextureCodec, bake};
 use surfcast_protocol::{Limits, Manifest};
 
 use crate::stream::{Character, FetchEvent, FetchRequest};
@@ -26,23 +26,38 @@ impl Baked {
     }
 }
 
-/// Small synthetic dan with three texture levels (128, 64, 32) in chunks of 4 frames (so that
-/// a motion has several), baked once per test binary.
+/// Small synthetic dan with three JPEG texture levels (128, 64, 32) in chunks of 4 frames (so
+/// that a motion has several), baked once per test binary.
 pub fn dan() -> &'static Baked {
     static DAN: OnceLock<Baked> = OnceLock::new();
-    DAN.get_or_init(|| {
-        let tmp = tempfile::tempdir().expect("temp dir");
-        let cap = tmp.path().join("capture");
-        synth::synth(&SynthOptions::new(Preset::Dan, synth::Scale::Small), &cap).expect("synth");
-        let capture = Capture::load(&cap, &LoadOptions::default()).expect("loads");
-        let out = tmp.path().join("dan");
-        bake(&capture, &out, &BakeOptions { texture_levels: vec![128, 64, 32], chunk_frames: 4, ..BakeOptions::default() }).expect("bakes");
-        let manifest = std::fs::read(out.join("manifest.bin")).expect("manifest");
-        let m = Manifest::decode(&manifest, &Limits::default()).expect("decodes");
-        let topology = std::fs::read(out.join(&m.topology.path)).expect("topology");
-        let packs = m.packs.iter().map(|p| std::fs::read(out.join(&p.path)).expect("pack")).collect();
-        Baked { manifest, topology, packs }
-    })
+    DAN.get_or_init(|| baked(TextureCodec::Jpeg))
+}
+
+/// The same character with AV1 levels (128, 64, 32) and a JPEG fallback level (32).
+pub fn dan_av1() -> &'static Baked {
+    static DAN: OnceLock<Baked> = OnceLock::new();
+    DAN.get_or_init(|| baked(TextureCodec::Av1))
+}
+
+fn baked(texture_codec: TextureCodec) -> Baked {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let cap = tmp.path().join("capture");
+    synth::synth(&SynthOptions::new(Preset::Dan, synth::Scale::Small), &cap).expect("synth");
+    let capture = Capture::load(&cap, &LoadOptions::default()).expect("loads");
+    let out = tmp.path().join("dan");
+    let options = BakeOptions {
+        texture_levels: vec![128, 64, 32],
+        fallback_levels: vec![32],
+        texture_codec,
+        chunk_frames: 4,
+        ..BakeOptions::default()
+    };
+    bake(&capture, &out, &options).expect("bakes");
+    let manifest = std::fs::read(out.join("manifest.bin")).expect("manifest");
+    let m = Manifest::decode(&manifest, &Limits::default()).expect("decodes");
+    let topology = std::fs::read(out.join(&m.topology.path)).expect("topology");
+    let packs = m.packs.iter().map(|p| std::fs::read(out.join(&p.path)).expect("pack")).collect();
+    Baked { manifest, topology, packs }
 }
 
 #[derive(Debug)]

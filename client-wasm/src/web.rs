@@ -13,6 +13,7 @@ use crate::render::{Camera, Renderer, frame_vertices};
 use crate::session::{ImageRef, Images, Report, Session, SessionConfig, Step};
 use crate::stream::{Character, Policy, StreamConfig};
 use surfcast_protocol::Limits;
+use surfcast_protocol::manifest::TextureCodec;
 
 fn js_err(e: impl std::fmt::Display) -> JsValue {
     JsValue::from_str(&e.to_string())
@@ -31,6 +32,9 @@ const WEB_DECODE_LEAD_S: f64 = 0.2;
 struct GraphMsg<'a> {
     name: &'a str,
     fps: f64,
+    chunk_frames: u16,
+    /// The texture ladder played: "av1" or "jpeg".
+    texture_codec: &'static str,
     default: u16,
     motions: Vec<MotionMsg<'a>>,
     parametric: Vec<NodeMsg<'a>>,
@@ -81,6 +85,15 @@ struct StatsMsg<'a> {
 #[wasm_bindgen]
 pub fn topology_path(manifest: &[u8]) -> Result<String, JsValue> {
     surfcast_protocol::Manifest::decode(manifest, &Limits::default()).map(|m| m.topology.path).map_err(js_err)
+}
+
+/// The codec strings of a manifest's AV1 texture levels, as JSON (empty when it has none): the
+/// page asks `VideoDecoder.isConfigSupported` about each before it picks a ladder.
+#[wasm_bindgen]
+pub fn av1_codec_strings(manifest: &[u8]) -> Result<String, JsValue> {
+    let m = surfcast_protocol::Manifest::decode(manifest, &Limits::default()).map_err(js_err)?;
+    let strings: Vec<&str> = m.textures.levels.iter().filter(|l| l.codec == TextureCodec::Av1).map(|l| l.codec_string.as_str()).collect();
+    Ok(json(&strings))
 }
 
 /// The geometry pack a manifest names (pack 0).
@@ -224,10 +237,27 @@ impl WebPlayer {
     /// `download_all`: the paper's client (everything at the best level before the first frame,
     /// no memory budget), for comparisons.
     #[wasm_bindgen(constructor)]
-    pub fn new(manifest: Vec<u8>, topology: Vec<u8>, memory_budget: f64, download_all: bool, now_s: f64) -> Result<WebPlayer, JsValue> {
+    /// `texture_codecs`: what the page decodes, preferred first, comma-separated (`av1,jpeg`
+    /// where `VideoDecoder` takes the character's AV1 levels, else `jpeg`).
+    pub fn new(
+        manifest: Vec<u8>,
+        topology: Vec<u8>,
+        memory_budget: f64,
+        download_all: bool,
+        texture_codecs: &str,
+        now_s: f64,
+    ) -> Result<WebPlayer, JsValue> {
+        let texture_codecs: Vec<TextureCodec> = texture_codecs
+            .split(',')
+            .filter_map(|c| match c.trim() {
+                "av1" => Some(TextureCodec::Av1),
+                "jpeg" => Some(TextureCodec::Jpeg),
+                _ => None,
+            })
+            .collect();
         // A browser decodes a chunk's JPEGs after it arrives (createImageBitmap, a few ms each at
         // 1024): a chunk is due that much before its first frame.
-        let lead = StreamConfig { decode_lead_s: WEB_DECODE_LEAD_S, ..StreamConfig::default() };
+        let lead = StreamConfig { decode_lead_s: WEB_DECODE_LEAD_S, texture_codecs, ..StreamConfig::default() };
         let stream = if download_all {
             StreamConfig { policy: Policy::DownloadAll, memory_budget: u64::MAX, ..lead }
         } else {
@@ -256,6 +286,8 @@ impl WebPlayer {
         json(&GraphMsg {
             name: &m.name,
             fps: self.session.fps(),
+            chunk_frames: m.chunk_frames,
+            texture_codec: self.session.character().texture_codec().name(),
             default: g.default_motion,
             motions: g.motions.iter().map(|m| MotionMsg { name: &m.name, frames: m.frames, looping: m.looping }).collect(),
             parametric: g
@@ -315,12 +347,30 @@ impl WebPlayer {
         self.session.encoded_image(motion, frame).map(|(_, j)| j.to_vec())
     }
 
+    /// Every temporal unit of the AV1 chunk holding a frame (at the level held), from its key
+    /// frame: a `VideoDecoder` is fed them in order. Empty when the chunk is not held.
+    pub fn texture_units(&self, motion: u16, frame: u32) -> js_sys::Array {
+        let out = js_sys::Array::new();
+        if let Some((_, _, units)) = self.session.encoded_chunk(motion, frame) {
+            for u in units {
+                out.push(&js_sys::Uint8Array::from(u));
+            }
+        }
+        out
+    }
+
     pub fn image_decoded(&mut self, motion: u16, frame: u32, level: u8) {
         self.session.image_decoded(ImageRef { motion, frame, level });
     }
 
+    /// The image did not decode: its chunk is fetched again.
     pub fn image_failed(&mut self, motion: u16, frame: u32) {
         self.session.image_failed(motion, frame);
+    }
+
+    /// The page gave up decoding the image (its decoder was closed): it is asked for again.
+    pub fn image_cancelled(&mut self, motion: u16, frame: u32) {
+        self.session.image_cancelled(motion, frame);
     }
 
     /// Decoded images to free, as JSON `[[motion, frame], ...]`.

@@ -2,7 +2,7 @@
 //! built once from the topology, so that every chunk after that decodes on its own.
 
 use surfcast_protocol::geometry::{self, Quantizer, Traversal};
-use surfcast_protocol::manifest::ChunkRef;
+use surfcast_protocol::manifest::{ChunkRef, TextureCodec};
 use surfcast_protocol::{DecodeError, Limits, Manifest, Topology, bytes::crc32, texture};
 use thiserror::Error;
 
@@ -16,6 +16,8 @@ pub enum LoadError {
     Topology(DecodeError),
     #[error("topology: {0}")]
     TopologyMismatch(String),
+    #[error("textures: {0}")]
+    NoLadder(String),
     #[error("this player reads {what} version {supported}, the character uses {found}")]
     Unsupported { what: &'static str, found: u16, supported: u16 },
 }
@@ -39,7 +41,7 @@ impl Character {
                 supported: geometry::GEOMETRY_VERSION,
             });
         }
-        if manifest.textures.codec_version != texture::TEXTURE_VERSION {
+        if manifest.textures.codec_version > texture::TEXTURE_VERSION {
             return Err(LoadError::Unsupported {
                 what: "texture container",
                 found: manifest.textures.codec_version,
@@ -63,6 +65,37 @@ impl Character {
         }
         let traversal = Traversal::new(&topology);
         Ok(Self { manifest, topology, traversal, limits })
+    }
+
+    /// Keeps the one texture ladder this platform plays: the first of `codecs` (in order of
+    /// preference) that the character has levels of; every level index after this refers to
+    /// that ladder (levels, motions' chunks, shared textures). Returns the codec kept, or None
+    /// (nothing changed) when the character has none of them.
+    pub fn keep_ladder(&mut self, codecs: &[TextureCodec]) -> Option<TextureCodec> {
+        let t = &self.manifest.textures;
+        let codec = codecs.iter().copied().find(|&c| t.levels.iter().any(|l| l.codec == c))?;
+        let keep: Vec<bool> = t.levels.iter().map(|l| l.codec == codec).collect();
+        fn filter<T>(v: &mut Vec<T>, keep: &[bool]) {
+            let mut i = 0;
+            v.retain(|_| {
+                i += 1;
+                keep.get(i - 1).copied().unwrap_or(false)
+            });
+        }
+        let t = &mut self.manifest.textures;
+        filter(&mut t.levels, &keep);
+        if !t.shared.is_empty() {
+            filter(&mut t.shared, &keep);
+        }
+        for m in &mut self.manifest.motions {
+            filter(&mut m.textures, &keep);
+        }
+        Some(codec)
+    }
+
+    /// The codec of the texture levels (after [`Character::keep_ladder`], the one ladder).
+    pub fn texture_codec(&self) -> TextureCodec {
+        self.manifest.textures.levels.first().map_or(TextureCodec::Jpeg, |l| l.codec)
     }
 
     /// The box every decoded position lies in (metres): the quantisation grid's corners.
@@ -125,7 +158,8 @@ impl Character {
         Ok(DecodedGeometry { first_frame: range.start, positions })
     }
 
-    /// Verifies a texture chunk and returns its JPEG images (decoded by the platform).
+    /// Verifies a texture chunk and returns its images, JPEGs or AV1 temporal units (decoded by
+    /// the platform).
     pub fn texture_images<'a>(&self, r: &ChunkRef, level: usize, bytes: &'a [u8]) -> Result<Vec<&'a [u8]>, ChunkError> {
         verify(r, bytes)?;
         let c = texture::decode(bytes, &self.limits).map_err(|source| ChunkError::Decode { pack: r.pack, offset: r.offset, source })?;
@@ -134,6 +168,17 @@ impl Character {
             offset: r.offset,
             what: format!("no texture level {level}"),
         })?;
+        let format = match l.codec {
+            TextureCodec::Jpeg => texture::ImageFormat::Jpeg,
+            TextureCodec::Av1 => texture::ImageFormat::Av1,
+        };
+        if c.format != format {
+            return Err(ChunkError::Mismatch {
+                pack: r.pack,
+                offset: r.offset,
+                what: format!("{:?} images in a {} level", c.format, l.codec.name()),
+            });
+        }
         if (c.width, c.height) != (l.width, l.height) {
             return Err(ChunkError::Mismatch {
                 pack: r.pack,

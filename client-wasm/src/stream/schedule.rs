@@ -16,7 +16,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 
-use surfcast_protocol::manifest::ChunkRef;
+use surfcast_protocol::manifest::{ChunkRef, TextureCodec};
 
 use super::character::Character;
 use super::chunk::DecodedGeometry;
@@ -74,6 +74,9 @@ pub struct StreamConfig {
     /// Seconds the platform needs between a chunk's arrival and drawing it (decoding its
     /// images): deadlines come that much sooner. 0 for a headless player.
     pub decode_lead_s: f64,
+    /// Texture codecs the platform decodes, preferred first: the session plays the first ladder
+    /// the character has (AV1 where the browser decodes it, else the JPEG fallback).
+    pub texture_codecs: Vec<TextureCodec>,
 }
 
 impl Default for StreamConfig {
@@ -86,6 +89,7 @@ impl Default for StreamConfig {
             max_in_flight: 4,
             max_range_bytes: 1 << 20,
             decode_lead_s: 0.0,
+            texture_codecs: vec![TextureCodec::Av1, TextureCodec::Jpeg],
         }
     }
 }
@@ -378,6 +382,16 @@ impl Stream {
     }
 
     /// The bytes and level of the texture chunk holding a frame.
+    /// Forgets the texture chunk holding a frame because the platform could not decode its
+    /// images (a video decoder's error): it is fetched again, as a chunk with a bad checksum is.
+    pub fn reject_texture(&mut self, c: &Character, motion: u16, frame: u32) {
+        if let Some(s) = self.store.remove(&Self::texture_key(c, motion, frame)) {
+            self.cached -= s.data.len() as u64;
+            self.stats.failures += 1;
+            self.stats.refetches += 1;
+        }
+    }
+
     pub fn texture_chunk(&self, c: &Character, motion: u16, frame: u32) -> Option<(ChunkKey, u8, &[u8])> {
         let key = Self::texture_key(c, motion, frame);
         self.store.get(&key).map(|s| (key, s.level, s.data.as_slice()))

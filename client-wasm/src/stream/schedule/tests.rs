@@ -5,7 +5,7 @@ use std::sync::Arc;
 use super::*;
 use crate::engine::{Engine, MotionGraph};
 use crate::session::{Images, Session, SessionConfig};
-use crate::testing::{VirtualLink, dan, drive};
+use crate::testing::{VirtualLink, dan, dan_av1, drive};
 
 fn session(config: StreamConfig) -> Session {
     let b = dan();
@@ -174,4 +174,29 @@ fn over_the_memory_budget_what_the_plan_does_not_reach_goes_first_and_the_immine
     assert!(r.peak_cache_bytes <= budget + full / 10, "peak {} over the budget {budget}", r.peak_cache_bytes);
     assert!(r.evicted > 0, "{r:?}");
     assert_eq!(r.stalls, 0, "{r:?}");
+}
+
+#[test]
+fn the_av1_ladder_plays_where_the_platform_decodes_it_and_the_fallback_elsewhere() {
+    let b = dan_av1();
+    let all = surfcast_protocol::Manifest::decode(&b.manifest, &surfcast_protocol::Limits::default()).expect("manifest");
+    assert_eq!(all.textures.levels.len(), 4, "three AV1 levels and one JPEG");
+    let open = |codecs: Vec<TextureCodec>| {
+        let config = StreamConfig { texture_codecs: codecs, ..StreamConfig::default() };
+        Session::new(&b.manifest, &b.topology, SessionConfig { stream: config, images: Images::Immediate, ..SessionConfig::default() }, 0.0)
+    };
+    let mut av1 = open(vec![TextureCodec::Av1, TextureCodec::Jpeg]).expect("session");
+    assert_eq!(av1.character().manifest.textures.levels.len(), 3);
+    assert!(av1.character().manifest.motions.iter().all(|m| m.textures.len() == 3));
+    let jpeg = open(vec![TextureCodec::Jpeg]).expect("session");
+    let levels = &jpeg.character().manifest.textures.levels;
+    assert_eq!((levels.len(), levels[0].codec, levels[0].width), (1, TextureCodec::Jpeg, 32));
+    assert!(matches!(open(vec![]), Err(crate::stream::LoadError::NoLadder(_))));
+    // The AV1 top level costs less than the JPEG fallback: at twice its rate it plays on top.
+    assert!(av1.stream().level_rate(0) < jpeg.stream().level_rate(0), "{} vs {}", av1.stream().level_rate(0), jpeg.stream().level_rate(0));
+    let mut link = VirtualLink::new(av1.stream().level_rate(0) * 2.0, 0.05);
+    drive(&mut av1, &mut link, b, 0.0, 20.0);
+    let r = av1.report(20.0);
+    assert_eq!((r.stalls, r.texture_codec), (0, "av1"), "{r:?}");
+    assert!(r.texture_level_histogram[0] as f64 >= 0.8 * r.frames_played as f64, "{:?}", r.texture_level_histogram);
 }
