@@ -22,11 +22,10 @@ export class Images {
   }
 
   decoded(p, m, f, level, bitmap) {
-    if (p !== this.player()) { bitmap.close(); return; }
+    if (p !== this.player() || !p.image_decoded(m, f, level)) { bitmap.close(); return; }
     const key = `${m}:${f}`;
     this.bitmaps.get(key)?.close();
     this.bitmaps.set(key, bitmap);
-    p.image_decoded(m, f, level);
   }
 
   /** Starts decoding what the session wants next; frees what it no longer wants. */
@@ -68,7 +67,7 @@ export class Images {
   /** Frames the video decoders gave out, and their mean time from input to output (ms). */
   videoStats() {
     if (!this.video) return null;
-    return { frames: this.video.decoded, mean_decode_ms: this.video.decoded ? this.video.decodeMs / this.video.decoded : null, streams: this.video.streams.size };
+    return { frames: this.video.decoded, mean_decode_ms: this.video.decoded ? this.video.decodeMs / this.video.decoded : null, decoders: this.video.jobs.size };
   }
 
   clear() {

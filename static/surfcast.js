@@ -15,7 +15,7 @@ import { boot, preferred } from './backend.js';
 import { topologyName } from './manifest.js';
 import { Fetcher } from './fetcher.js';
 import { Images } from './images.js';
-import { decodesAll } from './video.js';
+import { decodesAll, measureDecodeRate } from './video.js';
 
 // Off the way to the first frame: the controls and the panel are loaded while the wasm and the
 // character download (open() awaits them once the GPU is up), the custom element after this
@@ -171,6 +171,17 @@ export async function open(canvas, base, options = {}) {
     graph,
     request: (name) => { const i = graph.motions.findIndex((m) => m.name === name); if (i >= 0) player.request(i, now()); return i >= 0; },
     setParameter: (node, value) => { const i = typeof node === 'number' ? node : graph.parametric.findIndex((p) => p.name === node || p.parameter === node); if (i >= 0) player.set_parameter(i, value); return i >= 0; },
+    /** AV1 decoding speed here (frames/s, with its level's size): the chunk of the motion
+     * playing that holds frame 0, at the level held, decoded over and over for `ms`. */
+    decodeRate: async (ms = 1000) => {
+      if (graph.texture_codec !== 'av1') return null;
+      const m = player.current_motion();
+      const units = player.texture_units(m, 0);
+      const level = player.texture_level(m, 0);
+      if (!units.length || level < 0) return null;
+      const l = graph.levels[level];
+      return { frames_per_s: await measureDecodeRate(l.codec_string, units, ms), width: l.width, height: l.height, frames: units.length };
+    },
     sequence: (names) => player.sequence(Uint16Array.from(names.map((n) => graph.motions.findIndex((m) => m.name === n)).filter((i) => i >= 0)), now()),
   };
   if (options.global !== false) window.surfcast = api;

@@ -1,6 +1,7 @@
 // AV1 texture chunks through WebCodecs: each chunk is one closed group of pictures, fed to a
-// VideoDecoder from its key frame; the frames the session wants become ImageBitmaps, and every
-// VideoFrame is closed as soon as it is copied (a decoded 1024 frame holds 1.5 MB or more).
+// VideoDecoder from its key frame; the frames the session wants (and those after them in the
+// chunk) become ImageBitmaps, and every VideoFrame is closed as soon as it is copied (a decoded
+// 1024 frame holds 1.5 MB or more).
 
 /** Whether this browser decodes every one of `codecs` (AV1 codec strings) with WebCodecs. */
 export async function decodesAll(codecs) {
@@ -13,104 +14,112 @@ export async function decodesAll(codecs) {
   }
 }
 
-/** Streams of decoded chunks: one VideoDecoder per chunk being drawn, the oldest closed first. */
+/**
+ * Decoded chunks: a chunk wanted is fed whole to its own VideoDecoder (a key frame, then the
+ * rest) and flushed, so that no frame waits in the decoder for input that is not coming; the
+ * frames from the first one wanted to the chunk's end become ImageBitmaps (playback moves
+ * forward through them), the earlier ones are closed unseen. At most `maxDecoders` chunks decode
+ * at once (the current motion and a blend's other one, with room).
+ */
 export class VideoChunks {
   /**
    * codecOf(level) names a level's codec string; ready(motion, frame, level, bitmap) takes a
    * decoded image; failed(motion, frame) is told of each wanted frame of a chunk that did not
-   * decode, cancelled(motion, frame) of each one given up when its decoder was closed.
+   * decode, cancelled(motion, frame) of each one given up (too many decoders, or a frame the
+   * decoder had already passed: it is asked for again).
    */
-  constructor(codecOf, ready, failed, cancelled, maxStreams = 4) {
+  constructor(codecOf, ready, failed, cancelled, maxDecoders = 4) {
     this.codecOf = codecOf;
     this.ready = ready;
     this.failed = failed;
     this.cancelled = cancelled;
-    this.maxStreams = maxStreams;
-    this.streams = new Map(); // "motion:first:level" -> stream
+    this.maxDecoders = maxDecoders;
+    this.jobs = new Map(); // "motion:first:level" -> job
     this.decoded = 0; // frames out of the decoders
-    this.decodeMs = 0; // time from feeding a frame to its output, summed
+    this.decodeMs = 0; // wall time of whole chunks, summed (per frame: divide by decoded)
   }
 
   /** Decodes frame `frame` of motion `motion` at `level`, whose chunk starts at frame `first`
    * and holds the temporal units `units` (from the key frame). */
   want(motion, frame, level, first, units) {
     const key = `${motion}:${first}:${level}`;
-    let s = this.streams.get(key);
     const index = frame - first;
     if (index < 0 || index >= units.length) { this.cancelled(motion, frame); return; }
-    if (s && index < s.fed && !s.want.has(index)) {
-      // Fed past it already (it was not wanted then): start the chunk again.
-      this.close(key);
-      s = null;
+    const job = this.jobs.get(key);
+    if (job) {
+      // Frames from job.from on are kept; an earlier one waits for the next decode of the chunk.
+      if (index >= job.from) job.want.add(index); else this.cancelled(motion, frame);
+      return;
     }
-    if (!s) s = this.open(key, motion, first, level);
-    if (!s) { this.cancelled(motion, frame); return; }
-    s.used = performance.now();
-    s.want.add(index);
-    while (s.fed <= index) {
-      const i = s.fed++;
-      s.fedAt.set(i, performance.now());
-      s.decoder.decode(new EncodedVideoChunk({ type: i === 0 ? 'key' : 'delta', timestamp: i, data: units[i] }));
-    }
-    // The whole chunk is in: let the decoder give out what it holds.
-    if (s.fed === units.length && !s.flushed) {
-      s.flushed = true;
-      s.decoder.flush().catch(() => {});
-    }
+    if (this.jobs.size >= this.maxDecoders) { this.cancelled(motion, frame); return; }
+    this.start(key, motion, first, level, index, units);
   }
 
-  open(key, motion, first, level) {
-    while (this.streams.size >= this.maxStreams) {
-      let oldest = null;
-      for (const [k, s] of this.streams) if (!oldest || s.used < this.streams.get(oldest).used) oldest = k;
-      this.close(oldest);
-    }
-    const s = { motion, first, level, fed: 0, want: new Set(), fedAt: new Map(), used: performance.now(), flushed: false, decoder: null };
+  start(key, motion, first, level, from, units) {
+    const job = { motion, first, level, from, want: new Set([from]), started: performance.now(), decoder: null };
     try {
-      s.decoder = new VideoDecoder({
-        output: (frame) => this.output(s, frame),
-        error: () => this.error(key, s),
-      });
-      s.decoder.configure({ codec: this.codecOf(level), optimizeForLatency: true });
+      job.decoder = new VideoDecoder({ output: (f) => this.output(job, f), error: () => this.error(key, job) });
+      job.decoder.configure({ codec: this.codecOf(level), optimizeForLatency: true });
+      units.forEach((data, i) => job.decoder.decode(new EncodedVideoChunk({ type: i === 0 ? 'key' : 'delta', timestamp: i, data })));
     } catch {
-      return null;
+      this.error(key, job);
+      return;
     }
-    this.streams.set(key, s);
-    return s;
+    this.jobs.set(key, job);
+    job.decoder.flush().then(() => {
+      this.decodeMs += performance.now() - job.started;
+      this.finish(key, job);
+    }, () => this.error(key, job));
   }
 
-  output(s, frame) {
+  output(job, frame) {
     const index = frame.timestamp;
     this.decoded += 1;
-    const fed = s.fedAt.get(index);
-    if (fed !== undefined) this.decodeMs += performance.now() - fed;
-    if (!s.want.delete(index)) { frame.close(); return; }
+    if (index < job.from) { frame.close(); return; }
     createImageBitmap(frame).then((bitmap) => {
       frame.close();
-      this.ready(s.motion, s.first + index, s.level, bitmap);
+      this.ready(job.motion, job.first + index, job.level, bitmap);
     }, () => {
       frame.close();
-      this.failed(s.motion, s.first + index);
+      this.failed(job.motion, job.first + index);
     });
+    job.want.delete(index);
   }
 
-  error(key, s) {
-    if (this.streams.get(key) === s) this.streams.delete(key);
-    for (const index of s.want) this.failed(s.motion, s.first + index);
-    s.want.clear();
+  finish(key, job) {
+    if (this.jobs.get(key) === job) this.jobs.delete(key);
+    if (job.decoder.state !== 'closed') job.decoder.close();
+    // A wanted frame that never came out is asked for again.
+    for (const index of job.want) this.cancelled(job.motion, job.first + index);
+    job.want.clear();
   }
 
-  close(key) {
-    const s = this.streams.get(key);
-    if (!s) return;
-    this.streams.delete(key);
-    if (s.decoder.state !== 'closed') s.decoder.close();
-    // Frames still wanted from it are asked for again by the session.
-    for (const index of s.want) this.cancelled(s.motion, s.first + index);
-    s.want.clear();
+  error(key, job) {
+    if (this.jobs.get(key) === job) this.jobs.delete(key);
+    if (job.decoder && job.decoder.state !== 'closed') job.decoder.close();
+    for (const index of job.want) this.failed(job.motion, job.first + index);
+    job.want.clear();
   }
 
   clear() {
-    for (const key of [...this.streams.keys()]) this.close(key);
+    for (const [key, job] of [...this.jobs]) this.finish(key, job);
   }
+}
+
+/**
+ * Frames per second this browser decodes `units` (one chunk's temporal units, from its key
+ * frame) at, over about `ms` milliseconds of repeated decoding; each frame is closed at once.
+ */
+export async function measureDecodeRate(codec, units, ms = 1000) {
+  let frames = 0;
+  const decoder = new VideoDecoder({ output: (f) => { frames++; f.close(); }, error: () => {} });
+  decoder.configure({ codec, optimizeForLatency: true });
+  const t0 = performance.now();
+  while (performance.now() - t0 < ms) {
+    units.forEach((data, i) => decoder.decode(new EncodedVideoChunk({ type: i === 0 ? 'key' : 'delta', timestamp: i, data })));
+    await decoder.flush();
+  }
+  const rate = frames / ((performance.now() - t0) / 1000);
+  decoder.close();
+  return rate;
 }

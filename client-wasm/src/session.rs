@@ -514,11 +514,19 @@ impl Session {
         images.get(i.min(images.len().saturating_sub(1))).map(|j| (level, *j))
     }
 
-    /// The platform decoded an image: it replaces the one it held for the same frame.
-    pub fn image_decoded(&mut self, image: ImageRef) {
+    /// The platform decoded an image: it replaces the one it held for the same frame, unless
+    /// that one is better and this one was not asked for (a video decoder gives out the frames
+    /// after those asked for too). Returns whether the image is kept.
+    pub fn image_decoded(&mut self, image: ImageRef) -> bool {
         let s = self.images.entry((image.motion, image.frame)).or_default();
-        s.pending = None;
+        if s.pending != Some(image.level) && s.ready.is_some_and(|r| r < image.level) {
+            return false;
+        }
+        if s.pending.is_some_and(|p| p >= image.level) {
+            s.pending = None;
+        }
         s.ready = Some(image.level);
+        true
     }
 
     /// The platform could not decode an image: the chunk that holds it is dropped and fetched

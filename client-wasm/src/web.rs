@@ -359,8 +359,14 @@ impl WebPlayer {
         out
     }
 
-    pub fn image_decoded(&mut self, motion: u16, frame: u32, level: u8) {
-        self.session.image_decoded(ImageRef { motion, frame, level });
+    /// The texture level held for a frame (-1: none).
+    pub fn texture_level(&self, motion: u16, frame: u32) -> i32 {
+        self.session.encoded_chunk(motion, frame).map_or(-1, |(level, _, _)| i32::from(level))
+    }
+
+    /// The page decoded an image; false: the session keeps a better one (close this one).
+    pub fn image_decoded(&mut self, motion: u16, frame: u32, level: u8) -> bool {
+        self.session.image_decoded(ImageRef { motion, frame, level })
     }
 
     /// The image did not decode: its chunk is fetched again.

@@ -108,6 +108,28 @@ const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats();
   const dark = floor[Math.floor(floor.length * 0.01)]; const typical = floor[Math.floor(floor.length / 2)];
   check(dark < typical * 0.8, 'its shadow darkens the floor', `darkest ${dark} against typical ${typical}`);
   check(errors.length === 0, 'no page errors', errors.join('; '));
+  // The textures come as AV1 through WebCodecs, decoded in the page and drawn at the top level
+  // once the first chunks (at the smallest level, before any estimate) are played.
+  await page.waitForTimeout(4000);
+  const later = await stats(page);
+  const drawn = later.texture_level_histogram.reduce((a, b) => a + b, 0);
+  check(later.texture_codec === 'av1' && later.video && later.video.frames > 0, 'the page decodes the AV1 texture ladder with WebCodecs', `${later.texture_codec}, ${later.video?.frames} frames decoded, ${later.video?.mean_decode_ms?.toFixed(1)} ms each`);
+  check(drawn > 0 && later.texture_level_histogram[0] >= drawn * 0.5 && later.stalls === 0, 'most frames drawn at the top AV1 level, no stall', `levels ${JSON.stringify(later.texture_level_histogram)}, ${later.stalls} stalls`);
+  await context.close();
+}
+
+// 1b. A browser without WebCodecs (VideoDecoder removed): the JPEG fallback plays.
+{
+  const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  await context.addInitScript(() => { delete window.VideoDecoder; delete window.EncodedVideoChunk; });
+  const page = await context.newPage();
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(e.message));
+  await page.goto(`${site}/?character=dan`);
+  const started = await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 30000 }).then(() => true, () => false);
+  await page.waitForTimeout(1500);
+  const s = started ? await stats(page) : {};
+  check(started && s.texture_codec === 'jpeg' && s.frames_played > 0 && s.video === null && errors.length === 0, 'without VideoDecoder the page plays the JPEG fallback', `${s.texture_codec}, ${s.frames_played} frames, ${errors.join('; ')}`);
   await context.close();
 }
 

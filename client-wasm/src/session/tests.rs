@@ -199,3 +199,21 @@ fn the_report_serialises_with_the_fields_every_platform_shows() {
         (v["transition_latency_ms"]["mean"].as_f64().unwrap_or(-1.0), v["ideal_transition_latency_ms"]["mean"].as_f64().unwrap_or(-2.0));
     assert!((lat - ideal).abs() < 1.0, "{lat} vs {ideal} ({names:?})");
 }
+
+#[test]
+fn an_image_decoded_unasked_never_replaces_a_better_one() {
+    let mut s = session(Images::Decoded);
+    let mut link = VirtualLink::new(2e6, 0.05);
+    fill(&mut s, &mut link, 1.0);
+    let wanted = s.images_to_decode(12);
+    let first = wanted[0];
+    assert!(s.image_decoded(ImageRef { level: 0, ..first }), "asked-for or better images are kept");
+    // A video decoder hands out a frame at a worse level that nobody asked for: refused.
+    assert!(!s.image_decoded(ImageRef { level: 2, ..first }));
+    // The next frame of the chunk, not asked for yet, is kept: playback comes to it.
+    let next = ImageRef { frame: first.frame + 1, ..first };
+    assert!(s.image_decoded(next));
+    assert_eq!(s.step(1.0), Step::Drew(1));
+    assert_eq!(s.step(1.04), Step::Drew(1));
+    assert_eq!(s.current().expect("drawn").images.as_deref(), Some(&[next][..]));
+}

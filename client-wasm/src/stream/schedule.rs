@@ -306,9 +306,14 @@ impl Stream {
         let m = &character.manifest;
         let frames: u64 = m.motions.iter().map(|x| u64::from(x.frames)).sum::<u64>().max(1);
         let levels = m.textures.levels.len();
+        // Each level's rate: the manifest's bitrate where it gives one, else the chunks' bytes.
+        let fps = character.fps();
         let level_bytes_per_frame = (0..levels)
             .map(|l| {
-                if m.textures.per_frame {
+                let given = m.textures.levels[l].bits_per_s;
+                if m.textures.per_frame && given > 0 {
+                    f64::from(given) / 8.0 / fps
+                } else if m.textures.per_frame {
                     m.motions.iter().flat_map(|x| x.textures.get(l).into_iter().flatten()).map(|c| c.length as f64).sum::<f64>()
                         / frames as f64
                 } else {
@@ -317,7 +322,7 @@ impl Stream {
             })
             .collect();
         let geometry_bytes_per_frame = m.motions.iter().flat_map(|x| &x.geometry).map(|c| c.length as f64).sum::<f64>() / frames as f64;
-        let fps = character.fps() as f32;
+        let fps = fps as f32;
         Self {
             config,
             store: HashMap::new(),
