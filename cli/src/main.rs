@@ -116,6 +116,13 @@ struct PlayArgs {
 }
 
 /// "8mbit" -> bytes per second.
+fn parse_noise(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if (0.0..=64.0).contains(&v) => Ok(v),
+        _ => Err(format!("{s}: expected a standard deviation in 0..=64 (8-bit levels)")),
+    }
+}
+
 fn parse_bandwidth(s: &str) -> Result<f64, String> {
     let t = s.trim().to_ascii_lowercase().replace(' ', "");
     // "8mbps" and "8mbit/s" are bits, "1MB/s" bytes.
@@ -238,6 +245,11 @@ struct SynthArgs {
     /// Side of each camera image in pixels (default: the texture's size).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=8192))]
     camera_size: u32,
+    /// Sensor noise of the camera images (standard deviation in 8-bit levels, new every frame),
+    /// with a small per-frame calibration error: textures extracted from them change from frame
+    /// to frame as a real capture's do.
+    #[arg(long, default_value_t = 0.0, requires = "cameras", value_parser = parse_noise)]
+    camera_noise: f32,
     /// Capture folder to write (replaced if it exists).
     #[arg(long)]
     out: PathBuf,
@@ -401,6 +413,7 @@ fn run(cli: Cli) -> Result<()> {
             o.frame_fraction = a.frames_fraction;
             o.cameras = a.cameras;
             o.camera_size = a.camera_size;
+            o.camera_noise = a.camera_noise;
             o.progress = !a.quiet;
             if a.if_changed && synth::is_current(&o, &a.out) {
                 eprintln!("{} is up to date", a.out.display());

@@ -86,12 +86,32 @@ pub struct SynthOptions {
     pub cameras: u32,
     /// Side of each camera image in pixels (0: the texture's size).
     pub camera_size: u32,
+    /// Sensor noise of the camera images: Gaussian, this standard deviation in 8-bit levels per
+    /// channel, new every frame (0: clean images). With noise, each frame is also rendered with
+    /// a small calibration error (the principal point off by a Gaussian
+    /// [`CALIBRATION_JITTER_PX`] pixels, new every frame) while the calibration written is the
+    /// nominal one, as a real rig's calibration is never exact: the extracted textures then
+    /// change from frame to frame as real captures' do.
+    pub camera_noise: f32,
     pub progress: bool,
 }
 
+/// Standard deviation, in pixels, of the per-frame calibration error of a noisy camera.
+pub const CALIBRATION_JITTER_PX: f64 = 0.35;
+
 impl SynthOptions {
     pub fn new(preset: Preset, scale: Scale) -> Self {
-        Self { preset, scale, seed: 1, jpeg_quality: 90, frame_fraction: 1.0, cameras: 0, camera_size: 0, progress: false }
+        Self {
+            preset,
+            scale,
+            seed: 1,
+            jpeg_quality: 90,
+            frame_fraction: 1.0,
+            cameras: 0,
+            camera_size: 0,
+            camera_noise: 0.0,
+            progress: false,
+        }
     }
 }
 
@@ -116,7 +136,7 @@ pub const STAMP_FILE: &str = "synth.stamp";
 /// What `synth` with these options writes into `STAMP_FILE`.
 pub fn stamp(options: &SynthOptions) -> String {
     format!(
-        "surfcast synth generator {GENERATOR} preset {} scale {} seed {} jpeg-quality {}{}{}\n",
+        "surfcast synth generator {GENERATOR} preset {} scale {} seed {} jpeg-quality {}{}{}{}\n",
         options.preset.name(),
         match options.scale {
             Scale::Small => "small",
@@ -125,7 +145,8 @@ pub fn stamp(options: &SynthOptions) -> String {
         options.seed,
         options.jpeg_quality,
         if options.frame_fraction < 1.0 { format!(" frame-fraction {}", options.frame_fraction) } else { String::new() },
-        if options.cameras > 0 { format!(" cameras {} camera-size {}", options.cameras, options.camera_size) } else { String::new() }
+        if options.cameras > 0 { format!(" cameras {} camera-size {}", options.cameras, options.camera_size) } else { String::new() },
+        if options.cameras > 0 && options.camera_noise > 0.0 { format!(" camera-noise {}", options.camera_noise) } else { String::new() }
     )
 }
 
@@ -340,6 +361,13 @@ impl Character {
     }
 }
 
+/// A standard normal sample (Box-Muller).
+fn gaussian(rng: &mut motion::Rng) -> f64 {
+    let u = ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+    let v = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+}
+
 /// `n` cameras of `size` x `size` pixels on a ring around the character, alternately low and
 /// high, all looking at its middle.
 pub fn camera_ring(n: u32, size: u32) -> Vec<crate::cameras::Camera> {
@@ -450,8 +478,21 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
             let frame: Vec<[f32; 3]> = source.iter().map(|&v| positions[v as usize].into()).collect();
             let folder = dir.join(format!("cameras/{}/{f:04}", m.name));
             std::fs::create_dir_all(&folder).map_err(crate::error::io(&folder))?;
-            for cam in cams {
-                let view = crate::extract::render_view(topo, &frame, &img, cam, [32, 160, 48]);
+            for (ci, cam) in cams.iter().enumerate() {
+                let mut rng = motion::Rng::new(options.seed ^ ((mi as u64) << 48) ^ ((f as u64) << 16) ^ ci as u64 ^ 0xC0FF_EE00_0000_0000);
+                let mut cam = cam.clone();
+                if options.camera_noise > 0.0 {
+                    cam.cx += CALIBRATION_JITTER_PX * gaussian(&mut rng);
+                    cam.cy += CALIBRATION_JITTER_PX * gaussian(&mut rng);
+                }
+                let mut view = crate::extract::render_view(topo, &frame, &img, &cam, [32, 160, 48]);
+                if options.camera_noise > 0.0 {
+                    let sigma = f64::from(options.camera_noise);
+                    for v in view.as_mut() {
+                        *v = (f64::from(*v) + sigma * gaussian(&mut rng)).round().clamp(0.0, 255.0) as u8;
+                    }
+                }
+                let cam = &cam;
                 let path = crate::cameras::image_path(&folder, cam);
                 std::fs::write(&path, crate::levels::encode_jpeg(&view, 95)?).map_err(crate::error::io(&path))?;
             }
