@@ -28,6 +28,9 @@ use anyhow::{Context, Result, bail};
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let root = workspace_root();
+    if matches!(args.first().map(String::as_str), Some("test" | "demo" | "dist" | "bench")) {
+        build_packages()?;
+    }
     match args.first().map(String::as_str) {
         Some("test") if args.get(1).map(String::as_str) == Some("browser") => browser::run_browser_tests(&root),
         Some("test") => test(&root),
@@ -156,6 +159,20 @@ pub fn npm_tool(root: &Path, package: &str, file: &str) -> Result<PathBuf> {
         run(Command::new("npm").args(["install", "--no-audit", "--no-fund", "--silent", "--prefix"]).arg(&tools).arg(package))?;
     }
     Ok(path)
+}
+
+/// The system packages the workspace builds with: nasm (rav1e's assembly) and libdav1d with
+/// pkg-config (the AV1 decoder that inspect and render use). Installed with apt-get where
+/// missing, as the README's set-up promises.
+fn build_packages() -> Result<()> {
+    let has = |cmd: &str, args: &[&str]| Command::new(cmd).args(args).output().is_ok_and(|o| o.status.success());
+    if has("nasm", &["-v"]) && has("pkg-config", &["--exists", "dav1d"]) {
+        return Ok(());
+    }
+    eprintln!("installing the build's system packages: nasm, libdav1d-dev, pkg-config");
+    run(Command::new("apt-get").args(["update", "-qq"]))?;
+    run(Command::new("apt-get").args(["install", "-y", "-qq", "nasm", "libdav1d-dev", "pkg-config"]))
+        .context("installing nasm, libdav1d-dev and pkg-config (run as root, or install them yourself)")
 }
 
 pub fn surfcast_binary(root: &Path) -> Result<PathBuf> {
