@@ -1,8 +1,10 @@
 //! `cargo xtask bench play`: the headless player on dan, roxanne and ballet at the paper's
-//! scale, served by `surfcast serve`, over modelled links (3 Mbit/s with 100 ms, 8 with 50, 20
-//! with 30, 50 with 20), a seeded 120 s random session each, streamed; and downloaded whole (the
-//! paper's client) at 8 and 50 Mbit/s, side by side in one run. Each row gives the texture levels
-//! drawn and the displayed PSNR, the figures a visitor sees.
+//! scale and on the capture-like dan (textures extracted from 8 noisy cameras), served by
+//! `surfcast serve`, over modelled links (1.5 Mbit/s with 150 ms, 3 with 100, 8 with 50, 20 with
+//! 30, 50 with 20), a seeded 120 s random session each, streamed on the AV1 ladder; on the JPEG
+//! fallback at 8 Mbit/s (a browser without AV1); and downloaded whole (the paper's client) at 8
+//! and 50 Mbit/s, side by side in one run. Each row gives the texture levels drawn and the
+//! displayed PSNR, the figures a visitor sees.
 
 use std::path::Path;
 use std::process::Command;
@@ -14,9 +16,30 @@ use crate::{output, serve};
 
 const PORT: u16 = 18092;
 const SEED: &str = "7";
-/// (bandwidth, round trip, whether the download-all client runs there too).
-const LINKS: [(&str, &str, bool); 4] =
-    [("3mbit", "100ms", false), ("8mbit", "50ms", true), ("20mbit", "30ms", false), ("50mbit", "20ms", true)];
+/// The manifest version `surfcast bake` writes now (bakes of older versions are made again).
+const MANIFEST_VERSION: u16 = 4;
+/// (bandwidth, round trip, whether the download-all client and the JPEG ladder run there too).
+const LINKS: [(&str, &str, bool); 5] =
+    [("1.5mbit", "150ms", false), ("3mbit", "100ms", false), ("8mbit", "50ms", true), ("20mbit", "30ms", false), ("50mbit", "20ms", true)];
+
+/// The capture-like character: dan's paper capture seen by 8 cameras of 1024 pixels with sensor
+/// noise (3 levels) and a per-frame calibration error; bake extracts its textures.
+pub const CAMERA_DAN: &str = "dan-cameras";
+
+/// The synth flags of a benchmark character.
+fn synth_args(name: &str) -> Vec<&'static str> {
+    match name {
+        CAMERA_DAN => vec!["--preset", "dan", "--cameras", "8", "--camera-size", "1024", "--camera-noise", "3"],
+        "dan" => vec!["--preset", "dan"],
+        "roxanne" => vec!["--preset", "roxanne"],
+        _ => vec!["--preset", "ballet"],
+    }
+}
+
+/// The capture folder of a benchmark character.
+pub fn capture_dir(work: &Path, name: &str) -> std::path::PathBuf {
+    work.join("captures").join(if name == CAMERA_DAN { name.to_string() } else { format!("{name}-paper") })
+}
 
 /// The paper-scale characters baked into `target/bench/play/site` (again only when a capture
 /// changed).
@@ -25,12 +48,19 @@ pub fn paper_site(root: &Path, bin: &Path, presets: &[&str]) -> Result<std::path
     let site = work.join("play/site");
     std::fs::create_dir_all(site.join("characters"))?;
     for preset in presets {
-        let cap = work.join("captures").join(format!("{preset}-paper"));
-        crate::run(Command::new(bin).args(["synth", "--if-changed", "--preset", preset, "--scale", "paper", "-q", "--out"]).arg(&cap))?;
+        let cap = capture_dir(&work, preset);
+        crate::run(
+            Command::new(bin).args(["synth", "--if-changed", "--scale", "paper", "-q"]).args(synth_args(preset)).arg("--out").arg(&cap),
+        )?;
         let out = site.join("characters").join(preset);
-        // Bake again only when the capture is newer than the bake.
+        // Bake again only when the capture is newer than the bake, or the bake is of an older
+        // manifest version than this build writes.
         let stamp = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
-        if stamp(&out.join("manifest.bin")).is_none() || stamp(&cap.join("synth.stamp")) > stamp(&out.join("manifest.bin")) {
+        let version = std::fs::read(out.join("manifest.bin")).ok().and_then(|m| m.get(4..6).map(|v| u16::from_le_bytes([v[0], v[1]])));
+        if stamp(&out.join("manifest.bin")).is_none()
+            || stamp(&cap.join("synth.stamp")) > stamp(&out.join("manifest.bin"))
+            || version != Some(MANIFEST_VERSION)
+        {
             crate::run(Command::new(bin).arg("bake").arg(&cap).arg("--out").arg(&out).arg("-q"))?;
         }
     }
@@ -39,7 +69,7 @@ pub fn paper_site(root: &Path, bin: &Path, presets: &[&str]) -> Result<std::path
 
 pub fn run(ctx: &crate::bench::Ctx) -> Result<Value> {
     let (root, bin, work, quick) = (&ctx.root, &ctx.bin, &ctx.work, ctx.quick);
-    let presets: &[&str] = if quick { &["dan", "roxanne"] } else { &["dan", "roxanne", "ballet"] };
+    let presets: &[&str] = if quick { &["dan", "roxanne"] } else { &["dan", "roxanne", "ballet", CAMERA_DAN] };
     let site = paper_site(root, bin, presets)?;
     let mut characters = serde_json::Map::new();
     for preset in presets {
@@ -51,8 +81,12 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<Value> {
         let mut rows = Vec::new();
         for preset in presets {
             for (bandwidth, rtt, whole) in LINKS {
-                for policy in if whole { &["stream", "download-all"][..] } else { &["stream"][..] } {
+                for policy in if whole { &["stream", "stream-jpeg", "download-all"][..] } else { &["stream"][..] } {
                     let log = work.join("play").join(format!("{preset}-{bandwidth}-{policy}.log"));
+                    let (policy_arg, textures) = match *policy {
+                        "stream-jpeg" => ("stream", "jpeg"),
+                        p => (p, "av1"),
+                    };
                     let text = output(
                         Command::new(bin)
                             .args([
@@ -67,7 +101,9 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<Value> {
                                 "--duration",
                                 "120s",
                                 "--policy",
-                                policy,
+                                policy_arg,
+                                "--textures",
+                                textures,
                                 "--json",
                                 "--log",
                             ])
@@ -91,7 +127,7 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<Value> {
     let rows = result?;
     println!("\nplayer benchmark: seeded 120 s random sessions (seed {SEED}), paper scale, surfcast play over a modelled link");
     println!(
-        "{:<8} {:<7} {:<13} {:>9} {:>7} {:>9} {:>10} {:>10} {:>12} {:>12} {:>9} {:>6} {:>6} {:>8}  levels drawn",
+        "{:<12} {:<7} {:<13} {:>9} {:>7} {:>9} {:>10} {:>10} {:>12} {:>12} {:>9} {:>6} {:>6} {:>8}  levels drawn",
         "char",
         "link",
         "policy",
@@ -112,7 +148,7 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<Value> {
         let r = &row["report"];
         let (top, second) = level_shares(&r["texture_level_histogram"]);
         println!(
-            "{:<8} {:<7} {:<13} {:>9.0} {:>7} {:>9.0} {:>10.2} {:>10.2} {:>12.0} {:>12.0} {:>9.0} {:>6.1} {:>6.1} {:>8.2}  {}",
+            "{:<12} {:<7} {:<13} {:>9.0} {:>7} {:>9.0} {:>10.2} {:>10.2} {:>12.0} {:>12.0} {:>9.0} {:>6.1} {:>6.1} {:>8.2}  {}",
             row["character"].as_str().unwrap_or(""),
             row["bandwidth"].as_str().unwrap_or(""),
             row["policy"].as_str().unwrap_or(""),
@@ -131,7 +167,7 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<Value> {
         );
     }
     println!(
-        "targets: 0 stalls on every link; ttff <= 400 ms at 8 Mbit/s; at 20 Mbit/s dan and roxanne >= 90% of frames at the top level, ballet >= 90% at the second or better; at 8 Mbit/s dan and roxanne >= 90% at the second or better and >= 50% at the top; ballet peak cache <= 256 MB; the ratio to download-all:"
+        "targets (AV1 ladder): 0 stalls on every link; ttff <= 400 ms at 8 Mbit/s; dan, roxanne and ballet >= 98% of frames at the top level at 8 Mbit/s, >= 95% at 3 Mbit/s, >= 80% at 1.5 Mbit/s; ballet peak cache <= 256 MB; the ratio to download-all:"
     );
     for preset in presets {
         for (bandwidth, _, _) in LINKS.iter().filter(|l| l.2) {
