@@ -151,24 +151,9 @@ fn codec(ctx: &Ctx) -> Result<Value> {
         );
         decode.insert(name.into(), json!({ "vertices": r["vertices"], "frames_per_s": r["decode_frames_per_s"] }));
     }
-    // Textures: a full default bake of dan.
-    let out = ctx.work.join("baked/dan");
-    let b = ctx.bake(&dan, &out, &[])?;
-    let r = ctx.inspect(&out, Some(&dan))?;
-    let mut levels = Vec::new();
-    let mut psnr: Vec<(&String, &Value)> = r["texture_psnr_db"].as_object().into_iter().flatten().collect();
-    psnr.sort_by_key(|(level, _)| std::cmp::Reverse(level.parse::<u32>().unwrap_or(0)));
-    for (level, db) in psnr {
-        let per_frame = f(&r["texture_bytes_per_frame"][level]);
-        println!(
-            "textures dan @ {level}: PSNR {:.2} dB (worst frame {:.2}; target >= 38 at the top level), {:.1} KiB per frame",
-            f(db),
-            f(&r["texture_psnr_min_db"][level]),
-            per_frame / 1024.0
-        );
-        levels.push(json!({ "level": level.parse::<u32>()?, "psnr_db": db, "psnr_min_db": r["texture_psnr_min_db"][level], "bytes_per_frame": per_frame }));
-    }
-    let textures = json!({ "levels": levels, "jpeg_qualities": b["jpeg_qualities"], "total_bytes": r["bytes"]["total"] });
+    // Textures: both codecs at three PSNR targets, on the clean dan and on the capture-like dan
+    // (its textures extracted from noisy cameras), every level against the capture.
+    let textures = texture_codecs(ctx)?;
     let sydney_dir = ctx.root.join("../shared/data/sydney");
     let sydney = if sydney_dir.join("character.toml").exists() {
         let out = ctx.work.join("baked/sydney");
@@ -185,6 +170,101 @@ fn codec(ctx: &Ctx) -> Result<Value> {
         Value::Null
     };
     Ok(json!({ "geometry_curve": curve, "chunking": chunking, "decode_native": decode, "textures": textures, "sydney": sydney }))
+}
+
+/// Bytes per frame against PSNR for both texture codecs, every level: the clean dan at paper
+/// scale and a quarter of the capture-like dan's frames (8 noisy cameras of 1024 pixels), each
+/// baked with `--texture-codec C --texture-psnr-db T` and read back against its capture. The
+/// ratio compares AV1 with JPEG at equal PSNR: AV1's bytes interpolated (log bytes, linear in
+/// dB) at each JPEG point's PSNR.
+fn texture_codecs(ctx: &Ctx) -> Result<Value> {
+    let targets: &[&str] = if ctx.quick { &["40"] } else { &["38", "40", "42"] };
+    let clean = ctx.capture("dan", "paper", None)?;
+    let noisy = ctx.work.join("captures/dan-cameras-0.25");
+    crate::run(
+        Command::new(&ctx.bin)
+            .args([
+                "synth",
+                "--if-changed",
+                "-q",
+                "--preset",
+                "dan",
+                "--scale",
+                "paper",
+                "--frames-fraction",
+                "0.25",
+                "--cameras",
+                "8",
+                "--camera-size",
+                "1024",
+                "--camera-noise",
+                "3",
+                "--out",
+            ])
+            .arg(&noisy),
+    )?;
+    let mut out = Vec::new();
+    for (name, cap) in [("dan", &clean), ("dan-cameras", &noisy)] {
+        let mut points: Vec<Value> = Vec::new();
+        for codec in ["av1", "jpeg"] {
+            for t in targets {
+                let dir = ctx.work.join(format!("baked/textures-{name}-{codec}-{t}"));
+                let b = ctx.bake(cap, &dir, &["--texture-codec", codec, "--texture-psnr-db", t])?;
+                let r = ctx.inspect(&dir, Some(cap))?;
+                // The ladder of this codec: AV1 levels are named by side, the JPEG fallback of
+                // an AV1 bake by "side-jpeg" (left out here).
+                for (level, db) in r["texture_psnr_db"].as_object().into_iter().flatten() {
+                    let Ok(side) = level.parse::<u32>() else { continue };
+                    let per_frame = f(&r["texture_bytes_per_frame"][level]);
+                    println!(
+                        "textures {name} {codec} @ {t} dB target, level {side}: {:.2} KiB per frame, PSNR {:.2} dB (worst frame {:.2})",
+                        per_frame / 1024.0,
+                        f(db),
+                        f(&r["texture_psnr_min_db"][level])
+                    );
+                    points.push(json!({ "codec": codec, "target_db": t.parse::<f64>()?, "level": side, "bytes_per_frame": per_frame, "psnr_db": db, "psnr_min_db": r["texture_psnr_min_db"][level], "bake_s": b["stages"]["textures_s"], "total_bytes": r["bytes"]["total"] }));
+                }
+            }
+        }
+        // AV1 against JPEG at equal PSNR, per level, at each JPEG point of 38 dB or more.
+        let mut ratios = Vec::new();
+        let levels: std::collections::BTreeSet<u64> = points.iter().filter_map(|p| p["level"].as_u64()).collect();
+        for level in levels {
+            let curve = |codec: &str| -> Vec<(f64, f64)> {
+                let mut c: Vec<(f64, f64)> = points
+                    .iter()
+                    .filter(|p| p["codec"] == codec && p["level"].as_u64() == Some(level))
+                    .map(|p| (f(&p["psnr_db"]), f(&p["bytes_per_frame"])))
+                    .collect();
+                c.sort_by(|a, b| a.0.total_cmp(&b.0));
+                c
+            };
+            let av1 = curve("av1");
+            for (db, jpeg_bytes) in curve("jpeg").into_iter().filter(|p| p.0 >= 38.0) {
+                if let Some(av1_bytes) = interpolate_log(&av1, db) {
+                    let ratio = av1_bytes / jpeg_bytes;
+                    println!(
+                        "textures {name} level {level} at {db:.2} dB: AV1 {:.2} KiB, JPEG {:.2} KiB per frame, ratio {ratio:.3}",
+                        av1_bytes / 1024.0,
+                        jpeg_bytes / 1024.0
+                    );
+                    ratios.push(json!({ "level": level, "psnr_db": db, "av1_bytes_per_frame": av1_bytes, "jpeg_bytes_per_frame": jpeg_bytes, "ratio": ratio }));
+                }
+            }
+        }
+        out.push(json!({ "character": name, "points": points, "equal_psnr": ratios }));
+    }
+    println!("targets: at equal PSNR (>= 38 dB) AV1 <= 1/4 of JPEG's bytes on the capture-like dan; clean dan <= 4 KiB per 1024 frame");
+    Ok(Value::Array(out))
+}
+
+/// `y` at `x` on a curve of (x, y) points sorted by x, interpolating log y linearly; None
+/// outside the curve (no extrapolation).
+fn interpolate_log(curve: &[(f64, f64)], x: f64) -> Option<f64> {
+    let i = curve.windows(2).position(|w| w[0].0 <= x && x <= w[1].0)?;
+    let (a, b) = (curve[i], curve[i + 1]);
+    let t = if b.0 > a.0 { (x - a.0) / (b.0 - a.0) } else { 0.0 };
+    Some((a.1.ln() + t * (b.1.ln() - a.1.ln())).exp())
 }
 
 /// The motion graph with both similarity methods (smoothness, responsiveness at k = 1 and the

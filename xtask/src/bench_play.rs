@@ -73,7 +73,20 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<Value> {
     let site = paper_site(root, bin, presets)?;
     let mut characters = serde_json::Map::new();
     for preset in presets {
-        characters.insert(preset.to_string(), ctx.inspect(&site.join("characters").join(preset), None)?);
+        let r = ctx.inspect(&site.join("characters").join(preset), None)?;
+        let levels: Vec<String> = r["bytes"]["textures"]
+            .as_object()
+            .into_iter()
+            .flatten()
+            .map(|(level, b)| format!("{level} {:.1} MB", b.as_f64().unwrap_or(f64::NAN) / 1e6))
+            .collect();
+        println!(
+            "set {preset}: {:.1} MB in all (geometry {:.1} MB; textures by level: {}; target for ballet: <= 60 MB, the fallback included)",
+            r["bytes"]["total"].as_f64().unwrap_or(f64::NAN) / 1e6,
+            r["bytes"]["geometry"].as_f64().unwrap_or(f64::NAN) / 1e6,
+            levels.join(", ")
+        );
+        characters.insert(preset.to_string(), r);
     }
     std::fs::create_dir_all(work.join("play"))?;
     let server = serve(bin, &site, PORT)?;

@@ -205,10 +205,12 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     // What a visitor sees: the texture levels drawn and their displayed quality.
     d.line("### Texture quality drawn");
     d.line("");
-    d.line("Frames drawn by texture level (best first) and the mean displayed PSNR (each level's `psnr_db` from the manifest: its images scaled up to the capture's size against the capture), over the same seeded 120 s sessions (headless) and the scripted Chromium session at 8 Mbit/s (part `web`).");
+    d.line("Frames drawn by texture level (best first) and the mean displayed PSNR (each level's `psnr_db` from the manifest: its images scaled up to the capture's size against the capture), over the same seeded 120 s sessions (headless, the AV1 ladder; the JPEG fallback ladder at 8 Mbit/s as a browser without AV1 plays it) and the scripted Chromium session at 8 Mbit/s (part `web`). dan-cameras is the capture-like dan: its textures extracted from 8 cameras with sensor noise and a per-frame calibration error.");
     d.line("");
     let mut rows = Vec::new();
-    for c in &chars {
+    let with_cameras: Vec<&str> =
+        chars.iter().copied().chain(play_rows.iter().any(|x| x["character"] == "dan-cameras").then_some("dan-cameras")).collect();
+    for c in &with_cameras {
         // One row: a session's report (headless or the page's stats), on a link, by a player.
         let quality_row = |link: String, player: &str, r: &Value| {
             let (top, second) = crate::bench_play::level_shares(&r["texture_level_histogram"]);
@@ -224,9 +226,12 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
                 format!("{}", r["stalls"]),
             ]
         };
-        for row in play_rows.iter().filter(|x| x["character"].as_str() == Some(&**c) && x["policy"] == "stream") {
+        for row in
+            play_rows.iter().filter(|x| x["character"].as_str() == Some(&**c) && (x["policy"] == "stream" || x["policy"] == "stream-jpeg"))
+        {
             let link = format!("{}, {}", row["bandwidth"].as_str().unwrap_or(""), row["rtt"].as_str().unwrap_or(""));
-            rows.push(quality_row(link, "headless", &row["report"]));
+            let player = if row["policy"] == "stream-jpeg" { "headless, JPEG ladder" } else { "headless" };
+            rows.push(quality_row(link, player, &row["report"]));
         }
         if let Some(w) = web_row(c) {
             rows.push(quality_row("8mbit, 50ms".into(), "Chromium", &w));
@@ -308,30 +313,63 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line("## Textures");
     d.line("");
     d.line(
-        "Part `codec`: dan at paper scale, default bake; PSNR of each level against the capture's textures (mean, and the worst frame).",
+        "Part `codec`: the clean dan at paper scale and a quarter of the capture-like dan (textures extracted from 8 noisy cameras), each baked with `--texture-codec C --texture-psnr-db T`; every level's bytes per frame and PSNR against the capture's textures (mean, and the worst frame).",
     );
     d.line("");
-    let levels = codec["textures"]["levels"].as_array().cloned().unwrap_or_default();
-    let rows: Vec<Vec<String>> = levels
-        .iter()
-        .map(|l| {
-            vec![
-                format!("{}x{}", l["level"], l["level"]),
-                format!("{:.1}", f(&l["bytes_per_frame"]) / 1024.0),
-                format!("{:.2}", f(&l["psnr_db"])),
-                format!("{:.2}", f(&l["psnr_min_db"])),
-            ]
-        })
-        .collect();
-    d.table(&["level", "KiB per frame", "PSNR dB", "worst frame dB"], &rows);
-    d.line(format!("JPEG quality per level: {}.", codec["textures"]["jpeg_qualities"]));
+    let characters = codec["textures"].as_array().cloned().unwrap_or_default();
+    let mut rows = Vec::new();
+    for c in &characters {
+        for p in c["points"].as_array().into_iter().flatten() {
+            rows.push(vec![
+                c["character"].as_str().unwrap_or("").to_string(),
+                p["codec"].as_str().unwrap_or("").to_string(),
+                format!("{}", f(&p["target_db"])),
+                format!("{}", p["level"]),
+                format!("{:.2}", f(&p["bytes_per_frame"]) / 1024.0),
+                format!("{:.2}", f(&p["psnr_db"])),
+                format!("{:.2}", f(&p["psnr_min_db"])),
+            ]);
+        }
+    }
+    d.table(&["character", "codec", "target dB", "level", "KiB per frame", "PSNR dB", "worst frame dB"], &rows);
     d.line("");
+    d.line("AV1 against JPEG at equal PSNR (AV1's bytes interpolated at each JPEG point of 38 dB or more):");
+    d.line("");
+    let mut rows = Vec::new();
+    for c in &characters {
+        for r in c["equal_psnr"].as_array().into_iter().flatten() {
+            rows.push(vec![
+                c["character"].as_str().unwrap_or("").to_string(),
+                format!("{}", r["level"]),
+                format!("{:.2}", f(&r["psnr_db"])),
+                format!("{:.2}", f(&r["av1_bytes_per_frame"]) / 1024.0),
+                format!("{:.2}", f(&r["jpeg_bytes_per_frame"]) / 1024.0),
+                format!("{:.3}", f(&r["ratio"])),
+            ]);
+        }
+    }
+    d.table(&["character", "level", "PSNR dB", "AV1 KiB per frame", "JPEG KiB per frame", "AV1 / JPEG"], &rows);
+    d.line("");
+    let mut series = Vec::new();
+    for c in &characters {
+        for codec in ["av1", "jpeg"] {
+            let mut pts: Vec<(f64, f64)> = c["points"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter(|p| p["codec"] == codec && p["level"].as_u64() == Some(1024))
+                .map(|p| (f(&p["bytes_per_frame"]) / 1024.0, f(&p["psnr_db"])))
+                .collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            series.push((format!("{} {codec}", c["character"].as_str().unwrap_or("")), pts));
+        }
+    }
     plot::lines(
         &dir.join("textures.png"),
-        "Texture levels: bytes per frame against PSNR (dan)",
+        "Top texture level (1024): bytes per frame against PSNR",
         "KiB per frame",
         "PSNR (dB)",
-        &[("dan".into(), levels.iter().map(|l| (f(&l["bytes_per_frame"]) / 1024.0, f(&l["psnr_db"]))).collect())],
+        &series,
     )?;
     d.line("![bytes per frame against PSNR](textures.png)");
     d.line("");
