@@ -31,12 +31,12 @@ export class Images {
   /** Starts decoding what the session wants next; frees what it no longer wants. */
   decode() {
     const p = this.player();
-    for (const [m, f, level] of JSON.parse(p.images_to_decode(12))) {
+    for (const [m, f, level, certain] of JSON.parse(p.images_to_decode(12))) {
       if (this.av1) {
         const units = p.texture_units(m, f);
         if (!units.length) { p.image_cancelled(m, f); continue; }
         const first = f - (f % this.chunkFrames);
-        this.video.want(m, f, level, first, units);
+        this.video.want(m, f, level, first, units, certain === 1);
         continue;
       }
       const jpeg = p.texture_jpeg(m, f);

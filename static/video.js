@@ -40,8 +40,10 @@ export class VideoChunks {
   }
 
   /** Decodes frame `frame` of motion `motion` at `level`, whose chunk starts at frame `first`
-   * and holds the temporal units `units` (from the key frame). */
-  want(motion, frame, level, first, units) {
+   * and holds the temporal units `units` (from the key frame). `certain`: the frame is drawn
+   * soon (not only if a click comes): with every decoder busy, it takes the place of the oldest
+   * chunk that is only a click's alternative. */
+  want(motion, frame, level, first, units, certain = true) {
     const key = `${motion}:${first}:${level}`;
     const index = frame - first;
     if (index < 0 || index >= units.length) { this.cancelled(motion, frame); return; }
@@ -49,14 +51,30 @@ export class VideoChunks {
     if (job) {
       // Frames from job.from on are kept; an earlier one waits for the next decode of the chunk.
       if (index >= job.from) job.want.add(index); else this.cancelled(motion, frame);
+      job.certain ||= certain;
       return;
     }
+    if (this.jobs.size >= this.maxDecoders && certain) {
+      let oldest = null;
+      for (const [k, j] of this.jobs) if (!j.certain && (!oldest || j.started < this.jobs.get(oldest).started)) oldest = k;
+      if (oldest) this.abandon(oldest);
+    }
     if (this.jobs.size >= this.maxDecoders) { this.cancelled(motion, frame); return; }
-    this.start(key, motion, first, level, index, units);
+    this.start(key, motion, first, level, index, units, certain);
   }
 
-  start(key, motion, first, level, from, units) {
-    const job = { motion, first, level, from, want: new Set([from]), started: performance.now(), decoder: null };
+  /** Stops decoding a chunk; its wanted frames are asked for again. */
+  abandon(key) {
+    const job = this.jobs.get(key);
+    if (!job) return;
+    this.jobs.delete(key);
+    if (job.decoder && job.decoder.state !== 'closed') job.decoder.close();
+    for (const index of job.want) this.cancelled(job.motion, job.first + index);
+    job.want.clear();
+  }
+
+  start(key, motion, first, level, from, units, certain) {
+    const job = { motion, first, level, from, certain, want: new Set([from]), started: performance.now(), decoder: null };
     try {
       job.decoder = new VideoDecoder({ output: (f) => this.output(job, f), error: () => this.error(key, job) });
       job.decoder.configure({ codec: this.codecOf(level), optimizeForLatency: true });

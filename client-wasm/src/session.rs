@@ -461,6 +461,13 @@ impl Session {
     /// frames' and then what a click would show first, at the level of the chunk held, that are
     /// neither decoded at that level nor being decoded. Each is marked as being decoded.
     pub fn images_to_decode(&mut self, ahead: u32) -> Vec<ImageRef> {
+        self.images_to_decode_marked(ahead).into_iter().map(|(i, _)| i).collect()
+    }
+
+    /// [`Session::images_to_decode`], each marked true when it is certain to be drawn (the
+    /// frames ahead) and false for what a click would show first: a platform with few decoders
+    /// gives them to the certain ones first.
+    pub fn images_to_decode_marked(&mut self, ahead: u32) -> Vec<(ImageRef, bool)> {
         let mut wanted: Vec<(u16, u32)> = Vec::new();
         let mut alternatives: Vec<(u32, u16, u32)> = Vec::new();
         for need in self.engine.plan(ahead * 4, 3) {
@@ -484,7 +491,7 @@ impl Session {
         }
         let mut out = Vec::new();
         self.wanted_images.clear();
-        for (motion, frame) in wanted {
+        for (k, (motion, frame)) in wanted.into_iter().enumerate() {
             let Some(level) = self.stream.texture_level(&self.character, motion, frame) else { continue };
             if !self.wanted_images.insert((motion, frame)) {
                 continue;
@@ -494,7 +501,7 @@ impl Session {
                 continue;
             }
             s.pending = Some(level);
-            out.push(ImageRef { motion, frame, level });
+            out.push((ImageRef { motion, frame, level }, k < certain));
         }
         out
     }

@@ -336,10 +336,11 @@ impl WebPlayer {
         self.session.on_done(id as u64, if ok { Ok(first_byte_s) } else { Err(()) }, now_s);
     }
 
-    /// The texture images to decode now, as JSON `[[motion, frame, level], ...]`, soonest
-    /// first; each is taken as being decoded until `image_decoded` or `image_failed`.
+    /// The texture images to decode now, as JSON `[[motion, frame, level, certain], ...]`,
+    /// soonest first (certain: 1 for the frames ahead, 0 for what a click would show); each is taken as being decoded until `image_decoded` or `image_failed`.
     pub fn images_to_decode(&mut self, ahead: u32) -> String {
-        images_json(&self.session.images_to_decode(ahead))
+        let marked = self.session.images_to_decode_marked(ahead);
+        json(&marked.iter().map(|(i, certain)| (i.motion, i.frame, i.level, u8::from(*certain))).collect::<Vec<_>>())
     }
 
     /// The JPEG of a frame's texture at the level held (for createImageBitmap).

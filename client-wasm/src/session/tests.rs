@@ -217,3 +217,17 @@ fn an_image_decoded_unasked_never_replaces_a_better_one() {
     assert_eq!(s.step(1.04), Step::Drew(1));
     assert_eq!(s.current().expect("drawn").images.as_deref(), Some(&[next][..]));
 }
+
+#[test]
+fn images_to_decode_marks_the_frames_ahead_certain_and_lists_them_first() {
+    let mut s = session(Images::Decoded);
+    let mut link = VirtualLink::new(2e6, 0.05);
+    fill(&mut s, &mut link, 3.0);
+    let marked = s.images_to_decode_marked(12);
+    assert!(marked.first().is_some_and(|(_, certain)| *certain), "{marked:?}");
+    let first_alternative = marked.iter().position(|(_, c)| !c).unwrap_or(marked.len());
+    assert!(marked[first_alternative..].iter().all(|(_, c)| !c), "certain ones first: {marked:?}");
+    // The certain ones are the frames of the motion playing (the default one: nothing clicked).
+    let playing = s.report(3.0).current_motion;
+    assert!(marked[..first_alternative].iter().all(|(i, _)| i.motion == playing), "{marked:?}");
+}
