@@ -555,7 +555,13 @@ fn print_report(r: &inspect::Report) {
         kb(r.bytes.geometry),
         kb(r.bytes.total)
     );
-    for (level, b) in &r.bytes.textures {
+    // Ladder by ladder (the first codec's, then a fallback's "SIDE-CODEC"), largest first.
+    let mut levels: Vec<(&String, &u64)> = r.bytes.textures.iter().collect();
+    levels.sort_by_key(|(level, _)| {
+        let side: u32 = level.split('-').next().and_then(|s| s.parse().ok()).unwrap_or(0);
+        (level.contains('-'), std::cmp::Reverse(side))
+    });
+    for (level, b) in levels {
         println!("  textures {level:>5}: {:.1} KiB ({:.1} KiB per frame)", kb(*b), r.texture_bytes_per_frame[level] / 1024.0);
     }
     for (((size, psnr), bits), codec) in
