@@ -34,8 +34,8 @@ pub(crate) fn video_error(e: VideoError) -> BakeError {
 }
 
 /// Codes one level's frames of a chunk, returning the temporal units and the reconstruction.
-pub fn encode(frames: &[RgbImage], settings: EncodeSettings) -> Result<surfcast_video::EncodedChunk> {
-    let (w, h) = frames.first().map_or((0, 0), RgbImage::dimensions);
+pub fn encode(frames: &[&RgbImage], settings: EncodeSettings) -> Result<surfcast_video::EncodedChunk> {
+    let (w, h) = frames.first().map_or((0, 0), |f| f.dimensions());
     let raw: Vec<&[u8]> = frames.iter().map(|f| f.as_raw().as_slice()).collect();
     surfcast_video::encode_chunk(&raw, w, h, settings).map_err(video_error)
 }
@@ -82,14 +82,14 @@ fn search(samples: &[Vec<Vec<RgbImage>>], level: usize, target: f64, speed: u8, 
         let per: Vec<(f64, usize, usize)> = samples
             .par_iter()
             .map(|chunk| {
-                let frames = &chunk[level];
-                let coded = encode(frames, settings)?;
+                let frames: Vec<&RgbImage> = chunk[level].iter().collect();
+                let coded = encode(&frames, settings)?;
                 let worst = frames
                     .iter()
                     .zip(&coded.reconstruction)
                     .map(|(f, rec)| {
-                        let sse: f64 = f.as_raw().iter().zip(rec).map(|(&a, &b)| (f64::from(a) - f64::from(b)).powi(2)).sum();
-                        levels::psnr(sse, rec.len() as u64)
+                        let (sse, n) = levels::squared_error_raw(f.as_raw(), rec);
+                        levels::psnr(sse, n)
                     })
                     .fold(f64::INFINITY, f64::min);
                 Ok((worst, coded.bytes(), frames.len()))
@@ -124,12 +124,11 @@ fn search(samples: &[Vec<Vec<RgbImage>>], level: usize, target: f64, speed: u8, 
     Ok(choice(lo, at))
 }
 
-/// Decodes the images of a texture chunk (JPEG or AV1), the first `upto` of them (all when
-/// `None`), as RGB.
-pub fn decode_images(chunk: &TextureChunk<'_>, upto: Option<usize>) -> Result<Vec<RgbImage>> {
+/// Decodes every image of a texture chunk (JPEG or AV1) as RGB.
+pub fn decode_images(chunk: &TextureChunk<'_>) -> Result<Vec<RgbImage>> {
     match chunk.format {
-        ImageFormat::Jpeg => chunk.images.iter().take(upto.unwrap_or(usize::MAX)).map(|j| levels::decode_jpeg(j)).collect(),
-        ImageFormat::Av1 => surfcast_video::decode_chunk(&chunk.images, upto)
+        ImageFormat::Jpeg => chunk.images.iter().map(|j| levels::decode_jpeg(j)).collect(),
+        ImageFormat::Av1 => surfcast_video::decode_chunk(&chunk.images, None)
             .map_err(video_error)?
             .into_iter()
             .map(|(w, h, rgb)| RgbImage::from_raw(w, h, rgb).ok_or_else(|| BakeError::Invalid("AV1 picture size".into())))

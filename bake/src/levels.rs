@@ -53,8 +53,13 @@ pub fn decode_jpeg(bytes: &[u8]) -> Result<RgbImage> {
 
 /// Sum of squared differences over all channels, and the number of samples.
 pub fn squared_error(a: &RgbImage, b: &RgbImage) -> (f64, u64) {
-    let sse = a.as_raw().iter().zip(b.as_raw()).map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2)).sum();
-    (sse, a.as_raw().len() as u64)
+    squared_error_raw(a.as_raw(), b.as_raw())
+}
+
+/// [`squared_error`] of two packed 8-bit sample buffers of one length.
+pub fn squared_error_raw(a: &[u8], b: &[u8]) -> (f64, u64) {
+    let sse = a.iter().zip(b).map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2)).sum();
+    (sse, a.len() as u64)
 }
 
 /// The squared error of a level's image as it is displayed: scaled up to the source's size

@@ -138,13 +138,12 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     let (min, max) = capture.bounds();
     let quant = Quantizer::for_bounds(min, max, options.max_error_mm / 1000.0)?;
     let traversal = Traversal::new(&capture.topology);
-    let jobs: Vec<(usize, usize)> =
-        capture.motions.iter().enumerate().flat_map(|(m, mo)| (0..mo.frames.len().div_ceil(cf)).map(move |c| (m, c))).collect();
+    let jobs = chunk_ranges(capture, cf);
     let bar = Progress::new(options.progress, "geometry", jobs.len() as u64);
     let geometry_chunks: Vec<Vec<u8>> = jobs
         .par_iter()
-        .map(|&(m, c)| {
-            let frames = &capture.motions[m].frames[c * cf..((c + 1) * cf).min(capture.motions[m].frames.len())];
+        .map(|(m, range)| {
+            let frames = &capture.motions[*m].frames[range.clone()];
             let positions = capture.topology.positions as usize;
             let mut data = Vec::with_capacity(frames.len() * positions * 3);
             for f in frames {
@@ -179,7 +178,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     };
     let jpeg_psnr = displayed_quality(&images, &jpeg_sizes, &qualities)?;
     // Texture jobs: one per chunk of frames (a shared texture is one job of one image).
-    let texture_jobs: Vec<(usize, std::ops::Range<usize>)> = if per_frame { chunk_ranges(capture, cf) } else { vec![(0, 0..1)] };
+    let texture_jobs: Vec<(usize, std::ops::Range<usize>)> = if per_frame { jobs } else { vec![(0, 0..1)] };
     let image_of = |m: usize, f: usize| -> &Image {
         match &capture.textures {
             TextureSource::Shared(i) => i,
@@ -230,7 +229,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
             let mut displayed = Vec::new();
             for (l, choice) in av1_choices.iter().enumerate() {
                 let (w, h) = all_sizes[l];
-                let level: Vec<image::RgbImage> = per_image.iter().map(|lv| lv[l].clone()).collect();
+                let level: Vec<&image::RgbImage> = per_image.iter().map(|lv| &lv[l]).collect();
                 let c = av1::encode(&level, choice.settings)?;
                 if sample_jobs.contains(&j) {
                     let rec = av1::reconstruction(&c, w, h)?;
@@ -246,9 +245,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
                 let imgs: Vec<Vec<u8>> = per_image.iter().map(|lv| levels::encode_jpeg(&lv[l], q)).collect::<Result<_>>()?;
                 chunks.push(texture::encode(w as u16, h as u16, &imgs)?);
             }
-            for _ in frames.clone() {
-                bar.inc();
-            }
+            bar.inc_by(frames.len() as u64);
             Ok(TextureJob { chunks, colours, displayed })
         })
         .collect::<Result<_>>()?;
