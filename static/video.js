@@ -3,6 +3,11 @@
 // chunk) become ImageBitmaps, and every VideoFrame is closed as soon as it is copied (a decoded
 // 1024 frame holds 1.5 MB or more).
 
+/** Feeds a chunk's temporal units to `decoder`, the key frame first; timestamps are indices. */
+function feed(decoder, units) {
+  units.forEach((data, i) => decoder.decode(new EncodedVideoChunk({ type: i === 0 ? 'key' : 'delta', timestamp: i, data })));
+}
+
 /** Whether this browser decodes every one of `codecs` (AV1 codec strings) with WebCodecs. */
 export async function decodesAll(codecs) {
   if (!codecs.length || typeof VideoDecoder === 'undefined' || typeof EncodedVideoChunk === 'undefined') return false;
@@ -57,37 +62,28 @@ export class VideoChunks {
     if (this.jobs.size >= this.maxDecoders && certain) {
       let oldest = null;
       for (const [k, j] of this.jobs) if (!j.certain && (!oldest || j.started < this.jobs.get(oldest).started)) oldest = k;
-      if (oldest) this.abandon(oldest);
+      if (oldest) this.end(oldest, this.jobs.get(oldest), this.cancelled);
     }
     if (this.jobs.size >= this.maxDecoders) { this.cancelled(motion, frame); return; }
     this.start(key, motion, first, level, index, units, certain);
   }
 
-  /** Stops decoding a chunk; its wanted frames are asked for again. */
-  abandon(key) {
-    const job = this.jobs.get(key);
-    if (!job) return;
-    this.jobs.delete(key);
-    if (job.decoder && job.decoder.state !== 'closed') job.decoder.close();
-    for (const index of job.want) this.cancelled(job.motion, job.first + index);
-    job.want.clear();
-  }
-
   start(key, motion, first, level, from, units, certain) {
     const job = { motion, first, level, from, certain, want: new Set([from]), started: performance.now(), decoder: null };
     try {
-      job.decoder = new VideoDecoder({ output: (f) => this.output(job, f), error: () => this.error(key, job) });
+      job.decoder = new VideoDecoder({ output: (f) => this.output(job, f), error: () => this.end(key, job, this.failed) });
       job.decoder.configure({ codec: this.codecOf(level), optimizeForLatency: true });
-      units.forEach((data, i) => job.decoder.decode(new EncodedVideoChunk({ type: i === 0 ? 'key' : 'delta', timestamp: i, data })));
+      feed(job.decoder, units);
     } catch {
-      this.error(key, job);
+      this.end(key, job, this.failed);
       return;
     }
     this.jobs.set(key, job);
     job.decoder.flush().then(() => {
       this.decodeMs += performance.now() - job.started;
-      this.finish(key, job);
-    }, () => this.error(key, job));
+      // A wanted frame that never came out is asked for again.
+      this.end(key, job, this.cancelled);
+    }, () => this.end(key, job, this.failed));
   }
 
   output(job, frame) {
@@ -104,23 +100,18 @@ export class VideoChunks {
     job.want.delete(index);
   }
 
-  finish(key, job) {
-    if (this.jobs.get(key) === job) this.jobs.delete(key);
-    if (job.decoder.state !== 'closed') job.decoder.close();
-    // A wanted frame that never came out is asked for again.
-    for (const index of job.want) this.cancelled(job.motion, job.first + index);
-    job.want.clear();
-  }
-
-  error(key, job) {
+  /** Ends a chunk's decoding (done, given up or failed): `tell` (cancelled or failed) hears of
+   * each wanted frame that did not come out. Closing a decoder rejects its flush, which ends
+   * the job again with nothing left to tell. */
+  end(key, job, tell) {
     if (this.jobs.get(key) === job) this.jobs.delete(key);
     if (job.decoder && job.decoder.state !== 'closed') job.decoder.close();
-    for (const index of job.want) this.failed(job.motion, job.first + index);
+    for (const index of job.want) tell(job.motion, job.first + index);
     job.want.clear();
   }
 
   clear() {
-    for (const [key, job] of [...this.jobs]) this.finish(key, job);
+    for (const [key, job] of [...this.jobs]) this.end(key, job, this.cancelled);
   }
 }
 
@@ -134,7 +125,7 @@ export async function measureDecodeRate(codec, units, ms = 1000) {
   decoder.configure({ codec, optimizeForLatency: true });
   const t0 = performance.now();
   while (performance.now() - t0 < ms) {
-    units.forEach((data, i) => decoder.decode(new EncodedVideoChunk({ type: i === 0 ? 'key' : 'delta', timestamp: i, data })));
+    feed(decoder, units);
     await decoder.flush();
   }
   const rate = frames / ((performance.now() - t0) / 1000);
