@@ -99,8 +99,8 @@ struct PlayArgs {
     duration: f64,
     /// Texture ladder: av1 (a browser with WebCodecs AV1; the JPEG fallback where the character
     /// has no AV1 levels) or jpeg (a browser without AV1 decoding).
-    #[arg(long, default_value = "av1", value_parser = ["av1", "jpeg"])]
-    textures: String,
+    #[arg(long, default_value = "av1", value_parser = parse_codec)]
+    textures: TextureCodec,
     /// stream: along the likely paths, first frame as soon as it is in; download-all: everything first (the paper's client).
     #[arg(long, default_value = "stream", value_parser = ["stream", "download-all"])]
     policy: String,
@@ -116,6 +116,14 @@ struct PlayArgs {
 }
 
 /// "8mbit" -> bytes per second.
+/// `--texture-codec` and `--textures`: a codec by its name.
+fn parse_codec(s: &str) -> Result<TextureCodec, String> {
+    TextureCodec::from_name(s).ok_or_else(|| {
+        let names: Vec<&str> = TextureCodec::ALL.iter().map(|c| c.name()).collect();
+        format!("{s}: expected one of {}", names.join(", "))
+    })
+}
+
 fn parse_noise(s: &str) -> Result<f32, String> {
     match s.parse::<f32>() {
         Ok(v) if (0.0..=64.0).contains(&v) => Ok(v),
@@ -287,8 +295,8 @@ struct BakeArgs {
     texture_psnr_db: f32,
     /// How per-frame textures are coded: av1 (each chunk one AV1 group of pictures, decoded by
     /// the browser's WebCodecs, plus the JPEG --fallback-levels) or jpeg (one JPEG per frame).
-    #[arg(long, default_value = "av1")]
-    texture_codec: TextureCodecArg,
+    #[arg(long, default_value = "av1", value_parser = parse_codec)]
+    texture_codec: TextureCodec,
     /// Longest side of each JPEG level an AV1 bake adds for browsers without AV1 decoding.
     #[arg(long, value_delimiter = ',', default_value = "256")]
     fallback_levels: Vec<u32>,
@@ -457,10 +465,7 @@ fn run(cli: Cli) -> Result<()> {
                 texture_levels: a.texture_levels,
                 jpeg_quality: a.jpeg_quality,
                 texture_psnr_db: a.texture_psnr_db,
-                texture_codec: match a.texture_codec {
-                    TextureCodecArg::Av1 => TextureCodec::Av1,
-                    TextureCodecArg::Jpeg => TextureCodec::Jpeg,
-                },
+                texture_codec: a.texture_codec,
                 fallback_levels: a.fallback_levels,
                 av1_speed: a.av1_speed,
                 graph,
@@ -647,7 +652,8 @@ fn play(a: PlayArgs) -> Result<()> {
         stream: surfcast_client::stream::StreamConfig {
             policy,
             memory_budget: a.memory_budget,
-            texture_codecs: if a.textures == "jpeg" { vec![TextureCodec::Jpeg] } else { vec![TextureCodec::Av1, TextureCodec::Jpeg] },
+            // A player that decodes AV1 falls back to JPEG where a character has no AV1 levels.
+            texture_codecs: if a.textures == TextureCodec::Av1 { vec![TextureCodec::Av1, TextureCodec::Jpeg] } else { vec![a.textures] },
             ..Default::default()
         },
     };
@@ -662,6 +668,23 @@ fn play(a: PlayArgs) -> Result<()> {
         print!("{}", report.summary());
     }
     Ok(())
+}
+
+/// The AV1 settings per level, as bake's JSON report gives them.
+fn av1_json(choices: &[surfcast_bake::av1::Av1Choice]) -> serde_json::Value {
+    choices
+        .iter()
+        .map(|c| {
+            serde_json::json!({
+                "quantizer": c.settings.quantizer,
+                "chroma": c.settings.chroma.name(),
+                "speed": c.settings.speed,
+                "psnr_db": c.psnr_db,
+                "bytes_per_frame": c.bytes_per_frame,
+                "meets_target": c.meets_target,
+            })
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -689,28 +712,4 @@ mod tests {
         assert_eq!(parse_fraction("1"), Ok(1.0));
         assert!(parse_fraction("0").is_err() && parse_fraction("1.5").is_err() && parse_fraction("half").is_err());
     }
-}
-
-/// `--texture-codec`.
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-enum TextureCodecArg {
-    Av1,
-    Jpeg,
-}
-
-/// The AV1 settings per level, as bake's JSON report gives them.
-fn av1_json(choices: &[surfcast_bake::av1::Av1Choice]) -> serde_json::Value {
-    choices
-        .iter()
-        .map(|c| {
-            serde_json::json!({
-                "quantizer": c.settings.quantizer,
-                "chroma": c.settings.chroma.name(),
-                "speed": c.settings.speed,
-                "psnr_db": c.psnr_db,
-                "bytes_per_frame": c.bytes_per_frame,
-                "meets_target": c.meets_target,
-            })
-        })
-        .collect()
 }

@@ -509,15 +509,8 @@ impl Session {
     /// The encoded image (JPEG) of a frame's texture at the level held, for the platform to
     /// decode.
     pub fn encoded_image(&self, motion: u16, frame: u32) -> Option<(u8, &[u8])> {
-        let (_, level, bytes) = self.stream.texture_chunk(&self.character, motion, frame)?;
-        let m = &self.character.manifest;
-        let r = if m.textures.per_frame {
-            m.motions.get(usize::from(motion))?.textures.get(usize::from(level))?.get(self.character.chunk_of(frame) as usize)?
-        } else {
-            m.textures.shared.get(usize::from(level))?
-        };
-        let images = self.character.texture_images(r, usize::from(level), bytes).ok()?;
-        let i = if m.textures.per_frame { self.character.frame_in_chunk(frame) as usize } else { 0 };
+        let (level, first, images) = self.encoded_chunk(motion, frame)?;
+        let i = (frame - first) as usize;
         images.get(i.min(images.len().saturating_sub(1))).map(|j| (level, *j))
     }
 
@@ -555,16 +548,11 @@ impl Session {
     /// Every temporal unit (or image) of the texture chunk holding a frame, at the level held,
     /// with the chunk's first frame: a video decoder starts at the chunk's key frame.
     pub fn encoded_chunk(&self, motion: u16, frame: u32) -> Option<(u8, u32, Vec<&[u8]>)> {
-        let (_, level, bytes) = self.stream.texture_chunk(&self.character, motion, frame)?;
-        let m = &self.character.manifest;
-        let chunk = self.character.chunk_of(frame);
-        let r = if m.textures.per_frame {
-            m.motions.get(usize::from(motion))?.textures.get(usize::from(level))?.get(chunk as usize)?
-        } else {
-            m.textures.shared.get(usize::from(level))?
-        };
+        let (key, level, bytes) = self.stream.texture_chunk(&self.character, motion, frame)?;
+        let r = Stream::chunk_ref(&self.character, key, level)?;
         let images = self.character.texture_images(r, usize::from(level), bytes).ok()?;
-        let first = if m.textures.per_frame { self.character.chunk_start(chunk) } else { frame };
+        // A shared texture is one image, whichever frame asks.
+        let first = if self.character.manifest.textures.per_frame { self.character.chunk_start(key.chunk) } else { frame };
         Some((level, first, images))
     }
 

@@ -247,14 +247,7 @@ impl WebPlayer {
         texture_codecs: &str,
         now_s: f64,
     ) -> Result<WebPlayer, JsValue> {
-        let texture_codecs: Vec<TextureCodec> = texture_codecs
-            .split(',')
-            .filter_map(|c| match c.trim() {
-                "av1" => Some(TextureCodec::Av1),
-                "jpeg" => Some(TextureCodec::Jpeg),
-                _ => None,
-            })
-            .collect();
+        let texture_codecs: Vec<TextureCodec> = texture_codecs.split(',').filter_map(|c| TextureCodec::from_name(c.trim())).collect();
         // A browser decodes a chunk's JPEGs after it arrives (createImageBitmap, a few ms each at
         // 1024): a chunk is due that much before its first frame.
         let lead = StreamConfig { decode_lead_s: WEB_DECODE_LEAD_S, texture_codecs, ..StreamConfig::default() };
@@ -362,7 +355,7 @@ impl WebPlayer {
 
     /// The texture level held for a frame (-1: none).
     pub fn texture_level(&self, motion: u16, frame: u32) -> i32 {
-        self.session.encoded_chunk(motion, frame).map_or(-1, |(level, _, _)| i32::from(level))
+        self.session.stream().texture_level(self.session.character(), motion, frame).map_or(-1, i32::from)
     }
 
     /// The page decoded an image; false: the session keeps a better one (close this one).

@@ -93,18 +93,18 @@ pub enum TextureCodec {
 }
 
 impl TextureCodec {
+    pub const ALL: [TextureCodec; 2] = [TextureCodec::Jpeg, TextureCodec::Av1];
+
     pub fn name(self) -> &'static str {
         match self {
             TextureCodec::Jpeg => "jpeg",
             TextureCodec::Av1 => "av1",
         }
     }
-}
 
-impl TextureInfo {
-    /// The levels coded with `codec`, largest first, as indices into `levels`.
-    pub fn ladder(&self, codec: TextureCodec) -> Vec<usize> {
-        self.levels.iter().enumerate().filter(|(_, l)| l.codec == codec).map(|(i, _)| i).collect()
+    /// The codec [`TextureCodec::name`] names.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.name() == name)
     }
 }
 

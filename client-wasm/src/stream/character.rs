@@ -76,11 +76,8 @@ impl Character {
         let codec = codecs.iter().copied().find(|&c| t.levels.iter().any(|l| l.codec == c))?;
         let keep: Vec<bool> = t.levels.iter().map(|l| l.codec == codec).collect();
         fn filter<T>(v: &mut Vec<T>, keep: &[bool]) {
-            let mut i = 0;
-            v.retain(|_| {
-                i += 1;
-                keep.get(i - 1).copied().unwrap_or(false)
-            });
+            let mut keep = keep.iter();
+            v.retain(|_| keep.next().copied().unwrap_or(false));
         }
         let t = &mut self.manifest.textures;
         filter(&mut t.levels, &keep);

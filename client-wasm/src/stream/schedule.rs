@@ -412,7 +412,8 @@ impl Stream {
         all_chunks(c).iter().all(|k| self.store.get(k).is_some_and(|s| s.level == 0))
     }
 
-    fn chunk_ref(c: &Character, key: ChunkKey, level: u8) -> Option<&ChunkRef> {
+    /// Where a chunk lies at a level (the manifest's reference), if the manifest has it.
+    pub fn chunk_ref(c: &Character, key: ChunkKey, level: u8) -> Option<&ChunkRef> {
         let t = &c.manifest.textures;
         match key.part {
             Part::Geometry => c.manifest.motions.get(usize::from(key.motion))?.geometry.get(key.chunk as usize),
