@@ -222,9 +222,40 @@ struct ServeArgs {
     /// Most connections served at once (more wait to be accepted).
     #[arg(long, env = "SURFCAST_MAX_CONNECTIONS", default_value_t = 1024)]
     max_connections: usize,
+    /// Most connections from one client address (more are closed at once).
+    #[arg(long, default_value_t = 256)]
+    max_connections_per_address: usize,
+    /// Seconds a response may make no progress before its client is dropped.
+    #[arg(long, default_value_t = 30)]
+    write_timeout: u64,
+    /// Seconds requests in flight may take after SIGTERM or Ctrl-C before their connections
+    /// are dropped.
+    #[arg(long, default_value_t = 10)]
+    shutdown_timeout: u64,
+    /// Serve HTTPS (HTTP/2 and HTTP/1.1) with this certificate chain (PEM, leaf first); needs
+    /// --tls-key.
+    #[arg(long, env = "SURFCAST_TLS_CERT", requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// The private key of --tls-cert (PEM: PKCS #8, PKCS #1 or SEC1).
+    #[arg(long, env = "SURFCAST_TLS_KEY", requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
+    /// Address of the operators' `GET /metrics` (plain HTTP, no CORS), or `off`.
+    #[arg(long, env = "SURFCAST_METRICS_ADDR", default_value = "127.0.0.1:9464", value_parser = parse_metrics_addr)]
+    metrics_addr: MetricsAddr,
     /// Threads serving connections, each with its own event loop; default one per core.
     #[arg(long, env = "SURFCAST_THREADS")]
     threads: Option<usize>,
+}
+
+/// `--metrics-addr`: an address, or `off`.
+#[derive(Debug, Clone, Copy)]
+struct MetricsAddr(Option<std::net::SocketAddr>);
+
+fn parse_metrics_addr(s: &str) -> Result<MetricsAddr, String> {
+    if s.eq_ignore_ascii_case("off") {
+        return Ok(MetricsAddr(None));
+    }
+    s.parse().map(|a| MetricsAddr(Some(a))).map_err(|e| format!("{e} (an address such as 127.0.0.1:9464, or off)"))
 }
 
 #[derive(clap::Args)]
@@ -375,8 +406,16 @@ fn run(cli: Cli) -> Result<()> {
             config.limits = surfcast_server::ServerLimits {
                 header_timeout: std::time::Duration::from_secs(a.header_timeout.max(1)),
                 request_timeout: std::time::Duration::from_secs(a.request_timeout.max(1)),
+                write_timeout: std::time::Duration::from_secs(a.write_timeout.max(1)),
                 max_header_bytes: a.max_header_bytes.max(8192),
                 max_connections: a.max_connections.max(1),
+                max_connections_per_address: a.max_connections_per_address.max(1),
+                shutdown_timeout: std::time::Duration::from_secs(a.shutdown_timeout),
+                ..surfcast_server::ServerLimits::default()
+            };
+            let tls = match (&a.tls_cert, &a.tls_key) {
+                (Some(cert), Some(key)) => Some(surfcast_server::tls::server_config(cert, key)?),
+                _ => None,
             };
             let (entries, skipped) = surfcast_server::scan(&a.root).with_context(|| format!("reading {}", a.root.display()))?;
             for s in &skipped {
@@ -390,9 +429,18 @@ fn run(cli: Cli) -> Result<()> {
                 .with_writer(std::io::stderr)
                 .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
                 .init();
-            eprintln!("serving {} ({} characters) on http://{} (Ctrl-C stops)", a.root.display(), entries.len(), a.addr);
-            let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-            surfcast_server::run(a.addr, config, threads).with_context(|| format!("serving on {}", a.addr))?;
+            let scheme = if tls.is_some() { "https" } else { "http" };
+            eprintln!("serving {} ({} characters) on {scheme}://{} (Ctrl-C stops)", a.root.display(), entries.len(), a.addr);
+            if let Some(m) = a.metrics_addr.0 {
+                eprintln!("metrics on http://{m}/metrics");
+            }
+            let listen = surfcast_server::Listen {
+                addr: a.addr,
+                metrics_addr: a.metrics_addr.0,
+                tls,
+                threads: a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+            };
+            surfcast_server::run(listen, config).with_context(|| format!("serving on {}", a.addr))?;
             eprintln!("stopped");
         }
         Command::Play(a) => play(a)?,

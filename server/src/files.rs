@@ -14,11 +14,9 @@ use bytes::Bytes;
 use http_body::{Frame, SizeHint};
 
 use crate::path::{Opened, Root};
+use std::future::Future as _;
 
 use crate::range::{self, Ranges};
-
-/// Largest multipart/byteranges body assembled in memory; over it the whole file is sent.
-const MAX_MULTIPART_BYTES: u64 = 64 << 20;
 
 /// A strong entity tag (section 8.8.3) from the file's identity: size, modification time and
 /// inode change whenever bake replaces a file, and content-hashed files never change in place.
@@ -115,7 +113,8 @@ pub fn accepts(req: &HeaderMap, coding: &str) -> bool {
 
 /// The representation to send: a precompressed sibling (`file.br`, `file.gz`) the client
 /// accepts, or the file itself. A range request always gets the identity representation, so a
-/// range never addresses compressed bytes (section 14).
+/// range never addresses compressed bytes (section 14). Opens files: call it off the runtime's
+/// workers (see [`open`]).
 fn representation(opened: Opened, req: &HeaderMap, root: &Root) -> (Opened, Option<&'static str>) {
     if compressible(&opened.path) && !req.contains_key(header::RANGE) {
         for (coding, ext) in [("br", "br"), ("gzip", "gz")] {
@@ -133,11 +132,32 @@ fn representation(opened: Opened, req: &HeaderMap, root: &Root) -> (Opened, Opti
     (opened, None)
 }
 
-/// GET or HEAD of an opened file (its precompressed siblings are opened beneath `root` too).
-pub async fn serve(opened: Opened, root: &Root, method: &Method, req: &HeaderMap, policy: &CachePolicy) -> Response<Body> {
-    let path = opened.path.clone();
-    let path = path.as_path();
-    let (opened, coding) = representation(opened, req, root);
+/// The file a request path names and the representation to send, opened on the blocking pool:
+/// a slow disk or network filesystem never holds up the event loop (and a FIFO, which could
+/// block for ever, is refused by [`crate::path`] without blocking). `(path asked for, opened
+/// representation, content coding)`.
+pub async fn open(root: Arc<Root>, url_path: String, req: HeaderMap) -> Option<(std::path::PathBuf, Opened, Option<&'static str>)> {
+    tokio::task::spawn_blocking(move || {
+        let opened = crate::path::open(&root, &url_path)?;
+        let path = opened.path.clone();
+        let (opened, coding) = representation(opened, &req, &root);
+        Some((path, opened, coding))
+    })
+    .await
+    .ok()
+    .flatten()
+}
+
+/// GET or HEAD of a file opened by [`open`]: validators, ranges and the body, which is read
+/// from the file as it is sent (never assembled in memory) and not at all for HEAD.
+pub fn serve(
+    path: &Path,
+    opened: Opened,
+    coding: Option<&'static str>,
+    method: &Method,
+    req: &HeaderMap,
+    policy: &CachePolicy,
+) -> Response<Body> {
     let meta = &opened.meta;
     let len = meta.len();
     let tag = etag(meta);
@@ -164,7 +184,8 @@ pub async fn serve(opened: Opened, root: &Root, method: &Method, req: &HeaderMap
         fixed(&mut headers, header::CONTENT_ENCODING, c);
     }
 
-    // Section 13.2.2: If-None-Match, else If-Modified-Since.
+    // Section 13.2.2: If-None-Match, else If-Modified-Since. A 304 carries the validators but
+    // no Content-Length (section 8.6: it would be taken for the representation's length).
     if let Some(inm) = header_str(req, header::IF_NONE_MATCH) {
         if weak_match(inm, &tag) {
             return with(StatusCode::NOT_MODIFIED, headers, Body::empty());
@@ -185,61 +206,43 @@ pub async fn serve(opened: Opened, root: &Root, method: &Method, req: &HeaderMap
     });
     let ranges = range_header.map_or(Ranges::Full, |h| range::resolve(h, len));
     let head = method == Method::HEAD;
-    match ranges {
+    let file = Arc::new(opened.file);
+    let (status, parts) = match ranges {
         Ranges::Unsatisfiable => {
             set(&mut headers, header::CONTENT_RANGE, format!("bytes */{len}"));
-            with(StatusCode::RANGE_NOT_SATISFIABLE, headers, Body::empty())
+            return with(StatusCode::RANGE_NOT_SATISFIABLE, headers, Body::empty());
         }
         Ranges::Partial(r) if r.len() == 1 => {
             let r = r[0].clone();
             fixed(&mut headers, header::CONTENT_TYPE, content_type(path));
             set(&mut headers, header::CONTENT_RANGE, format!("bytes {}-{}/{len}", r.start, r.end - 1));
-            set(&mut headers, header::CONTENT_LENGTH, (r.end - r.start).to_string());
-            if head {
-                return with(StatusCode::PARTIAL_CONTENT, headers, Body::empty());
-            }
-            file_response(StatusCode::PARTIAL_CONTENT, headers, opened.file, r.start, r.end - r.start)
+            (StatusCode::PARTIAL_CONTENT, vec![Part::File { start: r.start, len: r.end - r.start }])
         }
-        Ranges::Partial(r) if r.iter().map(|x| x.end - x.start).sum::<u64>() <= MAX_MULTIPART_BYTES => {
-            // Section 14.6: multipart/byteranges.
-            // The entity tag never occurs inside the file's bytes' part headers, and is stable.
+        Ranges::Partial(r) => {
+            // Section 14.6: multipart/byteranges, each part's header then its bytes. The
+            // boundary comes from the entity tag, which is stable and is not the file's bytes.
             let boundary = format!("surfcast-{}", tag.trim_matches('"'));
             let ctype = content_type(path);
-            let parts: Vec<(String, std::ops::Range<u64>)> = r
-                .iter()
-                .map(|x| {
-                    (
-                        format!("--{boundary}\r\nContent-Type: {ctype}\r\nContent-Range: bytes {}-{}/{len}\r\n\r\n", x.start, x.end - 1),
-                        x.clone(),
-                    )
-                })
-                .collect();
-            let file = opened.file;
-            let assembled = tokio::task::spawn_blocking(move || -> std::io::Result<Vec<u8>> {
-                let mut body = Vec::new();
-                for (head, x) in parts {
-                    body.extend_from_slice(head.as_bytes());
-                    body.extend_from_slice(&read_range(&file, x.start, x.end - x.start)?);
-                    body.extend_from_slice(b"\r\n");
-                }
-                Ok(body)
-            })
-            .await;
-            let Ok(Ok(mut body)) = assembled else { return plain(StatusCode::INTERNAL_SERVER_ERROR, "read error\n") };
-            body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
-            set(&mut headers, header::CONTENT_TYPE, format!("multipart/byteranges; boundary={boundary}"));
-            set(&mut headers, header::CONTENT_LENGTH, body.len().to_string());
-            with(StatusCode::PARTIAL_CONTENT, headers, if head { Body::empty() } else { Body::from(body) })
-        }
-        _ => {
-            fixed(&mut headers, header::CONTENT_TYPE, content_type(path));
-            set(&mut headers, header::CONTENT_LENGTH, len.to_string());
-            if head {
-                return with(StatusCode::OK, headers, Body::empty());
+            let mut parts = Vec::with_capacity(r.len() * 2 + 1);
+            for (i, x) in r.iter().enumerate() {
+                let lead = if i == 0 { "" } else { "\r\n" };
+                let head =
+                    format!("{lead}--{boundary}\r\nContent-Type: {ctype}\r\nContent-Range: bytes {}-{}/{len}\r\n\r\n", x.start, x.end - 1);
+                parts.push(Part::Bytes(Bytes::from(head)));
+                parts.push(Part::File { start: x.start, len: x.end - x.start });
             }
-            file_response(StatusCode::OK, headers, opened.file, 0, len)
+            parts.push(Part::Bytes(Bytes::from(format!("\r\n--{boundary}--\r\n"))));
+            set(&mut headers, header::CONTENT_TYPE, format!("multipart/byteranges; boundary={boundary}"));
+            (StatusCode::PARTIAL_CONTENT, parts)
         }
-    }
+        Ranges::Full => {
+            fixed(&mut headers, header::CONTENT_TYPE, content_type(path));
+            (StatusCode::OK, vec![Part::File { start: 0, len }])
+        }
+    };
+    let body = FileBody::new(file, parts);
+    set(&mut headers, header::CONTENT_LENGTH, body.left.to_string());
+    with(status, headers, if head { Body::empty() } else { Body::new(body) })
 }
 
 fn with(status: StatusCode, headers: HeaderMap, body: Body) -> Response<Body> {
@@ -249,17 +252,18 @@ fn with(status: StatusCode, headers: HeaderMap, body: Body) -> Response<Body> {
     r
 }
 
-/// A byte range of an open file, carried by a file response. The connection sends it with
-/// sendfile(2), straight from the page cache to the socket, as nginx does; anything else that
-/// consumes the response (the router tests, a middleware) reads it as an ordinary body.
-#[derive(Debug, Clone)]
-pub struct FileRegion {
-    pub file: Arc<std::fs::File>,
-    pub start: u64,
-    pub len: u64,
+/// Bytes read from a file per step of a body (and at most this much is held per response).
+const READ_STEP: u64 = 128 << 10;
+
+/// A piece of a response body: bytes made here, or a range of the file.
+#[derive(Debug)]
+enum Part {
+    Bytes(Bytes),
+    File { start: u64, len: u64 },
 }
 
-/// `count` bytes of `file` from `start` (positional read: the handle may be shared).
+/// `count` bytes of `file` from `start` (positional read: the handle may be shared). A file
+/// that shrank under us fails: its length was promised already.
 fn read_range(file: &std::fs::File, start: u64, count: u64) -> std::io::Result<Vec<u8>> {
     use std::os::unix::fs::FileExt;
     let mut buf = vec![0u8; count as usize];
@@ -267,43 +271,75 @@ fn read_range(file: &std::fs::File, start: u64, count: u64) -> std::io::Result<V
     Ok(buf)
 }
 
-/// The body of a [`FileRegion`] read 64 KiB at a time. Reads happen where the body is polled:
-/// from the page cache they take microseconds, less than a trip to a thread pool.
+/// A response body of parts, the file's read [`READ_STEP`] at a time on the blocking pool as
+/// the connection asks for them: the event loop never waits on the disk, and a client that
+/// reads slowly holds one step in memory, not the response.
 struct FileBody {
-    region: FileRegion,
-    sent: u64,
+    file: Arc<std::fs::File>,
+    parts: std::collections::VecDeque<Part>,
+    reading: Option<tokio::task::JoinHandle<std::io::Result<Vec<u8>>>>,
+    /// Bytes still to send.
+    left: u64,
+}
+
+impl FileBody {
+    fn new(file: Arc<std::fs::File>, parts: Vec<Part>) -> Self {
+        let left = parts
+            .iter()
+            .map(|p| match p {
+                Part::Bytes(b) => b.len() as u64,
+                Part::File { len, .. } => *len,
+            })
+            .sum();
+        Self { file, parts: parts.into(), reading: None, left }
+    }
 }
 
 impl http_body::Body for FileBody {
     type Data = Bytes;
     type Error = std::io::Error;
 
-    fn poll_frame(self: Pin<&mut Self>, _cx: &mut Context<'_>) -> Poll<Option<Result<Frame<Bytes>, std::io::Error>>> {
+    fn poll_frame(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Option<Result<Frame<Bytes>, std::io::Error>>> {
         let this = self.get_mut();
-        let left = this.region.len - this.sent;
-        if left == 0 {
-            return Poll::Ready(None);
+        loop {
+            if let Some(reading) = &mut this.reading {
+                let read = std::task::ready!(Pin::new(reading).poll(cx));
+                this.reading = None;
+                let buf = read.map_err(std::io::Error::other).and_then(|r| r);
+                return Poll::Ready(Some(buf.map(|buf| {
+                    this.left -= buf.len() as u64;
+                    Frame::data(Bytes::from(buf))
+                })));
+            }
+            match this.parts.front_mut() {
+                None => return Poll::Ready(None),
+                Some(Part::Bytes(_)) => {
+                    let Some(Part::Bytes(b)) = this.parts.pop_front() else { unreachable!("matched above") };
+                    this.left -= b.len() as u64;
+                    return Poll::Ready(Some(Ok(Frame::data(b))));
+                }
+                Some(Part::File { start, len }) => {
+                    let (at, n) = (*start, (*len).min(READ_STEP));
+                    *start += n;
+                    *len -= n;
+                    if *len == 0 {
+                        this.parts.pop_front();
+                    }
+                    if n == 0 {
+                        continue;
+                    }
+                    let file = this.file.clone();
+                    this.reading = Some(tokio::task::spawn_blocking(move || read_range(&file, at, n)));
+                }
+            }
         }
-        let n = left.min(64 << 10);
-        Poll::Ready(Some(read_range(&this.region.file, this.region.start + this.sent, n).map(|buf| {
-            this.sent += n;
-            Frame::data(Bytes::from(buf))
-        })))
     }
 
     fn is_end_stream(&self) -> bool {
-        self.sent == self.region.len
+        self.left == 0 && self.reading.is_none()
     }
 
     fn size_hint(&self) -> SizeHint {
-        SizeHint::with_exact(self.region.len - self.sent)
+        SizeHint::with_exact(self.left)
     }
-}
-
-/// A response whose body is `count` bytes of `file` from `start`, marked with its region.
-fn file_response(status: StatusCode, headers: HeaderMap, file: std::fs::File, start: u64, count: u64) -> Response<Body> {
-    let region = FileRegion { file: Arc::new(file), start, len: count };
-    let mut r = with(status, headers, Body::new(FileBody { region: region.clone(), sent: 0 }));
-    r.extensions_mut().insert(region);
-    r
 }

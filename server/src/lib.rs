@@ -1,31 +1,43 @@
-//! surfcast server: hosts baked characters and the player over HTTP. `app(state)` is the whole
-//! service as an axum `Router` (tested without a socket); `run` binds it and shuts down
-//! gracefully.
+//! surfcast server: hosts baked characters and the player over HTTP/1.1 and HTTP/2, in the
+//! clear or over TLS. [`Site`] is the service as axum `Router`s (tested without a socket);
+//! [`serve`] and [`run`] put it on sockets and shut down gracefully.
 //!
-//! - [`catalog`]: the characters under `SITE/characters/`, as `GET /api/characters` lists them.
-//! - [`path`]: request path to file, never outside the root.
+//! - [`catalog`]: the characters under `SITE/characters/`, as `GET /api/characters` lists them,
+//!   cached until the folder changes.
+//! - [`path`]: request path to file, never outside the root, never anything but a regular file.
 //! - [`range`]: the Range header (RFC 9110 section 14).
-//! - [`files`]: validators, ranges, HEAD, content types and cache lifetimes for one file.
-//! - [`metrics`]: the access log and `GET /metrics`.
-//! - `conn`: one HTTP/1.1 connection; file bodies go out with sendfile(2).
+//! - [`files`]: validators, ranges, HEAD, content types and cache lifetimes for one file; bodies
+//!   read from the file on the blocking pool as they are sent.
+//! - [`metrics`]: the access log and `GET /metrics` (on its own listener).
+//! - [`listen`]: connections: the caps, TLS, hyper's HTTP/1.1 and HTTP/2, progress timeouts and
+//!   graceful shutdown.
+//! - [`tls`]: the certificate and key, and the protocols offered by ALPN.
+//!
+//! hyper parses and frames both protocols (Content-Length digits only, one framing per
+//! message); tower-http answers CORS and the request deadline. Files are served by our own
+//! [`files`], not tower-http's `ServeDir`: it answers several ranges with the whole file and
+//! does not take `If-Range`, and the player asks for both.
 
 pub mod catalog;
-mod conn;
 pub mod files;
+pub mod listen;
 pub mod metrics;
 pub mod path;
 pub mod range;
+pub mod tls;
 
-use std::net::SocketAddr;
+pub use listen::{Listen, run, serve, serve_listener};
+
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use axum::Router;
 use axum::body::Body;
 use axum::extract::{Request, State};
-use axum::http::{HeaderValue, Method, Response, StatusCode, header};
+use axum::http::{HeaderValue, Method, Response, StatusCode, Version, header};
 use axum::middleware::{self, Next};
 use axum::routing::get;
+use http_body_util::BodyExt as _;
 
 pub use catalog::{CatalogEntry, CatalogError, scan};
 pub use files::CachePolicy;
@@ -50,14 +62,25 @@ pub struct Config {
 /// Connection limits: a slow or greedy client is dropped, the others are served meanwhile.
 #[derive(Debug, Clone)]
 pub struct ServerLimits {
-    /// Longest wait for a request's header, from the first byte (slowloris).
+    /// Longest wait for a request's head (HTTP/1.1), and for a TLS handshake: from the moment
+    /// the server starts waiting for it, so an idle keep-alive connection closes after it too.
     pub header_timeout: std::time::Duration,
-    /// Longest time from a request's header to its response's header.
+    /// Longest time from a request's head to its response's head (503 after it).
     pub request_timeout: std::time::Duration,
-    /// Largest request header, in bytes (at least 8192).
+    /// Longest time a response may make no progress: a client that stops reading is dropped.
+    pub write_timeout: std::time::Duration,
+    /// Largest request head, in bytes (at least 8192): HTTP/1.1's read buffer and HTTP/2's
+    /// header list.
     pub max_header_bytes: usize,
-    /// Most connections served at once; more wait to be accepted.
+    /// Most connections served at once; more wait in the listen queue.
     pub max_connections: usize,
+    /// Most connections from one client address; more are closed at once.
+    pub max_connections_per_address: usize,
+    /// Most requests in flight on one HTTP/2 connection.
+    pub max_concurrent_streams: u32,
+    /// After a shutdown begins, how long requests in flight may take before their connections
+    /// are dropped.
+    pub shutdown_timeout: std::time::Duration,
 }
 
 impl Default for ServerLimits {
@@ -65,8 +88,12 @@ impl Default for ServerLimits {
         Self {
             header_timeout: std::time::Duration::from_secs(10),
             request_timeout: std::time::Duration::from_secs(30),
+            write_timeout: std::time::Duration::from_secs(30),
             max_header_bytes: 16 << 10,
             max_connections: 1024,
+            max_connections_per_address: 256,
+            max_concurrent_streams: 128,
+            shutdown_timeout: std::time::Duration::from_secs(10),
         }
     }
 }
@@ -82,19 +109,25 @@ impl Config {
     }
 }
 
-/// Shared by every request: the configuration and the counters.
+/// Largest request body read (and thrown away): requests here are GET, HEAD and OPTIONS, and a
+/// GET with a small body is odd, not an attack.
+const MAX_REQUEST_BODY: usize = 64 << 10;
+
+/// Shared by every request: the configuration, the counters and the catalog.
 #[derive(Debug)]
 struct Shared {
     config: Config,
     metrics: metrics::Metrics,
     /// The root, opened once.
-    site: path::Root,
+    site: Arc<path::Root>,
+    catalog: Arc<catalog::Cache>,
 }
 
 impl Shared {
     fn new(config: Config) -> Self {
-        let root = path::Root::new(&config.root);
-        Self { config, metrics: metrics::Metrics::default(), site: root }
+        let root = Arc::new(path::Root::new(&config.root));
+        let catalog = Arc::new(catalog::Cache::new(&config.root));
+        Self { config, metrics: metrics::Metrics::default(), site: root, catalog }
     }
 }
 
@@ -107,18 +140,72 @@ impl std::ops::Deref for Shared {
 
 type AppState = Arc<Shared>;
 
-/// The service: the catalog, the metrics, then every file under the root.
-pub fn app(config: Config) -> Router {
-    router(Arc::new(Shared::new(config)))
+/// One site: its configuration, counters and catalog, and the two services over them.
+#[derive(Debug, Clone)]
+pub struct Site {
+    state: AppState,
 }
 
-fn router(state: AppState) -> Router {
-    Router::new()
-        .route("/api/characters", get(characters))
-        .route("/metrics", get(metrics_text))
-        .fallback(file)
-        .layer(middleware::from_fn_with_state(state.clone(), around))
-        .with_state(state)
+impl Site {
+    pub fn new(config: Config) -> Self {
+        Self { state: Arc::new(Shared::new(config)) }
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.state.config
+    }
+
+    /// The public service: the catalog, then every file under the root.
+    pub fn router(&self) -> Service {
+        let cors = cors_layer(&self.state.cors);
+        let deadline =
+            tower_http::timeout::TimeoutLayer::with_status_code(StatusCode::SERVICE_UNAVAILABLE, self.state.limits.request_timeout);
+        let router = Router::new()
+            .route("/api/characters", get(characters))
+            .fallback(file)
+            .layer(deadline)
+            .layer(cors)
+            .layer(middleware::from_fn_with_state(self.state.clone(), around))
+            .with_state(self.state.clone());
+        mended(router)
+    }
+
+    /// The operators' service, for a listener of its own: `GET /metrics`, no CORS.
+    pub fn metrics_router(&self) -> Router {
+        Router::new().route("/metrics", get(metrics_text)).with_state(self.state.clone())
+    }
+
+    /// Connections open now on the public service.
+    pub fn open_connections(&self) -> i64 {
+        self.state.metrics.open_connections()
+    }
+
+    pub(crate) fn metrics(&self) -> &metrics::Metrics {
+        &self.state.metrics
+    }
+}
+
+/// The public service of a site (see [`Site::router`]).
+pub fn app(config: Config) -> Service {
+    Site::new(config).router()
+}
+
+/// A service of the server: a router, with its answers' framing mended on the way out.
+pub type Service = tower::util::MapResponse<Router, fn(Response<Body>) -> Response<Body>>;
+
+pub(crate) fn mended(router: Router) -> Service {
+    tower::util::MapResponse::new(router, bodiless_without_length as fn(Response<Body>) -> Response<Body>)
+}
+
+/// A 304, 204 or 1xx response carries no Content-Length (RFC 9110 sections 8.6 and 15.4.5: on a
+/// 304 it would be taken for the representation's length). The router adds `content-length: 0`
+/// to every empty body after the layers have run, and over HTTP/2 nothing removes it.
+fn bodiless_without_length(mut res: Response<Body>) -> Response<Body> {
+    let s = res.status();
+    if s == StatusCode::NOT_MODIFIED || s == StatusCode::NO_CONTENT || s.is_informational() {
+        res.headers_mut().remove(header::CONTENT_LENGTH);
+    }
+    res
 }
 
 async fn metrics_text(State(s): State<AppState>) -> Response<Body> {
@@ -132,12 +219,19 @@ async fn metrics_text(State(s): State<AppState>) -> Response<Body> {
 /// the counters.
 async fn around(State(s): State<AppState>, req: Request, next: Next) -> Response<Body> {
     let started = std::time::Instant::now();
+    let req = match admit(req).await {
+        Ok(req) => req,
+        Err(status) => {
+            s.metrics.record(status.as_u16(), 0, false, started.elapsed());
+            return text(status, status.canonical_reason().unwrap_or("refused"));
+        }
+    };
     let method = req.method().clone();
     let is_range = req.headers().contains_key(header::RANGE);
     // The line's fields are copied only when the access log is on.
     let logged = tracing::enabled!(target: "surfcast::access", tracing::Level::INFO)
         .then(|| (req.uri().path().to_owned(), req.headers().get(header::RANGE).and_then(|v| v.to_str().ok()).map(str::to_owned)));
-    let res = cors(&s, req, |req| deadline(&s, req, next)).await;
+    let res = next.run(req).await;
     let took = started.elapsed();
     let bytes = res
         .headers()
@@ -154,50 +248,66 @@ async fn around(State(s): State<AppState>, req: Request, next: Next) -> Response
     res
 }
 
-/// A response head must be ready within the request timeout (503 otherwise, section 15.6.4).
-async fn deadline(cfg: &Shared, req: Request, next: Next) -> Response<Body> {
-    match tokio::time::timeout(cfg.limits.request_timeout, next.run(req)).await {
-        Ok(r) => r,
-        Err(_) => {
-            let mut r = Response::new(Body::from("request timed out\n"));
-            *r.status_mut() = StatusCode::SERVICE_UNAVAILABLE;
-            r
-        }
+/// A request the service will answer, or the status that refuses it: RFC 9112 section 3.2
+/// wants exactly one Host in an HTTP/1.1 request (HTTP/2 names the authority in its own way,
+/// and HTTP/1.0 may leave it out, but none may send two). Framing is hyper's (section 6: a
+/// message with both Transfer-Encoding and Content-Length is read by the former and its
+/// connection closed after the response). A body is read (and dropped) only up to
+/// [`MAX_REQUEST_BODY`], so the connection can carry on with the next request.
+async fn admit(req: Request) -> Result<Request, StatusCode> {
+    let hosts = req.headers().get_all(header::HOST).iter().count();
+    if hosts > 1 || (hosts == 0 && req.version() == Version::HTTP_11) {
+        return Err(StatusCode::BAD_REQUEST);
+    }
+    let hint = http_body::Body::size_hint(req.body());
+    if hint.exact() == Some(0) {
+        return Ok(req);
+    }
+    if hint.lower() > MAX_REQUEST_BODY as u64 {
+        return Err(StatusCode::PAYLOAD_TOO_LARGE);
+    }
+    let (parts, body) = req.into_parts();
+    match http_body_util::Limited::new(body, MAX_REQUEST_BODY).collect().await {
+        Ok(_) => Ok(Request::from_parts(parts, Body::empty())),
+        Err(_) => Err(StatusCode::PAYLOAD_TOO_LARGE),
     }
 }
 
+fn text(status: StatusCode, message: &str) -> Response<Body> {
+    let mut r = Response::new(Body::from(format!("{message}\n")));
+    *r.status_mut() = status;
+    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("text/plain; charset=utf-8"));
+    r
+}
+
+/// The catalog, from the cache: 304 for a tag the client has, gzip for a client that takes it,
+/// each representation with its own strong tag.
 async fn characters(State(cfg): State<AppState>, req: Request) -> Response<Body> {
-    let entries = match catalog::scan(&cfg.root) {
-        Ok((entries, _skipped)) => entries,
+    let served = match cfg.catalog.get().await {
+        Ok(served) => served,
         Err(e) => {
-            let mut r = Response::new(Body::from(format!("catalog unavailable: {e}\n")));
-            *r.status_mut() = StatusCode::INTERNAL_SERVER_ERROR;
-            return r;
+            // The reason (with the site's path) goes to the operator's log, not to the client.
+            tracing::error!(target: "surfcast::catalog", error = %e, "catalog unavailable");
+            return text(StatusCode::INTERNAL_SERVER_ERROR, "catalog unavailable");
         }
     };
-    let body = serde_json::to_vec(&entries).unwrap_or_default();
-    let tag = format!("\"{}\"", &blake3::hash(&body).to_hex()[..20]);
-    let mut r = if req.headers().get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok()).is_some_and(|v| files::weak_match(v, &tag)) {
+    let gzip = served.gzip.as_ref().filter(|_| files::accepts(req.headers(), "gzip"));
+    let tag = if gzip.is_some() { &served.gzip_tag } else { &served.tag };
+    let mut r = if req.headers().get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok()).is_some_and(|v| files::weak_match(v, tag)) {
         let mut r = Response::new(Body::empty());
         *r.status_mut() = StatusCode::NOT_MODIFIED;
         r
-    } else if files::accepts(req.headers(), "gzip") && body.len() > 512 {
-        // Compressed on the fly: the catalog changes whenever a character is published.
-        use std::io::Write as _;
-        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
-        let _ = gz.write_all(&body);
-        let mut r = Response::new(Body::from(gz.finish().unwrap_or_default()));
-        r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
-        r.headers_mut().insert(header::CONTENT_ENCODING, HeaderValue::from_static("gzip"));
-        r
     } else {
-        let mut r = Response::new(Body::from(body));
+        let mut r = Response::new(Body::from(gzip.unwrap_or(&served.json).clone()));
         r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
+        if gzip.is_some() {
+            r.headers_mut().insert(header::CONTENT_ENCODING, HeaderValue::from_static("gzip"));
+        }
         r
     };
     r.headers_mut().insert(header::VARY, HeaderValue::from_static("Accept-Encoding"));
     r.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
-    if let Ok(v) = HeaderValue::from_str(&tag) {
+    if let Ok(v) = HeaderValue::from_str(tag) {
         r.headers_mut().insert(header::ETAG, v);
     }
     r
@@ -212,175 +322,26 @@ async fn file(State(cfg): State<AppState>, req: Request) -> Response<Body> {
         return r;
     }
     // The raw (still percent-encoded) path: decoding happens per segment in `path::resolve`.
-    match path::open(&cfg.site, req.uri().path()) {
-        Some(opened) => files::serve(opened, &cfg.site, &method, req.headers(), &cfg.cache).await,
+    match files::open(cfg.site.clone(), req.uri().path().to_owned(), req.headers().clone()).await {
+        Some((path, opened, coding)) => files::serve(&path, opened, coding, &method, req.headers(), &cfg.cache),
         None => files::not_found(),
     }
 }
 
-/// CORS (fetch standard): answers preflights and marks every response readable by the allowed
-/// origins, exposing the headers a range-requesting player needs.
-async fn cors<F: std::future::Future<Output = Response<Body>>>(
-    cfg: &Shared,
-    req: Request,
-    inner: impl FnOnce(Request) -> F,
-) -> Response<Body> {
-    let origin = req.headers().get(header::ORIGIN).and_then(|v| v.to_str().ok());
-    let allowed: Option<HeaderValue> = match (&cfg.cors, origin) {
-        (Cors::Any, _) => Some(HeaderValue::from_static("*")),
-        (Cors::Only(list), Some(o)) if list.iter().any(|a| a == o) => HeaderValue::from_str(o).ok(),
-        _ => None,
+/// CORS (fetch standard): preflights answered, and every response readable by the allowed
+/// origins, with the headers a range-requesting player needs exposed.
+fn cors_layer(cors: &Cors) -> tower_http::cors::CorsLayer {
+    use tower_http::cors::{AllowOrigin, CorsLayer};
+    // Responses differ by Origin only when origins are listed: with `*`, a CDN keeps one copy.
+    let (origins, vary) = match cors {
+        Cors::Any => (AllowOrigin::any(), vec![]),
+        Cors::Only(list) => (AllowOrigin::list(list.iter().filter_map(|o| HeaderValue::from_str(o).ok())), vec![header::ORIGIN]),
     };
-    let preflight = req.method() == Method::OPTIONS && req.headers().contains_key(header::ACCESS_CONTROL_REQUEST_METHOD);
-    let mut res = if preflight {
-        let mut r = Response::new(Body::empty());
-        *r.status_mut() = StatusCode::NO_CONTENT;
-        let h = r.headers_mut();
-        h.insert(header::ACCESS_CONTROL_ALLOW_METHODS, HeaderValue::from_static("GET, HEAD, OPTIONS"));
-        h.insert(header::ACCESS_CONTROL_ALLOW_HEADERS, HeaderValue::from_static("Range, If-None-Match, If-Modified-Since, If-Range"));
-        h.insert(header::ACCESS_CONTROL_MAX_AGE, HeaderValue::from_static("86400"));
-        r
-    } else {
-        inner(req).await
-    };
-    let h = res.headers_mut();
-    if let Some(a) = allowed {
-        h.insert(header::ACCESS_CONTROL_ALLOW_ORIGIN, a);
-        h.insert(header::ACCESS_CONTROL_EXPOSE_HEADERS, HeaderValue::from_static("Content-Range, Content-Length, ETag, Accept-Ranges"));
-    }
-    if matches!(cfg.cors, Cors::Only(_)) {
-        h.append(header::VARY, HeaderValue::from_static("Origin"));
-    }
-    res
-}
-
-/// Serves `config` on `addr` until SIGINT or SIGTERM, finishing requests in flight. One
-/// single-threaded event loop per thread (`threads`, at least 1), all accepting from the same
-/// listening socket, as nginx runs a worker per core: a connection stays on the thread that
-/// accepted it, so no request pays for waking another thread. Blocks until shut down.
-pub fn run(addr: SocketAddr, config: Config, threads: usize) -> std::io::Result<()> {
-    let listener = std::net::TcpListener::bind(addr)?;
-    listener.set_nonblocking(true)?;
-    let server = Server::new(config);
-    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let mut workers = Vec::new();
-    for i in 0..threads.max(1) {
-        let (listener, server, stop) = (listener.try_clone()?, server.clone(), stop_rx.clone());
-        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-        workers.push(std::thread::Builder::new().name(format!("surfcast-http-{i}")).spawn(move || {
-            runtime.block_on(async move {
-                let listener = tokio::net::TcpListener::from_std(listener)?;
-                server.accept_loop(listener, stop).await;
-                Ok::<(), std::io::Error>(())
-            })
-        })?);
-    }
-    drop(listener);
-    tokio::runtime::Builder::new_current_thread().enable_all().build()?.block_on(shutdown_signal());
-    let _ = stop_tx.send(true);
-    let mut result = Ok(());
-    for w in workers {
-        match w.join() {
-            Ok(r) => result = result.and(r),
-            Err(_) => result = Err(std::io::Error::other("a server thread panicked")),
-        }
-    }
-    result
-}
-
-/// Serves on a bound listener, on the current runtime, until `shutdown` completes, then waits
-/// for open connections to finish their requests.
-pub async fn serve_listener(
-    listener: tokio::net::TcpListener,
-    config: Config,
-    shutdown: impl std::future::Future<Output = ()>,
-) -> std::io::Result<()> {
-    let server = Server::new(config);
-    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let serving = server.accept_loop(listener, stop_rx);
-    let mut serving = std::pin::pin!(serving);
-    tokio::select! {
-        () = &mut serving => return Ok(()),
-        () = shutdown => {}
-    }
-    let _ = stop_tx.send(true);
-    serving.await;
-    Ok(())
-}
-
-/// What every accepting thread shares: the state, the router and the connection slots.
-#[derive(Clone)]
-struct Server {
-    state: AppState,
-    router: Router,
-    limits: ServerLimits,
-    slots: Arc<tokio::sync::Semaphore>,
-}
-
-impl Server {
-    fn new(config: Config) -> Self {
-        let limits = config.limits.clone();
-        let state: AppState = Arc::new(Shared::new(config));
-        let slots = Arc::new(tokio::sync::Semaphore::new(limits.max_connections.clamp(1, tokio::sync::Semaphore::MAX_PERMITS)));
-        Self { router: router(state.clone()), state, limits, slots }
-    }
-
-    /// Accepts connections (at most `max_connections` open at once across all threads; the
-    /// rest wait in the listen queue) until `stop` turns true, then waits for the connections
-    /// this loop accepted: idle ones close at once, busy ones after the response in flight.
-    async fn accept_loop(&self, listener: tokio::net::TcpListener, mut stop: tokio::sync::watch::Receiver<bool>) {
-        let tracker = tokio_util::task::TaskTracker::new();
-        loop {
-            if *stop.borrow() {
-                break;
-            }
-            let permit = tokio::select! {
-                p = self.slots.clone().acquire_owned() => match p { Ok(p) => p, Err(_) => break },
-                _ = stop.changed() => continue,
-            };
-            let stream = tokio::select! {
-                a = listener.accept() => match a {
-                    Ok((stream, _peer)) => stream,
-                    Err(_) => {
-                        // Out of file descriptors and the like: wait a moment rather than spin.
-                        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
-                        continue;
-                    }
-                },
-                _ = stop.changed() => continue,
-            };
-            let state = self.state.clone();
-            state.metrics.connection(1);
-            let (router, limits, stop) = (self.router.clone(), self.limits.clone(), stop.clone());
-            tracker.spawn(async move {
-                conn::serve(stream, router, limits, stop).await;
-                state.metrics.connection(-1);
-                drop(permit);
-            });
-        }
-        drop(listener);
-        tracker.close();
-        tracker.wait().await;
-    }
-}
-
-async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        _ = ctrl_c => {},
-        _ = term => {},
-    }
+    CorsLayer::new()
+        .allow_origin(origins)
+        .vary(vary)
+        .allow_methods([Method::GET, Method::HEAD, Method::OPTIONS])
+        .allow_headers([header::RANGE, header::IF_NONE_MATCH, header::IF_MODIFIED_SINCE, header::IF_RANGE])
+        .expose_headers([header::CONTENT_RANGE, header::CONTENT_LENGTH, header::ETAG, header::ACCEPT_RANGES])
+        .max_age(std::time::Duration::from_secs(86_400))
 }

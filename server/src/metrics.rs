@@ -1,5 +1,6 @@
 //! What the server has done, for operators: an access log line per request (tracing, target
-//! `surfcast::access`) and counters served as `GET /metrics` in the Prometheus text format.
+//! `surfcast::access`) and counters served as `GET /metrics` in the Prometheus text format, on a listener of its own
+//! (loopback by default): operators' figures are not for every visitor, nor for other sites.
 
 use std::collections::BTreeMap;
 use std::sync::Mutex;
@@ -44,6 +45,11 @@ impl Metrics {
     /// A connection was accepted (+1) or closed (-1).
     pub fn connection(&self, delta: i64) {
         self.open.fetch_add(delta, Ordering::Relaxed);
+    }
+
+    /// Connections open now.
+    pub fn open_connections(&self) -> i64 {
+        self.open.load(Ordering::Relaxed)
     }
 
     /// The Prometheus text exposition format (version 0.0.4).

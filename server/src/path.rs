@@ -42,15 +42,11 @@ impl Root {
             match rustix::fs::openat2(
                 dir,
                 rel,
-                OFlags::RDONLY | OFlags::CLOEXEC | OFlags::NOCTTY,
+                OFlags::RDONLY | OFlags::CLOEXEC | OFlags::NOCTTY | OFlags::NONBLOCK,
                 Mode::empty(),
                 ResolveFlags::BENEATH | ResolveFlags::NO_MAGICLINKS,
             ) {
-                Ok(fd) => {
-                    let file = std::fs::File::from(fd);
-                    let meta = file.metadata().ok()?;
-                    return Some(Opened { path, file, meta });
-                }
+                Ok(fd) => return Opened::checked(path, std::fs::File::from(fd)),
                 Err(e) if e == rustix::io::Errno::NOSYS || e == rustix::io::Errno::PERM => {}
                 Err(_) => return None,
             }
@@ -59,10 +55,29 @@ impl Root {
         if !target.starts_with(&self.path) {
             return None;
         }
-        let file = std::fs::File::open(&target).ok()?;
-        let meta = file.metadata().ok()?;
-        Some(Opened { path, file, meta })
+        use std::os::unix::fs::OpenOptionsExt as _;
+        let file = std::fs::OpenOptions::new().read(true).custom_flags(libc_nonblock()).open(&target).ok()?;
+        Opened::checked(path, file)
     }
+}
+
+/// The bytes of `path` if it is a regular file, read without ever blocking on a FIFO or device
+/// that stands in its place.
+pub(crate) fn read_regular_file(path: &Path) -> std::io::Result<Vec<u8>> {
+    use std::io::Read as _;
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let file = std::fs::OpenOptions::new().read(true).custom_flags(libc_nonblock()).open(path)?;
+    let Some(mut opened) = Opened::checked(path.to_path_buf(), file).filter(|o| o.meta.is_file()) else {
+        return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a regular file"));
+    };
+    let mut bytes = Vec::with_capacity(opened.meta.len() as usize);
+    opened.file.read_to_end(&mut bytes)?;
+    Ok(bytes)
+}
+
+/// O_NONBLOCK as std's `custom_flags` takes it.
+fn libc_nonblock() -> i32 {
+    rustix::fs::OFlags::NONBLOCK.bits() as i32
 }
 
 /// The file a URL path names, or None (answered 404 whatever the reason).
@@ -78,6 +93,20 @@ pub struct Opened {
     pub path: PathBuf,
     pub file: std::fs::File,
     pub meta: std::fs::Metadata,
+}
+
+impl Opened {
+    /// A handle opened with O_NONBLOCK kept if it is a folder or a regular file (anything else
+    /// could block a reader for ever), with blocking reads restored.
+    fn checked(path: PathBuf, file: std::fs::File) -> Option<Self> {
+        let meta = file.metadata().ok()?;
+        if !meta.is_file() && !meta.is_dir() {
+            return None;
+        }
+        let flags = rustix::fs::fcntl_getfl(&file).ok()?;
+        rustix::fs::fcntl_setfl(&file, flags - rustix::fs::OFlags::NONBLOCK).ok()?;
+        Some(Self { path, file, meta })
+    }
 }
 
 /// Opens the file a URL path names (a folder's `index.html` for a folder), or None.
@@ -150,5 +179,21 @@ mod tests {
             std::os::unix::fs::symlink(tmp.path().join("outside.txt"), root.join("link.txt")).expect("symlink");
             assert!(resolve(&root, "/link.txt").is_none(), "a symlink pointing outside");
         }
+    }
+
+    #[test]
+    fn a_fifo_is_refused_without_blocking() {
+        let tmp = tempfile::tempdir().expect("tmp");
+        let fifo = tmp.path().join("ff");
+        rustix::fs::mknodat(rustix::fs::CWD, &fifo, rustix::fs::FileType::Fifo, rustix::fs::Mode::from_raw_mode(0o644), 0).expect("mkfifo");
+        let root = tmp.path().to_path_buf();
+        // Opening a FIFO for reading blocks until a writer comes: run it where a hang is seen.
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send((resolve(&root, "/ff"), read_regular_file(&root.join("ff")).is_err()));
+        });
+        let (resolved, read_refused) = rx.recv_timeout(std::time::Duration::from_secs(5)).expect("opening a FIFO blocked");
+        assert!(resolved.is_none(), "a FIFO is not served");
+        assert!(read_refused, "a FIFO is not read");
     }
 }

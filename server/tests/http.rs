@@ -4,7 +4,7 @@
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
 use http_body_util::BodyExt;
-use surfcast_server::{Config, Cors, app};
+use surfcast_server::{Config, Cors, Site, app};
 use tower::ServiceExt;
 
 const PACK: &str = "characters/dan/geometry.0123456789abcdef.pack";
@@ -37,7 +37,7 @@ async fn send_with(cfg: Config, req: Request<Body>) -> (StatusCode, axum::http::
 }
 
 fn get(path: &str) -> axum::http::request::Builder {
-    Request::builder().uri(path)
+    Request::builder().uri(path).header(header::HOST, "test")
 }
 
 fn h(headers: &axum::http::HeaderMap, k: header::HeaderName) -> &str {
@@ -208,9 +208,10 @@ async fn any_origin_may_read_and_sees_the_range_headers() {
     let (_, hd, _) =
         send(&t, get(&format!("/{PACK}")).header(header::ORIGIN, "https://elsewhere.example").body(Body::empty()).unwrap()).await;
     assert_eq!(h(&hd, header::ACCESS_CONTROL_ALLOW_ORIGIN), "*");
-    let exposed = h(&hd, header::ACCESS_CONTROL_EXPOSE_HEADERS);
-    for k in ["Content-Range", "Content-Length", "ETag", "Accept-Ranges"] {
-        assert!(exposed.contains(k), "{exposed}");
+    // Header names are case-insensitive (RFC 9110 section 5.1).
+    let exposed = h(&hd, header::ACCESS_CONTROL_EXPOSE_HEADERS).to_ascii_lowercase();
+    for k in ["content-range", "content-length", "etag", "accept-ranges"] {
+        assert!(exposed.split(',').any(|e| e.trim() == k), "{exposed}");
     }
     let (s, hd, _) = send(
         &t,
@@ -222,8 +223,9 @@ async fn any_origin_may_read_and_sees_the_range_headers() {
             .unwrap(),
     )
     .await;
-    assert_eq!(s, StatusCode::NO_CONTENT);
-    assert!(h(&hd, header::ACCESS_CONTROL_ALLOW_HEADERS).contains("Range"));
+    // The fetch standard asks a preflight for an ok status (200-299).
+    assert!(s.is_success(), "{s}");
+    assert!(h(&hd, header::ACCESS_CONTROL_ALLOW_HEADERS).to_ascii_lowercase().contains("range"));
 }
 
 #[tokio::test]
@@ -275,7 +277,8 @@ async fn other_methods_are_not_allowed() {
 #[tokio::test]
 async fn metrics_count_requests_by_status_ranges_and_bytes() {
     let t = site();
-    let router = app(Config::new(t.path().to_path_buf()));
+    let site = Site::new(Config::new(t.path().to_path_buf()));
+    let router = site.router();
     let call = |req: Request<Body>| {
         let r = router.clone();
         async move { r.oneshot(req).await.expect("infallible") }
@@ -283,15 +286,19 @@ async fn metrics_count_requests_by_status_ranges_and_bytes() {
     call(get(&format!("/{PACK}")).header(header::RANGE, "bytes=0-99").body(Body::empty()).unwrap()).await;
     call(get(&format!("/{PACK}")).body(Body::empty()).unwrap()).await;
     call(get("/nope").body(Body::empty()).unwrap()).await;
-    let res = call(get("/metrics").body(Body::empty()).unwrap()).await;
+    // The figures are for operators, on their own listener: not on the public one.
+    let public = call(get("/metrics").header(header::ORIGIN, "https://elsewhere.example").body(Body::empty()).unwrap()).await;
+    assert_eq!(public.status(), StatusCode::NOT_FOUND);
+    let res = site.metrics_router().oneshot(get("/metrics").body(Body::empty()).unwrap()).await.expect("infallible");
+    assert!(res.headers().get(header::ACCESS_CONTROL_ALLOW_ORIGIN).is_none(), "no CORS on the metrics");
     assert!(h(res.headers(), header::CONTENT_TYPE).starts_with("text/plain; version=0.0.4"));
     let text = String::from_utf8(res.into_body().collect().await.expect("body").to_bytes().to_vec()).expect("utf-8");
     for line in [
         "surfcast_http_requests_total{status=\"206\"} 1",
         "surfcast_http_requests_total{status=\"200\"} 1",
-        "surfcast_http_requests_total{status=\"404\"} 1",
+        "surfcast_http_requests_total{status=\"404\"} 2",
         "surfcast_http_range_requests_total 1",
-        "surfcast_http_request_duration_seconds_count 3",
+        "surfcast_http_request_duration_seconds_count 4",
     ] {
         assert!(text.lines().any(|l| l == line), "missing {line:?} in\n{text}");
     }
@@ -328,4 +335,32 @@ async fn a_range_is_never_of_a_compressed_representation() {
         send(&t, get("/app.js").header(header::ACCEPT_ENCODING, "gzip").header(header::RANGE, "bytes=0-6").body(Body::empty()).unwrap())
             .await;
     assert_eq!((s, h(&hd, header::CONTENT_ENCODING), body.as_slice()), (StatusCode::PARTIAL_CONTENT, "", &b"console"[..]));
+}
+
+#[tokio::test]
+async fn head_of_several_ranges_announces_the_length_of_get_and_sends_nothing() {
+    let t = site();
+    let ranges = "bytes=0-9,5000-5099,9990-";
+    let (s, hd, body) = send(&t, get(&format!("/{PACK}")).header(header::RANGE, ranges).body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::PARTIAL_CONTENT);
+    assert_eq!(h(&hd, header::CONTENT_LENGTH), body.len().to_string());
+    let (s, hd_head, body_head) =
+        send(&t, get(&format!("/{PACK}")).method("HEAD").header(header::RANGE, ranges).body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::PARTIAL_CONTENT);
+    assert!(body_head.is_empty());
+    assert_eq!(h(&hd_head, header::CONTENT_LENGTH), body.len().to_string());
+    assert_eq!(h(&hd_head, header::CONTENT_TYPE), h(&hd, header::CONTENT_TYPE));
+}
+
+#[tokio::test]
+async fn an_error_names_no_server_path() {
+    let t = site();
+    // A file where the characters folder should be: the catalog cannot be listed.
+    let bad = tempfile::tempdir().expect("tmp");
+    std::fs::write(bad.path().join("characters"), b"not a folder").expect("write");
+    let (s, _, body) = send_with(Config::new(bad.path().to_path_buf()), get("/api/characters").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::INTERNAL_SERVER_ERROR);
+    let text = String::from_utf8_lossy(&body);
+    assert!(!text.contains(&*bad.path().to_string_lossy()) && !text.contains("/tmp"), "{text}");
+    drop(t);
 }

@@ -1,24 +1,65 @@
-//! The server on a real loopback socket: range requests reassemble a file byte for byte, and a
-//! slowloris client is dropped while others are served.
+//! The server on a real loopback socket over HTTP/1.1: range requests reassemble a file byte
+//! for byte, request framing follows RFC 9112 strictly, and no client (slow, greedy, or asking
+//! for a FIFO) holds up the others or the shutdown.
 
 use std::time::Duration;
 
-use surfcast_server::{Config, ServerLimits, serve_listener};
+use surfcast_server::{Config, ServerLimits, Site, serve};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
+
+struct Running {
+    addr: std::net::SocketAddr,
+    site: Site,
+    stop: tokio::sync::oneshot::Sender<()>,
+    task: tokio::task::JoinHandle<std::io::Result<()>>,
+}
+
+async fn start_site(root: &std::path::Path, limits: ServerLimits) -> Running {
+    let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind loopback");
+    let addr = listener.local_addr().expect("addr");
+    let (stop, rx) = tokio::sync::oneshot::channel::<()>();
+    let site = Site::new(Config { limits, ..Config::new(root.to_path_buf()) });
+    let served = site.clone();
+    let task = tokio::spawn(async move {
+        serve(listener, &served, None, async move {
+            let _ = rx.await;
+        })
+        .await
+    });
+    Running { addr, site, stop, task }
+}
 
 async fn start(
     root: &std::path::Path,
     limits: ServerLimits,
 ) -> (std::net::SocketAddr, tokio::sync::oneshot::Sender<()>, tokio::task::JoinHandle<std::io::Result<()>>) {
-    let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind loopback");
-    let addr = listener.local_addr().expect("addr");
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let cfg = Config { limits, ..Config::new(root.to_path_buf()) };
-    let task = tokio::spawn(serve_listener(listener, cfg, async move {
-        let _ = rx.await;
-    }));
-    (addr, tx, task)
+    let r = start_site(root, limits).await;
+    (r.addr, r.stop, r.task)
+}
+
+/// Waits (up to 6 s) until `site` counts `n` open connections; the count last seen.
+async fn open_connections_settle(site: &Site, n: i64) -> i64 {
+    let mut open = site.open_connections();
+    for _ in 0..60 {
+        if open == n {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        open = site.open_connections();
+    }
+    open
+}
+
+/// Everything the server sends on one connection for `raw`, until it closes (5 s at most).
+async fn exchange(addr: std::net::SocketAddr, raw: &str) -> String {
+    let mut s = TcpStream::connect(addr).await.expect("connect");
+    s.write_all(raw.as_bytes()).await.expect("write");
+    let mut buf = Vec::new();
+    let read = tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut buf)).await;
+    let text = String::from_utf8_lossy(&buf).into_owned();
+    assert!(read.is_ok(), "the server did not close after {raw:?}; it sent {text:?}");
+    text
 }
 
 /// One HTTP/1.1 request with `Connection: close`: (status line, body).
@@ -98,7 +139,7 @@ async fn bounded_load_with_a_slowloris_alongside() {
     let data: Vec<u8> = (0..1_048_576u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 24) as u8).collect();
     std::fs::write(tmp.path().join("big.0123456789abcdef.pack"), &data).expect("write");
     let limits = ServerLimits { header_timeout: Duration::from_secs(1), ..ServerLimits::default() };
-    let (addr, stop, task) = start(tmp.path(), limits).await;
+    let Running { addr, site, stop, task } = start_site(tmp.path(), limits).await;
     let mut slow = TcpStream::connect(addr).await.expect("connect");
     slow.write_all(b"GET /big.0123456789abcdef.pack HTTP/1.1\r\nHost: x\r\nRange: by").await.expect("write");
     let data = std::sync::Arc::new(data);
@@ -141,19 +182,8 @@ async fn bounded_load_with_a_slowloris_alongside() {
     // The slowloris connection was dropped.
     let mut buf = Vec::new();
     assert!(tokio::time::timeout(Duration::from_secs(5), slow.read_to_end(&mut buf)).await.is_ok(), "slowloris still connected");
-    // Nothing is left open but the connection asking (a closing connection may take a moment
-    // to be counted out).
-    let mut open = i64::MAX;
-    for _ in 0..50 {
-        let (_, metrics) = request(addr, "/metrics", "").await;
-        let text = String::from_utf8_lossy(&metrics);
-        open = text.lines().find_map(|l| l.strip_prefix("surfcast_http_open_connections ")).and_then(|v| v.parse().ok()).expect("gauge");
-        if open == 1 {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
-    assert_eq!(open, 1, "connections left open");
+    // Nothing is left open (a closing connection may take a moment to be counted out).
+    assert_eq!(open_connections_settle(&site, 0).await, 0, "connections left open");
     stop.send(()).expect("stop");
     task.await.expect("join").expect("served");
 }
@@ -246,47 +276,157 @@ async fn keep_alive_and_pipelined_requests_are_answered_in_order() {
 }
 
 #[tokio::test]
-async fn http_1_0_closes_and_request_bodies_with_a_transfer_coding_are_refused() {
+async fn request_framing_is_strict() {
     let tmp = tempfile::tempdir().expect("tmp");
     std::fs::write(tmp.path().join("index.html"), b"<!doctype html>").expect("write");
     let (addr, stop, task) = start(tmp.path(), ServerLimits::default()).await;
     for (request, status) in [
-        ("GET / HTTP/1.0\r\n\r\n", "HTTP/1.1 200"),
-        ("POST / HTTP/1.1\r\nHost: t\r\nTransfer-Encoding: chunked\r\n\r\n5\r\nhello\r\n0\r\n\r\n", "HTTP/1.1 501"),
+        ("GET / HTTP/1.0\r\n\r\n", "HTTP/1.0 200"),
+        // A chunked body is decoded (and dropped); the method is what is refused.
+        ("POST / HTTP/1.1\r\nHost: t\r\nTransfer-Encoding: chunked\r\nConnection: close\r\n\r\n5\r\nhello\r\n0\r\n\r\n", "HTTP/1.1 405"),
         ("GET / HTTP/1.1\r\nHost: t\r\nContent-Length: 999999999\r\n\r\n", "HTTP/1.1 413"),
         ("GARBAGE\r\n\r\n", "HTTP/1.1 400"),
+        // RFC 9112 section 6.3: Content-Length is digits only; two different lengths are an error.
+        ("GET / HTTP/1.1\r\nHost: t\r\nContent-Length: +5\r\n\r\nhello", "HTTP/1.1 400"),
+        ("GET / HTTP/1.1\r\nHost: t\r\nContent-Length: 1\r\nContent-Length: 2\r\n\r\nxx", "HTTP/1.1 400"),
+        ("POST / HTTP/1.0\r\nTransfer-Encoding: chunked\r\n\r\n0\r\n\r\n", "HTTP/1.1 400"),
+        // Section 3.2: exactly one Host in an HTTP/1.1 request.
+        ("GET / HTTP/1.1\r\nConnection: close\r\n\r\n", "HTTP/1.1 400"),
+        ("GET / HTTP/1.1\r\nHost: a\r\nHost: b\r\nConnection: close\r\n\r\n", "HTTP/1.1 400"),
     ] {
-        let mut s = TcpStream::connect(addr).await.expect("connect");
-        s.write_all(request.as_bytes()).await.expect("write");
-        let mut buf = Vec::new();
-        tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut buf)).await.expect("the server closes").expect("read");
-        let text = String::from_utf8_lossy(&buf);
+        let text = exchange(addr, request).await;
         assert!(text.starts_with(status), "{request:?}: {text}");
     }
+    // Section 6.1: a message framed both ways is read by Transfer-Encoding and its connection
+    // closed after the response, so nothing after it (here a smuggled request) is answered.
+    let text = exchange(
+        addr,
+        "GET / HTTP/1.1\r\nHost: t\r\nContent-Length: 40\r\nTransfer-Encoding: chunked\r\n\r\n0\r\n\r\nGET /smuggled HTTP/1.1\r\nHost: t\r\n\r\n",
+    )
+    .await;
+    assert_eq!(text.matches("HTTP/1.1 ").count(), 1, "{text}");
+    assert!(text.starts_with("HTTP/1.1 200"), "{text}");
     stop.send(()).expect("stop");
     task.await.expect("join").expect("served");
 }
 
 #[tokio::test]
-async fn a_client_that_stops_reading_is_dropped_after_the_request_timeout() {
+async fn not_modified_carries_no_content_length() {
     let tmp = tempfile::tempdir().expect("tmp");
-    std::fs::write(tmp.path().join("big.0123456789abcdef.pack"), vec![7u8; 64 << 20]).expect("write");
-    let limits = ServerLimits { request_timeout: Duration::from_millis(500), ..ServerLimits::default() };
+    std::fs::write(tmp.path().join("pack.0123456789abcdef.pack"), vec![1u8; 1000]).expect("write");
+    let (addr, stop, task) = start(tmp.path(), ServerLimits::default()).await;
+    let first = exchange(addr, "GET /pack.0123456789abcdef.pack HTTP/1.1\r\nHost: t\r\nConnection: close\r\n\r\n").await;
+    let tag = first.lines().find_map(|l| l.strip_prefix("etag: ")).expect("etag").to_string();
+    let again = exchange(
+        addr,
+        &format!("GET /pack.0123456789abcdef.pack HTTP/1.1\r\nHost: t\r\nIf-None-Match: {tag}\r\nConnection: close\r\n\r\n"),
+    )
+    .await;
+    assert!(again.starts_with("HTTP/1.1 304"), "{again}");
+    assert!(!again.to_ascii_lowercase().lines().any(|l| l.starts_with("content-length:")), "RFC 9110 section 8.6: {again}");
+    assert!(again.contains(&format!("etag: {tag}")), "{again}");
+    stop.send(()).expect("stop");
+    task.await.expect("join").expect("served");
+}
+
+/// Two clients ask for a FIFO under the root (which would block an `open` for ever); the
+/// others are answered meanwhile, quickly, and the server still shuts down.
+#[tokio::test]
+async fn a_fifo_under_the_root_blocks_nobody() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    std::fs::write(tmp.path().join("index.html"), b"<!doctype html>").expect("write");
+    rustix::fs::mknodat(rustix::fs::CWD, tmp.path().join("ff"), rustix::fs::FileType::Fifo, rustix::fs::Mode::from_raw_mode(0o644), 0)
+        .expect("mkfifo");
+    let limits = ServerLimits { shutdown_timeout: Duration::from_millis(500), ..ServerLimits::default() };
+    let (addr, stop, task) = start(tmp.path(), limits).await;
+    let mut fifo_clients = Vec::new();
+    for _ in 0..2 {
+        let mut s = TcpStream::connect(addr).await.expect("connect");
+        s.write_all(b"GET /ff HTTP/1.1\r\nHost: t\r\n\r\n").await.expect("write");
+        fifo_clients.push(s);
+    }
+    let mut worst = Duration::ZERO;
+    for _ in 0..20 {
+        let t = std::time::Instant::now();
+        let (status, body) = request(addr, "/", "").await;
+        worst = worst.max(t.elapsed());
+        assert!(status.contains("200"), "{status}");
+        assert_eq!(body, b"<!doctype html>");
+    }
+    assert!(worst < Duration::from_millis(100), "a request took {worst:?} while two waited on a FIFO");
+    for s in &mut fifo_clients {
+        let mut buf = vec![0u8; 4096];
+        let n = tokio::time::timeout(Duration::from_secs(5), s.read(&mut buf)).await.expect("the FIFO request is answered").expect("read");
+        assert!(String::from_utf8_lossy(&buf[..n]).starts_with("HTTP/1.1 404"), "{}", String::from_utf8_lossy(&buf[..n]));
+    }
+    stop.send(()).expect("stop");
+    tokio::time::timeout(Duration::from_secs(3), task).await.expect("shut down in time").expect("join").expect("served");
+}
+
+/// One address may hold only its share of the connection slots: over it, a connection is
+/// closed at once, and a slot given back can be taken again.
+#[tokio::test]
+async fn one_address_cannot_take_every_connection() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    std::fs::write(tmp.path().join("index.html"), b"<!doctype html>").expect("write");
+    let limits = ServerLimits { max_connections_per_address: 2, ..ServerLimits::default() };
+    let Running { addr, site, stop, task } = start_site(tmp.path(), limits).await;
+    let held: Vec<TcpStream> = futures_connect(addr, 2).await;
+    assert_eq!(open_connections_settle(&site, 2).await, 2);
+    let mut third = TcpStream::connect(addr).await.expect("connect");
+    let _ = third.write_all(b"GET / HTTP/1.1\r\nHost: t\r\n\r\n").await;
+    let mut buf = Vec::new();
+    let read = tokio::time::timeout(Duration::from_secs(5), third.read_to_end(&mut buf)).await.expect("closed at once");
+    assert!(read.is_err() || buf.is_empty(), "over the share, answered: {:?}", String::from_utf8_lossy(&buf));
+    drop(held);
+    assert_eq!(open_connections_settle(&site, 0).await, 0);
+    let (status, _) = request(addr, "/", "").await;
+    assert!(status.contains("200"), "{status}");
+    stop.send(()).expect("stop");
+    task.await.expect("join").expect("served");
+}
+
+async fn futures_connect(addr: std::net::SocketAddr, n: usize) -> Vec<TcpStream> {
+    let mut v = Vec::new();
+    for _ in 0..n {
+        v.push(TcpStream::connect(addr).await.expect("connect"));
+    }
+    v
+}
+
+/// A client that stops reading a large response does not hold the shutdown past its timeout.
+#[tokio::test]
+async fn shutdown_drops_a_stalled_reader_after_the_shutdown_timeout() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    std::fs::write(tmp.path().join("big.0123456789abcdef.pack"), vec![7u8; 32 << 20]).expect("write");
+    let limits = ServerLimits { shutdown_timeout: Duration::from_millis(300), ..ServerLimits::default() };
     let (addr, stop, task) = start(tmp.path(), limits).await;
     let mut stuck = TcpStream::connect(addr).await.expect("connect");
     stuck.write_all(b"GET /big.0123456789abcdef.pack HTTP/1.1\r\nHost: t\r\n\r\n").await.expect("write");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let t = std::time::Instant::now();
+    stop.send(()).expect("stop");
+    tokio::time::timeout(Duration::from_secs(5), task)
+        .await
+        .expect("the shutdown waited for the stalled reader")
+        .expect("join")
+        .expect("served");
+    assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+    drop(stuck);
+}
+
+#[tokio::test]
+async fn a_client_that_stops_reading_is_dropped_after_the_write_timeout() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    std::fs::write(tmp.path().join("big.0123456789abcdef.pack"), vec![7u8; 64 << 20]).expect("write");
+    let limits = ServerLimits { write_timeout: Duration::from_millis(500), ..ServerLimits::default() };
+    let Running { addr, site, stop, task } = start_site(tmp.path(), limits).await;
+    let mut stuck = TcpStream::connect(addr).await.expect("connect");
+    stuck.write_all(b"GET /big.0123456789abcdef.pack HTTP/1.1\r\nHost: t\r\n\r\n").await.expect("write");
     // Never read: the socket buffers fill, the server waits 0.5 s for progress, then gives up.
-    let mut open = i64::MAX;
-    for _ in 0..60 {
-        tokio::time::sleep(Duration::from_millis(100)).await;
-        let (_, metrics) = request(addr, "/metrics", "").await;
-        let text = String::from_utf8_lossy(&metrics);
-        open = text.lines().find_map(|l| l.strip_prefix("surfcast_http_open_connections ")).and_then(|v| v.parse().ok()).expect("gauge");
-        if open == 1 {
-            break;
-        }
-    }
-    assert_eq!(open, 1, "the stuck client is still connected");
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(site.open_connections(), 1, "the stuck client is being served");
+    assert_eq!(open_connections_settle(&site, 0).await, 0, "the stuck client is still connected");
     drop(stuck);
     stop.send(()).expect("stop");
     task.await.expect("join").expect("served");

@@ -10,8 +10,8 @@ use surfcast_server::{Config, app};
 use surfcast_tests::{tempdir, tiny_capture};
 use tower::ServiceExt;
 
-async fn get(router: &axum::Router, path: &str, range: Option<&str>) -> (StatusCode, Vec<u8>) {
-    let mut req = Request::builder().uri(path);
+async fn get(router: &surfcast_server::Service, path: &str, range: Option<&str>) -> (StatusCode, Vec<u8>) {
+    let mut req = Request::builder().uri(path).header(header::HOST, "test");
     if let Some(r) = range {
         req = req.header(header::RANGE, r);
     }
@@ -70,11 +70,21 @@ async fn the_catalog_is_gzipped_for_clients_that_accept_it() {
             .expect("bakes");
     }
     let router = app(Config::new(site));
-    let req = Request::builder().uri("/api/characters").header(header::ACCEPT_ENCODING, "gzip").body(Body::empty()).expect("request");
+    let req = Request::builder()
+        .uri("/api/characters")
+        .header(header::HOST, "test")
+        .header(header::ACCEPT_ENCODING, "gzip")
+        .body(Body::empty())
+        .expect("request");
     let res = router.clone().oneshot(req).await.expect("infallible");
     assert_eq!(res.headers().get(header::CONTENT_ENCODING).and_then(|v| v.to_str().ok()), Some("gzip"));
+    let gzip_tag = res.headers().get(header::ETAG).cloned().expect("a tag");
     let zipped = res.into_body().collect().await.expect("body").to_bytes().to_vec();
     let (_, plain) = get(&router, "/api/characters", None).await;
     assert!(zipped.len() < plain.len(), "{} vs {}", zipped.len(), plain.len());
+    // Two representations, two strong tags (RFC 9110 section 8.8.3).
+    let req = Request::builder().uri("/api/characters").header(header::HOST, "test").body(Body::empty()).expect("request");
+    let identity_tag = router.clone().oneshot(req).await.expect("infallible").headers().get(header::ETAG).cloned().expect("a tag");
+    assert_ne!(gzip_tag, identity_tag);
     assert_eq!(&zipped[..2], &[0x1f, 0x8b]);
 }

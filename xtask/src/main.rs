@@ -139,7 +139,7 @@ pub fn free_port() -> Result<u16> {
 /// connections.
 pub fn serve(bin: &Path, site: &Path, port: u16) -> Result<Killed> {
     let child = Command::new(bin)
-        .args(["serve", "--addr", &format!("127.0.0.1:{port}"), "--root"])
+        .args(["serve", "--metrics-addr", "off", "--addr", &format!("127.0.0.1:{port}"), "--root"])
         .arg(site)
         .env("RUST_LOG", "warn")
         .stdout(std::process::Stdio::null())
