@@ -165,10 +165,10 @@ impl Cache {
 
     fn revalidate(&self) -> Result<std::sync::Arc<Served>, CatalogError> {
         let stamp = stamp(&self.site);
-        if let Ok(state) = self.state.lock() {
-            if let Some(served) = state.served.clone().filter(|_| state.stamp == stamp) {
-                return Ok(served);
-            }
+        if let Ok(state) = self.state.lock()
+            && let Some(served) = state.served.clone().filter(|_| state.stamp == stamp)
+        {
+            return Ok(served);
         }
         let (entries, skipped) = scan(&self.site)?;
         for s in &skipped {

@@ -154,12 +154,12 @@ impl Shares {
 
 impl Drop for Share {
     fn drop(&mut self) {
-        if let Ok(mut open) = self.shares.open.lock() {
-            if let Some(n) = open.get_mut(&self.ip) {
-                *n -= 1;
-                if *n == 0 {
-                    open.remove(&self.ip);
-                }
+        if let Ok(mut open) = self.shares.open.lock()
+            && let Some(n) = open.get_mut(&self.ip)
+        {
+            *n -= 1;
+            if *n == 0 {
+                open.remove(&self.ip);
             }
         }
     }

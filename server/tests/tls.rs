@@ -120,7 +120,7 @@ impl Sender {
     }
 }
 
-fn h<'a>(headers: &'a HeaderMap, k: header::HeaderName) -> &'a str {
+fn h(headers: &HeaderMap, k: header::HeaderName) -> &str {
     headers.get(k).and_then(|v| v.to_str().ok()).unwrap_or("")
 }
 
