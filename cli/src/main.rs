@@ -440,7 +440,7 @@ fn run(cli: Cli) -> Result<()> {
                 tls,
                 threads: a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
             };
-            surfcast_server::run(listen, config).with_context(|| format!("serving on {}", a.addr))?;
+            surfcast_server::run(listen, config).context("serving")?;
             eprintln!("stopped");
         }
         Command::Play(a) => play(a)?,

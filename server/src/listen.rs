@@ -51,7 +51,7 @@ pub struct Listen {
 /// that accepted it. File reads run on each loop's blocking pool. Blocks until shut down.
 pub fn run(listen: Listen, config: Config) -> io::Result<()> {
     let bind = |addr: SocketAddr| -> io::Result<std::net::TcpListener> {
-        let l = std::net::TcpListener::bind(addr)?;
+        let l = std::net::TcpListener::bind(addr).map_err(|e| io::Error::new(e.kind(), format!("listening on {addr}: {e}")))?;
         l.set_nonblocking(true)?;
         Ok(l)
     };
