@@ -118,6 +118,23 @@ const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats();
   await context.close();
 }
 
+// 1a. Over HTTPS (a certificate made for the test, its error ignored by this context): the
+// page plays, and the resources come over HTTP/2.
+if (process.env.SURFCAST_HTTPS) {
+  const context = await browser.newContext({ viewport: { width: 1280, height: 800 }, ignoreHTTPSErrors: true });
+  const page = await context.newPage();
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(e.message));
+  await page.goto(`${process.env.SURFCAST_HTTPS}/?character=dan`);
+  const started = await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 30000 }).then(() => true, () => false);
+  await page.waitForTimeout(1500);
+  const s = started ? await stats(page) : {};
+  const protocols = await page.evaluate(() => [...new Set(performance.getEntriesByType('resource').filter((e) => e.name.includes('/characters/')).map((e) => e.nextHopProtocol))]);
+  check(started && s.frames_played > 0 && errors.length === 0, 'over HTTPS the page plays', `${s.frames_played} frames, ${errors.join('; ')}`);
+  check(JSON.stringify(protocols) === '["h2"]', 'over HTTPS the character comes over HTTP/2', `nextHopProtocol ${protocols.join(', ')}`);
+  await context.close();
+}
+
 // 1b. A browser without WebCodecs (VideoDecoder removed): the JPEG fallback plays.
 {
   const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });

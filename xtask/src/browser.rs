@@ -40,6 +40,11 @@ pub fn run_browser_tests(root: &Path) -> Result<()> {
     let pw = npm_tool(root, PLAYWRIGHT, "playwright-core/index.mjs")?;
     let port = free_port()?;
     let server = serve(&bin, &site, port)?;
+    // The same site over HTTPS, with a certificate made here for 127.0.0.1.
+    let tls_port = free_port()?;
+    let (cert, key) = crate::test_certificate(&root.join("target/browser-tls"))?;
+    let tls_server =
+        crate::serve_with(&bin, &site, tls_port, &["--tls-cert".as_ref(), cert.as_os_str(), "--tls-key".as_ref(), key.as_os_str()])?;
     let result = run(Command::new("node")
         .arg(root.join("tests/browser/player.mjs"))
         .arg(format!("http://127.0.0.1:{port}"))
@@ -47,7 +52,8 @@ pub fn run_browser_tests(root: &Path) -> Result<()> {
         .arg(&site)
         .env("PLAYWRIGHT_CORE", &pw)
         .env("CHROMIUM", &chromium)
-        .env("SURFCAST", &bin));
-    drop(server);
+        .env("SURFCAST", &bin)
+        .env("SURFCAST_HTTPS", format!("https://127.0.0.1:{tls_port}")));
+    drop((server, tls_server));
     result.context("browser tests")
 }

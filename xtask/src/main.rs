@@ -138,9 +138,15 @@ pub fn free_port() -> Result<u16> {
 /// `surfcast serve` of `site` on 127.0.0.1:`port`, without the access log, once it accepts
 /// connections.
 pub fn serve(bin: &Path, site: &Path, port: u16) -> Result<Killed> {
+    serve_with(bin, site, port, &[])
+}
+
+/// [`serve`] with more arguments (`--tls-cert` and the like).
+pub fn serve_with(bin: &Path, site: &Path, port: u16, more: &[&std::ffi::OsStr]) -> Result<Killed> {
     let child = Command::new(bin)
         .args(["serve", "--metrics-addr", "off", "--addr", &format!("127.0.0.1:{port}"), "--root"])
         .arg(site)
+        .args(more)
         .env("RUST_LOG", "warn")
         .stdout(std::process::Stdio::null())
         .spawn()
@@ -148,6 +154,20 @@ pub fn serve(bin: &Path, site: &Path, port: u16) -> Result<Killed> {
     let server = Killed(child);
     wait_for(port).with_context(|| format!("surfcast serve {}", site.display()))?;
     Ok(server)
+}
+
+/// A self-signed certificate for `localhost` and 127.0.0.1 (for tests and benchmarks over
+/// HTTPS), written once into `dir`: (certificate PEM, key PEM).
+pub fn test_certificate(dir: &Path) -> Result<(PathBuf, PathBuf)> {
+    let (cert, key) = (dir.join("cert.pem"), dir.join("key.pem"));
+    if !cert.exists() || !key.exists() {
+        std::fs::create_dir_all(dir)?;
+        let made = rcgen::generate_simple_self_signed(vec!["localhost".to_string(), "127.0.0.1".to_string()])
+            .context("making a test certificate")?;
+        std::fs::write(&key, made.signing_key.serialize_pem())?;
+        std::fs::write(&cert, made.cert.pem())?;
+    }
+    Ok((cert, key))
 }
 
 /// `file` of npm package `package` (name@version), installed once under `target/tools`.
