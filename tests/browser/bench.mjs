@@ -4,7 +4,9 @@
 // session at 8 Mbit/s (SESSION_SECONDS, default 60; a motion button every 2-5 s, from a seed)
 // with the player's own figures; the paper's client (?policy=download-all) for the characters
 // named in DOWNLOAD_ALL (default dan,roxanne: ballet's 520 MB would take 9 minutes at 8 Mbit/s);
-// and geometry decoding speed in this browser's wasm.
+// and geometry decoding speed in this browser's wasm. With HTTPS_SITE (the same site over TLS and
+// HTTP/2), the first character's cold loads and session are run again over both, side by side:
+// plain HTTP/1.1 against HTTPS + HTTP/2, written to OUT-protocols.json.
 // Usage: node bench.mjs SITE_URL OUT.json NAME...
 import { writeFileSync } from 'node:fs';
 
@@ -19,7 +21,8 @@ const median = (v) => { const s = [...v].sort((a, b) => a - b); return s[s.lengt
 const spread = (v) => ({ median: median(v), min: Math.min(...v), max: Math.max(...v), runs: v });
 
 async function openPage(url, link) {
-  const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  // The HTTPS site's certificate is made for the benchmark: its error is ignored.
+  const context = await browser.newContext({ viewport: { width: 1280, height: 800 }, ignoreHTTPSErrors: true });
   const page = await context.newPage();
   if (link) {
     const cdp = await context.newCDPSession(page);
@@ -31,23 +34,18 @@ async function openPage(url, link) {
   return { context, page };
 }
 
-async function coldTtff(name, link, policy = 'stream') {
-  const { context, page } = await openPage(`${site}/?character=${name}&policy=${policy}`, link);
+async function coldTtff(name, link, policy = 'stream', base = site) {
+  const { context, page } = await openPage(`${base}/?character=${name}&policy=${policy}`, link);
   await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 900000, polling: 100 });
   const s = await page.evaluate(() => { const s = window.surfcast.stats(); return { ttff_ms: s.ttff_ms, bytes: s.bytes.total, js_heap_bytes: s.js_heap_bytes, wasm_memory_bytes: s.wasm_memory_bytes }; });
   await context.close();
   return s;
 }
 
-const rows = [];
-for (const name of names) {
-  const ttff8 = [];
-  for (let i = 0; i < loads; i++) ttff8.push((await coldTtff(name, '8mbit')).ttff_ms);
-  const ttff50 = [];
-  for (let i = 0; i < 3; i++) ttff50.push((await coldTtff(name, '50mbit')).ttff_ms);
-
-  // The session.
-  const { context, page } = await openPage(`${site}/?character=${name}`, '8mbit');
+/** A scripted session of `seconds` at 8 Mbit/s on `base`: a motion button every 2-5 s, from a
+ * fixed seed. The page stays open for more measurements. */
+async function session(name, base) {
+  const { context, page } = await openPage(`${base}/?character=${name}`, '8mbit');
   await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 120000 });
   let state = 42;
   const rand = () => { state = (state * 1103515245 + 12345) % 2147483648; return state / 2147483648; };
@@ -71,6 +69,18 @@ for (const name of names) {
     await page.click(`#motions button[data-motion="${pick}"]`);
     clicks.push(pick);
   }
+  return { context, page, clicks, buffered };
+}
+
+const rows = [];
+for (const name of names) {
+  const ttff8 = [];
+  for (let i = 0; i < loads; i++) ttff8.push((await coldTtff(name, '8mbit')).ttff_ms);
+  const ttff50 = [];
+  for (let i = 0; i < 3; i++) ttff50.push((await coldTtff(name, '50mbit')).ttff_ms);
+
+  // The session.
+  const { context, page, clicks, buffered } = await session(name, site);
   // AV1 decoding speed in the page (WebCodecs, the chunk of frame 0 of the motion playing).
   const av1 = await page.evaluate(() => window.surfcast.decodeRate(2000));
   const s = await page.evaluate(() => { const s = window.surfcast.stats(); s.requests_made = s.fetch_log.filter((f) => f.event === 'start').length; delete s.fetch_log; s.playback_log = s.playback_log.length; return s; });
@@ -100,5 +110,23 @@ for (const name of names) {
   const t8 = s.ttff_8mbit_ms;
   console.log(`${name}: first frame at 8 Mbit/s median ${t8.median.toFixed(0)} ms of ${t8.runs.length} cold loads (min ${t8.min.toFixed(0)}, max ${t8.max.toFixed(0)}), at 50 Mbit/s ${s.ttff_50mbit_ms.median.toFixed(0)} ms; ${s.stalls} stalls (${s.stall_ms.toFixed(0)} ms) in ${seconds} s, ${s.frames_played} frames, player work per frame median ${s.frame_ms_median?.toFixed(2)} ms, JS heap ${(s.js_heap_bytes / 1e6).toFixed(1)} MB + wasm ${(s.wasm_memory_bytes / 1e6).toFixed(1)} MB, cache peak ${(s.peak_cache_bytes / 1e6).toFixed(1)} MB, levels drawn ${JSON.stringify(s.texture_level_histogram)} (displayed PSNR ${s.displayed_texture_psnr_db?.toFixed(2) ?? '-'} dB), ${clicks.length} clicks, decode ${s.decode_frames_per_s.toFixed(0)} frames/s in wasm, textures ${s.texture_codec}${av1 ? ` (AV1 ${av1.width}x${av1.height}: ${av1.frames_per_s.toFixed(0)} frames/s decoded in the page)` : ''}, video ${JSON.stringify(s.video)}${s.download_all ? `; download-all first frame ${(s.download_all['8mbit'].ttff_ms / 1000).toFixed(1)} s at 8 Mbit/s, ${(s.download_all['50mbit'].ttff_ms / 1000).toFixed(1)} s at 50 Mbit/s` : ''}`);
 }
-await browser.close();
 writeFileSync(out, JSON.stringify(rows, null, 2));
+
+if (process.env.HTTPS_SITE && names.length > 0) {
+  const name = names[0];
+  const protocols = [];
+  for (const [way, base] of [['HTTP/1.1', site], ['HTTPS + HTTP/2', process.env.HTTPS_SITE]]) {
+    const ttff = [];
+    for (let i = 0; i < loads; i++) ttff.push((await coldTtff(name, '8mbit', 'stream', base)).ttff_ms);
+    const { context, page } = await session(name, base);
+    const s = await page.evaluate(() => window.surfcast.stats());
+    const used = await page.evaluate(() => [...new Set(performance.getEntriesByType('resource').filter((e) => e.name.includes('/characters/')).map((e) => e.nextHopProtocol))]);
+    await context.close();
+    const drawn = s.texture_level_histogram.reduce((a, b) => a + b, 0);
+    const row = { way, next_hop_protocols: used, ttff_8mbit_ms: spread([...ttff, s.ttff_ms]), stalls: s.stalls, stall_ms: s.stall_ms, frames_played: s.frames_played, top_level_share: drawn ? s.texture_level_histogram[0] / drawn : 0, requests: s.fetch_log.filter((f) => f.event === 'start').length };
+    protocols.push(row);
+    console.log(`${name} over ${way} (${used.join(', ')}): first frame at 8 Mbit/s median ${row.ttff_8mbit_ms.median.toFixed(0)} ms of ${row.ttff_8mbit_ms.runs.length} (min ${row.ttff_8mbit_ms.min.toFixed(0)}, max ${row.ttff_8mbit_ms.max.toFixed(0)}); ${row.stalls} stalls (${row.stall_ms.toFixed(0)} ms) in ${seconds} s, ${(row.top_level_share * 100).toFixed(1)}% at the top level, ${row.requests} requests`);
+  }
+  writeFileSync(out.replace(/\.json$/, '-protocols.json'), JSON.stringify({ character: name, rows: protocols }, null, 2));
+}
+await browser.close();

@@ -1,7 +1,10 @@
 //! `cargo xtask bench server`: surfcast's server against nginx on the same files, side by side
-//! in one run on loopback: random 64 KiB range requests from wrk (64 connections), requests/s
-//! and p99 latency for each, the CPU time each server spends per request, and surfcast's
-//! resident size across the rounds and a soak of 120 s.
+//! in one run on loopback, 64 KiB range requests over 64 connections in three ways: over TLS
+//! with HTTP/2 (h2load, one request in flight per connection), over TLS with HTTP/1.1 (wrk), and
+//! plain HTTP/1.1 (wrk, as behind a proxy). For each: requests/s and p99 latency, the CPU time
+//! each server spends per request; then surfcast's resident size over a soak (TLS, HTTP/2), and
+//! the FIFO case: how fast others are answered while two requests ask for a FIFO, and how long
+//! SIGTERM takes.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -16,11 +19,12 @@ const SIZE: u64 = 64 << 20;
 const ROUNDS: usize = 3;
 
 pub fn ensure_tools() -> Result<()> {
-    let missing: Vec<&str> = ["wrk", "nginx"]
+    let missing: Vec<&str> = [("wrk", "wrk"), ("nginx", "nginx"), ("h2load", "nghttp2-client")]
         .into_iter()
-        .filter(|t| {
+        .filter(|(t, _)| {
             Command::new("sh").arg("-c").arg(format!("command -v {t}")).stdout(Stdio::null()).status().map_or(true, |s| !s.success())
         })
+        .map(|(_, package)| package)
         .collect();
     if !missing.is_empty() {
         eprintln!("installing {} (Debian packages) for the server benchmark", missing.join(", "));
@@ -84,14 +88,89 @@ impl Drop for Nginx {
     }
 }
 
-/// (requests/s, p99 in ms) of one wrk run.
-fn wrk(port: u16, script: &Path, seconds: u32) -> Result<(f64, f64)> {
+/// How the load is made: wrk (HTTP/1.1, random ranges from a script), or h2load (HTTP/2 over
+/// TLS; one range per run, as h2load sends the same headers with every request).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Mode {
+    TlsH2,
+    TlsH1,
+    PlainH1,
+}
+
+impl Mode {
+    const ALL: [Mode; 3] = [Mode::TlsH2, Mode::TlsH1, Mode::PlainH1];
+
+    fn name(self) -> &'static str {
+        match self {
+            Mode::TlsH2 => "TLS, HTTP/2 (h2load -c64 -m1)",
+            Mode::TlsH1 => "TLS, HTTP/1.1 (wrk -c64)",
+            Mode::PlainH1 => "plain HTTP/1.1 (wrk -c64)",
+        }
+    }
+
+    fn key(self) -> &'static str {
+        match self {
+            Mode::TlsH2 => "tls_h2",
+            Mode::TlsH1 => "tls_h1",
+            Mode::PlainH1 => "plain_h1",
+        }
+    }
+}
+
+/// Ports of one server: (plain, TLS).
+#[derive(Debug, Clone, Copy)]
+struct Ports(u16, u16);
+
+/// (requests/s, p99 in ms) of one load run of `mode` against `ports`; `seed` picks h2load's range.
+fn load(mode: Mode, ports: Ports, script: &Path, seconds: u32, seed: u64, work: &Path) -> Result<(f64, f64)> {
+    match mode {
+        Mode::PlainH1 => wrk(&format!("http://127.0.0.1:{}/{PACK}", ports.0), script, seconds),
+        Mode::TlsH1 => wrk(&format!("https://127.0.0.1:{}/{PACK}", ports.1), script, seconds),
+        Mode::TlsH2 => h2load(&format!("https://127.0.0.1:{}/{PACK}", ports.1), seconds, seed, work),
+    }
+}
+
+/// (requests/s, p99 in ms) of one h2load run: 64 clients, each one HTTP/2 connection with one
+/// request in flight, all asking for the same 64 KiB range (picked by `seed`).
+fn h2load(url: &str, seconds: u32, seed: u64, work: &Path) -> Result<(f64, f64)> {
+    let start = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) % (SIZE - 65536);
+    let log = work.join("h2load.log");
+    let _ = std::fs::remove_file(&log);
     let text = output(
-        Command::new("wrk")
-            .args(["-t2", "-c64", &format!("-d{seconds}s"), "--latency", "-s"])
-            .arg(script)
-            .arg(format!("http://127.0.0.1:{port}/{PACK}")),
+        Command::new("h2load")
+            .args(["-c64", "-t2", "-m1", "-D", &seconds.to_string(), "-H", &format!("range: bytes={start}-{}", start + 65535)])
+            .arg(format!("--log-file={}", log.display()))
+            .arg(url),
     )?;
+    // "finished in 10.00s, 2345.60 req/s, 146.60MB/s"
+    let rps = text
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("finished in "))
+        .and_then(|l| l.split(", ").nth(1))
+        .and_then(|v| v.trim_end_matches(" req/s").parse::<f64>().ok())
+        .context("h2load printed no req/s")?;
+    if let Some(line) = text.lines().find(|l| l.trim_start().starts_with("requests:")) {
+        if !line.contains(" 0 failed, 0 errored") {
+            eprintln!("h2load reported failures: {line}");
+        }
+    }
+    // The log: start time, status, duration in microseconds, one request a line.
+    let mut us: Vec<f64> = std::fs::read_to_string(&log)
+        .context("h2load's log")?
+        .lines()
+        .filter_map(|l| l.split('\t').nth(2)?.trim().parse::<f64>().ok())
+        .collect();
+    if us.is_empty() {
+        bail!("h2load logged no requests");
+    }
+    us.sort_by(f64::total_cmp);
+    let p99 = us[((us.len() as f64 * 0.99) as usize).min(us.len() - 1)] / 1000.0;
+    Ok((rps, p99))
+}
+
+/// (requests/s, p99 in ms) of one wrk run of the random-range script.
+fn wrk(url: &str, script: &Path, seconds: u32) -> Result<(f64, f64)> {
+    let text = output(Command::new("wrk").args(["-t2", "-c64", &format!("-d{seconds}s"), "--latency", "-s"]).arg(script).arg(url))?;
     let rps = text
         .lines()
         .find_map(|l| l.trim().strip_prefix("Requests/sec:"))
@@ -154,6 +233,57 @@ fn rss_kib(pid: u32) -> u64 {
         .unwrap_or(0)
 }
 
+/// The FIFO case against a fresh `surfcast serve` (shutdown timeout 2 s) of a folder holding a
+/// FIFO: two clients ask for it and stay connected, then 50 requests for the page are timed one
+/// after another; then SIGTERM, and the time until the process has exited.
+fn fifo_case(bin: &Path, work: &Path) -> Result<serde_json::Value> {
+    use std::io::{Read as _, Write as _};
+    let dir = work.join("fifo-site");
+    std::fs::create_dir_all(&dir)?;
+    std::fs::write(dir.join("index.html"), "<!doctype html>")?;
+    let fifo = dir.join("ff");
+    if !fifo.exists() {
+        crate::run(Command::new("mkfifo").arg(&fifo))?;
+    }
+    let port = crate::free_port()?;
+    let mut server = crate::serve_with(bin, &dir, port, &["--shutdown-timeout".as_ref(), "2".as_ref()])?;
+    let mut waiting = Vec::new();
+    for _ in 0..2 {
+        let mut s = std::net::TcpStream::connect(("127.0.0.1", port))?;
+        s.write_all(b"GET /ff HTTP/1.1\r\nHost: bench\r\n\r\n")?;
+        waiting.push(s);
+    }
+    let mut worst = 0f64;
+    for _ in 0..50 {
+        let t = std::time::Instant::now();
+        let mut s = std::net::TcpStream::connect(("127.0.0.1", port))?;
+        s.set_read_timeout(Some(std::time::Duration::from_secs(5)))?;
+        s.write_all(b"GET / HTTP/1.1\r\nHost: bench\r\nConnection: close\r\n\r\n")?;
+        let mut buf = Vec::new();
+        s.read_to_end(&mut buf).context("a request for the page while two wait on the FIFO")?;
+        if !buf.starts_with(b"HTTP/1.1 200") {
+            bail!("the page was not served while two requests asked for a FIFO: {}", String::from_utf8_lossy(&buf));
+        }
+        worst = worst.max(t.elapsed().as_secs_f64() * 1000.0);
+    }
+    let t = std::time::Instant::now();
+    crate::run(Command::new("kill").args(["-TERM", &server.0.id().to_string()]))?;
+    let mut exited = None;
+    while t.elapsed() < std::time::Duration::from_secs(10) {
+        if server.0.try_wait()?.is_some() {
+            exited = Some(t.elapsed().as_secs_f64() * 1000.0);
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    drop(waiting);
+    let exit_ms = exited.context("surfcast serve was still running 10 s after SIGTERM")?;
+    println!(
+        "  FIFO case: slowest of 50 page requests while two ask for a FIFO {worst:.1} ms (target < 100); SIGTERM to exit {exit_ms:.0} ms (--shutdown-timeout 2 s)"
+    );
+    Ok(json!({ "worst_ms": worst, "sigterm_exit_ms": exit_ms, "shutdown_timeout_s": 2 }))
+}
+
 pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
     // Quick: one round of 5 s and a 10 s soak, for checking the harness.
     let (rounds, seconds, soak): (usize, u32, u32) = if ctx.quick { (1, 5, 10) } else { (ROUNDS, 10, 120) };
@@ -182,70 +312,120 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
             SIZE - 65536
         ),
     )?;
-    for port in [18080, 18081] {
+    let (surfcast_ports, nginx_ports) = (Ports(18080, 18443), Ports(18081, 18444));
+    for port in [18080, 18443, 18081, 18444] {
         if std::net::TcpListener::bind(("127.0.0.1", port)).is_err() {
             bail!("port {port} is taken (an earlier run's server still running?); free it and run again");
         }
     }
-    let surfcast = serve(bin, &work, 18080)?;
-    let nginx = Nginx::start(&work, &format!("  server {{ listen 127.0.0.1:18081; root {}; }}", work.display()), 18081)?;
-    let pid = surfcast.0.id();
-    let mut rows = Vec::new();
-    let mut rss = vec![rss_kib(pid)];
+    let (cert, key) = crate::test_certificate(&work.join("tls"))?;
+    // Two surfcast processes, plain and TLS, as nginx serves both from one configuration.
+    let surfcast = serve(bin, &work, surfcast_ports.0)?;
+    let surfcast_tls =
+        crate::serve_with(bin, &work, surfcast_ports.1, &["--tls-cert".as_ref(), cert.as_os_str(), "--tls-key".as_ref(), key.as_os_str()])?;
+    let nginx = Nginx::start(
+        &work,
+        &format!(
+            "  server {{ listen 127.0.0.1:{plain}; root {root}; }}\n  server {{ listen 127.0.0.1:{tls} ssl http2; root {root}; ssl_certificate {cert}; ssl_certificate_key {key}; }}",
+            plain = nginx_ports.0,
+            root = work.display(),
+            tls = nginx_ports.1,
+            cert = cert.display(),
+            key = key.display()
+        ),
+        nginx_ports.0,
+    )?;
+    wait_for(nginx_ports.1)?;
+    let pids = |mode: Mode| if mode == Mode::PlainH1 { surfcast.0.id() } else { surfcast_tls.0.id() };
+    let mut rows: Vec<(Mode, &str, f64, f64, f64)> = Vec::new();
+    let mut rss = vec![rss_kib(surfcast_tls.0.id())];
     for round in 0..rounds {
-        // Alternate who goes first so that neither always gets the warmer machine.
-        let order: [(&str, u16, u32); 2] = if round % 2 == 0 {
-            [("surfcast", 18080, pid), ("nginx", 18081, nginx.pid())]
-        } else {
-            [("nginx", 18081, nginx.pid()), ("surfcast", 18080, pid)]
-        };
-        for (name, port, owner) in order {
-            let pids = serving_pids(owner, name);
-            let before: u64 = pids.iter().map(|&p| cpu_ticks(p)).sum();
-            let (rps, p99) = wrk(port, &script, seconds)?;
-            let ticks = pids.iter().map(|&p| cpu_ticks(p)).sum::<u64>() - before;
-            // Ticks are 10 ms; requests = rps x the run's seconds.
-            let cpu_us = ticks as f64 * 10_000.0 / (rps * f64::from(seconds));
-            rows.push((name, rps, p99, cpu_us));
+        for mode in Mode::ALL {
+            // Alternate who goes first so that neither always gets the warmer machine.
+            let order: [(&str, Ports, u32); 2] = if round % 2 == 0 {
+                [("surfcast", surfcast_ports, pids(mode)), ("nginx", nginx_ports, nginx.pid())]
+            } else {
+                [("nginx", nginx_ports, nginx.pid()), ("surfcast", surfcast_ports, pids(mode))]
+            };
+            for (name, ports, owner) in order {
+                let serving = serving_pids(owner, name);
+                let before: u64 = serving.iter().map(|&p| cpu_ticks(p)).sum();
+                let (rps, p99) = load(mode, ports, &script, seconds, round as u64 + 1, &work)?;
+                let ticks = serving.iter().map(|&p| cpu_ticks(p)).sum::<u64>() - before;
+                // Ticks are 10 ms; requests = rps x the run's seconds.
+                let cpu_us = ticks as f64 * 10_000.0 / (rps * f64::from(seconds));
+                rows.push((mode, name, rps, p99, cpu_us));
+            }
         }
-        rss.push(rss_kib(pid));
+        rss.push(rss_kib(surfcast_tls.0.id()));
     }
-    // The soak: surfcast alone under the same load, its resident size sampled every 10 s.
+    // The soak: surfcast alone over TLS and HTTP/2, its resident size sampled every 10 s.
     let mut soak_rss = Vec::new();
     let mut left = soak;
+    let mut slice_seed = 100;
     while left > 0 {
         let slice = left.min(10);
-        wrk(18080, &script, slice)?;
-        soak_rss.push(rss_kib(pid));
+        load(Mode::TlsH2, surfcast_ports, &script, slice, slice_seed, &work)?;
+        slice_seed += 1;
+        soak_rss.push(rss_kib(surfcast_tls.0.id()));
         left -= slice;
     }
     drop(nginx);
-    drop(surfcast);
-    let median = |name: &str, pick: fn(&(&str, f64, f64, f64)) -> f64| {
-        let mut v: Vec<f64> = rows.iter().filter(|r| r.0 == name).map(pick).collect();
+    drop((surfcast, surfcast_tls));
+    let median = |mode: Mode, name: &str, pick: fn(&(Mode, &str, f64, f64, f64)) -> f64| {
+        let mut v: Vec<f64> = rows.iter().filter(|r| r.0 == mode && r.1 == name).map(pick).collect();
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    let (s_rps, n_rps) = (median("surfcast", |r| r.1), median("nginx", |r| r.1));
-    let (s_p99, n_p99) = (median("surfcast", |r| r.2), median("nginx", |r| r.2));
-    println!("\nserver benchmark: random 64 KiB ranges of a 64 MiB file, wrk -t2 -c64, {rounds} rounds of {seconds} s each, medians");
-    println!("  surfcast: {s_rps:.0} requests/s, p99 {s_p99:.2} ms");
-    println!("  nginx:    {n_rps:.0} requests/s, p99 {n_p99:.2} ms");
-    println!("  ratio: {:.2}x nginx's requests/s (target >= 1.0), p99 {:.2}x nginx's (target <= 1.0)", s_rps / n_rps, s_p99 / n_p99);
-    let (s_cpu, n_cpu) = (median("surfcast", |r| r.3), median("nginx", |r| r.3));
-    println!("  CPU time per request: surfcast {s_cpu:.1} us, nginx {n_cpu:.1} us ({:.2}x)", s_cpu / n_cpu);
-    println!("  surfcast resident size by round (KiB): {rss:?}");
+    println!("\nserver benchmark: 64 KiB ranges of a 64 MiB file, 64 connections, {rounds} rounds of {seconds} s each per way, medians");
+    let mut modes = Vec::new();
+    for mode in Mode::ALL {
+        let (s_rps, n_rps) = (median(mode, "surfcast", |r| r.2), median(mode, "nginx", |r| r.2));
+        let (s_p99, n_p99) = (median(mode, "surfcast", |r| r.3), median(mode, "nginx", |r| r.3));
+        let (s_cpu, n_cpu) = (median(mode, "surfcast", |r| r.4), median(mode, "nginx", |r| r.4));
+        let target = if mode == Mode::PlainH1 { "reported; at least 0.8" } else { "target >= 1.0" };
+        println!("  {}:", mode.name());
+        println!("    surfcast: {s_rps:.0} requests/s, p99 {s_p99:.2} ms, CPU {s_cpu:.1} us per request");
+        println!("    nginx:    {n_rps:.0} requests/s, p99 {n_p99:.2} ms, CPU {n_cpu:.1} us per request");
+        println!(
+            "    ratio: {:.2}x nginx's requests/s ({target}), p99 {:.2}x nginx's (target <= 1.0), CPU {:.2}x",
+            s_rps / n_rps,
+            s_p99 / n_p99,
+            s_cpu / n_cpu
+        );
+        modes.push(json!({
+            "mode": mode.key(),
+            "name": mode.name(),
+            "surfcast": { "rps": s_rps, "p99_ms": s_p99, "cpu_us_per_request": s_cpu },
+            "nginx": { "rps": n_rps, "p99_ms": n_p99, "cpu_us_per_request": n_cpu },
+            "rounds": rows.iter().filter(|r| r.0 == mode).map(|r| json!({ "server": r.1, "rps": r.2, "p99_ms": r.3, "cpu_us_per_request": r.4 })).collect::<Vec<_>>(),
+        }));
+    }
+    println!("  surfcast (TLS listener) resident size by round (KiB): {rss:?}");
     // Flatness: the spread of the samples after the first loaded round, against their least.
     let loaded: Vec<u64> = rss.iter().skip(1).chain(&soak_rss).copied().collect();
     let (lo, hi) = (loaded.iter().copied().min().unwrap_or(0), loaded.iter().copied().max().unwrap_or(0));
     let spread = if lo > 0 { (hi - lo) as f64 / lo as f64 * 100.0 } else { 0.0 };
     if soak > 0 {
-        println!("  soak: {soak} s more of the same load on surfcast alone, resident size every 10 s (KiB): {soak_rss:?}");
+        println!("  soak: {soak} s more over TLS and HTTP/2 on surfcast alone, resident size every 10 s (KiB): {soak_rss:?}");
     }
     println!("  resident size under load: {lo}..{hi} KiB, spread {spread:.1}% (target <= 10%)");
+    let fifo = fifo_case(bin, &work)?;
     let nginx_version =
         Command::new("nginx").arg("-v").output().map(|o| String::from_utf8_lossy(&o.stderr).trim().to_string()).unwrap_or_default();
-    Ok(
-        json!({ "nginx": { "rps": n_rps, "p99_ms": n_p99, "cpu_us_per_request": n_cpu, "version": nginx_version.trim_start_matches("nginx version: ").to_string() }, "surfcast": { "rps": s_rps, "p99_ms": s_p99, "cpu_us_per_request": s_cpu }, "round_seconds": seconds, "rss_kib": rss, "soak_seconds": soak, "soak_sample_seconds": 10, "soak_rss_kib": soak_rss, "rss_spread_percent": spread, "rounds": rows.iter().map(|r| json!({ "server": r.0, "rps": r.1, "p99_ms": r.2, "cpu_us_per_request": r.3 })).collect::<Vec<_>>() }),
-    )
+    let h2load_version =
+        Command::new("h2load").arg("--version").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).unwrap_or_default();
+    Ok(json!({
+        "nginx_version": nginx_version.trim_start_matches("nginx version: ").to_string(),
+        "h2load_version": h2load_version,
+        "modes": modes,
+        "round_seconds": seconds,
+        "rounds": rounds,
+        "rss_kib": rss,
+        "soak_seconds": soak,
+        "soak_sample_seconds": 10,
+        "soak_rss_kib": soak_rss,
+        "rss_spread_percent": spread,
+        "fifo": fifo,
+    }))
 }

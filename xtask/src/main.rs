@@ -46,7 +46,7 @@ fn main() -> Result<()> {
         Some("bench") => bench::run(&root, &args[1..]),
         _ => {
             eprintln!(
-                "usage: cargo xtask <test | demo [--scale small|paper] | dist [--site DIR] | bench [--quick] | bench server [--soak SECONDS] | bench play [--quick] | bench web>"
+                "usage: cargo xtask <test | demo [--scale small|paper] | dist [--site DIR] | bench [--quick] | bench PART [--quick]>"
             );
             bail!("unknown or missing step")
         }

@@ -202,6 +202,30 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     );
     d.line("Targets: first frame at most 1000 ms headless and 1500 ms in Chromium (player download included) at 8 Mbit/s; no stalls. Chromium's download-all is measured for the characters the part names (ballet's 520 MB would take nine minutes at 8 Mbit/s; its headless figure stands).");
     d.line("");
+    if let Some(p) = web["protocols"]["rows"].as_array() {
+        d.line(format!(
+            "{} in Chromium at 8 Mbit/s 50 ms over plain HTTP/1.1 and over HTTPS + HTTP/2 (the same server, site and seeded session):",
+            web["protocols"]["character"].as_str().unwrap_or("?")
+        ));
+        d.line("");
+        let rows: Vec<Vec<String>> = p
+            .iter()
+            .map(|r| {
+                let t = &r["ttff_8mbit_ms"];
+                vec![
+                    r["way"].as_str().unwrap_or("?").to_string(),
+                    r["next_hop_protocols"]
+                        .as_array()
+                        .map(|v| v.iter().filter_map(Value::as_str).collect::<Vec<_>>().join(", "))
+                        .unwrap_or_default(),
+                    format!("{:.0} ({:.0}-{:.0})", f(&t["median"]), f(&t["min"]), f(&t["max"])),
+                    format!("{} ({:.0} ms)", r["stalls"], f(&r["stall_ms"])),
+                    format!("{:.1}%", f(&r["top_level_share"]) * 100.0),
+                ]
+            })
+            .collect();
+        d.table(&["way", "protocol seen", "first frame, ms median (min-max)", "stalls", "top level"], &rows);
+    }
     // What a visitor sees: the texture levels drawn and their displayed quality.
     d.line("### Texture quality drawn");
     d.line("");
@@ -492,39 +516,46 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     // Server.
     d.line("## Server");
     d.line("");
-    d.line(format!("Part `server`: `surfcast serve` and {} on the same 64 MiB file, random 64 KiB ranges from `wrk -t2 -c64`, {} alternating rounds of {} s each (medians), then a {} s soak of surfcast alone.", server["nginx"]["version"].as_str().unwrap_or("nginx"), server["rounds"].as_array().map_or(0, |r| r.len() / 2), server["round_seconds"], server["soak_seconds"]));
+    d.line(format!(
+        "Part `server`: `surfcast serve` and nginx {} on the same 64 MiB file, 64 KiB ranges over 64 connections in three ways (over TLS with HTTP/2 by {}, one request in flight per connection and one range per run; over TLS with HTTP/1.1 and plain HTTP/1.1 by `wrk -t2 -c64`, random ranges), {} alternating rounds of {} s each per way (medians), then a {} s soak of surfcast alone over TLS and HTTP/2.",
+        server["nginx_version"].as_str().unwrap_or("?"),
+        server["h2load_version"].as_str().unwrap_or("h2load"),
+        server["rounds"],
+        server["round_seconds"],
+        server["soak_seconds"]
+    ));
     d.line("");
-    let (s, n) = (&server["surfcast"], &server["nginx"]);
-    d.table(
-        &["server", "requests/s", "p99, ms", "CPU per request, us"],
-        &[
-            vec![
-                "surfcast".into(),
-                format!("{:.0}", f(&s["rps"])),
-                format!("{:.2}", f(&s["p99_ms"])),
-                format!("{:.1}", f(&s["cpu_us_per_request"])),
-            ],
-            vec![
-                "nginx".into(),
-                format!("{:.0}", f(&n["rps"])),
-                format!("{:.2}", f(&n["p99_ms"])),
-                format!("{:.1}", f(&n["cpu_us_per_request"])),
-            ],
-            vec![
-                "ratio".into(),
-                format!("{:.2}x", f(&s["rps"]) / f(&n["rps"])),
-                format!("{:.2}x", f(&s["p99_ms"]) / f(&n["p99_ms"])),
-                format!("{:.2}x", f(&s["cpu_us_per_request"]) / f(&n["cpu_us_per_request"])),
-            ],
-        ],
-    );
-    let rounds: Vec<String> = server["rounds"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .map(|x| format!("{} {:.0}", x["server"].as_str().unwrap_or(""), f(&x["rps"])))
-        .collect();
-    d.line(format!("Rounds (requests/s, in order): {}. Targets: requests/s at least nginx's, p99 at most nginx's.", rounds.join(", ")));
+    let mut rows = Vec::new();
+    for m in server["modes"].as_array().into_iter().flatten() {
+        let (s, n) = (&m["surfcast"], &m["nginx"]);
+        let name = m["name"].as_str().unwrap_or("?");
+        for (who, x) in [("surfcast", s), ("nginx", n)] {
+            rows.push(vec![
+                name.to_string(),
+                who.into(),
+                format!("{:.0}", f(&x["rps"])),
+                format!("{:.2}", f(&x["p99_ms"])),
+                format!("{:.1}", f(&x["cpu_us_per_request"])),
+            ]);
+        }
+        rows.push(vec![
+            name.to_string(),
+            "ratio".into(),
+            format!("{:.2}x", f(&s["rps"]) / f(&n["rps"])),
+            format!("{:.2}x", f(&s["p99_ms"]) / f(&n["p99_ms"])),
+            format!("{:.2}x", f(&s["cpu_us_per_request"]) / f(&n["cpu_us_per_request"])),
+        ]);
+    }
+    d.table(&["way", "server", "requests/s", "p99, ms", "CPU per request, us"], &rows);
+    d.line("Targets: over TLS, requests/s at least nginx's and p99 at most nginx's; plain HTTP/1.1 reported, at least 0.8x.");
+    d.line("");
+    let fifo = &server["fifo"];
+    d.line(format!(
+        "The FIFO case: while two requests ask for a FIFO under the root, the slowest of 50 requests for the page took {:.1} ms (target under 100 ms); SIGTERM to exit {:.0} ms with `--shutdown-timeout {}`.",
+        f(&fifo["worst_ms"]),
+        f(&fifo["sigterm_exit_ms"]),
+        fifo["shutdown_timeout_s"]
+    ));
     d.line("");
     let step = f(&server["soak_sample_seconds"]);
     let mem: Vec<(f64, f64)> =
