@@ -149,10 +149,10 @@ fn h2load(url: &str, seconds: u32, seed: u64, work: &Path) -> Result<(f64, f64)>
         .and_then(|l| l.split(", ").nth(1))
         .and_then(|v| v.trim_end_matches(" req/s").parse::<f64>().ok())
         .context("h2load printed no req/s")?;
-    if let Some(line) = text.lines().find(|l| l.trim_start().starts_with("requests:")) {
-        if !line.contains(" 0 failed, 0 errored") {
-            eprintln!("h2load reported failures: {line}");
-        }
+    if let Some(line) = text.lines().find(|l| l.trim_start().starts_with("requests:"))
+        && !line.contains(" 0 failed, 0 errored")
+    {
+        eprintln!("h2load reported failures: {line}");
     }
     // The log: start time, status, duration in microseconds, one request a line.
     let mut us: Vec<f64> = std::fs::read_to_string(&log)
