@@ -13,7 +13,7 @@ use std::task::{Context, Poll};
 use bytes::Bytes;
 use http_body::{Frame, SizeHint};
 
-use crate::path::{Opened, Root};
+use crate::path::{Lookup, Opened, Root, WouldBlock};
 use std::future::Future as _;
 
 use crate::range::{self, Ranges};
@@ -115,7 +115,7 @@ pub fn accepts(req: &HeaderMap, coding: &str) -> bool {
 /// accepts, or the file itself. A range request always gets the identity representation, so a
 /// range never addresses compressed bytes (section 14). Opens files: call it off the runtime's
 /// workers (see [`open`]).
-fn representation(opened: Opened, req: &HeaderMap, root: &Root) -> (Opened, Option<&'static str>) {
+fn representation(opened: Opened, req: &HeaderMap, root: &Root, lookup: Lookup) -> Result<(Opened, Option<&'static str>), WouldBlock> {
     if compressible(&opened.path) && !req.contains_key(header::RANGE) {
         for (coding, ext) in [("br", "br"), ("gzip", "gz")] {
             if !accepts(req, coding) {
@@ -124,28 +124,36 @@ fn representation(opened: Opened, req: &HeaderMap, root: &Root) -> (Opened, Opti
             let Ok(rel) = opened.path.strip_prefix(root.path()) else { continue };
             let mut name = rel.as_os_str().to_owned();
             name.push(format!(".{ext}"));
-            if let Some(sibling) = root.open_beneath(Path::new(&name)).filter(|o| o.meta.is_file()) {
-                return (sibling, Some(coding));
+            if let Some(sibling) = root.open_beneath(Path::new(&name), lookup)?.filter(|o| o.meta.is_file()) {
+                return Ok((sibling, Some(coding)));
             }
         }
     }
-    (opened, None)
+    Ok((opened, None))
 }
 
-/// The file a request path names and the representation to send, opened on the blocking pool:
-/// a slow disk or network filesystem never holds up the event loop (and a FIFO, which could
-/// block for ever, is refused by [`crate::path`] without blocking). `(path asked for, opened
-/// representation, content coding)`.
-pub async fn open(root: Arc<Root>, url_path: String, req: HeaderMap) -> Option<(std::path::PathBuf, Opened, Option<&'static str>)> {
-    tokio::task::spawn_blocking(move || {
-        let opened = crate::path::open(&root, &url_path)?;
-        let path = opened.path.clone();
-        let (opened, coding) = representation(opened, &req, &root);
-        Some((path, opened, coding))
-    })
-    .await
-    .ok()
-    .flatten()
+/// What [`open`] finds: the path asked for, the opened representation, its content coding.
+pub type Found = (std::path::PathBuf, Opened, Option<&'static str>);
+
+fn find(root: &Root, url_path: &str, req: &HeaderMap, lookup: Lookup) -> Result<Option<Found>, WouldBlock> {
+    let Some(opened) = crate::path::open(root, url_path, lookup)? else { return Ok(None) };
+    let path = opened.path.clone();
+    let (opened, coding) = representation(opened, req, root, lookup)?;
+    Ok(Some((path, opened, coding)))
+}
+
+/// The file a request path names and the representation to send. Opened here when the kernel
+/// has every name cached (it cannot wait on the disk then), else on the blocking pool: a slow
+/// disk or network filesystem never holds up the event loop. A FIFO, which could block for
+/// ever, is refused by [`crate::path`] without blocking.
+pub async fn open(root: &Arc<Root>, url_path: &str, req: &HeaderMap) -> Option<Found> {
+    match find(root, url_path, req, Lookup::Cached) {
+        Ok(found) => found,
+        Err(WouldBlock) => {
+            let (root, url_path, req) = (root.clone(), url_path.to_owned(), req.clone());
+            tokio::task::spawn_blocking(move || find(&root, &url_path, &req, Lookup::Any).ok().flatten()).await.ok().flatten()
+        }
+    }
 }
 
 /// GET or HEAD of a file opened by [`open`]: validators, ranges and the body, which is read
@@ -271,9 +279,37 @@ fn read_range(file: &std::fs::File, start: u64, count: u64) -> std::io::Result<V
     Ok(buf)
 }
 
-/// A response body of parts, the file's read [`READ_STEP`] at a time on the blocking pool as
-/// the connection asks for them: the event loop never waits on the disk, and a client that
-/// reads slowly holds one step in memory, not the response.
+/// Whether preadv2's RWF_NOWAIT works here (cleared the first time it is refused).
+static NOWAIT_READS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Up to `count` bytes of `file` from `start` that the page cache holds now, read without
+/// waiting on the disk (preadv2 with RWF_NOWAIT); None when none are cached (or the file ends
+/// there) and the read belongs on the blocking pool.
+fn read_cached(file: &std::fs::File, start: u64, count: u64) -> Option<Vec<u8>> {
+    use std::sync::atomic::Ordering;
+    if !NOWAIT_READS.load(Ordering::Relaxed) {
+        return None;
+    }
+    let mut buf = vec![0u8; count as usize];
+    match rustix::io::preadv2(file, &mut [std::io::IoSliceMut::new(&mut buf)], start, rustix::io::ReadWriteFlags::NOWAIT) {
+        Ok(0) => None,
+        Ok(n) => {
+            buf.truncate(n);
+            Some(buf)
+        }
+        Err(e) if e == rustix::io::Errno::AGAIN => None,
+        Err(_) => {
+            // Not supported by this kernel or filesystem: every read goes to the pool.
+            NOWAIT_READS.store(false, Ordering::Relaxed);
+            None
+        }
+    }
+}
+
+/// A response body of parts, the file's read [`READ_STEP`] at a time as the connection asks
+/// for them: from the page cache where it holds them, else on the blocking pool, so the event
+/// loop never waits on the disk; a client that reads slowly holds one step in memory, not the
+/// response.
 struct FileBody {
     file: Arc<std::fs::File>,
     parts: std::collections::VecDeque<Part>,
@@ -320,13 +356,20 @@ impl http_body::Body for FileBody {
                 }
                 Some(Part::File { start, len }) => {
                     let (at, n) = (*start, (*len).min(READ_STEP));
-                    *start += n;
-                    *len -= n;
+                    if n == 0 {
+                        this.parts.pop_front();
+                        continue;
+                    }
+                    let cached = read_cached(&this.file, at, n);
+                    let took = cached.as_ref().map_or(n, |b| b.len() as u64);
+                    *start += took;
+                    *len -= took;
                     if *len == 0 {
                         this.parts.pop_front();
                     }
-                    if n == 0 {
-                        continue;
+                    if let Some(buf) = cached {
+                        this.left -= took;
+                        return Poll::Ready(Some(Ok(Frame::data(Bytes::from(buf)))));
                     }
                     let file = this.file.clone();
                     this.reading = Some(tokio::task::spawn_blocking(move || read_range(&file, at, n)));

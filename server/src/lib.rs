@@ -322,7 +322,7 @@ async fn file(State(cfg): State<AppState>, req: Request) -> Response<Body> {
         return r;
     }
     // The raw (still percent-encoded) path: decoding happens per segment in `path::resolve`.
-    match files::open(cfg.site.clone(), req.uri().path().to_owned(), req.headers().clone()).await {
+    match files::open(&cfg.site, req.uri().path(), req.headers()).await {
         Some((path, opened, coding)) => files::serve(&path, opened, coding, &method, req.headers(), &cfg.cache),
         None => files::not_found(),
     }

@@ -35,31 +35,57 @@ impl Root {
     /// openat2(2) and RESOLVE_BENEATH the kernel refuses any symlink or name that leads out, in
     /// the one call that opens the file; where openat2 is missing (Linux before 5.6, some
     /// sandboxes) the path is resolved with realpath(3) and checked instead.
-    pub(crate) fn open_beneath(&self, rel: &Path) -> Option<Opened> {
+    ///
+    /// With [`Lookup::Cached`] the open may not wait on the disk: openat2's RESOLVE_CACHED
+    /// answers from the kernel's lookup cache or fails with EAGAIN, and this returns
+    /// [`WouldBlock`] (as it does where only the realpath way is open); the caller then opens
+    /// with [`Lookup::Any`] on the blocking pool.
+    pub(crate) fn open_beneath(&self, rel: &Path, lookup: Lookup) -> Result<Option<Opened>, WouldBlock> {
         use rustix::fs::{Mode, OFlags, ResolveFlags};
         let path = self.path.join(rel);
         if let Some(dir) = &self.dir {
+            let cached = if lookup == Lookup::Cached { ResolveFlags::CACHED } else { ResolveFlags::empty() };
             match rustix::fs::openat2(
                 dir,
                 rel,
                 OFlags::RDONLY | OFlags::CLOEXEC | OFlags::NOCTTY | OFlags::NONBLOCK,
                 Mode::empty(),
-                ResolveFlags::BENEATH | ResolveFlags::NO_MAGICLINKS,
+                ResolveFlags::BENEATH | ResolveFlags::NO_MAGICLINKS | cached,
             ) {
-                Ok(fd) => return Opened::checked(path, std::fs::File::from(fd)),
+                Ok(fd) => return Ok(Opened::checked(path, std::fs::File::from(fd))),
+                // Not in the lookup cache, or (before Linux 5.12) no RESOLVE_CACHED.
+                Err(e) if lookup == Lookup::Cached && (e == rustix::io::Errno::AGAIN || e == rustix::io::Errno::INVAL) => {
+                    return Err(WouldBlock);
+                }
                 Err(e) if e == rustix::io::Errno::NOSYS || e == rustix::io::Errno::PERM => {}
-                Err(_) => return None,
+                Err(_) => return Ok(None),
             }
         }
-        let target = path.canonicalize().ok()?;
+        if lookup == Lookup::Cached {
+            return Err(WouldBlock);
+        }
+        let Ok(target) = path.canonicalize() else { return Ok(None) };
         if !target.starts_with(&self.path) {
-            return None;
+            return Ok(None);
         }
         use std::os::unix::fs::OpenOptionsExt as _;
-        let file = std::fs::OpenOptions::new().read(true).custom_flags(libc_nonblock()).open(&target).ok()?;
-        Opened::checked(path, file)
+        let Ok(file) = std::fs::OpenOptions::new().read(true).custom_flags(libc_nonblock()).open(&target) else { return Ok(None) };
+        Ok(Opened::checked(path, file))
     }
 }
+
+/// How far opening a file may go.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Lookup {
+    /// Only what the kernel has cached: never waits on a disk (for an event loop).
+    Cached,
+    /// Whatever it takes (for the blocking pool).
+    Any,
+}
+
+/// An open under [`Lookup::Cached`] that would have had to wait on the disk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WouldBlock;
 
 /// The bytes of `path` if it is a regular file, read without ever blocking on a FIFO or device
 /// that stands in its place.
@@ -82,7 +108,7 @@ fn libc_nonblock() -> i32 {
 
 /// The file a URL path names, or None (answered 404 whatever the reason).
 pub fn resolve(root: &Path, url_path: &str) -> Option<PathBuf> {
-    open(&Root::new(root), url_path).map(|o| o.path)
+    open(&Root::new(root), url_path, Lookup::Any).ok().flatten().map(|o| o.path)
 }
 
 /// A file opened for serving, with its metadata read from the open handle (so the two always
@@ -97,28 +123,24 @@ pub struct Opened {
 
 impl Opened {
     /// A handle opened with O_NONBLOCK kept if it is a folder or a regular file (anything else
-    /// could block a reader for ever), with blocking reads restored.
+    /// could block a reader for ever). O_NONBLOCK stays: it changes nothing for a regular file's
+    /// reads.
     fn checked(path: PathBuf, file: std::fs::File) -> Option<Self> {
         let meta = file.metadata().ok()?;
-        if !meta.is_file() && !meta.is_dir() {
-            return None;
-        }
-        let flags = rustix::fs::fcntl_getfl(&file).ok()?;
-        rustix::fs::fcntl_setfl(&file, flags - rustix::fs::OFlags::NONBLOCK).ok()?;
-        Some(Self { path, file, meta })
+        (meta.is_file() || meta.is_dir()).then_some(Self { path, file, meta })
     }
 }
 
 /// Opens the file a URL path names (a folder's `index.html` for a folder), or None.
-pub fn open(root: &Root, url_path: &str) -> Option<Opened> {
-    let rel = relative(url_path)?;
-    let opened = root.open_beneath(&rel)?;
+pub fn open(root: &Root, url_path: &str, lookup: Lookup) -> Result<Option<Opened>, WouldBlock> {
+    let Some(rel) = relative(url_path) else { return Ok(None) };
+    let Some(opened) = root.open_beneath(&rel, lookup)? else { return Ok(None) };
     if opened.meta.is_dir() {
         // No directory listings: a folder is its index.html or nothing.
-        let index = root.open_beneath(&rel.join("index.html"))?;
-        return index.meta.is_file().then_some(index);
+        let index = root.open_beneath(&rel.join("index.html"), lookup)?;
+        return Ok(index.filter(|i| i.meta.is_file()));
     }
-    opened.meta.is_file().then_some(opened)
+    Ok(opened.meta.is_file().then_some(opened))
 }
 
 /// The relative path a URL path names, each segment percent-decoded and a plain name.
@@ -178,6 +200,23 @@ mod tests {
         {
             std::os::unix::fs::symlink(tmp.path().join("outside.txt"), root.join("link.txt")).expect("symlink");
             assert!(resolve(&root, "/link.txt").is_none(), "a symlink pointing outside");
+        }
+    }
+
+    #[test]
+    fn both_lookups_open_the_same_files() {
+        let tmp = tempfile::tempdir().expect("tmp");
+        std::fs::create_dir_all(tmp.path().join("a")).expect("mkdir");
+        std::fs::write(tmp.path().join("a/index.html"), b"x").expect("write");
+        std::fs::write(tmp.path().join("a/b.bin"), b"yy").expect("write");
+        let root = Root::new(tmp.path());
+        for url in ["/a/b.bin", "/a/", "/a/missing", "/../a/b.bin"] {
+            let any = open(&root, url, Lookup::Any).expect("never would-block").map(|o| o.meta.len());
+            // Cached may refuse to look (nothing in the lookup cache), never answer otherwise.
+            if let Ok(cached) = open(&root, url, Lookup::Cached) {
+                assert_eq!(cached.map(|o| o.meta.len()), any, "{url}");
+            }
+            assert_eq!(any.is_some(), url == "/a/b.bin" || url == "/a/", "{url}");
         }
     }
 
