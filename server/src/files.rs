@@ -261,7 +261,44 @@ fn with(status: StatusCode, headers: HeaderMap, body: Body) -> Response<Body> {
 }
 
 /// Bytes read from a file per step of a body (and at most this much is held per response).
-const READ_STEP: u64 = 128 << 10;
+const READ_STEP: u64 = 64 << 10;
+
+/// Most read buffers kept for reuse (32 MiB).
+const POOL_MAX: usize = 512;
+
+/// Read buffers of [`READ_STEP`] bytes, given back once the connection has sent them: under a
+/// steady load nothing is allocated per request, and the resident size stays flat.
+static POOL: std::sync::Mutex<Vec<Vec<u8>>> = std::sync::Mutex::new(Vec::new());
+
+/// `len` bytes read into a pooled buffer, which goes back to the pool when dropped.
+struct Pooled {
+    buf: Vec<u8>,
+    len: usize,
+}
+
+impl Pooled {
+    fn take() -> Self {
+        let buf = POOL.lock().ok().and_then(|mut p| p.pop()).unwrap_or_else(|| vec![0u8; READ_STEP as usize]);
+        Self { buf, len: 0 }
+    }
+}
+
+impl AsRef<[u8]> for Pooled {
+    fn as_ref(&self) -> &[u8] {
+        &self.buf[..self.len]
+    }
+}
+
+impl Drop for Pooled {
+    fn drop(&mut self) {
+        let buf = std::mem::take(&mut self.buf);
+        if let Ok(mut pool) = POOL.lock()
+            && pool.len() < POOL_MAX
+        {
+            pool.push(buf);
+        }
+    }
+}
 
 /// A piece of a response body: bytes made here, or a range of the file.
 #[derive(Debug)]
@@ -270,13 +307,14 @@ enum Part {
     File { start: u64, len: u64 },
 }
 
-/// `count` bytes of `file` from `start` (positional read: the handle may be shared). A file
-/// that shrank under us fails: its length was promised already.
-fn read_range(file: &std::fs::File, start: u64, count: u64) -> std::io::Result<Vec<u8>> {
+/// `count` bytes (at most [`READ_STEP`]) of `file` from `start` (positional read: the handle
+/// may be shared). A file that shrank under us fails: its length was promised already.
+fn read_range(file: &std::fs::File, start: u64, count: u64) -> std::io::Result<Pooled> {
     use std::os::unix::fs::FileExt;
-    let mut buf = vec![0u8; count as usize];
-    file.read_exact_at(&mut buf, start)?;
-    Ok(buf)
+    let mut p = Pooled::take();
+    p.len = count as usize;
+    file.read_exact_at(&mut p.buf[..p.len], start)?;
+    Ok(p)
 }
 
 /// Whether preadv2's RWF_NOWAIT works here (cleared the first time it is refused).
@@ -285,17 +323,18 @@ static NOWAIT_READS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBo
 /// Up to `count` bytes of `file` from `start` that the page cache holds now, read without
 /// waiting on the disk (preadv2 with RWF_NOWAIT); None when none are cached (or the file ends
 /// there) and the read belongs on the blocking pool.
-fn read_cached(file: &std::fs::File, start: u64, count: u64) -> Option<Vec<u8>> {
+fn read_cached(file: &std::fs::File, start: u64, count: u64) -> Option<Pooled> {
     use std::sync::atomic::Ordering;
     if !NOWAIT_READS.load(Ordering::Relaxed) {
         return None;
     }
-    let mut buf = vec![0u8; count as usize];
-    match rustix::io::preadv2(file, &mut [std::io::IoSliceMut::new(&mut buf)], start, rustix::io::ReadWriteFlags::NOWAIT) {
+    let mut p = Pooled::take();
+    let want = count as usize;
+    match rustix::io::preadv2(file, &mut [std::io::IoSliceMut::new(&mut p.buf[..want])], start, rustix::io::ReadWriteFlags::NOWAIT) {
         Ok(0) => None,
         Ok(n) => {
-            buf.truncate(n);
-            Some(buf)
+            p.len = n;
+            Some(p)
         }
         Err(e) if e == rustix::io::Errno::AGAIN => None,
         Err(_) => {
@@ -313,7 +352,7 @@ fn read_cached(file: &std::fs::File, start: u64, count: u64) -> Option<Vec<u8>> 
 struct FileBody {
     file: Arc<std::fs::File>,
     parts: std::collections::VecDeque<Part>,
-    reading: Option<tokio::task::JoinHandle<std::io::Result<Vec<u8>>>>,
+    reading: Option<tokio::task::JoinHandle<std::io::Result<Pooled>>>,
     /// Bytes still to send.
     left: u64,
 }
@@ -343,8 +382,8 @@ impl http_body::Body for FileBody {
                 this.reading = None;
                 let buf = read.map_err(std::io::Error::other).and_then(|r| r);
                 return Poll::Ready(Some(buf.map(|buf| {
-                    this.left -= buf.len() as u64;
-                    Frame::data(Bytes::from(buf))
+                    this.left -= buf.len as u64;
+                    Frame::data(Bytes::from_owner(buf))
                 })));
             }
             match this.parts.front_mut() {
@@ -361,7 +400,7 @@ impl http_body::Body for FileBody {
                         continue;
                     }
                     let cached = read_cached(&this.file, at, n);
-                    let took = cached.as_ref().map_or(n, |b| b.len() as u64);
+                    let took = cached.as_ref().map_or(n, |b| b.len as u64);
                     *start += took;
                     *len -= took;
                     if *len == 0 {
@@ -369,7 +408,7 @@ impl http_body::Body for FileBody {
                     }
                     if let Some(buf) = cached {
                         this.left -= took;
-                        return Poll::Ready(Some(Ok(Frame::data(Bytes::from(buf)))));
+                        return Poll::Ready(Some(Ok(Frame::data(Bytes::from_owner(buf)))));
                     }
                     let file = this.file.clone();
                     this.reading = Some(tokio::task::spawn_blocking(move || read_range(&file, at, n)));
