@@ -137,7 +137,13 @@ export async function open(canvas, base, options = {}) {
   }
 
   let uiTick = 0;
+  // Set while decodeRate measures the decoder alone: the page neither plans, decodes nor draws.
+  let held = false;
   function frame() {
+    if (held) {
+      requestAnimationFrame(frame);
+      return;
+    }
     try {
       const work = performance.now();
       fetcher.plan();
@@ -172,15 +178,22 @@ export async function open(canvas, base, options = {}) {
     request: (name) => { const i = graph.motions.findIndex((m) => m.name === name); if (i >= 0) player.request(i, now()); return i >= 0; },
     setParameter: (node, value) => { const i = typeof node === 'number' ? node : graph.parametric.findIndex((p) => p.name === node || p.parameter === node); if (i >= 0) player.set_parameter(i, value); return i >= 0; },
     /** AV1 decoding speed here (frames/s, with its level's size): the chunk of the motion
-     * playing that holds frame 0, at the level held, decoded over and over for `ms`. */
-    decodeRate: async (ms = 1000) => {
+     * playing that holds frame 0, at the level held, decoded over and over for `ms`. With
+     * `alone`, the page stops playing meanwhile, so the decoder has the machine to itself; with
+     * `bitmaps`, each frame is also made an ImageBitmap, as the page does before drawing. */
+    decodeRate: async (ms = 1000, { alone = false, bitmaps = false } = {}) => {
       if (graph.texture_codec !== 'av1') return null;
       const m = player.current_motion();
       const units = player.texture_units(m, 0);
       const level = player.texture_level(m, 0);
       if (!units.length || level < 0) return null;
       const l = graph.levels[level];
-      return { frames_per_s: await measureDecodeRate(l.codec_string, units, ms), width: l.width, height: l.height, frames: units.length };
+      held = alone;
+      try {
+        return { frames_per_s: await measureDecodeRate(l.codec_string, units, ms, bitmaps), width: l.width, height: l.height, frames: units.length, alone, bitmaps };
+      } finally {
+        held = false;
+      }
     },
     sequence: (names) => player.sequence(Uint16Array.from(names.map((n) => graph.motions.findIndex((m) => m.name === n)).filter((i) => i >= 0)), now()),
   };

@@ -119,14 +119,19 @@ export class VideoChunks {
  * Frames per second this browser decodes `units` (one chunk's temporal units, from its key
  * frame) at, over about `ms` milliseconds of repeated decoding; each frame is closed at once.
  */
-export async function measureDecodeRate(codec, units, ms = 1000) {
+export async function measureDecodeRate(codec, units, ms = 1000, bitmaps = false) {
   let frames = 0;
-  const decoder = new VideoDecoder({ output: (f) => { frames++; f.close(); }, error: () => {} });
+  const pending = [];
+  const output = bitmaps
+    ? (f) => { pending.push(createImageBitmap(f).then((b) => { frames++; b.close(); }, () => {}).finally(() => f.close())); }
+    : (f) => { frames++; f.close(); };
+  const decoder = new VideoDecoder({ output, error: () => {} });
   decoder.configure({ codec, optimizeForLatency: true });
   const t0 = performance.now();
   while (performance.now() - t0 < ms) {
     feed(decoder, units);
     await decoder.flush();
+    await Promise.all(pending.splice(0));
   }
   const rate = frames / ((performance.now() - t0) / 1000);
   decoder.close();
