@@ -17,6 +17,7 @@ mod bench_web;
 mod browser;
 mod deps;
 mod dist;
+mod fuzz;
 mod plot;
 mod report;
 
@@ -44,9 +45,10 @@ fn main() -> Result<()> {
             dist::dist(&root, &site)
         }
         Some("bench") => bench::run(&root, &args[1..]),
+        Some("fuzz") => fuzz::run(&root, &args[1..]),
         _ => {
             eprintln!(
-                "usage: cargo xtask <test | demo [--scale small|paper] | dist [--site DIR] | bench [--quick] | bench PART [--quick]>"
+                "usage: cargo xtask <test | demo [--scale small|paper] | dist [--site DIR] | bench [--quick] | bench PART [--quick] | fuzz [--seconds N] [TARGET]>"
             );
             bail!("unknown or missing step")
         }
