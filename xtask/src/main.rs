@@ -89,11 +89,26 @@ fn cargo() -> Command {
 }
 
 fn ensure_wasm_target() -> Result<()> {
+    ensure_target("wasm32-unknown-unknown")
+}
+
+fn ensure_target(target: &str) -> Result<()> {
     let installed = output(Command::new("rustup").args(["target", "list", "--installed"])).unwrap_or_default();
-    if !installed.lines().any(|l| l.trim() == "wasm32-unknown-unknown") {
-        run(Command::new("rustup").args(["target", "add", "wasm32-unknown-unknown"]))?;
+    if !installed.lines().any(|l| l.trim() == target) {
+        run(Command::new("rustup").args(["target", "add", target]))?;
     }
     Ok(())
+}
+
+/// The protocol's damage and arithmetic tests built for wasm32-wasip1 and run under Node's WASI:
+/// the player's decoders run on a 32-bit `usize`, where unchecked sizes wrap.
+fn wasm32_decoder_tests(root: &Path) -> Result<()> {
+    ensure_target("wasm32-wasip1")?;
+    run(cargo()
+        .current_dir(root)
+        .args(["test", "--locked", "-p", "surfcast-protocol", "--target", "wasm32-wasip1", "--test", "damage", "--test", "arithmetic"])
+        .env("CARGO_TARGET_WASM32_WASIP1_RUNNER", format!("node --no-warnings {}", root.join("tests/wasi/run.mjs").display())))
+    .context("the protocol's damage tests on wasm32 (Node's WASI)")
 }
 
 fn test(root: &Path) -> Result<()> {
@@ -105,8 +120,9 @@ fn test(root: &Path) -> Result<()> {
     run(cargo().current_dir(root).args(["test", "--workspace", "--locked"]))?;
     ensure_wasm_target()?;
     run(cargo().current_dir(root).args(["build", "--locked", "-p", "surfcast-protocol", "--target", "wasm32-unknown-unknown"]))?;
+    wasm32_decoder_tests(root)?;
     browser::run_browser_tests(root)?;
-    eprintln!("all tests passed: the workspace, the protocol for wasm32, the web player in Chromium");
+    eprintln!("all tests passed: the workspace, the protocol for wasm32 (its damage tests on Node), the web player in Chromium");
     Ok(())
 }
 
