@@ -15,7 +15,7 @@ import { boot, preferred } from './backend.js';
 import { topologyName } from './manifest.js';
 import { Fetcher } from './fetcher.js';
 import { Images } from './images.js';
-import { decodesAll, measureDecodeRate } from './video.js';
+import { decodesAll, measureDecodeRate, measureDecodeRateInWorker } from './video.js';
 
 // Off the way to the first frame: the controls and the panel are loaded while the wasm and the
 // character download (open() awaits them once the GPU is up), the custom element after this
@@ -181,7 +181,7 @@ export async function open(canvas, base, options = {}) {
      * playing that holds frame 0, at the level held, decoded over and over for `ms`. With
      * `alone`, the page stops playing meanwhile, so the decoder has the machine to itself; with
      * `bitmaps`, each frame is also made an ImageBitmap, as the page does before drawing. */
-    decodeRate: async (ms = 1000, { alone = false, bitmaps = false } = {}) => {
+    decodeRate: async (ms = 1000, { alone = false, bitmaps = false, rgba = false, worker = false } = {}) => {
       if (graph.texture_codec !== 'av1') return null;
       const m = player.current_motion();
       const units = player.texture_units(m, 0);
@@ -190,7 +190,8 @@ export async function open(canvas, base, options = {}) {
       const l = graph.levels[level];
       held = alone;
       try {
-        return { frames_per_s: await measureDecodeRate(l.codec_string, units, ms, bitmaps), width: l.width, height: l.height, frames: units.length, alone, bitmaps };
+        const rate = worker ? await measureDecodeRateInWorker(l.codec_string, units, ms, bitmaps, rgba) : await measureDecodeRate(l.codec_string, units, ms, bitmaps, rgba);
+        return { frames_per_s: rate, width: l.width, height: l.height, frames: units.length, alone, bitmaps, rgba, worker };
       } finally {
         held = false;
       }

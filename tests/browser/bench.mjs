@@ -83,9 +83,12 @@ for (const name of names) {
   const { context, page, clicks, buffered } = await session(name, site);
   // AV1 decoding speed in the page (WebCodecs, the chunk of frame 0 of the motion playing).
   const av1 = await page.evaluate(() => window.surfcast.decodeRate(2000));
-  // The decoder alone (the page paused), without and with the ImageBitmap made of each frame.
+  // The decoder alone (the page paused), without and with the ImageBitmap made of each frame;
+  // then in a worker while the page plays, without and with ImageBitmaps.
   const av1Alone = await page.evaluate(() => window.surfcast.decodeRate(2000, { alone: true }));
   const av1AloneBitmaps = await page.evaluate(() => window.surfcast.decodeRate(2000, { alone: true, bitmaps: true }));
+  const av1Worker = await page.evaluate(() => window.surfcast.decodeRate(2000, { worker: true }));
+  const av1WorkerBitmaps = await page.evaluate(() => window.surfcast.decodeRate(2000, { worker: true, bitmaps: true }));
   const s = await page.evaluate(() => { const s = window.surfcast.stats(); s.requests_made = s.fetch_log.filter((f) => f.event === 'start').length; delete s.fetch_log; s.playback_log = s.playback_log.length; return s; });
   // Decoding speed in this browser's wasm (the WebGL2 build, no throttling).
   s.decode_frames_per_s = await page.evaluate(async (n) => {
@@ -101,6 +104,8 @@ for (const name of names) {
   s.av1_decode = av1;
   s.av1_decode_alone = av1Alone;
   s.av1_decode_alone_bitmaps = av1AloneBitmaps;
+  s.av1_decode_worker = av1Worker;
+  s.av1_decode_worker_bitmaps = av1WorkerBitmaps;
   s.session_ttff_ms = s.ttff_ms;
   s.ttff_8mbit_ms = spread([...ttff8, s.session_ttff_ms]);
   s.ttff_50mbit_ms = spread(ttff50);
@@ -113,7 +118,7 @@ for (const name of names) {
   }
   rows.push(s);
   const t8 = s.ttff_8mbit_ms;
-  console.log(`${name}: first frame at 8 Mbit/s median ${t8.median.toFixed(0)} ms of ${t8.runs.length} cold loads (min ${t8.min.toFixed(0)}, max ${t8.max.toFixed(0)}), at 50 Mbit/s ${s.ttff_50mbit_ms.median.toFixed(0)} ms; ${s.stalls} stalls (${s.stall_ms.toFixed(0)} ms) in ${seconds} s, ${s.frames_played} frames, player work per frame median ${s.frame_ms_median?.toFixed(2)} ms, JS heap ${(s.js_heap_bytes / 1e6).toFixed(1)} MB + wasm ${(s.wasm_memory_bytes / 1e6).toFixed(1)} MB, cache peak ${(s.peak_cache_bytes / 1e6).toFixed(1)} MB, levels drawn ${JSON.stringify(s.texture_level_histogram)} (displayed PSNR ${s.displayed_texture_psnr_db?.toFixed(2) ?? '-'} dB), ${clicks.length} clicks, decode ${s.decode_frames_per_s.toFixed(0)} frames/s in wasm, textures ${s.texture_codec}${av1 ? ` (AV1 ${av1.width}x${av1.height}: ${av1.frames_per_s.toFixed(0)} frames/s decoded in the playing page, ${av1Alone.frames_per_s.toFixed(0)} alone, ${av1AloneBitmaps.frames_per_s.toFixed(0)} alone with ImageBitmaps)` : ''}, video ${JSON.stringify(s.video)}${s.download_all ? `; download-all first frame ${(s.download_all['8mbit'].ttff_ms / 1000).toFixed(1)} s at 8 Mbit/s, ${(s.download_all['50mbit'].ttff_ms / 1000).toFixed(1)} s at 50 Mbit/s` : ''}`);
+  console.log(`${name}: first frame at 8 Mbit/s median ${t8.median.toFixed(0)} ms of ${t8.runs.length} cold loads (min ${t8.min.toFixed(0)}, max ${t8.max.toFixed(0)}), at 50 Mbit/s ${s.ttff_50mbit_ms.median.toFixed(0)} ms; ${s.stalls} stalls (${s.stall_ms.toFixed(0)} ms) in ${seconds} s, ${s.frames_played} frames, player work per frame median ${s.frame_ms_median?.toFixed(2)} ms, JS heap ${(s.js_heap_bytes / 1e6).toFixed(1)} MB + wasm ${(s.wasm_memory_bytes / 1e6).toFixed(1)} MB, cache peak ${(s.peak_cache_bytes / 1e6).toFixed(1)} MB, levels drawn ${JSON.stringify(s.texture_level_histogram)} (displayed PSNR ${s.displayed_texture_psnr_db?.toFixed(2) ?? '-'} dB), ${clicks.length} clicks, decode ${s.decode_frames_per_s.toFixed(0)} frames/s in wasm, textures ${s.texture_codec}${av1 ? ` (AV1 ${av1.width}x${av1.height}: ${av1.frames_per_s.toFixed(0)} frames/s decoded in the playing page, ${av1Alone.frames_per_s.toFixed(0)} alone, ${av1AloneBitmaps.frames_per_s.toFixed(0)} alone with ImageBitmaps, ${av1Worker.frames_per_s.toFixed(0)} in a worker while playing, ${av1WorkerBitmaps.frames_per_s.toFixed(0)} with ImageBitmaps)` : ''}, video ${JSON.stringify(s.video)}${s.download_all ? `; download-all first frame ${(s.download_all['8mbit'].ttff_ms / 1000).toFixed(1)} s at 8 Mbit/s, ${(s.download_all['50mbit'].ttff_ms / 1000).toFixed(1)} s at 50 Mbit/s` : ''}`);
 }
 writeFileSync(out, JSON.stringify(rows, null, 2));
 
