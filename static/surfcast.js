@@ -139,6 +139,10 @@ export async function open(canvas, base, options = {}) {
   let uiTick = 0;
   // Set while decodeRate measures the decoder alone: the page neither plans, decodes nor draws.
   let held = false;
+  // Whether the picture is out of date; the camera moves by pointer, wheel and keys.
+  let needsDraw = true;
+  for (const type of ['pointermove', 'pointerdown', 'wheel']) canvas.addEventListener(type, () => { needsDraw = true; }, { passive: true });
+  window.addEventListener('keydown', () => { needsDraw = true; });
   function frame() {
     if (held) {
       requestAnimationFrame(frame);
@@ -150,13 +154,20 @@ export async function open(canvas, base, options = {}) {
       images.decode();
       // The session plays the frames due (catching up when drawing is slow).
       const before = player.frames_played();
-      if (player.step(now()) === 1) images.bind();
+      if (player.step(now()) === 1) {
+        images.bind();
+        needsDraw = true;
+      }
       const steps = player.frames_played() - before;
       frameMs.push((performance.now() - work) / Math.max(1, steps));
       if (frameMs.length > 1200) frameMs.splice(0, 600);
       const [w, h] = fit();
-      if (w !== canvas.width || h !== canvas.height) { canvas.width = w; canvas.height = h; player.resize(w, h); }
-      if (player.playing()) {
+      if (w !== canvas.width || h !== canvas.height) { canvas.width = w; canvas.height = h; player.resize(w, h); needsDraw = true; }
+      // Drawn when something changed (a new frame played, the size, the camera): the canvas
+      // keeps its last picture meanwhile, and a display refreshing at 60 Hz does not redraw a
+      // 25 fps character two times in three for nothing.
+      if (player.playing() && needsDraw) {
+        needsDraw = false;
         player.draw();
         fpsWindow.push(performance.now());
         if (firstFrameAt === null) {
