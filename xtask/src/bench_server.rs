@@ -326,7 +326,9 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
     let nginx = Nginx::start(
         &work,
         &format!(
-            "  server {{ listen 127.0.0.1:{plain}; root {root}; }}\n  server {{ listen 127.0.0.1:{tls} ssl http2; root {root}; ssl_certificate {cert}; ssl_certificate_key {key}; }}",
+            // keepalive_requests: nginx closes a connection after 1000 requests by default, and
+            // h2load does not reconnect (its clients stop: 64 x 1000 requests per run).
+            "  keepalive_requests 100000000;\n  server {{ listen 127.0.0.1:{plain}; root {root}; }}\n  server {{ listen 127.0.0.1:{tls} ssl http2; root {root}; ssl_certificate {cert}; ssl_certificate_key {key}; }}",
             plain = nginx_ports.0,
             root = work.display(),
             tls = nginx_ports.1,
