@@ -363,6 +363,31 @@ async fn a_fifo_under_the_root_blocks_nobody() {
     tokio::time::timeout(Duration::from_secs(3), task).await.expect("shut down in time").expect("join").expect("served");
 }
 
+/// A FIFO where a character's manifest should be: the catalog is listed without it, at once,
+/// and the page is served meanwhile (the catalog was read on the event loop, and reading the
+/// FIFO blocked it for ever).
+#[tokio::test]
+async fn a_fifo_for_a_manifest_blocks_neither_the_catalog_nor_the_rest() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    std::fs::write(tmp.path().join("index.html"), b"<!doctype html>").expect("write");
+    let evil = tmp.path().join("characters/evil");
+    std::fs::create_dir_all(&evil).expect("mkdir");
+    rustix::fs::mknodat(rustix::fs::CWD, evil.join("manifest.bin"), rustix::fs::FileType::Fifo, rustix::fs::Mode::from_raw_mode(0o644), 0)
+        .expect("mkfifo");
+    let (addr, stop, task) = start(tmp.path(), ServerLimits::default()).await;
+    for _ in 0..3 {
+        let t = std::time::Instant::now();
+        let (status, body) = request(addr, "/api/characters", "").await;
+        assert!(status.contains("200"), "{status}");
+        assert_eq!(body, b"[]", "the FIFO is not a character");
+        assert!(t.elapsed() < Duration::from_secs(1), "{:?}", t.elapsed());
+        let (status, _) = request(addr, "/", "").await;
+        assert!(status.contains("200"), "{status}");
+    }
+    stop.send(()).expect("stop");
+    tokio::time::timeout(Duration::from_secs(5), task).await.expect("shut down").expect("join").expect("served");
+}
+
 /// One address may hold only its share of the connection slots: over it, a connection is
 /// closed at once, and a slot given back can be taken again.
 #[tokio::test]
