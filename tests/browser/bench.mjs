@@ -10,12 +10,12 @@
 // Usage: node bench.mjs SITE_URL OUT.json NAME...
 import { writeFileSync } from 'node:fs';
 
-const { chromium } = await import(process.env.PLAYWRIGHT_CORE || 'playwright-core');
+import { launch } from './chromium.mjs';
 const [site, out, ...names] = process.argv.slice(2);
 const seconds = Number(process.env.SESSION_SECONDS || 60);
 const loads = Number(process.env.COLD_LOADS || 5);
 const downloadAll = (process.env.DOWNLOAD_ALL ?? 'dan,roxanne').split(',').filter(Boolean);
-const browser = await chromium.launch({ executablePath: process.env.CHROMIUM || '/usr/bin/chromium', args: ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--enable-precise-memory-info'] });
+const browser = await launch('webgl', ['--enable-precise-memory-info']);
 const links = { '8mbit': { latency: 50, bytes: 1e6 }, '50mbit': { latency: 20, bytes: 6.25e6 } };
 const median = (v) => { const s = [...v].sort((a, b) => a - b); return s[s.length >> 1]; };
 const spread = (v) => ({ median: median(v), min: Math.min(...v), max: Math.max(...v), runs: v });

@@ -10,12 +10,11 @@ import { writeFileSync, mkdirSync, readFileSync, statSync, existsSync } from 'no
 import { createServer } from 'node:http';
 import { execFileSync } from 'node:child_process';
 
-const { chromium } = await import(process.env.PLAYWRIGHT_CORE || 'playwright-core');
+import { launch } from './chromium.mjs';
 const [site, shots, siteDir] = process.argv.slice(2);
 mkdirSync(shots, { recursive: true });
 
-const flags = ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'];
-const browser = await chromium.launch({ executablePath: process.env.CHROMIUM || '/usr/bin/chromium', args: flags });
+const browser = await launch('webgl');
 let failed = false;
 
 function check(ok, what, detail = '') {
@@ -286,7 +285,7 @@ await browser.close();
 
 // 5. The WebGPU path, with the flags that give headless Chromium a (software) WebGPU.
 {
-  const gpu = await chromium.launch({ executablePath: process.env.CHROMIUM || '/usr/bin/chromium', args: [...flags.filter((f) => f !== '--disable-gpu'), '--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader'] });
+  const gpu = await launch('webgpu');
   const page = await gpu.newPage({ viewport: { width: 1280, height: 800 } });
   // No ?webgpu: the page takes the WebGPU build because this browser offers WebGPU.
   await page.goto(`${site}/?character=dan`);

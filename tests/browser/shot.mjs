@@ -1,8 +1,8 @@
 // Opens a page in headless Chromium, waits for the player's first frame, prints its stats and
-// saves a screenshot. Usage: node shot.mjs URL OUT.png [seconds]
-const { chromium } = await import(process.env.PLAYWRIGHT_CORE || 'playwright-core');
+// saves a screenshot. Usage: node shot.mjs URL OUT.png [seconds] (env BACKEND: webgl or webgpu)
+import { launch } from './chromium.mjs';
 const [url, out, secs = '6'] = process.argv.slice(2);
-const browser = await chromium.launch({ executablePath: '/usr/bin/chromium', args: ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'] });
+const browser = await launch(process.env.BACKEND || 'webgl');
 const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
 page.on('console', (m) => console.log('console:', m.text()));
 page.on('pageerror', (e) => console.log('pageerror:', e.message));
