@@ -299,28 +299,35 @@ impl Drop for Counted {
 pub struct Progress<T> {
     inner: T,
     limit: Duration,
-    stalled: Option<Pin<Box<tokio::time::Sleep>>>,
+    /// The stall timer, made at the first stall and reset at each later one.
+    timer: Option<Pin<Box<tokio::time::Sleep>>>,
+    /// Whether a write is blocked now (the timer runs).
+    stalled: bool,
 }
 
 impl<T> Progress<T> {
     pub fn new(inner: T, limit: Duration) -> Self {
-        Self { inner, limit, stalled: None }
+        Self { inner, limit, timer: None, stalled: false }
     }
 
-    /// Passes `poll` through, arming the stall timer while it is pending.
+    /// Passes `poll` through, the stall timer running while it is pending.
     fn timed<R>(&mut self, cx: &mut Context<'_>, poll: Poll<io::Result<R>>) -> Poll<io::Result<R>> {
         match poll {
             Poll::Pending => {
-                let limit = self.limit;
-                let stalled = self.stalled.get_or_insert_with(|| Box::pin(tokio::time::sleep(limit)));
-                if stalled.as_mut().poll(cx).is_ready() {
-                    self.stalled = None;
+                let deadline = tokio::time::Instant::now() + self.limit;
+                let timer = self.timer.get_or_insert_with(|| Box::pin(tokio::time::sleep_until(deadline)));
+                if !self.stalled {
+                    self.stalled = true;
+                    timer.as_mut().reset(deadline);
+                }
+                if timer.as_mut().poll(cx).is_ready() {
+                    self.stalled = false;
                     return Poll::Ready(Err(io::ErrorKind::TimedOut.into()));
                 }
                 Poll::Pending
             }
             ready => {
-                self.stalled = None;
+                self.stalled = false;
                 ready
             }
         }
