@@ -121,3 +121,19 @@ fn random_bytes_never_panic_any_decoder() {
         let _ = texture::decode(&b, &l);
     }
 }
+
+/// Found by `cargo xtask fuzz` (texture): a JPEG chunk under version 2 decodes (SPEC.md allows
+/// format 1 in version 2, though encoders write JPEG as version 1) to the images version 1
+/// holds, and a version 1 chunk may not claim AV1.
+#[test]
+fn a_jpeg_chunk_under_version_2_decodes_as_version_1_and_av1_needs_version_2() {
+    let v1 = common::texture_chunk();
+    let mut v2 = v1.clone();
+    v2[4..6].copy_from_slice(&2u16.to_le_bytes());
+    let l = Limits::default();
+    let (a, b) = (texture::decode(&v1, &l).expect("version 1"), texture::decode(&v2, &l).expect("version 2"));
+    assert_eq!((a.width, a.height, a.format, &a.images), (b.width, b.height, b.format, &b.images));
+    let mut av1_in_v1 = v1.clone();
+    av1_in_v1[12] = 2;
+    assert!(texture::decode(&av1_in_v1, &l).is_err());
+}
