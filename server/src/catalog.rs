@@ -110,25 +110,20 @@ impl Served {
     }
 }
 
-/// What identifies the state of a site's characters: the folder and each manifest in it.
-type Stamp = Vec<(std::ffi::OsString, u64, u128, u64)>;
-
-fn file_stamp(name: std::ffi::OsString, meta: &std::fs::Metadata) -> (std::ffi::OsString, u64, u128, u64) {
-    use std::os::unix::fs::MetadataExt as _;
-    let mtime = meta.modified().ok().and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map_or(0, |d| d.as_nanos());
-    (name, meta.len(), mtime, meta.ino())
-}
+/// What identifies the state of a site's characters: the folder and each manifest in it, by
+/// name and entity tag (size, modification time, inode: what changes when bake replaces one).
+type Stamp = Vec<(std::ffi::OsString, String)>;
 
 /// The state of `site`'s characters now (empty when the folder is missing).
 fn stamp(site: &Path) -> Stamp {
     let dir = site.join(CHARACTERS_DIR);
     let Ok(meta) = std::fs::metadata(&dir) else { return Vec::new() };
-    let mut out = vec![file_stamp(".".into(), &meta)];
+    let mut out = vec![(".".into(), crate::files::etag(&meta))];
     if let Ok(read) = std::fs::read_dir(&dir) {
         for item in read.flatten() {
             let m = item.path().join(MANIFEST_FILE);
             if let Ok(meta) = std::fs::metadata(&m) {
-                out.push(file_stamp(item.file_name(), &meta));
+                out.push((item.file_name(), crate::files::etag(&meta)));
             }
         }
     }

@@ -14,7 +14,6 @@ use bytes::Bytes;
 use http_body::{Frame, SizeHint};
 
 use crate::path::{Lookup, Opened, Root, WouldBlock};
-use std::future::Future as _;
 
 use crate::range::{self, Ranges};
 
@@ -80,15 +79,16 @@ fn header_str(h: &HeaderMap, name: header::HeaderName) -> Option<&str> {
     h.get(name).and_then(|v| v.to_str().ok())
 }
 
-fn plain(status: StatusCode, text: &'static str) -> Response<Body> {
-    let mut r = Response::new(Body::from(text));
+/// A short plain-text answer: `message` and a newline.
+pub(crate) fn plain(status: StatusCode, message: &str) -> Response<Body> {
+    let mut r = Response::new(Body::from(format!("{message}\n")));
     *r.status_mut() = status;
     r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("text/plain; charset=utf-8"));
     r
 }
 
 pub fn not_found() -> Response<Body> {
-    plain(StatusCode::NOT_FOUND, "not found\n")
+    plain(StatusCode::NOT_FOUND, "not found")
 }
 
 /// Text-like types worth compressing; packs and JPEGs are compressed already.
@@ -113,8 +113,7 @@ pub fn accepts(req: &HeaderMap, coding: &str) -> bool {
 
 /// The representation to send: a precompressed sibling (`file.br`, `file.gz`) the client
 /// accepts, or the file itself. A range request always gets the identity representation, so a
-/// range never addresses compressed bytes (section 14). Opens files: call it off the runtime's
-/// workers (see [`open`]).
+/// range never addresses compressed bytes (section 14). Siblings open as `lookup` allows.
 fn representation(opened: Opened, req: &HeaderMap, root: &Root, lookup: Lookup) -> Result<(Opened, Option<&'static str>), WouldBlock> {
     if compressible(&opened.path) && !req.contains_key(header::RANGE) {
         for (coding, ext) in [("br", "br"), ("gzip", "gz")] {

@@ -223,7 +223,7 @@ async fn around(State(s): State<AppState>, req: Request, next: Next) -> Response
         Ok(req) => req,
         Err(status) => {
             s.metrics.record(status.as_u16(), 0, false, started.elapsed());
-            return text(status, status.canonical_reason().unwrap_or("refused"));
+            return files::plain(status, status.canonical_reason().unwrap_or("refused"));
         }
     };
     let method = req.method().clone();
@@ -273,13 +273,6 @@ async fn admit(req: Request) -> Result<Request, StatusCode> {
     }
 }
 
-fn text(status: StatusCode, message: &str) -> Response<Body> {
-    let mut r = Response::new(Body::from(format!("{message}\n")));
-    *r.status_mut() = status;
-    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("text/plain; charset=utf-8"));
-    r
-}
-
 /// The catalog, from the cache: 304 for a tag the client has, gzip for a client that takes it,
 /// each representation with its own strong tag.
 async fn characters(State(cfg): State<AppState>, req: Request) -> Response<Body> {
@@ -288,7 +281,7 @@ async fn characters(State(cfg): State<AppState>, req: Request) -> Response<Body>
         Err(e) => {
             // The reason (with the site's path) goes to the operator's log, not to the client.
             tracing::error!(target: "surfcast::catalog", error = %e, "catalog unavailable");
-            return text(StatusCode::INTERNAL_SERVER_ERROR, "catalog unavailable");
+            return files::plain(StatusCode::INTERNAL_SERVER_ERROR, "catalog unavailable");
         }
     };
     let gzip = served.gzip.as_ref().filter(|_| files::accepts(req.headers(), "gzip"));

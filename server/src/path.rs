@@ -68,8 +68,7 @@ impl Root {
         if !target.starts_with(&self.path) {
             return Ok(None);
         }
-        use std::os::unix::fs::OpenOptionsExt as _;
-        let Ok(file) = std::fs::OpenOptions::new().read(true).custom_flags(libc_nonblock()).open(&target) else { return Ok(None) };
+        let Ok(file) = open_nonblocking(&target) else { return Ok(None) };
         Ok(Opened::checked(path, file))
     }
 }
@@ -91,8 +90,7 @@ pub struct WouldBlock;
 /// that stands in its place.
 pub(crate) fn read_regular_file(path: &Path) -> std::io::Result<Vec<u8>> {
     use std::io::Read as _;
-    use std::os::unix::fs::OpenOptionsExt as _;
-    let file = std::fs::OpenOptions::new().read(true).custom_flags(libc_nonblock()).open(path)?;
+    let file = open_nonblocking(path)?;
     let Some(mut opened) = Opened::checked(path.to_path_buf(), file).filter(|o| o.meta.is_file()) else {
         return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a regular file"));
     };
@@ -101,9 +99,11 @@ pub(crate) fn read_regular_file(path: &Path) -> std::io::Result<Vec<u8>> {
     Ok(bytes)
 }
 
-/// O_NONBLOCK as std's `custom_flags` takes it.
-fn libc_nonblock() -> i32 {
-    rustix::fs::OFlags::NONBLOCK.bits() as i32
+/// `path` opened for reading with O_NONBLOCK: a FIFO or device in its place cannot block the
+/// open (check what it is with [`Opened::checked`]).
+fn open_nonblocking(path: &Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt as _;
+    std::fs::OpenOptions::new().read(true).custom_flags(rustix::fs::OFlags::NONBLOCK.bits() as i32).open(path)
 }
 
 /// The file a URL path names, or None (answered 404 whatever the reason).
