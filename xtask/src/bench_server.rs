@@ -318,11 +318,11 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
             bail!("port {port} is taken (an earlier run's server still running?); free it and run again");
         }
     }
-    let (cert, key) = crate::test_certificate(&work.join("tls"))?;
+    let tls = crate::test_certificate(&work.join("tls"))?;
+    let (cert, key) = &tls;
     // Two surfcast processes, plain and TLS, as nginx serves both from one configuration.
     let surfcast = serve(bin, &work, surfcast_ports.0)?;
-    let surfcast_tls =
-        crate::serve_with(bin, &work, surfcast_ports.1, &["--tls-cert".as_ref(), cert.as_os_str(), "--tls-key".as_ref(), key.as_os_str()])?;
+    let surfcast_tls = crate::serve_tls(bin, &work, surfcast_ports.1, &tls)?;
     let nginx = Nginx::start(
         &work,
         &format!(

@@ -25,9 +25,8 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
     let server = serve(&ctx.bin, &site, port)?;
     // The same site over TLS (HTTP/2 by ALPN), for the side-by-side of the two protocols.
     let tls_port = free_port()?;
-    let (cert, key) = crate::test_certificate(&ctx.work.join("tls"))?;
-    let tls_server =
-        crate::serve_with(&ctx.bin, &site, tls_port, &["--tls-cert".as_ref(), cert.as_os_str(), "--tls-key".as_ref(), key.as_os_str()])?;
+    let tls = crate::test_certificate(&ctx.work.join("tls"))?;
+    let tls_server = crate::serve_tls(&ctx.bin, &site, tls_port, &tls)?;
     let out = ctx.work.join("web");
     std::fs::create_dir_all(&out)?;
     let rows = out.join("rows.json");

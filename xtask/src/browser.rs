@@ -42,9 +42,8 @@ pub fn run_browser_tests(root: &Path) -> Result<()> {
     let server = serve(&bin, &site, port)?;
     // The same site over HTTPS, with a certificate made here for 127.0.0.1.
     let tls_port = free_port()?;
-    let (cert, key) = crate::test_certificate(&root.join("target/browser-tls"))?;
-    let tls_server =
-        crate::serve_with(&bin, &site, tls_port, &["--tls-cert".as_ref(), cert.as_os_str(), "--tls-key".as_ref(), key.as_os_str()])?;
+    let tls = crate::test_certificate(&root.join("target/browser-tls"))?;
+    let tls_server = crate::serve_tls(&bin, &site, tls_port, &tls)?;
     let result = run(Command::new("node")
         .arg(root.join("tests/browser/player.mjs"))
         .arg(format!("http://127.0.0.1:{port}"))

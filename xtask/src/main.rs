@@ -174,6 +174,11 @@ pub fn serve_with(bin: &Path, site: &Path, port: u16, more: &[&std::ffi::OsStr])
     Ok(server)
 }
 
+/// [`serve`] over HTTPS (HTTP/2 and HTTP/1.1) with a certificate and key from [`test_certificate`].
+pub fn serve_tls(bin: &Path, site: &Path, port: u16, (cert, key): &(PathBuf, PathBuf)) -> Result<Killed> {
+    serve_with(bin, site, port, &["--tls-cert".as_ref(), cert.as_os_str(), "--tls-key".as_ref(), key.as_os_str()])
+}
+
 /// A self-signed certificate for `localhost` and 127.0.0.1 (for tests and benchmarks over
 /// HTTPS), written once into `dir`: (certificate PEM, key PEM).
 pub fn test_certificate(dir: &Path) -> Result<(PathBuf, PathBuf)> {
