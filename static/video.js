@@ -117,7 +117,9 @@ export class VideoChunks {
 
 /**
  * Frames per second this browser decodes `units` (one chunk's temporal units, from its key
- * frame) at, over about `ms` milliseconds of repeated decoding; each frame is closed at once.
+ * frame) at, over about `ms` milliseconds of repeated decoding; each frame is closed at once
+ * (with `bitmaps` made an ImageBitmap first, with `rgba` copied out first). It names only
+ * `feed` and what workers have too: measureDecodeRateInWorker runs its source in a worker.
  */
 export async function measureDecodeRate(codec, units, ms = 1000, bitmaps = false, rgba = false) {
   let frames = 0;
@@ -145,33 +147,9 @@ export async function measureDecodeRate(codec, units, ms = 1000, bitmaps = false
   return rate;
 }
 
-/** The decoding loop of measureDecodeRate, as a worker's source: decoding (and ImageBitmaps)
- * on a thread of its own, away from the page's drawing. */
-const RATE_WORKER = `onmessage = async ({ data: { codec, units, ms, bitmaps, rgba } }) => {
-  let frames = 0;
-  const pending = [];
-  let buf = null;
-  const output = (f) => {
-    if (rgba) {
-      const options = { format: 'RGBA', colorSpace: 'srgb' };
-      buf ??= new Uint8Array(f.allocationSize(options));
-      pending.push(f.copyTo(buf, options).then(() => { frames++; }, () => {}).finally(() => f.close()));
-      return;
-    }
-    if (!bitmaps) { frames++; f.close(); return; }
-    pending.push(createImageBitmap(f).then((b) => { frames++; b.close(); }, () => {}).finally(() => f.close()));
-  };
-  const decoder = new VideoDecoder({ output, error: () => {} });
-  decoder.configure({ codec, optimizeForLatency: true });
-  const t0 = performance.now();
-  while (performance.now() - t0 < ms) {
-    units.forEach((data, i) => decoder.decode(new EncodedVideoChunk({ type: i === 0 ? 'key' : 'delta', timestamp: i, data })));
-    await decoder.flush();
-    await Promise.all(pending.splice(0));
-  }
-  postMessage(frames / ((performance.now() - t0) / 1000));
-  decoder.close();
-};`;
+/** A worker's source that runs measureDecodeRate itself (with `feed`) on a thread of its own,
+ * away from the page's drawing. */
+const RATE_WORKER = `${feed}\n${measureDecodeRate}\nonmessage = async ({ data: { codec, units, ms, bitmaps, rgba } }) => postMessage(await measureDecodeRate(codec, units, ms, bitmaps, rgba));`;
 
 /** measureDecodeRate in a DedicatedWorker (started from a blob URL, which an embedding page of
  * another origin may start too). */
