@@ -63,7 +63,8 @@ function decodePng(buf) {
 }
 
 async function openPage(url, throttle) {
-  const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  // The HTTPS site's certificate is made for the test: its error is ignored.
+  const context = await browser.newContext({ viewport: { width: 1280, height: 800 }, ignoreHTTPSErrors: true });
   const page = await context.newPage();
   const errors = [];
   page.on('pageerror', (e) => errors.push(e.message));
@@ -117,19 +118,14 @@ const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats();
   await context.close();
 }
 
-// 1a. Over HTTPS (a certificate made for the test, its error ignored by this context): the
-// page plays, and the resources come over HTTP/2.
+// 1a. Over HTTPS (a certificate made for the test): the page plays, and the resources come over
+// HTTP/2.
 if (process.env.SURFCAST_HTTPS) {
-  const context = await browser.newContext({ viewport: { width: 1280, height: 800 }, ignoreHTTPSErrors: true });
-  const page = await context.newPage();
-  const errors = [];
-  page.on('pageerror', (e) => errors.push(e.message));
-  await page.goto(`${process.env.SURFCAST_HTTPS}/?character=dan`);
-  const started = await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 30000 }).then(() => true, () => false);
+  const { page, context, errors } = await openPage(`${process.env.SURFCAST_HTTPS}/?character=dan`, false);
   await page.waitForTimeout(1500);
-  const s = started ? await stats(page) : {};
+  const s = await stats(page);
   const protocols = await page.evaluate(() => [...new Set(performance.getEntriesByType('resource').filter((e) => e.name.includes('/characters/')).map((e) => e.nextHopProtocol))]);
-  check(started && s.frames_played > 0 && errors.length === 0, 'over HTTPS the page plays', `${s.frames_played} frames, ${errors.join('; ')}`);
+  check(s.frames_played > 0 && errors.length === 0, 'over HTTPS the page plays', `${s.frames_played} frames, ${errors.join('; ')}`);
   check(JSON.stringify(protocols) === '["h2"]', 'over HTTPS the character comes over HTTP/2', `nextHopProtocol ${protocols.join(', ')}`);
   await context.close();
 }
