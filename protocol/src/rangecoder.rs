@@ -213,13 +213,8 @@ mod tests {
 
     #[test]
     fn bits_and_direct_values_round_trip() {
-        let mut state = 12345u32;
-        let mut rnd = move || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            state
-        };
+        let mut rng = surfcast_rng::Rng::new(12345);
+        let mut rnd = move || rng.next_u32();
         let items: Vec<(bool, u32)> = (0..20000).map(|_| (rnd() % 7 == 0, rnd())).collect();
         let mut enc = Encoder::new();
         let mut probs = [Prob::default(); 4];

@@ -98,16 +98,11 @@ fn av1_texture_rejects_every_truncation_and_never_panics_on_flips() {
 fn random_bytes_never_panic_any_decoder() {
     let trav = Traversal::new(&common::topology());
     let l = Limits::default();
-    let mut state = 0x1234_5678_9abc_def0u64;
+    let mut rng = surfcast_rng::Rng::new(0x1234_5678_9abc_def0);
     for round in 0..3000 {
         let len = (round % 97) + 1;
-        let mut b = Vec::with_capacity(len);
-        for _ in 0..len {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            b.push(state as u8);
-        }
+        let mut b = vec![0; len];
+        rng.fill(&mut b);
         // Give some inputs a valid magic and version so that decoders get past the header.
         let magics: [&[u8; 4]; 4] = [b"SCMF", b"SCTP", b"SCGC", b"SCTX"];
         if round % 2 == 0 && len >= 6 {

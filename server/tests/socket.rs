@@ -149,12 +149,9 @@ async fn bounded_load_with_a_slowloris_alongside() {
             let data = data.clone();
             tokio::spawn(async move {
                 let mut latencies = Vec::with_capacity(100);
-                let mut state = c.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+                let mut rng = surfcast_rng::Rng::new(c);
                 for _ in 0..100 {
-                    state ^= state << 13;
-                    state ^= state >> 7;
-                    state ^= state << 17;
-                    let start = (state % (data.len() as u64 - 16_384)) as usize;
+                    let start = rng.below(data.len() as u64 - 16_384) as usize;
                     let t = std::time::Instant::now();
                     let (status, body) =
                         request(addr, "/big.0123456789abcdef.pack", &format!("Range: bytes={start}-{}\r\n", start + 16_383)).await;

@@ -13,6 +13,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use rayon::prelude::*;
+use surfcast_rng::Rng;
 
 use crate::error::{BakeError, Result};
 use crate::output::Staging;
@@ -362,7 +363,7 @@ impl Character {
 }
 
 /// A standard normal sample (Box-Muller).
-fn gaussian(rng: &mut motion::Rng) -> f64 {
+fn gaussian(rng: &mut Rng) -> f64 {
     let u = ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
     let v = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
     (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
@@ -479,7 +480,7 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
             let folder = dir.join(format!("cameras/{}/{f:04}", m.name));
             std::fs::create_dir_all(&folder).map_err(crate::error::io(&folder))?;
             for (ci, cam) in cams.iter().enumerate() {
-                let mut rng = motion::Rng::new(options.seed ^ ((mi as u64) << 48) ^ ((f as u64) << 16) ^ ci as u64 ^ 0xC0FF_EE00_0000_0000);
+                let mut rng = Rng::new(options.seed ^ ((mi as u64) << 48) ^ ((f as u64) << 16) ^ ci as u64 ^ 0xC0FF_EE00_0000_0000);
                 let mut cam = cam.clone();
                 if options.camera_noise > 0.0 {
                     cam.cx += CALIBRATION_JITTER_PX * gaussian(&mut rng);

@@ -5,6 +5,7 @@
 use std::f32::consts::{PI, TAU};
 
 use super::body::*;
+use surfcast_rng::Rng;
 
 /// What a motion does, with its parameters.
 #[derive(Debug, Clone, Copy)]
@@ -180,27 +181,6 @@ pub fn pose(kind: Kind, t: f32, duration: f32) -> Pose {
         Kind::Dance { seed } => dance(&mut p, seed, t, duration),
     }
     p
-}
-
-/// SplitMix64: a small deterministic generator for seeded choices.
-#[derive(Debug, Clone)]
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Rng(seed)
-    }
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [a, b).
-    pub fn range(&mut self, a: f32, b: f32) -> f32 {
-        a + (b - a) * ((self.next_u64() >> 40) as f32 / (1u64 << 24) as f32)
-    }
 }
 
 /// A ballet phrase: a sequence of overlapping figures (plié, relevé, arabesque, pirouette,

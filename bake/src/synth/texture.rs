@@ -6,7 +6,7 @@ use glam::Vec3;
 use image::RgbImage;
 
 use super::body::{Material, Mesh, Part};
-use super::motion::Rng;
+use surfcast_rng::Rng;
 
 /// Colours of one character's clothes and skin.
 #[derive(Debug, Clone, Copy)]
