@@ -6,23 +6,16 @@
 use std::path::Path;
 use std::process::Command;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 
-use crate::{cargo, dist, free_port, npm_tool, run, serve};
-
-pub const PLAYWRIGHT: &str = "playwright-core@1.66.0";
-
-fn chromium() -> Result<String> {
-    for c in ["/usr/bin/chromium", "/usr/bin/chromium-browser"] {
-        if Path::new(c).exists() {
-            return Ok(c.to_string());
-        }
-    }
-    bail!("the browser tests need Chromium: apt-get install -y chromium (.ci/run installs it)")
-}
+use xtask::characters::{self, Synth};
+use xtask::dist;
+use xtask::process::{cargo, free_port, run};
+use xtask::serve::{serve, serve_tls, test_certificate};
+use xtask::tools::{PLAYWRIGHT, chromium, npm_tool};
 
 pub fn run_browser_tests(root: &Path) -> Result<()> {
-    let chromium = chromium()?;
+    let chromium = chromium(false)?;
     let site = root.join("target/browser-site");
     dist::dist(root, &site)?;
     // The characters: small synth ones, baked by the debug build of the command.
@@ -30,20 +23,16 @@ pub fn run_browser_tests(root: &Path) -> Result<()> {
     let bin = root.join("target/debug/surfcast");
     for preset in ["dan", "ballet"] {
         let cap = root.join("target/browser-captures").join(preset);
-        run(Command::new(&bin).args(["synth", "--if-changed", "-q", "--preset", preset, "--scale", "small", "--out"]).arg(&cap))?;
-        run(Command::new(&bin).arg("bake").arg(&cap).arg("--out").arg(site.join("characters").join(preset)).args([
-            "-q",
-            "--texture-levels",
-            "256,128",
-        ]))?;
+        Synth::new(preset, "small").make(&bin, &cap, true)?;
+        characters::bake(&bin, &cap, &site.join("characters").join(preset), &["-q", "--texture-levels", "256,128"])?;
     }
     let pw = npm_tool(root, PLAYWRIGHT, "playwright-core/index.mjs")?;
     let port = free_port()?;
     let server = serve(&bin, &site, port)?;
     // The same site over HTTPS, with a certificate made here for 127.0.0.1.
     let tls_port = free_port()?;
-    let tls = crate::test_certificate(&root.join("target/browser-tls"))?;
-    let tls_server = crate::serve_tls(&bin, &site, tls_port, &tls)?;
+    let tls = test_certificate(&root.join("target/browser-tls"))?;
+    let tls_server = serve_tls(&bin, &site, tls_port, &tls)?;
     let result = run(Command::new("node")
         .arg(root.join("tests/browser/player.mjs"))
         .arg(format!("http://127.0.0.1:{port}"))

@@ -101,7 +101,7 @@ mod tests {
 
     #[test]
     fn the_workspace_declares_no_unused_dependency() {
-        let root = crate::workspace_root();
+        let root = xtask::process::workspace_root();
         assert_eq!(unused(&root).expect("reads the manifests"), Vec::<String>::new());
     }
 }

@@ -9,7 +9,8 @@ use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
-use crate::{cargo, ensure_wasm_target, output, run};
+use crate::process::{cargo, output, run};
+use crate::tools::{ensure_target, npm_tool};
 
 /// wasm-bindgen's version in Cargo.lock (the CLI must match it).
 fn bindgen_version(root: &Path) -> Result<String> {
@@ -40,7 +41,7 @@ fn wasm_bindgen(root: &Path) -> Result<PathBuf> {
 
 /// npm's binaryen (Debian's wasm-opt writes modules that fail to load), installed once.
 fn wasm_opt(root: &Path) -> Result<PathBuf> {
-    crate::npm_tool(root, "binaryen@132", ".bin/wasm-opt")
+    npm_tool(root, "binaryen@132", ".bin/wasm-opt")
 }
 
 fn compress(path: &Path) -> Result<(u64, u64, u64)> {
@@ -68,9 +69,15 @@ fn is_page_module(name: &Path) -> bool {
     name.parent() == Some(Path::new("")) && name.extension().is_some_and(|e| e == "js")
 }
 
-/// The player's download per backend (the page's modules, the wasm and its JS, brotli) in a
-/// built site.
-pub fn player_bytes(site: &Path) -> Result<serde_json::Value> {
+/// The player's download per backend: the page's modules, the wasm and its JS, brotli, bytes.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PlayerBytes {
+    pub webgl: u64,
+    pub webgpu: u64,
+}
+
+/// The player's download per backend in a built site.
+pub fn player_bytes(site: &Path) -> Result<PlayerBytes> {
     let br = |p: PathBuf| -> Result<u64> {
         let mut name = p.into_os_string();
         name.push(".br");
@@ -83,12 +90,11 @@ pub fn player_bytes(site: &Path) -> Result<serde_json::Value> {
             modules += br(p)?;
         }
     }
-    let mut out = serde_json::Map::new();
-    for backend in BACKENDS {
-        let pkg = site.join("pkg").join(backend);
-        out.insert(backend.into(), (modules + br(pkg.join("surfcast_client.js"))? + br(pkg.join("surfcast_client_bg.wasm"))?).into());
-    }
-    Ok(out.into())
+    let backend = |name: &str| -> Result<u64> {
+        let pkg = site.join("pkg").join(name);
+        Ok(modules + br(pkg.join("surfcast_client.js"))? + br(pkg.join("surfcast_client_bg.wasm"))?)
+    };
+    Ok(PlayerBytes { webgl: backend(BACKENDS[0])?, webgpu: backend(BACKENDS[1])? })
 }
 
 /// The player's builds: one per browser backend, each in `pkg/<backend>/`.
@@ -97,7 +103,7 @@ pub const BACKENDS: [&str; 2] = ["webgl", "webgpu"];
 /// Builds the player into `site` (the page at `/`, each backend's wasm and its JS under
 /// `pkg/<backend>/`).
 pub fn dist(root: &Path, site: &Path) -> Result<()> {
-    ensure_wasm_target()?;
+    ensure_target("wasm32-unknown-unknown")?;
     let bindgen = wasm_bindgen(root)?;
     let opt = wasm_opt(root);
     if let Err(e) = &opt {

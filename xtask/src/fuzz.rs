@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
+use xtask::process::{self, cargo, output};
 
 /// The targets of `protocol/fuzz/Cargo.toml`, and the golden files that seed each.
 pub const TARGETS: [(&str, &str); 4] =
@@ -26,16 +27,16 @@ fn cargo_fuzz(root: &Path) -> Result<PathBuf> {
     let bin = tools.join("bin/cargo-fuzz");
     if !bin.exists() {
         eprintln!("installing cargo-fuzz into {}", tools.display());
-        crate::run(crate::cargo().args(["install", "--locked", "cargo-fuzz", "--root"]).arg(&tools))?;
+        process::run(cargo().args(["install", "--locked", "cargo-fuzz", "--root"]).arg(&tools))?;
     }
     Ok(bin)
 }
 
 fn ensure_nightly() -> Result<()> {
-    let list = crate::output(Command::new("rustup").args(["toolchain", "list"]))?;
+    let list = output(Command::new("rustup").args(["toolchain", "list"]))?;
     if !list.lines().any(|l| l.starts_with("nightly")) {
         eprintln!("installing a nightly toolchain (cargo-fuzz builds with it)");
-        crate::run(Command::new("rustup").args(["toolchain", "install", "nightly", "--profile", "minimal"]))?;
+        process::run(Command::new("rustup").args(["toolchain", "install", "nightly", "--profile", "minimal"]))?;
     }
     Ok(())
 }
@@ -135,7 +136,7 @@ mod tests {
 
     #[test]
     fn every_target_of_the_fuzz_crate_is_listed_and_seeded() {
-        let root = crate::workspace_root();
+        let root = xtask::process::workspace_root();
         let manifest = std::fs::read_to_string(root.join("protocol/fuzz/Cargo.toml")).expect("fuzz Cargo.toml");
         let bins = manifest.matches("[[bin]]").count();
         assert_eq!(bins, TARGETS.len(), "protocol/fuzz has {bins} targets");

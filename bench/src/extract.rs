@@ -4,12 +4,34 @@
 //! and seconds per texture, for 4, 8 and 16 of the cameras and 1, 3 and 5 blended per texel.
 
 use std::path::Path;
-use std::process::Command;
 
 use anyhow::{Context, Result};
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
+use xtask::characters::{Cameras, Synth};
 
-use crate::bench::Ctx;
+use crate::ctx::Ctx;
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Extract {
+    /// The textures' side, pixels.
+    pub texture: u32,
+    pub camera_size: u32,
+    pub rows: Vec<ExtractRow>,
+}
+
+/// Extraction from `cameras` cameras blending `best` per texel, over the frames measured.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ExtractRow {
+    pub cameras: usize,
+    pub best: usize,
+    pub psnr_median_db: f64,
+    pub psnr_worst_db: f64,
+    pub seconds_median: f64,
+    pub seconds_max: f64,
+    /// The share of texels some camera sees, mean over the frames.
+    pub seen: f64,
+    pub frames: usize,
+}
 
 /// A capture beside `full` that uses a `1/step` share of its cameras and blends `best` per texel
 /// (links to the frames, textures and camera images; its own calibration and character.toml).
@@ -39,34 +61,18 @@ fn variant(full: &Path, dir: &Path, step: usize, best: usize) -> Result<()> {
     Ok(())
 }
 
-pub fn run(ctx: &Ctx) -> Result<Value> {
+pub fn run(ctx: &Ctx) -> Result<Extract> {
     let work = ctx.work.join("extract");
     std::fs::create_dir_all(&work)?;
     let (cameras, fraction) = (16u32, 0.03f32);
     let full = work.join("dan-cameras");
-    crate::run(
-        Command::new(&ctx.bin)
-            .args([
-                "synth",
-                "--if-changed",
-                "--preset",
-                "dan",
-                "--scale",
-                "paper",
-                "-q",
-                "--frames-fraction",
-                &fraction.to_string(),
-                "--cameras",
-                &cameras.to_string(),
-                "--camera-size",
-                "1024",
-                "--out",
-            ])
-            .arg(&full),
-    )?;
+    Synth::new("dan", "paper")
+        .fraction(fraction)
+        .cameras(Cameras { count: cameras, size: 1024, noise: None })
+        .make(&ctx.bin, &full, true)?;
     // A baked character for inspect to open: the same frames from texture files (quick to bake;
     // the textures measured are extracted again by inspect).
-    let plain = ctx.capture("dan", "paper", Some(fraction))?;
+    let plain = ctx.capture(Synth::new("dan", "paper").fraction(fraction))?;
     let baked = work.join("baked");
     ctx.bake(&plain, &baked, &["--texture-levels", "64"])?;
     let counts: &[usize] = if ctx.quick { &[8] } else { &[4, 8, 16] };
@@ -77,10 +83,10 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
             let dir = work.join(format!("c{count}-n{best}"));
             variant(&full, &dir, cameras as usize / count, best)?;
             let r = ctx.inspect(&baked, Some(&dir))?;
-            let figures = r["extraction_psnr_db"].as_array().cloned().context("inspect gave no extraction figures")?;
-            let mut db: Vec<f64> = figures.iter().filter_map(|f| f["psnr_db"].as_f64()).collect();
-            let mut secs: Vec<f64> = figures.iter().filter_map(|f| f["seconds"].as_f64()).collect();
-            let seen: f64 = figures.iter().filter_map(|f| f["seen"].as_f64()).sum::<f64>() / figures.len().max(1) as f64;
+            let figures = r.extraction_psnr_db.filter(|f| !f.is_empty()).context("inspect gave no extraction figures")?;
+            let mut db: Vec<f64> = figures.iter().map(|f| f.psnr_db).collect();
+            let mut secs: Vec<f64> = figures.iter().map(|f| f.seconds).collect();
+            let seen: f64 = figures.iter().map(|f| f.seen).sum::<f64>() / figures.len() as f64;
             db.sort_by(f64::total_cmp);
             secs.sort_by(f64::total_cmp);
             let (median, worst, s) = (db[db.len() / 2], db[0], secs[secs.len() / 2]);
@@ -89,8 +95,17 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
                 db.len(),
                 seen * 100.0
             );
-            rows.push(json!({ "cameras": count, "best": best, "psnr_median_db": median, "psnr_worst_db": worst, "seconds_median": s, "seconds_max": secs[secs.len() - 1], "seen": seen, "frames": db.len() }));
+            rows.push(ExtractRow {
+                cameras: count,
+                best,
+                psnr_median_db: median,
+                psnr_worst_db: worst,
+                seconds_median: s,
+                seconds_max: secs[secs.len() - 1],
+                seen,
+                frames: db.len(),
+            });
         }
     }
-    Ok(json!({ "texture": 1024, "camera_size": 1024, "rows": rows }))
+    Ok(Extract { texture: 1024, camera_size: 1024, rows })
 }

@@ -6,86 +6,70 @@
 //! the FIFO case: how fast others are answered while two requests ask for a FIFO, and how long
 //! SIGTERM takes.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::path::Path;
+use std::process::Command;
 
 use anyhow::{Context, Result, bail};
-use serde_json::json;
+use serde::{Deserialize, Serialize};
+use xtask::process::{self, free_port, output, wait_for};
+use xtask::serve::{serve, serve_tls, serve_with, test_certificate};
 
-use crate::{Killed, output, serve, wait_for};
+use crate::ctx::Ctx;
+use crate::nginx::{Nginx, ensure_tools};
 
 const PACK: &str = "load.0123456789abcdef.pack";
 const SIZE: u64 = 64 << 20;
 const ROUNDS: usize = 3;
 
-pub fn ensure_tools() -> Result<()> {
-    let missing: Vec<&str> = [("wrk", "wrk"), ("nginx", "nginx"), ("h2load", "nghttp2-client")]
-        .into_iter()
-        .filter(|(t, _)| {
-            Command::new("sh").arg("-c").arg(format!("command -v {t}")).stdout(Stdio::null()).status().map_or(true, |s| !s.success())
-        })
-        .map(|(_, package)| package)
-        .collect();
-    if !missing.is_empty() {
-        eprintln!("installing {} (Debian packages) for the server benchmark", missing.join(", "));
-        crate::run(Command::new("apt-get").args(["install", "-y", "-qq"]).args(&missing))?;
-    }
-    Ok(())
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Server {
+    pub nginx_version: String,
+    pub h2load_version: String,
+    pub modes: Vec<ModeFigures>,
+    pub round_seconds: u32,
+    pub rounds: usize,
+    /// surfcast's resident size before the first round and after each, KiB.
+    pub rss_kib: Vec<u64>,
+    pub soak_seconds: u32,
+    pub soak_sample_seconds: u32,
+    /// surfcast's resident size every `soak_sample_seconds` of the soak, KiB.
+    pub soak_rss_kib: Vec<u64>,
+    /// The spread of the resident size after the first loaded round, against its least.
+    pub rss_spread_percent: f64,
+    pub fifo: Fifo,
 }
 
-/// nginx running a configuration written into `work` (pid file and temporary paths there too)
-/// whose `http` block holds `http` (server blocks and the like); stopped on drop, workers
-/// included.
-pub struct Nginx {
-    conf: PathBuf,
-    master: Killed,
+/// One way of loading the servers: each server's medians over the rounds, and the rounds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ModeFigures {
+    pub mode: String,
+    pub name: String,
+    pub surfcast: LoadFigures,
+    pub nginx: LoadFigures,
+    pub rounds: Vec<Round>,
 }
 
-impl Nginx {
-    /// Starts nginx and waits until it listens on `port` of 127.0.0.1.
-    pub fn start(work: &Path, http: &str, port: u16) -> Result<Nginx> {
-        let conf = work.join("nginx.conf");
-        std::fs::write(
-            &conf,
-            format!(
-                "worker_processes 2;\npid {0}/nginx.pid;\nerror_log /dev/null;\nevents {{ worker_connections 1024; }}\nhttp {{\n  access_log off;\n  sendfile on;\n  client_body_temp_path {0}; proxy_temp_path {0}; fastcgi_temp_path {0}; uwsgi_temp_path {0}; scgi_temp_path {0};\n{http}\n}}\n",
-                work.display()
-            ),
-        )?;
-        let mut master = Killed(
-            Command::new("nginx")
-                .args(["-g", "daemon off;", "-c"])
-                .arg(&conf)
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .spawn()
-                .context("starting nginx")?,
-        );
-        wait_for(port)?;
-        if master.0.try_wait()?.is_some() {
-            bail!("nginx exited at start (its configuration: {})", conf.display());
-        }
-        Ok(Nginx { conf, master })
-    }
-
-    /// The master process (its workers are its children).
-    pub fn pid(&self) -> u32 {
-        self.master.0.id()
-    }
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct LoadFigures {
+    pub rps: f64,
+    pub p99_ms: f64,
+    pub cpu_us_per_request: f64,
 }
 
-impl Drop for Nginx {
-    fn drop(&mut self) {
-        // The workers outlive a killed master: ask it to stop, and give it five seconds to stop
-        // them before `master` is killed.
-        let _ = Command::new("nginx").arg("-c").arg(&self.conf).args(["-s", "stop"]).stderr(Stdio::null()).status();
-        for _ in 0..50 {
-            if self.master.0.try_wait().ok().flatten().is_some() {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(100));
-        }
-    }
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Round {
+    pub server: String,
+    pub rps: f64,
+    pub p99_ms: f64,
+    pub cpu_us_per_request: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Fifo {
+    /// The slowest of 50 requests for the page while two wait on a FIFO.
+    pub worst_ms: f64,
+    pub sigterm_exit_ms: f64,
+    pub shutdown_timeout_s: u32,
 }
 
 /// How the load is made: wrk (HTTP/1.1, random ranges from a script), or h2load (HTTP/2 over
@@ -236,17 +220,17 @@ fn rss_kib(pid: u32) -> u64 {
 /// The FIFO case against a fresh `surfcast serve` (shutdown timeout 2 s) of a folder holding a
 /// FIFO: two clients ask for it and stay connected, then 50 requests for the page are timed one
 /// after another; then SIGTERM, and the time until the process has exited.
-fn fifo_case(bin: &Path, work: &Path) -> Result<serde_json::Value> {
+fn fifo_case(bin: &Path, work: &Path) -> Result<Fifo> {
     use std::io::{Read as _, Write as _};
     let dir = work.join("fifo-site");
     std::fs::create_dir_all(&dir)?;
     std::fs::write(dir.join("index.html"), "<!doctype html>")?;
     let fifo = dir.join("ff");
     if !fifo.exists() {
-        crate::run(Command::new("mkfifo").arg(&fifo))?;
+        process::run(Command::new("mkfifo").arg(&fifo))?;
     }
-    let port = crate::free_port()?;
-    let mut server = crate::serve_with(bin, &dir, port, &["--shutdown-timeout".as_ref(), "2".as_ref()])?;
+    let port = free_port()?;
+    let mut server = serve_with(bin, &dir, port, &["--shutdown-timeout".as_ref(), "2".as_ref()])?;
     let mut waiting = Vec::new();
     for _ in 0..2 {
         let mut s = std::net::TcpStream::connect(("127.0.0.1", port))?;
@@ -267,7 +251,7 @@ fn fifo_case(bin: &Path, work: &Path) -> Result<serde_json::Value> {
         worst = worst.max(t.elapsed().as_secs_f64() * 1000.0);
     }
     let t = std::time::Instant::now();
-    crate::run(Command::new("kill").args(["-TERM", &server.0.id().to_string()]))?;
+    process::run(Command::new("kill").args(["-TERM", &server.0.id().to_string()]))?;
     let mut exited = None;
     while t.elapsed() < std::time::Duration::from_secs(10) {
         if server.0.try_wait()?.is_some() {
@@ -281,10 +265,10 @@ fn fifo_case(bin: &Path, work: &Path) -> Result<serde_json::Value> {
     println!(
         "  FIFO case: slowest of 50 page requests while two ask for a FIFO {worst:.1} ms (target < 100); SIGTERM to exit {exit_ms:.0} ms (--shutdown-timeout 2 s)"
     );
-    Ok(json!({ "worst_ms": worst, "sigterm_exit_ms": exit_ms, "shutdown_timeout_s": 2 }))
+    Ok(Fifo { worst_ms: worst, sigterm_exit_ms: exit_ms, shutdown_timeout_s: 2 })
 }
 
-pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
+pub fn run(ctx: &Ctx) -> Result<Server> {
     // Quick: one round of 5 s and a 10 s soak, for checking the harness.
     let (rounds, seconds, soak): (usize, u32, u32) = if ctx.quick { (1, 5, 10) } else { (ROUNDS, 10, 120) };
     ensure_tools()?;
@@ -293,15 +277,8 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
     std::fs::create_dir_all(&work)?;
     let pack = work.join(PACK);
     if std::fs::metadata(&pack).map(|m| m.len()).unwrap_or(0) != SIZE {
-        let mut state = 0x2545_F491_4F6C_DD1Du64;
-        let data: Vec<u8> = (0..SIZE)
-            .map(|_| {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                state as u8
-            })
-            .collect();
+        let mut data = vec![0; SIZE as usize];
+        surfcast_rng::Rng::new(0x2545_F491_4F6C_DD1D).fill(&mut data);
         std::fs::write(&pack, data)?;
     }
     let script = work.join("ranges.lua");
@@ -318,11 +295,11 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
             bail!("port {port} is taken (an earlier run's server still running?); free it and run again");
         }
     }
-    let tls = crate::test_certificate(&work.join("tls"))?;
+    let tls = test_certificate(&work.join("tls"))?;
     let (cert, key) = &tls;
     // Two surfcast processes, plain and TLS, as nginx serves both from one configuration.
     let surfcast = serve(bin, &work, surfcast_ports.0)?;
-    let surfcast_tls = crate::serve_tls(bin, &work, surfcast_ports.1, &tls)?;
+    let surfcast_tls = serve_tls(bin, &work, surfcast_ports.1, &tls)?;
     let nginx = Nginx::start(
         &work,
         &format!(
@@ -395,13 +372,17 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
             s_p99 / n_p99,
             s_cpu / n_cpu
         );
-        modes.push(json!({
-            "mode": mode.key(),
-            "name": mode.name(),
-            "surfcast": { "rps": s_rps, "p99_ms": s_p99, "cpu_us_per_request": s_cpu },
-            "nginx": { "rps": n_rps, "p99_ms": n_p99, "cpu_us_per_request": n_cpu },
-            "rounds": rows.iter().filter(|r| r.0 == mode).map(|r| json!({ "server": r.1, "rps": r.2, "p99_ms": r.3, "cpu_us_per_request": r.4 })).collect::<Vec<_>>(),
-        }));
+        modes.push(ModeFigures {
+            mode: mode.key().into(),
+            name: mode.name().into(),
+            surfcast: LoadFigures { rps: s_rps, p99_ms: s_p99, cpu_us_per_request: s_cpu },
+            nginx: LoadFigures { rps: n_rps, p99_ms: n_p99, cpu_us_per_request: n_cpu },
+            rounds: rows
+                .iter()
+                .filter(|r| r.0 == mode)
+                .map(|r| Round { server: r.1.into(), rps: r.2, p99_ms: r.3, cpu_us_per_request: r.4 })
+                .collect(),
+        });
     }
     println!("  surfcast (TLS listener) resident size by round (KiB): {rss:?}");
     // Flatness: the spread of the samples after the first loaded round, against their least.
@@ -417,17 +398,17 @@ pub fn run(ctx: &crate::bench::Ctx) -> Result<serde_json::Value> {
         Command::new("nginx").arg("-v").output().map(|o| String::from_utf8_lossy(&o.stderr).trim().to_string()).unwrap_or_default();
     let h2load_version =
         Command::new("h2load").arg("--version").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).unwrap_or_default();
-    Ok(json!({
-        "nginx_version": nginx_version.trim_start_matches("nginx version: ").to_string(),
-        "h2load_version": h2load_version,
-        "modes": modes,
-        "round_seconds": seconds,
-        "rounds": rounds,
-        "rss_kib": rss,
-        "soak_seconds": soak,
-        "soak_sample_seconds": 10,
-        "soak_rss_kib": soak_rss,
-        "rss_spread_percent": spread,
-        "fifo": fifo,
-    }))
+    Ok(Server {
+        nginx_version: nginx_version.trim_start_matches("nginx version: ").to_string(),
+        h2load_version,
+        modes,
+        round_seconds: seconds,
+        rounds,
+        rss_kib: rss,
+        soak_seconds: soak,
+        soak_sample_seconds: 10,
+        soak_rss_kib: soak_rss,
+        rss_spread_percent: spread,
+        fifo,
+    })
 }

@@ -1,18 +1,17 @@
 //! The benchmark report: `REPORT.md` and its plots, generated from the figures of one run of
-//! every part (never edited by hand).
+//! every part ([`Results`]; never edited by hand).
 
 use std::path::Path;
 use std::process::Command;
 
 use anyhow::{Context, Result};
-use serde_json::Value;
+use serde::Serialize;
 
-use crate::bench::Ctx;
+use crate::Results;
+use crate::ctx::Ctx;
+use crate::figures::{Played, level_shares};
 use crate::plot::{self, Series};
-
-fn f(v: &Value) -> f64 {
-    v.as_f64().unwrap_or(f64::NAN)
-}
+use crate::web::WebRow;
 
 fn first_line(cmd: &mut Command) -> String {
     cmd.output()
@@ -71,15 +70,43 @@ fn mb(bytes: f64) -> String {
     format!("{:.1}", bytes / 1e6)
 }
 
-fn ms(v: &Value) -> String {
-    v.as_f64().map_or("never".into(), |x| format!("{x:.0}"))
+/// Milliseconds, or "never" for a first frame that never came.
+fn ms(v: Option<f64>) -> String {
+    v.map_or("never".into(), |x| format!("{x:.0}"))
 }
 
-pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Result<()> {
+/// A figure as JSON writes it (`2.0` for a float, `[1,2]` for a list).
+fn json(v: &impl Serialize) -> String {
+    serde_json::to_string(v).unwrap_or_default()
+}
+
+/// NaN for a figure not given (so that the report shows it missing).
+fn given(v: Option<f64>) -> f64 {
+    v.unwrap_or(f64::NAN)
+}
+
+/// What the texture-quality table shows of a session, headless or in Chromium.
+struct Drawn<'a> {
+    histogram: &'a [u64],
+    psnr_db: Option<f64>,
+    stalls: u64,
+}
+
+impl<'a> From<&'a Played> for Drawn<'a> {
+    fn from(p: &'a Played) -> Self {
+        Drawn { histogram: &p.texture_level_histogram, psnr_db: p.displayed_texture_psnr_db, stalls: p.stalls }
+    }
+}
+
+impl<'a> From<&'a WebRow> for Drawn<'a> {
+    fn from(w: &'a WebRow) -> Self {
+        Drawn { histogram: &w.texture_level_histogram, psnr_db: w.displayed_texture_psnr_db, stalls: w.stalls }
+    }
+}
+
+pub fn write(ctx: &Ctx, dir: &Path, r: &Results) -> Result<()> {
     std::fs::create_dir_all(dir)?;
-    let get = |k: &str| r.get(k).with_context(|| format!("the report needs the {k} part"));
-    let (codec, graph, play, web, server, scale, extract) =
-        (get("codec")?, get("graph")?, get("play")?, get("web")?, get("server")?, get("scale-out")?, get("extract")?);
+    let (codec, graph, play, web, server, scale, extract) = (&r.codec, &r.graph, &r.play, &r.web, &r.server, &r.scale_out, &r.extract);
     let quick = if ctx.quick { " --quick" } else { "" };
     let mut d = Doc { text: String::new() };
     d.line("# surfcast benchmark report");
@@ -90,60 +117,55 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line("");
 
     // Table 1.
-    let web_rows = web["rows"].as_array().cloned().unwrap_or_default();
-    let play_rows = play["rows"].as_array().cloned().unwrap_or_default();
-    let play_row = |c: &str, bw: &str, policy: &str| {
-        play_rows.iter().find(|x| x["character"] == c && x["bandwidth"] == bw && x["policy"] == policy).map(|x| x["report"].clone())
-    };
-    let web_row = |c: &str| web_rows.iter().find(|x| x["character"] == c).cloned();
+    let play_row = |c: &str, bw: &str, policy: &str| play.row(c, bw, policy).map(|x| &x.report);
+    let web_row = |c: &str| web.rows.iter().find(|x| x.character == c);
     d.line("## Against the paper's Table 1");
     d.line("");
     d.line("Parts `play` and `web`. The characters are surfcast's synthetic ones at the paper's scale (its motions, frames and triangles); the paper's own figures are quoted as it gives them for its client, which downloaded everything before the first frame.");
     d.line("");
-    let chars: Vec<String> = play["characters"].as_object().map(|m| m.keys().cloned().collect()).unwrap_or_default();
     let order = ["dan", "roxanne", "ballet"];
-    let chars: Vec<&str> = order.iter().copied().filter(|c| chars.iter().any(|x| x == c)).collect();
+    let chars: Vec<&str> = order.iter().copied().filter(|c| play.characters.contains_key(*c)).collect();
     let mut rows = Vec::new();
     let paper_load = |c: &str| if c == "ballet" { "over 120 s" } else { "30-60 s" };
     let paper_data = |c: &str| if c == "ballet" { "305 MB" } else { "39-51 MB" };
     for c in &chars {
-        let i = &play["characters"][*c];
-        let b = &i["bytes"];
-        let tex: f64 = b["textures"].as_object().map_or(0.0, |m| m.values().map(f).sum());
+        let i = &play.characters[*c];
+        let b = &i.bytes;
+        let tex: f64 = b.textures.values().map(|&v| v as f64).sum();
         let s8 = play_row(c, "8mbit", "stream");
         let w = web_row(c);
-        let mem = match (&s8, &w) {
+        let mem = match (s8, w) {
             (Some(s), Some(w)) => format!(
                 "{} MB of chunks held (headless, 8 Mbit/s); browser: {} MB JS heap + {} MB wasm",
-                mb(f(&s["peak_cache_bytes"])),
-                mb(f(&w["js_heap_bytes"])),
-                mb(f(&w["wasm_memory_bytes"]))
+                mb(s.peak_cache_bytes as f64),
+                mb(given(w.js_heap_bytes)),
+                mb(given(w.wasm_memory_bytes))
             ),
-            (Some(s), None) => format!("{} MB of chunks held", mb(f(&s["peak_cache_bytes"]))),
+            (Some(s), None) => format!("{} MB of chunks held", mb(s.peak_cache_bytes as f64)),
             _ => "not measured".into(),
         };
-        let load = match (&s8, &w) {
+        let load = match (s8, w) {
             (Some(s), Some(w)) => format!(
                 "{} ms headless; {} ms in Chromium (median of {} cold loads, {}-{})",
-                ms(&s["ttff_ms"]),
-                ms(&w["ttff_8mbit_ms"]["median"]),
-                w["ttff_8mbit_ms"]["runs"].as_array().map_or(0, Vec::len),
-                ms(&w["ttff_8mbit_ms"]["min"]),
-                ms(&w["ttff_8mbit_ms"]["max"])
+                ms(s.ttff_ms),
+                ms(Some(w.ttff_8mbit_ms.median)),
+                w.ttff_8mbit_ms.runs.len(),
+                ms(Some(w.ttff_8mbit_ms.min)),
+                ms(Some(w.ttff_8mbit_ms.max))
             ),
-            (Some(s), None) => format!("{} ms headless", ms(&s["ttff_ms"])),
+            (Some(s), None) => format!("{} ms headless", ms(s.ttff_ms)),
             _ => "not measured".into(),
         };
         rows.push(vec![
             c.to_string(),
-            format!("{}", i["motions"].as_array().map_or(0, Vec::len)),
-            format!("{}", i["frames"]),
-            format!("{}", i["triangles"]),
+            format!("{}", i.motions.len()),
+            format!("{}", i.frames),
+            format!("{}", i.triangles),
             format!(
                 "{} geometry + {} textures (all levels) = {} MB; paper: {}",
-                mb(f(&b["geometry"])),
+                mb(b.geometry as f64),
                 mb(tex),
-                mb(f(&b["total"])),
+                mb(b.total as f64),
                 paper_data(c)
             ),
             format!("{mem}; paper: 220 MB to 1.7 GB"),
@@ -155,32 +177,34 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     // Streaming.
     d.line("## Streaming");
     d.line("");
-    d.line(format!("Part `play`: `surfcast play URL --bandwidth B --rtt R --random {} --duration 120s --policy P --json` over `surfcast serve`, on a virtual clock (deterministic: one run each). Part `web`: headless Chromium ({}), CDP throttling, cold cache; time to first frame over cold loads (median, min-max), stalls over a scripted {} s session at 8 Mbit/s.", play["seed"].as_str().unwrap_or("?"), web["browser"].as_str().unwrap_or("Chromium"), web["session_s"]));
+    d.line(format!("Part `play`: `surfcast play URL --bandwidth B --rtt R --random {} --duration 120s --policy P --json` over `surfcast serve`, on a virtual clock (deterministic: one run each). Part `web`: headless Chromium ({}), CDP throttling, cold cache; time to first frame over cold loads (median, min-max), stalls over a scripted {} s session at 8 Mbit/s.", play.seed, web.browser, web.session_s));
     d.line("");
     let mut rows = Vec::new();
     for c in &chars {
         for (bw, rtt) in [("8mbit", "50 ms"), ("50mbit", "20 ms")] {
             let (Some(s), Some(a)) = (play_row(c, bw, "stream"), play_row(c, bw, "download-all")) else { continue };
-            let set = f(&play["characters"][*c]["bytes"]["total"]);
+            let set = play.characters[*c].bytes.total as f64;
             let w = web_row(c);
-            let key = if bw == "8mbit" { "ttff_8mbit_ms" } else { "ttff_50mbit_ms" };
-            let browser =
-                w.as_ref().map_or("-".into(), |w| format!("{} ({}-{})", ms(&w[key]["median"]), ms(&w[key]["min"]), ms(&w[key]["max"])));
+            let browser = w.map_or("-".into(), |w| {
+                let t = if bw == "8mbit" { &w.ttff_8mbit_ms } else { &w.ttff_50mbit_ms };
+                format!("{} ({}-{})", ms(Some(t.median)), ms(Some(t.min)), ms(Some(t.max)))
+            });
             let browser_all =
-                w.as_ref().and_then(|w| w["download_all"][bw]["ttff_ms"].as_f64()).map_or("-".into(), |x| format!("{:.1} s", x / 1000.0));
-            let stalls = if bw == "8mbit" { w.as_ref().map_or("-".into(), |w| format!("{}", w["stalls"])) } else { "-".into() };
+                w.and_then(|w| w.download_all.as_ref()?.get(bw)?.ttff_ms).map_or("-".into(), |x| format!("{:.1} s", x / 1000.0));
+            let stalls = if bw == "8mbit" { w.map_or("-".into(), |w| format!("{}", w.stalls)) } else { "-".into() };
+            let (s_ttff, a_ttff) = (given(s.ttff_ms), given(a.ttff_ms));
             rows.push(vec![
                 c.to_string(),
                 format!("{bw}, {rtt}"),
-                ms(&s["ttff_ms"]),
-                format!("{:.1} s", f(&a["ttff_ms"]) / 1000.0),
-                format!("{:.0}x", f(&a["ttff_ms"]) / f(&s["ttff_ms"])),
-                format!("{}", s["stalls"]),
+                ms(s.ttff_ms),
+                format!("{:.1} s", a_ttff / 1000.0),
+                format!("{:.0}x", a_ttff / s_ttff),
+                format!("{}", s.stalls),
                 browser,
                 browser_all,
                 stalls,
-                format!("{} of {} ({:.0}%)", mb(f(&s["bytes"]["total"])), mb(set), 100.0 * f(&s["bytes"]["total"]) / set),
-                format!("{:.0} / {:.0}", f(&s["transition_latency_ms"]["mean"]), f(&s["ideal_transition_latency_ms"]["mean"])),
+                format!("{} of {} ({:.0}%)", mb(s.bytes.total as f64), mb(set), 100.0 * s.bytes.total as f64 / set),
+                format!("{:.0} / {:.0}", s.transition_latency_ms.mean, s.ideal_transition_latency_ms.mean),
             ]);
         }
     }
@@ -202,30 +226,27 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     );
     d.line("Targets: first frame at most 1000 ms headless and 1500 ms in Chromium (player download included) at 8 Mbit/s; no stalls. Chromium's download-all is measured for the characters the part names (ballet's 520 MB would take nine minutes at 8 Mbit/s; its headless figure stands).");
     d.line("");
-    if let Some(p) = web["protocols"]["rows"].as_array() {
-        d.line(format!(
-            "{} in Chromium at 8 Mbit/s 50 ms over plain HTTP/1.1 and over HTTPS + HTTP/2 (the same server, site and seeded session):",
-            web["protocols"]["character"].as_str().unwrap_or("?")
-        ));
-        d.line("");
-        let rows: Vec<Vec<String>> = p
-            .iter()
-            .map(|r| {
-                let t = &r["ttff_8mbit_ms"];
-                vec![
-                    r["way"].as_str().unwrap_or("?").to_string(),
-                    r["next_hop_protocols"]
-                        .as_array()
-                        .map(|v| v.iter().filter_map(Value::as_str).collect::<Vec<_>>().join(", "))
-                        .unwrap_or_default(),
-                    format!("{:.0} ({:.0}-{:.0})", f(&t["median"]), f(&t["min"]), f(&t["max"])),
-                    format!("{} ({:.0} ms)", r["stalls"], f(&r["stall_ms"])),
-                    format!("{:.1}%", f(&r["top_level_share"]) * 100.0),
-                ]
-            })
-            .collect();
-        d.table(&["way", "protocol seen", "first frame, ms median (min-max)", "stalls", "top level"], &rows);
-    }
+    d.line(format!(
+        "{} in Chromium at 8 Mbit/s 50 ms over plain HTTP/1.1 and over HTTPS + HTTP/2 (the same server, site and seeded session):",
+        web.protocols.character
+    ));
+    d.line("");
+    let rows: Vec<Vec<String>> = web
+        .protocols
+        .rows
+        .iter()
+        .map(|r| {
+            let t = &r.ttff_8mbit_ms;
+            vec![
+                r.way.clone(),
+                r.next_hop_protocols.join(", "),
+                format!("{:.0} ({:.0}-{:.0})", t.median, t.min, t.max),
+                format!("{} ({:.0} ms)", r.stalls, r.stall_ms),
+                format!("{:.1}%", r.top_level_share * 100.0),
+            ]
+        })
+        .collect();
+    d.table(&["way", "protocol seen", "first frame, ms median (min-max)", "stalls", "top level"], &rows);
     // What a visitor sees: the texture levels drawn and their displayed quality.
     d.line("### Texture quality drawn");
     d.line("");
@@ -233,32 +254,29 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line("");
     let mut rows = Vec::new();
     let with_cameras: Vec<&str> =
-        chars.iter().copied().chain(play_rows.iter().any(|x| x["character"] == "dan-cameras").then_some("dan-cameras")).collect();
+        chars.iter().copied().chain(play.rows.iter().any(|x| x.character == "dan-cameras").then_some("dan-cameras")).collect();
     for c in &with_cameras {
-        // One row: a session's report (headless or the page's stats), on a link, by a player.
-        let quality_row = |link: String, player: &str, r: &Value| {
-            let (top, second) = crate::bench_play::level_shares(&r["texture_level_histogram"]);
-            let h = r["texture_level_histogram"].to_string();
+        // One row: a session (headless or the page's stats), on a link, by a player.
+        let quality_row = |link: String, player: &str, r: Drawn| {
+            let (top, second) = level_shares(r.histogram);
             vec![
                 c.to_string(),
                 link,
                 player.into(),
-                h,
+                json(&r.histogram),
                 format!("{top:.0}%"),
                 format!("{second:.0}%"),
-                format!("{:.2}", f(&r["displayed_texture_psnr_db"])),
-                format!("{}", r["stalls"]),
+                format!("{:.2}", given(r.psnr_db)),
+                format!("{}", r.stalls),
             ]
         };
-        for row in
-            play_rows.iter().filter(|x| x["character"].as_str() == Some(&**c) && (x["policy"] == "stream" || x["policy"] == "stream-jpeg"))
-        {
-            let link = format!("{}, {}", row["bandwidth"].as_str().unwrap_or(""), row["rtt"].as_str().unwrap_or(""));
-            let player = if row["policy"] == "stream-jpeg" { "headless, JPEG ladder" } else { "headless" };
-            rows.push(quality_row(link, player, &row["report"]));
+        for row in play.rows.iter().filter(|x| x.character == *c && (x.policy == "stream" || x.policy == "stream-jpeg")) {
+            let link = format!("{}, {}", row.bandwidth, row.rtt);
+            let player = if row.policy == "stream-jpeg" { "headless, JPEG ladder" } else { "headless" };
+            rows.push(quality_row(link, player, (&row.report).into()));
         }
         if let Some(w) = web_row(c) {
-            rows.push(quality_row("8mbit, 50ms".into(), "Chromium", &w));
+            rows.push(quality_row("8mbit, 50ms".into(), "Chromium", w.into()));
         }
     }
     d.table(
@@ -267,23 +285,17 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     );
     d.line("Targets: at 20 Mbit/s dan and roxanne at least 90% at the top level and ballet 90% at the second or better; at 8 Mbit/s dan and roxanne 90% at the second or better and 50% at the top; no stalls on any link.");
     d.line("");
-    let bytes = &web["player_download_bytes"];
-    d.line(format!("The player's own download (the page's modules, wasm and its JS, brotli): {} bytes with WebGL2, {} bytes with WebGPU (target: at most 700 KB).", bytes["webgl"], bytes["webgpu"]));
+    let bytes = &web.player_download_bytes;
+    d.line(format!("The player's own download (the page's modules, wasm and its JS, brotli): {} bytes with WebGL2, {} bytes with WebGPU (target: at most 700 KB).", bytes.webgl, bytes.webgpu));
     d.line("");
     let mut series: Vec<Series> = Vec::new();
     for c in &chars {
-        if let Some(row) = play_rows.iter().find(|x| x["character"] == *c && x["bandwidth"] == "8mbit" && x["policy"] == "stream") {
-            let t0 = row["buffered"][0][0].as_f64().unwrap_or(0.0);
-            series.push((
-                format!("{c} (headless)"),
-                row["buffered"].as_array().into_iter().flatten().map(|p| (f(&p[0]) - t0, f(&p[1]))).collect(),
-            ));
+        if let Some(row) = play.row(c, "8mbit", "stream") {
+            let t0 = row.buffered.first().map_or(0.0, |p| p.0);
+            series.push((format!("{c} (headless)"), row.buffered.iter().map(|p| (p.0 - t0, p.1)).collect()));
         }
         if let Some(w) = web_row(c) {
-            series.push((
-                format!("{c} (Chromium)"),
-                w["buffered_s_series"].as_array().into_iter().flatten().map(|p| (f(&p[0]), f(&p[1]))).collect(),
-            ));
+            series.push((format!("{c} (Chromium)"), w.buffered_s_series.clone()));
         }
     }
     plot::lines(
@@ -301,16 +313,16 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line("");
     d.line("Part `codec`: dan at paper scale baked with `--max-error-mm B` and read back with `surfcast inspect --json --capture` (bits per vertex per frame, the largest and RMS error against the capture).");
     d.line("");
-    let curve = codec["geometry_curve"].as_array().cloned().unwrap_or_default();
+    let curve = &codec.geometry_curve;
     let rows: Vec<Vec<String>> = curve
         .iter()
         .map(|p| {
             vec![
-                format!("{}", p["bound_mm"]),
-                format!("{:.2}", f(&p["bpvf"])),
-                format!("{:.3}", f(&p["max_error_mm"])),
-                format!("{:.3}", f(&p["rms_error_mm"])),
-                mb(f(&p["bytes"])),
+                json(&p.bound_mm),
+                format!("{:.2}", p.bpvf),
+                format!("{:.3}", p.max_error_mm),
+                format!("{:.3}", p.rms_error_mm),
+                mb(p.bytes as f64),
             ]
         })
         .collect();
@@ -320,14 +332,14 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
         "Geometry rate against the error bound (dan, paper scale)",
         "error bound (mm)",
         "bits per vertex per frame",
-        &[("dan".into(), curve.iter().map(|p| (f(&p["bound_mm"]), f(&p["bpvf"]))).collect())],
+        &[("dan".into(), curve.iter().map(|p| (p.bound_mm, p.bpvf)).collect())],
     )?;
     d.line("![bits per vertex per frame against the error bound](geometry.png)");
     d.line("");
     let mut rows = Vec::new();
-    let wasm_rate = |c: &str| web_row(c).map_or("-".into(), |w| format!("{:.0}", f(&w["decode_frames_per_s"])));
-    for (name, v) in codec["decode_native"].as_object().into_iter().flatten() {
-        rows.push(vec![name.clone(), format!("{}", v["vertices"]), format!("{:.0}", f(&v["frames_per_s"])), wasm_rate(name)]);
+    let wasm_rate = |c: &str| web_row(c).map_or("-".into(), |w| format!("{:.0}", w.decode_frames_per_s));
+    for (name, v) in &codec.decode_native {
+        rows.push(vec![name.clone(), format!("{}", v.vertices), format!("{:.0}", v.frames_per_s), wasm_rate(name)]);
     }
     d.line("Decoding speed, frames/s on one core: native `surfcast inspect --decode` (decode and dequantise every chunk, median of 5 runs), and the same character in Chromium's wasm (`decode_rate` in the web player's build, which also checks each chunk's CRC; part `web`). Target: at least 1000 frames/s for 5000 vertices.");
     d.line("");
@@ -340,18 +352,18 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
         "Part `codec`: the clean dan at paper scale and a quarter of the capture-like dan (textures extracted from 8 noisy cameras), each baked with `--texture-codec C --texture-psnr-db T`; every level's bytes per frame and PSNR against the capture's textures (mean, and the worst frame).",
     );
     d.line("");
-    let characters = codec["textures"].as_array().cloned().unwrap_or_default();
+    let characters = &codec.textures;
     let mut rows = Vec::new();
-    for c in &characters {
-        for p in c["points"].as_array().into_iter().flatten() {
+    for c in characters {
+        for p in &c.points {
             rows.push(vec![
-                c["character"].as_str().unwrap_or("").to_string(),
-                p["codec"].as_str().unwrap_or("").to_string(),
-                format!("{}", f(&p["target_db"])),
-                format!("{}", p["level"]),
-                format!("{:.2}", f(&p["bytes_per_frame"]) / 1024.0),
-                format!("{:.2}", f(&p["psnr_db"])),
-                format!("{:.2}", f(&p["psnr_min_db"])),
+                c.character.clone(),
+                p.codec.clone(),
+                format!("{}", p.target_db),
+                format!("{}", p.level),
+                format!("{:.2}", p.bytes_per_frame / 1024.0),
+                format!("{:.2}", p.psnr_db),
+                format!("{:.2}", p.psnr_min_db),
             ]);
         }
     }
@@ -360,32 +372,27 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line("AV1 against JPEG at equal PSNR (AV1's bytes interpolated at each JPEG point of 38 dB or more):");
     d.line("");
     let mut rows = Vec::new();
-    for c in &characters {
-        for r in c["equal_psnr"].as_array().into_iter().flatten() {
+    for c in characters {
+        for r in &c.equal_psnr {
             rows.push(vec![
-                c["character"].as_str().unwrap_or("").to_string(),
-                format!("{}", r["level"]),
-                format!("{:.2}", f(&r["psnr_db"])),
-                format!("{:.2}", f(&r["av1_bytes_per_frame"]) / 1024.0),
-                format!("{:.2}", f(&r["jpeg_bytes_per_frame"]) / 1024.0),
-                format!("{:.3}", f(&r["ratio"])),
+                c.character.clone(),
+                format!("{}", r.level),
+                format!("{:.2}", r.psnr_db),
+                format!("{:.2}", r.av1_bytes_per_frame / 1024.0),
+                format!("{:.2}", r.jpeg_bytes_per_frame / 1024.0),
+                format!("{:.3}", r.ratio),
             ]);
         }
     }
     d.table(&["character", "level", "PSNR dB", "AV1 KiB per frame", "JPEG KiB per frame", "AV1 / JPEG"], &rows);
     d.line("");
     let mut series = Vec::new();
-    for c in &characters {
+    for c in characters {
         for codec in ["av1", "jpeg"] {
-            let mut pts: Vec<(f64, f64)> = c["points"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .filter(|p| p["codec"] == codec && p["level"].as_u64() == Some(1024))
-                .map(|p| (f(&p["bytes_per_frame"]) / 1024.0, f(&p["psnr_db"])))
-                .collect();
+            let mut pts: Vec<(f64, f64)> =
+                c.points.iter().filter(|p| p.codec == codec && p.level == 1024).map(|p| (p.bytes_per_frame / 1024.0, p.psnr_db)).collect();
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-            series.push((format!("{} {codec}", c["character"].as_str().unwrap_or("")), pts));
+            series.push((format!("{} {codec}", c.character), pts));
         }
     }
     plot::lines(
@@ -397,41 +404,44 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     )?;
     d.line("![bytes per frame against PSNR](textures.png)");
     d.line("");
-    if !codec["sydney"].is_null() {
-        let s = &codec["sydney"];
-        d.line(format!("sydney (the real capture, {} frames, {} vertices): max error {:.3} mm at the 0.5 mm bound, {:.2} bits/vertex/frame, texture PSNR {}.", s["frames"], s["vertices"], f(&s["max_error_mm"]), f(&s["bpvf"]), s["psnr_db"]));
+    if let Some(s) = &codec.sydney {
+        d.line(format!(
+            "sydney (the real capture, {} frames, {} vertices): max error {:.3} mm at the 0.5 mm bound, {:.2} bits/vertex/frame, texture PSNR {}.",
+            s.frames,
+            s.vertices,
+            s.max_error_mm,
+            s.bpvf,
+            json(&s.psnr_db)
+        ));
         d.line("");
     }
 
     // Texture extraction.
     d.line("## Texture extraction from cameras");
     d.line("");
-    d.line(format!("Part `extract`: dan at paper scale ({}x{} textures), six frames of each motion rendered by `surfcast synth --cameras 16 --camera-size {}` (lit as captured), textures extracted by bake's `extract` and measured by `surfcast inspect --capture` against the true ones over the texels some camera sees; seconds per texture include reading the camera images. Targets: at least 30 dB from 8 cameras, under 1 s per texture.", extract["texture"], extract["texture"], extract["camera_size"]));
+    d.line(format!("Part `extract`: dan at paper scale ({}x{} textures), six frames of each motion rendered by `surfcast synth --cameras 16 --camera-size {}` (lit as captured), textures extracted by bake's `extract` and measured by `surfcast inspect --capture` against the true ones over the texels some camera sees; seconds per texture include reading the camera images. Targets: at least 30 dB from 8 cameras, under 1 s per texture.", extract.texture, extract.texture, extract.camera_size));
     d.line("");
-    let xr = extract["rows"].as_array().cloned().unwrap_or_default();
+    let xr = &extract.rows;
     let rows: Vec<Vec<String>> = xr
         .iter()
         .map(|x| {
             vec![
-                format!("{}", x["cameras"]),
-                format!("{}", x["best"]),
-                format!("{:.2}", f(&x["psnr_median_db"])),
-                format!("{:.2}", f(&x["psnr_worst_db"])),
-                format!("{:.2} (max {:.2})", f(&x["seconds_median"]), f(&x["seconds_max"])),
-                format!("{:.0}%", 100.0 * f(&x["seen"])),
+                format!("{}", x.cameras),
+                format!("{}", x.best),
+                format!("{:.2}", x.psnr_median_db),
+                format!("{:.2}", x.psnr_worst_db),
+                format!("{:.2} (max {:.2})", x.seconds_median, x.seconds_max),
+                format!("{:.0}%", 100.0 * x.seen),
             ]
         })
         .collect();
     d.table(&["cameras", "blended per texel", "PSNR median, dB", "worst frame, dB", "seconds per texture", "texels seen"], &rows);
     let mut series: Vec<Series> = Vec::new();
-    let mut bests: Vec<u64> = xr.iter().filter_map(|x| x["best"].as_u64()).collect();
+    let mut bests: Vec<usize> = xr.iter().map(|x| x.best).collect();
     bests.sort_unstable();
     bests.dedup();
     for b in bests {
-        series.push((
-            format!("best {b}"),
-            xr.iter().filter(|x| x["best"].as_u64() == Some(b)).map(|x| (f(&x["cameras"]), f(&x["psnr_median_db"]))).collect(),
-        ));
+        series.push((format!("best {b}"), xr.iter().filter(|x| x.best == b).map(|x| (x.cameras as f64, x.psnr_median_db)).collect()));
     }
     plot::lines(
         &dir.join("extraction.png"),
@@ -448,19 +458,18 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line("");
     d.line("Part `graph`: each character baked with `--similarity vertex` and `--similarity histogram`; smoothness is the largest per-frame jump through a transition against the motions' own frame-to-frame motion (median and worst over transitions; a naive cut for comparison), responsiveness the mean frames from a request to the transition's start with one transition per edge (k = 1) and with the default k.");
     d.line("");
-    let rows: Vec<Vec<String>> = graph["graphs"]
-        .as_array()
-        .into_iter()
-        .flatten()
+    let rows: Vec<Vec<String>> = graph
+        .graphs
+        .iter()
         .map(|g| {
-            let (sm, rs) = (&g["smoothness"], &g["responsiveness"]);
-            let (k1, dk) = (f(&rs["k1_mean_frames"]), f(&rs["default_mean_frames"]));
+            let (sm, rs) = (&g.smoothness, &g.responsiveness);
+            let (k1, dk) = (rs.k1_mean_frames, rs.default_mean_frames);
             vec![
-                g["character"].as_str().unwrap_or("").into(),
-                g["method"].as_str().unwrap_or("").into(),
-                format!("{:.2} s", f(&g["graph_s"])),
-                format!("{:.2} / {:.2}", f(&sm["median"]), f(&sm["worst"])),
-                format!("{:.2} / {:.2}", f(&sm["naive_median"]), f(&sm["naive_worst"])),
+                g.character.clone(),
+                g.method.clone(),
+                format!("{:.2} s", g.graph_s),
+                format!("{:.2} / {:.2}", sm.median, sm.worst),
+                format!("{:.2} / {:.2}", sm.naive_median, sm.naive_worst),
                 format!("{k1:.1}"),
                 format!("{dk:.1}"),
                 format!("{:.0}%", 100.0 * (1.0 - dk / k1)),
@@ -480,34 +489,35 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
         ],
         &rows,
     );
-    let bt = graph["bake_time_ballet"].as_array().cloned().unwrap_or_default();
+    let bt = &graph.bake_time_ballet;
     let rows: Vec<Vec<String>> = bt
         .iter()
         .map(|b| {
             vec![
-                format!("{}", b["frames"]),
-                format!("{:.1}", f(&b["stages"]["geometry_s"])),
-                format!("{:.1}", f(&b["stages"]["textures_s"])),
-                format!("{:.1}", f(&b["stages"]["graph_s"])),
-                format!("{:.1}", f(&b["total_s"])),
+                format!("{}", b.frames),
+                format!("{:.1}", b.stages.geometry_s),
+                format!("{:.1}", b.stages.textures_s),
+                format!("{:.1}", b.stages.graph_s),
+                format!("{:.1}", b.total_s),
             ]
         })
         .collect();
     d.line("Bake time against frames: ballet (paper scale, a share of each segment's frames with `surfcast synth --frames-fraction`), default options, one run each, seconds:");
     d.line("");
     d.table(&["frames", "geometry", "textures", "graph", "total"], &rows);
-    let stage =
-        |k: &str| -> Series { (k.trim_end_matches("_s").into(), bt.iter().map(|b| (f(&b["frames"]), f(&b["stages"][k]))).collect()) };
+    let stage = |name: &str, pick: fn(&crate::figures::Stages) -> f64| -> Series {
+        (name.into(), bt.iter().map(|b| (b.frames as f64, pick(&b.stages))).collect())
+    };
     plot::lines(
         &dir.join("bake_time.png"),
         "Bake time against frames (ballet)",
         "frames",
         "seconds",
         &[
-            ("total".into(), bt.iter().map(|b| (f(&b["frames"]), f(&b["total_s"]))).collect()),
-            stage("geometry_s"),
-            stage("textures_s"),
-            stage("graph_s"),
+            ("total".into(), bt.iter().map(|b| (b.frames as f64, b.total_s)).collect()),
+            stage("geometry", |s| s.geometry_s),
+            stage("textures", |s| s.textures_s),
+            stage("graph", |s| s.graph_s),
         ],
     )?;
     d.line("![bake time against frames](bake_time.png)");
@@ -518,48 +528,40 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line("");
     d.line(format!(
         "Part `server`: `surfcast serve` and nginx {} on the same 64 MiB file, 64 KiB ranges over 64 connections in three ways (over TLS with HTTP/2 by {}, one request in flight per connection and one range per run; over TLS with HTTP/1.1 and plain HTTP/1.1 by `wrk -t2 -c64`, random ranges), {} alternating rounds of {} s each per way (medians), then a {} s soak of surfcast alone over TLS and HTTP/2.",
-        server["nginx_version"].as_str().unwrap_or("?"),
-        server["h2load_version"].as_str().unwrap_or("h2load"),
-        server["rounds"],
-        server["round_seconds"],
-        server["soak_seconds"]
+        server.nginx_version, server.h2load_version, server.rounds, server.round_seconds, server.soak_seconds
     ));
     d.line("");
     let mut rows = Vec::new();
-    for m in server["modes"].as_array().into_iter().flatten() {
-        let (s, n) = (&m["surfcast"], &m["nginx"]);
-        let name = m["name"].as_str().unwrap_or("?");
+    for m in &server.modes {
+        let (s, n) = (&m.surfcast, &m.nginx);
         for (who, x) in [("surfcast", s), ("nginx", n)] {
             rows.push(vec![
-                name.to_string(),
+                m.name.clone(),
                 who.into(),
-                format!("{:.0}", f(&x["rps"])),
-                format!("{:.2}", f(&x["p99_ms"])),
-                format!("{:.1}", f(&x["cpu_us_per_request"])),
+                format!("{:.0}", x.rps),
+                format!("{:.2}", x.p99_ms),
+                format!("{:.1}", x.cpu_us_per_request),
             ]);
         }
         rows.push(vec![
-            name.to_string(),
+            m.name.clone(),
             "ratio".into(),
-            format!("{:.2}x", f(&s["rps"]) / f(&n["rps"])),
-            format!("{:.2}x", f(&s["p99_ms"]) / f(&n["p99_ms"])),
-            format!("{:.2}x", f(&s["cpu_us_per_request"]) / f(&n["cpu_us_per_request"])),
+            format!("{:.2}x", s.rps / n.rps),
+            format!("{:.2}x", s.p99_ms / n.p99_ms),
+            format!("{:.2}x", s.cpu_us_per_request / n.cpu_us_per_request),
         ]);
     }
     d.table(&["way", "server", "requests/s", "p99, ms", "CPU per request, us"], &rows);
     d.line("Targets: over TLS, requests/s at least nginx's and p99 at most nginx's; plain HTTP/1.1 reported, at least 0.8x.");
     d.line("");
-    let fifo = &server["fifo"];
+    let fifo = &server.fifo;
     d.line(format!(
         "The FIFO case: while two requests ask for a FIFO under the root, the slowest of 50 requests for the page took {:.1} ms (target under 100 ms); SIGTERM to exit {:.0} ms with `--shutdown-timeout {}`.",
-        f(&fifo["worst_ms"]),
-        f(&fifo["sigterm_exit_ms"]),
-        fifo["shutdown_timeout_s"]
+        fifo.worst_ms, fifo.sigterm_exit_ms, fifo.shutdown_timeout_s
     ));
     d.line("");
-    let step = f(&server["soak_sample_seconds"]);
-    let mem: Vec<(f64, f64)> =
-        server["soak_rss_kib"].as_array().into_iter().flatten().enumerate().map(|(i, v)| ((i + 1) as f64 * step, f(v) / 1024.0)).collect();
+    let step = f64::from(server.soak_sample_seconds);
+    let mem: Vec<(f64, f64)> = server.soak_rss_kib.iter().enumerate().map(|(i, &v)| ((i + 1) as f64 * step, v as f64 / 1024.0)).collect();
     plot::lines(
         &dir.join("server_memory.png"),
         "surfcast serve: resident size under load",
@@ -567,7 +569,7 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
         "MiB resident",
         &[("surfcast serve".into(), mem)],
     )?;
-    d.line(format!("Resident size under load: spread {:.1}% (target at most 10%).", f(&server["rss_spread_percent"])));
+    d.line(format!("Resident size under load: spread {:.1}% (target at most 10%).", server.rss_spread_percent));
     d.line("");
     d.line("![resident size over time](server_memory.png)");
     d.line("");
@@ -585,22 +587,21 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &serde_json::Map<String, Value>) -> Resul
     d.line("Part `scale-out` serves the same site folder from a plain nginx with this server block and plays the same seeded sessions headless from it and from `surfcast serve` (8 Mbit/s, 50 ms, 60 s):");
     d.line("");
     d.line("```nginx");
-    d.line(scale["nginx_server_block"].as_str().unwrap_or(""));
+    d.line(&scale.nginx_server_block);
     d.line("```");
     d.line("");
-    let rows: Vec<Vec<String>> = scale["rows"]
-        .as_array()
-        .into_iter()
-        .flatten()
+    let rows: Vec<Vec<String>> = scale
+        .rows
+        .iter()
         .map(|x| {
-            let (a, b) = (&x["surfcast"], &x["nginx"]);
+            let (a, b) = (&x.surfcast, &x.nginx);
             vec![
-                x["character"].as_str().unwrap_or("").into(),
-                format!("{} / {}", ms(&a["ttff_ms"]), ms(&b["ttff_ms"])),
-                format!("{} / {}", a["stalls"], b["stalls"]),
-                format!("{} / {}", a["frames_played"], b["frames_played"]),
-                format!("{} / {}", mb(f(&a["bytes"]["total"])), mb(f(&b["bytes"]["total"]))),
-                if x["same"] == true { "yes".into() } else { "no".into() },
+                x.character.clone(),
+                format!("{} / {}", ms(a.ttff_ms), ms(b.ttff_ms)),
+                format!("{} / {}", a.stalls, b.stalls),
+                format!("{} / {}", a.frames_played, b.frames_played),
+                format!("{} / {}", mb(a.bytes.total as f64), mb(b.bytes.total as f64)),
+                if x.same { "yes".into() } else { "no".into() },
             ]
         })
         .collect();

@@ -5,12 +5,15 @@
 
 use std::process::Command;
 
-use anyhow::{Result, bail};
-use serde_json::{Value, json};
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use xtask::process::{free_port, output};
+use xtask::serve::serve;
 
-use crate::bench::Ctx;
-use crate::bench_server::Nginx;
-use crate::{bench_play, bench_server, free_port, output, serve};
+use crate::ctx::Ctx;
+use crate::figures::Played;
+use crate::nginx::{Nginx, ensure_tools};
+use crate::play::paper_site;
 
 /// The nginx server block for a site of baked characters, as a CDN origin would be set up:
 /// content-addressed files (a 16-hex-digit hash in the name) cached for a year as immutable,
@@ -32,10 +35,36 @@ pub const NGINX_SITE: &str = r#"server {
   }
 }"#;
 
-pub fn run(ctx: &Ctx) -> Result<Value> {
-    bench_server::ensure_tools()?;
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ScaleOut {
+    pub nginx_server_block: String,
+    pub rows: Vec<ScaleRow>,
+}
+
+/// One character's seeded session from each server.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ScaleRow {
+    pub character: String,
+    pub surfcast: Played,
+    pub nginx: Played,
+    /// Whether the player saw the same session from both.
+    pub same: bool,
+}
+
+/// Whether two sessions are the same to the player: first frame, stalls, frames, requests and
+/// bytes.
+fn same(a: &Played, b: &Played) -> bool {
+    a.ttff_ms == b.ttff_ms
+        && a.stalls == b.stalls
+        && a.frames_played == b.frames_played
+        && a.requests == b.requests
+        && a.bytes.total == b.bytes.total
+}
+
+pub fn run(ctx: &Ctx) -> Result<ScaleOut> {
+    ensure_tools()?;
     let presets: &[&str] = if ctx.quick { &["dan"] } else { &["dan", "roxanne", "ballet"] };
-    let site = bench_play::paper_site(&ctx.root, &ctx.bin, presets)?;
+    let site = paper_site(ctx, presets)?;
     let work = ctx.work.join("scale-out");
     std::fs::create_dir_all(&work)?;
     let (ours, theirs) = (free_port()?, free_port()?);
@@ -46,14 +75,15 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
         &format!("  include /etc/nginx/mime.types;\n  default_type application/octet-stream;\n{server_block}"),
         theirs,
     )?;
-    let result = (|| -> Result<Vec<Value>> {
+    let result = (|| -> Result<Vec<ScaleRow>> {
         let mut rows = Vec::new();
         for preset in presets {
             let mut reports = Vec::new();
             for port in [ours, theirs] {
+                let url = format!("http://127.0.0.1:{port}/characters/{preset}/");
                 let text = output(Command::new(&ctx.bin).args([
                     "play",
-                    &format!("http://127.0.0.1:{port}/characters/{preset}/"),
+                    &url,
                     "--bandwidth",
                     "8mbit",
                     "--rtt",
@@ -64,31 +94,31 @@ pub fn run(ctx: &Ctx) -> Result<Value> {
                     "60s",
                     "--json",
                 ]))?;
-                reports.push(serde_json::from_str::<Value>(&text)?);
+                reports.push(serde_json::from_str::<Played>(&text).with_context(|| format!("surfcast play {url} --json"))?);
             }
-            let keys = ["ttff_ms", "stalls", "frames_played", "requests"];
-            let same = keys.iter().all(|k| reports[0][k] == reports[1][k]) && reports[0]["bytes"]["total"] == reports[1]["bytes"]["total"];
+            let (a, b) = (reports.remove(0), reports.remove(0));
+            let same = same(&a, &b);
             println!(
-                "{preset}: from surfcast serve ttff {} ms, {} stalls, {} bytes, {} requests; from nginx ttff {} ms, {} stalls, {} bytes, {} requests: {}",
-                reports[0]["ttff_ms"],
-                reports[0]["stalls"],
-                reports[0]["bytes"]["total"],
-                reports[0]["requests"],
-                reports[1]["ttff_ms"],
-                reports[1]["stalls"],
-                reports[1]["bytes"]["total"],
-                reports[1]["requests"],
+                "{preset}: from surfcast serve ttff {:?} ms, {} stalls, {} bytes, {} requests; from nginx ttff {:?} ms, {} stalls, {} bytes, {} requests: {}",
+                a.ttff_ms,
+                a.stalls,
+                a.bytes.total,
+                a.requests,
+                b.ttff_ms,
+                b.stalls,
+                b.bytes.total,
+                b.requests,
                 if same { "the same session" } else { "DIFFERENT" }
             );
-            rows.push(json!({ "character": preset, "surfcast": reports[0], "nginx": reports[1], "same": same }));
+            rows.push(ScaleRow { character: preset.to_string(), surfcast: a, nginx: b, same });
         }
         Ok(rows)
     })();
     drop(nginx);
     drop(surfcast);
     let rows = result?;
-    if let Some(r) = rows.iter().find(|r| r["same"] != true) {
-        bail!("the player streamed {} differently from nginx than from surfcast serve", r["character"]);
+    if let Some(r) = rows.iter().find(|r| !r.same) {
+        bail!("the player streamed {} differently from nginx than from surfcast serve", r.character);
     }
-    Ok(json!({ "nginx_server_block": NGINX_SITE, "rows": rows }))
+    Ok(ScaleOut { nginx_server_block: NGINX_SITE.into(), rows })
 }

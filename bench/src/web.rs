@@ -1,0 +1,140 @@
+//! `cargo xtask bench web`: the web player in headless Chromium on dan, roxanne and ballet at
+//! paper scale, cold cache, CDP throttling (`tests/browser/bench.mjs`): time to first frame over
+//! cold loads at 8 Mbit/s 50 ms and 50 Mbit/s 20 ms, a scripted 60 s session each, the paper's
+//! client (download everything first) for dan and roxanne, decoding speed in wasm, and dan over
+//! plain HTTP/1.1 against HTTPS + HTTP/2 side by side.
+
+use std::collections::BTreeMap;
+use std::process::Command;
+
+use anyhow::{Context, Result};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+use xtask::dist::{self, PlayerBytes};
+use xtask::process::{free_port, run as run_command};
+use xtask::serve::{serve, serve_tls, test_certificate};
+use xtask::tools::{PLAYWRIGHT, chromium, npm_tool};
+
+use crate::ctx::Ctx;
+use crate::play::paper_site;
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Web {
+    /// Chromium's version line.
+    pub browser: String,
+    /// The scripted session's length.
+    pub session_s: u32,
+    pub player_download_bytes: PlayerBytes,
+    pub rows: Vec<WebRow>,
+    pub protocols: Protocols,
+}
+
+/// Median, least and most of a figure over runs, and the runs.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Spread {
+    pub median: f64,
+    pub min: f64,
+    pub max: f64,
+    pub runs: Vec<f64>,
+}
+
+/// One character in Chromium: its cold loads, and the page's `stats()` at the end of its
+/// scripted session with what `bench.mjs` measured beside them.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct WebRow {
+    pub character: String,
+    pub ttff_8mbit_ms: Spread,
+    pub ttff_50mbit_ms: Spread,
+    /// The paper's client by link, for the characters `DOWNLOAD_ALL` names.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub download_all: Option<BTreeMap<String, DownloadAll>>,
+    pub stalls: u64,
+    pub stall_ms: f64,
+    pub js_heap_bytes: Option<f64>,
+    pub wasm_memory_bytes: Option<f64>,
+    /// Geometry decoding in this browser's wasm.
+    pub decode_frames_per_s: f64,
+    pub texture_level_histogram: Vec<u64>,
+    pub displayed_texture_psnr_db: Option<f64>,
+    /// (seconds since the first frame, seconds of playback in hand).
+    pub buffered_s_series: Vec<(f64, f64)>,
+    #[serde(flatten)]
+    pub other: Map<String, Value>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct DownloadAll {
+    pub ttff_ms: Option<f64>,
+    #[serde(flatten)]
+    pub other: Map<String, Value>,
+}
+
+/// The first character over plain HTTP/1.1 and over HTTPS + HTTP/2.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Protocols {
+    pub character: String,
+    pub rows: Vec<ProtocolRow>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ProtocolRow {
+    pub way: String,
+    /// The protocols the page's resource timings name for the character's files.
+    pub next_hop_protocols: Vec<String>,
+    pub ttff_8mbit_ms: Spread,
+    pub stalls: u64,
+    pub stall_ms: f64,
+    /// The share of frames drawn at the top level.
+    pub top_level_share: f64,
+    #[serde(flatten)]
+    pub other: Map<String, Value>,
+}
+
+fn read<T: DeserializeOwned>(path: &std::path::Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not what bench.mjs writes", path.display()))
+}
+
+pub fn run(ctx: &Ctx) -> Result<Web> {
+    let chromium = chromium(true)?;
+    let presets: &[&str] = if ctx.quick { &["dan"] } else { &["dan", "roxanne", "ballet"] };
+    let site = paper_site(ctx, presets)?;
+    dist::dist(&ctx.root, &site)?;
+    let pw = npm_tool(&ctx.root, PLAYWRIGHT, "playwright-core/index.mjs")?;
+    let port = free_port()?;
+    let server = serve(&ctx.bin, &site, port)?;
+    // The same site over TLS (HTTP/2 by ALPN), for the side-by-side of the two protocols.
+    let tls_port = free_port()?;
+    let tls = test_certificate(&ctx.work.join("tls"))?;
+    let tls_server = serve_tls(&ctx.bin, &site, tls_port, &tls)?;
+    let out = ctx.work.join("web");
+    std::fs::create_dir_all(&out)?;
+    let rows = out.join("rows.json");
+    println!("\nweb player benchmark: headless Chromium (SwiftShader WebGL2), cold cache, CDP throttling");
+    let mut cmd = Command::new("node");
+    cmd.arg(ctx.root.join("tests/browser/bench.mjs"))
+        .arg(format!("http://127.0.0.1:{port}"))
+        .arg(&rows)
+        .args(presets)
+        .env("PLAYWRIGHT_CORE", &pw)
+        .env("CHROMIUM", &chromium)
+        .env("HTTPS_SITE", format!("https://127.0.0.1:{tls_port}"));
+    if ctx.quick {
+        cmd.env("COLD_LOADS", "2").env("SESSION_SECONDS", "20").env("DOWNLOAD_ALL", "dan");
+    }
+    let result = run_command(&mut cmd);
+    drop((server, tls_server));
+    result.context("the web benchmark")?;
+    println!(
+        "targets: first frame <= 1500 ms at 8 Mbit/s including the player's download; 0 stalls; player work per frame median < 4 ms; ballet JS heap + wasm memory < 300 MB"
+    );
+    let version = xtask::process::output(Command::new(&chromium).arg("--version")).unwrap_or_default();
+    Ok(Web {
+        browser: version.trim().to_string(),
+        session_s: if ctx.quick { 20 } else { 60 },
+        player_download_bytes: dist::player_bytes(&site)?,
+        rows: read(&rows)?,
+        protocols: read(&out.join("rows-protocols.json"))?,
+    })
+}

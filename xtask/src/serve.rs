@@ -1,0 +1,48 @@
+//! `surfcast serve` for tests and benchmarks: plain or over HTTPS with a certificate made here.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result};
+
+use crate::process::{Killed, wait_for};
+
+/// `surfcast serve` of `site` on 127.0.0.1:`port`, without the access log or the metrics
+/// listener, once it accepts connections.
+pub fn serve(bin: &Path, site: &Path, port: u16) -> Result<Killed> {
+    serve_with(bin, site, port, &[])
+}
+
+/// [`serve`] with more arguments (`--tls-cert` and the like).
+pub fn serve_with(bin: &Path, site: &Path, port: u16, more: &[&std::ffi::OsStr]) -> Result<Killed> {
+    let child = Command::new(bin)
+        .args(["serve", "--metrics-addr", "off", "--addr", &format!("127.0.0.1:{port}"), "--root"])
+        .arg(site)
+        .args(more)
+        .env("RUST_LOG", "warn")
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .context("starting surfcast serve")?;
+    let server = Killed(child);
+    wait_for(port).with_context(|| format!("surfcast serve {}", site.display()))?;
+    Ok(server)
+}
+
+/// [`serve`] over HTTPS (HTTP/2 and HTTP/1.1) with a certificate and key from [`test_certificate`].
+pub fn serve_tls(bin: &Path, site: &Path, port: u16, (cert, key): &(PathBuf, PathBuf)) -> Result<Killed> {
+    serve_with(bin, site, port, &["--tls-cert".as_ref(), cert.as_os_str(), "--tls-key".as_ref(), key.as_os_str()])
+}
+
+/// A self-signed certificate for `localhost` and 127.0.0.1 (for tests and benchmarks over
+/// HTTPS), written once into `dir`: (certificate PEM, key PEM).
+pub fn test_certificate(dir: &Path) -> Result<(PathBuf, PathBuf)> {
+    let (cert, key) = (dir.join("cert.pem"), dir.join("key.pem"));
+    if !cert.exists() || !key.exists() {
+        std::fs::create_dir_all(dir)?;
+        let made = rcgen::generate_simple_self_signed(vec!["localhost".to_string(), "127.0.0.1".to_string()])
+            .context("making a test certificate")?;
+        std::fs::write(&key, made.signing_key.serialize_pem())?;
+        std::fs::write(&cert, made.cert.pem())?;
+    }
+    Ok((cert, key))
+}
