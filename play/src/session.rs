@@ -173,26 +173,12 @@ fn fetch_whole<S: Source>(link: &mut Link<S>, id: u64, path: &str, mut t: f64, s
     Err(PlayError::Boot { what: what.into(), reason: "never finished".into() })
 }
 
-/// xorshift64*: the random session's only source of randomness.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// The random session's actions: a request every 2-5 s for a motion other than the last one
 /// asked for; one time in four a parameter change instead, where the character has parametric
 /// nodes.
 pub fn random_actions(graph: &MotionGraph, seed: u64, duration_s: f64) -> Vec<(f64, Action)> {
-    let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    // The random session's only source of randomness.
+    let mut rng = surfcast_rng::Rng::new(seed);
     let mut t = 0.0;
     let mut out = Vec::new();
     let mut last = usize::from(graph.default_motion);
@@ -201,14 +187,14 @@ pub fn random_actions(graph: &MotionGraph, seed: u64, duration_s: f64) -> Vec<(f
         if t >= duration_s {
             return out;
         }
-        if !graph.parametric.is_empty() && rng.next().is_multiple_of(4) {
-            let p = &graph.parametric[(rng.next() % graph.parametric.len() as u64) as usize];
+        if !graph.parametric.is_empty() && rng.below(4) == 0 {
+            let p = &graph.parametric[rng.below(graph.parametric.len() as u64) as usize];
             let (lo, hi) = (p.values[0], p.values[p.values.len() - 1]);
             out.push((t, Action::Parameter(p.name.clone(), lo + (hi - lo) * rng.unit() as f32)));
             continue;
         }
         let n = graph.motions.len();
-        let mut m = (rng.next() % n as u64) as usize;
+        let mut m = rng.below(n as u64) as usize;
         if m == last && n > 1 {
             m = (m + 1) % n;
         }
