@@ -1,7 +1,9 @@
 //! The browser player's bindings: the only code that touches wasm-bindgen and web-sys. The
 //! playback loop, its rules and its figures are the [`Session`]'s (the same one `surfcast play`
-//! drives); this side adds the GPU (the renderer on a canvas) and turns calls from JavaScript into
-//! session calls. JavaScript (the page's modules) does what the browser does best: fetch() with
+//! drives); this side adds the GPU (the renderer on a canvas, with feature `render`) and turns
+//! calls from JavaScript into session calls. Without `render` (the renderer-less build) the page
+//! draws the mesh itself: the topology's triangles and UVs once (`mesh_indices`, `mesh_uvs`),
+//! and after each frame played its samples' streams (`frame_stream`) and their blend. JavaScript (the page's modules) does what the browser does best: fetch() with
 //! byte ranges, createImageBitmap off the main thread, requestAnimationFrame and the DOM; they
 //! exchange small JSON messages and byte arrays.
 
@@ -9,7 +11,9 @@ use serde::Serialize;
 use wasm_bindgen::prelude::*;
 
 use crate::engine::Event;
-use crate::render::{Camera, Renderer, frame_vertices};
+use crate::mesh::frame_vertices;
+#[cfg(feature = "render")]
+use crate::render::{Camera, Renderer};
 use crate::session::{ImageRef, Images, Report, Session, SessionConfig, Step};
 use crate::stream::{Character, Policy, StreamConfig};
 use surfcast_protocol::Limits;
@@ -135,6 +139,7 @@ pub fn decode_rate(manifest: &[u8], topology: &[u8], pack: &[u8]) -> Result<f64,
     Ok(rates[2])
 }
 
+#[cfg(feature = "render")]
 /// The browser's GPU: a device and the canvas's surface, made while the character's first chunks
 /// download (`Gpu.create`), then handed to the player (`WebPlayer.attach`). The backend is the
 /// build's: WebGPU in the `webgpu` build, WebGL2 in the `webgl` one.
@@ -148,12 +153,14 @@ pub struct Gpu {
     backend: String,
 }
 
+#[cfg(feature = "render")]
 impl std::fmt::Debug for Gpu {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Gpu").field("backend", &self.backend).finish()
     }
 }
 
+#[cfg(feature = "render")]
 #[wasm_bindgen]
 impl Gpu {
     pub async fn create(canvas: web_sys::HtmlCanvasElement) -> Result<Gpu, JsValue> {
@@ -203,6 +210,7 @@ impl Gpu {
     }
 }
 
+#[cfg(feature = "render")]
 /// What draws: the renderer on the GPU it was made for.
 struct Screen {
     renderer: Renderer,
@@ -215,9 +223,15 @@ struct Screen {
 pub struct WebPlayer {
     session: Session,
     /// None until `attach`: the session fetches meanwhile; frames step once it can draw them.
+    #[cfg(feature = "render")]
     screen: Option<Screen>,
+    #[cfg(feature = "render")]
     camera: Camera,
+    /// The drawing backend ("core" in the renderer-less build).
     backend: String,
+    /// The frame played last: each sample's stream (placed position and normal per render
+    /// vertex) and weight.
+    streams: Vec<(Vec<f32>, f32)>,
 }
 
 impl std::fmt::Debug for WebPlayer {
@@ -259,11 +273,56 @@ impl WebPlayer {
         let session =
             Session::new(&manifest, &topology, SessionConfig { stream, images: Images::Decoded, ..SessionConfig::default() }, now_s)
                 .map_err(js_err)?;
+        #[cfg(feature = "render")]
         let (lo, hi) = session.character().bounds();
-        Ok(WebPlayer { session, screen: None, camera: Camera::framing(lo, hi), backend: String::new() })
+        Ok(WebPlayer {
+            session,
+            #[cfg(feature = "render")]
+            screen: None,
+            #[cfg(feature = "render")]
+            camera: Camera::framing(lo, hi),
+            backend: if cfg!(feature = "render") { String::new() } else { "core".into() },
+            streams: Vec::new(),
+        })
+    }
+
+    /// The topology's triangles as render-vertex indices (three per triangle), for a page that
+    /// draws the mesh itself.
+    #[cfg(not(feature = "render"))]
+    pub fn mesh_indices(&self) -> js_sys::Uint32Array {
+        let t = &self.session.character().topology;
+        let flat: Vec<u32> = t.triangles.iter().flatten().copied().collect();
+        js_sys::Uint32Array::from(flat.as_slice())
+    }
+
+    /// The topology's UVs per render vertex (u, v in 0..1, v down the image).
+    #[cfg(not(feature = "render"))]
+    pub fn mesh_uvs(&self) -> js_sys::Float32Array {
+        js_sys::Float32Array::from(crate::mesh::uvs(&self.session.character().topology).as_slice())
+    }
+
+    /// The box the character's frames lie in: `[min x, y, z, max x, y, z]`, metres.
+    #[cfg(not(feature = "render"))]
+    pub fn bounds(&self) -> js_sys::Float32Array {
+        let (lo, hi) = self.session.character().bounds();
+        js_sys::Float32Array::from([lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]].as_slice())
+    }
+
+    /// Sample `slot`'s stream of the frame played last (per render vertex: placed position, then
+    /// normal; six floats), or nothing (no frame yet, or a frame of one sample and slot 1).
+    #[cfg(not(feature = "render"))]
+    pub fn frame_stream(&self, slot: usize) -> Option<js_sys::Float32Array> {
+        self.streams.get(slot).map(|(v, _)| js_sys::Float32Array::from(v.as_slice()))
+    }
+
+    /// The weight of sample 1 in the frame played last (0 when it has one sample).
+    #[cfg(not(feature = "render"))]
+    pub fn blend(&self) -> f32 {
+        self.streams.get(1).map_or(0.0, |s| s.1)
     }
 
     /// Gives the player its GPU: the topology goes up once, and frames step from now on.
+    #[cfg(feature = "render")]
     pub fn attach(&mut self, gpu: Gpu) {
         let c = self.session.character();
         let renderer = Renderer::new(&gpu.device, &gpu.queue, gpu.view_format, &c.topology, c.bounds());
@@ -382,12 +441,15 @@ impl WebPlayer {
     /// character): 0 nothing due, 1 a frame was played (its geometry is on the GPU; bind the
     /// images `current_images` names), 2 a stall.
     pub fn step(&mut self, now_s: f64) -> u8 {
+        #[cfg(feature = "render")]
         if self.screen.is_none() {
             return 0;
         }
         match self.session.step(now_s) {
             Step::Idle | Step::Drew(0) => 0,
             Step::Drew(_) => {
+                self.make_streams();
+                #[cfg(feature = "render")]
                 self.upload_geometry();
                 1
             }
@@ -395,17 +457,22 @@ impl WebPlayer {
         }
     }
 
-    fn upload_geometry(&mut self) {
+    /// The streams of the frame played last, from its samples.
+    fn make_streams(&mut self) {
         let Some(tick) = self.session.current().map(|f| f.tick.clone()) else { return };
-        let mut streams = Vec::new();
+        self.streams.clear();
         for s in &tick.samples {
             if let Some(p) = self.session.positions(s.motion, s.frame) {
                 let p: Vec<[f32; 3]> = p.chunks_exact(3).map(|v| [v[0], v[1], v[2]]).collect();
-                streams.push((frame_vertices(&self.session.character().topology, &p, s.placement), s.weight));
+                self.streams.push((frame_vertices(&self.session.character().topology, &p, s.placement), s.weight));
             }
         }
+    }
+
+    #[cfg(feature = "render")]
+    fn upload_geometry(&mut self) {
         let Some(screen) = &mut self.screen else { return };
-        match streams.as_slice() {
+        match self.streams.as_slice() {
             [(a, _)] => screen.renderer.set_frames(a, None),
             [(a, _), (b, w)] => screen.renderer.set_frames(a, Some((b, *w))),
             _ => {}
@@ -430,6 +497,7 @@ impl WebPlayer {
     }
 
     /// Copies a decoded image into texture slot 0 (frame a) or 1 (frame b).
+    #[cfg(feature = "render")]
     pub fn set_texture(&mut self, slot: usize, bitmap: web_sys::ImageBitmap) {
         let Some(screen) = &mut self.screen else { return };
         let (w, h) = (bitmap.width(), bitmap.height());
@@ -454,6 +522,7 @@ impl WebPlayer {
     }
 
     /// Draws the current frame to the canvas.
+    #[cfg(feature = "render")]
     pub fn draw(&mut self) -> Result<(), JsValue> {
         let Some(s) = &mut self.screen else { return Ok(()) };
         let frame = match s.surface.get_current_texture() {
@@ -469,6 +538,7 @@ impl WebPlayer {
         Ok(())
     }
 
+    #[cfg(feature = "render")]
     pub fn resize(&mut self, width: u32, height: u32) {
         let Some(s) = &mut self.screen else { return };
         if width > 0 && height > 0 && (width, height) != (s.config.width, s.config.height) {
@@ -478,10 +548,12 @@ impl WebPlayer {
         }
     }
 
+    #[cfg(feature = "render")]
     pub fn orbit(&mut self, dyaw: f32, dpitch: f32) {
         self.camera.orbit(dyaw, dpitch);
     }
 
+    #[cfg(feature = "render")]
     pub fn zoom(&mut self, factor: f32) {
         self.camera.zoom(factor);
     }

@@ -4,7 +4,8 @@
 //! A floor lit by a virtual light receives the character's shadow from a depth map, softened by
 //! 3x3 percentage-closer filtering.
 //!
-//! - [`frame_vertices`]: positions to the interleaved position + normal stream, placed.
+//! - [`frame_vertices`] (the `mesh` module's, re-exported): positions to the interleaved
+//!   position + normal stream, placed.
 //! - [`Camera`]: the orbit camera.
 //! - [`Renderer`]: pipelines, buffers, textures and the passes (shadow, floor, character).
 //! - `offscreen` (native): a headless device and a frame read back to RGBA bytes.
@@ -14,45 +15,14 @@ pub mod offscreen;
 
 use glam::{Mat4, Vec3};
 use surfcast_protocol::Topology;
-use surfcast_protocol::topology::UV_SCALE;
 use wgpu::util::DeviceExt;
 
-use crate::engine::Placement;
+pub use crate::mesh::{FRAME_STRIDE, frame_vertices};
 
-/// Floats per render vertex in a frame stream: position, then normal.
-pub const FRAME_STRIDE: usize = 6;
 const SHADOW_SIZE: u32 = 2048;
 const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// The background (linear RGB); the floor fades into it at its edge (shader.wgsl, `sky`).
 const SKY: [f64; 3] = [0.52, 0.58, 0.68];
-
-/// A frame's positions (one per topology position) as the renderer's stream: per render vertex
-/// the placed position and its normal, the area-weighted mean of its triangles' normals.
-pub fn frame_vertices(topology: &Topology, positions: &[[f32; 3]], placement: Placement) -> Vec<f32> {
-    let n = positions.len();
-    let mut normals = vec![Vec3::ZERO; n];
-    for [a, b, c] in topology.position_triangles() {
-        let (a, b, c) = (a as usize, b as usize, c as usize);
-        if a >= n || b >= n || c >= n {
-            continue;
-        }
-        let (pa, pb, pc) = (Vec3::from(positions[a]), Vec3::from(positions[b]), Vec3::from(positions[c]));
-        let face = (pb - pa).cross(pc - pa);
-        normals[a] += face;
-        normals[b] += face;
-        normals[c] += face;
-    }
-    let (s, co) = placement.yaw.sin_cos();
-    let mut out = Vec::with_capacity(topology.vertices() * FRAME_STRIDE);
-    for &p in &topology.position_of {
-        let i = p as usize;
-        let pos = positions.get(i).copied().unwrap_or_default();
-        let nrm = normals.get(i).copied().unwrap_or(Vec3::Y).normalize_or(Vec3::Y);
-        let placed = placement.apply(pos);
-        out.extend_from_slice(&[placed[0], placed[1], placed[2], nrm.x * co - nrm.z * s, nrm.y, nrm.x * s + nrm.z * co]);
-    }
-    out
-}
 
 /// The orbit camera: yaw and pitch about a target, at a distance.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -379,7 +349,7 @@ impl Renderer {
         let textures = [texture(device, 1, 1), texture(device, 1, 1)];
         let texture_group = Self::texture_group(device, &texture_layout, &textures, &texture_sampler);
 
-        let uvs: Vec<f32> = topology.uvs.iter().flat_map(|[u, v]| [f32::from(*u) / UV_SCALE, f32::from(*v) / UV_SCALE]).collect();
+        let uvs = crate::mesh::uvs(topology);
         let uv = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("uv"),
             contents: &f32_bytes(&uvs),
