@@ -1,7 +1,9 @@
 //! `cargo xtask dist [--site DIR]`: the web player. Builds `surfcast-client` for wasm32 with the
-//! size-tuned `wasm` profile, once per browser backend (WebGL2, WebGPU), runs wasm-bindgen (installed under `target/tools` at the version
-//! Cargo.lock pins) and wasm-opt (npm's binaryen, under `target/tools`), copies the page from
-//! `static/`, and precompresses the text and wasm files (gzip and brotli) for the server.
+//! size-tuned `wasm` profile, once per build (`BUILDS`: WebGL2, WebGPU, and the renderer-less
+//! core the three.js adapter loads), runs wasm-bindgen (installed under `target/tools` at the
+//! version Cargo.lock pins) and wasm-opt (npm's binaryen, under `target/tools`), copies the page
+//! from `static/` and three.js from npm (for the three.js example, `vendor/three/`), and
+//! precompresses the text and wasm files (gzip and brotli) for the server.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -64,9 +66,18 @@ fn compress(path: &Path) -> Result<(u64, u64, u64)> {
     Ok((data.len() as u64, gz.len() as u64, br.len() as u64))
 }
 
-/// Whether a site file is one of the page's ES modules (part of the player's download).
+/// The three.js adapter's modules (`static/surfcast-three.js` and what it imports): with the
+/// core build, its download.
+pub const THREE_MODULES: [&str; 7] =
+    ["surfcast-three.js", "builds.js", "playback.js", "manifest.js", "fetcher.js", "images.js", "video.js"];
+
+/// three.js from npm, for the example page (a site brings its own).
+const THREE: &str = "three@0.172.0";
+
+/// Whether a site file is one of the page's ES modules (part of the player's download; the
+/// three.js adapter is not).
 fn is_page_module(name: &Path) -> bool {
-    name.parent() == Some(Path::new("")) && name.extension().is_some_and(|e| e == "js")
+    name.parent() == Some(Path::new("")) && name.extension().is_some_and(|e| e == "js") && name != Path::new("surfcast-three.js")
 }
 
 /// The player's download per backend: the page's modules, the wasm and its JS, brotli, bytes.
@@ -74,6 +85,9 @@ fn is_page_module(name: &Path) -> bool {
 pub struct PlayerBytes {
     pub webgl: u64,
     pub webgpu: u64,
+    /// The renderer-less build with the three.js adapter's modules (three.js excluded).
+    #[serde(default)]
+    pub core: u64,
 }
 
 /// The player's download per backend in a built site.
@@ -90,15 +104,20 @@ pub fn player_bytes(site: &Path) -> Result<PlayerBytes> {
             modules += br(p)?;
         }
     }
-    let backend = |name: &str| -> Result<u64> {
+    let wasm = |name: &str| -> Result<u64> {
         let pkg = site.join("pkg").join(name);
-        Ok(modules + br(pkg.join("surfcast_client.js"))? + br(pkg.join("surfcast_client_bg.wasm"))?)
+        Ok(br(pkg.join("surfcast_client.js"))? + br(pkg.join("surfcast_client_bg.wasm"))?)
     };
-    Ok(PlayerBytes { webgl: backend(BACKENDS[0])?, webgpu: backend(BACKENDS[1])? })
+    let mut adapter = 0;
+    for m in THREE_MODULES {
+        adapter += br(site.join(m))?;
+    }
+    Ok(PlayerBytes { webgl: modules + wasm("webgl")?, webgpu: modules + wasm("webgpu")?, core: adapter + wasm("core")? })
 }
 
-/// The player's builds: one per browser backend, each in `pkg/<backend>/`.
-pub const BACKENDS: [&str; 2] = ["webgl", "webgpu"];
+/// The player's builds, each in `pkg/<name>/`: (name, the client's features). `webgl` and
+/// `webgpu` draw on their own canvas; `core` has no renderer (the three.js adapter's).
+pub const BUILDS: [(&str, &str); 3] = [("webgl", "webgl"), ("webgpu", "webgpu"), ("core", "web")];
 
 /// Builds the player into `site` (the page at `/`, each backend's wasm and its JS under
 /// `pkg/<backend>/`).
@@ -110,14 +129,14 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
         eprintln!("warning: wasm-opt unavailable ({e:#}); the player is not size-optimised");
     }
     let _ = std::fs::remove_dir_all(site.join("pkg"));
-    for backend in BACKENDS {
+    for (backend, features) in BUILDS {
         run(cargo().current_dir(root).args([
             "build",
             "--locked",
             "-p",
             "surfcast-client",
             "--features",
-            backend,
+            features,
             "--target",
             "wasm32-unknown-unknown",
             "--profile",
@@ -158,9 +177,9 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
         std::fs::copy(&from, &to).with_context(|| format!("copying {}", from.display()))?;
         files.push(to);
     }
+    files.extend(three(root, site)?);
     let mut total = (0, 0, 0);
-    let mut player = [0; BACKENDS.len()];
-    for backend in BACKENDS {
+    for (backend, _) in BUILDS {
         files.push(site.join("pkg").join(backend).join("surfcast_client.js"));
         files.push(site.join("pkg").join(backend).join("surfcast_client_bg.wasm"));
     }
@@ -168,19 +187,38 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
         let (raw, gz, br) = compress(&f)?;
         total = (total.0 + raw, total.1 + gz, total.2 + br);
         let name = f.strip_prefix(site).unwrap_or(&f);
-        if let Some(i) = BACKENDS.iter().position(|b| name.starts_with(Path::new("pkg").join(b))) {
-            player[i] += br;
-        }
-        if is_page_module(name) {
-            player.iter_mut().for_each(|p| *p += br);
-        }
         eprintln!("  {:<40} {:>9} bytes, gzip {:>8}, brotli {:>8}", name.display(), raw, gz, br);
     }
     eprintln!("site files in {}: {} bytes, {} gzip, {} brotli", site.display(), total.0, total.1, total.2);
-    for (backend, bytes) in BACKENDS.iter().zip(player) {
+    let bytes = player_bytes(site)?;
+    for (backend, bytes) in [("webgl", bytes.webgl), ("webgpu", bytes.webgpu)] {
         eprintln!(
             "the player's download with {backend} (the page's modules + wasm + its JS, brotli): {bytes} bytes (target: at most 700 KB)"
         );
     }
+    eprintln!(
+        "the three.js adapter's download (its modules + the core build's wasm and JS, brotli; three.js excluded): {} bytes (target: at most 150 KB)",
+        bytes.core
+    );
     Ok(())
+}
+
+/// three.js (npm, under `target/tools`) into `vendor/three/` of the site for the example page:
+/// the module, its core and OrbitControls (under `addons/`, as three's import map names them).
+fn three(root: &Path, site: &Path) -> Result<Vec<PathBuf>> {
+    let module = npm_tool(root, THREE, "three/build/three.module.min.js")?;
+    let package = module.parent().and_then(Path::parent).context("three's package folder")?;
+    let vendor = site.join("vendor/three");
+    std::fs::create_dir_all(vendor.join("addons/controls"))?;
+    let mut out = Vec::new();
+    for (from, to) in [
+        ("build/three.module.min.js", "three.module.min.js"),
+        ("build/three.core.min.js", "three.core.min.js"),
+        ("examples/jsm/controls/OrbitControls.js", "addons/controls/OrbitControls.js"),
+    ] {
+        let (from, to) = (package.join(from), vendor.join(to));
+        std::fs::copy(&from, &to).with_context(|| format!("copying {}", from.display()))?;
+        out.push(to);
+    }
+    Ok(out)
 }
