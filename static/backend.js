@@ -1,3 +1,5 @@
+import { boot } from './builds.js';
+
 // Which build of the player: WebGPU where the browser offers it (it hands our WGSL to the
 // browser as it is, so that build is small), WebGL2 otherwise. The page may insist with ?webgl
 // or ?webgpu. The choice and the download start as this module loads, before any character is
@@ -15,19 +17,7 @@ async function chooseBackend() {
   }
 }
 
-const booted = new Map();
-
-/** The wasm module of a build ('webgl' or 'webgpu'), loaded once: { backend, mod, memory }. */
-export function boot(backend) {
-  if (!booted.has(backend)) {
-    const dir = new URL(`./pkg/${backend}/`, import.meta.url);
-    booted.set(backend, import(new URL('surfcast_client.js', dir).href).then(async (mod) => {
-      const w = await mod.default({ module_or_path: new URL('surfcast_client_bg.wasm', dir) });
-      return { backend, mod, memory: w.memory };
-    }));
-  }
-  return booted.get(backend);
-}
+export { boot };
 
 /** The build this browser gets. The site's own page chose already (its head starts the
  * download); other pages choose here. */

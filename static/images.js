@@ -5,9 +5,11 @@
 import { VideoChunks } from './video.js';
 
 export class Images {
-  /** player: () => the WebPlayer now; graph: its graph() (texture codec, levels, chunk frames). */
-  constructor(player, graph) {
+  /** player: () => the WebPlayer now; graph: its graph() (texture codec, levels, chunk frames);
+   * bindTexture(slot, bitmap): puts an image where the frame is drawn from. */
+  constructor(player, graph, bindTexture) {
     this.player = player;
+    this.bindTexture = bindTexture;
     this.bitmaps = new Map(); // "motion:frame" -> ImageBitmap
     this.av1 = graph.texture_codec === 'av1';
     this.chunkFrames = graph.chunk_frames;
@@ -61,7 +63,7 @@ export class Images {
     const bitmaps = chosen.map(([m, f]) => this.bitmaps.get(`${m}:${f}`));
     if (!bitmaps.every(Boolean)) return;
     // One sample draws from slot 0 only (the blend weight of slot 1 is 0).
-    bitmaps.forEach((b, slot) => p.set_texture(slot, b));
+    bitmaps.forEach((b, slot) => this.bindTexture(slot, b));
   }
 
   /** Frames the video decoders gave out, and their mean time from input to output (ms). */

@@ -1,0 +1,163 @@
+// One character's playback in a page: its WebPlayer (the session: engine, scheduler, the
+// drawing rules, the figures), its fetches (fetcher.js) and its images (images.js), stepped by
+// tick() from the page's own frame loop; stats() and the control calls. The page's player
+// (surfcast.js, the wgpu renderer) and the three.js adapter (surfcast-three.js, the page's scene)
+// both drive it: what differs is only what draws.
+
+import { topologyName } from './manifest.js';
+import { Fetcher } from './fetcher.js';
+import { Images } from './images.js';
+import { decodesAll, measureDecodeRate, measureDecodeRateInWorker } from './video.js';
+
+export const now = () => performance.now() / 1000;
+
+export async function bytes(url) {
+  const res = await fetch(url);
+  if (!res.ok) throw new Error(`${url}: HTTP ${res.status}`);
+  return new Uint8Array(await res.arrayBuffer());
+}
+
+/** The manifest and the topology of the character in folder `baseUrl` (ending in '/'), both
+ * fetched at once (the topology's name is read from the manifest's stable prefix): promises. */
+export function fetchCharacter(baseUrl) {
+  const manifest = bytes(`${baseUrl}manifest.bin`);
+  const topology = manifest.then((m) => { const t = topologyName(m); return t ? bytes(`${baseUrl}${t}`) : null; });
+  topology.catch(() => {});
+  return { manifest, topology };
+}
+
+/** The texture codecs to ask for: AV1 where WebCodecs decodes every AV1 level of `manifest`
+ * (and `textures` is not 'jpeg'), else the JPEG ladder. */
+export async function textureCodecs(mod, manifest, textures) {
+  const av1 = textures !== 'jpeg' && await decodesAll(JSON.parse(mod.av1_codec_strings(manifest)));
+  return av1 ? 'av1,jpeg' : 'jpeg';
+}
+
+export class Playback {
+  /**
+   * wasm: a build from builds.js; baseUrl: the character's folder; manifest, topology: their
+   * bytes (the topology's: `fetchCharacter`, or what the manifest names); codecs: from
+   * `textureCodecs`; budget: bytes of chunks held; downloadAll: the paper's client;
+   * bindTexture(slot, bitmap): puts a decoded image in texture slot 0 (the frame) or 1 (a
+   * blend's other frame), for whatever draws.
+   */
+  constructor({ wasm, baseUrl, manifest, topology, codecs, budget = 256e6, downloadAll = false, bindTexture }) {
+    this.wasm = wasm;
+    this.args = [manifest, topology, budget, downloadAll, codecs];
+    this.bindTexture = bindTexture;
+    this.player = new wasm.mod.WebPlayer(...this.args, now());
+    this.graph = JSON.parse(this.player.graph());
+    this.images = new Images(() => this.player, this.graph, (slot, bitmap) => this.bindTexture(slot, bitmap));
+    this.fetcher = new Fetcher(baseUrl, () => this.player, () => this.images.decode());
+    this.fetcher.plan();
+    this.firstFrameAt = null; // page clock, ms
+    this.fpsWindow = [];
+    this.frameMs = []; // the player's own work per engine frame (not the GPU's)
+    this.lastMotion = -1;
+    this.held = false; // set while decodeRate measures the decoder alone
+    this.disposed = false;
+  }
+
+  /** The same session from another build (the WebGPU build could not draw here): fetches and
+   * images start again with a new player. */
+  rebuild(wasm) {
+    this.fetcher.abortAll();
+    this.player.free();
+    this.images.clear();
+    this.wasm = wasm;
+    this.player = new wasm.mod.WebPlayer(...this.args, now());
+    this.fetcher.plan();
+  }
+
+  /** Plans and decodes, and plays the frames due (catching up when drawing is slow); true when
+   * a new frame was played: its geometry is ready and its images bound. */
+  tick() {
+    if (this.held || this.disposed) return false;
+    const work = performance.now();
+    this.fetcher.plan();
+    this.images.decode();
+    const before = this.player.frames_played();
+    const played = this.player.step(now()) === 1;
+    if (played) this.images.bind();
+    const steps = this.player.frames_played() - before;
+    this.frameMs.push((performance.now() - work) / Math.max(1, steps));
+    if (this.frameMs.length > 1200) this.frameMs.splice(0, 600);
+    return played;
+  }
+
+  /** The page drew a frame of the character (for the frame rate and the time to first frame). */
+  drawn() {
+    this.fpsWindow.push(performance.now());
+    if (this.firstFrameAt === null) {
+      this.firstFrameAt = performance.now();
+      performance.mark('surfcast:first-frame');
+    }
+  }
+
+  /** The motion's name when it changed since the last call, else null. */
+  motionChange() {
+    const current = this.player.current_motion();
+    if (current === this.lastMotion) return null;
+    this.lastMotion = current;
+    return this.graph.motions[current].name;
+  }
+
+  /** The session's report (the fields of `surfcast play --json`) with the page's own figures. */
+  stats() {
+    const s = JSON.parse(this.player.stats(now()));
+    const t = performance.now();
+    this.fpsWindow = this.fpsWindow.filter((x) => t - x < 1000);
+    const sorted = this.frameMs.slice(-600).sort((a, b) => a - b);
+    const heap = performance.memory ? performance.memory.usedJSHeapSize : null;
+    // The link's figures are the headless player's settings; a page cannot know them.
+    return { ...s, duration_s: now(), bandwidth_bytes_per_s: null, rtt_ms: null, ttff_ms: this.firstFrameAt, fps: this.fpsWindow.length, frame_ms_median: sorted.length ? sorted[sorted.length >> 1] : null, js_heap_bytes: heap, wasm_memory_bytes: this.wasm.memory.buffer.byteLength, video: this.images.videoStats(), fetch_log: this.fetcher.log.slice(), error: this.fetcher.error || null };
+  }
+
+  /** Asks for a motion by name; false when the character has none of that name. */
+  request(name) {
+    const i = this.graph.motions.findIndex((m) => m.name === name);
+    if (i >= 0) this.player.request(i, now());
+    return i >= 0;
+  }
+
+  /** Sets a parametric node's parameter (the node by index, name or parameter name). */
+  setParameter(node, value) {
+    const i = typeof node === 'number' ? node : this.graph.parametric.findIndex((p) => p.name === node || p.parameter === node);
+    if (i >= 0) this.player.set_parameter(i, value);
+    return i >= 0;
+  }
+
+  /** Queues motions by name, played in order through the graph. */
+  sequence(names) {
+    this.player.sequence(Uint16Array.from(names.map((n) => this.graph.motions.findIndex((m) => m.name === n)).filter((i) => i >= 0)), now());
+  }
+
+  /** AV1 decoding speed here (frames/s, with its level's size): the chunk of the motion
+   * playing that holds frame 0, at the level held, decoded over and over for `ms`. With
+   * `alone`, the page stops playing meanwhile, so the decoder has the machine to itself; with
+   * `bitmaps`, each frame is also made an ImageBitmap, as the page does before drawing. */
+  async decodeRate(ms = 1000, { alone = false, bitmaps = false, rgba = false, worker = false } = {}) {
+    if (this.graph.texture_codec !== 'av1') return null;
+    const m = this.player.current_motion();
+    const units = this.player.texture_units(m, 0);
+    const level = this.player.texture_level(m, 0);
+    if (!units.length || level < 0) return null;
+    const l = this.graph.levels[level];
+    this.held = alone;
+    try {
+      const rate = worker ? await measureDecodeRateInWorker(l.codec_string, units, ms, bitmaps, rgba) : await measureDecodeRate(l.codec_string, units, ms, bitmaps, rgba);
+      return { frames_per_s: rate, width: l.width, height: l.height, frames: units.length, alone, bitmaps, rgba, worker };
+    } finally {
+      this.held = false;
+    }
+  }
+
+  /** Stops fetching and decoding for good and frees the session. */
+  dispose() {
+    if (this.disposed) return;
+    this.disposed = true;
+    this.fetcher.abortAll();
+    this.images.clear();
+    this.player.free();
+  }
+}
