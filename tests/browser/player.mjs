@@ -80,6 +80,8 @@ async function openPage(url, throttle) {
 }
 
 const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats(); delete s.fetch_log; return s; });
+// The keys of the page's stats() (test 2), for the three.js adapter's to match.
+let elementKeys = null;
 
 // 1. First frame at 8 Mbit/s, 50 ms; the picture shows the character and its shadow.
 {
@@ -153,6 +155,7 @@ if (process.env.SURFCAST_HTTPS) {
   await page.click('#motions button:has-text("walk")');
   await page.waitForFunction(() => window.surfcast.stats().playback_log.some((l) => l.includes('arrived 1')), null, { timeout: 15000 }).catch(() => {});
   const walked = await stats(page);
+  elementKeys = Object.keys(walked).sort();
   check(walked.playback_log.some((l) => l.includes('arrived 1')), 'clicking walk plays walk', walked.playback_log.slice(-4).join(' | '));
   const graph = await page.evaluate(() => window.surfcast.graph);
   const log = walked.playback_log.filter((l) => l.includes('transition'));
@@ -274,6 +277,57 @@ if (process.env.SURFCAST_HTTPS) {
   check(box.width >= 150 && box.height >= 20 && box.x >= 0 && box.x + box.width <= 390, 'each parameter has a slider big enough for a finger', `${box.width.toFixed(0)}x${box.height.toFixed(0)} at x ${box.x.toFixed(0)}`);
   check(before !== null && after !== null && after >= target && after > before, `tapping the ${node.parameter} slider changes the parameter of ${member} by touch`, `${before} -> ${after} (wanted >= ${target.toFixed(2)})`);
   check(errors.length === 0, 'no page errors on the phone', errors.join('; '));
+  await context.close();
+}
+
+// 8. The three.js adapter (three.html): two characters in one three.js scene at 8 Mbit/s 50 ms,
+// drawn by the page's own WebGLRenderer with its light and shadows; play() goes through the
+// graph; stats() has the page's fields; no stall in 20 s; dispose() stops the fetches.
+{
+  const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  const page = await context.newPage();
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(e.message));
+  const cdp = await context.newCDPSession(page);
+  await cdp.send('Network.enable');
+  await cdp.send('Network.emulateNetworkConditions', { offline: false, latency: 50, downloadThroughput: 1e6, uploadThroughput: 1e6 });
+  const t0 = Date.now();
+  await page.goto(`${site}/three.html?characters=dan,ballet`);
+  const both = await page.waitForFunction(() => window.surfcastThree && window.surfcastThree.stats().every((s) => s && s.ttff_ms !== null), null, { timeout: 30000, polling: 100 }).then(() => true, () => false);
+  const first = both ? await page.evaluate(() => window.surfcastThree.stats().map((s) => ({ ttff: s.ttff_ms, backend: s.backend }))) : [];
+  check(both && first.every((s) => s.backend === 'core'), 'three.html: both characters play from the renderer-less build', `${first.map((s) => `${s.ttff?.toFixed(0)} ms`).join(', ')} to first frame (${Date.now() - t0} ms wall)`);
+  const three = (fn, arg) => page.evaluate(fn, arg);
+  await page.waitForTimeout(Math.max(0, 20000 - (Date.now() - t0)));
+  const png = await page.screenshot();
+  writeFileSync(`${shots}/browser-three.png`, png);
+  const img = decodePng(png);
+  // Each character stands in its own half of the picture: pixels of colour (the sky and the
+  // floor are greys, within 24 of each other) or darker than any shadow, below the buttons.
+  const halves = [0, 0];
+  for (let y = 100; y < img.height; y += 2) for (let x = 0; x < img.width; x += 2) {
+    const [r, g, b] = img.px(x, y);
+    if (Math.max(r, g, b) - Math.min(r, g, b) > 28 || r + g + b < 200) halves[x < img.width / 2 ? 0 : 1]++;
+  }
+  check(halves[0] > 300 && halves[1] > 300, 'three.html draws both characters, one in each half of the scene', `${halves.join(' and ')} character pixels`);
+  const after = await three(() => window.surfcastThree.stats().map((s) => ({ stalls: s.stalls, levels: s.texture_level_histogram, frames: s.frames_played })));
+  check(after.length === 2 && after.every((s) => s.stalls === 0 && s.frames > 0), 'two characters at 8 Mbit/s: no stall in 20 s', after.map((s) => `${s.frames} frames, ${s.stalls} stalls, levels ${JSON.stringify(s.levels)}`).join('; '));
+  const keys = await three(() => Object.keys(window.surfcastThree.stats()[0]).sort());
+  const missing = (elementKeys || []).filter((k) => !keys.includes(k));
+  check(elementKeys !== null && missing.length === 0, 'the adapter\'s stats() has the fields of the page\'s', missing.join(', ') || `${keys.length} fields`);
+  // play() reaches its motion through a transition of the graph, and says so by an event.
+  await three(() => { const c = window.surfcastThree.characters[0]; c.addEventListener('motionchange', (e) => { c.userData.heard = e.motion; }); c.play('walk'); });
+  await page.waitForFunction(() => window.surfcastThree.stats()[0].playback_log.some((l) => l.includes('arrived 1')), null, { timeout: 15000 }).catch(() => {});
+  const walked = await three(() => ({ log: window.surfcastThree.stats()[0].playback_log, heard: window.surfcastThree.characters[0].userData.heard }));
+  const transitions = walked.log.filter((l) => l.includes('transition'));
+  check(walked.log.some((l) => l.includes('arrived 1')) && transitions.length > 0 && walked.heard === 'walk', 'play(\'walk\') goes to walk through a transition, with a motionchange event', `${transitions.slice(-1)}; heard ${walked.heard}`);
+  // dispose(): no request for that character after it.
+  let late = 0;
+  await three(() => window.surfcastThree.characters[0].dispose());
+  page.on('request', (r) => { if (r.url().includes('/characters/dan/')) late++; });
+  await page.waitForTimeout(2000);
+  const gone = await three(() => window.surfcastThree.characters[0].parent === null && window.surfcastThree.characters[0].stats() === null);
+  check(gone && late === 0, 'dispose() takes the character out of the scene and stops its fetches', `${late} requests after dispose`);
+  check(errors.length === 0, 'no page errors in three.html', errors.join('; '));
   await context.close();
 }
 
