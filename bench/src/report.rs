@@ -288,6 +288,54 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &Results) -> Result<()> {
     let bytes = &web.player_download_bytes;
     d.line(format!("The player's own download (the page's modules, wasm and its JS, brotli): {} bytes with WebGL2, {} bytes with WebGPU (target: at most 700 KB).", bytes.webgl, bytes.webgpu));
     d.line("");
+    if let Some(t) = &web.three {
+        d.line("### In a three.js scene");
+        d.line("");
+        d.line(format!(
+            "Part `web`: the three.js example (`three.html`: the page's own WebGLRenderer, light and shadows; three.js answered from the page's side, as a site that has it already). The adapter's download (`surfcast-three.js` and its modules, the renderer-less build's wasm and JS, brotli): {} bytes (target: at most 150 KB). {} alone, first frame on the page clock at 8 Mbit/s 50 ms over {} cold loads: {} ms median ({}-{}; target at most 1000 ms). Both characters together over a scripted {} s session at 8 Mbit/s:",
+            bytes.core,
+            t.character,
+            t.ttff_8mbit_ms.runs.len(),
+            ms(Some(t.ttff_8mbit_ms.median)),
+            ms(Some(t.ttff_8mbit_ms.min)),
+            ms(Some(t.ttff_8mbit_ms.max)),
+            t.pair.session_s
+        ));
+        d.line("");
+        let rows: Vec<Vec<String>> = t
+            .pair
+            .rows
+            .iter()
+            .map(|r| {
+                let (top, second) = level_shares(&r.texture_level_histogram);
+                vec![
+                    r.character.clone(),
+                    ms(r.ttff_ms),
+                    format!("{} ({:.0} ms)", r.stalls, r.stall_ms),
+                    json(&r.texture_level_histogram),
+                    format!("{top:.0}%"),
+                    format!("{second:.0}%"),
+                    format!("{:.2}", given(r.displayed_texture_psnr_db)),
+                    mb(r.bytes as f64),
+                ]
+            })
+            .collect();
+        d.table(
+            &[
+                "character",
+                "first frame, ms",
+                "stalls",
+                "frames drawn by level",
+                "top level",
+                "second or better",
+                "displayed PSNR, dB",
+                "MB fetched",
+            ],
+            &rows,
+        );
+        d.line("Target: no stall for either character.");
+        d.line("");
+    }
     let mut series: Vec<Series> = Vec::new();
     for c in &chars {
         if let Some(row) = play.row(c, "8mbit", "stream") {

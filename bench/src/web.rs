@@ -1,8 +1,9 @@
 //! `cargo xtask bench web`: the web player in headless Chromium on dan, roxanne and ballet at
 //! paper scale, cold cache, CDP throttling (`tests/browser/bench.mjs`): time to first frame over
 //! cold loads at 8 Mbit/s 50 ms and 50 Mbit/s 20 ms, a scripted 60 s session each, the paper's
-//! client (download everything first) for dan and roxanne, decoding speed in wasm, and dan over
-//! plain HTTP/1.1 against HTTPS + HTTP/2 side by side.
+//! client (download everything first) for dan and roxanne, decoding speed in wasm, dan over
+//! plain HTTP/1.1 against HTTPS + HTTP/2 side by side, and the three.js example (dan alone over
+//! cold loads; two characters in one scene over the scripted session).
 
 use std::collections::BTreeMap;
 use std::process::Command;
@@ -28,6 +29,38 @@ pub struct Web {
     pub player_download_bytes: PlayerBytes,
     pub rows: Vec<WebRow>,
     pub protocols: Protocols,
+    /// The three.js example (absent from figures of builds before it).
+    #[serde(default)]
+    pub three: Option<Three>,
+}
+
+/// The three.js example page: its first character alone, then two together.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Three {
+    pub character: String,
+    /// First frame on the page clock over cold loads, three.js itself answered locally.
+    pub ttff_8mbit_ms: Spread,
+    pub pair: ThreePair,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ThreePair {
+    pub session_s: u32,
+    pub rows: Vec<ThreeRow>,
+}
+
+/// One character of the two in the scene, at the end of the session.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ThreeRow {
+    pub character: String,
+    pub ttff_ms: Option<f64>,
+    pub stalls: u64,
+    pub stall_ms: f64,
+    pub frames_played: u64,
+    pub texture_level_histogram: Vec<u64>,
+    pub displayed_texture_psnr_db: Option<f64>,
+    pub bytes: u64,
+    pub backend: String,
 }
 
 /// Median, least and most of a figure over runs, and the runs.
@@ -119,7 +152,9 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
         .args(presets)
         .env("PLAYWRIGHT_CORE", &pw)
         .env("CHROMIUM", &chromium)
-        .env("HTTPS_SITE", format!("https://127.0.0.1:{tls_port}"));
+        .env("HTTPS_SITE", format!("https://127.0.0.1:{tls_port}"))
+        // Two characters in one scene: dan with roxanne (dan twice where the run has no other).
+        .env("THREE", format!("{},{}", presets[0], presets.get(1).unwrap_or(&presets[0])));
     if ctx.quick {
         cmd.env("COLD_LOADS", "2").env("SESSION_SECONDS", "20").env("DOWNLOAD_ALL", "dan");
     }
@@ -127,7 +162,7 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
     drop((server, tls_server));
     result.context("the web benchmark")?;
     println!(
-        "targets: first frame <= 1500 ms at 8 Mbit/s including the player's download; 0 stalls; player work per frame median < 4 ms; ballet JS heap + wasm memory < 300 MB"
+        "targets: first frame <= 1500 ms at 8 Mbit/s including the player's download; 0 stalls; player work per frame median < 4 ms; ballet JS heap + wasm memory < 300 MB; three.js example: first frame <= 1000 ms, two characters 0 stalls; the adapter's download <= 150 KB"
     );
     let version = xtask::process::output(Command::new(&chromium).arg("--version")).unwrap_or_default();
     Ok(Web {
@@ -136,5 +171,6 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
         player_download_bytes: dist::player_bytes(&site)?,
         rows: read(&rows)?,
         protocols: read(&out.join("rows-protocols.json"))?,
+        three: Some(read(&out.join("rows-three.json"))?),
     })
 }

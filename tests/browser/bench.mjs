@@ -6,7 +6,10 @@
 // named in DOWNLOAD_ALL (default dan,roxanne: ballet's 520 MB would take 9 minutes at 8 Mbit/s);
 // and geometry decoding speed in this browser's wasm. With HTTPS_SITE (the same site over TLS and
 // HTTP/2), the first character's cold loads and session are run again over both, side by side:
-// plain HTTP/1.1 against HTTPS + HTTP/2, written to OUT-protocols.json.
+// plain HTTP/1.1 against HTTPS + HTTP/2, written to OUT-protocols.json. With THREE (two names,
+// comma-separated), the three.js example (three.html): the first character alone over cold
+// loads at 8 Mbit/s 50 ms, and both together over a scripted session, written to OUT-three.json;
+// three.js itself is served from the page's side (it is the site's, not the player's download).
 // Usage: node bench.mjs SITE_URL OUT.json NAME...
 import { writeFileSync } from 'node:fs';
 
@@ -138,5 +141,48 @@ if (process.env.HTTPS_SITE && names.length > 0) {
     console.log(`${name} over ${way} (${used.join(', ')}): first frame at 8 Mbit/s median ${row.ttff_8mbit_ms.median.toFixed(0)} ms of ${row.ttff_8mbit_ms.runs.length} (min ${row.ttff_8mbit_ms.min.toFixed(0)}, max ${row.ttff_8mbit_ms.max.toFixed(0)}); ${row.stalls} stalls (${row.stall_ms.toFixed(0)} ms) in ${seconds} s, ${(row.top_level_share * 100).toFixed(1)}% at the top level, ${row.requests} requests`);
   }
   writeFileSync(out.replace(/\.json$/, '-protocols.json'), JSON.stringify({ character: name, rows: protocols }, null, 2));
+}
+if (process.env.THREE) {
+  const pair = process.env.THREE.split(',');
+  // three.js as the site has it already: answered without the network (not throttled).
+  const vendor = new Map();
+  for (const f of ['three.module.min.js', 'three.core.min.js', 'addons/controls/OrbitControls.js']) vendor.set(f, Buffer.from(await (await fetch(`${site}/vendor/three/${f}`)).arrayBuffer()));
+  async function openThree(characters) {
+    const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+    await context.route('**/vendor/three/**', (route) => {
+      const f = new URL(route.request().url()).pathname.split('/vendor/three/')[1];
+      route.fulfill({ status: 200, contentType: 'text/javascript', body: vendor.get(f) });
+    });
+    const page = await context.newPage();
+    const cdp = await context.newCDPSession(page);
+    await cdp.send('Network.enable');
+    await cdp.send('Network.setCacheDisabled', { cacheDisabled: true });
+    await cdp.send('Network.emulateNetworkConditions', { offline: false, latency: links['8mbit'].latency, downloadThroughput: links['8mbit'].bytes, uploadThroughput: links['8mbit'].bytes });
+    await page.goto(`${site}/three.html?characters=${characters.join(',')}`);
+    await page.waitForFunction(() => window.surfcastThree && window.surfcastThree.stats().every((s) => s && s.ttff_ms !== null), null, { timeout: 120000, polling: 100 });
+    return { context, page };
+  }
+  const alone = [];
+  for (let i = 0; i < loads; i++) {
+    const { context, page } = await openThree([pair[0]]);
+    alone.push(await page.evaluate(() => window.surfcastThree.stats()[0].ttff_ms));
+    await context.close();
+  }
+  // Both together, a motion for one of them every 2-5 s (from a seed).
+  const { context, page } = await openThree(pair);
+  let state = 7;
+  const rand = () => { state = (state * 1103515245 + 12345) % 2147483648; return state / 2147483648; };
+  const startedAt = Date.now();
+  while (Date.now() - startedAt < seconds * 1000) {
+    await page.waitForTimeout(2000 + 3000 * rand());
+    const who = Math.floor(rand() * pair.length);
+    const r = rand();
+    await page.evaluate(([i, r]) => { const c = window.surfcastThree.characters[i]; const m = c.graph.motions; c.play(m[Math.floor(r * m.length)].name); }, [who, r]);
+  }
+  const both = await page.evaluate(() => window.surfcastThree.stats().map((s) => ({ character: s.character, ttff_ms: s.ttff_ms, stalls: s.stalls, stall_ms: s.stall_ms, frames_played: s.frames_played, texture_level_histogram: s.texture_level_histogram, displayed_texture_psnr_db: s.displayed_texture_psnr_db, bytes: s.bytes.total, backend: s.backend })));
+  await context.close();
+  const three = { character: pair[0], ttff_8mbit_ms: spread(alone), pair: { session_s: seconds, rows: both } };
+  console.log(`three.html: ${pair[0]} alone first frame at 8 Mbit/s median ${three.ttff_8mbit_ms.median.toFixed(0)} ms of ${alone.length} cold loads (min ${three.ttff_8mbit_ms.min.toFixed(0)}, max ${three.ttff_8mbit_ms.max.toFixed(0)}), three.js excluded; together over ${seconds} s: ${both.map((r) => `${r.character} ${r.stalls} stalls, levels ${JSON.stringify(r.texture_level_histogram)}, PSNR ${r.displayed_texture_psnr_db?.toFixed(2)} dB`).join('; ')}`);
+  writeFileSync(out.replace(/\.json$/, '-three.json'), JSON.stringify(three, null, 2));
 }
 await browser.close();
