@@ -22,4 +22,5 @@ export { boot };
 /** The build this browser gets. The site's own page chose already (its head starts the
  * download); other pages choose here. */
 export const preferred = globalThis.surfcastBackend ?? chooseBackend();
-preferred.then(boot);
+// Without WebGPU the page draws the core build with its own WebGL2 renderer.
+preferred.then((backend) => boot(backend === 'webgl' ? 'core' : backend));

@@ -1,6 +1,6 @@
-// The player's wasm builds, each loaded once: 'webgpu' and 'webgl' draw on their own canvas (the
-// wgpu renderer), 'core' has no renderer (the three.js adapter draws its mesh). Loading one does
-// not load the others.
+// The player's wasm builds, each loaded once: 'webgpu' draws on its own canvas (wgpu's renderer),
+// 'core' has no renderer (the page's WebGL2 renderer or the three.js adapter draws its mesh).
+// Loading one does not load the other.
 
 const booted = new Map();
 

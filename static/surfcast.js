@@ -1,7 +1,8 @@
 // The surfcast web player, the browser side of client-wasm's WebPlayer: the wasm holds the
 // session (character, engine, scheduler, the drawing rules, the figures) and the renderer; the
 // page does what the browser does best, in modules named after what they hold:
-//   backend.js  which build (WebGPU or WebGL2) and its download (builds.js loads it)
+//   backend.js  which build (WebGPU, or the core one with webgl2.js) and its download
+//   webgl2.js   the page's own WebGL2 renderer (what wgpu's draws), for browsers without WebGPU
 //   playback.js one character's session, fetches and images, stepped from a frame loop
 //   manifest.js what the page reads of a manifest before the wasm is in
 //   fetcher.js  fetch() with byte ranges, bodies handed over as they arrive
@@ -10,8 +11,8 @@
 //   controls.js motion buttons, parameter sliders and keys, the dance queue, the camera
 //   panel.js    buffer bars and the stats line
 //   element.js  the <surfcast-player> custom element
-// This one opens a character: open() ties them together on requestAnimationFrame, drawn by the
-// wgpu renderer on a canvas. surfcast-three.js draws the same playback in a three.js scene.
+// This one opens a character: open() ties them together on requestAnimationFrame, drawn on a
+// canvas by wgpu's renderer (WebGPU) or webgl2.js. surfcast-three.js draws the same playback in a three.js scene.
 
 import { boot, preferred } from './backend.js';
 import { Playback, bytes, fetchCharacter, now, textureCodecs } from './playback.js';
@@ -21,6 +22,23 @@ import { Playback, bytes, fetchCharacter, now, textureCodecs } from './playback.
 // module has run (elements on the page upgrade when it is defined).
 const uiModules = Promise.all([import('./controls.js'), import('./panel.js')]);
 import('./element.js');
+
+/** The WebGL2 context's options (the page's renderer takes the context made early with them). */
+const GL_OPTIONS = { antialias: false, alpha: false, depth: true, premultipliedAlpha: false };
+
+/** wgpu's renderer in the WebGPU build, behind the page's screen calls. */
+function wgpuScreen(player, gpu) {
+  player.attach(gpu);
+  return {
+    backend: null, // the player's own ("BrowserWebGpu")
+    setTexture: (slot, bitmap) => player.set_texture(slot, bitmap),
+    played: () => {}, // the geometry went up in step()
+    draw: () => player.draw(),
+    resize: (w, h) => player.resize(w, h),
+    orbit: (dyaw, dpitch) => player.orbit(dyaw, dpitch),
+    zoom: (factor) => player.zoom(factor),
+  };
+}
 
 /** Names of the characters the site's server lists (empty on a plain static host). */
 export async function catalog(base = '') {
@@ -32,8 +50,8 @@ export async function catalog(base = '') {
 /**
  * Opens the character whose folder is `base` (a URL ending in '/') in `canvas`.
  * Options: ui (a document whose #motions, #keys, #parameters, #buffer, #stats, #status, #dance
- * elements the player fills), backend ('webgl' or 'webgpu'; by default WebGPU where the browser
- * has it), budget (bytes of chunks held), policy ('stream', or 'download-all': the paper's
+ * elements the player fills), backend ('webgpu': wgpu's renderer, or 'webgl': the page's own
+ * WebGL2 renderer on the core build; by default WebGPU where the browser has it), budget (bytes of chunks held), policy ('stream', or 'download-all': the paper's
  * client, for comparisons), onMotion (called with the motion's name when it changes), global
  * (false: no window.surfcast).
  */
@@ -46,9 +64,13 @@ export async function open(canvas, base, options = {}) {
   // The manifest and the topology come while the wasm downloads and compiles.
   const character = fetchCharacter(baseUrl);
   const backend = options.backend || await preferred;
-  // The WebGL2 context comes up while the wasm downloads (wgpu takes this one: same options).
-  if (backend === 'webgl') canvas.getContext('webgl2', { antialias: false });
-  let wasm = await boot(backend);
+  // Without WebGPU the page draws with its own WebGL2 renderer (webgl2.js) from the
+  // renderer-less build; with WebGPU, wgpu's renderer from the WebGPU build.
+  const ownGl = backend === 'webgl';
+  // The WebGL2 context comes up while the wasm downloads (the renderer takes this one).
+  if (ownGl) canvas.getContext('webgl2', GL_OPTIONS);
+  const glModule = ownGl ? import('./webgl2.js') : null;
+  let wasm = await boot(ownGl ? 'core' : backend);
   performance.mark('surfcast:wasm-ready');
   say('loading the character…');
   const manifest = await character.manifest;
@@ -62,37 +84,51 @@ export async function open(canvas, base, options = {}) {
   };
   [canvas.width, canvas.height] = fit();
   // The player plans and fetches at once; the GPU comes up while the first chunks download.
+  let screen = null;
   const playback = new Playback({
     wasm, baseUrl, manifest, topology, codecs,
     budget: options.budget || 256e6,
     downloadAll: options.policy === 'download-all',
-    bindTexture: (slot, bitmap) => playback.player.set_texture(slot, bitmap),
+    bindTexture: (slot, bitmap) => screen?.setTexture(slot, bitmap),
   });
   performance.mark('surfcast:player-created');
-  let gpu;
-  try {
-    gpu = await wasm.mod.Gpu.create(canvas);
-  } catch (e) {
-    if (wasm.backend !== 'webgpu' || options.backend === 'webgpu') throw e;
-    // An adapter but no device or surface: WebGL2 it is, from its own build, on a fresh canvas
-    // (one that gave out a WebGPU context gives no other), with a player of that build.
-    const fresh = canvas.cloneNode();
-    canvas.replaceWith(fresh);
-    canvas = fresh;
-    wasm = await boot('webgl');
-    playback.rebuild(wasm);
-    gpu = await wasm.mod.Gpu.create(canvas);
+  const glScreen = async () => new (await (glModule || import('./webgl2.js'))).GLScreen(canvas, playback.player);
+  if (ownGl) {
+    screen = await glScreen();
+  } else {
+    try {
+      screen = wgpuScreen(playback.player, await wasm.mod.Gpu.create(canvas));
+    } catch (e) {
+      if (options.backend === 'webgpu') throw e;
+      // An adapter but no device or surface: the page's WebGL2 renderer it is, on a fresh canvas
+      // (one that gave out a WebGPU context gives no other), with a player of the core build.
+      const fresh = canvas.cloneNode();
+      canvas.replaceWith(fresh);
+      canvas = fresh;
+      wasm = await boot('core');
+      playback.rebuild(wasm);
+      screen = await glScreen();
+    }
   }
   const player = playback.player;
-  player.attach(gpu);
   // The floor, while the character's first chunks come (this also readies the pipelines).
-  player.draw();
+  screen.draw();
   performance.mark('surfcast:gpu-ready');
   const graph = playback.graph;
   const [{ controls }, { panel }] = await uiModules;
-  const ctl = controls(ui, canvas, graph, () => player, now);
+  // What the controls move: the session, and the camera of whatever draws.
+  const control = {
+    request: (m, t) => player.request(m, t),
+    sequence: (ms, t) => player.sequence(ms, t),
+    set_parameter: (i, v) => player.set_parameter(i, v),
+    parameter: () => player.parameter(),
+    reachable: () => player.reachable(),
+    orbit: (dyaw, dpitch) => screen.orbit(dyaw, dpitch),
+    zoom: (factor) => screen.zoom(factor),
+  };
+  const ctl = controls(ui, canvas, graph, () => control, now);
   const shown = panel(ui, graph);
-  const stats = () => playback.stats();
+  const stats = () => { const s = playback.stats(); if (screen.backend) s.backend = screen.backend; return s; };
 
   function updateUi() {
     const changed = playback.motionChange();
@@ -117,15 +153,18 @@ export async function open(canvas, base, options = {}) {
       return;
     }
     try {
-      if (playback.tick()) needsDraw = true;
+      if (playback.tick()) {
+        screen.played(player);
+        needsDraw = true;
+      }
       const [w, h] = fit();
-      if (w !== canvas.width || h !== canvas.height) { canvas.width = w; canvas.height = h; player.resize(w, h); needsDraw = true; }
+      if (w !== canvas.width || h !== canvas.height) { canvas.width = w; canvas.height = h; screen.resize(w, h); needsDraw = true; }
       // Drawn when something changed (a new frame played, the size, the camera): the canvas
       // keeps its last picture meanwhile, and a display refreshing at 60 Hz does not redraw a
       // 25 fps character two times in three for nothing.
       if (player.playing() && needsDraw) {
         needsDraw = false;
-        player.draw();
+        screen.draw();
         playback.drawn();
       }
       if (++uiTick % 6 === 0) updateUi();

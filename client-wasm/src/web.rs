@@ -107,6 +107,13 @@ pub fn geometry_pack_path(manifest: &[u8]) -> Result<String, JsValue> {
     m.packs.first().map(|p| p.path.clone()).ok_or_else(|| js_err("the manifest names no packs"))
 }
 
+/// The paths of the packs a manifest names, in order, as JSON.
+#[wasm_bindgen]
+pub fn pack_paths(manifest: &[u8]) -> Result<String, JsValue> {
+    let m = surfcast_protocol::Manifest::decode(manifest, &Limits::default()).map_err(js_err)?;
+    Ok(json(&m.packs.iter().map(|p| p.path.as_str()).collect::<Vec<_>>()))
+}
+
 /// Geometry decoding speed here (frames/s): every geometry chunk of the character, verified,
 /// decoded and dequantised, repeated until a run lasts 0.2 s; the median of 5 runs (as
 /// `surfcast inspect --decode` measures natively, which skips the CRC check).
@@ -139,10 +146,50 @@ pub fn decode_rate(manifest: &[u8], topology: &[u8], pack: &[u8]) -> Result<f64,
     Ok(rates[2])
 }
 
+/// One frame of a character as the page's own renderer draws it, for comparing its picture with
+/// `surfcast render`'s still of the same frame: `[stream, jpeg, level]`, the frame's stream
+/// (placed as a motion's first frame is, per render vertex a position and its normal), the JPEG
+/// of its texture at the largest JPEG level, and that level's index in the manifest (`surfcast
+/// render --level`). `packs`: every pack the manifest names, in order.
+#[cfg(not(feature = "render"))]
+#[wasm_bindgen]
+pub fn still(manifest: &[u8], topology: &[u8], packs: js_sys::Array, motion: &str, frame: u32) -> Result<js_sys::Array, JsValue> {
+    let c = Character::load(manifest, topology, Limits::default()).map_err(js_err)?;
+    let packs: Vec<Vec<u8>> = packs.iter().map(|p| js_sys::Uint8Array::new(&p).to_vec()).collect();
+    let m = &c.manifest;
+    let mi = m.motions.iter().position(|x| x.name == motion).ok_or_else(|| js_err(format!("no motion {motion:?}")))?;
+    let mo = &m.motions[mi];
+    if frame >= mo.frames {
+        return Err(js_err(format!("{motion} has {} frames", mo.frames)));
+    }
+    let cf = u32::from(m.chunk_frames.max(1));
+    let ci = (frame / cf) as usize;
+    let bytes = |r: &surfcast_protocol::manifest::ChunkRef| -> Result<&[u8], JsValue> {
+        let pack = packs.get(usize::from(r.pack)).ok_or_else(|| js_err(format!("no pack {}", r.pack)))?;
+        let a = usize::try_from(r.offset).map_err(js_err)?;
+        pack.get(a..a + r.length as usize).ok_or_else(|| js_err("a chunk lies outside its pack"))
+    };
+    let geo = c.decode_geometry(mi, ci, bytes(&mo.geometry[ci])?).map_err(js_err)?;
+    let positions: Vec<[f32; 3]> = geo.positions[(frame - geo.first_frame) as usize].chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+    let stream = frame_vertices(&c.topology, &positions, crate::engine::Placement::default());
+    let level = (0..m.textures.levels.len())
+        .filter(|&i| m.textures.levels[i].codec == TextureCodec::Jpeg)
+        .max_by_key(|&i| (m.textures.levels[i].width, std::cmp::Reverse(i)))
+        .ok_or_else(|| js_err("the character has no JPEG level"))?;
+    let (r, index) = if m.textures.per_frame { (mo.textures[level][ci], (frame % cf) as usize) } else { (m.textures.shared[level], 0) };
+    let images = c.texture_images(&r, level, bytes(&r)?).map_err(js_err)?;
+    let jpeg = images.get(index).or(images.last()).ok_or_else(|| js_err("no texture image"))?;
+    let out = js_sys::Array::new();
+    out.push(&js_sys::Float32Array::from(stream.as_slice()));
+    out.push(&js_sys::Uint8Array::from(*jpeg));
+    out.push(&JsValue::from(level as u32));
+    Ok(out)
+}
+
 #[cfg(feature = "render")]
 /// The browser's GPU: a device and the canvas's surface, made while the character's first chunks
 /// download (`Gpu.create`), then handed to the player (`WebPlayer.attach`). The backend is the
-/// build's: WebGPU in the `webgpu` build, WebGL2 in the `webgl` one.
+/// browser's WebGPU (the `webgpu` build).
 #[wasm_bindgen]
 pub struct Gpu {
     device: wgpu::Device,
@@ -166,7 +213,7 @@ impl Gpu {
     pub async fn create(canvas: web_sys::HtmlCanvasElement) -> Result<Gpu, JsValue> {
         let (w, h) = (canvas.width().max(1), canvas.height().max(1));
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.backends = if cfg!(feature = "webgpu") { wgpu::Backends::BROWSER_WEBGPU } else { wgpu::Backends::GL };
+        desc.backends = wgpu::Backends::BROWSER_WEBGPU;
         let instance = wgpu::Instance::new(desc);
         let surface = instance.create_surface(wgpu::SurfaceTarget::Canvas(canvas)).map_err(js_err)?;
         let adapter = instance

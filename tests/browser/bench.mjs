@@ -95,8 +95,8 @@ for (const name of names) {
   const s = await page.evaluate(() => { const s = window.surfcast.stats(); s.requests_made = s.fetch_log.filter((f) => f.event === 'start').length; delete s.fetch_log; s.playback_log = s.playback_log.length; return s; });
   // Decoding speed in this browser's wasm (the WebGL2 build, no throttling).
   s.decode_frames_per_s = await page.evaluate(async (n) => {
-    const m = await import('/pkg/webgl/surfcast_client.js');
-    await m.default({ module_or_path: '/pkg/webgl/surfcast_client_bg.wasm' });
+    const m = await import('/pkg/core/surfcast_client.js');
+    await m.default({ module_or_path: '/pkg/core/surfcast_client_bg.wasm' });
     const get = async (p) => new Uint8Array(await (await fetch(`/characters/${n}/${p}`)).arrayBuffer());
     const manifest = await get('manifest.bin');
     const [topology, pack] = await Promise.all([get(m.topology_path(manifest)), get(m.geometry_pack_path(manifest))]);

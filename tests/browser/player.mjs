@@ -80,6 +80,10 @@ async function openPage(url, throttle) {
 }
 
 const stats = (page) => page.evaluate(() => { const s = window.surfcast.stats(); delete s.fetch_log; return s; });
+// How far the page's WebGL2 picture may be from surfcast render's (test 9): the mean of the
+// largest channel difference per pixel, and the share of pixels off by more than 24.
+const STILL_MEAN = 1;
+const STILL_FAR = 0.005;
 // The keys of the page's stats() (test 2), for the three.js adapter's to match.
 let elementKeys = null;
 
@@ -88,7 +92,7 @@ let elementKeys = null;
   const { page, context, errors } = await openPage(`${site}/?character=dan`, true);
   const s = await stats(page);
   check(s.ttff_ms !== null && s.ttff_ms < 3000, 'dan: first frame within 3 s at 8 Mbit/s and 50 ms', `${s.ttff_ms?.toFixed(0)} ms (${s.backend})`);
-  check(s.backend === 'Gl', 'without WebGPU the page takes the WebGL2 build', s.backend);
+  check(s.backend === 'WebGL2', 'without WebGPU the page draws with its own WebGL2 renderer', s.backend);
   await page.waitForTimeout(1500);
   const box = await page.locator('#view').boundingBox();
   const png = await page.screenshot({ clip: box });
@@ -328,6 +332,58 @@ if (process.env.SURFCAST_HTTPS) {
   const gone = await three(() => window.surfcastThree.characters[0].parent === null && window.surfcastThree.characters[0].stats() === null);
   check(gone && late === 0, 'dispose() takes the character out of the scene and stops its fetches', `${late} requests after dispose`);
   check(errors.length === 0, 'no page errors in three.html', errors.join('; '));
+  await context.close();
+}
+
+// 9. The page's own WebGL2 renderer draws what wgpu's draws: one frame (dan's idle, frame 0,
+// textured from its 256 JPEG level) drawn by webgl2.js in Chromium against `surfcast render`'s
+// still of the same frame (wgpu, natively), pixel by pixel.
+if (process.env.SURFCAST) {
+  const context = await browser.newContext({ viewport: { width: 800, height: 600 } });
+  const page = await context.newPage();
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(e.message));
+  writeFileSync(`${siteDir}/still-test.html`, `<!doctype html><meta charset="utf-8"><link rel="icon" href="data:,"><style>body{margin:0}canvas{display:block;width:640px;height:480px}</style><canvas width="640" height="480"></canvas><script type="module">
+    import { boot } from './builds.js';
+    import { GLScreen } from './webgl2.js';
+    const get = async (p) => new Uint8Array(await (await fetch('characters/dan/' + p)).arrayBuffer());
+    const { mod } = await boot('core');
+    const manifest = await get('manifest.bin');
+    const topology = await get(mod.topology_path(manifest));
+    const packs = await Promise.all(JSON.parse(mod.pack_paths(manifest)).map(get));
+    const player = new mod.WebPlayer(manifest, topology, 1e8, false, 'jpeg', 0);
+    const [stream, jpeg, level] = mod.still(manifest, topology, packs, 'idle', 0);
+    const screen = new GLScreen(document.querySelector('canvas'), player);
+    const bitmap = await createImageBitmap(new Blob([jpeg], { type: 'image/jpeg' }));
+    screen.setTexture(0, bitmap);
+    screen.setTexture(1, bitmap);
+    screen.setFrames(stream, null, 0);
+    screen.draw();
+    window.still = { level };
+  </script>`);
+  await page.goto(`${site}/still-test.html`);
+  const drawn = await page.waitForFunction(() => window.still, null, { timeout: 30000 }).then((h) => h.jsonValue(), () => null);
+  let detail = errors.join('; ');
+  let ok = false;
+  if (drawn) {
+    const mine = decodePng(await page.locator('canvas').screenshot());
+    writeFileSync(`${shots}/browser-webgl2-still.png`, await page.locator('canvas').screenshot());
+    execFileSync(process.env.SURFCAST, ['render', `${siteDir}/characters/dan`, '--motion', 'idle', '--frame', '0', '--level', String(drawn.level), '--width', '640', '--height', '480', '--out', `${shots}/native-still.png`]);
+    const theirs = decodePng(readFileSync(`${shots}/native-still.png`));
+    let sum = 0; let far = 0; let n = 0;
+    for (let y = 0; y < 480; y++) for (let x = 0; x < 640; x++) {
+      const a = mine.px(x, y); const b = theirs.px(x, y);
+      const d = Math.max(Math.abs(a[0] - b[0]), Math.abs(a[1] - b[1]), Math.abs(a[2] - b[2]));
+      sum += d; n++;
+      if (d > 24) far++;
+    }
+    const mean = sum / n; const farShare = far / n;
+    // Tolerance: JPEG decoders and rasterisers (SwiftShader, llvmpipe) differ by a level or two
+    // inside surfaces and by a pixel along edges.
+    ok = mine.width === 640 && theirs.width === 640 && mean < STILL_MEAN && farShare < STILL_FAR;
+    detail = `mean difference ${mean.toFixed(2)} of 255 (at most ${STILL_MEAN}), ${(farShare * 100).toFixed(2)}% of pixels off by more than 24 (at most ${STILL_FAR * 100}%) ${detail}`;
+  }
+  check(ok, 'the page\'s WebGL2 renderer draws the frame surfcast render draws', detail);
   await context.close();
 }
 

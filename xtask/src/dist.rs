@@ -74,13 +74,17 @@ pub const THREE_MODULES: [&str; 7] =
 /// three.js from npm, for the example page (a site brings its own).
 const THREE: &str = "three@0.172.0";
 
-/// Whether a site file is one of the page's ES modules (part of the player's download; the
-/// three.js adapter is not).
+/// Whether a site file is one of the page's ES modules (part of the player's download whatever
+/// draws: the three.js adapter is not, nor the WebGL2 renderer, loaded only without WebGPU).
 fn is_page_module(name: &Path) -> bool {
-    name.parent() == Some(Path::new("")) && name.extension().is_some_and(|e| e == "js") && name != Path::new("surfcast-three.js")
+    name.parent() == Some(Path::new(""))
+        && name.extension().is_some_and(|e| e == "js")
+        && name != Path::new("surfcast-three.js")
+        && name != Path::new("webgl2.js")
 }
 
-/// The player's download per backend: the page's modules, the wasm and its JS, brotli, bytes.
+/// The player's download per backend (brotli bytes): with WebGPU the page's modules and the
+/// WebGPU build; without, the page's modules, its WebGL2 renderer and the core build.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PlayerBytes {
     pub webgl: u64,
@@ -112,12 +116,14 @@ pub fn player_bytes(site: &Path) -> Result<PlayerBytes> {
     for m in THREE_MODULES {
         adapter += br(site.join(m))?;
     }
-    Ok(PlayerBytes { webgl: modules + wasm("webgl")?, webgpu: modules + wasm("webgpu")?, core: adapter + wasm("core")? })
+    let core = wasm("core")?;
+    Ok(PlayerBytes { webgl: modules + br(site.join("webgl2.js"))? + core, webgpu: modules + wasm("webgpu")?, core: adapter + core })
 }
 
-/// The player's builds, each in `pkg/<name>/`: (name, the client's features). `webgl` and
-/// `webgpu` draw on their own canvas; `core` has no renderer (the three.js adapter's).
-pub const BUILDS: [(&str, &str); 3] = [("webgl", "webgl"), ("webgpu", "webgpu"), ("core", "web")];
+/// The player's builds, each in `pkg/<name>/`: (name, the client's features). `webgpu` draws with
+/// wgpu on its own canvas; `core` has no renderer: the page's WebGL2 renderer (`webgl2.js`) and
+/// the three.js adapter draw what it plays.
+pub const BUILDS: [(&str, &str); 2] = [("webgpu", "webgpu"), ("core", "web")];
 
 /// Builds the player into `site` (the page at `/`, each backend's wasm and its JS under
 /// `pkg/<backend>/`).

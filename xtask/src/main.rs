@@ -104,7 +104,7 @@ fn demo(root: &Path, args: &[String]) -> Result<()> {
     let newest = |dir: &Path| -> Option<std::time::SystemTime> {
         std::fs::read_dir(dir).ok()?.filter_map(|e| e.ok()?.metadata().ok()?.modified().ok()).max()
     };
-    let built = std::fs::metadata(site.join("pkg/webgl/surfcast_client_bg.wasm")).and_then(|m| m.modified()).ok();
+    let built = std::fs::metadata(site.join("pkg/core/surfcast_client_bg.wasm")).and_then(|m| m.modified()).ok();
     let sources = [
         root.join("static"),
         root.join("client-wasm/src"),

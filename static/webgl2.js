@@ -1,0 +1,353 @@
+// The page's own WebGL2 renderer, for browsers without WebGPU: it draws what client-wasm's wgpu
+// renderer draws (render/mod.rs and shader.wgsl, ported here line for line): the character's two
+// frames blended in the vertex shader and their two textures in the fragment shader, a floor of
+// quiet tiles fading into the sky, and the shadow of a virtual light from a 2048 depth map with
+// 3x3 percentage-closer filtering; textures sampled as sRGB, the picture written as sRGB. It
+// draws the mesh the renderer-less build hands over (mesh_indices, mesh_uvs, bounds, and each
+// frame's streams), so the page's WebGL2 path is that small build and this file, not wgpu and a
+// shader translator.
+
+const SHADOW_SIZE = 2048;
+/** The background, linear RGB (SKY in render/mod.rs). */
+const SKY = [0.52, 0.58, 0.68];
+
+// Column-major 4x4 matrices, GL clip conventions (z in -1..1).
+function multiply(a, b) {
+  const o = new Float32Array(16);
+  for (let c = 0; c < 4; c++) for (let r = 0; r < 4; r++) {
+    let s = 0;
+    for (let k = 0; k < 4; k++) s += a[k * 4 + r] * b[c * 4 + k];
+    o[c * 4 + r] = s;
+  }
+  return o;
+}
+const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+const unit = (a) => { const l = Math.hypot(a[0], a[1], a[2]) || 1; return [a[0] / l, a[1] / l, a[2] / l]; };
+function lookAt(eye, target, up) {
+  const f = unit(sub(target, eye));
+  const s = unit(cross(f, up));
+  const u = cross(s, f);
+  return new Float32Array([s[0], u[0], -f[0], 0, s[1], u[1], -f[1], 0, s[2], u[2], -f[2], 0, -dot(s, eye), -dot(u, eye), dot(f, eye), 1]);
+}
+function perspective(fovY, aspect, near, far) {
+  const t = 1 / Math.tan(fovY / 2);
+  return new Float32Array([t / aspect, 0, 0, 0, 0, t, 0, 0, 0, 0, (far + near) / (near - far), -1, 0, 0, (2 * far * near) / (near - far), 0]);
+}
+function orthographic(l, r, b, t, n, f) {
+  return new Float32Array([2 / (r - l), 0, 0, 0, 0, 2 / (t - b), 0, 0, 0, 0, -2 / (f - n), 0, -(r + l) / (r - l), -(t + b) / (t - b), -(f + n) / (f - n), 1]);
+}
+
+/** The orbit camera (Camera in render/mod.rs): yaw and pitch about a target, at a distance. */
+export class Camera {
+  /** Frames a character whose frames lie in the box `b` ([min x, y, z, max x, y, z]): its height
+   * fills about three quarters of the view, seen from the front and a little above. */
+  constructor(b) {
+    const height = Math.max(b[4] - b[1], 0.1);
+    this.fovY = (40 * Math.PI) / 180;
+    this.yaw = 0;
+    this.pitch = (10 * Math.PI) / 180;
+    this.distance = (height * 0.68) / Math.tan(this.fovY / 2);
+    this.target = [(b[0] + b[3]) / 2, b[1] + height / 2, (b[2] + b[5]) / 2];
+  }
+
+  orbit(dyaw, dpitch) {
+    const tau = 2 * Math.PI;
+    this.yaw = (((this.yaw + dyaw) % tau) + tau) % tau;
+    this.pitch = Math.min(Math.max(this.pitch + dpitch, (-5 * Math.PI) / 180), (85 * Math.PI) / 180);
+  }
+
+  zoom(factor) {
+    if (Number.isFinite(factor) && factor > 0) this.distance = Math.min(Math.max(this.distance * factor, 0.3), 200);
+  }
+
+  eye() {
+    const [sy, cy, sp, cp] = [Math.sin(this.yaw), Math.cos(this.yaw), Math.sin(this.pitch), Math.cos(this.pitch)];
+    return [this.target[0] + sy * cp * this.distance, this.target[1] + sp * this.distance, this.target[2] + cy * cp * this.distance];
+  }
+
+  viewProj(aspect) {
+    const proj = perspective(this.fovY, Math.max(aspect, 0.01), this.distance * 0.02, this.distance * 20);
+    return multiply(proj, lookAt(this.eye(), this.target, [0, 1, 0]));
+  }
+}
+
+const COMMON = `#version 300 es
+precision highp float;
+precision highp sampler2DShadow;
+uniform mat4 view_proj;
+uniform mat4 light_view_proj;
+uniform vec4 light_dir; // xyz: towards the light; w: shadow map texel size
+uniform vec4 params; // x: weight of frame b; y: floor size
+`;
+
+const CHARACTER_VS = `${COMMON}
+layout(location = 0) in vec2 uv;
+layout(location = 1) in vec3 pos_a;
+layout(location = 2) in vec3 nrm_a;
+layout(location = 3) in vec3 pos_b;
+layout(location = 4) in vec3 nrm_b;
+out vec2 v_uv;
+out vec3 v_normal;
+out vec3 v_world;
+void main() {
+  vec3 p = mix(pos_a, pos_b, params.x);
+  gl_Position = view_proj * vec4(p, 1.0);
+  v_uv = uv;
+  v_normal = mix(nrm_a, nrm_b, params.x);
+  v_world = p;
+}`;
+
+const SHADOW_VS = `${COMMON}
+layout(location = 1) in vec3 pos_a;
+layout(location = 3) in vec3 pos_b;
+void main() { gl_Position = light_view_proj * vec4(mix(pos_a, pos_b, params.x), 1.0); }`;
+
+const SHADOW_FS = `#version 300 es
+precision mediump float;
+void main() {}`;
+
+// The fraction of light reaching a point (3x3 comparisons about its place in the shadow map),
+// and the sRGB encoding of the default framebuffer (which WebGL2 does not do itself).
+const LIGHTING = `
+uniform sampler2DShadow shadow_map;
+in vec3 v_world;
+float lit(vec3 world, float bias) {
+  vec4 lp = light_view_proj * vec4(world, 1.0);
+  vec3 ndc = lp.xyz / lp.w;
+  vec2 uv = ndc.xy * 0.5 + 0.5;
+  float depth = ndc.z * 0.5 + 0.5 - bias;
+  float texel = light_dir.w;
+  float sum = 0.0;
+  for (int y = -1; y <= 1; y++) for (int x = -1; x <= 1; x++) sum += texture(shadow_map, vec3(uv + vec2(float(x), float(y)) * texel, depth));
+  bool inside = all(greaterThanEqual(uv, vec2(0.0))) && all(lessThanEqual(uv, vec2(1.0))) && depth <= 1.0;
+  return inside ? sum / 9.0 : 1.0;
+}
+vec3 srgb(vec3 c) {
+  c = clamp(c, 0.0, 1.0);
+  return mix(c * 12.92, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), c));
+}
+out vec4 colour_out;
+`;
+
+const CHARACTER_FS = `${COMMON}${LIGHTING}
+uniform sampler2D tex_a;
+uniform sampler2D tex_b;
+in vec2 v_uv;
+in vec3 v_normal;
+void main() {
+  vec4 colour = mix(texture(tex_a, v_uv), texture(tex_b, v_uv), params.x);
+  vec3 n = normalize(v_normal);
+  float diffuse = max(dot(n, light_dir.xyz), 0.0);
+  float light = 0.45 + 0.75 * diffuse * lit(v_world, 0.004);
+  colour_out = vec4(srgb(colour.rgb * light), 1.0);
+}`;
+
+const FLOOR_VS = `${COMMON}
+layout(location = 0) in vec3 pos;
+out vec2 v_uv;
+out vec3 v_world;
+void main() {
+  gl_Position = view_proj * vec4(pos, 1.0);
+  v_uv = pos.xz;
+  v_world = pos;
+}`;
+
+const FLOOR_FS = `${COMMON}${LIGHTING}
+in vec2 v_uv;
+void main() {
+  // A quiet checkerboard of half-metre tiles that fades towards the floor's edge.
+  int tile = (int(floor(v_uv.x * 2.0)) + int(floor(v_uv.y * 2.0))) & 1;
+  vec3 base = tile == 1 ? vec3(0.56, 0.58, 0.61) : vec3(0.62, 0.64, 0.67);
+  float fade = clamp(length(v_uv) / params.y, 0.0, 1.0);
+  float diffuse = max(light_dir.y, 0.0);
+  float light = 0.5 + 0.6 * diffuse * lit(v_world, 0.002);
+  colour_out = vec4(srgb(mix(base * light, vec3(${SKY.join(', ')}), fade * fade)), 1.0);
+}`;
+
+function program(gl, vs, fs) {
+  const p = gl.createProgram();
+  for (const [type, source] of [[gl.VERTEX_SHADER, vs], [gl.FRAGMENT_SHADER, fs]]) {
+    const s = gl.createShader(type);
+    gl.shaderSource(s, source);
+    gl.compileShader(s);
+    gl.attachShader(p, s);
+  }
+  gl.linkProgram(p);
+  if (!gl.getProgramParameter(p, gl.LINK_STATUS)) {
+    const log = gl.getProgramInfoLog(p) + gl.getAttachedShaders(p).map((s) => gl.getShaderInfoLog(s)).join('');
+    throw new Error(`WebGL2 shaders: ${log}`);
+  }
+  const uniforms = {};
+  const n = gl.getProgramParameter(p, gl.ACTIVE_UNIFORMS);
+  for (let i = 0; i < n; i++) {
+    const name = gl.getActiveUniform(p, i).name;
+    uniforms[name] = gl.getUniformLocation(p, name);
+  }
+  return { p, uniforms };
+}
+
+/** The character on a canvas through WebGL2: `player` is the renderer-less build's WebPlayer
+ * (for its mesh and bounds). */
+export class GLScreen {
+  constructor(canvas, player) {
+    const gl = canvas.getContext('webgl2', { antialias: false, alpha: false, depth: true, premultipliedAlpha: false });
+    this.backend = 'WebGL2';
+    if (!gl) throw new Error('this browser has neither WebGPU nor WebGL2');
+    this.gl = gl;
+    this.canvas = canvas;
+    const b = player.bounds();
+    this.camera = new Camera(b);
+    this.character = program(gl, CHARACTER_VS, CHARACTER_FS);
+    this.shadow = program(gl, SHADOW_VS, SHADOW_FS);
+    this.floor = program(gl, FLOOR_VS, FLOOR_FS);
+    // The topology once: UVs and indices.
+    const index = player.mesh_indices();
+    this.indexCount = index.length;
+    const buffer = (target, data, usage = gl.STATIC_DRAW) => {
+      const buf = gl.createBuffer();
+      gl.bindBuffer(target, buf);
+      gl.bufferData(target, data, usage);
+      return buf;
+    };
+    this.vao = gl.createVertexArray();
+    gl.bindVertexArray(this.vao);
+    buffer(gl.ARRAY_BUFFER, player.mesh_uvs());
+    gl.enableVertexAttribArray(0);
+    gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
+    const vertices = index.length ? player.mesh_uvs().length / 2 : 0;
+    this.frames = [0, 1].map((k) => {
+      const buf = buffer(gl.ARRAY_BUFFER, vertices * 24, gl.DYNAMIC_DRAW);
+      for (const [loc, offset] of [[1 + 2 * k, 0], [2 + 2 * k, 12]]) {
+        gl.enableVertexAttribArray(loc);
+        gl.vertexAttribPointer(loc, 3, gl.FLOAT, false, 24, offset);
+      }
+      return buf;
+    });
+    buffer(gl.ELEMENT_ARRAY_BUFFER, index);
+    gl.bindVertexArray(null);
+    // The floor: a square four times the character's largest extent, under its lowest point.
+    this.floorSize = Math.max(Math.max(b[3] - b[0], b[4] - b[1], b[5] - b[2]) * 4, 2);
+    const [cx, cz, y, s] = [(b[0] + b[3]) / 2, (b[2] + b[5]) / 2, b[1], this.floorSize];
+    this.floorVao = gl.createVertexArray();
+    gl.bindVertexArray(this.floorVao);
+    buffer(gl.ARRAY_BUFFER, new Float32Array([cx - s, y, cz - s, cx + s, y, cz - s, cx + s, y, cz + s, cx - s, y, cz - s, cx + s, y, cz + s, cx - s, y, cz + s]));
+    gl.enableVertexAttribArray(0);
+    gl.vertexAttribPointer(0, 3, gl.FLOAT, false, 0, 0);
+    gl.bindVertexArray(null);
+    // The light's view: an orthographic box about the character, looking along the light.
+    const centre = [(b[0] + b[3]) / 2, (b[1] + b[4]) / 2, (b[2] + b[5]) / 2];
+    const radius = Math.max(Math.hypot(b[3] - b[0], b[4] - b[1], b[5] - b[2]) * 0.5, 0.1) * 1.6;
+    this.light = unit([0.45, 1.0, 0.55]);
+    const eye = [centre[0] + this.light[0] * radius * 3, centre[1] + this.light[1] * radius * 3, centre[2] + this.light[2] * radius * 3];
+    const up = Math.abs(this.light[1]) > 0.99 ? [0, 0, 1] : [0, 1, 0];
+    this.lightViewProj = multiply(orthographic(-radius, radius, -radius, radius, radius * 0.5, radius * 6), lookAt(eye, centre, up));
+    // The shadow map: a depth texture compared on lookup (linear: 2x2 PCF per tap).
+    this.shadowMap = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D, this.shadowMap);
+    gl.texStorage2D(gl.TEXTURE_2D, 1, gl.DEPTH_COMPONENT32F, SHADOW_SIZE, SHADOW_SIZE);
+    for (const [k, v] of [[gl.TEXTURE_MIN_FILTER, gl.LINEAR], [gl.TEXTURE_MAG_FILTER, gl.LINEAR], [gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE], [gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE], [gl.TEXTURE_COMPARE_MODE, gl.COMPARE_REF_TO_TEXTURE], [gl.TEXTURE_COMPARE_FUNC, gl.LEQUAL]]) gl.texParameteri(gl.TEXTURE_2D, k, v);
+    this.shadowFbo = gl.createFramebuffer();
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.shadowFbo);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.TEXTURE_2D, this.shadowMap, 0);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    this.textures = [this.texture(), this.texture()];
+    this.sizes = [[0, 0], [0, 0]];
+    this.weight = 0;
+    this.hasFrame = false;
+  }
+
+  texture() {
+    const gl = this.gl;
+    const t = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D, t);
+    gl.texImage2D(gl.TEXTURE_2D, 0, gl.SRGB8_ALPHA8, 1, 1, 0, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array([255, 255, 255, 255]));
+    for (const [k, v] of [[gl.TEXTURE_MIN_FILTER, gl.LINEAR], [gl.TEXTURE_MAG_FILTER, gl.LINEAR], [gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE], [gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE]]) gl.texParameteri(gl.TEXTURE_2D, k, v);
+    return t;
+  }
+
+  /** A decoded image (ImageBitmap) into texture slot 0 (frame a) or 1 (frame b), as sRGB. */
+  setTexture(slot, bitmap) {
+    const gl = this.gl;
+    gl.bindTexture(gl.TEXTURE_2D, this.textures[slot]);
+    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
+    gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
+    gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);
+    gl.texImage2D(gl.TEXTURE_2D, 0, gl.SRGB8_ALPHA8, gl.RGBA, gl.UNSIGNED_BYTE, bitmap);
+  }
+
+  /** The frames to draw: stream `a` (per render vertex a placed position and its normal) and,
+   * for a blend, `b` with the weight of b. */
+  setFrames(a, b, weight) {
+    const gl = this.gl;
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.frames[0]);
+    gl.bufferSubData(gl.ARRAY_BUFFER, 0, a);
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.frames[1]);
+    gl.bufferSubData(gl.ARRAY_BUFFER, 0, b || a);
+    this.weight = b ? Math.min(Math.max(weight, 0), 1) : 0;
+    this.hasFrame = true;
+  }
+
+  uniforms(prog, viewProj) {
+    const gl = this.gl;
+    const u = prog.uniforms;
+    gl.useProgram(prog.p);
+    if (u.view_proj) gl.uniformMatrix4fv(u.view_proj, false, viewProj);
+    if (u.light_view_proj) gl.uniformMatrix4fv(u.light_view_proj, false, this.lightViewProj);
+    if (u.light_dir) gl.uniform4f(u.light_dir, this.light[0], this.light[1], this.light[2], 1 / SHADOW_SIZE);
+    if (u.params) gl.uniform4f(u.params, this.weight, this.floorSize, 0, 0);
+    if (u.shadow_map) { gl.activeTexture(gl.TEXTURE2); gl.bindTexture(gl.TEXTURE_2D, this.shadowMap); gl.uniform1i(u.shadow_map, 2); }
+    if (u.tex_a) { gl.activeTexture(gl.TEXTURE0); gl.bindTexture(gl.TEXTURE_2D, this.textures[0]); gl.uniform1i(u.tex_a, 0); }
+    if (u.tex_b) { gl.activeTexture(gl.TEXTURE1); gl.bindTexture(gl.TEXTURE_2D, this.textures[1]); gl.uniform1i(u.tex_b, 1); }
+  }
+
+  /** Draws the scene: the shadow pass, then the floor and the character. */
+  draw() {
+    const gl = this.gl;
+    const [w, h] = [Math.max(this.canvas.width, 1), Math.max(this.canvas.height, 1)];
+    const viewProj = this.camera.viewProj(w / h);
+    gl.enable(gl.DEPTH_TEST);
+    gl.depthFunc(gl.LEQUAL);
+    gl.disable(gl.CULL_FACE);
+    // The shadow map (depth only, biased as the wgpu pipeline is: constant 2, slope 2).
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.shadowFbo);
+    gl.viewport(0, 0, SHADOW_SIZE, SHADOW_SIZE);
+    gl.clearDepth(1);
+    gl.clear(gl.DEPTH_BUFFER_BIT);
+    if (this.hasFrame) {
+      gl.enable(gl.POLYGON_OFFSET_FILL);
+      gl.polygonOffset(2, 2);
+      this.uniforms(this.shadow, viewProj);
+      gl.bindVertexArray(this.vao);
+      gl.drawElements(gl.TRIANGLES, this.indexCount, gl.UNSIGNED_INT, 0);
+      gl.disable(gl.POLYGON_OFFSET_FILL);
+    }
+    // The scene, cleared to the sky (sRGB-encoded: the canvas is not an sRGB surface).
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    gl.viewport(0, 0, w, h);
+    const enc = (c) => (c <= 0.0031308 ? c * 12.92 : 1.055 * c ** (1 / 2.4) - 0.055);
+    gl.clearColor(enc(SKY[0]), enc(SKY[1]), enc(SKY[2]), 1);
+    gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
+    this.uniforms(this.floor, viewProj);
+    gl.bindVertexArray(this.floorVao);
+    gl.drawArrays(gl.TRIANGLES, 0, 6);
+    if (this.hasFrame) {
+      this.uniforms(this.character, viewProj);
+      gl.bindVertexArray(this.vao);
+      gl.drawElements(gl.TRIANGLES, this.indexCount, gl.UNSIGNED_INT, 0);
+    }
+    gl.bindVertexArray(null);
+  }
+
+  /** A frame was played: its streams from the player. */
+  played(player) {
+    const a = player.frame_stream(0);
+    if (a) this.setFrames(a, player.frame_stream(1), player.blend());
+  }
+
+  resize() {} // the canvas's size is read at each draw
+
+  orbit(dyaw, dpitch) { this.camera.orbit(dyaw, dpitch); }
+  zoom(factor) { this.camera.zoom(factor); }
+}
