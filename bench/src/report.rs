@@ -177,7 +177,7 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &Results) -> Result<()> {
     // Streaming.
     d.line("## Streaming");
     d.line("");
-    d.line(format!("Part `play`: `surfcast play URL --bandwidth B --rtt R --random {} --duration 120s --policy P --json` over `surfcast serve`, on a virtual clock (deterministic: one run each). Part `web`: headless Chromium ({}), CDP throttling, cold cache; time to first frame over cold loads (median, min-max), stalls over a scripted {} s session at 8 Mbit/s.", play.seed, web.browser, web.session_s));
+    d.line(format!("Part `play`: `surfcast play URL --bandwidth B --rtt R --random {} --duration 120s --policy P --json` over `surfcast serve`, on a virtual clock (deterministic: one run each). Part `web`: headless Chromium ({}; `--disable-gpu --use-angle=swiftshader`: no WebGPU, so the page draws with its own WebGL2 renderer in SwiftShader), CDP throttling, cold cache; time to first frame over cold loads (median, min-max), stalls over a scripted {} s session at 8 Mbit/s.", play.seed, web.browser, web.session_s));
     d.line("");
     let mut rows = Vec::new();
     for c in &chars {
@@ -286,7 +286,7 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &Results) -> Result<()> {
     d.line("Targets: at 20 Mbit/s dan and roxanne at least 90% at the top level and ballet 90% at the second or better; at 8 Mbit/s dan and roxanne 90% at the second or better and 50% at the top; no stalls on any link.");
     d.line("");
     let bytes = &web.player_download_bytes;
-    d.line(format!("The player's own download (the page's modules, wasm and its JS, brotli): {} bytes with WebGL2, {} bytes with WebGPU (target: at most 700 KB).", bytes.webgl, bytes.webgpu));
+    d.line(format!("The player's own download (the page's modules, wasm and its JS, brotli): {} bytes without WebGPU (the renderer-less build drawn by the page's WebGL2 renderer), {} bytes with WebGPU (target: at most 700 KB).", bytes.webgl, bytes.webgpu));
     d.line("");
     if let Some(t) = &web.three {
         d.line("### In a three.js scene");
