@@ -336,6 +336,21 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &Results) -> Result<()> {
         d.line("Target: no stall for either character.");
         d.line("");
     }
+    if let Some(p) = &web.peer {
+        d.line(format!(
+            "{} (the real capture) against its three.js peer (one glb of every frame as a morph target of the first, the texture embedded, behind nginx with gzip, loaded whole by GLTFLoader; three.js part of its download, as the player is of the page's), first frame at 8 Mbit/s 50 ms over {} cold loads each: the page {} ms median ({}-{}), the peer {} ms ({}-{}): {:.2}x the peer's (target at most 0.5x).",
+            p.character,
+            p.ours.runs.len(),
+            ms(Some(p.ours.median)),
+            ms(Some(p.ours.min)),
+            ms(Some(p.ours.max)),
+            ms(Some(p.peer.median)),
+            ms(Some(p.peer.min)),
+            ms(Some(p.peer.max)),
+            p.ours.median / p.peer.median
+        ));
+        d.line("");
+    }
     let mut series: Vec<Series> = Vec::new();
     for c in &chars {
         if let Some(row) = play.row(c, "8mbit", "stream") {

@@ -2,8 +2,10 @@
 //! paper scale, cold cache, CDP throttling (`tests/browser/bench.mjs`): time to first frame over
 //! cold loads at 8 Mbit/s 50 ms and 50 Mbit/s 20 ms, a scripted 60 s session each, the paper's
 //! client (download everything first) for dan and roxanne, decoding speed in wasm, dan over
-//! plain HTTP/1.1 against HTTPS + HTTP/2 side by side, and the three.js example (dan alone over
-//! cold loads; two characters in one scene over the scripted session).
+//! plain HTTP/1.1 against HTTPS + HTTP/2 side by side, the three.js example (dan alone over
+//! cold loads; two characters in one scene over the scripted session), and sydney (the real
+//! capture, where `../shared/data` has it) against its three.js peer: a glb of morph targets
+//! behind nginx with gzip (`tests/browser/peer.mjs`).
 
 use std::collections::BTreeMap;
 use std::process::Command;
@@ -32,6 +34,36 @@ pub struct Web {
     /// The three.js example (absent from figures of builds before it).
     #[serde(default)]
     pub three: Option<Three>,
+    /// sydney in the page against its three.js peer (absent without `../shared/data/sydney`).
+    #[serde(default)]
+    pub peer: Option<Peer>,
+}
+
+/// A character's first frame in the page and in its three.js peer, over cold loads.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Peer {
+    pub character: String,
+    pub ours: Spread,
+    pub peer: Spread,
+}
+
+/// The peer's page and glb for the capture in `capture` (peer.mjs), with three.js and the glTF
+/// loader beside them, in `dir`.
+fn peer_site(ctx: &Ctx, capture: &std::path::Path, dir: &std::path::Path) -> Result<()> {
+    run_command(Command::new("node").arg(ctx.root.join("tests/browser/peer.mjs")).arg(capture).arg(dir))?;
+    let module = npm_tool(&ctx.root, xtask::dist::THREE, "three/build/three.module.min.js")?;
+    let three = module.parent().and_then(std::path::Path::parent).context("three's package folder")?;
+    for (from, to) in [
+        ("build/three.module.min.js", "three.module.min.js"),
+        ("build/three.core.min.js", "three.core.min.js"),
+        ("examples/jsm/loaders/GLTFLoader.js", "addons/loaders/GLTFLoader.js"),
+        ("examples/jsm/utils/BufferGeometryUtils.js", "addons/utils/BufferGeometryUtils.js"),
+    ] {
+        let to = dir.join("three").join(to);
+        std::fs::create_dir_all(to.parent().context("a folder")?)?;
+        std::fs::copy(three.join(from), &to).with_context(|| format!("copying {from}"))?;
+    }
+    Ok(())
 }
 
 /// The three.js example page: its first character alone, then two together.
@@ -133,6 +165,22 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
     let chromium = chromium(true)?;
     let presets: &[&str] = if ctx.quick { &["dan"] } else { &["dan", "roxanne", "ballet"] };
     let site = paper_site(ctx, presets)?;
+    // sydney and its peer, where the real capture is at hand.
+    let sydney = ctx.root.join("../shared/data/sydney");
+    let peer = if sydney.join("character.toml").exists() {
+        xtask::characters::bake_if_stale(&ctx.bin, &sydney, &site.join("characters/sydney"), &[])?;
+        let dir = ctx.work.join("web/peer");
+        peer_site(ctx, &sydney, &dir)?;
+        let port = free_port()?;
+        let server = format!(
+            "  include /etc/nginx/mime.types;\n  default_type application/octet-stream;\n  gzip on;\n  gzip_types model/gltf-binary application/octet-stream text/javascript application/javascript;\n  server {{ listen 127.0.0.1:{port}; root {}; }}",
+            dir.display()
+        );
+        crate::nginx::ensure_tools()?;
+        Some((crate::nginx::Nginx::start(&ctx.work.join("web"), &server, port)?, port))
+    } else {
+        None
+    };
     dist::dist(&ctx.root, &site)?;
     let pw = npm_tool(&ctx.root, PLAYWRIGHT, "playwright-core/index.mjs")?;
     let port = free_port()?;
@@ -155,11 +203,15 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
         .env("HTTPS_SITE", format!("https://127.0.0.1:{tls_port}"))
         // Two characters in one scene: dan with roxanne (dan twice where the run has no other).
         .env("THREE", format!("{},{}", presets[0], presets.get(1).unwrap_or(&presets[0])));
+    if let Some((_, port)) = &peer {
+        cmd.env("PEER", format!("http://127.0.0.1:{port}/index.html")).env("PEER_CHARACTER", "sydney");
+    }
     if ctx.quick {
         cmd.env("COLD_LOADS", "2").env("SESSION_SECONDS", "20").env("DOWNLOAD_ALL", "dan");
     }
     let result = run_command(&mut cmd);
-    drop((server, tls_server));
+    let peered = peer.is_some();
+    drop((server, tls_server, peer));
     result.context("the web benchmark")?;
     println!(
         "targets: first frame <= 1500 ms at 8 Mbit/s including the player's download; 0 stalls; player work per frame median < 4 ms; ballet JS heap + wasm memory < 300 MB; three.js example: first frame <= 1000 ms, two characters 0 stalls; the adapter's download <= 150 KB"
@@ -172,5 +224,6 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
         rows: read(&rows)?,
         protocols: read(&out.join("rows-protocols.json"))?,
         three: Some(read(&out.join("rows-three.json"))?),
+        peer: if peered { Some(read(&out.join("rows-peer.json"))?) } else { None },
     })
 }

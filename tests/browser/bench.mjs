@@ -10,6 +10,9 @@
 // comma-separated), the three.js example (three.html): the first character alone over cold
 // loads at 8 Mbit/s 50 ms, and both together over a scripted session, written to OUT-three.json;
 // three.js itself is served from the page's side (it is the site's, not the player's download).
+// With PEER (the three.js peer's page, peer.mjs) and PEER_CHARACTER, the character's first frame
+// in the page against the peer's over cold loads, both at 8 Mbit/s 50 ms, written to
+// OUT-peer.json.
 // Usage: node bench.mjs SITE_URL OUT.json NAME...
 import { writeFileSync } from 'node:fs';
 
@@ -184,5 +187,20 @@ if (process.env.THREE) {
   const three = { character: pair[0], ttff_8mbit_ms: spread(alone), pair: { session_s: seconds, rows: both } };
   console.log(`three.html: ${pair[0]} alone first frame at 8 Mbit/s median ${three.ttff_8mbit_ms.median.toFixed(0)} ms of ${alone.length} cold loads (min ${three.ttff_8mbit_ms.min.toFixed(0)}, max ${three.ttff_8mbit_ms.max.toFixed(0)}), three.js excluded; together over ${seconds} s: ${both.map((r) => `${r.character} ${r.stalls} stalls, levels ${JSON.stringify(r.texture_level_histogram)}, PSNR ${r.displayed_texture_psnr_db?.toFixed(2)} dB`).join('; ')}`);
   writeFileSync(out.replace(/\.json$/, '-three.json'), JSON.stringify(three, null, 2));
+}
+if (process.env.PEER && process.env.PEER_CHARACTER) {
+  const name = process.env.PEER_CHARACTER;
+  const ours = [];
+  const peer = [];
+  for (let i = 0; i < loads; i++) {
+    ours.push((await coldTtff(name, '8mbit')).ttff_ms);
+    const { context, page } = await openPage(process.env.PEER, '8mbit');
+    await page.waitForFunction(() => window.peer && window.peer.ttff_ms !== null, null, { timeout: 120000, polling: 50 });
+    peer.push(await page.evaluate(() => window.peer.ttff_ms));
+    await context.close();
+  }
+  const row = { character: name, ours: spread(ours), peer: spread(peer) };
+  console.log(`${name}: first frame at 8 Mbit/s in the page median ${row.ours.median.toFixed(0)} ms (${row.ours.min.toFixed(0)}-${row.ours.max.toFixed(0)}), the three.js peer (glb of morph targets behind gzip nginx) ${row.peer.median.toFixed(0)} ms (${row.peer.min.toFixed(0)}-${row.peer.max.toFixed(0)}): ${(row.ours.median / row.peer.median).toFixed(2)}x`);
+  writeFileSync(out.replace(/\.json$/, '-peer.json'), JSON.stringify(row, null, 2));
 }
 await browser.close();

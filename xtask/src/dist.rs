@@ -72,7 +72,7 @@ pub const THREE_MODULES: [&str; 7] =
     ["surfcast-three.js", "builds.js", "playback.js", "manifest.js", "fetcher.js", "images.js", "video.js"];
 
 /// three.js from npm, for the example page (a site brings its own).
-const THREE: &str = "three@0.172.0";
+pub const THREE: &str = "three@0.172.0";
 
 /// Whether a site file is one of the page's ES modules (part of the player's download whatever
 /// draws: the three.js adapter is not, nor the WebGL2 renderer, loaded only without WebGPU).
