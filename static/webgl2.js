@@ -274,7 +274,15 @@ export class GLScreen {
     gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
     gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
     gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);
-    gl.texImage2D(gl.TEXTURE_2D, 0, gl.SRGB8_ALPHA8, gl.RGBA, gl.UNSIGNED_BYTE, bitmap);
+    // The storage is made again only when the size changes (a level change); otherwise the
+    // image goes into the texture there is.
+    const [w, h] = [bitmap.width, bitmap.height];
+    if (this.sizes[slot][0] !== w || this.sizes[slot][1] !== h) {
+      gl.texImage2D(gl.TEXTURE_2D, 0, gl.SRGB8_ALPHA8, gl.RGBA, gl.UNSIGNED_BYTE, bitmap);
+      this.sizes[slot] = [w, h];
+    } else {
+      gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, gl.RGBA, gl.UNSIGNED_BYTE, bitmap);
+    }
   }
 
   /** The frames to draw: stream `a` (per render vertex a placed position and its normal) and,
