@@ -79,12 +79,29 @@ fn saved<T: DeserializeOwned>(ctx: &Ctx, name: &str) -> Result<T> {
     serde_json::from_str(&text).with_context(|| format!("{}: not the figures this build's part {name} writes", path.display()))
 }
 
+/// Where the parts' figures come from: every part run now, only the one named, or what the
+/// parts last wrote.
+#[derive(Debug, Clone, Copy)]
+enum Source<'a> {
+    Run,
+    Only(&'a str),
+    Saved,
+}
+
+/// Part `name`'s figures from `source`; None where `source` runs another part only.
+fn figures<T: Serialize + DeserializeOwned>(ctx: &Ctx, source: Source, name: &str, run: fn(&Ctx) -> Result<T>) -> Result<Option<T>> {
+    match source {
+        Source::Saved => saved(ctx, name).map(Some),
+        Source::Only(only) if only != name => Ok(None),
+        Source::Run | Source::Only(_) => part(ctx, name, run).map(Some),
+    }
+}
+
 fn run(root: &Path, args: &[String]) -> Result<()> {
     let quick = args.iter().any(|a| a == "--quick");
     let names: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
     let options: Vec<&String> = args.iter().filter(|a| a.starts_with("--") && *a != "--quick").collect();
     let usage = format!("usage: cargo xtask bench [{} | report] [--quick]", PARTS.join(" | "));
-    let report_only = names.first().is_some_and(|n| *n == "report");
     if names.len() > 1 || names.iter().any(|n| !PARTS.contains(&n.as_str()) && *n != "report") {
         bail!("{usage}");
     }
@@ -93,59 +110,29 @@ fn run(root: &Path, args: &[String]) -> Result<()> {
     }
     let work = root.join("target/bench");
     std::fs::create_dir_all(&work)?;
-    let bin = if report_only { root.join("target/release/surfcast") } else { xtask::tools::surfcast_binary(root)? };
+    let source = match names.first() {
+        Some(n) if *n == "report" => Source::Saved,
+        Some(n) => Source::Only(n.as_str()),
+        None => Source::Run,
+    };
+    // The report from saved figures runs nothing: no build of the command for it.
+    let bin = if matches!(source, Source::Saved) { root.join("target/release/surfcast") } else { xtask::tools::surfcast_binary(root)? };
     let ctx = Ctx { root: root.to_path_buf(), bin, work, quick };
     let dir = if quick { ctx.work.join("quick") } else { root.join("bench") };
-    if report_only {
-        let results = Results {
-            codec: saved(&ctx, "codec")?,
-            extract: saved(&ctx, "extract")?,
-            graph: saved(&ctx, "graph")?,
-            play: saved(&ctx, "play")?,
-            web: saved(&ctx, "web")?,
-            server: saved(&ctx, "server")?,
-            scale_out: saved(&ctx, "scale-out")?,
-        };
+    // The parts in the order they run; the report once every part's figures are in.
+    let all = (
+        figures(&ctx, source, "codec", codec::run)?,
+        figures(&ctx, source, "extract", extract::run)?,
+        figures(&ctx, source, "graph", graph::run)?,
+        figures(&ctx, source, "play", play::run)?,
+        figures(&ctx, source, "web", web::run)?,
+        figures(&ctx, source, "server", server::run)?,
+        figures(&ctx, source, "scale-out", scale_out::run)?,
+    );
+    if let (Some(codec), Some(extract), Some(graph), Some(play), Some(web), Some(server), Some(scale_out)) = all {
+        let results = Results { codec, extract, graph, play, web, server, scale_out };
         report::write(&ctx, &dir, &results)?;
-        println!("wrote {}", dir.join("REPORT.md").display());
-        return Ok(());
-    }
-    match names.first().map(|n| n.as_str()) {
-        Some("codec") => {
-            part(&ctx, "codec", codec::run)?;
-        }
-        Some("extract") => {
-            part(&ctx, "extract", extract::run)?;
-        }
-        Some("graph") => {
-            part(&ctx, "graph", graph::run)?;
-        }
-        Some("play") => {
-            part(&ctx, "play", play::run)?;
-        }
-        Some("web") => {
-            part(&ctx, "web", web::run)?;
-        }
-        Some("server") => {
-            part(&ctx, "server", server::run)?;
-        }
-        Some("scale-out") => {
-            part(&ctx, "scale-out", scale_out::run)?;
-        }
-        Some(_) => unreachable!("names are checked above"),
-        None => {
-            let results = Results {
-                codec: part(&ctx, "codec", codec::run)?,
-                extract: part(&ctx, "extract", extract::run)?,
-                graph: part(&ctx, "graph", graph::run)?,
-                play: part(&ctx, "play", play::run)?,
-                web: part(&ctx, "web", web::run)?,
-                server: part(&ctx, "server", server::run)?,
-                scale_out: part(&ctx, "scale-out", scale_out::run)?,
-            };
-            report::write(&ctx, &dir, &results)?;
-            println!("\nwrote {}", dir.join("REPORT.md").display());
-        }
+        println!("\nwrote {}", dir.join("REPORT.md").display());
     }
     Ok(())
 }
