@@ -51,18 +51,7 @@ pub struct Peer {
 /// loader beside them, in `dir`.
 fn peer_site(ctx: &Ctx, capture: &std::path::Path, dir: &std::path::Path) -> Result<()> {
     run_command(Command::new("node").arg(ctx.root.join("tests/browser/peer.mjs")).arg(capture).arg(dir))?;
-    let module = npm_tool(&ctx.root, xtask::dist::THREE, "three/build/three.module.min.js")?;
-    let three = module.parent().and_then(std::path::Path::parent).context("three's package folder")?;
-    for (from, to) in [
-        ("build/three.module.min.js", "three.module.min.js"),
-        ("build/three.core.min.js", "three.core.min.js"),
-        ("examples/jsm/loaders/GLTFLoader.js", "addons/loaders/GLTFLoader.js"),
-        ("examples/jsm/utils/BufferGeometryUtils.js", "addons/utils/BufferGeometryUtils.js"),
-    ] {
-        let to = dir.join("three").join(to);
-        std::fs::create_dir_all(to.parent().context("a folder")?)?;
-        std::fs::copy(three.join(from), &to).with_context(|| format!("copying {from}"))?;
-    }
+    xtask::dist::copy_three(&ctx.root, &dir.join("three"), &["loaders/GLTFLoader.js", "utils/BufferGeometryUtils.js"])?;
     Ok(())
 }
 

@@ -72,7 +72,7 @@ pub const THREE_MODULES: [&str; 7] =
     ["surfcast-three.js", "builds.js", "playback.js", "manifest.js", "fetcher.js", "images.js", "video.js"];
 
 /// three.js from npm, for the example page (a site brings its own).
-pub const THREE: &str = "three@0.172.0";
+const THREE: &str = "three@0.172.0";
 
 /// Whether a site file is one of the page's ES modules (part of the player's download whatever
 /// draws: the three.js adapter is not, nor the WebGL2 renderer, loaded only without WebGPU).
@@ -183,7 +183,8 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
         std::fs::copy(&from, &to).with_context(|| format!("copying {}", from.display()))?;
         files.push(to);
     }
-    files.extend(three(root, site)?);
+    // three.js for the example page (a site brings its own).
+    files.extend(copy_three(root, &site.join("vendor/three"), &["controls/OrbitControls.js"])?);
     let mut total = (0, 0, 0);
     for (backend, _) in BUILDS {
         files.push(site.join("pkg").join(backend).join("surfcast_client.js"));
@@ -209,20 +210,19 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
     Ok(())
 }
 
-/// three.js (npm, under `target/tools`) into `vendor/three/` of the site for the example page:
-/// the module, its core and OrbitControls (under `addons/`, as three's import map names them).
-fn three(root: &Path, site: &Path) -> Result<Vec<PathBuf>> {
+/// three.js (npm, under `target/tools`) into `dir`: the module and its core, and each of
+/// `addons` (paths under three's `examples/jsm/`) under `addons/`, as three's import maps name
+/// them. Returns the files written.
+pub fn copy_three(root: &Path, dir: &Path, addons: &[&str]) -> Result<Vec<PathBuf>> {
     let module = npm_tool(root, THREE, "three/build/three.module.min.js")?;
     let package = module.parent().and_then(Path::parent).context("three's package folder")?;
-    let vendor = site.join("vendor/three");
-    std::fs::create_dir_all(vendor.join("addons/controls"))?;
+    let core = ["three.module.min.js", "three.core.min.js"].map(|f| (package.join("build").join(f), dir.join(f)));
+    let addons = addons.iter().map(|a| (package.join("examples/jsm").join(a), dir.join("addons").join(a)));
     let mut out = Vec::new();
-    for (from, to) in [
-        ("build/three.module.min.js", "three.module.min.js"),
-        ("build/three.core.min.js", "three.core.min.js"),
-        ("examples/jsm/controls/OrbitControls.js", "addons/controls/OrbitControls.js"),
-    ] {
-        let (from, to) = (package.join(from), vendor.join(to));
+    for (from, to) in core.into_iter().chain(addons) {
+        if let Some(parent) = to.parent() {
+            std::fs::create_dir_all(parent)?;
+        }
         std::fs::copy(&from, &to).with_context(|| format!("copying {}", from.display()))?;
         out.push(to);
     }
