@@ -157,28 +157,17 @@ pub fn still(manifest: &[u8], topology: &[u8], packs: js_sys::Array, motion: &st
     let c = Character::load(manifest, topology, Limits::default()).map_err(js_err)?;
     let packs: Vec<Vec<u8>> = packs.iter().map(|p| js_sys::Uint8Array::new(&p).to_vec()).collect();
     let m = &c.manifest;
-    let mi = m.motions.iter().position(|x| x.name == motion).ok_or_else(|| js_err(format!("no motion {motion:?}")))?;
-    let mo = &m.motions[mi];
-    if frame >= mo.frames {
-        return Err(js_err(format!("{motion} has {} frames", mo.frames)));
-    }
-    let cf = u32::from(m.chunk_frames.max(1));
-    let ci = (frame / cf) as usize;
-    let bytes = |r: &surfcast_protocol::manifest::ChunkRef| -> Result<&[u8], JsValue> {
-        let pack = packs.get(usize::from(r.pack)).ok_or_else(|| js_err(format!("no pack {}", r.pack)))?;
-        let a = usize::try_from(r.offset).map_err(js_err)?;
-        pack.get(a..a + r.length as usize).ok_or_else(|| js_err("a chunk lies outside its pack"))
-    };
-    let geo = c.decode_geometry(mi, ci, bytes(&mo.geometry[ci])?).map_err(js_err)?;
-    let positions: Vec<[f32; 3]> = geo.positions[(frame - geo.first_frame) as usize].chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
-    let stream = frame_vertices(&c.topology, &positions, crate::engine::Placement::default());
     let level = (0..m.textures.levels.len())
         .filter(|&i| m.textures.levels[i].codec == TextureCodec::Jpeg)
         .max_by_key(|&i| (m.textures.levels[i].width, std::cmp::Reverse(i)))
         .ok_or_else(|| js_err("the character has no JPEG level"))?;
-    let (r, index) = if m.textures.per_frame { (mo.textures[level][ci], (frame % cf) as usize) } else { (m.textures.shared[level], 0) };
-    let images = c.texture_images(&r, level, bytes(&r)?).map_err(js_err)?;
-    let jpeg = images.get(index).or(images.last()).ok_or_else(|| js_err("no texture image"))?;
+    let place = c.frame_place(motion, frame, level).map_err(js_err)?;
+    let bytes = |r| crate::stream::chunk_bytes(&packs, r).map_err(js_err);
+    let geo = c.decode_geometry(place.motion, place.chunk, bytes(&place.geometry)?).map_err(js_err)?;
+    let positions = geo.points(frame).ok_or_else(|| js_err("the frame is not in its chunk"))?;
+    let stream = frame_vertices(&c.topology, &positions, crate::engine::Placement::default());
+    let images = c.texture_images(&place.texture, level, bytes(&place.texture)?).map_err(js_err)?;
+    let jpeg = images.get(place.image).or(images.last()).ok_or_else(|| js_err("no texture image"))?;
     let out = js_sys::Array::new();
     out.push(&js_sys::Float32Array::from(stream.as_slice()));
     out.push(&js_sys::Uint8Array::from(*jpeg));

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use surfcast_client::engine::Placement;
 use surfcast_client::render::{Camera, Renderer, frame_vertices, offscreen};
-use surfcast_client::stream::Character;
+use surfcast_client::stream::{Character, chunk_bytes};
 use surfcast_protocol::manifest::TextureCodec;
 use surfcast_protocol::{Limits, manifest::ChunkRef};
 use thiserror::Error;
@@ -53,38 +53,19 @@ fn read(path: &Path) -> Result<Vec<u8>, StillError> {
     std::fs::read(path).map_err(|e| StillError::Read { path: path.display().to_string(), reason: e.to_string() })
 }
 
-fn chunk<'a>(packs: &'a [Vec<u8>], r: &ChunkRef, what: &str) -> Result<&'a [u8], StillError> {
-    let pack = packs.get(usize::from(r.pack)).ok_or_else(|| StillError::Character(format!("{what}: no pack {}", r.pack)))?;
-    let (a, b) = (r.offset as usize, r.offset as usize + r.length as usize);
-    pack.get(a..b).ok_or_else(|| StillError::Character(format!("{what}: bytes {a}..{b} outside pack {}", r.pack)))
-}
-
 /// Positions and texture (RGBA8) of one frame.
 fn load_frame(c: &Character, packs: &[Vec<u8>], f: &FrameRef, level: usize) -> Result<(Vec<[f32; 3]>, (u32, u32, Vec<u8>)), StillError> {
     let m = &c.manifest;
-    let mi = m.motions.iter().position(|x| x.name == f.motion).ok_or_else(|| {
-        StillError::Character(format!(
-            "no motion {:?} (motions: {})",
-            f.motion,
-            m.motions.iter().map(|x| x.name.as_str()).collect::<Vec<_>>().join(", ")
-        ))
-    })?;
-    let motion = &m.motions[mi];
-    if f.frame >= motion.frames {
-        return Err(StillError::Character(format!("{} has {} frames; frame {} does not exist", f.motion, motion.frames, f.frame)));
-    }
-    let cf = u32::from(m.chunk_frames.max(1));
-    let ci = (f.frame / cf) as usize;
     let what = format!("{} frame {}", f.motion, f.frame);
-    let geo =
-        c.decode_geometry(mi, ci, chunk(packs, &motion.geometry[ci], &what)?).map_err(|e| StillError::Character(format!("{what}: {e}")))?;
-    let positions: Vec<[f32; 3]> =
-        geo.positions[(f.frame - geo.first_frame) as usize].chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
     let level = level.min(m.textures.levels.len().saturating_sub(1));
-    let (r, index) =
-        if m.textures.per_frame { (motion.textures[level][ci], (f.frame % cf) as usize) } else { (m.textures.shared[level], 0) };
-    let images = c.texture_images(&r, level, chunk(packs, &r, &what)?).map_err(|e| StillError::Character(format!("{what}: {e}")))?;
-    let index = index.min(images.len().saturating_sub(1));
+    let place = c.frame_place(&f.motion, f.frame, level).map_err(StillError::Character)?;
+    let bytes = |r: &ChunkRef| chunk_bytes(packs, r).map_err(|e| StillError::Character(format!("{what}: {e}")));
+    let geo =
+        c.decode_geometry(place.motion, place.chunk, bytes(&place.geometry)?).map_err(|e| StillError::Character(format!("{what}: {e}")))?;
+    let positions = geo.points(f.frame).ok_or_else(|| StillError::Character(format!("{what}: not in its chunk")))?;
+    let images =
+        c.texture_images(&place.texture, level, bytes(&place.texture)?).map_err(|e| StillError::Character(format!("{what}: {e}")))?;
+    let index = place.image.min(images.len().saturating_sub(1));
     let img = match m.textures.levels[level].codec {
         TextureCodec::Jpeg => {
             let jpeg = images.get(index).ok_or_else(|| StillError::Character(format!("{what}: no texture image")))?;

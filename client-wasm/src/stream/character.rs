@@ -30,6 +30,25 @@ pub struct Character {
     limits: Limits,
 }
 
+/// Where one frame of a character lives: its motion's index, the geometry chunk holding it, and
+/// its texture chunk at a level with the frame's index among that chunk's images.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FramePlace {
+    pub motion: usize,
+    pub chunk: usize,
+    pub geometry: ChunkRef,
+    pub texture: ChunkRef,
+    pub image: usize,
+}
+
+/// A chunk's bytes in the packs that hold it (every pack of the manifest, in order).
+pub fn chunk_bytes<'a>(packs: &'a [Vec<u8>], r: &ChunkRef) -> Result<&'a [u8], String> {
+    let pack = packs.get(usize::from(r.pack)).ok_or_else(|| format!("no pack {}", r.pack))?;
+    let a = usize::try_from(r.offset).map_err(|_| format!("offset {} too large", r.offset))?;
+    let b = a.saturating_add(r.length as usize);
+    pack.get(a..b).ok_or_else(|| format!("bytes {a}..{b} outside pack {}", r.pack))
+}
+
 impl Character {
     /// From the bytes of the manifest and of the topology file it names.
     pub fn load(manifest: &[u8], topology: &[u8], limits: Limits) -> Result<Self, LoadError> {
@@ -124,6 +143,27 @@ impl Character {
     pub fn quantizer(&self) -> Quantizer {
         let g = &self.manifest.geometry;
         Quantizer { origin: g.origin, step: g.step, grid_max: g.grid_max }
+    }
+
+    /// Where frame `frame` of the motion named `motion` lives, for drawing that one frame (a
+    /// still): the errors name the motion and frame.
+    pub fn frame_place(&self, motion: &str, frame: u32, level: usize) -> Result<FramePlace, String> {
+        let m = &self.manifest;
+        let mi = m.motions.iter().position(|x| x.name == motion).ok_or_else(|| {
+            format!("no motion {motion:?} (motions: {})", m.motions.iter().map(|x| x.name.as_str()).collect::<Vec<_>>().join(", "))
+        })?;
+        let mo = &m.motions[mi];
+        if frame >= mo.frames {
+            return Err(format!("{motion} has {} frames; frame {frame} does not exist", mo.frames));
+        }
+        if level >= m.textures.levels.len() {
+            return Err(format!("no texture level {level}"));
+        }
+        let cf = u32::from(m.chunk_frames.max(1));
+        let chunk = (frame / cf) as usize;
+        let (texture, image) =
+            if m.textures.per_frame { (mo.textures[level][chunk], (frame % cf) as usize) } else { (m.textures.shared[level], 0) };
+        Ok(FramePlace { motion: mi, chunk, geometry: mo.geometry[chunk], texture, image })
     }
 
     /// Verifies and decodes geometry chunk `chunk` of motion `motion`.

@@ -38,8 +38,28 @@ pub struct DecodedGeometry {
 }
 
 impl DecodedGeometry {
+    /// The positions of motion frame `frame` (one of this chunk's), as points.
+    pub fn points(&self, frame: u32) -> Option<Vec<[f32; 3]>> {
+        let p = self.positions.get(frame.checked_sub(self.first_frame)? as usize)?;
+        Some(p.chunks_exact(3).map(|v| [v[0], v[1], v[2]]).collect())
+    }
+
     /// Bytes this chunk holds in memory, for the cache's budget.
     pub fn memory_bytes(&self) -> usize {
         self.positions.iter().map(|p| p.len() * 4).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_chunks_points_are_found_by_motion_frame() {
+        let g = DecodedGeometry { first_frame: 16, positions: vec![vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![7.0, 8.0, 9.0]] };
+        assert_eq!(g.points(16), Some(vec![[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]));
+        assert_eq!(g.points(17), Some(vec![[7.0, 8.0, 9.0]]));
+        assert_eq!(g.points(15), None, "before the chunk");
+        assert_eq!(g.points(18), None, "after the chunk");
     }
 }

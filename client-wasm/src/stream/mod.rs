@@ -10,7 +10,7 @@ pub mod chunk;
 pub mod fetch;
 pub mod schedule;
 
-pub use character::{Character, LoadError};
+pub use character::{Character, FramePlace, LoadError, chunk_bytes};
 pub use chunk::{ChunkError, DecodedGeometry, verify};
 pub use fetch::{Fetch, FetchEvent};
 pub use schedule::{Arrival, ChunkKey, FetchRequest, Part, Plan, Policy, Priority, Stream, StreamConfig, StreamStats};
