@@ -11,33 +11,38 @@ import { decodesAll, measureDecodeRate, measureDecodeRateInWorker } from './vide
 
 export const now = () => performance.now() / 1000;
 
-export async function bytes(url) {
+async function bytes(url) {
   const res = await fetch(url);
   if (!res.ok) throw new Error(`${url}: HTTP ${res.status}`);
   return new Uint8Array(await res.arrayBuffer());
 }
 
-/** The manifest and the topology of the character in folder `baseUrl` (ending in '/'), both
- * fetched at once (the topology's name is read from the manifest's stable prefix): promises. */
+/**
+ * Starts fetching the character in folder `baseUrl` (ending in '/'): its manifest and its
+ * topology at once (the topology's name read from the manifest's stable prefix), while the wasm
+ * downloads. `loaded(wasm, textures)` then gives what a `Playback` needs of them: the manifest,
+ * the topology (the one the manifest names, where its prefix did not tell) and the texture
+ * codecs to ask for (AV1 where WebCodecs decodes every AV1 level and `textures` is not 'jpeg',
+ * else the JPEG ladder).
+ */
 export function fetchCharacter(baseUrl) {
-  const manifest = bytes(`${baseUrl}manifest.bin`);
-  const topology = manifest.then((m) => { const t = topologyName(m); return t ? bytes(`${baseUrl}${t}`) : null; });
-  topology.catch(() => {});
-  return { manifest, topology };
-}
-
-/** The texture codecs to ask for: AV1 where WebCodecs decodes every AV1 level of `manifest`
- * (and `textures` is not 'jpeg'), else the JPEG ladder. */
-export async function textureCodecs(mod, manifest, textures) {
-  const av1 = textures !== 'jpeg' && await decodesAll(JSON.parse(mod.av1_codec_strings(manifest)));
-  return av1 ? 'av1,jpeg' : 'jpeg';
+  const manifestP = bytes(`${baseUrl}manifest.bin`);
+  const topologyP = manifestP.then((m) => { const t = topologyName(m); return t ? bytes(`${baseUrl}${t}`) : null; });
+  topologyP.catch(() => {});
+  return {
+    async loaded(wasm, textures) {
+      const manifest = await manifestP;
+      const av1 = textures !== 'jpeg' && await decodesAll(JSON.parse(wasm.mod.av1_codec_strings(manifest)));
+      const topology = (await topologyP) || await bytes(`${baseUrl}${wasm.mod.topology_path(manifest)}`);
+      return { manifest, topology, codecs: av1 ? 'av1,jpeg' : 'jpeg' };
+    },
+  };
 }
 
 export class Playback {
   /**
-   * wasm: a build from builds.js; baseUrl: the character's folder; manifest, topology: their
-   * bytes (the topology's: `fetchCharacter`, or what the manifest names); codecs: from
-   * `textureCodecs`; budget: bytes of chunks held; downloadAll: the paper's client;
+   * wasm: a build from builds.js; baseUrl: the character's folder; manifest, topology, codecs:
+   * from `fetchCharacter(baseUrl).loaded(wasm)`; budget: bytes of chunks held; downloadAll: the paper's client;
    * bindTexture(slot, bitmap): puts a decoded image in texture slot 0 (the frame) or 1 (a
    * blend's other frame), for whatever draws.
    */

@@ -20,7 +20,7 @@
 // `motion`). `ready` is a promise of the character's graph.
 
 import { boot } from './builds.js';
-import { Playback, bytes, fetchCharacter, textureCodecs } from './playback.js';
+import { Playback, fetchCharacter } from './playback.js';
 
 /** Rewrites a three.js shader to draw the blend of two frames: positions and normals from the
  * attributes of both samples (`position`/`normal` and `positionB`/`normalB`), and with `map`
@@ -44,9 +44,7 @@ async function start(baseUrl, { budget, policy, textures } = {}) {
   const character = fetchCharacter(baseUrl);
   const wasm = await boot('core');
   performance.mark('surfcast:wasm-ready');
-  const manifest = await character.manifest;
-  const codecs = await textureCodecs(wasm.mod, manifest, textures);
-  const topology = (await character.topology) || await bytes(`${baseUrl}${wasm.mod.topology_path(manifest)}`);
+  const { manifest, topology, codecs } = await character.loaded(wasm, textures);
   const playback = new Playback({ wasm, baseUrl, manifest, topology, codecs, budget, downloadAll: policy === 'download-all', bindTexture: () => {} });
   performance.mark('surfcast:player-created');
   return playback;

@@ -15,7 +15,7 @@
 // canvas by wgpu's renderer (WebGPU) or webgl2.js. surfcast-three.js draws the same playback in a three.js scene.
 
 import { boot, preferred } from './backend.js';
-import { Playback, bytes, fetchCharacter, now, textureCodecs } from './playback.js';
+import { Playback, fetchCharacter, now } from './playback.js';
 
 // Off the way to the first frame: the controls and the panel are loaded while the wasm and the
 // character download (open() awaits them once the GPU is up), the custom element after this
@@ -73,9 +73,7 @@ export async function open(canvas, base, options = {}) {
   let wasm = await boot(ownGl ? 'core' : backend);
   performance.mark('surfcast:wasm-ready');
   say('loading the character…');
-  const manifest = await character.manifest;
-  const codecs = await textureCodecs(wasm.mod, manifest, options.textures);
-  const topology = (await character.topology) || await bytes(`${baseUrl}${wasm.mod.topology_path(manifest)}`);
+  const { manifest, topology, codecs } = await character.loaded(wasm, options.textures);
   performance.mark('surfcast:topology');
   const dpr = Math.min(window.devicePixelRatio || 1, 2);
   const fit = () => {

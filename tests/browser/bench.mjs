@@ -26,9 +26,12 @@ const links = { '8mbit': { latency: 50, bytes: 1e6 }, '50mbit': { latency: 20, b
 const median = (v) => { const s = [...v].sort((a, b) => a - b); return s[s.length >> 1]; };
 const spread = (v) => ({ median: median(v), min: Math.min(...v), max: Math.max(...v), runs: v });
 
-async function openPage(url, link) {
+/** A fresh context's page at `url`, throttled to `link` with the cache off; `prepare(context)`
+ * runs before the page opens (routes and the like). */
+async function openPage(url, link, prepare) {
   // The HTTPS site's certificate is made for the benchmark: its error is ignored.
   const context = await browser.newContext({ viewport: { width: 1280, height: 800 }, ignoreHTTPSErrors: true });
+  if (prepare) await prepare(context);
   const page = await context.newPage();
   if (link) {
     const cdp = await context.newCDPSession(page);
@@ -151,17 +154,11 @@ if (process.env.THREE) {
   const vendor = new Map();
   for (const f of ['three.module.min.js', 'three.core.min.js', 'addons/controls/OrbitControls.js']) vendor.set(f, Buffer.from(await (await fetch(`${site}/vendor/three/${f}`)).arrayBuffer()));
   async function openThree(characters) {
-    const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
-    await context.route('**/vendor/three/**', (route) => {
+    const local = (context) => context.route('**/vendor/three/**', (route) => {
       const f = new URL(route.request().url()).pathname.split('/vendor/three/')[1];
       route.fulfill({ status: 200, contentType: 'text/javascript', body: vendor.get(f) });
     });
-    const page = await context.newPage();
-    const cdp = await context.newCDPSession(page);
-    await cdp.send('Network.enable');
-    await cdp.send('Network.setCacheDisabled', { cacheDisabled: true });
-    await cdp.send('Network.emulateNetworkConditions', { offline: false, latency: links['8mbit'].latency, downloadThroughput: links['8mbit'].bytes, uploadThroughput: links['8mbit'].bytes });
-    await page.goto(`${site}/three.html?characters=${characters.join(',')}`);
+    const { context, page } = await openPage(`${site}/three.html?characters=${characters.join(',')}`, '8mbit', local);
     await page.waitForFunction(() => window.surfcastThree && window.surfcastThree.stats().every((s) => s && s.ttff_ms !== null), null, { timeout: 120000, polling: 100 });
     return { context, page };
   }
