@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use rayon::prelude::*;
 use surfcast_protocol::bytes::crc32;
-use surfcast_protocol::geometry::{self, Frames, Quantizer, Traversal};
+use surfcast_protocol::geometry::{self, Quantizer, Traversal};
 use surfcast_protocol::manifest::{ChunkRef, FileRef, GeometryInfo, Manifest, Motion, PackRef, TextureCodec, TextureInfo, TextureLevel};
 use surfcast_protocol::texture::{self, ImageFormat};
 
@@ -137,6 +137,9 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     let t0 = Instant::now();
     let (min, max) = capture.bounds();
     let quant = Quantizer::for_bounds(min, max, options.max_error_mm / 1000.0)?;
+    // Each position within the bound asked for; the nearest grid point reaches it exactly, so
+    // a hair less leaves room for rounding in the measurement.
+    let bound = f64::from(options.max_error_mm) / 1000.0 * (1.0 - 1e-5);
     let traversal = Traversal::new(&capture.topology);
     let jobs = chunk_ranges(capture, cf);
     let bar = Progress::new(options.progress, "geometry", jobs.len() as u64);
@@ -144,14 +147,8 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         .par_iter()
         .map(|(m, range)| {
             let frames = &capture.motions[*m].frames[range.clone()];
-            let positions = capture.topology.positions as usize;
-            let mut data = Vec::with_capacity(frames.len() * positions * 3);
-            for f in frames {
-                for &p in f {
-                    data.extend_from_slice(&quant.quantize(p));
-                }
-            }
-            let r = geometry::encode(&Frames { frames: frames.len(), positions, data }, &traversal, quant.grid_max);
+            let positions: Vec<[f32; 3]> = frames.iter().flatten().copied().collect();
+            let r = geometry::encode(&positions, frames.len(), &traversal, &quant, bound).map(|(chunk, _)| chunk);
             bar.inc();
             r
         })

@@ -1,9 +1,9 @@
-//! Deterministic sample structures of format version 1, shared by the golden-vector and the
-//! damage tests.
+//! Deterministic sample structures of every format version, shared by the golden-vector and
+//! the damage tests.
 
 #![allow(dead_code)]
 
-use surfcast_protocol::geometry::{Frames, Traversal};
+use surfcast_protocol::geometry::{Frames, Quantizer, Traversal};
 use surfcast_protocol::manifest::*;
 use surfcast_protocol::{Topology, geometry, texture};
 
@@ -31,8 +31,37 @@ pub fn frames() -> Frames {
     Frames { frames: 3, positions: 6, data }
 }
 
+/// The version 1 chunk of `frames()`.
+pub fn geometry_chunk_v1() -> Vec<u8> {
+    geometry::v1::encode(&frames(), &Traversal::new(&topology()), GRID).expect("encodes")
+}
+
+/// The quantiser of the golden manifest's geometry.
+pub fn quantizer() -> Quantizer {
+    let g = manifest().geometry;
+    Quantizer { origin: g.origin, step: g.step, grid_max: g.grid_max }
+}
+
+/// `frames()` as captured positions in metres: each off its grid point by up to a third of a
+/// step, so that the encoder has choices to make.
+pub fn positions() -> Vec<[f32; 3]> {
+    let q = quantizer();
+    let f = frames();
+    f.data
+        .chunks(3)
+        .enumerate()
+        .map(|(i, c)| [0, 1, 2].map(|a| q.origin[a] + (c[a] as f32 + ((i * 3 + a) % 5) as f32 / 6.0 - 0.33) * q.step))
+        .collect()
+}
+
+/// The version 2 chunk of `positions()` within 0.5 mm, and the frames it decodes to.
+pub fn geometry_chunk_and_frames() -> (Vec<u8>, Frames) {
+    geometry::encode(&positions(), frames().frames, &Traversal::new(&topology()), &quantizer(), 0.0005).expect("encodes")
+}
+
+/// The version 2 chunk of `positions()`.
 pub fn geometry_chunk() -> Vec<u8> {
-    geometry::encode(&frames(), &Traversal::new(&topology()), GRID).expect("encodes")
+    geometry_chunk_and_frames().0
 }
 
 /// Two minimal JPEG-framed images (the container does not decode pixels).

@@ -41,19 +41,21 @@ fn flipped_byte(what: &str) -> Option<usize> {
 
 #[test]
 fn geometry_rejects_every_truncation_and_header_flip_and_never_panics_on_payload_flips() {
-    let bytes = common::geometry_chunk();
     let trav = Traversal::new(&common::topology());
     let l = Limits::default();
-    let mut decoded_flips = 0;
-    each_damage(&bytes, |b, what| {
-        let r = geometry::decode(b, &trav, common::GRID, &l);
-        match flipped_byte(what) {
-            Some(byte) if byte >= 17 => decoded_flips += usize::from(r.is_ok()),
-            _ => assert!(r.is_err(), "{what} decoded"),
-        }
-    });
-    // Most flips of an entropy-coded payload break it; the rest are caught by the chunk CRC.
-    assert!(decoded_flips < bytes.len() * 8 / 2, "{decoded_flips} of {} flips decoded", bytes.len() * 8);
+    for bytes in [common::geometry_chunk_v1(), common::geometry_chunk()] {
+        let mut decoded_flips = 0;
+        each_damage(&bytes, |b, what| {
+            let r = geometry::decode(b, &trav, common::GRID, &l);
+            match flipped_byte(what) {
+                // A flip of the version byte between 1 and 2 reads the payload the other way.
+                Some(byte) if byte >= 17 || (byte == 4 && b[4] <= 2) => decoded_flips += usize::from(r.is_ok()),
+                _ => assert!(r.is_err(), "{what} decoded"),
+            }
+        });
+        // Most flips of an entropy-coded payload break it; the rest are caught by the chunk CRC.
+        assert!(decoded_flips < bytes.len() * 8 / 2, "{decoded_flips} of {} flips decoded", bytes.len() * 8);
+    }
 }
 
 #[test]
@@ -107,7 +109,7 @@ fn random_bytes_never_panic_any_decoder() {
         let magics: [&[u8; 4]; 4] = [b"SCMF", b"SCTP", b"SCGC", b"SCTX"];
         if round % 2 == 0 && len >= 6 {
             b[..4].copy_from_slice(magics[round % 4]);
-            b[4] = 1;
+            b[4] = 1 + (round / 4 % 2) as u8;
             b[5] = 0;
         }
         let _ = Manifest::decode(&b, &l);

@@ -1,4 +1,4 @@
-//! Golden vectors: the bytes of version 1 of every structure, checked in. Decoding them must give
+//! Golden vectors: the bytes of every version of every structure, checked in. Decoding them must give
 //! the known structures, and encoding the structures must give the same bytes. A change that
 //! breaks this is a format change: bump the version and add a new folder of vectors instead.
 //! `SURFCAST_BLESS=1 cargo test -p surfcast-protocol --test golden` writes missing vectors.
@@ -17,7 +17,7 @@ fn golden(version: &str, name: &str, fresh: &[u8]) -> Vec<u8> {
         std::fs::write(&path, fresh).expect("write golden vector");
     }
     let stored = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e} (run with SURFCAST_BLESS=1 to create)", path.display()));
-    assert_eq!(stored, fresh, "{name}: the encoder no longer writes the version 1 bytes");
+    assert_eq!(stored, fresh, "{version}/{name}: the encoder no longer writes these bytes");
     stored
 }
 
@@ -104,10 +104,30 @@ fn topology_v1_golden_bytes_decode_to_the_known_topology() {
 }
 
 #[test]
-fn geometry_v1_golden_bytes_decode_to_the_known_frames() {
-    let bytes = golden("v1", "geometry.bin", &common::geometry_chunk());
+fn geometry_v1_golden_bytes_decode_to_the_known_frames_in_sub_steps() {
+    // Version 1 is still written, by `geometry::v1::encode`, for tests like this one.
+    let bytes = golden("v1", "geometry.bin", &common::geometry_chunk_v1());
+    assert_eq!(&bytes[..6], b"SCGC\x01\x00");
     let trav = Traversal::new(&common::topology());
-    assert_eq!(geometry::decode(&bytes, &trav, common::GRID, &Limits::default()).expect("decodes"), common::frames());
+    let frames = geometry::decode(&bytes, &trav, common::GRID, &Limits::default()).expect("decodes");
+    let known: Vec<i32> = common::frames().data.iter().map(|c| c << geometry::SUBSTEP_BITS).collect();
+    assert_eq!(frames.data, known);
+}
+
+#[test]
+fn geometry_v2_golden_bytes_decode_to_what_the_encoder_chose_within_the_bound() {
+    let (fresh, chosen) = common::geometry_chunk_and_frames();
+    let bytes = golden("v2", "geometry.bin", &fresh);
+    assert_eq!(&bytes[..6], b"SCGC\x02\x00");
+    let trav = Traversal::new(&common::topology());
+    let frames = geometry::decode(&bytes, &trav, common::GRID, &Limits::default()).expect("decodes");
+    assert_eq!(frames, chosen);
+    let (q, mut out) = (common::quantizer(), Vec::new());
+    q.dequantize(&frames.data, &mut out);
+    for (p, d) in common::positions().iter().zip(out.chunks(3)) {
+        let e = (0..3).map(|a| (f64::from(p[a]) - f64::from(d[a])).powi(2)).sum::<f64>().sqrt();
+        assert!(e <= 0.0005 * (1.0 + 1e-6), "{p:?} decoded {e} m away");
+    }
 }
 
 #[test]

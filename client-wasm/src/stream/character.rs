@@ -53,7 +53,7 @@ impl Character {
     /// From the bytes of the manifest and of the topology file it names.
     pub fn load(manifest: &[u8], topology: &[u8], limits: Limits) -> Result<Self, LoadError> {
         let manifest = Manifest::decode(manifest, &limits).map_err(LoadError::Manifest)?;
-        if manifest.geometry.codec_version != geometry::GEOMETRY_VERSION {
+        if !geometry::GEOMETRY_VERSIONS.contains(&manifest.geometry.codec_version) {
             return Err(LoadError::Unsupported {
                 what: "geometry codec",
                 found: manifest.geometry.codec_version,

@@ -1,6 +1,6 @@
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use surfcast_protocol::geometry::{self, Traversal};
+use surfcast_protocol::geometry::{self, Frames, Quantizer, SUBSTEP_BITS, Traversal};
 use surfcast_protocol::{Limits, Topology};
 
 fuzz_target!(|data: &[u8]| {
@@ -17,8 +17,24 @@ fuzz_target!(|data: &[u8]| {
     let n = w * h;
     let topo = Topology { positions: n, position_of: (0..n).collect(), uvs: vec![[0, 0]; n as usize], triangles };
     let trav = Traversal::new(&topo);
-    if let Ok(frames) = geometry::decode(data, &trav, [4000, 4000, 4000], &Limits::default()) {
-        let again = geometry::encode(&frames, &trav, [4000, 4000, 4000]).expect("decoded frames encode");
-        assert_eq!(geometry::decode(&again, &trav, [4000, 4000, 4000], &Limits::default()).expect("re-decodes"), frames);
+    let grid = [4000, 4000, 4000];
+    if let Ok(frames) = geometry::decode(data, &trav, grid, &Limits::default()) {
+        if data[4] == 1 {
+            // Version 1 is lossless: its grid values encode to the same frames.
+            let grid_values = Frames { data: frames.data.iter().map(|c| c >> SUBSTEP_BITS).collect(), ..frames.clone() };
+            let again = geometry::v1::encode(&grid_values, &trav, grid).expect("decoded frames encode");
+            assert_eq!(geometry::decode(&again, &trav, grid, &Limits::default()).expect("re-decodes"), frames);
+        } else {
+            // Version 2 holds what it decoded to within half a step per axis (a bound of 0).
+            let q = Quantizer { origin: [0.0; 3], step: 0.001, grid_max: grid };
+            let mut metres = Vec::new();
+            q.dequantize(&frames.data, &mut metres);
+            let positions: Vec<[f32; 3]> = metres.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+            // (A value near the edge of the range may land outside it: the encoder says so.)
+            let Ok((again, chosen)) = geometry::encode(&positions, frames.frames, &trav, &q, 0.0) else { return };
+            assert_eq!(geometry::decode(&again, &trav, grid, &Limits::default()).expect("re-decodes"), chosen);
+            let half = 1 << (SUBSTEP_BITS - 1);
+            assert!(chosen.data.iter().zip(&frames.data).all(|(a, b)| (a - b).abs() <= half));
+        }
     }
 });

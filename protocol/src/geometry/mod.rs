@@ -1,18 +1,27 @@
 //! Geometry chunks: the quantised positions of a run of frames of one motion, predicted in space
 //! and time and range coded. A chunk decodes on its own: its first frame is predicted only from
-//! itself (parallelogram over the mesh), the second from the first, later ones from the two before.
+//! itself (parallelogram over the mesh), later ones from the frames before.
 //!
-//! The encoder and the decoder run the same prediction loop ([`run`]); only the residual step
-//! differs, so they cannot drift apart.
+//! Each version ([`v1`], [`v2`]) has one prediction loop that its encoder and decoder share; only
+//! the residual step differs, so they cannot drift apart. This module holds what the versions
+//! share: the traversal, the header, the checks before decoding and the quantiser.
+
+pub mod v1;
+mod v2;
 
 use crate::bytes::{Reader, check_limit, put_u16, put_u32};
 use crate::error::{DecodeError, EncodeError};
 use crate::limits::Limits;
-use crate::rangecoder::{self, Prob};
 use crate::topology::Topology;
 
 pub const GEOMETRY_MAGIC: [u8; 4] = *b"SCGC";
-pub const GEOMETRY_VERSION: u16 = 1;
+/// The version [`encode`] writes.
+pub const GEOMETRY_VERSION: u16 = 2;
+/// Every version [`decode`] reads.
+pub const GEOMETRY_VERSIONS: [u16; 2] = [1, 2];
+/// Decoded coordinates are in sub-steps: `2^SUBSTEP_BITS` to a grid step.
+pub const SUBSTEP_BITS: u32 = 4;
+const ONE: i64 = 1 << SUBSTEP_BITS;
 const HEADER_BYTES: usize = 16;
 const NONE: u32 = u32::MAX;
 
@@ -29,6 +38,8 @@ pub struct Traversal {
     refs: Vec<u32>,
     /// For order slot i, (a, b, c) with the parallelogram prediction a + b - c, or NONE.
     parallelogram: Vec<[u32; 3]>,
+    /// Slots where each connected part of the mesh starts in the order, and the order's end.
+    parts: Vec<u32>,
 }
 
 impl Traversal {
@@ -59,12 +70,14 @@ impl Traversal {
         let mut ref_start = vec![0u32];
         let mut refs = Vec::new();
         let mut parallelogram = Vec::with_capacity(n);
+        let mut parts = Vec::new();
         for root in 0..n {
             if queued[root] {
                 continue;
             }
             queued[root] = true;
             queue.push_back(root as u32);
+            parts.push(order.len() as u32);
             while let Some(v) = queue.pop_front() {
                 let vi = v as usize;
                 let before = refs.len();
@@ -92,11 +105,25 @@ impl Traversal {
                 }
             }
         }
-        Self { order, ref_start, refs, parallelogram }
+        parts.push(order.len() as u32);
+        Self { order, ref_start, refs, parallelogram, parts }
     }
 
     pub fn positions(&self) -> usize {
         self.order.len()
+    }
+
+    /// Regions: runs of at most `size` slots of the order, none across two connected parts.
+    fn regions(&self, size: usize) -> Vec<std::ops::Range<usize>> {
+        let mut out = Vec::new();
+        for w in self.parts.windows(2) {
+            let (start, end) = (w[0] as usize, w[1] as usize);
+            let count = (end - start).div_ceil(size);
+            for k in 0..count {
+                out.push(start + (end - start) * k / count..start + (end - start) * (k + 1) / count);
+            }
+        }
+        out
     }
 }
 
@@ -140,7 +167,9 @@ fn find_parallelogram(
     [NONE; 3]
 }
 
-/// Quantised frames: `data[(frame * positions + p) * 3 + axis]`.
+/// Quantised frames: `data[(frame * positions + p) * 3 + axis]`, in grid steps where a version 1
+/// encoder takes them, in sub-steps (`2^SUBSTEP_BITS` to a step) where [`decode`] and
+/// [`encode`] give them.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Frames {
     pub frames: usize,
@@ -154,177 +183,82 @@ impl Frames {
     }
 }
 
-const MODES: usize = 3;
-const PARENT_CTX: usize = 12;
-const MAX_BUCKET: usize = 32;
-
-/// Adaptive models for residuals: a unary-coded bit length and the top mantissa bit.
-#[derive(Clone)]
-struct Model {
-    length: [Prob; MAX_BUCKET + 1],
-    top: [Prob; MAX_BUCKET + 1],
-}
-
-impl Default for Model {
-    fn default() -> Self {
-        Self { length: [Prob::default(); MAX_BUCKET + 1], top: [Prob::default(); MAX_BUCKET + 1] }
-    }
-}
-
-struct Models(Vec<Model>);
-
-impl Models {
-    fn new() -> Self {
-        Models(vec![Model::default(); MODES * 3 * PARENT_CTX])
-    }
-    #[inline]
-    fn get(&mut self, mode: usize, axis: usize, parent_bucket: u8) -> &mut Model {
-        let p = (parent_bucket as usize).min(PARENT_CTX - 1);
-        &mut self.0[(mode * 3 + axis) * PARENT_CTX + p]
-    }
-}
-
-/// The one step where encoding and decoding differ: given the prediction, produce the value
-/// (decoder) or code the difference (encoder). Returns the residual's bit length.
-trait Residual {
-    fn step(&mut self, model: &mut Model, prediction: i64, value: &mut i32, max: i64) -> Result<u8, DecodeError>;
-}
-
-struct Encode(rangecoder::Encoder);
-
-impl Residual for Encode {
-    #[inline]
-    fn step(&mut self, model: &mut Model, prediction: i64, value: &mut i32, _max: i64) -> Result<u8, DecodeError> {
-        let r = i64::from(*value) - prediction;
-        let z = ((r << 1) ^ (r >> 63)) as u64;
-        let z = z as u32; // |r| < 2^25 by the grid limit, so z fits
-        let k = (32 - z.leading_zeros()) as usize;
-        for i in 0..k {
-            self.0.bit(&mut model.length[i], true);
-        }
-        if k < MAX_BUCKET {
-            self.0.bit(&mut model.length[k], false);
-        }
-        if k >= 2 {
-            let mantissa = z - (1 << (k - 1));
-            self.0.bit(&mut model.top[k], (mantissa >> (k - 2)) & 1 == 1);
-            self.0.direct(mantissa, (k - 2) as u32);
-        }
-        Ok(k as u8)
-    }
-}
-
-struct Decode<'a>(rangecoder::Decoder<'a>);
-
-impl Residual for Decode<'_> {
-    #[inline]
-    fn step(&mut self, model: &mut Model, prediction: i64, value: &mut i32, max: i64) -> Result<u8, DecodeError> {
-        let mut k = 0usize;
-        while k < MAX_BUCKET && self.0.bit(&mut model.length[k]) {
-            k += 1;
-        }
-        let z: u64 = match k {
-            0 => 0,
-            1 => 1,
-            _ => {
-                let top = u64::from(self.0.bit(&mut model.top[k]));
-                let rest = u64::from(self.0.direct((k - 2) as u32));
-                (1u64 << (k - 1)) | (top << (k - 2)) | rest
-            }
-        };
-        let r = ((z >> 1) as i64) ^ -((z & 1) as i64);
-        let v = prediction + r;
-        if !(0..=max).contains(&v) || self.0.overrun() {
-            return Err(DecodeError::Invalid { what: "geometry residual", offset: self.0.position() });
-        }
-        *value = v as i32;
-        Ok(k as u8)
-    }
-}
-
 #[inline]
 fn mean(sum: i64, n: i64) -> i64 {
     // Rounded to nearest, ties up; identical on every platform.
     (2 * sum + n).div_euclid(2 * n)
 }
 
-/// The prediction loop shared by encoder and decoder.
-fn run<R: Residual>(coder: &mut R, trav: &Traversal, frames: usize, data: &mut [i32], grid_max: [u32; 3]) -> Result<(), DecodeError> {
-    let n = trav.positions();
-    let mut models = Models::new();
-    let mut bucket = vec![0u8; n * 3];
-    let max = grid_max.map(i64::from);
-    for t in 0..frames {
-        let mode = t.min(2);
-        let cur = t * n * 3;
-        for (i, &v) in trav.order.iter().enumerate() {
-            let refs = &trav.refs[trav.ref_start[i] as usize..trav.ref_start[i + 1] as usize];
-            let vi = v as usize;
-            for axis in 0..3 {
-                let at = |f: usize, p: u32| i64::from(data[f * n * 3 + p as usize * 3 + axis]);
-                let prediction = match mode {
-                    0 => {
-                        let [a, b, c] = trav.parallelogram[i];
-                        if a != NONE {
-                            (at(t, a) + at(t, b) - at(t, c)).clamp(0, max[axis])
-                        } else if refs.is_empty() {
-                            max[axis] / 2
-                        } else {
-                            mean(refs.iter().map(|&u| at(t, u)).sum(), refs.len() as i64)
-                        }
-                    }
-                    1 => {
-                        let motion =
-                            if refs.is_empty() { 0 } else { mean(refs.iter().map(|&u| at(t, u) - at(t - 1, u)).sum(), refs.len() as i64) };
-                        at(t - 1, v) + motion
-                    }
-                    _ => {
-                        let accel = if refs.is_empty() {
-                            0
-                        } else {
-                            mean(refs.iter().map(|&u| at(t, u) - 2 * at(t - 1, u) + at(t - 2, u)).sum(), refs.len() as i64)
-                        };
-                        2 * at(t - 1, v) - at(t - 2, v) + accel
-                    }
-                };
-                let parent = refs.first().map_or(0, |&u| bucket[u as usize * 3 + axis]);
-                let model = models.get(mode, axis, parent);
-                let k = coder.step(model, prediction, &mut data[cur + vi * 3 + axis], max[axis])?;
-                bucket[vi * 3 + axis] = k;
-            }
+/// Checks what every encoder needs of its input: the frame count, the positions, the grid.
+fn check_input(frames: usize, positions: usize, values: usize, trav: &Traversal, grid_max: [u32; 3]) -> Result<(), EncodeError> {
+    if positions != trav.positions() {
+        return Err(EncodeError::Invalid(format!("{positions} positions, traversal has {}", trav.positions())));
+    }
+    if frames == 0 || frames > usize::from(u16::MAX) {
+        return Err(EncodeError::TooLarge { what: "frames in a chunk", value: frames as u64, limit: u64::from(u16::MAX) });
+    }
+    if values != frames * positions * 3 {
+        return Err(EncodeError::Invalid("frame data length".into()));
+    }
+    if let Some(&g) = grid_max.iter().find(|&&g| g >= 1 << 24) {
+        return Err(EncodeError::TooLarge { what: "quantisation grid", value: g.into(), limit: 1 << 24 });
+    }
+    Ok(())
+}
+
+fn check_grid(data: &[i32], grid_max: [u32; 3]) -> Result<(), EncodeError> {
+    for (i, &c) in data.iter().enumerate() {
+        if c < 0 || c as u32 > grid_max[i % 3] {
+            return Err(EncodeError::Invalid(format!("coordinate {c} outside the grid 0..={}", grid_max[i % 3])));
         }
     }
     Ok(())
 }
 
-/// Encodes frames of quantised positions (each coordinate in `0..=grid_max[axis]`).
-pub fn encode(frames: &Frames, trav: &Traversal, grid_max: [u32; 3]) -> Result<Vec<u8>, EncodeError> {
-    if frames.positions != trav.positions() {
-        return Err(EncodeError::Invalid(format!("{} positions, traversal has {}", frames.positions, trav.positions())));
-    }
-    if frames.frames == 0 || frames.frames > usize::from(u16::MAX) {
-        return Err(EncodeError::TooLarge { what: "frames in a chunk", value: frames.frames as u64, limit: u64::from(u16::MAX) });
-    }
-    if frames.data.len() != frames.frames * frames.positions * 3 {
-        return Err(EncodeError::Invalid("frame data length".into()));
-    }
-    for (i, &c) in frames.data.iter().enumerate() {
-        if c < 0 || c as u32 > grid_max[i % 3] || grid_max[i % 3] >= 1 << 24 {
-            return Err(EncodeError::Invalid(format!("coordinate {c} outside the grid 0..={}", grid_max[i % 3])));
-        }
-    }
-    let mut data = frames.data.clone();
-    let mut coder = Encode(rangecoder::Encoder::new());
-    run(&mut coder, trav, frames.frames, &mut data, grid_max).map_err(|e| EncodeError::Invalid(e.to_string()))?;
-    let payload = coder.0.finish();
+/// A chunk: the header of `version`, then the payload.
+fn chunk(version: u16, frames: usize, positions: usize, payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_BYTES + payload.len());
     out.extend_from_slice(&GEOMETRY_MAGIC);
-    put_u16(&mut out, GEOMETRY_VERSION);
-    put_u16(&mut out, frames.frames as u16);
-    put_u32(&mut out, frames.positions as u32);
+    put_u16(&mut out, version);
+    put_u16(&mut out, frames as u16);
+    put_u32(&mut out, positions as u32);
     put_u32(&mut out, payload.len() as u32);
-    out.extend_from_slice(&payload);
-    Ok(out)
+    out.extend_from_slice(payload);
+    out
+}
+
+/// Encodes captured positions (`positions[frame * P + p]`, metres) as a version 2 chunk, each
+/// represented within `bound` metres of it. A coordinate decodes to its prediction plus a whole
+/// number of grid steps; of those within the bound the encoder takes the cheapest, or else the
+/// nearest (each coordinate within half a step, so within the quantiser's own bound: `bound`
+/// should be at least that). Returns the chunk and the frames it decodes to.
+pub fn encode(
+    positions: &[[f32; 3]],
+    frames: usize,
+    trav: &Traversal,
+    quantizer: &Quantizer,
+    bound: f64,
+) -> Result<(Vec<u8>, Frames), EncodeError> {
+    let n = trav.positions();
+    check_input(frames, positions.len() / frames.max(1), positions.len() * 3, trav, quantizer.grid_max)?;
+    if !(bound.is_finite() && bound >= 0.0) {
+        return Err(EncodeError::Invalid(format!("error bound {bound} m")));
+    }
+    if let Some(p) = positions.iter().find(|p| p.iter().any(|c| !c.is_finite())) {
+        return Err(EncodeError::Invalid(format!("position {p:?} is not finite")));
+    }
+    let mut data = vec![0i32; positions.len() * 3];
+    let source = v2::Source { positions, quantizer, bound };
+    let payload =
+        v2::encode_payload(frames, &mut data, trav, quantizer.grid_max, source).map_err(|e| EncodeError::Invalid(e.to_string()))?;
+    // What the decoder accepts: the grid and a step beyond it on either side.
+    for (i, &c) in data.iter().enumerate() {
+        let max = (i64::from(quantizer.grid_max[i % 3]) + 1) * ONE;
+        if !(-ONE..=max).contains(&i64::from(c)) {
+            return Err(EncodeError::Invalid(format!("position {:?} is outside the quantiser's bounds", positions[i / 3])));
+        }
+    }
+    Ok((chunk(2, frames, n, &payload), Frames { frames, positions: n, data }))
 }
 
 /// The header of a geometry chunk, readable without decoding the payload.
@@ -339,8 +273,8 @@ pub struct ChunkHeader {
 pub fn read_header(data: &[u8]) -> Result<ChunkHeader, DecodeError> {
     let mut r = Reader::new(data);
     let version = r.header(GEOMETRY_MAGIC, "geometry chunk header")?;
-    if version != GEOMETRY_VERSION {
-        return Err(DecodeError::UnsupportedVersion { what: "geometry chunk", found: version, supported: "1" });
+    if !GEOMETRY_VERSIONS.contains(&version) {
+        return Err(DecodeError::UnsupportedVersion { what: "geometry chunk", found: version, supported: "1, 2" });
     }
     let frames = r.u16("geometry chunk header")?;
     let positions = r.u32("geometry chunk header")?;
@@ -388,9 +322,16 @@ pub fn decode(data: &[u8], trav: &Traversal, grid_max: [u32; 3], limits: &Limits
     }
     let values = usize::try_from(values).map_err(|_| DecodeError::Invalid { what: "geometry chunk size", offset: 6 })?;
     let mut frames_data = vec![0i32; values];
-    let mut coder = Decode(rangecoder::Decoder::new(payload, HEADER_BYTES)?);
-    run(&mut coder, trav, usize::from(h.frames), &mut frames_data, grid_max)?;
-    coder.0.finish("geometry payload")?;
+    let frames = usize::from(h.frames);
+    match h.version {
+        1 => {
+            v1::decode_payload(payload, HEADER_BYTES, trav, frames, &mut frames_data, grid_max)?;
+            for c in &mut frames_data {
+                *c <<= SUBSTEP_BITS;
+            }
+        }
+        _ => v2::decode_payload(payload, HEADER_BYTES, trav, frames, &mut frames_data, grid_max)?,
+    }
     Ok(Frames { frames: usize::from(h.frames), positions: trav.positions(), data: frames_data })
 }
 
@@ -434,11 +375,18 @@ impl Quantizer {
         q
     }
 
+    /// A sub-step: what a decoded coordinate counts (`step / 2^SUBSTEP_BITS`, exact in f32).
+    pub fn substep(&self) -> f32 {
+        self.step / ONE as f32
+    }
+
+    /// Decoded coordinates (sub-steps, as [`decode`] gives them) to metres.
     pub fn dequantize(&self, q: &[i32], out: &mut Vec<f32>) {
+        let sub = self.substep();
         out.clear();
         out.reserve(q.len());
         for (i, &c) in q.iter().enumerate() {
-            out.push(self.origin[i % 3] + c as f32 * self.step);
+            out.push(self.origin[i % 3] + c as f32 * sub);
         }
     }
 }
@@ -487,18 +435,145 @@ mod tests {
         Frames { frames, positions: n, data }
     }
 
+    /// The wave's positions in metres, on a 1 mm grid from the origin, and that grid.
+    fn wave_positions(topo: &Topology, frames: usize) -> (Vec<[f32; 3]>, Quantizer) {
+        let f = wave(topo, frames);
+        let positions: Vec<[f32; 3]> = f.data.chunks(3).map(|c| [0, 1, 2].map(|a| c[a] as f32 * 0.001)).collect();
+        let q = Quantizer::for_bounds([0.0; 3], [0.6, 0.6, 0.4], 0.0005).unwrap();
+        (positions, q)
+    }
+
+    fn worst_error(positions: &[[f32; 3]], frames: &Frames, q: &Quantizer) -> f64 {
+        let mut out = Vec::new();
+        q.dequantize(&frames.data, &mut out);
+        positions
+            .iter()
+            .zip(out.chunks(3))
+            .map(|(p, d)| (0..3).map(|a| (f64::from(p[a]) - f64::from(d[a])).powi(2)).sum::<f64>().sqrt())
+            .fold(0.0, f64::max)
+    }
+
     #[test]
-    fn round_trips_exactly() {
+    fn decodes_to_what_the_encoder_chose_within_the_bound() {
+        let topo = grid(17, 13);
+        let trav = Traversal::new(&topo);
+        let (positions, q) = wave_positions(&topo, 9);
+        let (bytes, chosen) = encode(&positions, 9, &trav, &q, 0.0005).unwrap();
+        assert_eq!(&bytes[4..6], &[2, 0]);
+        let back = decode(&bytes, &trav, q.grid_max, &Limits::default()).unwrap();
+        assert_eq!(back, chosen);
+        let worst = worst_error(&positions, &back, &q);
+        assert!(worst <= 0.0005 * (1.0 + 1e-6), "worst error {worst} m");
+        // Smooth motion must cost far less than the 3 x 10 bits of raw coordinates.
+        let bpvf = bytes.len() as f64 * 8.0 / (9.0 * topo.positions as f64);
+        assert!(bpvf < 8.0, "{bpvf} bits per vertex per frame");
+    }
+
+    #[test]
+    fn a_bound_below_the_grid_keeps_each_coordinate_within_half_a_step() {
+        let topo = grid(17, 13);
+        let trav = Traversal::new(&topo);
+        let (positions, q) = wave_positions(&topo, 4);
+        let (bytes, chosen) = encode(&positions, 4, &trav, &q, 0.0).unwrap();
+        let mut out = Vec::new();
+        q.dequantize(&chosen.data, &mut out);
+        let worst = positions.iter().flatten().zip(&out).map(|(p, d)| (p - d).abs()).fold(0f32, f32::max);
+        assert!(worst <= q.step * 0.5 * 1.0001, "{worst} m off, half a step is {} m", q.step * 0.5);
+        assert_eq!(decode(&bytes, &trav, q.grid_max, &Limits::default()).unwrap(), chosen);
+    }
+
+    /// A tube of `rings` x `segs` positions (no caps) turning about the x axis, `degrees` a frame.
+    fn turning_tube(rings: u32, segs: u32, frames: usize, degrees: f32) -> (Topology, Vec<[f32; 3]>) {
+        let mut triangles = Vec::new();
+        for r in 0..rings - 1 {
+            for i in 0..segs {
+                let (a, b) = (r * segs + i, r * segs + (i + 1) % segs);
+                triangles.push([a, b, b + segs]);
+                triangles.push([a, b + segs, a + segs]);
+            }
+        }
+        let n = rings * segs;
+        let topo = Topology { positions: n, position_of: (0..n).collect(), uvs: vec![[0, 0]; n as usize], triangles };
+        let mut positions = Vec::new();
+        for f in 0..frames {
+            let turn = (f as f32 * degrees).to_radians();
+            for r in 0..rings {
+                for i in 0..segs {
+                    let th = i as f32 / segs as f32 * std::f32::consts::TAU;
+                    let p = [0.05 * th.cos(), 0.02 * r as f32, 0.05 * th.sin()];
+                    let (c, s) = (turn.cos(), turn.sin());
+                    positions.push([p[0] + 0.5, 0.5 + p[1] * c - p[2] * s, 0.5 + p[1] * s + p[2] * c]);
+                }
+            }
+        }
+        (topo, positions)
+    }
+
+    #[test]
+    fn a_turning_limb_costs_little() {
+        // A limb 0.4 m long turning 3 degrees a frame moves up to 21 mm a frame, its parts in
+        // different directions: predicted by the turn, each frame after the first costs well
+        // under a bit a position.
+        let (topo, positions) = turning_tube(20, 16, 16, 3.0);
+        let trav = Traversal::new(&topo);
+        let q = Quantizer::for_bounds([0.0; 3], [1.0; 3], 0.0005).unwrap();
+        let (first, _) = encode(&positions[..320], 1, &trav, &q, 0.0005).unwrap();
+        let (bytes, chosen) = encode(&positions, 16, &trav, &q, 0.0005).unwrap();
+        assert!(worst_error(&positions, &chosen, &q) <= 0.0005 * (1.0 + 1e-6));
+        let later = (bytes.len() - first.len()) as f64 * 8.0 / (15.0 * 320.0);
+        assert!(later < 1.0, "{later} bits per position in the frames after the first");
+    }
+
+    #[test]
+    fn positions_on_a_coarse_lattice_of_their_own_decode_onto_it() {
+        // As a capture that came through MD2: each frame's coordinates on a lattice of its own,
+        // 4 to 7 mm apart with an offset of its own, per axis.
+        let topo = grid(17, 13);
+        let trav = Traversal::new(&topo);
+        let (smooth, q) = wave_positions(&topo, 6);
+        let n = topo.positions as usize;
+        let lattice = |f: usize, a: usize| (0.004 + 0.001 * ((f + a) % 4) as f32, 0.0003 * (f * 3 + a) as f32);
+        let positions: Vec<[f32; 3]> = smooth
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                [0, 1, 2].map(|a| {
+                    let (spacing, offset) = lattice(i / n, a);
+                    offset + ((p[a] - offset) / spacing).round() * spacing
+                })
+            })
+            .collect();
+        let (bytes, chosen) = encode(&positions, 6, &trav, &q, 0.0005).unwrap();
+        assert_eq!(decode(&bytes, &trav, q.grid_max, &Limits::default()).unwrap(), chosen);
+        // On the lattice, each coordinate is held to within a sub-step or two, where off it the
+        // encoder would have used its 0.5 mm.
+        let worst = worst_error(&positions, &chosen, &q);
+        assert!(worst < 2.0 * f64::from(q.substep()), "worst error {worst} m");
+        let jittered: Vec<[f32; 3]> = positions.iter().enumerate().map(|(i, p)| p.map(|c| c + 0.0002 * (i % 5) as f32)).collect();
+        let (off, _) = encode(&jittered, 6, &trav, &q, 0.0005).unwrap();
+        assert!(bytes.len() < off.len(), "{} bytes on the lattice, {} off it", bytes.len(), off.len());
+    }
+
+    #[test]
+    fn version_1_chunks_still_decode_in_sub_steps() {
         let topo = grid(17, 13);
         let trav = Traversal::new(&topo);
         let frames = wave(&topo, 9);
         let grid_max = [600, 600, 400];
-        let bytes = encode(&frames, &trav, grid_max).unwrap();
+        let bytes = v1::encode(&frames, &trav, grid_max).unwrap();
+        assert_eq!(&bytes[4..6], &[1, 0]);
         let back = decode(&bytes, &trav, grid_max, &Limits::default()).unwrap();
-        assert_eq!(back, frames);
-        // Smooth motion must cost far less than the 3 x 10 bits of raw coordinates.
-        let bpvf = bytes.len() as f64 * 8.0 / (9.0 * topo.positions as f64);
-        assert!(bpvf < 15.0, "{bpvf} bits per vertex per frame");
+        assert_eq!(back.data, frames.data.iter().map(|c| c << SUBSTEP_BITS).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn rejects_positions_that_are_not_finite() {
+        let topo = grid(5, 5);
+        let trav = Traversal::new(&topo);
+        let q = Quantizer::for_bounds([0.0; 3], [1.0; 3], 0.0005).unwrap();
+        let mut positions = vec![[0.5f32; 3]; 25];
+        positions[7][1] = f32::NAN;
+        assert!(matches!(encode(&positions, 1, &trav, &q, 0.0005), Err(EncodeError::Invalid(_))));
     }
 
     #[test]
@@ -517,15 +592,16 @@ mod tests {
     fn rejects_truncation_trailing_bytes_and_wrong_position_count() {
         let topo = grid(17, 13);
         let trav = Traversal::new(&topo);
-        let frames = wave(&topo, 4);
-        let bytes = encode(&frames, &trav, [600, 600, 400]).unwrap();
+        let (positions, q) = wave_positions(&topo, 4);
+        let (bytes, _) = encode(&positions, 4, &trav, &q, 0.0005).unwrap();
+        let g = q.grid_max;
         let l = Limits::default();
-        assert!(decode(&bytes[..bytes.len() - 1], &trav, [600, 600, 400], &l).is_err());
+        assert!(decode(&bytes[..bytes.len() - 1], &trav, g, &l).is_err());
         let mut long = bytes.clone();
         long.push(0);
-        assert!(matches!(decode(&long, &trav, [600, 600, 400], &l), Err(DecodeError::TrailingBytes { .. })));
+        assert!(matches!(decode(&long, &trav, g, &l), Err(DecodeError::TrailingBytes { .. })));
         let other = Traversal::new(&grid(5, 5));
-        assert!(decode(&bytes, &other, [600, 600, 400], &l).is_err());
+        assert!(decode(&bytes, &other, g, &l).is_err());
     }
 
     #[test]
@@ -535,7 +611,7 @@ mod tests {
         let mut out = Vec::new();
         for i in 0..1000 {
             let p = [(i as f32 * 0.0137).sin(), 0.9 + 0.9 * (i as f32 * 0.071).cos(), 0.5 * (i as f32 * 0.031).sin()];
-            let c = q.quantize(p);
+            let c = q.quantize(p).map(|c| c << SUBSTEP_BITS);
             q.dequantize(&c, &mut out);
             let d = ((out[0] - p[0]).powi(2) + (out[1] - p[1]).powi(2) + (out[2] - p[2]).powi(2)).sqrt();
             worst = worst.max(d);
