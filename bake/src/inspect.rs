@@ -290,6 +290,40 @@ pub fn report(baked: &Baked) -> Result<Report> {
 }
 
 /// Adds the measured errors against the capture the character was baked from.
+/// The magic of the file [`write_positions`] writes.
+pub const POSITIONS_MAGIC: [u8; 4] = *b"SCCP";
+
+/// Writes the capture's positions as bake reads them, with the baked character's grid, for
+/// coding them with other codecs at the same error bound: little-endian, u32s: the magic `SCCP`,
+/// version 1, positions P, chunk frames, motions M, each motion's frame count; f32s: the grid's
+/// origin (x, y, z) and step, in metres; then every motion's frames of P x 3 f32 coordinates
+/// (metres), positions in the topology's order. Written to a temporary file renamed into place.
+pub fn write_positions(baked: &Baked, capture: &Capture, path: &Path) -> Result<()> {
+    let m = &baked.manifest;
+    if capture.motions.len() != m.motions.len() || capture.topology != baked.topology {
+        return Err(BakeError::Invalid(format!(
+            "{}: the capture's motions or topology differ from the baked character's",
+            baked.dir.display()
+        )));
+    }
+    let q = baked.quantizer();
+    let mut out = Vec::new();
+    out.extend_from_slice(&POSITIONS_MAGIC);
+    let frames: usize = capture.motions.iter().map(|c| c.frames.len()).sum();
+    let mut words = vec![1, baked.topology.positions, u32::from(m.chunk_frames), capture.motions.len() as u32];
+    words.extend(capture.motions.iter().map(|c| c.frames.len() as u32));
+    out.reserve(words.len() * 4 + 16 + frames * baked.topology.positions as usize * 12);
+    for w in words {
+        out.extend_from_slice(&w.to_le_bytes());
+    }
+    for f in q.origin.into_iter().chain([q.step]).chain(capture.motions.iter().flat_map(|c| c.frames.iter().flatten().flatten().copied())) {
+        out.extend_from_slice(&f.to_le_bytes());
+    }
+    let tmp = path.with_extension("partial");
+    std::fs::write(&tmp, &out).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
 pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<()> {
     let m = &baked.manifest;
     if capture.motions.len() != m.motions.len() || capture.topology != baked.topology {

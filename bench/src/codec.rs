@@ -2,11 +2,14 @@
 //! texture codecs' bytes against PSNR (dan at paper scale), and sydney, the real capture.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::Path;
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use xtask::characters::{Cameras, Synth};
+use xtask::process::output;
 
 use crate::ctx::Ctx;
 use crate::figures::Inspect;
@@ -14,6 +17,8 @@ use crate::figures::Inspect;
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Codec {
     pub geometry_curve: Vec<CurvePoint>,
+    /// Every capture's geometry against the baseline, at the 0.5 mm bound.
+    pub geometry: Vec<GeometryRow>,
     /// Bits per vertex per frame against frames per chunk (none with `--quick`).
     pub chunking: Vec<Chunking>,
     /// By character.
@@ -28,12 +33,68 @@ pub struct Codec {
 pub struct CurvePoint {
     pub bound_mm: f64,
     pub bpvf: f64,
+    /// The baseline on the same grid (its largest error is the bound too).
+    pub baseline_bpvf: f64,
     pub max_error_mm: f64,
     pub rms_error_mm: f64,
     /// Geometry bytes.
     pub bytes: u64,
     pub frames: u64,
     pub vertices: u32,
+}
+
+/// One capture's geometry, baked at the 0.5 mm bound, against the baseline (`bench/baseline.mjs`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct GeometryRow {
+    pub character: String,
+    pub vertices: u32,
+    pub frames: u64,
+    pub bpvf: f64,
+    pub max_error_mm: f64,
+    pub rms_error_mm: f64,
+    /// The baseline on the character's own grid: the same largest error (0.5 mm).
+    pub baseline_bpvf: f64,
+    /// The baseline on a 1 mm grid (0.5 mm along each axis, 0.87 mm in space).
+    pub baseline_1mm_bpvf: f64,
+    /// The baseline without the frame differences, on the character's grid.
+    pub baseline_whole_frames_bpvf: f64,
+    /// The bake's geometry stage, seconds (both cores).
+    pub bake_geometry_s: f64,
+    /// Native decoding, one core, median of 5 runs.
+    pub decode_frames_per_s: f64,
+}
+
+impl GeometryRow {
+    pub fn ratio(&self) -> f64 {
+        self.bpvf / self.baseline_bpvf
+    }
+
+    pub fn ratio_1mm(&self) -> f64 {
+        self.bpvf / self.baseline_1mm_bpvf
+    }
+}
+
+/// What `bench/baseline.mjs` prints.
+#[derive(Debug, Clone, Deserialize)]
+struct Baseline {
+    bpvf: f64,
+    whole_frames_bpvf: f64,
+}
+
+/// meshoptimizer from npm: the baseline's vertex codec.
+const MESHOPTIMIZER: &str = "meshoptimizer@1.3.0";
+
+/// The baseline on the positions `surfcast inspect --positions` wrote: on the character's grid,
+/// or on a grid of `step_mm`.
+fn baseline(ctx: &Ctx, positions: &Path, step_mm: Option<f64>) -> Result<Baseline> {
+    let encoder = xtask::tools::npm_tool(&ctx.root, MESHOPTIMIZER, "meshoptimizer/meshopt_encoder.js")?;
+    let mut cmd = Command::new("node");
+    cmd.arg(ctx.root.join("bench/baseline.mjs")).arg(positions).env("MESHOPTIMIZER", encoder);
+    if let Some(s) = step_mm {
+        cmd.arg(s.to_string());
+    }
+    let text = output(&mut cmd)?;
+    serde_json::from_str(&text).with_context(|| format!("bench/baseline.mjs {}: {text}", positions.display()))
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -103,15 +164,20 @@ pub fn run(ctx: &Ctx) -> Result<Codec> {
     for mm in bounds {
         let out = ctx.work.join(format!("baked/dan-geometry-{mm}"));
         ctx.bake(&dan, &out, &["--max-error-mm", mm, "--texture-levels", "64"])?;
-        let r = ctx.inspect(&out, Some(&dan))?;
+        let positions = ctx.work.join(format!("baked/dan-geometry-{mm}.positions"));
+        let r = ctx.inspect_with(&out, Some(&dan), &[OsStr::new("--positions"), positions.as_os_str()])?;
         let (max, rms) = (measured(r.max_error_mm, "max error", &out)?, measured(r.rms_error_mm, "RMS error", &out)?);
+        let base = baseline(ctx, &positions, None)?;
         println!(
-            "geometry dan paper @ {mm} mm: {:.2} bits/vertex/frame (target <= 6 at 0.5 mm), max error {max:.3} mm, rms {rms:.3} mm",
-            r.geometry_bpvf
+            "geometry dan paper @ {mm} mm: {:.2} bits/vertex/frame, baseline {:.2} ({:.3}x), max error {max:.3} mm, rms {rms:.3} mm",
+            r.geometry_bpvf,
+            base.bpvf,
+            r.geometry_bpvf / base.bpvf
         );
         curve.push(CurvePoint {
             bound_mm: mm.parse()?,
             bpvf: r.geometry_bpvf,
+            baseline_bpvf: base.bpvf,
             max_error_mm: max,
             rms_error_mm: rms,
             bytes: r.bytes.geometry,
@@ -129,19 +195,55 @@ pub fn run(ctx: &Ctx) -> Result<Codec> {
             chunking.push(Chunking { chunk_frames: cf.parse()?, bpvf: r.geometry_bpvf });
         }
     }
-    // Decoding speed on one core (median of 5 runs); in wasm, `bench web` measures it.
+    // Every capture against the baseline at 0.5 mm, with the bake's geometry time and native
+    // decoding speed on one core (median of 5 runs; in wasm, `bench web` measures it).
+    let mut captures: Vec<(String, PathBuf)> = Vec::new();
+    for (preset, scale) in [("dan", "paper"), ("roxanne", "paper"), ("ballet", if ctx.quick { "small" } else { "paper" })] {
+        captures.push((preset.to_string(), ctx.capture(Synth::new(preset, scale))?));
+    }
+    for (name, path) in [("sydney", "../shared/data/sydney"), ("RiggedFigure", "../shared/data/gltf/RiggedFigure/RiggedFigure.gltf")] {
+        let path = ctx.root.join(path);
+        if path.exists() {
+            captures.push((name.to_string(), path));
+        }
+    }
+    let mut geometry = Vec::new();
     let mut decode = BTreeMap::new();
-    let ballet = ctx.capture(Synth::new("ballet", if ctx.quick { "small" } else { "paper" }))?;
-    for (name, c) in [("dan", &dan), ("ballet", &ballet)] {
-        let out = ctx.work.join(format!("baked/{name}-decode"));
-        ctx.bake(c, &out, &["--texture-levels", "64"])?;
-        let r = ctx.inspect_with(&out, None, &["--decode"])?;
-        let rate = r.decode_frames_per_s.context("surfcast inspect --decode gave no decoding rate")?;
+    for (name, capture) in &captures {
+        let out = ctx.work.join(format!("baked/{name}-geometry"));
+        let positions = ctx.work.join(format!("baked/{name}-geometry.positions"));
+        let b = ctx.bake(capture, &out, &["--texture-levels", "64"])?;
+        let r = ctx.inspect_with(&out, Some(capture), &[OsStr::new("--decode"), OsStr::new("--positions"), positions.as_os_str()])?;
+        let (same, mm1) = (baseline(ctx, &positions, None)?, baseline(ctx, &positions, Some(1.0))?);
+        let row = GeometryRow {
+            character: name.clone(),
+            vertices: r.vertices,
+            frames: r.frames,
+            bpvf: r.geometry_bpvf,
+            max_error_mm: measured(r.max_error_mm, "max error", &out)?,
+            rms_error_mm: measured(r.rms_error_mm, "RMS error", &out)?,
+            baseline_bpvf: same.bpvf,
+            baseline_1mm_bpvf: mm1.bpvf,
+            baseline_whole_frames_bpvf: same.whole_frames_bpvf,
+            bake_geometry_s: b.stages.geometry_s,
+            decode_frames_per_s: r.decode_frames_per_s.context("surfcast inspect --decode gave no decoding rate")?,
+        };
         println!(
-            "decode {name} ({} vertices): {rate:.0} frames/s on one core, median of 5 runs (target >= 1000 for 5000 vertices)",
-            r.vertices
+            "geometry {name} ({} vertices, {} frames): {:.2} bits/vertex/frame, baseline {:.2} on the same grid ({:.3}x), {:.2} on a 1 mm grid ({:.3}x), {:.2} without frame differences; max error {:.3} mm; geometry bake {:.1} s; decode {:.0} frames/s on one core",
+            row.vertices,
+            row.frames,
+            row.bpvf,
+            row.baseline_bpvf,
+            row.ratio(),
+            row.baseline_1mm_bpvf,
+            row.ratio_1mm(),
+            row.baseline_whole_frames_bpvf,
+            row.max_error_mm,
+            row.bake_geometry_s,
+            row.decode_frames_per_s
         );
-        decode.insert(name.to_string(), NativeDecode { vertices: r.vertices, frames_per_s: rate });
+        decode.insert(name.clone(), NativeDecode { vertices: row.vertices, frames_per_s: row.decode_frames_per_s });
+        geometry.push(row);
     }
     // Textures: both codecs at three PSNR targets, on the clean dan and on the capture-like dan
     // (its textures extracted from noisy cameras), every level against the capture.
@@ -169,7 +271,7 @@ pub fn run(ctx: &Ctx) -> Result<Codec> {
     } else {
         None
     };
-    Ok(Codec { geometry_curve: curve, chunking, decode_native: decode, textures, sydney })
+    Ok(Codec { geometry_curve: curve, geometry, chunking, decode_native: decode, textures, sydney })
 }
 
 /// The capture-like dan of the texture comparison: a quarter of dan's frames seen by 8 noisy

@@ -38,7 +38,7 @@ impl Ctx {
     }
 
     /// `surfcast inspect DIR --json [--capture C] [MORE]`.
-    pub fn inspect_with(&self, dir: &Path, capture: Option<&Path>, more: &[&str]) -> Result<Inspect> {
+    pub fn inspect_with<S: AsRef<std::ffi::OsStr>>(&self, dir: &Path, capture: Option<&Path>, more: &[S]) -> Result<Inspect> {
         let mut cmd = Command::new(&self.bin);
         cmd.arg("inspect").arg(dir).arg("--json");
         if let Some(c) = capture {
@@ -49,7 +49,7 @@ impl Ctx {
     }
 
     pub fn inspect(&self, dir: &Path, capture: Option<&Path>) -> Result<Inspect> {
-        self.inspect_with(dir, capture, &[])
+        self.inspect_with::<&str>(dir, capture, &[])
     }
 
     /// `surfcast bake CAPTURE --out OUT -q --json EXTRA`, always (its times are figures).

@@ -374,7 +374,47 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &Results) -> Result<()> {
     // Geometry.
     d.line("## Geometry");
     d.line("");
-    d.line("Part `codec`: dan at paper scale baked with `--max-error-mm B` and read back with `surfcast inspect --json --capture` (bits per vertex per frame, the largest and RMS error against the capture).");
+    d.line("Part `codec`. The baseline is what a glTF user would ship, computed here (`bench/baseline.mjs`) from the positions the bake reads (`surfcast inspect --positions`): each moved to its nearest grid point, each chunk of frames (16, each motion on its own) with its first frame whole and every later frame as its difference from the frame before, coded by meshoptimizer's vertex codec (npm `meshoptimizer`, `encodeVertexBuffer`, 8-byte vertices) and gzip (level 9). On the character's own grid its largest error is the bound, as surfcast's; on a 1 mm grid it is 0.5 mm along each axis (0.87 mm in space). Each capture baked at the 0.5 mm bound with `--texture-levels 64`; bits per position per frame.");
+    d.line("");
+    let rows: Vec<Vec<String>> = codec
+        .geometry
+        .iter()
+        .map(|g| {
+            vec![
+                g.character.clone(),
+                format!("{}", g.vertices),
+                format!("{}", g.frames),
+                format!("{:.2}", g.bpvf),
+                format!("{:.2}", g.baseline_bpvf),
+                format!("{:.3}", g.ratio()),
+                format!("{:.2}", g.baseline_1mm_bpvf),
+                format!("{:.3}", g.ratio_1mm()),
+                format!("{:.2}", g.baseline_whole_frames_bpvf),
+                format!("{:.3}", g.max_error_mm),
+                format!("{:.3}", g.rms_error_mm),
+                format!("{:.1}", g.bake_geometry_s),
+            ]
+        })
+        .collect();
+    d.table(
+        &[
+            "capture",
+            "vertices",
+            "frames",
+            "surfcast",
+            "baseline",
+            "surfcast / baseline",
+            "baseline, 1 mm grid",
+            "surfcast / that",
+            "baseline without frame differences",
+            "max error, mm",
+            "RMS error, mm",
+            "geometry bake, s",
+        ],
+        &rows,
+    );
+    d.line("");
+    d.line("dan at paper scale baked with `--max-error-mm B` and read back with `surfcast inspect --json --capture` (bits per vertex per frame, the largest and RMS error against the capture), and the baseline on the same grid:");
     d.line("");
     let curve = &codec.geometry_curve;
     let rows: Vec<Vec<String>> = curve
@@ -383,21 +423,25 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &Results) -> Result<()> {
             vec![
                 json(&p.bound_mm),
                 format!("{:.2}", p.bpvf),
+                format!("{:.2}", p.baseline_bpvf),
                 format!("{:.3}", p.max_error_mm),
                 format!("{:.3}", p.rms_error_mm),
                 mb(p.bytes as f64),
             ]
         })
         .collect();
-    d.table(&["error bound, mm", "bits/vertex/frame", "max error, mm", "RMS error, mm", "geometry MB"], &rows);
+    d.table(&["error bound, mm", "bits/vertex/frame", "baseline", "max error, mm", "RMS error, mm", "geometry MB"], &rows);
     plot::lines(
         &dir.join("geometry.png"),
-        "Geometry rate against the error bound (dan, paper scale)",
-        "error bound (mm)",
+        "Geometry rate against the largest error (dan, paper scale)",
+        "max error (mm)",
         "bits per vertex per frame",
-        &[("dan".into(), curve.iter().map(|p| (p.bound_mm, p.bpvf)).collect())],
+        &[
+            ("surfcast".into(), curve.iter().map(|p| (p.max_error_mm, p.bpvf)).collect()),
+            ("baseline (meshoptimizer, frame differences, gzip)".into(), curve.iter().map(|p| (p.bound_mm, p.baseline_bpvf)).collect()),
+        ],
     )?;
-    d.line("![bits per vertex per frame against the error bound](geometry.png)");
+    d.line("![bits per vertex per frame against the largest error](geometry.png)");
     d.line("");
     let mut rows = Vec::new();
     let wasm_rate = |c: &str| web_row(c).map_or("-".into(), |w| format!("{:.0}", w.decode_frames_per_s));

@@ -371,6 +371,13 @@ struct InspectArgs {
     /// Also measure geometry decoding speed on one core (frames per second, median of 5 runs).
     #[arg(long)]
     decode: bool,
+    /// Write the capture's positions as bake reads them, with the character's grid, to FILE
+    /// (needs --capture), for coding them with other codecs at the same error bound. Little-
+    /// endian: u32s "SCCP", version 1, positions, chunk frames, motions, each motion's frames;
+    /// f32s: the grid's origin (x, y, z) and step, then every coordinate (metres; x, y, z per
+    /// position, frame after frame).
+    #[arg(long, value_name = "FILE", requires = "capture")]
+    positions: Option<PathBuf>,
 }
 
 fn parse_fraction(s: &str) -> Result<f32, String> {
@@ -570,6 +577,9 @@ fn run(cli: Cli) -> Result<()> {
                 let load = LoadOptions { gltf_fps: baked.manifest.motions[0].fps, progress: false };
                 let capture = Capture::load(c, &load).with_context(|| format!("reading capture {}", c.display()))?;
                 inspect::compare(&baked, &capture, &mut report).with_context(|| format!("comparing with {}", c.display()))?;
+                if let Some(out) = &a.positions {
+                    inspect::write_positions(&baked, &capture, out).with_context(|| format!("writing {}", out.display()))?;
+                }
                 report.extraction_psnr_db =
                     inspect::extraction(&capture).with_context(|| format!("extracting the textures of {} again", c.display()))?;
             }
