@@ -12,6 +12,10 @@ use crate::process::run;
 /// The manifest version `surfcast bake` writes now: a bake of an older version is stale.
 pub const MANIFEST_VERSION: u16 = 4;
 
+/// The chunk versions `surfcast bake` writes now, kept in a bake's options stamp: a bake with
+/// other chunks (an older geometry codec) is stale.
+pub const CHUNK_VERSIONS: &str = "geometry 2";
+
 /// Cameras that film a synthetic capture (bake then extracts its textures from them).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Cameras {
@@ -74,12 +78,12 @@ pub fn bake(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> Result<()
 }
 
 /// [`bake`] quietly, unless the bake in `out` is newer than the capture, of this build's manifest
-/// version and made with the same options (kept beside it in `.OUT.bake-options`; none kept:
-/// the default options). Returns whether it baked. For the benchmarks' paper-scale characters,
+/// version, chunk versions ([`CHUNK_VERSIONS`]) and options (kept beside it in
+/// `.OUT.bake-options`). Returns whether it baked. For the benchmarks' paper-scale characters,
 /// which take minutes each: a new build of `surfcast` alone does not make them stale.
 pub fn bake_if_stale(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> Result<bool> {
     let stamp_path = out.with_file_name(format!(".{}.bake-options", out.file_name().and_then(|n| n.to_str()).unwrap_or("bake")));
-    let options = extra.join(" ");
+    let options = format!("{CHUNK_VERSIONS}; {}", extra.join(" "));
     let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
     let manifest = out.join("manifest.bin");
     let version = std::fs::read(&manifest).ok().and_then(|m| m.get(4..6).map(|v| u16::from_le_bytes([v[0], v[1]])));
