@@ -6,6 +6,7 @@
 //! the residual step differs, so they cannot drift apart. This module holds what the versions
 //! share: the traversal, the header, the checks before decoding and the quantiser.
 
+mod residual;
 pub mod v1;
 mod v2;
 
@@ -215,6 +216,15 @@ fn check_grid(data: &[i32], grid_max: [u32; 3]) -> Result<(), EncodeError> {
     Ok(())
 }
 
+/// A chunk's payload as its version's decoder takes it: the bytes, their offset in the chunk (for
+/// errors), the frame count and the grid.
+struct Payload<'a> {
+    bytes: &'a [u8],
+    base: usize,
+    frames: usize,
+    grid_max: [u32; 3],
+}
+
 /// A chunk: the header of `version`, then the payload.
 fn chunk(version: u16, frames: usize, positions: usize, payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_BYTES + payload.len());
@@ -325,12 +335,12 @@ pub fn decode(data: &[u8], trav: &Traversal, grid_max: [u32; 3], limits: &Limits
     let frames = usize::from(h.frames);
     match h.version {
         1 => {
-            v1::decode_payload(payload, HEADER_BYTES, trav, frames, &mut frames_data, grid_max)?;
+            v1::decode_payload(&Payload { bytes: payload, base: HEADER_BYTES, frames, grid_max }, trav, &mut frames_data)?;
             for c in &mut frames_data {
                 *c <<= SUBSTEP_BITS;
             }
         }
-        _ => v2::decode_payload(payload, HEADER_BYTES, trav, frames, &mut frames_data, grid_max)?,
+        _ => v2::decode_payload(&Payload { bytes: payload, base: HEADER_BYTES, frames, grid_max }, trav, &mut frames_data)?,
     }
     Ok(Frames { frames: usize::from(h.frames), positions: trav.positions(), data: frames_data })
 }

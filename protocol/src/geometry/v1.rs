@@ -3,27 +3,13 @@
 //! context of the mode, the axis and the first reference's residual. Kept for decoding
 //! characters baked before version 2, and for tests.
 
-use super::{Frames, NONE, Traversal, check_grid, check_input, chunk, mean};
+use super::residual::{self, Model};
+use super::{Frames, NONE, Payload, Traversal, check_grid, check_input, chunk, mean};
 use crate::error::{DecodeError, EncodeError};
-use crate::rangecoder::{self, Prob};
+use crate::rangecoder;
 
 const MODES: usize = 3;
 const PARENT_CTX: usize = 12;
-const MAX_BUCKET: usize = 32;
-
-/// Adaptive models for residuals: a unary-coded bit length and the top mantissa bit.
-#[derive(Clone)]
-struct Model {
-    length: [Prob; MAX_BUCKET + 1],
-    top: [Prob; MAX_BUCKET + 1],
-}
-
-impl Default for Model {
-    fn default() -> Self {
-        Self { length: [Prob::default(); MAX_BUCKET + 1], top: [Prob::default(); MAX_BUCKET + 1] }
-    }
-}
-
 struct Models(Vec<Model>);
 
 impl Models {
@@ -49,21 +35,8 @@ impl Residual for Encode {
     #[inline]
     fn step(&mut self, model: &mut Model, prediction: i64, value: &mut i32, _max: i64) -> Result<u8, DecodeError> {
         let r = i64::from(*value) - prediction;
-        let z = ((r << 1) ^ (r >> 63)) as u64;
-        let z = z as u32; // |r| < 2^25 by the grid limit, so z fits
-        let k = (32 - z.leading_zeros()) as usize;
-        for i in 0..k {
-            self.0.bit(&mut model.length[i], true);
-        }
-        if k < MAX_BUCKET {
-            self.0.bit(&mut model.length[k], false);
-        }
-        if k >= 2 {
-            let mantissa = z - (1 << (k - 1));
-            self.0.bit(&mut model.top[k], (mantissa >> (k - 2)) & 1 == 1);
-            self.0.direct(mantissa, (k - 2) as u32);
-        }
-        Ok(k as u8)
+        residual::write(&mut self.0, model, r, false);
+        Ok(residual::bucket(r))
     }
 }
 
@@ -72,26 +45,13 @@ struct Decode<'a>(rangecoder::Decoder<'a>);
 impl Residual for Decode<'_> {
     #[inline]
     fn step(&mut self, model: &mut Model, prediction: i64, value: &mut i32, max: i64) -> Result<u8, DecodeError> {
-        let mut k = 0usize;
-        while k < MAX_BUCKET && self.0.bit(&mut model.length[k]) {
-            k += 1;
-        }
-        let z: u64 = match k {
-            0 => 0,
-            1 => 1,
-            _ => {
-                let top = u64::from(self.0.bit(&mut model.top[k]));
-                let rest = u64::from(self.0.direct((k - 2) as u32));
-                (1u64 << (k - 1)) | (top << (k - 2)) | rest
-            }
-        };
-        let r = ((z >> 1) as i64) ^ -((z & 1) as i64);
+        let r = residual::read(&mut self.0, model, false);
         let v = prediction + r;
         if !(0..=max).contains(&v) || self.0.overrun() {
             return Err(DecodeError::Invalid { what: "geometry residual", offset: self.0.position() });
         }
         *value = v as i32;
-        Ok(k as u8)
+        Ok(residual::bucket(r))
     }
 }
 
@@ -156,15 +116,8 @@ pub fn encode(frames: &Frames, trav: &Traversal, grid_max: [u32; 3]) -> Result<V
 }
 
 /// Decodes a payload into `data` (frames x positions x 3, zeroed).
-pub(super) fn decode_payload(
-    payload: &[u8],
-    base: usize,
-    trav: &Traversal,
-    frames: usize,
-    data: &mut [i32],
-    grid_max: [u32; 3],
-) -> Result<(), DecodeError> {
-    let mut coder = Decode(rangecoder::Decoder::new(payload, base)?);
-    run(&mut coder, trav, frames, data, grid_max)?;
+pub(super) fn decode_payload(p: &Payload<'_>, trav: &Traversal, data: &mut [i32]) -> Result<(), DecodeError> {
+    let mut coder = Decode(rangecoder::Decoder::new(p.bytes, p.base)?);
+    run(&mut coder, trav, p.frames, data, p.grid_max)?;
     coder.0.finish("geometry payload")
 }

@@ -1,46 +1,31 @@
-//! Geometry chunk version 2: a position's three coordinates predicted together and coded with
-//! contexts of space and time; the encoder may pick any grid point within the error bound.
+//! Geometry chunk version 2 (SPEC.md section 4.2): a position's three coordinates predicted
+//! together and coded with contexts of space and time; the encoder picks, of the values within
+//! the error bound, the one that costs least.
 //!
 //! Prediction: the first frame of a chunk is predicted over the mesh (parallelogram, else the
-//! mean of the references); a later frame from the position's own previous frame plus the mean
-//! motion of its references in this frame (they are coded before it). Each residual is coded
-//! under a context of its axis, the frame's mode, the bit length of the first reference's
-//! residual on that axis in this frame, and of the position's own residual on that axis in the
-//! frame before.
+//! mean of the references). A later frame, by the chunk's kind: the position's previous frame
+//! plus its references' mean motion in this frame (they are coded before it), turned by the
+//! motion gradient the chunk sends for the position's region ([`Kind::Gradient`]: a limb that
+//! turns moves its sides apart), or not turned ([`Kind::Mean`]), or second order
+//! ([`Kind::Second`]). Each residual is coded under a context of its axis, whether the frame is
+//! the first, the bit length of the first reference's residual on that axis in this frame, and of
+//! the position's own residual on that axis in the frame before. A frame may give an axis a
+//! lattice (the captured coordinates lie on one of their own, coarser than a step); residuals on
+//! it count lattice points.
 //!
 //! What makes version 2 cheap is on the encoder's side: a captured position may be represented
-//! by any grid point within the error bound of it, not only the nearest. The encoder picks, among
-//! those, the one whose residuals cost least, so a position that moves with its neighbours stays
-//! where prediction puts it and costs close to nothing. The decoder does not know or care which
-//! rule chose the values.
+//! by any value within the error bound of it, not only the nearest. The encoder takes the one
+//! whose residuals cost least, so a position that moves as predicted stays on its prediction and
+//! costs almost nothing. The decoder does not know which rule chose the values.
 
-use super::{NONE, ONE, Quantizer, Traversal, mean};
+use super::residual::{self, Model, bucket};
+use super::{NONE, ONE, Payload, Quantizer, Traversal, mean};
 use crate::error::DecodeError;
 use crate::rangecoder::{self, Prob};
 
-const MAX_BUCKET: usize = 32;
 /// Context classes of a bit length: 0, 1, 2, 3, 4 and more.
 const CLASSES: usize = 5;
 const MODES: usize = 2;
-
-/// Adaptive models for one context: a unary-coded bit length and the top mantissa bit.
-#[derive(Clone)]
-struct Model {
-    length: [Prob; MAX_BUCKET + 1],
-    top: [Prob; MAX_BUCKET + 1],
-    /// The second mantissa bit, by bit length and the top bit.
-    second: [[Prob; 2]; MAX_BUCKET + 1],
-}
-
-impl Default for Model {
-    fn default() -> Self {
-        Self {
-            length: [Prob::default(); MAX_BUCKET + 1],
-            top: [Prob::default(); MAX_BUCKET + 1],
-            second: [[Prob::default(); 2]; MAX_BUCKET + 1],
-        }
-    }
-}
 
 #[inline]
 fn class(k: u8) -> usize {
@@ -52,46 +37,32 @@ fn model_index(mode: usize, axis: usize, parent: u8, previous: u8) -> usize {
     ((mode * 3 + axis) * CLASSES + class(parent)) * CLASSES + class(previous)
 }
 
-/// Zigzag bit length of a residual.
-#[inline]
-fn bucket(r: i64) -> u8 {
-    let z = ((r << 1) ^ (r >> 63)) as u64;
-    (64 - z.leading_zeros()) as u8
-}
-
 /// The step where encoding and decoding differ: given one position's predictions, produce its
 /// coordinates (decoder, or encoder choosing them) and code or read the residuals; and the
 /// regions' motion gradients of each frame.
 trait Coder {
     /// Returns the residuals.
-    fn position(
-        &mut self,
-        models: &mut [Model],
-        ctx: [usize; 3],
-        prediction: [i64; 3],
-        lattices: &[Option<Lattice>; 3],
-        value: &mut [i32],
-        at: usize,
-    ) -> Result<[i64; 3], DecodeError>;
-    /// Frame t's lattices (`out`), coded against the frame before's (`previous`).
+    fn position(&mut self, models: &mut [Model], step: &Step<'_>, value: &mut [i32]) -> Result<[i64; 3], DecodeError>;
+    /// Frame t's lattices, coded against the frame before's.
     fn lattices(
         &mut self,
         models: &mut LatticeModels,
         t: usize,
         previous: &[Option<Lattice>; 3],
-        out: &mut [Option<Lattice>; 3],
-    ) -> Result<(), DecodeError>;
-    /// The gradients `g` (9 per region, row-major, 2^-GRADIENT_BITS units) of frame t >= 1,
-    /// predicted by `previous`.
-    fn gradients(
-        &mut self,
-        model: &mut Model,
-        t: usize,
-        regions: &[std::ops::Range<usize>],
-        trav: &Traversal,
-        previous: &[i64],
-        g: &mut [i64],
-    ) -> Result<(), DecodeError>;
+    ) -> Result<[Option<Lattice>; 3], DecodeError>;
+    /// The gradients of frame t >= 1 (9 per region, row-major, 2^-GRADIENT_BITS units), each
+    /// coded against the region's in the frame before: `g` holds those and receives these.
+    fn gradients(&mut self, model: &mut Model, t: usize, g: &mut [i64]) -> Result<(), DecodeError>;
+}
+
+/// What the loop knows of a position when it comes to code it: each axis's model and
+/// prediction, the frame's lattices, and the position's index in the chunk (frame * P + p).
+#[derive(Clone, Copy)]
+struct Step<'l> {
+    ctx: [usize; 3],
+    prediction: [i64; 3],
+    lattices: &'l [Option<Lattice>; 3],
+    at: usize,
 }
 
 /// The captured positions the encoder represents, each within `bound` metres.
@@ -107,6 +78,8 @@ struct Encode<'a> {
     source: Source<'a>,
     /// Each frame's lattices.
     lattices: &'a [[Option<Lattice>; 3]],
+    /// Each frame's gradients, 9 per region (kind 0; none in frame 0).
+    gradients: &'a [Vec<i64>],
 }
 
 /// The models of the lattices: whether an axis has one, and the changes of its spacing and offset.
@@ -117,47 +90,8 @@ struct LatticeModels {
     offset: Model,
 }
 
-fn write_residual(out: &mut rangecoder::Encoder, model: &mut Model, r: i64) {
-    let z = ((r << 1) ^ (r >> 63)) as u64 as u32; // |r| < 2^25 by the grid limit
-    let k = (32 - z.leading_zeros()) as usize;
-    for i in 0..k {
-        out.bit(&mut model.length[i], true);
-    }
-    if k < MAX_BUCKET {
-        out.bit(&mut model.length[k], false);
-    }
-    if k >= 2 {
-        let mantissa = z - (1 << (k - 1));
-        let top = (mantissa >> (k - 2)) & 1;
-        out.bit(&mut model.top[k], top == 1);
-        if k >= 3 {
-            out.bit(&mut model.second[k][top as usize], (mantissa >> (k - 3)) & 1 == 1);
-            out.direct(mantissa, (k - 3) as u32);
-        }
-    }
-}
-
-fn read_residual(input: &mut rangecoder::Decoder<'_>, model: &mut Model) -> i64 {
-    let mut k = 0usize;
-    while k < MAX_BUCKET && input.bit(&mut model.length[k]) {
-        k += 1;
-    }
-    let z: u64 = match k {
-        0 => 0,
-        1 => 1,
-        _ => {
-            let top = u64::from(input.bit(&mut model.top[k]));
-            if k >= 3 {
-                let second = u64::from(input.bit(&mut model.second[k][top as usize]));
-                let rest = u64::from(input.direct((k - 3) as u32));
-                (1u64 << (k - 1)) | (top << (k - 2)) | (second << (k - 3)) | rest
-            } else {
-                (1u64 << (k - 1)) | (top << (k - 2))
-            }
-        }
-    };
-    ((z >> 1) as i64) ^ -((z & 1) as i64)
-}
+/// Version 2 codes the second mantissa bit adaptively.
+const SECOND: bool = true;
 
 /// About the bits a residual costs (an Elias-gamma-like count): what the encoder's choice of grid
 /// point minimises.
@@ -306,7 +240,8 @@ fn detect_lattices(positions: &[[f32; 3]], n: usize, q: &Quantizer) -> Vec<[Opti
 
 /// The least-squares linear map of a region's motion from frame t - 1 to t about its centroid,
 /// in 2^-GRADIENT_BITS units: what the encoder sends for the region.
-fn fit_gradient(positions: &[[f32; 3]], n: usize, t: usize, trav: &Traversal, region: std::ops::Range<usize>) -> [i64; 9] {
+fn fit_gradient(positions: &[[f32; 3]], trav: &Traversal, t: usize, region: std::ops::Range<usize>) -> [i64; 9] {
+    let n = trav.positions();
     let len = region.len() as f64;
     let at = |f: usize, s: usize| {
         let p = positions[f * n + trav.order[s] as usize];
@@ -360,19 +295,12 @@ fn invert(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
 
 impl Coder for Encode<'_> {
     #[inline]
-    fn position(
-        &mut self,
-        models: &mut [Model],
-        ctx: [usize; 3],
-        prediction: [i64; 3],
-        lattices: &[Option<Lattice>; 3],
-        value: &mut [i32],
-        at: usize,
-    ) -> Result<[i64; 3], DecodeError> {
+    fn position(&mut self, models: &mut [Model], step: &Step<'_>, value: &mut [i32]) -> Result<[i64; 3], DecodeError> {
+        let Step { ctx, prediction, lattices, at } = *step;
         let s = &self.source;
         let r = choose(s.quantizer, s.positions[at], prediction, lattices, s.bound);
         for a in 0..3 {
-            write_residual(&mut self.out, &mut models[ctx[a]], r[a]);
+            residual::write(&mut self.out, &mut models[ctx[a]], r[a], SECOND);
             value[a] = reconstruct(prediction[a], r[a], lattices[a]) as i32;
         }
         Ok(r)
@@ -383,36 +311,23 @@ impl Coder for Encode<'_> {
         models: &mut LatticeModels,
         t: usize,
         previous: &[Option<Lattice>; 3],
-        out: &mut [Option<Lattice>; 3],
-    ) -> Result<(), DecodeError> {
-        *out = self.lattices[t];
+    ) -> Result<[Option<Lattice>; 3], DecodeError> {
+        let out = self.lattices[t];
         for a in 0..3 {
             self.out.bit(&mut models.present[a], out[a].is_some());
             if let Some(l) = out[a] {
                 let p = previous[a].unwrap_or(Lattice { spacing: 0, offset: 0 });
-                write_residual(&mut self.out, &mut models.spacing, l.spacing - p.spacing);
-                write_residual(&mut self.out, &mut models.offset, l.offset - p.offset);
+                residual::write(&mut self.out, &mut models.spacing, l.spacing - p.spacing, SECOND);
+                residual::write(&mut self.out, &mut models.offset, l.offset - p.offset, SECOND);
             }
         }
-        Ok(())
+        Ok(out)
     }
 
-    fn gradients(
-        &mut self,
-        model: &mut Model,
-        t: usize,
-        regions: &[std::ops::Range<usize>],
-        trav: &Traversal,
-        previous: &[i64],
-        g: &mut [i64],
-    ) -> Result<(), DecodeError> {
-        let n = trav.positions();
-        for (k, region) in regions.iter().enumerate() {
-            let fit = fit_gradient(self.source.positions, n, t, trav, region.clone());
-            for j in 0..9 {
-                write_residual(&mut self.out, model, fit[j] - previous[k * 9 + j]);
-                g[k * 9 + j] = fit[j];
-            }
+    fn gradients(&mut self, model: &mut Model, t: usize, g: &mut [i64]) -> Result<(), DecodeError> {
+        for (previous, &fit) in g.iter_mut().zip(&self.gradients[t]) {
+            residual::write(&mut self.out, model, fit - *previous, SECOND);
+            *previous = fit;
         }
         Ok(())
     }
@@ -425,18 +340,11 @@ struct Decode<'a> {
 
 impl Coder for Decode<'_> {
     #[inline]
-    fn position(
-        &mut self,
-        models: &mut [Model],
-        ctx: [usize; 3],
-        prediction: [i64; 3],
-        lattices: &[Option<Lattice>; 3],
-        value: &mut [i32],
-        _at: usize,
-    ) -> Result<[i64; 3], DecodeError> {
+    fn position(&mut self, models: &mut [Model], step: &Step<'_>, value: &mut [i32]) -> Result<[i64; 3], DecodeError> {
+        let Step { ctx, prediction, lattices, .. } = *step;
         let mut rs = [0i64; 3];
         for a in 0..3 {
-            let r = read_residual(&mut self.input, &mut models[ctx[a]]);
+            let r = residual::read(&mut self.input, &mut models[ctx[a]], SECOND);
             rs[a] = r;
             let v = reconstruct(prediction[a], r, lattices[a]);
             if !(-ONE..=self.max[a]).contains(&v) || self.input.overrun() {
@@ -452,13 +360,13 @@ impl Coder for Decode<'_> {
         models: &mut LatticeModels,
         _t: usize,
         previous: &[Option<Lattice>; 3],
-        out: &mut [Option<Lattice>; 3],
-    ) -> Result<(), DecodeError> {
+    ) -> Result<[Option<Lattice>; 3], DecodeError> {
+        let mut out = [None; 3];
         for a in 0..3 {
             out[a] = if self.input.bit(&mut models.present[a]) {
                 let p = previous[a].unwrap_or(Lattice { spacing: 0, offset: 0 });
-                let spacing = p.spacing + read_residual(&mut self.input, &mut models.spacing);
-                let offset = p.offset + read_residual(&mut self.input, &mut models.offset);
+                let spacing = p.spacing + residual::read(&mut self.input, &mut models.spacing, SECOND);
+                let offset = p.offset + residual::read(&mut self.input, &mut models.offset, SECOND);
                 if !(LATTICE_MIN..=LATTICE_MAX).contains(&spacing) || !(0..spacing).contains(&offset) || self.input.overrun() {
                     return Err(DecodeError::Invalid { what: "geometry lattice", offset: self.input.position() });
                 }
@@ -467,20 +375,12 @@ impl Coder for Decode<'_> {
                 None
             };
         }
-        Ok(())
+        Ok(out)
     }
 
-    fn gradients(
-        &mut self,
-        model: &mut Model,
-        _t: usize,
-        _regions: &[std::ops::Range<usize>],
-        _trav: &Traversal,
-        previous: &[i64],
-        g: &mut [i64],
-    ) -> Result<(), DecodeError> {
-        for (j, out) in g.iter_mut().enumerate() {
-            let v = previous[j] + read_residual(&mut self.input, model);
+    fn gradients(&mut self, model: &mut Model, _t: usize, g: &mut [i64]) -> Result<(), DecodeError> {
+        for out in g.iter_mut() {
+            let v = *out + residual::read(&mut self.input, model, SECOND);
             if !(-GRADIENT_MAX..=GRADIENT_MAX).contains(&v) || self.input.overrun() {
                 return Err(DecodeError::Invalid { what: "geometry motion gradient", offset: self.input.position() });
             }
@@ -529,9 +429,8 @@ fn run<C: Coder>(
     let mut models = vec![Model::default(); MODES * 3 * CLASSES * CLASSES];
     let mut gradient_model = Model::default();
     let mut lattice_models = LatticeModels::default();
-    let (mut lattices, mut previous_lattices) = ([None; 3], [None; 3]);
+    let mut previous_lattices = [None; 3];
     let mut gradients = vec![0i64; regions.len() * 9];
-    let mut previous_gradients = vec![0i64; regions.len() * 9];
     // Bit lengths of each position's residuals in the frame before and in this one.
     let mut before = vec![0u8; n * 3];
     let mut now = vec![0u8; n * 3];
@@ -545,11 +444,10 @@ fn run<C: Coder>(
     for t in 0..frames {
         let mode = t.min(1);
         let cur = t * n * 3;
-        coder.lattices(&mut lattice_models, t, &previous_lattices, &mut lattices)?;
+        let lattices = coder.lattices(&mut lattice_models, t, &previous_lattices)?;
         previous_lattices = lattices;
         if t > 0 && kind == Kind::Gradient {
-            coder.gradients(&mut gradient_model, t, &regions, trav, &previous_gradients, &mut gradients)?;
-            previous_gradients.copy_from_slice(&gradients);
+            coder.gradients(&mut gradient_model, t, &mut gradients)?;
         }
         if kind == Kind::Second {
             motion_before.copy_from_slice(&motion);
@@ -610,7 +508,8 @@ fn run<C: Coder>(
                 let parent = refs.first().map_or(0, |&u| now[u as usize * 3 + axis]);
                 *c = model_index(mode, axis, parent, before[vi * 3 + axis]);
             }
-            let r = coder.position(&mut models, ctx, prediction, &lattices, &mut data[cur + vi * 3..cur + vi * 3 + 3], t * n + vi)?;
+            let step = Step { ctx, prediction, lattices: &lattices, at: t * n + vi };
+            let r = coder.position(&mut models, &step, &mut data[cur + vi * 3..cur + vi * 3 + 3])?;
             for axis in 0..3 {
                 let value = i64::from(data[cur + vi * 3 + axis]);
                 now[vi * 3 + axis] = bucket(r[axis]);
@@ -635,8 +534,14 @@ pub(super) fn encode_payload(
 ) -> Result<Vec<u8>, DecodeError> {
     let mut best: Option<(Vec<u8>, Vec<i32>)> = None;
     let lattices = detect_lattices(source.positions, trav.positions(), source.quantizer);
+    let regions = trav.regions(REGION_SLOTS);
+    let gradients: Vec<Vec<i64>> = (0..frames)
+        .map(
+            |t| if t == 0 { Vec::new() } else { regions.iter().flat_map(|r| fit_gradient(source.positions, trav, t, r.clone())).collect() },
+        )
+        .collect();
     for kind in KINDS {
-        let mut coder = Encode { out: rangecoder::Encoder::new(), source, lattices: &lattices };
+        let mut coder = Encode { out: rangecoder::Encoder::new(), source, lattices: &lattices, gradients: &gradients };
         coder.out.direct(kind as u32, 2);
         let mut values = vec![0i32; data.len()];
         run(&mut coder, kind, trav, frames, &mut values, grid_max)?;
@@ -651,15 +556,9 @@ pub(super) fn encode_payload(
 }
 
 /// Decodes a payload into `data` (frames x positions x 3).
-pub(super) fn decode_payload(
-    payload: &[u8],
-    base: usize,
-    trav: &Traversal,
-    frames: usize,
-    data: &mut [i32],
-    grid_max: [u32; 3],
-) -> Result<(), DecodeError> {
-    let mut coder = Decode { input: rangecoder::Decoder::new(payload, base)?, max: grid_max.map(|g| (i64::from(g) + 1) * ONE) };
+pub(super) fn decode_payload(p: &Payload<'_>, trav: &Traversal, data: &mut [i32]) -> Result<(), DecodeError> {
+    let (base, frames, grid_max) = (p.base, p.frames, p.grid_max);
+    let mut coder = Decode { input: rangecoder::Decoder::new(p.bytes, base)?, max: grid_max.map(|g| (i64::from(g) + 1) * ONE) };
     let kind = match coder.input.direct(2) {
         0 => Kind::Gradient,
         1 => Kind::Mean,
