@@ -390,6 +390,22 @@ impl Coder for Decode<'_> {
     }
 }
 
+/// Fixed-point bits of [`reciprocal`].
+const RECIPROCAL_BITS: u32 = 24;
+
+/// `2^24 / k`, rounded: what [`average`] multiplies by (no division in the decoder's loop).
+#[inline]
+fn reciprocal(k: usize) -> i64 {
+    let k = k as i64;
+    ((1 << RECIPROCAL_BITS) + k / 2) / k
+}
+
+/// The mean of k values whose sum is `sum`, by `reciprocal(k)`: `(sum * r + 2^23) >> 24`.
+#[inline]
+fn average(sum: i64, reciprocal: i64) -> i64 {
+    (sum * reciprocal + (1 << (RECIPROCAL_BITS - 1))) >> RECIPROCAL_BITS
+}
+
 /// Fixed-point bits of a motion gradient's entries.
 const GRADIENT_BITS: u32 = 10;
 const GRADIENT_MAX: i64 = 1 << 14;
@@ -426,6 +442,7 @@ fn run<C: Coder>(
             region_of[s] = k as u32;
         }
     }
+    let reciprocals: Vec<i64> = (0..n).map(|i| reciprocal((trav.ref_start[i + 1] - trav.ref_start[i]).max(1) as usize)).collect();
     let mut models = vec![Model::default(); MODES * 3 * CLASSES * CLASSES];
     let mut gradient_model = Model::default();
     let mut lattice_models = LatticeModels::default();
@@ -471,34 +488,45 @@ fn run<C: Coder>(
                 }
             } else {
                 let prev = cur - n * 3;
-                let old = |q: u32, axis: usize| i64::from(data[prev + q as usize * 3 + axis]);
-                let moved = |axis: usize| mean(refs.iter().map(|&u| motion[u as usize * 3 + axis]).sum(), k);
-                match kind {
-                    _ if refs.is_empty() => {
-                        for (axis, p) in prediction.iter_mut().enumerate() {
-                            *p = old(v, axis) + motion[vi * 3 + axis];
+                let old = [0, 1, 2].map(|axis| i64::from(data[prev + vi * 3 + axis]));
+                if refs.is_empty() {
+                    for (axis, p) in prediction.iter_mut().enumerate() {
+                        *p = old[axis] + motion[vi * 3 + axis];
+                    }
+                } else {
+                    // One pass over the references: their motion into this frame, this
+                    // position's offset from them in the frame before, their acceleration.
+                    let (mut moved, mut offset, mut accel) = ([0i64; 3], [0i64; 3], [0i64; 3]);
+                    for &u in refs {
+                        let u = u as usize * 3;
+                        for axis in 0..3 {
+                            moved[axis] += motion[u + axis];
+                            offset[axis] += old[axis] - i64::from(data[prev + u + axis]);
+                            if kind == Kind::Second {
+                                accel[axis] += motion[u + axis] - motion_before[u + axis];
+                            }
                         }
                     }
-                    Kind::Gradient => {
-                        // The gradient applies to this position's offset from the references'
-                        // mean in the frame before.
-                        let offset = [0, 1, 2].map(|axis| old(v, axis) - mean(refs.iter().map(|&u| old(u, axis)).sum(), k));
-                        let g = &gradients[region_of[i] as usize * 9..][..9];
-                        for (axis, p) in prediction.iter_mut().enumerate() {
-                            let turn = g[axis * 3] * offset[0] + g[axis * 3 + 1] * offset[1] + g[axis * 3 + 2] * offset[2];
-                            *p = old(v, axis) + moved(axis) + ((turn + (1 << (GRADIENT_BITS - 1))) >> GRADIENT_BITS);
+                    let recip = reciprocals[i];
+                    let moved = moved.map(|s| average(s, recip));
+                    match kind {
+                        Kind::Gradient => {
+                            let offset = offset.map(|s| average(s, recip));
+                            let g = &gradients[region_of[i] as usize * 9..][..9];
+                            for (axis, p) in prediction.iter_mut().enumerate() {
+                                let turn = g[axis * 3] * offset[0] + g[axis * 3 + 1] * offset[1] + g[axis * 3 + 2] * offset[2];
+                                *p = old[axis] + moved[axis] + ((turn + (1 << (GRADIENT_BITS - 1))) >> GRADIENT_BITS);
+                            }
                         }
-                    }
-                    Kind::Mean => {
-                        for (axis, p) in prediction.iter_mut().enumerate() {
-                            *p = old(v, axis) + moved(axis);
+                        Kind::Mean => {
+                            for (axis, p) in prediction.iter_mut().enumerate() {
+                                *p = old[axis] + moved[axis];
+                            }
                         }
-                    }
-                    Kind::Second => {
-                        for (axis, p) in prediction.iter_mut().enumerate() {
-                            let accel =
-                                mean(refs.iter().map(|&u| motion[u as usize * 3 + axis] - motion_before[u as usize * 3 + axis]).sum(), k);
-                            *p = old(v, axis) + motion[vi * 3 + axis] + accel;
+                        Kind::Second => {
+                            for (axis, p) in prediction.iter_mut().enumerate() {
+                                *p = old[axis] + motion[vi * 3 + axis] + average(accel[axis], recip);
+                            }
                         }
                     }
                 }
