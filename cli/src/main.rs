@@ -372,10 +372,10 @@ struct InspectArgs {
     #[arg(long)]
     decode: bool,
     /// Write the capture's positions as bake reads them, with the character's grid, to FILE
-    /// (needs --capture), for coding them with other codecs at the same error bound. Little-
-    /// endian: u32s "SCCP", version 1, positions, chunk frames, motions, each motion's frames;
-    /// f32s: the grid's origin (x, y, z) and step, then every coordinate (metres; x, y, z per
-    /// position, frame after frame).
+    /// (needs --capture), for coding them with other codecs at the same error bound. All
+    /// little-endian: u32s "SCCP", version 1, positions, chunk frames, motions, each motion's
+    /// frames; f32s: the grid's origin (x, y, z) and step, then every coordinate (metres; x, y,
+    /// z per position, frame after frame).
     #[arg(long, value_name = "FILE", requires = "capture")]
     positions: Option<PathBuf>,
 }
