@@ -290,6 +290,17 @@ pub fn report(baked: &Baked) -> Result<Report> {
 }
 
 /// Adds the measured errors against the capture the character was baked from.
+/// Fails unless the capture has the baked character's motions and topology.
+fn same_character(baked: &Baked, capture: &Capture) -> Result<()> {
+    if capture.motions.len() != baked.manifest.motions.len() || capture.topology != baked.topology {
+        return Err(BakeError::Invalid(format!(
+            "{}: the capture's motions or topology differ from the baked character's",
+            baked.dir.display()
+        )));
+    }
+    Ok(())
+}
+
 /// The magic of the file [`write_positions`] writes.
 pub const POSITIONS_MAGIC: [u8; 4] = *b"SCCP";
 
@@ -300,12 +311,7 @@ pub const POSITIONS_MAGIC: [u8; 4] = *b"SCCP";
 /// (metres), positions in the topology's order. Written to a temporary file renamed into place.
 pub fn write_positions(baked: &Baked, capture: &Capture, path: &Path) -> Result<()> {
     let m = &baked.manifest;
-    if capture.motions.len() != m.motions.len() || capture.topology != baked.topology {
-        return Err(BakeError::Invalid(format!(
-            "{}: the capture's motions or topology differ from the baked character's",
-            baked.dir.display()
-        )));
-    }
+    same_character(baked, capture)?;
     let q = baked.quantizer();
     let mut out = Vec::new();
     out.extend_from_slice(&POSITIONS_MAGIC);
@@ -326,12 +332,7 @@ pub fn write_positions(baked: &Baked, capture: &Capture, path: &Path) -> Result<
 
 pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<()> {
     let m = &baked.manifest;
-    if capture.motions.len() != m.motions.len() || capture.topology != baked.topology {
-        return Err(BakeError::Invalid(format!(
-            "{}: the capture's motions or topology differ from the baked character's",
-            baked.dir.display()
-        )));
-    }
+    same_character(baked, capture)?;
     let mut max_err = 0f64;
     let mut sse = 0f64;
     let mut n = 0u64;

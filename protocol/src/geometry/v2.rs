@@ -114,16 +114,32 @@ const LATTICE_BITS: u32 = 8;
 const LATTICE_MIN: i64 = (ONE * 3 / 2) << LATTICE_BITS;
 const LATTICE_MAX: i64 = 1 << 24;
 
+impl Lattice {
+    /// The index of the point nearest a predicted value (sub-steps), as the decoder finds it.
+    #[inline]
+    fn nearest(self, prediction: i64) -> i64 {
+        (2 * ((prediction << LATTICE_BITS) - self.offset) + self.spacing).div_euclid(2 * self.spacing)
+    }
+
+    /// The index of the point nearest a captured coordinate (sub-steps), for the encoder.
+    fn nearest_to(self, x: f64) -> i64 {
+        ((x * f64::from(1u32 << LATTICE_BITS) - self.offset as f64) / self.spacing as f64).round() as i64
+    }
+
+    /// Point k, rounded to sub-steps.
+    #[inline]
+    fn point(self, k: i64) -> i64 {
+        (self.offset + self.spacing * k + (1 << (LATTICE_BITS - 1))) >> LATTICE_BITS
+    }
+}
+
 /// The value of residual `r` against `prediction` on an axis: whole steps from the prediction, or
 /// lattice points from the one nearest the prediction.
 #[inline]
 fn reconstruct(prediction: i64, r: i64, lattice: Option<Lattice>) -> i64 {
     match lattice {
         None => prediction + r * ONE,
-        Some(l) => {
-            let k0 = (2 * ((prediction << LATTICE_BITS) - l.offset) + l.spacing).div_euclid(2 * l.spacing);
-            (l.offset + l.spacing * (k0 + r) + (1 << (LATTICE_BITS - 1))) >> LATTICE_BITS
-        }
+        Some(l) => l.point(l.nearest(prediction) + r),
     }
 }
 
@@ -138,11 +154,7 @@ fn choose(q: &Quantizer, p: [f32; 3], prediction: [i64; 3], lattices: &[Option<L
         let target = (f64::from(p[a]) - f64::from(q.origin[a])) / f64::from(sub);
         let r0 = match lattices[a] {
             None => ((target - prediction[a] as f64) / ONE as f64).round() as i64,
-            Some(l) => {
-                let k = ((target * f64::from(1u32 << LATTICE_BITS) - l.offset as f64) / l.spacing as f64).round() as i64;
-                let k0 = (2 * ((prediction[a] << LATTICE_BITS) - l.offset) + l.spacing).div_euclid(2 * l.spacing);
-                k - k0
-            }
+            Some(l) => l.nearest_to(target) - l.nearest(prediction[a]),
         };
         for (j, dr) in [0i64, -1, 1].into_iter().enumerate() {
             let v = reconstruct(prediction[a], r0 + dr, lattices[a]);
@@ -217,11 +229,7 @@ fn fit_lattice(u: &[f64], distinct: &[f64], mut spacing: f64) -> Option<Lattice>
         return None;
     }
     let l = Lattice { spacing: fixed, offset: ((offset * scale).round() as i64).rem_euclid(fixed) };
-    let fits = u.iter().all(|&x| {
-        let k = ((x * scale - l.offset as f64) / l.spacing as f64).round() as i64;
-        ((((l.offset + l.spacing * k) + (1 << (LATTICE_BITS - 1))) >> LATTICE_BITS) as f64 - x).abs() <= 1.0
-    });
-    fits.then_some(l)
+    u.iter().all(|&x| (l.point(l.nearest_to(x)) as f64 - x).abs() <= 1.0).then_some(l)
 }
 
 /// Each frame's lattices, per axis, for the encoder.
@@ -285,8 +293,7 @@ fn invert(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     };
     let det = m[0][0] * c(0, 0) + m[0][1] * c(0, 1) + m[0][2] * c(0, 2);
     let scale = m[0][0] + m[1][1] + m[2][2];
-    // (Written so that a NaN determinant fails too.)
-    if det.is_nan() || det.abs() <= 1e-9 * scale.powi(3) || !det.is_finite() {
+    if !det.is_finite() || det.abs() <= 1e-9 * scale.powi(3) {
         return None;
     }
     // The adjugate over the determinant: entry (k, r) is the cofactor (r, k).
