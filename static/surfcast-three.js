@@ -17,7 +17,8 @@
 // default, through onBeforeCompile), and of the depth material its shadows are drawn with.
 // Methods: play(name), setParameter(node, value), sequence(names), stats() (the fields of the
 // page's stats), update(time), dispose(); event: 'motionchange' (three's dispatchEvent, with
-// `motion`). `ready` is a promise of the character's graph.
+// `motion`). `ready` is a promise of the character's graph; `hasFrame` is true once it has a
+// frame to draw.
 
 import { boot } from './builds.js';
 import { Playback, fetchCharacter } from './playback.js';
@@ -189,6 +190,8 @@ function characterClass(three) {
     }
 
     get graph() { return this.playback?.graph ?? null; }
+    /** True once the character has a frame to draw (until then it draws nothing). */
+    get hasFrame() { return this.geometry.drawRange.count > 0; }
     play(name) { return this.playback?.request(name) ?? false; }
     setParameter(node, value) { return this.playback?.setParameter(node, value) ?? false; }
     sequence(names) { this.playback?.sequence(names); }
