@@ -105,6 +105,9 @@ pub struct Report {
     pub ttff_ms: Option<f64>,
     pub stalls: u64,
     pub stall_ms: f64,
+    /// Of the stalls, those that waited for the platform's decoding of images whose chunks were
+    /// in (the rest waited for chunks).
+    pub image_stalls: u64,
     pub bytes: Bytes,
     pub requests: u64,
     pub peak_cache_bytes: u64,
@@ -199,6 +202,7 @@ pub struct Session {
     frames_played: u64,
     stalls: u64,
     stall_s: f64,
+    image_stalls: u64,
     in_stall: bool,
     /// (time s, engine tick) of each request; the engine's events with the time of the frame
     /// they happened at.
@@ -242,6 +246,7 @@ impl Session {
             frames_played: 0,
             stalls: 0,
             stall_s: 0.0,
+            image_stalls: 0,
             in_stall: false,
             requests: Vec::new(),
             events: Vec::new(),
@@ -383,7 +388,7 @@ impl Session {
             let keep = images.is_none() && chunks_in && self.current.is_some() && self.stale < MAX_STALE;
             if images.is_none() && !keep {
                 if drawn == 0 {
-                    self.stall(now);
+                    self.stall(now, chunks_in);
                     return Step::Stalled;
                 }
                 break;
@@ -397,12 +402,15 @@ impl Session {
         Step::Drew(drawn)
     }
 
-    fn stall(&mut self, now: f64) {
+    /// The frame due cannot be drawn: its chunks are not in, or (`chunks_in`) its images are
+    /// not decoded.
+    fn stall(&mut self, now: f64, chunks_in: bool) {
         if self.current.is_none() {
             return;
         }
         if !self.in_stall {
             self.stalls += 1;
+            self.image_stalls += u64::from(chunks_in);
             self.in_stall = true;
         }
         self.stall_s += self.last_step.map_or(0.0, |l| (now - l).clamp(0.0, 1.0 / self.fps));
@@ -608,6 +616,7 @@ impl Session {
             ttff_ms: self.first_frame_s.map(|f| (f - self.started_s) * 1000.0),
             stalls: self.stalls,
             stall_ms: self.stall_s * 1000.0,
+            image_stalls: self.image_stalls,
             bytes: Bytes {
                 manifest: m,
                 topology: t,

@@ -55,6 +55,17 @@ fn a_headless_session_draws_each_frame_once_its_chunks_are_in_and_counts_stalls_
 }
 
 #[test]
+fn a_link_too_slow_for_the_character_stalls_waiting_for_chunks_not_images() {
+    let b = dan();
+    let mut s = session(Images::Immediate);
+    let mut link = VirtualLink::new(5e3, 0.05);
+    drive(&mut s, &mut link, b, 0.0, 30.0);
+    let r = s.report(30.0);
+    assert!(r.frames_played > 0 && r.stalls > 0, "{r:?}");
+    assert_eq!(r.image_stalls, 0, "{r:?}");
+}
+
+#[test]
 fn decoded_images_gate_the_first_frame_and_the_nearest_one_stands_in_while_the_next_decodes() {
     let mut s = session(Images::Decoded);
     let mut link = VirtualLink::new(2e6, 0.05);
@@ -95,6 +106,8 @@ fn decoded_images_gate_the_first_frame_and_the_nearest_one_stands_in_while_the_n
     }
     assert_eq!(kept, MAX_STALE);
     assert_eq!(s.report(t).stalls, 1);
+    // It waited for an image, not a chunk.
+    assert_eq!(s.report(t).image_stalls, 1);
     // Images decoded for the frames due end the stall.
     for w in wanted.into_iter().chain(s.images_to_decode(12)) {
         s.image_decoded(w);
@@ -169,6 +182,7 @@ fn the_report_serialises_with_the_fields_every_platform_shows() {
         "ttff_ms",
         "stalls",
         "stall_ms",
+        "image_stalls",
         "bytes",
         "requests",
         "peak_cache_bytes",
