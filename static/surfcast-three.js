@@ -191,7 +191,7 @@ function characterClass(three) {
 
     get graph() { return this.playback?.graph ?? null; }
     /** True once the character has a frame to draw (until then it draws nothing). */
-    get hasFrame() { return this.geometry.drawRange.count > 0; }
+    get hasFrame() { return !this.disposed && this.geometry.drawRange.count > 0; }
     play(name) { return this.playback?.request(name) ?? false; }
     setParameter(node, value) { return this.playback?.setParameter(node, value) ?? false; }
     sequence(names) { this.playback?.sequence(names); }

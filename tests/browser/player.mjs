@@ -301,6 +301,9 @@ if (process.env.SURFCAST_HTTPS) {
   const first = both ? await page.evaluate(() => window.surfcastThree.stats().map((s) => ({ ttff: s.ttff_ms, backend: s.backend }))) : [];
   check(both && first.every((s) => s.backend === 'core'), 'three.html: both characters play from the renderer-less build', `${first.map((s) => `${s.ttff?.toFixed(0)} ms`).join(', ')} to first frame (${Date.now() - t0} ms wall)`);
   const three = (fn, arg) => page.evaluate(fn, arg);
+  // The scene's first picture waits for the characters' first frames (two seconds at most).
+  const picture = await three(() => window.surfcastThree.firstPicture);
+  check(picture !== null && (picture.hadFrames.every(Boolean) || picture.ms >= 2000), 'three.html draws its first picture with both characters in it', picture ? `at ${picture.ms.toFixed(0)} ms, characters with a frame: ${picture.hadFrames.join(', ')}` : 'no picture drawn');
   await page.waitForTimeout(Math.max(0, 20000 - (Date.now() - t0)));
   const png = await page.screenshot();
   writeFileSync(`${shots}/browser-three.png`, png);
@@ -329,7 +332,7 @@ if (process.env.SURFCAST_HTTPS) {
   await three(() => window.surfcastThree.characters[0].dispose());
   page.on('request', (r) => { if (r.url().includes('/characters/dan/')) late++; });
   await page.waitForTimeout(2000);
-  const gone = await three(() => window.surfcastThree.characters[0].parent === null && window.surfcastThree.characters[0].stats() === null);
+  const gone = await three(() => { const c = window.surfcastThree.characters[0]; return c.parent === null && c.stats() === null && !c.hasFrame; });
   check(gone && late === 0, 'dispose() takes the character out of the scene and stops its fetches', `${late} requests after dispose`);
   check(errors.length === 0, 'no page errors in three.html', errors.join('; '));
   await context.close();
