@@ -26,7 +26,8 @@ use crate::stream::{Arrival, Character, ChunkKey, DecodedGeometry, LoadError, Pl
 
 /// Engine frames one [`Session::step`] may play to catch up with real time.
 pub const MAX_CATCH_UP: usize = 3;
-/// Frames in a row that may be drawn with an earlier frame's images while the exact one decodes.
+/// Frames in a row that may be drawn with an earlier frame's images while the exact one decodes
+/// (the report counts them, `stale_frames`).
 pub const MAX_STALE: u32 = 3;
 /// Images of alternatives (what a click would show first) decoded ahead.
 pub const MAX_ALTERNATIVE_IMAGES: usize = 12;
@@ -108,6 +109,8 @@ pub struct Report {
     /// Of the stalls, those that waited for the platform's decoding of images whose chunks were
     /// in (the rest waited for chunks).
     pub image_stalls: u64,
+    /// Frames drawn with an earlier frame's images (on the GPU still) while theirs decoded.
+    pub stale_frames: u64,
     pub bytes: Bytes,
     pub requests: u64,
     pub peak_cache_bytes: u64,
@@ -197,6 +200,7 @@ pub struct Session {
     /// The images on the GPU, per slot.
     bound: Vec<ImageRef>,
     stale: u32,
+    stale_frames: u64,
     last_step: Option<f64>,
     first_frame_s: Option<f64>,
     frames_played: u64,
@@ -241,6 +245,7 @@ impl Session {
             current: None,
             bound: Vec::new(),
             stale: 0,
+            stale_frames: 0,
             last_step: None,
             first_frame_s: None,
             frames_played: 0,
@@ -433,6 +438,7 @@ impl Session {
             }
             None => {
                 self.stale += 1;
+                self.stale_frames += 1;
                 false
             }
         };
@@ -617,6 +623,7 @@ impl Session {
             stalls: self.stalls,
             stall_ms: self.stall_s * 1000.0,
             image_stalls: self.image_stalls,
+            stale_frames: self.stale_frames,
             bytes: Bytes {
                 manifest: m,
                 topology: t,

@@ -105,6 +105,7 @@ fn decoded_images_gate_the_first_frame_and_the_nearest_one_stands_in_while_the_n
         assert!(t < 2.0, "never stalled");
     }
     assert_eq!(kept, MAX_STALE);
+    assert_eq!(s.report(t).stale_frames, u64::from(MAX_STALE));
     assert_eq!(s.report(t).stalls, 1);
     // It waited for an image, not a chunk.
     assert_eq!(s.report(t).image_stalls, 1);
@@ -183,6 +184,7 @@ fn the_report_serialises_with_the_fields_every_platform_shows() {
         "stalls",
         "stall_ms",
         "image_stalls",
+        "stale_frames",
         "bytes",
         "requests",
         "peak_cache_bytes",
