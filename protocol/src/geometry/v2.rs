@@ -508,7 +508,9 @@ fn run<C: Coder>(
                         let u = u as usize * 3;
                         for axis in 0..3 {
                             moved[axis] += motion[u + axis];
-                            offset[axis] += old[axis] - i64::from(data[prev + u + axis]);
+                            if kind == Kind::Gradient {
+                                offset[axis] += old[axis] - i64::from(data[prev + u + axis]);
+                            }
                             if kind == Kind::Second {
                                 accel[axis] += motion[u + axis] - motion_before[u + axis];
                             }
