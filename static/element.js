@@ -17,6 +17,7 @@ class SurfcastPlayer extends HTMLElement {
     root.innerHTML = `<style>
       :host { display: inline-block; position: relative; font: 13px system-ui, sans-serif; }
       canvas { display: block; width: 100%; height: 100%; border-radius: 6px; background: #b9c3d1; touch-action: none; }
+      .frame { border-radius: 6px; background: #b9c3d1; }
       .controls { display: flex; flex-wrap: wrap; gap: 4px; margin-top: 4px; }
       .controls button { padding: 2px 8px; border: 1px solid #9aa6b5; border-radius: 4px; background: #fff; cursor: pointer; }
       .controls label { display: inline-flex; align-items: center; gap: 4px; }

@@ -67,7 +67,10 @@ export async function open(canvas, base, options = {}) {
   // Without WebGPU the page draws with its own WebGL2 renderer (webgl2.js) from the
   // renderer-less build; with WebGPU, wgpu's renderer from the WebGPU build.
   const ownGl = backend === 'webgl';
-  // The WebGL2 context comes up while the wasm downloads (the renderer takes this one).
+  // The WebGL2 context comes up while the wasm downloads (the renderer takes this one). Until
+  // its first picture the canvas is hidden (an opaque context shows black), and the frame
+  // around it shows the sky's colour.
+  canvas.style.visibility = 'hidden';
   if (ownGl) canvas.getContext('webgl2', GL_OPTIONS);
   const glModule = ownGl ? import('./webgl2.js') : null;
   let wasm = await boot(ownGl ? 'core' : backend);
@@ -109,9 +112,11 @@ export async function open(canvas, base, options = {}) {
     }
   }
   const player = playback.player;
-  // The floor, while the character's first chunks come (this also readies the pipelines).
-  screen.draw();
   performance.mark('surfcast:gpu-ready');
+  // The first picture waits for the character's first frame (two seconds at most, then the
+  // floor alone): where drawing is slow (a software rasterizer, whose every frame the
+  // compositor reads back), a picture of the floor first holds the first chunks up behind it.
+  let floorBy = performance.now() + 2000;
   const graph = playback.graph;
   const [{ controls }, { panel }] = await uiModules;
   // What the controls move: the session, and the camera of whatever draws.
@@ -162,8 +167,14 @@ export async function open(canvas, base, options = {}) {
       // 25 fps character two times in three for nothing.
       if (player.playing() && needsDraw) {
         needsDraw = false;
+        floorBy = null;
         screen.draw();
+        canvas.style.visibility = '';
         playback.drawn();
+      } else if (floorBy !== null && performance.now() >= floorBy) {
+        floorBy = null;
+        screen.draw();
+        canvas.style.visibility = '';
       }
       if (++uiTick % 6 === 0) updateUi();
     } catch (e) {
