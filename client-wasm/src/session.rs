@@ -13,11 +13,6 @@
 //!   away; in a blend, the lighter sample (weight under a half) borrows the heavier one's image;
 //!   and when no image is decoded, the images on the GPU stay for up to [`MAX_STALE`] frames
 //!   (the same character, the same UV layout: invisible after a cut, where a stall is not).
-//! - A stall for images (a frame due whose chunks are in, none of its images decoded) says the
-//!   platform does not decode that level in time: chunks are fetched a level lower for a while,
-//!   held ones fetched again there (`Stream::decode_cap`, [`DECODE_HOLD_S`]; never down to the
-//!   smallest of three or more levels), then one level better is tried again, as adaptive
-//!   video players drop a rendition on dropped frames.
 
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::Arc;
@@ -36,16 +31,6 @@ pub const MAX_CATCH_UP: usize = 3;
 pub const MAX_STALE: u32 = 3;
 /// Images of alternatives (what a click would show first) decoded ahead.
 pub const MAX_ALTERNATIVE_IMAGES: usize = 12;
-/// Seconds the texture levels stay a level lower after images came late, before one level
-/// better is tried again; doubled (up to [`MAX_DECODE_HOLD_S`]) each time the level tried
-/// comes late within that long, so that a platform that cannot keep up is not made to stall
-/// again and again.
-pub const DECODE_HOLD_S: f64 = 15.0;
-/// The longest [`DECODE_HOLD_S`] grows to.
-pub const MAX_DECODE_HOLD_S: f64 = 120.0;
-/// Seconds after the texture levels were lowered during which late images do not lower them
-/// again: the decoders are still busy with the better level's images asked for before.
-pub const DECODE_SETTLE_S: f64 = 3.0;
 
 /// Where texture images come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -126,10 +111,6 @@ pub struct Report {
     pub image_stalls: u64,
     /// Frames drawn with an earlier frame's images (on the GPU still) while theirs decoded.
     pub stale_frames: u64,
-    /// Times the texture levels fetched were lowered because images came late.
-    pub decode_downgrades: u64,
-    /// The best texture level fetched now for the platform's decoding (0: no limit).
-    pub decode_cap: u8,
     pub bytes: Bytes,
     pub requests: u64,
     pub peak_cache_bytes: u64,
@@ -227,13 +208,6 @@ pub struct Session {
     stall_s: f64,
     image_stalls: u64,
     in_stall: bool,
-    /// Until when the stream's `decode_cap` holds (then it is raised a level), for how long
-    /// it holds next, and when it was last raised.
-    decode_hold_until: f64,
-    decode_hold_s: f64,
-    decode_raised_at: Option<f64>,
-    decode_lowered_at: Option<f64>,
-    decode_downgrades: u64,
     /// (time s, engine tick) of each request; the engine's events with the time of the frame
     /// they happened at.
     requests: Vec<(f64, u64)>,
@@ -279,11 +253,6 @@ impl Session {
             stall_s: 0.0,
             image_stalls: 0,
             in_stall: false,
-            decode_hold_until: 0.0,
-            decode_hold_s: DECODE_HOLD_S,
-            decode_raised_at: None,
-            decode_lowered_at: None,
-            decode_downgrades: 0,
             requests: Vec::new(),
             events: Vec::new(),
             seen: 0,
@@ -416,20 +385,12 @@ impl Session {
         if self.last_step.is_some_and(|l| now - l < 1.0 / self.fps - 1e-4) {
             return Step::Idle;
         }
-        if self.stream.decode_cap > 0 && now >= self.decode_hold_until {
-            self.stream.decode_cap -= 1;
-            self.decode_raised_at = Some(now);
-            self.decode_hold_until = now + self.decode_hold_s;
-        }
         let mut drawn = 0;
         while drawn < MAX_CATCH_UP {
             let tick = self.engine.peek();
             let chunks_in = !tick.samples.is_empty() && tick.samples.iter().all(|s| self.stream.ready(&self.character, s.motion, s.frame));
             let images = if chunks_in { self.images_of(&tick) } else { None };
             let keep = images.is_none() && chunks_in && self.current.is_some() && self.stale < MAX_STALE;
-            if images.is_none() && chunks_in && self.current.is_some() && !keep {
-                self.images_late(&tick, now);
-            }
             if images.is_none() && !keep {
                 if drawn == 0 {
                     self.stall(now, chunks_in);
@@ -444,34 +405,6 @@ impl Session {
             }
         }
         Step::Drew(drawn)
-    }
-
-    /// The frame due stalls with its chunks in but none of its images decoded (the stand-ins
-    /// of [`MAX_STALE`] used up): the platform does not decode their level in time, so the
-    /// stream fetches a level lower for a while ([`DECODE_HOLD_S`]). A chunk held at a better
-    /// level than the limit already set does not lower it further.
-    fn images_late(&mut self, tick: &Tick, now: f64) {
-        // Never down to the smallest level of a longer ladder (a quarter of the pixels of the
-        // one above it): it is there for the start and for a poor link.
-        let levels = self.character.manifest.textures.levels.len();
-        let lowest = (levels.max(1) - 1 - usize::from(levels > 2)) as u8;
-        let late = tick
-            .samples
-            .iter()
-            .filter(|s| self.image_for(s.motion, s.frame).is_none())
-            .filter_map(|s| self.stream.texture_level(&self.character, s.motion, s.frame))
-            .min();
-        let Some(level) = late.filter(|&l| l < lowest) else { return };
-        if level + 1 > self.stream.decode_cap && !self.decode_lowered_at.is_some_and(|t| now - t < DECODE_SETTLE_S) {
-            self.stream.decode_cap = level + 1;
-            self.decode_lowered_at = Some(now);
-            self.decode_downgrades += 1;
-            // The level tried last came late too soon: it is tried again later.
-            if self.decode_raised_at.is_some_and(|r| now - r < self.decode_hold_s) {
-                self.decode_hold_s = (self.decode_hold_s * 2.0).min(MAX_DECODE_HOLD_S);
-            }
-        }
-        self.decode_hold_until = now + self.decode_hold_s;
     }
 
     /// The frame due cannot be drawn: its chunks are not in, or (`chunks_in`) its images are
@@ -578,9 +511,7 @@ impl Session {
                 continue;
             }
             let s = self.images.entry((motion, frame)).or_default();
-            // Pending at a better level than the chunk now held (fetched again lower, as the
-            // platform did not decode the better one in time): asked for again at this one.
-            if s.ready.is_some_and(|r| r <= level) || s.pending.is_some_and(|p| p >= level) {
+            if s.ready.is_some_and(|r| r <= level) || s.pending.is_some() {
                 continue;
             }
             s.pending = Some(level);
@@ -693,8 +624,6 @@ impl Session {
             stall_ms: self.stall_s * 1000.0,
             image_stalls: self.image_stalls,
             stale_frames: self.stale_frames,
-            decode_downgrades: self.decode_downgrades,
-            decode_cap: self.stream.decode_cap,
             bytes: Bytes {
                 manifest: m,
                 topology: t,

@@ -1,8 +1,5 @@
-use std::collections::VecDeque;
-
 use super::*;
 use crate::engine::{Placement, Sample};
-use crate::stream::Part;
 use crate::testing::{VirtualLink, dan, drive};
 
 fn session(images: Images) -> Session {
@@ -188,8 +185,6 @@ fn the_report_serialises_with_the_fields_every_platform_shows() {
         "stall_ms",
         "image_stalls",
         "stale_frames",
-        "decode_downgrades",
-        "decode_cap",
         "bytes",
         "requests",
         "peak_cache_bytes",
@@ -251,161 +246,4 @@ fn images_to_decode_marks_the_frames_ahead_certain_and_lists_them_first() {
     // The certain ones are the frames of the motion playing (the default one: nothing clicked).
     let playing = s.report(3.0).current_motion;
     assert!(marked[..first_alternative].iter().all(|(i, _)| i.motion == playing), "{marked:?}");
-}
-
-/// Drives `s` over `link` from `from` to `to` seconds as a page whose platform decodes one
-/// image at a time, `cost(now, level)` seconds each, the frames due before what a click would
-/// show (as the video decoders give the certain ones first), keeping few images besides those
-/// wanted (so that a loop's are decoded each time round); a click every three seconds, each
-/// motion in turn. Returns each frame's step.
-fn drive_decoding(s: &mut Session, link: &mut VirtualLink, from: f64, to: f64, cost: impl Fn(f64, u8) -> f64) -> Vec<(f64, Step)> {
-    let b = dan();
-    let motions = s.graph().motions.len() as u16;
-    let dt = 1.0 / s.fps();
-    let mut queue: VecDeque<(ImageRef, bool)> = VecDeque::new();
-    let mut doing: Option<(ImageRef, f64)> = None;
-    let mut free_at = from;
-    let mut out = Vec::new();
-    for k in 0u32.. {
-        let now = from + f64::from(k) * dt;
-        if now >= to {
-            break;
-        }
-        for e in link.poll(now) {
-            match e {
-                crate::stream::FetchEvent::Data { id, bytes, .. } => {
-                    s.on_data(id, &bytes);
-                }
-                crate::stream::FetchEvent::Done { id, first_byte_s, .. } => s.on_done(id, Ok(first_byte_s), now),
-                crate::stream::FetchEvent::Failed { id, .. } => s.on_done(id, Err(()), now),
-            }
-        }
-        if k > 0 && k % 75 == 0 {
-            s.request((k / 75) as u16 % motions, now);
-        }
-        let plan = s.plan(now);
-        for id in plan.cancel {
-            link.cancel(id);
-        }
-        for req in &plan.start {
-            link.start(b, req, now);
-        }
-        for (image, certain) in s.images_to_decode_marked(12) {
-            let at = if certain { queue.iter().position(|(_, c)| !c).unwrap_or(queue.len()) } else { queue.len() };
-            queue.insert(at, (image, certain));
-        }
-        loop {
-            if let Some((image, done)) = doing {
-                if done > now {
-                    break;
-                }
-                s.image_decoded(image);
-                free_at = done;
-                doing = None;
-            }
-            let Some((image, _)) = queue.pop_front() else { break };
-            doing = Some((image, free_at.max(now - dt) + cost(now, image.level)));
-        }
-        s.images_to_drop(0);
-        out.push((now, s.step(now)));
-    }
-    out
-}
-
-/// A platform that decodes every level of the fixture (128, 64, 32) in time: seconds per image.
-const FAST: [f64; 3] = [0.01, 0.003, 0.001];
-
-#[test]
-fn a_platform_that_decodes_in_time_keeps_the_top_level() {
-    let mut s = session(Images::Decoded);
-    let mut link = VirtualLink::new(2e6, 0.05);
-    drive_decoding(&mut s, &mut link, 0.0, 60.0, |_, l| FAST[usize::from(l)]);
-    let r = s.report(60.0);
-    assert_eq!((r.stalls, r.decode_downgrades, r.decode_cap), (0, 0, 0), "{r:?}");
-    assert!(r.texture_level_histogram[0] * 10 >= r.frames_played * 9, "{r:?}");
-}
-
-/// Fetches for 5 s over a fast link (the chunks upgraded to the top level), draws the first
-/// frame with the one image decoded, then decodes nothing until the session stalls for
-/// images. Returns when.
-fn stall_for_images(s: &mut Session, link: &mut VirtualLink) -> f64 {
-    fill(s, link, 5.0);
-    let first = s.images_to_decode(12)[0];
-    assert_eq!(first.level, 0, "the fixture's chunks are in at the top level");
-    s.image_decoded(first);
-    let mut t = 5.0;
-    assert_eq!(s.step(t), Step::Drew(1));
-    while s.step(t) != Step::Stalled {
-        t += 0.04;
-        assert!(t < 6.0, "never stalled");
-    }
-    t
-}
-
-/// The texture level held for the frame due next.
-fn level_due(s: &mut Session) -> Option<u8> {
-    let tick = s.engine.peek();
-    s.stream().texture_level(s.character(), tick.samples[0].motion, tick.samples[0].frame)
-}
-
-#[test]
-fn a_stall_for_images_at_the_top_level_fetches_the_frames_due_a_level_down() {
-    let b = dan();
-    let mut s = session(Images::Decoded);
-    let mut link = VirtualLink::new(2e6, 0.05);
-    let t = stall_for_images(&mut s, &mut link);
-    let r = s.report(t);
-    assert_eq!((r.image_stalls, r.decode_downgrades, r.decode_cap), (1, 1, 1), "{r:?}");
-    assert_eq!(level_due(&mut s), Some(0));
-    // The chunks held at the top level are fetched again a level down, soonest first.
-    let plan = s.plan(t);
-    assert!(plan.start.iter().all(|r| r.chunks.iter().all(|(k, l, _)| k.part == Part::Texture && *l == 1)), "{plan:?}");
-    assert!(!plan.start.is_empty());
-    for req in &plan.start {
-        link.start(b, req, t);
-    }
-    let mut now = t;
-    while level_due(&mut s) != Some(1) {
-        now += 0.01;
-        assert!(now < t + 1.0, "never fetched a level down");
-        for e in link.poll(now) {
-            if let crate::stream::FetchEvent::Data { id, bytes, .. } = e {
-                s.on_data(id, &bytes);
-            }
-        }
-    }
-    // Its image, asked for at the top level and still decoding there, is asked for again at
-    // the level now held (the platform decodes it sooner), and drawn.
-    let tick = s.engine.peek();
-    let again = s.images_to_decode(12);
-    let due = again.iter().find(|i| i.motion == tick.samples[0].motion && i.frame == tick.samples[0].frame).copied();
-    assert_eq!(due.map(|i| i.level), Some(1), "{again:?}");
-    for i in again {
-        s.image_decoded(i);
-    }
-    assert!(matches!(s.step(now + 0.04), Step::Drew(_)));
-    // Nothing missing is fetched better than the limit while it holds.
-    let levels: Vec<u8> = s
-        .plan(now + 0.04)
-        .start
-        .iter()
-        .flat_map(|r| r.chunks.iter().filter(|(k, _, _)| k.part == Part::Texture).map(|(_, l, _)| *l))
-        .collect();
-    assert!(levels.iter().all(|&l| l >= 1), "{levels:?}");
-}
-
-#[test]
-fn the_level_lowered_for_decoding_is_tried_again_after_the_hold() {
-    let mut s = session(Images::Decoded);
-    let mut link = VirtualLink::new(2e6, 0.05);
-    let t = stall_for_images(&mut s, &mut link);
-    assert_eq!(s.report(t).decode_cap, 1);
-    // From now on the platform decodes at once.
-    drive_decoding(&mut s, &mut link, t, t + DECODE_HOLD_S - 1.0, |_, _| 0.0);
-    assert_eq!(s.report(t + DECODE_HOLD_S - 1.0).decode_cap, 1, "held for DECODE_HOLD_S");
-    drive_decoding(&mut s, &mut link, t + DECODE_HOLD_S - 1.0, t + DECODE_HOLD_S + 10.0, |_, _| 0.0);
-    let r = s.report(t + DECODE_HOLD_S + 10.0);
-    assert_eq!((r.decode_cap, r.decode_downgrades, r.image_stalls), (0, 1, 1), "{r:?}");
-    // The top level is fetched and drawn again.
-    assert_eq!(level_due(&mut s), Some(0), "{r:?}");
 }

@@ -13,9 +13,6 @@
 //! stalling); a chunk already held is upgraded when the link has slack and the better level
 //! arrives while the chunk is still to be drawn (a loop's chunks are drawn again and again, so
 //! they are upgraded too). The first frame comes first: before any estimate, the smallest level.
-//! The platform's decoding caps the level as the link does: while the session reports images
-//! too late at a level (`decode_cap`), nothing is fetched or upgraded better, and held chunks
-//! better than the cap are fetched again at it (as dash.js drops a rendition on dropped frames).
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -209,10 +206,6 @@ pub struct Stream {
     /// Whether bytes flowed since the last plan (for the throughput estimate: time waiting for
     /// a first byte is not the link's throughput).
     busy: bool,
-    /// The best texture level the platform decodes in time (0: no limit): the session lowers
-    /// it when images come late, and missing chunks are fetched, and held ones upgraded, no
-    /// better than it, as the link's throughput caps them.
-    pub decode_cap: u8,
 }
 
 /// A fetch under way: the request and the bytes of its range received so far, of which the
@@ -222,11 +215,9 @@ struct InFlight {
     req: FetchRequest,
     received: Vec<u8>,
     handed: usize,
-    /// Fetched to replace a chunk held (at a worse level, or a better one than the platform
-    /// decodes in time).
+    /// Fetched to replace a chunk held at a worse level.
     upgrade: bool,
-    /// When each chunk is first drawn (seconds on the player's clock; infinite for upgrades,
-    /// not for a chunk fetched again lower).
+    /// When each chunk is first drawn (seconds on the player's clock; infinite for upgrades).
     deadlines: Vec<f64>,
     /// Drawn for certain (the continuation), not only if the user acts.
     certain: bool,
@@ -345,7 +336,6 @@ impl Stream {
             geometry_bytes_per_frame,
             fps,
             busy: false,
-            decode_cap: 0,
         }
     }
 
@@ -506,45 +496,23 @@ impl Stream {
         if w.key.part == Part::Geometry || levels <= 1 {
             return ok(0).then_some(0);
         }
-        let cap = self.sustainable_level(levels, if w.priority.certain() { 1.0 } else { 0.5 }).max(self.decode_cap);
+        let cap = self.sustainable_level(levels, if w.priority.certain() { 1.0 } else { 0.5 });
         (cap..smallest)
             .find(|&l| ok(l) && self.eta(flights, now, Self::bytes_at(c, w.key, l) as f64) <= deadline)
             .or_else(|| ok(smallest).then_some(smallest))
     }
 
-    /// The level to upgrade a held texture chunk to: the best, no better than the decoding
-    /// allows, that arrives before the chunk is last drawn without making any transfer under
-    /// way late, if better than the one held.
+    /// The level to upgrade a held texture chunk to: the best that arrives before the chunk is
+    /// last drawn without making any transfer under way late, if better than the one held.
     fn level_for_upgrade(&self, c: &Character, w: &Want, held: u8, flights: &[Flight], now: f64) -> Option<u8> {
         if self.config.policy == Policy::DownloadAll || w.key.part == Part::Geometry || !self.estimate.known() || held == 0 {
             return None;
         }
         let last = self.deadline(now, w.last_ticks);
-        (self.decode_cap.min(held)..held).find(|&l| {
+        (0..held).find(|&l| {
             let bytes = Self::bytes_at(c, w.key, l) as f64;
             self.eta(flights, now, bytes) <= last && !self.harms(flights, now, bytes, f64::INFINITY, false)
         })
-    }
-
-    /// The level to fetch a held texture chunk again at because the platform does not decode
-    /// the level held in time (better than `decode_cap`): the cap, if it arrives before the
-    /// chunk is first drawn without making a sooner transfer late, or for the frame due now.
-    /// Not for what a click might show only later (`Distant`).
-    fn level_for_downgrade(&self, c: &Character, w: &Want, held: u8, flights: &[Flight], now: f64) -> Option<u8> {
-        if self.config.policy == Policy::DownloadAll
-            || w.key.part == Part::Geometry
-            || held >= self.decode_cap
-            || w.priority == Priority::Distant
-        {
-            return None;
-        }
-        let level = self.decode_cap;
-        let bytes = Self::bytes_at(c, w.key, level) as f64;
-        let first = self.deadline(now, w.ticks);
-        // The frame due now (a stall) takes it however late.
-        let urgent = w.priority == Priority::Imminent && w.ticks == 0;
-        (urgent || (self.eta(flights, now, bytes) <= first && !self.harms(flights, now, bytes, first, w.priority.certain())))
-            .then_some(level)
     }
 
     /// The wanted chunks in fetch order.
@@ -704,8 +672,7 @@ impl Stream {
             taken.extend(chunks.iter().map(|(k, _, _)| *k));
             flights.push(self.start(chunks, deadlines, w.priority.certain(), false, &mut plan));
         }
-        // Then upgrades of what is held, when the link has slack, and held chunks better than
-        // the platform decodes in time fetched again a level lower: one chunk each, soonest
+        // Then upgrades of what is held, when the link has slack: one chunk each, soonest
         // first, never more than a few at once.
         if !stalled && !missing_left {
             let mut upgrades = self.in_flight.values().filter(|f| f.upgrade).count();
@@ -717,20 +684,14 @@ impl Stream {
                 if self.fetching(w.key) || self.backing_off(w.key, now) {
                     continue;
                 }
-                let (level, deadline, certain) = match self.level_for_upgrade(c, w, held, &flights, now) {
-                    Some(l) => (l, f64::INFINITY, false),
-                    None => match self.level_for_downgrade(c, w, held, &flights, now) {
-                        Some(l) => (l, self.deadline(now, w.ticks), w.priority.certain()),
-                        None => continue,
-                    },
-                };
+                let Some(level) = self.level_for_upgrade(c, w, held, &flights, now) else { continue };
                 let Some(r) = Self::chunk_ref(c, w.key, level).copied() else { continue };
                 // Never at the price of evicting something else.
                 let held_bytes = self.store.get(&w.key).map_or(0, |s| s.data.len() as u64);
                 if self.cached + u64::from(r.length) > self.config.memory_budget.saturating_add(held_bytes) {
                     continue;
                 }
-                flights.push(self.start(vec![(w.key, level, r)], vec![deadline], certain, true, &mut plan));
+                flights.push(self.start(vec![(w.key, level, r)], vec![f64::INFINITY], false, true, &mut plan));
                 upgrades += 1;
             }
         }
@@ -762,8 +723,7 @@ impl Stream {
         whole.into_iter().filter_map(|(key, level, r, data)| self.take_chunk(c, key, level, &r, data, engine)).collect()
     }
 
-    /// Verifies and decodes a chunk and keeps it (a better level held stays, unless it is
-    /// better than `decode_cap`).
+    /// Verifies and decodes a chunk and keeps it (a better level held stays).
     fn take_chunk(&mut self, c: &Character, key: ChunkKey, level: u8, r: &ChunkRef, bytes: Vec<u8>, engine: &Engine) -> Option<Arrival> {
         let geometry = match key.part {
             Part::Geometry => c.decode_geometry(usize::from(key.motion), key.chunk as usize, &bytes).map(Some),
@@ -783,8 +743,7 @@ impl Stream {
                 }
             }
         }
-        // A better level held stays, unless the platform does not decode it in time.
-        if self.store.get(&key).is_some_and(|s| s.level < level && level > self.decode_cap) {
+        if self.store.get(&key).is_some_and(|s| s.level < level) {
             return None;
         }
         self.cached += bytes.len() as u64;
