@@ -111,6 +111,10 @@ pub struct Report {
     pub image_stalls: u64,
     /// Frames drawn with an earlier frame's images (on the GPU still) while theirs decoded.
     pub stale_frames: u64,
+    /// Time the character's clock jumped over, unplayed: the page asked for no frame for over
+    /// half a second (a hidden tab, a main thread held up, a page drawing too slowly to catch
+    /// up). Not a stall: the chunks were not what it waited for.
+    pub skipped_ms: f64,
     pub bytes: Bytes,
     pub requests: u64,
     pub peak_cache_bytes: u64,
@@ -201,6 +205,7 @@ pub struct Session {
     bound: Vec<ImageRef>,
     stale: u32,
     stale_frames: u64,
+    skipped_s: f64,
     last_step: Option<f64>,
     first_frame_s: Option<f64>,
     frames_played: u64,
@@ -246,6 +251,7 @@ impl Session {
             bound: Vec::new(),
             stale: 0,
             stale_frames: 0,
+            skipped_s: 0.0,
             last_step: None,
             first_frame_s: None,
             frames_played: 0,
@@ -454,7 +460,14 @@ impl Session {
         }
         // On the character's grid while keeping up; a page that fell far behind (a hidden
         // tab) starts again from now.
-        self.last_step = Some(self.last_step.map_or(now, |l| if now - l > 0.5 { now } else { l + 1.0 / self.fps }));
+        self.last_step = Some(match self.last_step {
+            None => now,
+            Some(l) if now - l > 0.5 => {
+                self.skipped_s += now - l - 1.0 / self.fps;
+                now
+            }
+            Some(l) => l + 1.0 / self.fps,
+        });
         self.current = Some(Frame { tick, images, rebind, levels });
     }
 
@@ -624,6 +637,7 @@ impl Session {
             stall_ms: self.stall_s * 1000.0,
             image_stalls: self.image_stalls,
             stale_frames: self.stale_frames,
+            skipped_ms: self.skipped_s * 1000.0,
             bytes: Bytes {
                 manifest: m,
                 topology: t,

@@ -164,6 +164,26 @@ fn a_slow_page_catches_up_at_most_three_frames_a_call_and_keeps_the_characters_r
     assert_eq!(s.step(3.4), Step::Drew(MAX_CATCH_UP));
     assert!(s.behind(3.4));
     assert!(matches!(s.step(3.4), Step::Drew(_)));
+    assert_eq!(s.report(3.4).skipped_ms, 0.0);
+}
+
+#[test]
+fn a_page_that_asks_for_no_frame_for_seconds_skips_them_and_says_so() {
+    let mut s = session(Images::Immediate);
+    let mut link = VirtualLink::new(4e6, 0.02);
+    fill(&mut s, &mut link, 3.0);
+    assert_eq!(s.step(3.0), Step::Drew(1));
+    let played = s.frames_played();
+    // A hidden tab: no call for two seconds. The character goes on from now (one frame), not
+    // from where it stopped, and the two seconds are counted as skipped, not as a stall.
+    assert_eq!(s.step(5.0), Step::Drew(1));
+    assert_eq!(s.frames_played(), played + 1);
+    let r = s.report(5.0);
+    assert_eq!(r.stalls, 0);
+    assert!((r.skipped_ms - 1960.0).abs() < 1.0, "{r:?}");
+    // Back on the grid: the next frame 40 ms on.
+    assert_eq!(s.step(5.04), Step::Drew(1));
+    assert!((s.report(5.04).skipped_ms - 1960.0).abs() < 1.0);
 }
 
 #[test]
@@ -185,6 +205,7 @@ fn the_report_serialises_with_the_fields_every_platform_shows() {
         "stall_ms",
         "image_stalls",
         "stale_frames",
+        "skipped_ms",
         "bytes",
         "requests",
         "peak_cache_bytes",
