@@ -165,15 +165,19 @@ export async function open(canvas, base, options = {}) {
       // Drawn when something changed (a new frame played, the size, the camera): the canvas
       // keeps its last picture meanwhile, and a display refreshing at 60 Hz does not redraw a
       // 25 fps character two times in three for nothing.
+      let drew = false;
       if (player.playing() && needsDraw) {
         needsDraw = false;
-        floorBy = null;
         screen.draw();
-        canvas.style.visibility = '';
         playback.drawn();
+        drew = true;
       } else if (floorBy !== null && performance.now() >= floorBy) {
-        floorBy = null;
         screen.draw();
+        drew = true;
+      }
+      // The first picture shows the canvas, once.
+      if (drew && floorBy !== null) {
+        floorBy = null;
         canvas.style.visibility = '';
       }
       if (++uiTick % 6 === 0) updateUi();
