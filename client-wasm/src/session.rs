@@ -13,6 +13,10 @@
 //!   away; in a blend, the lighter sample (weight under a half) borrows the heavier one's image;
 //!   and when no image is decoded, the images on the GPU stay for up to [`MAX_STALE`] frames
 //!   (the same character, the same UV layout: invisible after a cut, where a stall is not).
+//! - The images asked for follow the page's pace: a page that draws one frame in every two or
+//!   three (it catches up) is asked for the images of every second or third frame only
+//!   ([`Session::image_stride`]), each frame it draws being within two of one of them; decoding
+//!   every frame would take the time the page has too little of.
 
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::Arc;
@@ -111,6 +115,10 @@ pub struct Report {
     pub image_stalls: u64,
     /// Frames drawn with an earlier frame's images (on the GPU still) while theirs decoded.
     pub stale_frames: u64,
+    /// Frames drawn with the image of a neighbouring frame of their motion (at most two away):
+    /// theirs was still decoding, or the page draws slower than the character's rate and only
+    /// every second or third image was decoded.
+    pub neighbour_image_frames: u64,
     /// Time the character's clock jumped over, unplayed: the page asked for no frame for over
     /// half a second (a hidden tab, a main thread held up, a page drawing too slowly to catch
     /// up). Not a stall: the chunks were not what it waited for.
@@ -205,6 +213,10 @@ pub struct Session {
     bound: Vec<ImageRef>,
     stale: u32,
     stale_frames: u64,
+    neighbour_image_frames: u64,
+    /// Engine frames a drawing call plays, on average (1: the page keeps up; up to
+    /// MAX_CATCH_UP: it catches up).
+    cadence: f64,
     skipped_s: f64,
     last_step: Option<f64>,
     first_frame_s: Option<f64>,
@@ -251,6 +263,8 @@ impl Session {
             bound: Vec::new(),
             stale: 0,
             stale_frames: 0,
+            neighbour_image_frames: 0,
+            cadence: 1.0,
             skipped_s: 0.0,
             last_step: None,
             first_frame_s: None,
@@ -410,7 +424,16 @@ impl Session {
                 break;
             }
         }
+        // Over about the last five drawing calls.
+        self.cadence += (drawn as f64 - self.cadence) * 0.2;
         Step::Drew(drawn)
+    }
+
+    /// One frame in how many whose images are asked for ([`Session::images_to_decode`]): 1
+    /// while the page keeps up, up to [`MAX_CATCH_UP`] while it catches up (frames whose number
+    /// is a multiple of the stride, so that the choice holds from one call to the next).
+    pub fn image_stride(&self) -> u32 {
+        (self.cadence.round() as u32).clamp(1, MAX_CATCH_UP as u32)
     }
 
     /// The frame due cannot be drawn: its chunks are not in, or (`chunks_in`) its images are
@@ -450,6 +473,11 @@ impl Session {
         };
         let levels: Vec<u8> = (0..tick.samples.len()).map(|i| self.bound.get(i).or(self.bound.first()).map_or(0, |x| x.level)).collect();
         let heavy = tick.samples.iter().enumerate().max_by(|a, b| a.1.weight.total_cmp(&b.1.weight)).map_or(0, |(i, _)| i);
+        if let (Some(image), Some(sample)) = (images.as_ref().and_then(|v| v.get(heavy)), tick.samples.get(heavy))
+            && (image.motion, image.frame) != (sample.motion, sample.frame)
+        {
+            self.neighbour_image_frames += 1;
+        }
         if let Some(h) = levels.get(heavy).and_then(|&l| self.level_histogram.get_mut(usize::from(l))) {
             *h += 1;
         }
@@ -485,7 +513,8 @@ impl Session {
     }
 
     /// The images the platform should start decoding now (`Images::Decoded`): the next `ahead`
-    /// frames' and then what a click would show first, at the level of the chunk held, that are
+    /// frames' (those whose number is a multiple of [`Session::image_stride`]) and then what a
+    /// click would show first, at the level of the chunk held, that are
     /// neither decoded at that level nor being decoded. Each is marked as being decoded.
     pub fn images_to_decode(&mut self, ahead: u32) -> Vec<ImageRef> {
         self.images_to_decode_marked(ahead).into_iter().map(|(i, _)| i).collect()
@@ -497,9 +526,10 @@ impl Session {
     pub fn images_to_decode_marked(&mut self, ahead: u32) -> Vec<(ImageRef, bool)> {
         let mut wanted: Vec<(u16, u32)> = Vec::new();
         let mut alternatives: Vec<(u32, u16, u32)> = Vec::new();
+        let stride = self.image_stride();
         for need in self.engine.plan(ahead * 4, 3) {
             if need.likelihood >= 1.0 {
-                if need.ticks_ahead <= ahead {
+                if need.ticks_ahead <= ahead && need.frame % stride == 0 {
                     wanted.push((need.motion, need.frame));
                 }
             } else {
@@ -637,6 +667,7 @@ impl Session {
             stall_ms: self.stall_s * 1000.0,
             image_stalls: self.image_stalls,
             stale_frames: self.stale_frames,
+            neighbour_image_frames: self.neighbour_image_frames,
             skipped_ms: self.skipped_s * 1000.0,
             bytes: Bytes {
                 manifest: m,

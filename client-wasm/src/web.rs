@@ -431,6 +431,12 @@ impl WebPlayer {
         json(&marked.iter().map(|(i, certain)| (i.motion, i.frame, i.level, u8::from(*certain))).collect::<Vec<_>>())
     }
 
+    /// One frame in how many whose images `images_to_decode` asks for (the page's pace): a
+    /// video decoder that gives out every frame of a chunk need make images of those only.
+    pub fn image_stride(&self) -> u32 {
+        self.session.image_stride()
+    }
+
     /// The JPEG of a frame's texture at the level held (for createImageBitmap).
     pub fn texture_jpeg(&self, motion: u16, frame: u32) -> Option<Vec<u8>> {
         self.session.encoded_image(motion, frame).map(|(_, j)| j.to_vec())

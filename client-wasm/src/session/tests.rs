@@ -205,6 +205,7 @@ fn the_report_serialises_with_the_fields_every_platform_shows() {
         "stall_ms",
         "image_stalls",
         "stale_frames",
+        "neighbour_image_frames",
         "skipped_ms",
         "bytes",
         "requests",
@@ -267,4 +268,63 @@ fn images_to_decode_marks_the_frames_ahead_certain_and_lists_them_first() {
     // The certain ones are the frames of the motion playing (the default one: nothing clicked).
     let playing = s.report(3.0).current_motion;
     assert!(marked[..first_alternative].iter().all(|(i, _)| i.motion == playing), "{marked:?}");
+}
+
+#[test]
+fn a_page_that_draws_slowly_is_asked_for_every_third_image_and_draws_within_one_of_them() {
+    let mut s = session(Images::Decoded);
+    let mut link = VirtualLink::new(4e6, 0.02);
+    fill(&mut s, &mut link, 3.0);
+    // The link runs on; before each drawing call the platform has freed its images (the
+    // fixture's motion loops over ten frames: held images would never be asked for again),
+    // and every image the session asks for decodes at once; `asked` is each call's list.
+    let b = dan();
+    let mut run = |s: &mut Session, from: f64, to: f64, every: f64| {
+        let mut asked: Vec<Vec<ImageRef>> = Vec::new();
+        let (mut t, mut next) = (from, from);
+        while t < to {
+            for e in link.poll(t) {
+                match e {
+                    crate::stream::FetchEvent::Data { id, bytes, .. } => {
+                        s.on_data(id, &bytes);
+                    }
+                    crate::stream::FetchEvent::Done { id, first_byte_s, .. } => s.on_done(id, Ok(first_byte_s), t),
+                    crate::stream::FetchEvent::Failed { id, .. } => s.on_done(id, Err(()), t),
+                }
+            }
+            for req in s.plan(t).start {
+                link.start(b, &req, t);
+            }
+            if t >= next {
+                s.images.clear();
+                let wanted: Vec<ImageRef> = s.images_to_decode_marked(12).into_iter().filter(|(_, c)| *c).map(|(i, _)| i).collect();
+                for &i in &wanted {
+                    s.image_decoded(i);
+                }
+                asked.push(wanted);
+                assert!(matches!(s.step(t), Step::Drew(_)), "stalled at {t}");
+                next += every;
+            }
+            t += 0.005;
+        }
+        asked
+    };
+    // At 8 frames a second the page catches up three frames a call: after a few calls, only
+    // the frames whose number is a multiple of three are asked for, and every frame drawn is
+    // drawn with the image of itself or of a frame beside it, never stale, never stalled.
+    let asked = run(&mut s, 3.0, 6.0, 0.125);
+    assert_eq!(s.image_stride(), 3);
+    let late: Vec<&ImageRef> = asked[8..].iter().flatten().collect();
+    assert!(late.len() >= 4, "{asked:?}");
+    assert!(late.iter().all(|i| i.frame % 3 == 0), "{late:?}");
+    let r = s.report(6.0);
+    assert_eq!((r.stalls, r.stale_frames), (0, 0), "{r:?}");
+    assert!(r.neighbour_image_frames > 0, "{r:?}");
+    let f = s.current().expect("drawn");
+    let (image, sample) = (f.images.as_deref().expect("images")[0], f.tick.samples[0]);
+    assert!(image.frame.abs_diff(sample.frame) <= 1, "{image:?} for {sample:?}");
+    // Keeping up again (a call every frame): every frame's image is asked for.
+    let asked = run(&mut s, 6.0, 7.0, 0.04);
+    assert_eq!(s.image_stride(), 1);
+    assert!(asked.iter().flatten().any(|i| i.frame % 3 != 0), "{asked:?}");
 }
