@@ -19,6 +19,7 @@ export class Images {
         (m, f, level, bitmap) => this.decoded(this.player(), m, f, level, bitmap),
         (m, f) => this.player().image_failed(m, f),
         (m, f) => this.player().image_cancelled(m, f),
+        () => this.player().image_stride(),
       )
       : null;
   }
@@ -69,12 +70,19 @@ export class Images {
   /** Frames the video decoders gave out, and their mean time from input to output (ms). */
   videoStats() {
     if (!this.video) return null;
-    return { frames: this.video.decoded, mean_decode_ms: this.video.decoded ? this.video.decodeMs / this.video.decoded : null, decoders: this.video.jobs.size };
+    return { frames: this.video.decoded, mean_decode_ms: this.video.decoded ? this.video.decodeMs / this.video.decoded : null, decoders: this.video.jobs.size, worker: this.video.thread.worker };
   }
 
+  /** Stops decoding and frees every image (the session goes on: it asks for them again). */
   clear() {
     this.video?.clear();
     for (const b of this.bitmaps.values()) b.close();
     this.bitmaps.clear();
+  }
+
+  /** clear(), and the decoders' thread stopped for good. */
+  dispose() {
+    this.clear();
+    this.video?.dispose();
   }
 }

@@ -162,7 +162,7 @@ export class Playback {
     if (this.disposed) return;
     this.disposed = true;
     this.fetcher.abortAll();
-    this.images.clear();
+    this.images.dispose();
     this.player.free();
   }
 }

@@ -1,7 +1,8 @@
 // AV1 texture chunks through WebCodecs: each chunk is one closed group of pictures, fed to a
-// VideoDecoder from its key frame; the frames the session wants (and those after them in the
-// chunk) become ImageBitmaps, and every VideoFrame is closed as soon as it is copied (a decoded
-// 1024 frame holds 1.5 MB or more).
+// VideoDecoder from its key frame on a worker's thread; the frames the session wants (and, while
+// the chunk plays, those after them at the page's pace) come to the page and become
+// ImageBitmaps, and every VideoFrame is closed as soon as it is copied (a decoded 1024 frame
+// holds 1.5 MB or more).
 
 /** Feeds a chunk's temporal units to `decoder`, the key frame first; timestamps are indices. */
 function feed(decoder, units) {
@@ -20,28 +21,130 @@ export async function decodesAll(codecs) {
 }
 
 /**
- * Decoded chunks: a chunk wanted is fed whole to its own VideoDecoder (a key frame, then the
- * rest) and flushed, so that no frame waits in the decoder for input that is not coming; the
- * frames from the first one wanted to the chunk's end become ImageBitmaps (playback moves
- * forward through them), the earlier ones are closed unseen. At most `maxDecoders` chunks decode
- * at once (the current motion and a blend's other one, with room).
+ * The decoding side of VideoChunks. Takes `{ id, codec, first, from, want, certain, stride,
+ * units }` (decode a chunk whose first frame is `first`: of its frames from index `from` on,
+ * those in `want` are handed over and, while `certain`, as playback moves forward through
+ * them, those whose number is a multiple of `stride`), `{ id, want, certain, stride }` (more
+ * frames wanted) and `{ close: id }`. Answers through `post`: `{ id, index, frame }` per frame
+ * handed over (the VideoFrame transferred), then `{ id, done, decoded }` after the chunk's last
+ * frame, or `{ id, failed, decoded }`. It names only `feed` and what workers have too: it runs in
+ * a worker of its own where the page may start one, else in the page.
+ */
+function chunkDecoder(post) {
+  const jobs = new Map(); // id -> { decoder, from, want, certain, decoded }
+  return ({ close, id, codec, first, from, want, certain, stride, units }) => {
+    if (close !== undefined) {
+      const job = jobs.get(close);
+      jobs.delete(close);
+      if (job?.decoder && job.decoder.state !== 'closed') job.decoder.close();
+      return;
+    }
+    const held = jobs.get(id);
+    if (held || !units) {
+      // More frames wanted of a chunk decoding (or done already: nothing to do).
+      for (const i of want) held?.want.add(i);
+      if (held) Object.assign(held, { certain: held.certain || certain, stride });
+      return;
+    }
+    const job = { decoder: null, first, from, want: new Set(want), certain, stride, decoded: 0 };
+    jobs.set(id, job);
+    const live = () => jobs.get(id) === job;
+    const fail = () => {
+      if (!live()) return;
+      jobs.delete(id);
+      if (job.decoder && job.decoder.state !== 'closed') job.decoder.close();
+      post({ id, failed: true, decoded: job.decoded });
+    };
+    const output = (frame) => {
+      job.decoded += 1;
+      const index = frame.timestamp;
+      const wanted = job.want.has(index) || (job.certain && (job.first + index) % job.stride === 0);
+      if (index < job.from || !wanted || !live()) { frame.close(); return; }
+      post({ id, index, frame }, [frame]);
+    };
+    try {
+      job.decoder = new VideoDecoder({ output, error: fail });
+      job.decoder.configure({ codec, optimizeForLatency: true });
+      feed(job.decoder, units);
+    } catch {
+      fail();
+      return;
+    }
+    job.decoder.flush().then(() => {
+      if (!live()) return;
+      jobs.delete(id);
+      job.decoder.close();
+      post({ id, done: true, decoded: job.decoded });
+    }, () => {});
+  };
+}
+
+// A worker without WebCodecs throws at its first message: the page then decodes itself.
+const DECODER_WORKER = `${feed}\n${chunkDecoder}
+const take = chunkDecoder((m, transfer) => postMessage(m, transfer));
+onmessage = ({ data }) => {
+  if (typeof VideoDecoder === 'undefined') throw new Error('no WebCodecs in workers');
+  take(data);
+};`;
+
+/** Where chunks decode: a worker (from a blob URL, which an embedding page of another origin may
+ * start too), else the page itself (where a content policy refuses the worker, or it fails:
+ * `lost()` hears of that, the jobs sent to it being gone). */
+function decodingThread(answer, lost) {
+  const inPage = () => ({ send: chunkDecoder((m) => answer(m)), stop: () => {}, worker: false });
+  let worker;
+  try {
+    const url = URL.createObjectURL(new Blob([DECODER_WORKER], { type: 'text/javascript' }));
+    worker = new Worker(url);
+    URL.revokeObjectURL(url);
+  } catch {
+    return inPage();
+  }
+  const thread = { send: (m) => worker.postMessage(m), stop: () => worker.terminate(), worker: true };
+  worker.onmessage = ({ data }) => answer(data);
+  worker.onerror = (e) => {
+    e.preventDefault();
+    worker.terminate();
+    Object.assign(thread, inPage());
+    lost();
+  };
+  return thread;
+}
+
+/**
+ * Decoded chunks: a chunk that plays is fed whole to its own VideoDecoder (a key frame, then
+ * the rest), one that only a click would show up to the frame wanted, and flushed, so that no
+ * frame waits in the decoder for input that is not coming. Of the frames from the first one
+ * wanted on, those the session asked for become ImageBitmaps and, in a chunk that plays, one in
+ * `strideOf()` (the session's image stride: every one while the page keeps up) of the rest, as
+ * playback moves forward through them; the others are closed unseen. The decoders run on a
+ * worker's thread (`chunkDecoder`), so that a page busy drawing does not hold them up (on
+ * the page's thread its output waits for the page's turns: a few frames a second where the
+ * page draws in software); this side keeps the books
+ * and makes the bitmaps. At most `maxDecoders` chunks decode at once (the current motion and a
+ * blend's other one, with room).
  */
 export class VideoChunks {
   /**
    * codecOf(level) names a level's codec string; ready(motion, frame, level, bitmap) takes a
    * decoded image; failed(motion, frame) is told of each wanted frame of a chunk that did not
    * decode, cancelled(motion, frame) of each one given up (too many decoders, or a frame the
-   * decoder had already passed: it is asked for again).
+   * decoder had already passed: it is asked for again); strideOf() is the session's image
+   * stride.
    */
-  constructor(codecOf, ready, failed, cancelled, maxDecoders = 4) {
+  constructor(codecOf, ready, failed, cancelled, strideOf = () => 1, maxDecoders = 4) {
     this.codecOf = codecOf;
+    this.strideOf = strideOf;
     this.ready = ready;
     this.failed = failed;
     this.cancelled = cancelled;
     this.maxDecoders = maxDecoders;
     this.jobs = new Map(); // "motion:first:level" -> job
+    this.byId = new Map(); // job id -> job
+    this.nextId = 1;
     this.decoded = 0; // frames out of the decoders
     this.decodeMs = 0; // wall time of whole chunks, summed (per frame: divide by decoded)
+    this.thread = decodingThread((m) => this.answer(m), () => this.clear());
   }
 
   /** Decodes frame `frame` of motion `motion` at `level`, whose chunk starts at frame `first`
@@ -54,64 +157,68 @@ export class VideoChunks {
     if (index < 0 || index >= units.length) { this.cancelled(motion, frame); return; }
     const job = this.jobs.get(key);
     if (job) {
-      // Frames from job.from on are kept; an earlier one waits for the next decode of the chunk.
-      if (index >= job.from) job.want.add(index); else this.cancelled(motion, frame);
+      // Frames from job.from up to what it was fed are coming; another waits for the next
+      // decode of the chunk.
+      if (index < job.from || index >= job.fed) { this.cancelled(motion, frame); return; }
+      if (!job.want.has(index) || (certain && !job.certain)) this.thread.send({ id: job.id, want: [index], certain, stride: this.strideOf() });
+      job.want.add(index);
       job.certain ||= certain;
       return;
     }
     if (this.jobs.size >= this.maxDecoders && certain) {
       let oldest = null;
-      for (const [k, j] of this.jobs) if (!j.certain && (!oldest || j.started < this.jobs.get(oldest).started)) oldest = k;
-      if (oldest) this.end(oldest, this.jobs.get(oldest), this.cancelled);
+      for (const j of this.jobs.values()) if (!j.certain && (!oldest || j.started < oldest.started)) oldest = j;
+      if (oldest) this.end(oldest, this.cancelled);
     }
     if (this.jobs.size >= this.maxDecoders) { this.cancelled(motion, frame); return; }
-    this.start(key, motion, first, level, index, units, certain);
+    // What plays is fed to the chunk's end; what a click would show, up to the frame wanted.
+    const fed = certain ? units : units.slice(0, index + 1);
+    const started = { id: this.nextId++, key, motion, first, level, from: index, fed: fed.length, certain, want: new Set([index]), started: performance.now() };
+    this.jobs.set(key, started);
+    this.byId.set(started.id, started);
+    this.thread.send({ id: started.id, codec: this.codecOf(level), first, from: index, want: [index], certain, stride: this.strideOf(), units: fed });
   }
 
-  start(key, motion, first, level, from, units, certain) {
-    const job = { motion, first, level, from, certain, want: new Set([from]), started: performance.now(), decoder: null };
-    try {
-      job.decoder = new VideoDecoder({ output: (f) => this.output(job, f), error: () => this.end(key, job, this.failed) });
-      job.decoder.configure({ codec: this.codecOf(level), optimizeForLatency: true });
-      feed(job.decoder, units);
-    } catch {
-      this.end(key, job, this.failed);
+  /** What the decoding side said of a job. */
+  answer({ id, index, frame, done, failed, decoded }) {
+    const job = this.byId.get(id);
+    if (!job) { frame?.close(); return; }
+    if (index !== undefined) {
+      const f = job.first + index;
+      job.want.delete(index);
+      createImageBitmap(frame).then((bitmap) => {
+        frame.close();
+        this.ready(job.motion, f, job.level, bitmap);
+      }, () => {
+        frame.close();
+        this.failed(job.motion, f);
+      });
       return;
     }
-    this.jobs.set(key, job);
-    job.decoder.flush().then(() => {
-      this.decodeMs += performance.now() - job.started;
-      // A wanted frame that never came out is asked for again.
-      this.end(key, job, this.cancelled);
-    }, () => this.end(key, job, this.failed));
-  }
-
-  output(job, frame) {
-    const index = frame.timestamp;
-    this.decoded += 1;
-    if (index < job.from) { frame.close(); return; }
-    createImageBitmap(frame).then((bitmap) => {
-      frame.close();
-      this.ready(job.motion, job.first + index, job.level, bitmap);
-    }, () => {
-      frame.close();
-      this.failed(job.motion, job.first + index);
-    });
-    job.want.delete(index);
+    this.decoded += decoded;
+    if (done) this.decodeMs += performance.now() - job.started;
+    // A wanted frame that never came out is asked for again.
+    this.end(job, failed ? this.failed : this.cancelled, false);
   }
 
   /** Ends a chunk's decoding (done, given up or failed): `tell` (cancelled or failed) hears of
-   * each wanted frame that did not come out. Closing a decoder rejects its flush, which ends
-   * the job again with nothing left to tell. */
-  end(key, job, tell) {
-    if (this.jobs.get(key) === job) this.jobs.delete(key);
-    if (job.decoder && job.decoder.state !== 'closed') job.decoder.close();
+   * each wanted frame that did not come out; `close` stops its decoder. */
+  end(job, tell, close = true) {
+    if (this.jobs.get(job.key) === job) this.jobs.delete(job.key);
+    this.byId.delete(job.id);
+    if (close) this.thread.send({ close: job.id });
     for (const index of job.want) tell(job.motion, job.first + index);
     job.want.clear();
   }
 
   clear() {
-    for (const [key, job] of [...this.jobs]) this.end(key, job, this.cancelled);
+    for (const job of [...this.jobs.values()]) this.end(job, this.cancelled);
+  }
+
+  /** Stops the decoding thread for good. */
+  dispose() {
+    this.clear();
+    this.thread.stop();
   }
 }
 

@@ -114,12 +114,12 @@ let elementKeys = null;
   const dark = floor[Math.floor(floor.length * 0.01)]; const typical = floor[Math.floor(floor.length / 2)];
   check(dark < typical * 0.8, 'its shadow darkens the floor', `darkest ${dark} against typical ${typical}`);
   check(errors.length === 0, 'no page errors', errors.join('; '));
-  // The textures come as AV1 through WebCodecs, decoded in the page and drawn at the top level
+  // The textures come as AV1 through WebCodecs, decoded on a worker's thread and drawn at the top level
   // once the first chunks (at the smallest level, before any estimate) are played.
   await page.waitForTimeout(4000);
   const later = await stats(page);
   const drawn = later.texture_level_histogram.reduce((a, b) => a + b, 0);
-  check(later.texture_codec === 'av1' && later.video && later.video.frames > 0, 'the page decodes the AV1 texture ladder with WebCodecs', `${later.texture_codec}, ${later.video?.frames} frames decoded, ${later.video?.mean_decode_ms?.toFixed(1)} ms each`);
+  check(later.texture_codec === 'av1' && later.video && later.video.frames > 0 && later.video.worker === true, 'the page decodes the AV1 texture ladder with WebCodecs, on a worker\'s thread', `${later.texture_codec}, ${later.video?.frames} frames decoded, ${later.video?.mean_decode_ms?.toFixed(1)} ms each, worker ${later.video?.worker}`);
   check(drawn > 0 && later.texture_level_histogram[0] >= drawn * 0.5 && later.stalls === 0, 'most frames drawn at the top AV1 level, no stall', `levels ${JSON.stringify(later.texture_level_histogram)}, ${later.stalls} stalls`);
   await context.close();
 }
@@ -136,7 +136,23 @@ if (process.env.SURFCAST_HTTPS) {
   await context.close();
 }
 
-// 1b. A browser without WebCodecs (VideoDecoder removed): the JPEG fallback plays.
+// 1b. A page whose content policy refuses workers (Worker throws): the AV1 ladder decodes in
+// the page itself, and plays.
+{
+  const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  await context.addInitScript(() => { window.Worker = class { constructor() { throw new DOMException('refused by the test', 'SecurityError'); } }; });
+  const page = await context.newPage();
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(e.message));
+  await page.goto(`${site}/?character=dan`);
+  const started = await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 30000 }).then(() => true, () => false);
+  await page.waitForTimeout(2000);
+  const s = started ? await stats(page) : {};
+  check(started && s.texture_codec === 'av1' && s.video?.frames > 0 && s.video.worker === false && s.frames_played > 0 && errors.length === 0, 'without workers the page decodes the AV1 ladder itself', `${s.texture_codec}, ${s.video?.frames} frames decoded, worker ${s.video?.worker}, ${s.frames_played} frames played, ${errors.join('; ')}`);
+  await context.close();
+}
+
+// 1c. A browser without WebCodecs (VideoDecoder removed): the JPEG fallback plays.
 {
   const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
   await context.addInitScript(() => { delete window.VideoDecoder; delete window.EncodedVideoChunk; });
