@@ -33,8 +33,10 @@ pub const MAX_CATCH_UP: usize = 3;
 /// Frames in a row that may be drawn with an earlier frame's images while the exact one decodes
 /// (the report counts them, `stale_frames`).
 pub const MAX_STALE: u32 = 3;
-/// Images of alternatives (what a click would show first) decoded ahead.
-pub const MAX_ALTERNATIVE_IMAGES: usize = 12;
+/// Images of alternatives (what a click would show first) decoded ahead, the soonest: a video
+/// decoder goes from its chunk's key frame to each, and the few a click can take next are enough
+/// (at a transition's start the lighter sample borrows the heavier one's image meanwhile).
+pub const MAX_ALTERNATIVE_IMAGES: usize = 4;
 
 /// Where texture images come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
