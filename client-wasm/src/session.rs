@@ -11,7 +11,7 @@
 //! - Texture images that the platform decodes (JPEG through createImageBitmap) may lag their
 //!   chunk: a frame draws with the nearest decoded image of the same motion up to two frames
 //!   away; in a blend, the lighter sample (weight under a half) borrows the heavier one's image;
-//!   and when no image is decoded, the images on the GPU stay for up to [`MAX_STALE`] frames
+//!   and when no image is decoded, the images on the GPU stay for up to [`MAX_STALE`] pictures
 //!   (the same character, the same UV layout: invisible after a cut, where a stall is not).
 //! - The images asked for follow the page's pace: a page that draws one frame in every two or
 //!   three (it catches up) is asked for the images of every second or third frame only
@@ -30,8 +30,10 @@ use crate::stream::{Arrival, Character, ChunkKey, DecodedGeometry, LoadError, Pl
 
 /// Engine frames one [`Session::step`] may play to catch up with real time.
 pub const MAX_CATCH_UP: usize = 3;
-/// Frames in a row that may be drawn with an earlier frame's images while the exact one decodes
-/// (the report counts them, `stale_frames`).
+/// Pictures in a row that may be drawn with an earlier frame's images while the exact one
+/// decodes (the report counts the engine frames, `stale_frames`): this many engine frames while
+/// the page keeps up, [`Session::image_stride`] times as many while it catches up (the frames
+/// between its pictures are never shown).
 pub const MAX_STALE: u32 = 3;
 /// Images of alternatives (what a click would show first) decoded ahead, the soonest: a video
 /// decoder goes from its chunk's key frame to each, and the few a click can take next are enough
@@ -412,7 +414,7 @@ impl Session {
             let tick = self.engine.peek();
             let chunks_in = !tick.samples.is_empty() && tick.samples.iter().all(|s| self.stream.ready(&self.character, s.motion, s.frame));
             let images = if chunks_in { self.images_of(&tick) } else { None };
-            let keep = images.is_none() && chunks_in && self.current.is_some() && self.stale < MAX_STALE;
+            let keep = images.is_none() && chunks_in && self.current.is_some() && self.stale < MAX_STALE * self.image_stride();
             if images.is_none() && !keep {
                 if drawn == 0 {
                     self.stall(now, chunks_in);

@@ -271,7 +271,7 @@ fn images_to_decode_marks_the_frames_ahead_certain_and_lists_them_first() {
 }
 
 #[test]
-fn a_page_that_draws_slowly_is_asked_for_every_third_image_and_draws_within_one_of_them() {
+fn a_page_that_draws_slowly_is_asked_for_every_third_image_and_keeps_stale_ones_as_many_pictures() {
     let mut s = session(Images::Decoded);
     let mut link = VirtualLink::new(4e6, 0.02);
     fill(&mut s, &mut link, 3.0);
@@ -323,8 +323,22 @@ fn a_page_that_draws_slowly_is_asked_for_every_third_image_and_draws_within_one_
     let f = s.current().expect("drawn");
     let (image, sample) = (f.images.as_deref().expect("images")[0], f.tick.samples[0]);
     assert!(image.frame.abs_diff(sample.frame) <= 1, "{image:?} for {sample:?}");
+    // Its images stop coming (decoding fell behind): the GPU keeps the last ones for
+    // MAX_STALE pictures, which at this pace are three times as many engine frames, then the
+    // session waits.
+    s.images.clear();
+    let mut t = 6.0;
+    let mut pictures = 0;
+    while s.step(t) != Step::Stalled {
+        assert!(s.current().is_some_and(|f| f.images.is_none()), "drew with an image at {t}");
+        pictures += 1;
+        t += 0.125;
+        assert!(t < 8.0, "never stalled");
+    }
+    assert_eq!(pictures, MAX_STALE);
+    assert_eq!(s.report(t).stale_frames, u64::from(MAX_STALE * 3));
     // Keeping up again (a call every frame): every frame's image is asked for.
-    let asked = run(&mut s, 6.0, 7.0, 0.04);
+    let asked = run(&mut s, t + 0.04, t + 1.04, 0.04);
     assert_eq!(s.image_stride(), 1);
     assert!(asked.iter().flatten().any(|i| i.frame % 3 != 0), "{asked:?}");
 }
