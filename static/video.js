@@ -79,34 +79,59 @@ function chunkDecoder(post) {
   };
 }
 
-// A worker without WebCodecs throws at its first message: the page then decodes itself.
+// The worker says it is up; one without WebCodecs throws at its first message (the page then
+// decodes itself).
 const DECODER_WORKER = `${feed}\n${chunkDecoder}
 const take = chunkDecoder((m, transfer) => postMessage(m, transfer));
 onmessage = ({ data }) => {
   if (typeof VideoDecoder === 'undefined') throw new Error('no WebCodecs in workers');
   take(data);
-};`;
+};
+postMessage({ up: true });`;
 
 /** Where chunks decode: a worker (from a blob URL, which an embedding page of another origin may
- * start too), else the page itself (where a content policy refuses the worker, or it fails:
- * `lost()` hears of that, the jobs sent to it being gone). */
+ * start too), started once the page has decoded its first chunk and used once it is up; the page
+ * itself until then (starting a worker takes a core for a while: not while the first frame
+ * loads) and for good where a content policy refuses the worker or it fails (`lost()` hears of
+ * that, the jobs sent to it being gone). A job stays where it started. */
 function decodingThread(answer, lost) {
-  const inPage = () => ({ send: chunkDecoder((m) => answer(m)), stop: () => {}, worker: false });
-  let worker;
-  try {
-    const url = URL.createObjectURL(new Blob([DECODER_WORKER], { type: 'text/javascript' }));
-    worker = new Worker(url);
-    URL.revokeObjectURL(url);
-  } catch {
-    return inPage();
-  }
-  const thread = { send: (m) => worker.postMessage(m), stop: () => worker.terminate(), worker: true };
-  worker.onmessage = ({ data }) => answer(data);
-  worker.onerror = (e) => {
-    e.preventDefault();
-    worker.terminate();
-    Object.assign(thread, inPage());
-    lost();
+  const where = new Map(); // job id -> 'worker' | 'page'
+  const thread = { worker: false, stop: () => {} };
+  let worker = null;
+  let up = false;
+  const start = () => {
+    try {
+      const url = URL.createObjectURL(new Blob([DECODER_WORKER], { type: 'text/javascript' }));
+      worker = new Worker(url);
+      URL.revokeObjectURL(url);
+    } catch {
+      return;
+    }
+    thread.stop = () => worker.terminate();
+    worker.onmessage = ({ data }) => {
+      if (data.up) { up = true; thread.worker = true; } else told(data);
+    };
+    worker.onerror = (e) => {
+      e.preventDefault();
+      worker.terminate();
+      up = false;
+      thread.worker = false;
+      for (const [id, side] of where) if (side === 'worker') where.set(id, 'page');
+      lost();
+    };
+  };
+  const told = (m) => {
+    if (m.done || m.failed) where.delete(m.id);
+    if (m.done && worker === null) start();
+    answer(m);
+  };
+  const page = chunkDecoder(told);
+  thread.send = (m) => {
+    const id = m.close ?? m.id;
+    if (m.units) where.set(id, up ? 'worker' : 'page');
+    const side = where.get(id);
+    if (m.close !== undefined) where.delete(id);
+    if (side === 'worker') worker.postMessage(m); else page(m);
   };
   return thread;
 }
