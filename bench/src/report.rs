@@ -292,13 +292,21 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &Results) -> Result<()> {
         d.line("### In a three.js scene");
         d.line("");
         d.line(format!(
-            "Part `web`: the three.js example (`three.html`: the page's own WebGLRenderer, light and shadows; three.js answered from the page's side, as a site that has it already). The adapter's download (`surfcast-three.js` and its modules, the renderer-less build's wasm and JS, brotli): {} bytes (target: at most 150 KB). {} alone, first frame on the page clock at 8 Mbit/s 50 ms over {} cold loads: {} ms median ({}-{}; target at most 1000 ms). Both characters together over a scripted {} s session at 8 Mbit/s:",
+            "Part `web`: the three.js example (`three.html`: the page's own WebGLRenderer, light and shadows; three.js answered from the page's side, as a site that has it already). The adapter's download (`surfcast-three.js` and its modules, the renderer-less build's wasm and JS, brotli): {} bytes (target: at most 150 KB). {} alone, first frame on the page clock at 8 Mbit/s 50 ms over {} cold loads: {} ms median ({}-{}; target at most 1000 ms){}. Both characters together over a scripted {} s session at 8 Mbit/s:",
             bytes.core,
             t.character,
             t.ttff_8mbit_ms.runs.len(),
             ms(Some(t.ttff_8mbit_ms.median)),
             ms(Some(t.ttff_8mbit_ms.min)),
             ms(Some(t.ttff_8mbit_ms.max)),
+            match (&t.three_evaluation_ms, &t.three_renderer_ms) {
+                (Some(e), Some(r)) => format!(
+                    ", of which the main thread spent on three.js's own start {} ms evaluating it and {} ms in `new WebGLRenderer` (medians)",
+                    ms(Some(e.median)),
+                    ms(Some(r.median))
+                ),
+                _ => String::new(),
+            },
             t.pair.session_s
         ));
         d.line("");

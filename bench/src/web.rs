@@ -61,6 +61,12 @@ pub struct Three {
     pub character: String,
     /// First frame on the page clock over cold loads, three.js itself answered locally.
     pub ttff_8mbit_ms: Spread,
+    /// Of the same loads, the main thread's time in three.js's own start before the first
+    /// frame: its evaluation, and `new WebGLRenderer` (absent from figures of builds before it).
+    #[serde(default)]
+    pub three_evaluation_ms: Option<Spread>,
+    #[serde(default)]
+    pub three_renderer_ms: Option<Spread>,
     pub pair: ThreePair,
 }
 

@@ -163,9 +163,14 @@ if (process.env.THREE) {
     return { context, page };
   }
   const alone = [];
+  const evaluation = [];
+  const renderer = [];
   for (let i = 0; i < loads; i++) {
     const { context, page } = await openThree([pair[0]]);
-    alone.push(await page.evaluate(() => window.surfcastThree.stats()[0].ttff_ms));
+    const [ttff, start] = await page.evaluate(() => [window.surfcastThree.stats()[0].ttff_ms, window.surfcastThree.threeStart]);
+    alone.push(ttff);
+    evaluation.push(start.evaluation_ms);
+    renderer.push(start.renderer_ms);
     await context.close();
   }
   // Both together, a motion for one of them every 2-5 s (from a seed).
@@ -181,8 +186,8 @@ if (process.env.THREE) {
   }
   const both = await page.evaluate(() => window.surfcastThree.stats().map((s) => ({ character: s.character, ttff_ms: s.ttff_ms, stalls: s.stalls, stall_ms: s.stall_ms, image_stalls: s.image_stalls, stale_frames: s.stale_frames, neighbour_image_frames: s.neighbour_image_frames, skipped_ms: s.skipped_ms, frames_played: s.frames_played, texture_level_histogram: s.texture_level_histogram, displayed_texture_psnr_db: s.displayed_texture_psnr_db, bytes: s.bytes.total, backend: s.backend })));
   await context.close();
-  const three = { character: pair[0], ttff_8mbit_ms: spread(alone), pair: { session_s: seconds, rows: both } };
-  console.log(`three.html: ${pair[0]} alone first frame at 8 Mbit/s median ${three.ttff_8mbit_ms.median.toFixed(0)} ms of ${alone.length} cold loads (min ${three.ttff_8mbit_ms.min.toFixed(0)}, max ${three.ttff_8mbit_ms.max.toFixed(0)}), three.js excluded; together over ${seconds} s: ${both.map((r) => `${r.character} ${r.stalls} stalls (${r.image_stalls} waiting for images), ${r.frames_played} frames (${r.stale_frames} with an earlier frame's images, ${r.neighbour_image_frames} with a neighbouring frame's), ${(r.skipped_ms / 1000).toFixed(1)} s skipped unplayed, levels ${JSON.stringify(r.texture_level_histogram)}, PSNR ${r.displayed_texture_psnr_db?.toFixed(2)} dB`).join('; ')}`);
+  const three = { character: pair[0], ttff_8mbit_ms: spread(alone), three_evaluation_ms: spread(evaluation), three_renderer_ms: spread(renderer), pair: { session_s: seconds, rows: both } };
+  console.log(`three.html: ${pair[0]} alone first frame at 8 Mbit/s median ${three.ttff_8mbit_ms.median.toFixed(0)} ms of ${alone.length} cold loads (min ${three.ttff_8mbit_ms.min.toFixed(0)}, max ${three.ttff_8mbit_ms.max.toFixed(0)}), three.js's download excluded (on the main thread before it, three.js's evaluation median ${three.three_evaluation_ms.median.toFixed(0)} ms and new WebGLRenderer ${three.three_renderer_ms.median.toFixed(0)} ms); together over ${seconds} s: ${both.map((r) => `${r.character} ${r.stalls} stalls (${r.image_stalls} waiting for images), ${r.frames_played} frames (${r.stale_frames} with an earlier frame's images, ${r.neighbour_image_frames} with a neighbouring frame's), ${(r.skipped_ms / 1000).toFixed(1)} s skipped unplayed, levels ${JSON.stringify(r.texture_level_histogram)}, PSNR ${r.displayed_texture_psnr_db?.toFixed(2)} dB`).join('; ')}`);
   writeFileSync(out.replace(/\.json$/, '-three.json'), JSON.stringify(three, null, 2));
 }
 if (process.env.PEER && process.env.PEER_CHARACTER) {
