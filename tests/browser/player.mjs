@@ -136,35 +136,33 @@ if (process.env.SURFCAST_HTTPS) {
   await context.close();
 }
 
-// 1b. A page whose content policy refuses workers (Worker throws): the AV1 ladder decodes in
-// the page itself, and plays.
-{
+/** dan's page in a browser changed by `init` (an init script), after it has played for `ms`:
+ * whether it started, its stats, its page errors. */
+async function playPatched(init, ms) {
   const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
-  await context.addInitScript(() => { window.Worker = class { constructor() { throw new DOMException('refused by the test', 'SecurityError'); } }; });
+  await context.addInitScript(init);
   const page = await context.newPage();
   const errors = [];
   page.on('pageerror', (e) => errors.push(e.message));
   await page.goto(`${site}/?character=dan`);
   const started = await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 30000 }).then(() => true, () => false);
-  await page.waitForTimeout(2000);
+  await page.waitForTimeout(ms);
   const s = started ? await stats(page) : {};
-  check(started && s.texture_codec === 'av1' && s.video?.frames > 0 && s.video.worker === false && s.frames_played > 0 && errors.length === 0, 'without workers the page decodes the AV1 ladder itself', `${s.texture_codec}, ${s.video?.frames} frames decoded, worker ${s.video?.worker}, ${s.frames_played} frames played, ${errors.join('; ')}`);
   await context.close();
+  return { started, s, errors };
+}
+
+// 1b. A page whose content policy refuses workers (Worker throws): the AV1 ladder decodes in
+// the page itself, and plays.
+{
+  const { started, s, errors } = await playPatched(() => { window.Worker = class { constructor() { throw new DOMException('refused by the test', 'SecurityError'); } }; }, 2000);
+  check(started && s.texture_codec === 'av1' && s.video?.frames > 0 && s.video.worker === false && s.frames_played > 0 && errors.length === 0, 'without workers the page decodes the AV1 ladder itself', `${s.texture_codec}, ${s.video?.frames} frames decoded, worker ${s.video?.worker}, ${s.frames_played} frames played, ${errors.join('; ')}`);
 }
 
 // 1c. A browser without WebCodecs (VideoDecoder removed): the JPEG fallback plays.
 {
-  const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
-  await context.addInitScript(() => { delete window.VideoDecoder; delete window.EncodedVideoChunk; });
-  const page = await context.newPage();
-  const errors = [];
-  page.on('pageerror', (e) => errors.push(e.message));
-  await page.goto(`${site}/?character=dan`);
-  const started = await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 30000 }).then(() => true, () => false);
-  await page.waitForTimeout(1500);
-  const s = started ? await stats(page) : {};
+  const { started, s, errors } = await playPatched(() => { delete window.VideoDecoder; delete window.EncodedVideoChunk; }, 1500);
   check(started && s.texture_codec === 'jpeg' && s.frames_played > 0 && s.video === null && errors.length === 0, 'without VideoDecoder the page plays the JPEG fallback', `${s.texture_codec}, ${s.frames_played} frames, ${errors.join('; ')}`);
-  await context.close();
 }
 
 // 2. Buttons change what plays, in graph order, without a stall; a parameter key changes the parameter.

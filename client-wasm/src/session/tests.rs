@@ -7,24 +7,28 @@ fn session(images: Images) -> Session {
     Session::new(&b.manifest, &b.topology, SessionConfig { images, ..SessionConfig::default() }, 0.0).expect("session")
 }
 
+/// Hands `s` what the link delivered by `t` and starts the fetches it plans then.
+fn pump(s: &mut Session, link: &mut VirtualLink, t: f64) {
+    for e in link.poll(t) {
+        match e {
+            crate::stream::FetchEvent::Data { id, bytes, .. } => {
+                s.on_data(id, &bytes);
+            }
+            crate::stream::FetchEvent::Done { id, first_byte_s, .. } => s.on_done(id, Ok(first_byte_s), t),
+            crate::stream::FetchEvent::Failed { id, .. } => s.on_done(id, Err(()), t),
+        }
+    }
+    for req in s.plan(t).start {
+        link.start(dan(), &req, t);
+    }
+}
+
 /// Lets `s` fetch until its first frame could be drawn (chunks in), without stepping it.
 fn fill(s: &mut Session, link: &mut VirtualLink, until: f64) {
-    let b = dan();
     let mut t = 0.0;
     while t < until {
         t += 0.01;
-        for e in link.poll(t) {
-            match e {
-                crate::stream::FetchEvent::Data { id, bytes, .. } => {
-                    s.on_data(id, &bytes);
-                }
-                crate::stream::FetchEvent::Done { id, first_byte_s, .. } => s.on_done(id, Ok(first_byte_s), t),
-                crate::stream::FetchEvent::Failed { id, .. } => s.on_done(id, Err(()), t),
-            }
-        }
-        for req in s.plan(t).start {
-            link.start(b, &req, t);
-        }
+        pump(s, link, t);
     }
 }
 
@@ -278,23 +282,11 @@ fn a_page_that_draws_slowly_is_asked_for_every_third_image_and_keeps_stale_ones_
     // The link runs on; before each drawing call the platform has freed its images (the
     // fixture's motion loops over ten frames: held images would never be asked for again),
     // and every image the session asks for decodes at once; `asked` is each call's list.
-    let b = dan();
     let mut run = |s: &mut Session, from: f64, to: f64, every: f64| {
         let mut asked: Vec<Vec<ImageRef>> = Vec::new();
         let (mut t, mut next) = (from, from);
         while t < to {
-            for e in link.poll(t) {
-                match e {
-                    crate::stream::FetchEvent::Data { id, bytes, .. } => {
-                        s.on_data(id, &bytes);
-                    }
-                    crate::stream::FetchEvent::Done { id, first_byte_s, .. } => s.on_done(id, Ok(first_byte_s), t),
-                    crate::stream::FetchEvent::Failed { id, .. } => s.on_done(id, Err(()), t),
-                }
-            }
-            for req in s.plan(t).start {
-                link.start(b, &req, t);
-            }
+            pump(s, &mut link, t);
             if t >= next {
                 s.images.clear();
                 let wanted: Vec<ImageRef> = s.images_to_decode_marked(12).into_iter().filter(|(_, c)| *c).map(|(i, _)| i).collect();
