@@ -90,6 +90,8 @@ for (const name of names) {
 
   // The session.
   const { context, page, clicks, buffered } = await session(name, site);
+  // The session's figures first: the measurements below hold or load the page.
+  const s = await page.evaluate(() => { const s = window.surfcast.stats(); s.requests_made = s.fetch_log.filter((f) => f.event === 'start').length; delete s.fetch_log; s.playback_log = s.playback_log.length; return s; });
   // AV1 decoding speed in the page (WebCodecs, the chunk of frame 0 of the motion playing).
   const av1 = await page.evaluate(() => window.surfcast.decodeRate(2000));
   // The decoder alone (the page paused), without and with the ImageBitmap made of each frame;
@@ -98,7 +100,6 @@ for (const name of names) {
   const av1AloneBitmaps = await page.evaluate(() => window.surfcast.decodeRate(2000, { alone: true, bitmaps: true }));
   const av1Worker = await page.evaluate(() => window.surfcast.decodeRate(2000, { worker: true }));
   const av1WorkerBitmaps = await page.evaluate(() => window.surfcast.decodeRate(2000, { worker: true, bitmaps: true }));
-  const s = await page.evaluate(() => { const s = window.surfcast.stats(); s.requests_made = s.fetch_log.filter((f) => f.event === 'start').length; delete s.fetch_log; s.playback_log = s.playback_log.length; return s; });
   // Decoding speed in this browser's wasm (the WebGL2 build, no throttling).
   s.decode_frames_per_s = await page.evaluate(async (n) => {
     const m = await import('/pkg/core/surfcast_client.js');
