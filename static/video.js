@@ -79,6 +79,17 @@ function chunkDecoder(post) {
   };
 }
 
+/** A DedicatedWorker running `source`, started from a blob URL (which an embedding page of
+ * another origin may start too). Throws where the page may not start one. */
+function blobWorker(source) {
+  const url = URL.createObjectURL(new Blob([source], { type: 'text/javascript' }));
+  try {
+    return new Worker(url);
+  } finally {
+    URL.revokeObjectURL(url);
+  }
+}
+
 // The worker says it is up; one without WebCodecs throws at its first message (the page then
 // decodes itself).
 const DECODER_WORKER = `${feed}\n${chunkDecoder}
@@ -89,32 +100,27 @@ onmessage = ({ data }) => {
 };
 postMessage({ up: true });`;
 
-/** Where chunks decode: a worker (from a blob URL, which an embedding page of another origin may
- * start too), started once the page has decoded its first chunk and used once it is up; the page
+/** Where chunks decode: a worker (`blobWorker`), started once the page has decoded its first chunk and used once it is up; the page
  * itself until then (starting a worker takes a core for a while: not while the first frame
  * loads) and for good where a content policy refuses the worker or it fails (`lost()` hears of
  * that, the jobs sent to it being gone). A job stays where it started. */
 function decodingThread(answer, lost) {
   const where = new Map(); // job id -> 'worker' | 'page'
-  const thread = { worker: false, stop: () => {} };
+  const thread = { worker: false, stop: () => {} }; // worker: the worker is up and used
   let worker = null;
-  let up = false;
   const start = () => {
     try {
-      const url = URL.createObjectURL(new Blob([DECODER_WORKER], { type: 'text/javascript' }));
-      worker = new Worker(url);
-      URL.revokeObjectURL(url);
+      worker = blobWorker(DECODER_WORKER);
     } catch {
       return;
     }
     thread.stop = () => worker.terminate();
     worker.onmessage = ({ data }) => {
-      if (data.up) { up = true; thread.worker = true; } else told(data);
+      if (data.up) thread.worker = true; else told(data);
     };
     worker.onerror = (e) => {
       e.preventDefault();
       worker.terminate();
-      up = false;
       thread.worker = false;
       for (const [id, side] of where) if (side === 'worker') where.set(id, 'page');
       lost();
@@ -128,7 +134,7 @@ function decodingThread(answer, lost) {
   const page = chunkDecoder(told);
   thread.send = (m) => {
     const id = m.close ?? m.id;
-    if (m.units) where.set(id, up ? 'worker' : 'page');
+    if (m.units) where.set(id, thread.worker ? 'worker' : 'page');
     const side = where.get(id);
     if (m.close !== undefined) where.delete(id);
     if (side === 'worker') worker.postMessage(m); else page(m);
@@ -143,10 +149,9 @@ function decodingThread(answer, lost) {
  * wanted on, those the session asked for become ImageBitmaps and, in a chunk that plays, one in
  * `strideOf()` (the session's image stride: every one while the page keeps up) of the rest, as
  * playback moves forward through them; the others are closed unseen. The decoders run on a
- * worker's thread (`chunkDecoder`), so that a page busy drawing does not hold them up (on
- * the page's thread its output waits for the page's turns: a few frames a second where the
- * page draws in software); this side keeps the books
- * and makes the bitmaps. At most `maxDecoders` chunks decode at once (the current motion and a
+ * worker's thread (`chunkDecoder`), so that a page busy drawing does not hold them up (on the
+ * page's thread their output waits for the page's turns: a few frames a second where the page
+ * draws in software); this side keeps the books and makes the bitmaps. At most `maxDecoders` chunks decode at once (the current motion and a
  * blend's other one, with room).
  */
 export class VideoChunks {
@@ -164,8 +169,7 @@ export class VideoChunks {
     this.failed = failed;
     this.cancelled = cancelled;
     this.maxDecoders = maxDecoders;
-    this.jobs = new Map(); // "motion:first:level" -> job
-    this.byId = new Map(); // job id -> job
+    this.jobs = new Map(); // job id -> job (at most maxDecoders)
     this.nextId = 1;
     this.decoded = 0; // frames out of the decoders
     this.decodeMs = 0; // wall time of whole chunks, summed (per frame: divide by decoded)
@@ -177,10 +181,9 @@ export class VideoChunks {
    * soon (not only if a click comes): with every decoder busy, it takes the place of the oldest
    * chunk that is only a click's alternative. */
   want(motion, frame, level, first, units, certain = true) {
-    const key = `${motion}:${first}:${level}`;
     const index = frame - first;
     if (index < 0 || index >= units.length) { this.cancelled(motion, frame); return; }
-    const job = this.jobs.get(key);
+    const job = [...this.jobs.values()].find((j) => j.motion === motion && j.first === first && j.level === level);
     if (job) {
       // Frames from job.from up to what it was fed are coming; another waits for the next
       // decode of the chunk.
@@ -198,15 +201,14 @@ export class VideoChunks {
     if (this.jobs.size >= this.maxDecoders) { this.cancelled(motion, frame); return; }
     // What plays is fed to the chunk's end; what a click would show, up to the frame wanted.
     const fed = certain ? units : units.slice(0, index + 1);
-    const started = { id: this.nextId++, key, motion, first, level, from: index, fed: fed.length, certain, want: new Set([index]), started: performance.now() };
-    this.jobs.set(key, started);
-    this.byId.set(started.id, started);
+    const started = { id: this.nextId++, motion, first, level, from: index, fed: fed.length, certain, want: new Set([index]), started: performance.now() };
+    this.jobs.set(started.id, started);
     this.thread.send({ id: started.id, codec: this.codecOf(level), first, from: index, want: [index], certain, stride: this.strideOf(), units: fed });
   }
 
   /** What the decoding side said of a job. */
   answer({ id, index, frame, done, failed, decoded }) {
-    const job = this.byId.get(id);
+    const job = this.jobs.get(id);
     if (!job) { frame?.close(); return; }
     if (index !== undefined) {
       const f = job.first + index;
@@ -229,8 +231,7 @@ export class VideoChunks {
   /** Ends a chunk's decoding (done, given up or failed): `tell` (cancelled or failed) hears of
    * each wanted frame that did not come out; `close` stops its decoder. */
   end(job, tell, close = true) {
-    if (this.jobs.get(job.key) === job) this.jobs.delete(job.key);
-    this.byId.delete(job.id);
+    this.jobs.delete(job.id);
     if (close) this.thread.send({ close: job.id });
     for (const index of job.want) tell(job.motion, job.first + index);
     job.want.clear();
@@ -283,11 +284,9 @@ export async function measureDecodeRate(codec, units, ms = 1000, bitmaps = false
  * away from the page's drawing. */
 const RATE_WORKER = `${feed}\n${measureDecodeRate}\nonmessage = async ({ data: { codec, units, ms, bitmaps, rgba } }) => postMessage(await measureDecodeRate(codec, units, ms, bitmaps, rgba));`;
 
-/** measureDecodeRate in a DedicatedWorker (started from a blob URL, which an embedding page of
- * another origin may start too). */
+/** measureDecodeRate in a DedicatedWorker (`blobWorker`). */
 export async function measureDecodeRateInWorker(codec, units, ms = 1000, bitmaps = false, rgba = false) {
-  const url = URL.createObjectURL(new Blob([RATE_WORKER], { type: 'text/javascript' }));
-  const worker = new Worker(url);
+  const worker = blobWorker(RATE_WORKER);
   try {
     return await new Promise((resolve, reject) => {
       worker.onmessage = (e) => resolve(e.data);
@@ -296,6 +295,5 @@ export async function measureDecodeRateInWorker(codec, units, ms = 1000, bitmaps
     });
   } finally {
     worker.terminate();
-    URL.revokeObjectURL(url);
   }
 }

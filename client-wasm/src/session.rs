@@ -518,8 +518,8 @@ impl Session {
 
     /// The images the platform should start decoding now (`Images::Decoded`): the next `ahead`
     /// frames' (those whose number is a multiple of [`Session::image_stride`]) and then what a
-    /// click would show first, at the level of the chunk held, that are
-    /// neither decoded at that level nor being decoded. Each is marked as being decoded.
+    /// click would show first, at the level of the chunk held, that are neither decoded at that
+    /// level nor being decoded. Each is marked as being decoded.
     pub fn images_to_decode(&mut self, ahead: u32) -> Vec<ImageRef> {
         self.images_to_decode_marked(ahead).into_iter().map(|(i, _)| i).collect()
     }
