@@ -50,17 +50,46 @@ pub fn rgb_to_ycbcr(rgb: &[u8], width: usize, height: usize, chroma: Chroma) -> 
     }
 }
 
-/// Packed RGB from three planes with their strides (chroma nearest-sampled for 4:2:0).
+/// Packed RGB from three planes with their strides. 4:2:0 chroma is upsampled bilinearly, each
+/// chroma sample at the centre of its 2x2 block of luma (where [`rgb_to_ycbcr`] puts it), as a
+/// GPU samples a chroma plane: this is the picture a visitor sees.
 pub fn ycbcr_to_rgb(planes: [&[u8]; 3], strides: [usize; 3], width: usize, height: usize, chroma: Chroma) -> Vec<u8> {
     let mut out = Vec::with_capacity(width * height * 3);
-    let shift = usize::from(chroma == Chroma::Yuv420);
+    // For 4:2:0, per luma column: the two chroma columns it lies between and the second's
+    // weight (chroma sample i sits at luma coordinate 2i + 0.5, so luma x at chroma x/2 - 0.25).
+    let (cw, ch) = (width.div_ceil(2).max(1), height.div_ceil(2).max(1));
+    let taps = |i: usize, n: usize| -> (usize, usize, f32) {
+        let c = i as f32 / 2.0 - 0.25;
+        let lo = c.floor();
+        let t = c - lo;
+        let a = (lo.max(0.0) as usize).min(n - 1);
+        let b = ((lo + 1.0).max(0.0) as usize).min(n - 1);
+        (a, b, t)
+    };
+    let columns: Vec<(usize, usize, f32)> = (0..width).map(|i| taps(i, cw)).collect();
     for j in 0..height {
-        let (yr, cr_row) = (j * strides[0], (j >> shift) * strides[1]);
-        let cr_row2 = (j >> shift) * strides[2];
+        let yr = j * strides[0];
+        let (r0, r1, ty) = match chroma {
+            Chroma::Yuv444 => (j, j, 0.0),
+            Chroma::Yuv420 => taps(j, ch),
+        };
         for i in 0..width {
             let l = f32::from(planes[0][yr + i]);
-            let u = f32::from(planes[1][cr_row + (i >> shift)]) - 128.0;
-            let v = f32::from(planes[2][cr_row2 + (i >> shift)]) - 128.0;
+            let sample = |p: usize| -> f32 {
+                let plane = planes[p];
+                let s = strides[p];
+                match chroma {
+                    Chroma::Yuv444 => f32::from(plane[j * s + i]),
+                    Chroma::Yuv420 => {
+                        let (c0, c1, tx) = columns[i];
+                        let top = f32::from(plane[r0 * s + c0]) * (1.0 - tx) + f32::from(plane[r0 * s + c1]) * tx;
+                        let bottom = f32::from(plane[r1 * s + c0]) * (1.0 - tx) + f32::from(plane[r1 * s + c1]) * tx;
+                        top * (1.0 - ty) + bottom * ty
+                    }
+                }
+            };
+            let u = sample(1) - 128.0;
+            let v = sample(2) - 128.0;
             let r = l + 2.0 * (1.0 - KR) * v;
             let b = l + 2.0 * (1.0 - KB) * u;
             let g = (l - KR * r - KB * b) / KG;
@@ -89,5 +118,21 @@ mod tests {
         let q = rgb_to_ycbcr(&flat, w, h, Chroma::Yuv420);
         let back = ycbcr_to_rgb([&q[0], &q[1], &q[2]], [w, 4, 4], w, h, Chroma::Yuv420);
         assert!(flat.iter().zip(&back).all(|(&a, &b)| (i32::from(a) - i32::from(b)).abs() <= 2));
+    }
+
+    #[test]
+    fn chroma_420_is_upsampled_bilinearly_between_block_centres() {
+        // Two chroma columns, 100 and 200: luma column 1 lies a quarter of the way from the
+        // first sample to the second, column 2 three quarters; the outer columns clamp.
+        let (w, h) = (4, 2);
+        let y = vec![128u8; w * h];
+        let cb = vec![100u8, 200];
+        let cr = vec![128u8, 128];
+        let rgb = ycbcr_to_rgb([&y, &cb, &cr], [w, 2, 2], w, h, Chroma::Yuv420);
+        let blue: Vec<f32> = (0..w).map(|i| f32::from(rgb[i * 3 + 2])).collect();
+        let expect = |c: f32| 128.0 + 2.0 * (1.0 - KB) * (c - 128.0);
+        for (i, c) in [100.0, 125.0, 175.0, 200.0].into_iter().enumerate() {
+            assert!((blue[i] - expect(c).clamp(0.0, 255.0)).abs() <= 1.0, "column {i}: {} against {}", blue[i], expect(c));
+        }
     }
 }
