@@ -2,18 +2,19 @@
 //! decoder shared with inspect and the renderer's stills.
 //!
 //! Quality is chosen as for JPEG: per level, against the capture's texture brought to that
-//! level's size, RGB PSNR of the worst sampled frame must reach the target. Both chroma
-//! formats are tried (4:2:0, which every AV1 decoder takes, and 4:4:4, which software decoders
-//! take); for each, the coarsest quantizer that reaches the target is found by bisection on
-//! the encoder's reconstruction; the format that needs fewer bytes wins. Textures extracted from
-//! cameras have sharp seams and fill edges that 4:2:0 blurs, so 4:4:4 wins there at high
-//! targets; smooth atlases may go either way.
+//! level's size (padded: see `atlas`), RGB PSNR over the texels the mesh samples, of the worst
+//! sampled frame, must reach the target, with 4:2:0 chroma upsampled bilinearly as a GPU does.
+//! For each allowed chroma format (4:2:0, AV1's Main profile, which every AV1 decoder takes, by
+//! default; 4:4:4, the High profile, which only software decoders such as Chromium's take) the
+//! coarsest quantizer that reaches the target is found by bisection on the encoder's
+//! reconstruction; of several formats, the one that needs fewer bytes wins.
 
 use image::RgbImage;
 use rayon::prelude::*;
 use surfcast_protocol::texture::{ImageFormat, TextureChunk};
 use surfcast_video::{Chroma, EncodeSettings, VideoError};
 
+use crate::atlas::Coverage;
 use crate::error::{BakeError, Result};
 use crate::levels;
 
@@ -49,14 +50,28 @@ pub fn reconstruction(chunk: &surfcast_video::EncodedChunk, width: u32, height: 
         .collect()
 }
 
-/// Per level, the settings that reach `target` dB in the fewest bytes on the sampled chunks
-/// (`samples[chunk][level]` = that chunk's frames at the level's size).
-pub fn choose(samples: &[Vec<Vec<RgbImage>>], levels: usize, target: f64, speed: u8) -> Result<Vec<Av1Choice>> {
-    (0..levels)
-        .map(|l| {
+/// What the search may choose and what it aims at.
+#[derive(Debug, Clone, Copy)]
+pub struct Search<'a> {
+    /// Worst sampled frame's PSNR to reach, dB.
+    pub target: f64,
+    /// rav1e's speed preset.
+    pub speed: u8,
+    /// The chroma formats to try.
+    pub chromas: &'a [Chroma],
+}
+
+/// Per level, the settings that reach the target in the fewest bytes on the sampled chunks
+/// (`samples[chunk][level]` = that chunk's frames at the level's size, padded), measured over
+/// `coverage[level]`.
+pub fn choose(samples: &[Vec<Vec<RgbImage>>], coverage: &[Coverage], search_for: Search<'_>) -> Result<Vec<Av1Choice>> {
+    coverage
+        .iter()
+        .enumerate()
+        .map(|(l, cov)| {
             let mut best: Option<Av1Choice> = None;
-            for chroma in [Chroma::Yuv420, Chroma::Yuv444] {
-                let c = search(samples, l, target, speed, chroma)?;
+            for &chroma in search_for.chromas {
+                let c = search(samples, l, cov, search_for.target, search_for.speed, chroma)?;
                 let better = match &best {
                     None => true,
                     Some(b) => match (c.meets_target, b.meets_target) {
@@ -76,7 +91,7 @@ pub fn choose(samples: &[Vec<Vec<RgbImage>>], levels: usize, target: f64, speed:
 }
 
 /// The coarsest quantizer whose worst sampled frame reaches `target` for one chroma format.
-fn search(samples: &[Vec<Vec<RgbImage>>], level: usize, target: f64, speed: u8, chroma: Chroma) -> Result<Av1Choice> {
+fn search(samples: &[Vec<Vec<RgbImage>>], level: usize, cov: &Coverage, target: f64, speed: u8, chroma: Chroma) -> Result<Av1Choice> {
     let measure = |quantizer: u8| -> Result<(f64, f64)> {
         let settings = EncodeSettings { quantizer, speed, chroma };
         let per: Vec<(f64, usize, usize)> = samples
@@ -88,7 +103,7 @@ fn search(samples: &[Vec<Vec<RgbImage>>], level: usize, target: f64, speed: u8, 
                     .iter()
                     .zip(&coded.reconstruction)
                     .map(|(f, rec)| {
-                        let (sse, n) = levels::squared_error_raw(f.as_raw(), rec);
+                        let (sse, n) = cov.squared_error(f.as_raw(), rec);
                         levels::psnr(sse, n)
                     })
                     .fold(f64::INFINITY, f64::min);

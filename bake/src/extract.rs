@@ -13,6 +13,7 @@ use image::{Rgb, RgbImage};
 use rayon::prelude::*;
 use surfcast_protocol::topology::{Topology, UV_SCALE};
 
+use crate::atlas::FillPlan;
 use crate::cameras::Camera;
 
 #[derive(Debug, Clone)]
@@ -49,7 +50,7 @@ pub struct Extracted {
 
 /// Calls `f(x, y, [b0, b1, b2])` for every pixel centre (x + 0.5, y + 0.5) inside the triangle
 /// `v` (pixel coordinates), within `w` x `h`.
-fn raster(v: [(f64, f64); 3], w: u32, h: u32, mut f: impl FnMut(u32, u32, [f64; 3])) {
+pub(crate) fn raster(v: [(f64, f64); 3], w: u32, h: u32, mut f: impl FnMut(u32, u32, [f64; 3])) {
     let area = (v[1].0 - v[0].0) * (v[2].1 - v[0].1) - (v[2].0 - v[0].0) * (v[1].1 - v[0].1);
     if area.abs() < 1e-12 || !area.is_finite() {
         return;
@@ -175,46 +176,14 @@ pub fn extract(topology: &Topology, positions: &[[f32; 3]], views: &[View<'_>], 
         .collect();
     let seen: Vec<bool> = texels.iter().map(Option::is_some).collect();
     // 5. Fill from neighbours, breadth first from what was seen.
-    let filled = fill(&texels, size);
     let mut texture = RgbImage::new(size, size);
-    for (i, c) in filled.iter().enumerate() {
-        texture.put_pixel(i as u32 % size, i as u32 / size, Rgb(c.map(|x| x.round().clamp(0.0, 255.0) as u8)));
-    }
-    Extracted { texture, seen }
-}
-
-/// Every texel without a colour takes the mean of its already coloured 8-neighbours, ring by
-/// ring outward from the coloured ones (mid-grey when nothing at all was seen).
-fn fill(texels: &[Option<[f32; 3]>], size: u32) -> Vec<[f32; 3]> {
-    let s = size as i64;
-    let mut colour: Vec<Option<[f32; 3]>> = texels.to_vec();
-    let neighbours = |i: usize| {
-        let (x, y) = (i as i64 % s, i as i64 / s);
-        (-1..=1)
-            .flat_map(move |dy| (-1..=1).map(move |dx| (x + dx, y + dy)))
-            .filter(move |&(nx, ny)| (nx, ny) != (x, y) && nx >= 0 && ny >= 0 && nx < s && ny < s)
-            .map(move |(nx, ny)| (ny * s + nx) as usize)
-    };
-    let mut frontier: Vec<usize> =
-        (0..colour.len()).filter(|&i| colour[i].is_none() && neighbours(i).any(|j| colour[j].is_some())).collect();
-    while !frontier.is_empty() {
-        let values: Vec<(usize, [f32; 3])> = frontier
-            .iter()
-            .filter_map(|&i| {
-                let c: Vec<[f32; 3]> = neighbours(i).filter_map(|j| colour[j]).collect();
-                (!c.is_empty() && colour[i].is_none())
-                    .then(|| (i, std::array::from_fn(|k| c.iter().map(|x| x[k]).sum::<f32>() / c.len() as f32)))
-            })
-            .collect();
-        for &(i, c) in &values {
-            colour[i] = Some(c);
+    for (i, c) in texels.iter().enumerate() {
+        if let Some(c) = c {
+            texture.put_pixel(i as u32 % size, i as u32 / size, Rgb(c.map(|x| x.round().clamp(0.0, 255.0) as u8)));
         }
-        let mut next: Vec<usize> = values.iter().flat_map(|&(i, _)| neighbours(i)).filter(|&j| colour[j].is_none()).collect();
-        next.sort_unstable();
-        next.dedup();
-        frontier = next;
     }
-    colour.into_iter().map(|c| c.unwrap_or([128.0; 3])).collect()
+    FillPlan::new(&seen, size, size).apply(&mut texture);
+    Extracted { texture, seen }
 }
 
 /// The textured mesh as `camera` sees it (no lighting: the texture is the surface's colour as

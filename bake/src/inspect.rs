@@ -353,8 +353,15 @@ pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<
     report.rms_error_mm = Some((sse / n.max(1) as f64).sqrt() * 1000.0);
 
     // Texture PSNR per level against the source, each level against the source brought to that
-    // level the way bake does it.
+    // level the way bake does it, over the texels the mesh samples.
     let sizes: Vec<(u32, u32)> = m.textures.levels.iter().map(|l| (u32::from(l.width), u32::from(l.height))).collect();
+    let source_size = capture.textures.first().dimensions()?;
+    let coverage: Vec<crate::atlas::Coverage> = std::iter::once(source_size)
+        .chain(sizes.iter().copied())
+        .collect::<Vec<_>>()
+        .par_iter()
+        .map(|&(w, h)| crate::atlas::Coverage::of(&baked.topology, w, h))
+        .collect();
     // Per chunk of frames (a shared texture is one chunk of one image): every level's chunk
     // decoded once, each image against the source brought to that level.
     let cf = usize::from(m.chunk_frames);
@@ -372,7 +379,7 @@ pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<
                 TextureSource::PerFrame(per) => per[mi][c * cf..((c + 1) * cf).min(per[mi].len())].iter().collect(),
             };
             let references: Vec<Vec<image::RgbImage>> =
-                sources.iter().map(|img| Ok(levels::build_levels(&img.load()?, &sizes))).collect::<Result<_>>()?;
+                sources.iter().map(|img| Ok(levels::padded_levels(&img.load()?, &sizes, &coverage))).collect::<Result<_>>()?;
             let mut out = vec![Vec::with_capacity(sizes.len()); sources.len()];
             for l in 0..sizes.len() {
                 let chunk_ref = match &capture.textures {
@@ -389,7 +396,7 @@ pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<
                     if decoded[i].dimensions() != r[l].dimensions() {
                         return Err(BakeError::Invalid("texture level size differs from the manifest".into()));
                     }
-                    out[i].push(levels::squared_error(&decoded[i], &r[l]));
+                    out[i].push(coverage[1 + l].squared_error(decoded[i].as_raw(), r[l].as_raw()));
                 }
             }
             Ok(out)

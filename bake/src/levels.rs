@@ -5,6 +5,7 @@
 use image::RgbImage;
 use image::imageops::FilterType;
 
+use crate::atlas::Coverage;
 use crate::error::{BakeError, Result};
 
 /// Sizes (width, height) for the requested longest sides, capped at the source size, largest
@@ -63,13 +64,30 @@ pub fn squared_error_raw(a: &[u8], b: &[u8]) -> (f64, u64) {
 }
 
 /// The squared error of a level's image as it is displayed: scaled up to the source's size
-/// (bilinear, as a GPU samples a smaller texture), against the source.
-pub fn displayed_error(source: &RgbImage, shown: &RgbImage) -> (f64, u64) {
+/// (bilinear, as a GPU samples a smaller texture), against the source, over the texels the
+/// mesh samples (`coverage`, of the source's size).
+pub fn displayed_error(source: &RgbImage, shown: &RgbImage, coverage: &Coverage) -> (f64, u64) {
     let (w, h) = source.dimensions();
     if shown.dimensions() == (w, h) {
-        return squared_error(source, shown);
+        return coverage.squared_error(source.as_raw(), shown.as_raw());
     }
-    squared_error(source, &image::imageops::resize(shown, w, h, FilterType::Triangle))
+    coverage.squared_error(source.as_raw(), image::imageops::resize(shown, w, h, FilterType::Triangle).as_raw())
+}
+
+/// Each level of `source` as bake codes it: the source padded (`coverage[0]`, of its size),
+/// each level made from the one above, and padded at its own size (`coverage[1 + level]`).
+pub fn padded_levels(source: &RgbImage, sizes: &[(u32, u32)], coverage: &[Coverage]) -> Vec<RgbImage> {
+    let mut src = source.clone();
+    if let Some(c) = coverage.first() {
+        c.pad(&mut src);
+    }
+    let mut out = build_levels(&src, sizes);
+    for (img, c) in out.iter_mut().zip(coverage.iter().skip(1)) {
+        if img.dimensions() != src.dimensions() {
+            c.pad(img);
+        }
+    }
+    out
 }
 
 /// PSNR in dB of a mean squared error over 8-bit samples (infinite for identical images,

@@ -4,9 +4,11 @@
 //! - [`capture`]: a capture in memory, and the capture-folder reader (`character.toml` + OBJ).
 //! - [`obj`]: the OBJ reader. [`gltf_import`]: glTF 2.0 clips sampled into mesh sequences.
 //! - [`synth`]: deterministic synthetic characters written as capture folders.
+//! - [`atlas`]: which texels the mesh samples, padding the rest, errors over the covered ones.
 //! - [`pipeline`]: the bake itself. [`levels`]: texture levels and JPEG. [`output`]: atomic publish.
 //! - [`inspect`]: reading a baked character back, and measuring it against its capture.
 
+pub mod atlas;
 pub mod av1;
 pub mod cameras;
 pub mod capture;
@@ -26,3 +28,4 @@ pub use capture::Capture;
 pub use error::BakeError;
 pub use pipeline::{BakeOptions, BakeReport, bake};
 pub use surfcast_protocol::manifest::TextureCodec;
+pub use surfcast_video::Chroma;

@@ -9,7 +9,9 @@ use surfcast_protocol::bytes::crc32;
 use surfcast_protocol::geometry::{self, Quantizer, Traversal};
 use surfcast_protocol::manifest::{ChunkRef, FileRef, GeometryInfo, Manifest, Motion, PackRef, TextureCodec, TextureInfo, TextureLevel};
 use surfcast_protocol::texture::{self, ImageFormat};
+use surfcast_video::Chroma;
 
+use crate::atlas::Coverage;
 use crate::capture::{Capture, Image, TextureSource};
 use crate::error::{BakeError, Result};
 use crate::graph::{self, GraphOptions};
@@ -37,6 +39,9 @@ pub struct BakeOptions {
     pub fallback_levels: Vec<u32>,
     /// rav1e speed preset, 0 (slowest, smallest) ..= 10.
     pub av1_speed: u8,
+    /// The chroma formats the AV1 levels may take; of several, each level takes the one that
+    /// reaches the target in fewer bytes. 4:2:0 (AV1 Main) is what every engine decodes.
+    pub av1_chromas: Vec<Chroma>,
     /// How the motion graph is built.
     pub graph: GraphOptions,
     pub progress: bool,
@@ -53,6 +58,7 @@ impl Default for BakeOptions {
             texture_codec: TextureCodec::Av1,
             fallback_levels: vec![256],
             av1_speed: 10,
+            av1_chromas: vec![Chroma::Yuv420],
             graph: GraphOptions::default(),
             progress: false,
         }
@@ -85,6 +91,9 @@ fn check_options(o: &BakeOptions) -> Result<()> {
     }
     if o.texture_codec == TextureCodec::Av1 && (o.fallback_levels.is_empty() || o.fallback_levels.iter().any(|&l| l == 0 || l > 8192)) {
         return Err(BakeError::Invalid("--fallback-levels needs sizes in 1..=8192".into()));
+    }
+    if o.av1_chromas.is_empty() {
+        return Err(BakeError::Invalid("--av1-chroma needs at least one of 420, 444".into()));
     }
     if o.av1_speed > 10 {
         return Err(BakeError::Invalid(format!("--av1-speed {} must be in 0..=10", o.av1_speed)));
@@ -169,11 +178,18 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         TextureSource::Shared(i) => vec![i],
         TextureSource::PerFrame(per) => per.iter().flatten().collect(),
     };
+    let all_sizes: Vec<(u32, u32)> = av1_sizes.iter().chain(&jpeg_sizes).copied().collect();
+    // The texels the mesh samples, at the source's size and at each level's: every level is
+    // padded before it is coded and measured over them.
+    let coverage: Vec<Coverage> =
+        std::iter::once(source_size).chain(all_sizes.iter().copied()).collect::<Vec<_>>().par_iter().map(|&(w, h)| Coverage::of(&capture.topology, w, h)).collect();
+    let jpeg_coverage: Vec<Coverage> =
+        std::iter::once(&coverage[0]).chain(&coverage[1 + av1_sizes.len()..]).cloned().collect();
     let qualities = match options.jpeg_quality {
         Some(q) => vec![q; jpeg_sizes.len()],
-        None => choose_qualities(&images, &jpeg_sizes, options.texture_psnr_db)?,
+        None => choose_qualities(&images, &jpeg_sizes, &jpeg_coverage, options.texture_psnr_db)?,
     };
-    let jpeg_psnr = displayed_quality(&images, &jpeg_sizes, &qualities)?;
+    let jpeg_psnr = displayed_quality(&images, &jpeg_sizes, &jpeg_coverage, &qualities)?;
     // Texture jobs: one per chunk of frames (a shared texture is one job of one image).
     let texture_jobs: Vec<(usize, std::ops::Range<usize>)> = if per_frame { jobs } else { vec![(0, 0..1)] };
     let image_of = |m: usize, f: usize| -> &Image {
@@ -200,11 +216,12 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
             .map(|&j| {
                 let (m, frames) = &texture_jobs[j];
                 let per_image: Vec<Vec<image::RgbImage>> =
-                    frames.clone().map(|f| Ok(levels::build_levels(&load(*m, f)?, &av1_sizes))).collect::<Result<_>>()?;
+                    frames.clone().map(|f| Ok(levels::padded_levels(&load(*m, f)?, &av1_sizes, &coverage))).collect::<Result<_>>()?;
                 Ok((0..av1_sizes.len()).map(|l| per_image.iter().map(|lv| lv[l].clone()).collect()).collect())
             })
             .collect::<Result<_>>()?;
-        av1::choose(&samples, av1_sizes.len(), f64::from(options.texture_psnr_db), options.av1_speed)?
+        let search = av1::Search { target: f64::from(options.texture_psnr_db), speed: options.av1_speed, chromas: &options.av1_chromas };
+        av1::choose(&samples, &coverage[1..=av1_sizes.len()], search)?
     } else {
         Vec::new()
     };
@@ -213,7 +230,6 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     let histogram = options.graph.similarity == graph::Similarity::Histogram;
     let uvs = if histogram { graph::histogram::triangle_uvs(&capture.topology) } else { Vec::new() };
     let bar = Progress::new(options.progress, "textures", images.len() as u64);
-    let all_sizes: Vec<(u32, u32)> = av1_sizes.iter().chain(&jpeg_sizes).copied().collect();
     let coded: Vec<TextureJob> = texture_jobs
         .par_iter()
         .enumerate()
@@ -221,7 +237,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
             let sources: Vec<image::RgbImage> = frames.clone().map(|f| load(*m, f)).collect::<Result<_>>()?;
             let colours =
                 sources.iter().map(|src| if histogram { graph::histogram::sample_colours(src, &uvs) } else { Vec::new() }).collect();
-            let per_image: Vec<Vec<image::RgbImage>> = sources.iter().map(|src| levels::build_levels(src, &all_sizes)).collect();
+            let per_image: Vec<Vec<image::RgbImage>> = sources.iter().map(|src| levels::padded_levels(src, &all_sizes, &coverage)).collect();
             let mut chunks = Vec::with_capacity(all_sizes.len());
             let mut displayed = Vec::new();
             for (l, choice) in av1_choices.iter().enumerate() {
@@ -231,7 +247,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
                 if sample_jobs.contains(&j) {
                     let rec = av1::reconstruction(&c, w, h)?;
                     displayed.push(
-                        sources.iter().zip(&rec).map(|(s, r)| levels::displayed_error(s, r)).fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1)),
+                        sources.iter().zip(&rec).map(|(s, r)| levels::displayed_error(s, r, &coverage[0])).fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1)),
                     );
                 }
                 chunks.push(texture::encode_av1(w as u16, h as u16, &c.frames)?);
@@ -407,16 +423,17 @@ fn sampled<'a>(images: &[&'a Image]) -> Vec<&'a Image> {
 }
 
 /// Per level, the PSNR (dB) of its images as displayed (decoded, scaled up to the source size)
-/// against the source, over the sampled frames.
-fn displayed_quality(images: &[&Image], sizes: &[(u32, u32)], qualities: &[u8]) -> Result<Vec<f32>> {
+/// against the source, over the sampled frames and the texels the mesh samples (`coverage`:
+/// the source's, then each level's).
+fn displayed_quality(images: &[&Image], sizes: &[(u32, u32)], coverage: &[Coverage], qualities: &[u8]) -> Result<Vec<f32>> {
     let per_sample: Vec<Vec<(f64, u64)>> = sampled(images)
         .par_iter()
         .map(|img| {
             let src = img.load()?;
-            levels::build_levels(&src, sizes)
+            levels::padded_levels(&src, sizes, coverage)
                 .iter()
                 .zip(qualities)
-                .map(|(l, &q)| Ok(levels::displayed_error(&src, &levels::decode_jpeg(&levels::encode_jpeg(l, q)?)?)))
+                .map(|(l, &q)| Ok(levels::displayed_error(&src, &levels::decode_jpeg(&levels::encode_jpeg(l, q)?)?, &coverage[0])))
                 .collect()
         })
         .collect::<Result<_>>()?;
@@ -429,11 +446,12 @@ fn displayed_quality(images: &[&Image], sizes: &[(u32, u32)], qualities: &[u8]) 
 }
 
 /// Per level, the lowest JPEG quality whose PSNR reaches `target` on every sampled frame (up to
-/// five, spread over the capture), found by bisection over 40..=98.
-fn choose_qualities(images: &[&Image], sizes: &[(u32, u32)], target: f32) -> Result<Vec<u8>> {
+/// five, spread over the capture), over the texels the mesh samples, found by bisection over
+/// 40..=98.
+fn choose_qualities(images: &[&Image], sizes: &[(u32, u32)], coverage: &[Coverage], target: f32) -> Result<Vec<u8>> {
     let picked = sampled(images);
     let sample_levels: Vec<Vec<image::RgbImage>> =
-        picked.par_iter().map(|img| Ok(levels::build_levels(&img.load()?, sizes))).collect::<Result<_>>()?;
+        picked.par_iter().map(|img| Ok(levels::padded_levels(&img.load()?, sizes, coverage))).collect::<Result<_>>()?;
     let mut out = Vec::with_capacity(sizes.len());
     for l in 0..sizes.len() {
         let meets = |q: u8| -> Result<bool> {
@@ -441,7 +459,7 @@ fn choose_qualities(images: &[&Image], sizes: &[(u32, u32)], target: f32) -> Res
                 .par_iter()
                 .map(|lv| {
                     let back = levels::decode_jpeg(&levels::encode_jpeg(&lv[l], q)?)?;
-                    let (sse, n) = levels::squared_error(&lv[l], &back);
+                    let (sse, n) = coverage[1 + l].squared_error(lv[l].as_raw(), back.as_raw());
                     Ok(levels::psnr(sse, n))
                 })
                 .collect::<Result<Vec<f64>>>()?

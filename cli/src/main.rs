@@ -116,6 +116,15 @@ struct PlayArgs {
 }
 
 /// "8mbit" -> bytes per second.
+/// `--av1-chroma`: a chroma format by its digits.
+fn parse_chroma(s: &str) -> Result<surfcast_bake::Chroma, String> {
+    match s.trim() {
+        "420" => Ok(surfcast_bake::Chroma::Yuv420),
+        "444" => Ok(surfcast_bake::Chroma::Yuv444),
+        other => Err(format!("unknown chroma format {other:?} (420 or 444)")),
+    }
+}
+
 /// `--texture-codec` and `--textures`: a codec by its name.
 fn parse_codec(s: &str) -> Result<TextureCodec, String> {
     TextureCodec::from_name(s).ok_or_else(|| {
@@ -334,6 +343,11 @@ struct BakeArgs {
     /// AV1 encoder speed, 0 (slowest, smallest) to 10 (fastest).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u8).range(0..=10))]
     av1_speed: u8,
+    /// Chroma formats the AV1 levels may take: 420 (AV1 Main, which every browser engine and
+    /// hardware decoder takes) or 444 (High, Chromium only); with both, each level takes the
+    /// one that reaches the target in fewer bytes.
+    #[arg(long, value_delimiter = ',', default_value = "420", value_parser = parse_chroma)]
+    av1_chroma: Vec<surfcast_bake::Chroma>,
     /// How frames are compared to find transitions.
     #[arg(long, default_value = "vertex")]
     similarity: Similarity,
@@ -523,6 +537,7 @@ fn run(cli: Cli) -> Result<()> {
                 texture_codec: a.texture_codec,
                 fallback_levels: a.fallback_levels,
                 av1_speed: a.av1_speed,
+                av1_chromas: a.av1_chroma,
                 graph,
                 progress: !a.quiet,
             };

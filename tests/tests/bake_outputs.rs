@@ -35,6 +35,12 @@ fn synth_dan_small_bakes_within_the_error_bound_and_the_texture_target() {
     assert!(max > 0.05, "max error {max} mm is suspiciously small: is the capture compared at all?");
     let psnr = report.texture_psnr_db.expect("measured");
     assert!(psnr["256"] >= 38.0, "{psnr:?}");
+    // The AV1 ladder is AV1 Main (4:2:0), which every engine and hardware decoder takes; the
+    // JPEG fallback follows it.
+    let av1: Vec<&String> = report.texture_codecs.iter().filter(|c| c.starts_with("av01.")).collect();
+    assert_eq!(av1.len(), 2, "{:?}", report.texture_codecs);
+    assert!(av1.iter().all(|c| c.starts_with("av01.0.")), "{:?}", report.texture_codecs);
+    assert_eq!(report.texture_codecs.last().map(String::as_str), Some("image/jpeg"));
     // Bits per vertex per frame: far under raw 96 bits, even with short small-scale motions.
     assert!(report.geometry_bpvf < 20.0, "{}", report.geometry_bpvf);
 }
