@@ -9,7 +9,7 @@ use crate::limits::Limits;
 
 pub const MANIFEST_MAGIC: [u8; 4] = *b"SCMF";
 /// The version this build writes. It reads every version from 1 up to this one.
-pub const MANIFEST_VERSION: u16 = 4;
+pub const MANIFEST_VERSION: u16 = 5;
 /// The manifest's fixed file name inside a baked character folder. Every other file it names
 /// carries a content hash in its name.
 pub const MANIFEST_FILE: &str = "manifest.bin";
@@ -64,7 +64,9 @@ pub struct TextureInfo {
 
 /// A texture level of detail, with what a player needs to choose between levels as adaptive
 /// video players choose between renditions (quality and bitrate since version 3, older
-/// manifests decode with both 0; the codec since version 4, older ones decode as JPEG).
+/// manifests decode with both 0; the codec since version 4, older ones decode as JPEG; H.264
+/// since version 5). Levels of one size in several codecs are variants of one rung: a player
+/// keeps the ladder of the first codec it decodes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TextureLevel {
     pub width: u16,
@@ -79,7 +81,7 @@ pub struct TextureLevel {
     /// How the level's images are coded.
     pub codec: TextureCodec,
     /// The codec string a browser checks support with (`VideoDecoder.isConfigSupported`), e.g.
-    /// `av01.1.05M.08`; `image/jpeg` for JPEG levels.
+    /// `av01.0.05M.08`, `avc1.42C032`; `image/jpeg` for JPEG levels.
     pub codec_string: String,
 }
 
@@ -90,15 +92,33 @@ pub enum TextureCodec {
     Jpeg,
     /// The chunk's frames one closed AV1 group of pictures (texture chunk version 2).
     Av1,
+    /// The chunk's frames one closed H.264 group of pictures (texture chunk version 3; manifest
+    /// version 5).
+    H264,
 }
 
 impl TextureCodec {
-    pub const ALL: [TextureCodec; 2] = [TextureCodec::Jpeg, TextureCodec::Av1];
+    pub const ALL: [TextureCodec; 3] = [TextureCodec::Jpeg, TextureCodec::Av1, TextureCodec::H264];
 
     pub fn name(self) -> &'static str {
         match self {
             TextureCodec::Jpeg => "jpeg",
             TextureCodec::Av1 => "av1",
+            TextureCodec::H264 => "h264",
+        }
+    }
+
+    /// Whether the browser decodes it as video (WebCodecs), not as images.
+    pub fn is_video(self) -> bool {
+        matches!(self, TextureCodec::Av1 | TextureCodec::H264)
+    }
+
+    /// The texture chunk version that first holds this codec's images.
+    pub fn chunk_version(self) -> u16 {
+        match self {
+            TextureCodec::Jpeg => 1,
+            TextureCodec::Av1 => 2,
+            TextureCodec::H264 => 3,
         }
     }
 
@@ -410,7 +430,7 @@ impl Manifest {
         let mut r = Reader::new(data);
         let version = r.header(MANIFEST_MAGIC, "manifest header")?;
         if !(1..=MANIFEST_VERSION).contains(&version) {
-            return Err(DecodeError::UnsupportedVersion { what: "manifest", found: version, supported: "1 to 4" });
+            return Err(DecodeError::UnsupportedVersion { what: "manifest", found: version, supported: "1 to 5" });
         }
         let flags = r.u16("manifest header")?;
         if flags != 0 {
@@ -434,6 +454,9 @@ impl Manifest {
         .map_err(|e| DecodeError::Body(e.to_string()))?;
         if !rest.is_empty() {
             return Err(DecodeError::TrailingBytes { offset: crc_at - rest.len(), count: rest.len(), what: "manifest body" });
+        }
+        if version < 5 && manifest.textures.levels.iter().any(|l| l.codec == TextureCodec::H264) {
+            return Err(DecodeError::Invalid { what: "H.264 texture level in a manifest before version 5", offset: 12 });
         }
         manifest.validate(limits)?;
         Ok(manifest)
@@ -482,12 +505,20 @@ impl Manifest {
                         && l.codec_string.starts_with("av01.")
                         && l.codec_string.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'.')
                 }
+                TextureCodec::H264 => {
+                    l.codec_string.len() == 11
+                        && l.codec_string.starts_with("avc1.")
+                        && l.codec_string.bytes().skip(5).all(|b| b.is_ascii_hexdigit())
+                }
             };
             if !string_ok {
                 return Err(bad("texture level codec string"));
             }
             if l.codec == TextureCodec::Av1 && (!t.per_frame || t.codec_version < 2) {
                 return Err(bad("AV1 texture level (needs per-frame textures and texture chunk version 2)"));
+            }
+            if l.codec == TextureCodec::H264 && (!t.per_frame || t.codec_version < 3) {
+                return Err(bad("H.264 texture level (needs per-frame textures and texture chunk version 3)"));
             }
         }
         if t.levels.windows(2).any(|w| w[0].codec == w[1].codec && w[0].width.max(w[0].height) <= w[1].width.max(w[1].height)) {

@@ -1,16 +1,19 @@
 //! Texture chunks: the images of a run of frames at one level of detail, framed one by one so a
 //! decoder is fed frame by frame. Version 1 holds complete JPEGs; version 2 adds AV1: the chunk's
 //! frames are one closed group of pictures, one temporal unit per frame (low-overhead bitstream
-//! format, every OBU with its size), the first a key frame with its sequence header. The
-//! container only frames them and checks their structure; it never decodes pixels.
+//! format, every OBU with its size), the first a key frame with its sequence header; version 3
+//! adds H.264: one Annex B access unit per frame, the first with its sequence and picture
+//! parameter sets and an IDR picture. The container only frames them and checks their
+//! structure; it never decodes pixels.
 
 use crate::bytes::{Reader, check_limit, put_u16, put_u32};
 use crate::error::{DecodeError, EncodeError};
 use crate::limits::Limits;
 
 pub const TEXTURE_MAGIC: [u8; 4] = *b"SCTX";
-/// The newest version this build writes (AV1 chunks); JPEG chunks are written as version 1.
-pub const TEXTURE_VERSION: u16 = 2;
+/// The newest version this build writes (H.264 chunks); every chunk is written as the first
+/// version that holds its format (JPEG 1, AV1 2), so older players read what they can.
+pub const TEXTURE_VERSION: u16 = 3;
 const HEADER_BYTES: usize = 16;
 
 /// Image codecs a texture chunk may hold.
@@ -18,6 +21,7 @@ const HEADER_BYTES: usize = 16;
 pub enum ImageFormat {
     Jpeg = 1,
     Av1 = 2,
+    H264 = 3,
 }
 
 impl ImageFormat {
@@ -26,6 +30,7 @@ impl ImageFormat {
         match self {
             ImageFormat::Jpeg => 1,
             ImageFormat::Av1 => 2,
+            ImageFormat::H264 => 3,
         }
     }
 }
@@ -76,6 +81,47 @@ fn check_temporal_unit(unit: &[u8], base: usize) -> Result<bool, DecodeError> {
     Ok(sequence_header)
 }
 
+/// NAL unit types (H.264, table 7-1): an IDR slice, a sequence and a picture parameter set.
+const NAL_IDR: u8 = 5;
+const NAL_SPS: u8 = 7;
+const NAL_PPS: u8 = 8;
+
+/// Walks the NAL units of one H.264 access unit in Annex B: it starts with a start code, no NAL
+/// unit is empty, and none has its forbidden bit set. Returns whether it holds a sequence
+/// parameter set, a picture parameter set and an IDR slice. `base` is the unit's offset in the
+/// chunk (for errors).
+fn check_access_unit(unit: &[u8], base: usize) -> Result<bool, DecodeError> {
+    let start = if unit.starts_with(&[0, 0, 0, 1]) {
+        4
+    } else if unit.starts_with(&[0, 0, 1]) {
+        3
+    } else {
+        return Err(DecodeError::Invalid { what: "H.264 access unit start code", offset: base });
+    };
+    let (mut sps, mut pps, mut idr) = (false, false, false);
+    let mut at = start;
+    loop {
+        // This NAL unit runs to the next start code (0 0 1) or the end.
+        let end = unit[at..].windows(3).position(|w| w == [0, 0, 1]).map_or(unit.len(), |p| at + p);
+        let Some(&header) = unit.get(at) else {
+            return Err(DecodeError::Truncated { what: "H.264 NAL unit header", offset: base + at, needed: 1 });
+        };
+        if end == at || header & 0x80 != 0 {
+            return Err(DecodeError::Invalid { what: "H.264 NAL unit (empty or forbidden bit set)", offset: base + at });
+        }
+        match header & 0x1F {
+            NAL_SPS => sps = true,
+            NAL_PPS => pps = true,
+            NAL_IDR => idr = true,
+            _ => {}
+        }
+        if end == unit.len() {
+            return Ok(sps && pps && idr);
+        }
+        at = end + 3;
+    }
+}
+
 /// A decoded texture chunk: borrowed slices of its images.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TextureChunk<'a> {
@@ -93,6 +139,12 @@ pub fn encode(width: u16, height: u16, images: &[Vec<u8>]) -> Result<Vec<u8>, En
 /// An AV1 chunk (version 2): one temporal unit per frame, the first with the sequence header.
 pub fn encode_av1(width: u16, height: u16, units: &[Vec<u8>]) -> Result<Vec<u8>, EncodeError> {
     encode_as(ImageFormat::Av1, width, height, units)
+}
+
+/// An H.264 chunk (version 3): one Annex B access unit per frame, the first with its parameter
+/// sets and an IDR picture.
+pub fn encode_h264(width: u16, height: u16, units: &[Vec<u8>]) -> Result<Vec<u8>, EncodeError> {
+    encode_as(ImageFormat::H264, width, height, units)
 }
 
 fn encode_as(format: ImageFormat, width: u16, height: u16, images: &[Vec<u8>]) -> Result<Vec<u8>, EncodeError> {
@@ -117,6 +169,11 @@ fn encode_as(format: ImageFormat, width: u16, height: u16, images: &[Vec<u8>]) -
                 Ok(_) => return Err(EncodeError::Invalid("the first AV1 temporal unit has no sequence header".into())),
                 Err(e) => return Err(EncodeError::Invalid(format!("AV1 temporal unit {i}: {e}"))),
             },
+            ImageFormat::H264 => match check_access_unit(img, 0) {
+                Ok(key) if i > 0 || key => {}
+                Ok(_) => return Err(EncodeError::Invalid("the first H.264 access unit lacks its parameter sets or IDR picture".into())),
+                Err(e) => return Err(EncodeError::Invalid(format!("H.264 access unit {i}: {e}"))),
+            },
             ImageFormat::Jpeg => {}
         }
         put_u32(
@@ -139,7 +196,7 @@ pub fn decode<'a>(data: &'a [u8], limits: &Limits) -> Result<TextureChunk<'a>, D
     let mut r = Reader::new(data);
     let version = r.header(TEXTURE_MAGIC, "texture chunk header")?;
     if !(1..=TEXTURE_VERSION).contains(&version) {
-        return Err(DecodeError::UnsupportedVersion { what: "texture chunk", found: version, supported: "1 and 2" });
+        return Err(DecodeError::UnsupportedVersion { what: "texture chunk", found: version, supported: "1 to 3" });
     }
     let count = r.u16("texture chunk header")?;
     let width = r.u16("texture chunk header")?;
@@ -157,6 +214,7 @@ pub fn decode<'a>(data: &'a [u8], limits: &Limits) -> Result<TextureChunk<'a>, D
     let format = match format {
         1 => ImageFormat::Jpeg,
         2 if version >= 2 => ImageFormat::Av1,
+        3 if version >= 3 => ImageFormat::H264,
         _ => return Err(DecodeError::Invalid { what: "texture image format", offset: 12 }),
     };
     if reserved != [0, 0, 0] {
@@ -177,6 +235,14 @@ pub fn decode<'a>(data: &'a [u8], limits: &Limits) -> Result<TextureChunk<'a>, D
             ImageFormat::Av1 => {
                 if !check_temporal_unit(img, off)? && images.is_empty() {
                     return Err(DecodeError::Invalid { what: "AV1 sequence header in the first temporal unit", offset: off });
+                }
+            }
+            ImageFormat::H264 => {
+                if !check_access_unit(img, off)? && images.is_empty() {
+                    return Err(DecodeError::Invalid {
+                        what: "H.264 parameter sets and IDR picture in the first access unit",
+                        offset: off,
+                    });
                 }
             }
             ImageFormat::Jpeg => {}
@@ -248,5 +314,43 @@ mod tests {
         // A JPEG chunk is still version 1, byte for byte.
         let jpeg = encode(8, 8, &[fake_jpeg(1)]).unwrap();
         assert_eq!(u16::from_le_bytes([jpeg[4], jpeg[5]]), 1);
+    }
+
+    /// An access unit: (first) SPS, PPS and an IDR slice, else a non-IDR slice, `n` payload
+    /// bytes each, with four-byte start codes first and three-byte ones after.
+    fn fake_access_unit(first: bool, n: u8) -> Vec<u8> {
+        let mut u = Vec::new();
+        let nals: &[u8] = if first { &[0x67, 0x68, 0x65] } else { &[0x41] };
+        for (i, &h) in nals.iter().enumerate() {
+            u.extend_from_slice(if i == 0 { &[0, 0, 0, 1][..] } else { &[0, 0, 1][..] });
+            u.push(h);
+            u.extend(std::iter::repeat_n(n.max(1), usize::from(n)));
+        }
+        u
+    }
+
+    #[test]
+    fn h264_units_are_checked_for_structure() {
+        let units = vec![fake_access_unit(true, 6), fake_access_unit(false, 4), fake_access_unit(false, 50)];
+        let bytes = encode_h264(64, 64, &units).unwrap();
+        assert_eq!(u16::from_le_bytes([bytes[4], bytes[5]]), 3);
+        let c = decode(&bytes, &Limits::default()).unwrap();
+        assert_eq!(c.format, ImageFormat::H264);
+        assert_eq!(c.images, units.iter().map(Vec::as_slice).collect::<Vec<_>>());
+        // The first unit must carry the parameter sets and an IDR picture.
+        assert!(encode_h264(64, 64, &units[1..]).is_err());
+        // No start code; a forbidden bit; an empty NAL unit.
+        let mut bare = units.clone();
+        bare[1].remove(0);
+        bare[1].remove(0);
+        assert!(encode_h264(64, 64, &bare).is_err());
+        let mut forbidden = units.clone();
+        forbidden[2][4] = 0xC1;
+        assert!(encode_h264(64, 64, &forbidden).is_err());
+        assert!(encode_h264(64, 64, &[fake_access_unit(true, 6), vec![0, 0, 1]]).is_err());
+        // Version 2 holds no H.264.
+        let mut in_v2 = bytes.clone();
+        in_v2[4] = 2;
+        assert!(decode(&in_v2, &Limits::default()).is_err());
     }
 }

@@ -86,8 +86,44 @@ pub fn texture_chunk_av1() -> Vec<u8> {
     texture::encode_av1(32, 16, &[unit(true, 6), unit(false, 2), unit(false, 3)]).expect("encodes")
 }
 
-/// A version 4 manifest: the version 3 one with an AV1 ladder and a JPEG fallback level.
+/// The H.264 texture chunk of the version 3 golden vector: three Annex B access units, the
+/// first with a sequence and a picture parameter set and an IDR slice, the others P slices.
+pub fn texture_chunk_h264() -> Vec<u8> {
+    let nal = |start: &[u8], header: u8, n: u8| {
+        let mut u = start.to_vec();
+        u.push(header);
+        u.extend((1..=n).map(|i| i.wrapping_mul(29) | 1));
+        u
+    };
+    let first = [nal(&[0, 0, 0, 1], 0x67, 5), nal(&[0, 0, 1], 0x68, 2), nal(&[0, 0, 1], 0x65, 7)].concat();
+    texture::encode_h264(32, 16, &[first, nal(&[0, 0, 0, 1], 0x41, 3), nal(&[0, 0, 0, 1], 0x41, 4)]).expect("encodes")
+}
+
+/// A version 5 manifest: the version 4 one with an H.264 ladder beside the AV1 one (variants
+/// of one rung), then the JPEG fallback.
 pub fn manifest() -> Manifest {
+    let mut m = manifest_v4();
+    m.textures.codec_version = 3;
+    m.textures.levels.insert(
+        1,
+        TextureLevel {
+            width: 32,
+            height: 16,
+            psnr_db: 39.75,
+            bits_per_s: 64_000,
+            codec: TextureCodec::H264,
+            codec_string: "avc1.42C00D".into(),
+        },
+    );
+    for motion in &mut m.motions {
+        let variant = motion.textures[0].clone();
+        motion.textures.insert(1, variant);
+    }
+    m
+}
+
+/// A version 4 manifest: the version 3 one with an AV1 ladder and a JPEG fallback level.
+pub fn manifest_v4() -> Manifest {
     let mut m = manifest_v3();
     m.textures.codec_version = 2;
     m.textures.levels = vec![

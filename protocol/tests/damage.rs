@@ -70,6 +70,8 @@ fn texture_rejects_every_truncation_and_framing_flip() {
         match flipped_byte(what) {
             // Width and height are checked against the manifest by the player, not here.
             Some(8..=11) => {}
+            // Every later version holds JPEG too (version 1 flipped to 3 reads the same images).
+            Some(4) if (1..=texture::TEXTURE_VERSION).contains(&u16::from(b[4])) => {}
             // Image bodies are the image decoder's business (and the chunk CRC's).
             Some(byte) if (first + 3..second).contains(&byte) || byte >= second + 3 => {}
             _ => assert!(r.is_err(), "{what} decoded"),
@@ -97,6 +99,22 @@ fn av1_texture_rejects_every_truncation_and_never_panics_on_flips() {
 }
 
 #[test]
+fn h264_texture_rejects_every_truncation_and_never_panics_on_flips() {
+    let bytes = common::texture_chunk_h264();
+    let l = Limits::default();
+    let mut decoded = 0;
+    each_damage(&bytes, |b, what| {
+        let r = texture::decode(b, &l);
+        match flipped_byte(what) {
+            // As for AV1: sizes are the manifest's, NAL payloads the video decoder's.
+            Some(_) => decoded += usize::from(r.is_ok()),
+            None => assert!(r.is_err(), "{what} decoded"),
+        }
+    });
+    assert!(decoded < bytes.len() * 8 / 2, "{decoded} of {} flips decoded", bytes.len() * 8);
+}
+
+#[test]
 fn random_bytes_never_panic_any_decoder() {
     let trav = Traversal::new(&common::topology());
     let l = Limits::default();
@@ -109,7 +127,7 @@ fn random_bytes_never_panic_any_decoder() {
         let magics: [&[u8; 4]; 4] = [b"SCMF", b"SCTP", b"SCGC", b"SCTX"];
         if round % 2 == 0 && len >= 6 {
             b[..4].copy_from_slice(magics[round % 4]);
-            b[4] = 1 + (round / 4 % 2) as u8;
+            b[4] = 1 + (round / 4 % 3) as u8;
             b[5] = 0;
         }
         let _ = Manifest::decode(&b, &l);

@@ -49,11 +49,30 @@ fn manifest_v3_golden_bytes_still_decode() {
 }
 
 #[test]
-fn manifest_v4_golden_bytes_decode_to_the_known_manifest() {
-    let m = common::manifest();
-    let bytes = golden("v4", "manifest.bin", &m.encode().expect("encodes"));
+fn manifest_v4_golden_bytes_still_decode() {
+    let bytes = old_golden("v4", "manifest.bin");
     assert_eq!(&bytes[..6], b"SCMF\x04\x00");
+    assert_eq!(Manifest::decode(&bytes, &Limits::default()).expect("decodes"), common::manifest_v4());
+}
+
+#[test]
+fn manifest_v5_golden_bytes_decode_to_the_known_manifest() {
+    let m = common::manifest();
+    let bytes = golden("v5", "manifest.bin", &m.encode().expect("encodes"));
+    assert_eq!(&bytes[..6], b"SCMF\x05\x00");
     assert_eq!(Manifest::decode(&bytes, &Limits::default()).expect("decodes"), m);
+}
+
+#[test]
+fn a_version_4_manifest_may_not_name_h264() {
+    // The version 5 body under a version 4 header (checksum made good): H.264 came with 5.
+    let mut bytes = common::manifest().encode().expect("encodes");
+    bytes[4] = 4;
+    let end = bytes.len() - 4;
+    let crc = surfcast_protocol::bytes::crc32(&bytes[..end]);
+    bytes[end..].copy_from_slice(&crc.to_le_bytes());
+    let e = Manifest::decode(&bytes, &Limits::default()).expect_err("rejected");
+    assert!(e.to_string().contains("H.264"), "{e}");
 }
 
 /// The stable prefix (SPEC.md section 2): a body opens with the name, chunk_frames and the
@@ -89,7 +108,8 @@ fn the_topology_name_stays_in_the_manifests_stable_prefix_in_every_version() {
         ("v1", old_golden("v1", "manifest.bin")),
         ("v2", old_golden("v2", "manifest.bin")),
         ("v3", old_golden("v3", "manifest.bin")),
-        ("v4", common::manifest().encode().expect("encodes")),
+        ("v4", old_golden("v4", "manifest.bin")),
+        ("v5", common::manifest().encode().expect("encodes")),
     ] {
         let decoded = Manifest::decode(&bytes, &Limits::default()).expect("decodes");
         assert_eq!(topology_name_from_prefix(&bytes).as_deref(), Some(decoded.topology.path.as_str()), "{version}");
@@ -145,4 +165,13 @@ fn texture_v2_golden_bytes_decode_to_the_known_units() {
     let c = texture::decode(&bytes, &Limits::default()).expect("decodes");
     assert_eq!((c.width, c.height, c.images.len(), c.format), (32, 16, 3, texture::ImageFormat::Av1));
     assert_eq!(c.images[1], &[0x12, 0x00, 0x32, 0x02, 0x00, 0x25]);
+}
+
+#[test]
+fn texture_v3_golden_bytes_decode_to_the_known_units() {
+    let bytes = golden("v3", "texture.bin", &common::texture_chunk_h264());
+    assert_eq!(&bytes[..6], b"SCTX\x03\x00");
+    let c = texture::decode(&bytes, &Limits::default()).expect("decodes");
+    assert_eq!((c.width, c.height, c.images.len(), c.format), (32, 16, 3, texture::ImageFormat::H264));
+    assert_eq!(c.images[1], &[0x00, 0x00, 0x00, 0x01, 0x41, 0x1D, 0x3B, 0x57]);
 }
