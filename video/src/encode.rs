@@ -30,7 +30,7 @@ impl EncodedChunk {
 }
 
 fn failed(e: impl std::fmt::Debug) -> VideoError {
-    VideoError::Encode(format!("{e:?}"))
+    VideoError::Encode(format!("AV1 encoder: {e:?}"))
 }
 
 /// Codes `frames` (packed RGB, `width * height * 3` bytes each) as one closed group of pictures:
@@ -111,7 +111,7 @@ pub fn encode_chunk(frames: &[&[u8]], width: u32, height: u32, settings: EncodeS
     ctx.flush();
     while !collect(&mut ctx, &mut out)? {}
     if out.frames.len() != frames.len() || !pending.is_empty() {
-        return Err(VideoError::Encode(format!("{} frames in, {} temporal units out", frames.len(), out.frames.len())));
+        return Err(VideoError::Encode(format!("AV1 encoder: {} frames in, {} temporal units out", frames.len(), out.frames.len())));
     }
     Ok(out)
 }

@@ -1,5 +1,6 @@
-//! AV1 texture chunks: a run of RGB frames coded as one closed group of pictures (rav1e), and
-//! decoded back to RGB (libdav1d), with the colour conversion both sides share.
+//! Video texture chunks: a run of RGB frames coded as one closed group of pictures, AV1 (rav1e,
+//! decoded back to RGB by libdav1d) or H.264 ([`h264`], openh264 both ways), with the colour
+//! conversion every side shares.
 //!
 //! Every chunk is its own encoder session: a key frame with its sequence header first, then
 //! inter frames, so a chunk depends on no other. The output is one temporal unit per shown frame
@@ -11,6 +12,7 @@
 mod colour;
 mod decode;
 mod encode;
+pub mod h264;
 
 pub use colour::{rgb_to_ycbcr, ycbcr_to_rgb};
 pub use decode::decode_chunk;
@@ -67,9 +69,9 @@ pub fn codec_string(chroma: Chroma, width: u32, height: u32) -> String {
 /// Why a chunk could not be encoded or decoded.
 #[derive(Debug, thiserror::Error)]
 pub enum VideoError {
-    #[error("AV1 encoder: {0}")]
+    #[error("{0}")]
     Encode(String),
-    #[error("AV1 frame {frame}: {message}")]
+    #[error("video frame {frame}: {message}")]
     Decode { frame: usize, message: String },
     #[error("{0}")]
     Invalid(String),
