@@ -120,8 +120,7 @@ impl FillPlan {
             return Self { blank: true, ..Self::default() };
         }
         let mut plan = Self::default();
-        let mut frontier: Vec<usize> =
-            (0..done.len()).filter(|&i| !done[i] && neighbours(i, w, h).any(|j| done[j])).collect();
+        let mut frontier: Vec<usize> = (0..done.len()).filter(|&i| !done[i] && neighbours(i, w, h).any(|j| done[j])).collect();
         while !frontier.is_empty() {
             let ring: Vec<(usize, Vec<u32>)> = frontier
                 .iter()
@@ -192,7 +191,13 @@ mod tests {
         let c = Coverage::of(&corner_triangle(), 16, 16);
         // Red and green on the surface; blue only where no triangle reaches (x + y >= 12).
         let mut img = RgbImage::from_fn(16, 16, |x, y| {
-            image::Rgb(if x + y >= 12 { [0, 0, 255] } else if x < 4 { [200, 10, 10] } else { [10, 200, 10] })
+            image::Rgb(if x + y >= 12 {
+                [0, 0, 255]
+            } else if x < 4 {
+                [200, 10, 10]
+            } else {
+                [10, 200, 10]
+            })
         });
         let before = img.clone();
         c.pad(&mut img);

@@ -10,23 +10,24 @@
 //! reconstruction; of several formats, the one that needs fewer bytes wins.
 
 use image::RgbImage;
-use rayon::prelude::*;
-use surfcast_protocol::texture::{ImageFormat, TextureChunk};
 use surfcast_video::{Chroma, EncodeSettings, VideoError};
 
 use crate::atlas::Coverage;
 use crate::error::{BakeError, Result};
-use crate::levels;
+use crate::quality;
 
 /// What the quality search chose for one level, and what it measured there.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Av1Choice {
     pub settings: EncodeSettings,
+    /// The target the search aimed at: the one asked for, or `quality::CEILING_MARGIN_DB` under
+    /// what the chroma format shows at all, if that is lower.
+    pub target_db: f64,
     /// Worst sampled frame's PSNR at the level's size, dB.
     pub psnr_db: f64,
     /// Bytes per frame over the sampled chunks.
     pub bytes_per_frame: f64,
-    /// Whether `psnr_db` reaches the target (false: the best the encoder reached).
+    /// Whether `psnr_db` reaches `target_db` (false: the best the encoder reached).
     pub meets_target: bool,
 }
 
@@ -92,61 +93,14 @@ pub fn choose(samples: &[Vec<Vec<RgbImage>>], coverage: &[Coverage], search_for:
 
 /// The coarsest quantizer whose worst sampled frame reaches `target` for one chroma format.
 fn search(samples: &[Vec<Vec<RgbImage>>], level: usize, cov: &Coverage, target: f64, speed: u8, chroma: Chroma) -> Result<Av1Choice> {
-    let measure = |quantizer: u8| -> Result<(f64, f64)> {
-        let settings = EncodeSettings { quantizer, speed, chroma };
-        let per: Vec<(f64, usize, usize)> = samples
-            .par_iter()
-            .map(|chunk| {
-                let frames: Vec<&RgbImage> = chunk[level].iter().collect();
-                let coded = encode(&frames, settings)?;
-                let worst = frames
-                    .iter()
-                    .zip(&coded.reconstruction)
-                    .map(|(f, rec)| {
-                        let (sse, n) = cov.squared_error(f.as_raw(), rec);
-                        levels::psnr(sse, n)
-                    })
-                    .fold(f64::INFINITY, f64::min);
-                Ok((worst, coded.bytes(), frames.len()))
-            })
-            .collect::<Result<_>>()?;
-        let worst = per.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
-        let bytes: usize = per.iter().map(|p| p.1).sum();
-        let frames: usize = per.iter().map(|p| p.2).sum();
-        Ok((worst, bytes as f64 / frames.max(1) as f64))
-    };
-    let choice = |quantizer: u8, (psnr_db, bytes_per_frame): (f64, f64)| Av1Choice {
-        settings: EncodeSettings { quantizer, speed, chroma },
-        psnr_db,
-        bytes_per_frame,
-        meets_target: psnr_db >= target,
-    };
-    // The coarsest quantizer that meets the target lies in lo..=hi (0 when none does).
-    let (mut lo, mut hi, mut at_lo) = (0u8, 255u8, None);
-    while lo < hi {
-        let mid = lo + (hi - lo).div_ceil(2);
-        let m = measure(mid)?;
-        if m.0 >= target {
-            (lo, at_lo) = (mid, Some(m));
-        } else {
-            hi = mid - 1;
-        }
-    }
-    let at = match at_lo {
-        Some(m) => m,
-        None => measure(lo)?,
-    };
-    Ok(choice(lo, at))
-}
-
-/// Decodes every image of a texture chunk (JPEG or AV1) as RGB.
-pub fn decode_images(chunk: &TextureChunk<'_>) -> Result<Vec<RgbImage>> {
-    match chunk.format {
-        ImageFormat::Jpeg => chunk.images.iter().map(|j| levels::decode_jpeg(j)).collect(),
-        ImageFormat::Av1 => surfcast_video::decode_chunk(&chunk.images, None)
-            .map_err(video_error)?
-            .into_iter()
-            .map(|(w, h, rgb)| RgbImage::from_raw(w, h, rgb).ok_or_else(|| BakeError::Invalid("AV1 picture size".into())))
-            .collect(),
-    }
+    let m = quality::coarsest(samples, level, cov, (target, chroma), 0..=255, |frames, quantizer| {
+        encode(frames, EncodeSettings { quantizer, speed, chroma })
+    })?;
+    Ok(Av1Choice {
+        settings: EncodeSettings { quantizer: m.quantizer, speed, chroma },
+        target_db: m.target_db,
+        psnr_db: m.psnr_db,
+        bytes_per_frame: m.bytes_per_frame,
+        meets_target: m.psnr_db >= m.target_db,
+    })
 }

@@ -388,7 +388,7 @@ pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<
                 };
                 let chunk = texture::decode(baked.chunk(&chunk_ref)?, &Limits::default())
                     .map_err(|error| BakeError::Decode { path: baked.dir.clone(), error })?;
-                let decoded = crate::av1::decode_images(&chunk)?;
+                let decoded = crate::levels::decode_images(&chunk)?;
                 if decoded.len() < sources.len() {
                     return Err(BakeError::Invalid("texture chunk has too few images".into()));
                 }

@@ -5,6 +5,8 @@
 use image::RgbImage;
 use image::imageops::FilterType;
 
+use surfcast_protocol::texture::{ImageFormat, TextureChunk};
+
 use crate::atlas::Coverage;
 use crate::error::{BakeError, Result};
 
@@ -25,11 +27,18 @@ pub fn level_sizes(source: (u32, u32), requested: &[u32]) -> Vec<(u32, u32)> {
         .collect()
 }
 
-/// Each level made from the one above it (the first from the source), with a triangle filter.
+/// Each level made from the smallest one before it that is at least as large both ways (the
+/// source when none is), with a triangle filter: a ladder steps down from level to level, and a
+/// level the size of an earlier one (a variant of that rung in another codec) is that one's
+/// image.
 pub fn build_levels(source: &RgbImage, sizes: &[(u32, u32)]) -> Vec<RgbImage> {
     let mut out: Vec<RgbImage> = Vec::with_capacity(sizes.len());
     for &(w, h) in sizes {
-        let above = out.last().unwrap_or(source);
+        let above = out
+            .iter()
+            .filter(|img| img.width() >= w && img.height() >= h)
+            .min_by_key(|img| u64::from(img.width()) * u64::from(img.height()))
+            .unwrap_or(source);
         let img = if above.dimensions() == (w, h) { above.clone() } else { image::imageops::resize(above, w, h, FilterType::Triangle) };
         out.push(img);
     }
@@ -99,6 +108,21 @@ pub fn psnr(sse: f64, samples: u64) -> f64 {
     10.0 * (255.0f64 * 255.0 / (sse / samples as f64)).log10()
 }
 
+/// Decodes every image of a texture chunk (JPEG, AV1 or H.264) as RGB.
+pub fn decode_images(chunk: &TextureChunk<'_>) -> Result<Vec<RgbImage>> {
+    match chunk.format {
+        ImageFormat::Jpeg => chunk.images.iter().map(|j| decode_jpeg(j)).collect(),
+        ImageFormat::Av1 | ImageFormat::H264 => {
+            let decode = if chunk.format == ImageFormat::Av1 { surfcast_video::decode_chunk } else { surfcast_video::h264::decode_chunk };
+            decode(&chunk.images, None)
+                .map_err(|e| BakeError::Invalid(e.to_string()))?
+                .into_iter()
+                .map(|(w, h, rgb)| RgbImage::from_raw(w, h, rgb).ok_or_else(|| BakeError::Invalid("video picture size".into())))
+                .collect()
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -107,6 +131,15 @@ mod tests {
     fn sizes_are_capped_deduplicated_and_keep_aspect() {
         assert_eq!(level_sizes((308, 193), &[1024, 512, 256]), vec![(308, 193), (256, 160)]);
         assert_eq!(level_sizes((1024, 1024), &[256, 1024, 512]), vec![(1024, 1024), (512, 512), (256, 256)]);
+    }
+
+    #[test]
+    fn a_variant_of_a_rung_is_that_rungs_image_not_one_scaled_back_up() {
+        let src = RgbImage::from_fn(64, 64, |x, y| image::Rgb([(x * 4) as u8, (y * 4) as u8, ((x ^ y) * 4) as u8]));
+        let lv = build_levels(&src, &[(64, 64), (32, 32), (16, 16), (64, 64), (32, 32), (16, 16)]);
+        assert_eq!(lv[3], src);
+        assert_eq!(lv[4], lv[1]);
+        assert_eq!(lv[5], lv[2]);
     }
 
     #[test]

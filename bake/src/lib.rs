@@ -16,12 +16,14 @@ pub mod error;
 pub mod extract;
 pub mod gltf_import;
 pub mod graph;
+pub mod h264;
 pub mod inspect;
 pub mod levels;
 pub mod obj;
 pub mod output;
 pub mod pipeline;
 pub mod progress;
+mod quality;
 pub mod synth;
 
 pub use capture::Capture;

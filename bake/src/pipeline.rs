@@ -17,7 +17,7 @@ use crate::error::{BakeError, Result};
 use crate::graph::{self, GraphOptions};
 use crate::output::Staging;
 use crate::progress::Progress;
-use crate::{av1, levels};
+use crate::{av1, h264, levels};
 
 #[derive(Debug, Clone)]
 pub struct BakeOptions {
@@ -42,6 +42,10 @@ pub struct BakeOptions {
     /// The chroma formats the AV1 levels may take; of several, each level takes the one that
     /// reaches the target in fewer bytes. 4:2:0 (AV1 Main) is what every engine decodes.
     pub av1_chromas: Vec<Chroma>,
+    /// Longest side of each H.264 level an AV1 bake adds beside its AV1 ladder, for browsers
+    /// whose WebCodecs decodes H.264 but not AV1: `None` the AV1 ladder's sizes (every rung gets
+    /// a variant), an empty list none. Sizes H.264 cannot code (odd sides) are left out.
+    pub h264_levels: Option<Vec<u32>>,
     /// How the motion graph is built.
     pub graph: GraphOptions,
     pub progress: bool,
@@ -54,11 +58,12 @@ impl Default for BakeOptions {
             chunk_frames: 16,
             texture_levels: vec![1024, 512, 256],
             jpeg_quality: None,
-            texture_psnr_db: 40.0,
+            texture_psnr_db: 38.5,
             texture_codec: TextureCodec::Av1,
             fallback_levels: vec![256],
             av1_speed: 10,
             av1_chromas: vec![Chroma::Yuv420],
+            h264_levels: None,
             graph: GraphOptions::default(),
             progress: false,
         }
@@ -77,6 +82,15 @@ pub struct BakeReport {
     pub jpeg_qualities: Vec<u8>,
     /// The AV1 settings chosen for each AV1 level, with what the search measured.
     pub av1: Vec<av1::Av1Choice>,
+    /// The QP chosen for each H.264 level, with what the search measured.
+    pub h264: Vec<h264::H264Choice>,
+}
+
+/// How one video level is coded.
+#[derive(Debug, Clone, Copy)]
+enum VideoSetting {
+    Av1(surfcast_video::EncodeSettings),
+    H264 { qp: u8 },
 }
 
 fn check_options(o: &BakeOptions) -> Result<()> {
@@ -91,6 +105,9 @@ fn check_options(o: &BakeOptions) -> Result<()> {
     }
     if o.texture_codec == TextureCodec::Av1 && (o.fallback_levels.is_empty() || o.fallback_levels.iter().any(|&l| l == 0 || l > 8192)) {
         return Err(BakeError::Invalid("--fallback-levels needs sizes in 1..=8192".into()));
+    }
+    if o.h264_levels.iter().flatten().any(|&l| l == 0 || l > 3840) {
+        return Err(BakeError::Invalid("--h264-levels needs sizes in 1..=3840".into()));
     }
     if o.av1_chromas.is_empty() {
         return Err(BakeError::Invalid("--av1-chroma needs at least one of 420, 444".into()));
@@ -169,22 +186,33 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     let t0 = Instant::now();
     let source_size = capture.textures.first().dimensions()?;
     let per_frame = matches!(capture.textures, TextureSource::PerFrame(_));
-    // AV1 levels (per-frame textures only: a shared texture is one image) come first, then the
-    // JPEG levels: the whole ladder for a JPEG bake, the fallback for an AV1 one.
+    // Video levels (per-frame textures only: a shared texture is one image) come first, the AV1
+    // ladder and then the H.264 one, then the JPEG levels: the whole ladder for a JPEG bake, the
+    // fallback for a video one.
     let av1 = per_frame && options.texture_codec == TextureCodec::Av1;
     let av1_sizes = if av1 { levels::level_sizes(source_size, &options.texture_levels) } else { Vec::new() };
+    let h264_requested = options.h264_levels.as_ref().unwrap_or(&options.texture_levels);
+    let h264_sizes: Vec<(u32, u32)> = if av1 && !h264_requested.is_empty() {
+        levels::level_sizes(source_size, h264_requested).into_iter().filter(|&(w, h)| h264::codable(w, h)).collect()
+    } else {
+        Vec::new()
+    };
+    let video_count = av1_sizes.len() + h264_sizes.len();
     let jpeg_sizes = levels::level_sizes(source_size, if av1 { &options.fallback_levels } else { &options.texture_levels });
     let images: Vec<&Image> = match &capture.textures {
         TextureSource::Shared(i) => vec![i],
         TextureSource::PerFrame(per) => per.iter().flatten().collect(),
     };
-    let all_sizes: Vec<(u32, u32)> = av1_sizes.iter().chain(&jpeg_sizes).copied().collect();
+    let all_sizes: Vec<(u32, u32)> = av1_sizes.iter().chain(&h264_sizes).chain(&jpeg_sizes).copied().collect();
     // The texels the mesh samples, at the source's size and at each level's: every level is
     // padded before it is coded and measured over them.
-    let coverage: Vec<Coverage> =
-        std::iter::once(source_size).chain(all_sizes.iter().copied()).collect::<Vec<_>>().par_iter().map(|&(w, h)| Coverage::of(&capture.topology, w, h)).collect();
-    let jpeg_coverage: Vec<Coverage> =
-        std::iter::once(&coverage[0]).chain(&coverage[1 + av1_sizes.len()..]).cloned().collect();
+    let coverage: Vec<Coverage> = std::iter::once(source_size)
+        .chain(all_sizes.iter().copied())
+        .collect::<Vec<_>>()
+        .par_iter()
+        .map(|&(w, h)| Coverage::of(&capture.topology, w, h))
+        .collect();
+    let jpeg_coverage: Vec<Coverage> = std::iter::once(&coverage[0]).chain(&coverage[1 + video_count..]).cloned().collect();
     let qualities = match options.jpeg_quality {
         Some(q) => vec![q; jpeg_sizes.len()],
         None => choose_qualities(&images, &jpeg_sizes, &jpeg_coverage, options.texture_psnr_db)?,
@@ -210,21 +238,42 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         let n = texture_jobs.len().min(2);
         (0..n).map(|i| i * texture_jobs.len() / n).collect()
     };
-    let av1_choices = if av1 {
-        let samples: Vec<Vec<Vec<image::RgbImage>>> = sample_jobs
+    // The video settings per level, searched on the sampled chunks: `samples[chunk][level]`
+    // over the video levels (AV1's, then H.264's).
+    let samples: Vec<Vec<Vec<image::RgbImage>>> = if video_count > 0 {
+        sample_jobs
             .par_iter()
             .map(|&j| {
                 let (m, frames) = &texture_jobs[j];
-                let per_image: Vec<Vec<image::RgbImage>> =
-                    frames.clone().map(|f| Ok(levels::padded_levels(&load(*m, f)?, &av1_sizes, &coverage))).collect::<Result<_>>()?;
-                Ok((0..av1_sizes.len()).map(|l| per_image.iter().map(|lv| lv[l].clone()).collect()).collect())
+                let per_image: Vec<Vec<image::RgbImage>> = frames
+                    .clone()
+                    .map(|f| Ok(levels::padded_levels(&load(*m, f)?, &all_sizes[..video_count], &coverage)))
+                    .collect::<Result<_>>()?;
+                Ok((0..video_count).map(|l| per_image.iter().map(|lv| lv[l].clone()).collect()).collect())
             })
-            .collect::<Result<_>>()?;
-        let search = av1::Search { target: f64::from(options.texture_psnr_db), speed: options.av1_speed, chromas: &options.av1_chromas };
-        av1::choose(&samples, &coverage[1..=av1_sizes.len()], search)?
+            .collect::<Result<_>>()?
     } else {
         Vec::new()
     };
+    let target = f64::from(options.texture_psnr_db);
+    let av1_choices = if av1_sizes.is_empty() {
+        Vec::new()
+    } else {
+        let search = av1::Search { target, speed: options.av1_speed, chromas: &options.av1_chromas };
+        av1::choose(&samples, &coverage[1..=av1_sizes.len()], search)?
+    };
+    let h264_choices = if h264_sizes.is_empty() {
+        Vec::new()
+    } else {
+        let shifted: Vec<Vec<Vec<image::RgbImage>>> = samples.iter().map(|chunk| chunk[av1_sizes.len()..].to_vec()).collect();
+        h264::choose(&shifted, &coverage[1 + av1_sizes.len()..=video_count], target)?
+    };
+    let video: Vec<VideoSetting> = av1_choices
+        .iter()
+        .map(|c| VideoSetting::Av1(c.settings))
+        .chain(h264_choices.iter().map(|c| VideoSetting::H264 { qp: c.qp }))
+        .collect();
+    drop(samples);
     // The histogram similarity needs each triangle's colour per frame: sampled here, from the
     // images this stage decodes anyway.
     let histogram = options.graph.similarity == graph::Similarity::Histogram;
@@ -237,23 +286,34 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
             let sources: Vec<image::RgbImage> = frames.clone().map(|f| load(*m, f)).collect::<Result<_>>()?;
             let colours =
                 sources.iter().map(|src| if histogram { graph::histogram::sample_colours(src, &uvs) } else { Vec::new() }).collect();
-            let per_image: Vec<Vec<image::RgbImage>> = sources.iter().map(|src| levels::padded_levels(src, &all_sizes, &coverage)).collect();
+            let per_image: Vec<Vec<image::RgbImage>> =
+                sources.iter().map(|src| levels::padded_levels(src, &all_sizes, &coverage)).collect();
             let mut chunks = Vec::with_capacity(all_sizes.len());
             let mut displayed = Vec::new();
-            for (l, choice) in av1_choices.iter().enumerate() {
+            for (l, setting) in video.iter().enumerate() {
                 let (w, h) = all_sizes[l];
                 let level: Vec<&image::RgbImage> = per_image.iter().map(|lv| &lv[l]).collect();
-                let c = av1::encode(&level, choice.settings)?;
+                let c = match *setting {
+                    VideoSetting::Av1(settings) => av1::encode(&level, settings)?,
+                    VideoSetting::H264 { qp } => h264::encode(&level, qp)?,
+                };
                 if sample_jobs.contains(&j) {
                     let rec = av1::reconstruction(&c, w, h)?;
                     displayed.push(
-                        sources.iter().zip(&rec).map(|(s, r)| levels::displayed_error(s, r, &coverage[0])).fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1)),
+                        sources
+                            .iter()
+                            .zip(&rec)
+                            .map(|(s, r)| levels::displayed_error(s, r, &coverage[0]))
+                            .fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1)),
                     );
                 }
-                chunks.push(texture::encode_av1(w as u16, h as u16, &c.frames)?);
+                chunks.push(match setting {
+                    VideoSetting::Av1(_) => texture::encode_av1(w as u16, h as u16, &c.frames)?,
+                    VideoSetting::H264 { .. } => texture::encode_h264(w as u16, h as u16, &c.frames)?,
+                });
             }
             for (k, &q) in qualities.iter().enumerate() {
-                let l = av1_choices.len() + k;
+                let l = video.len() + k;
                 let (w, h) = all_sizes[l];
                 let imgs: Vec<Vec<u8>> = per_image.iter().map(|lv| levels::encode_jpeg(&lv[l], q)).collect::<Result<_>>()?;
                 chunks.push(texture::encode(w as u16, h as u16, &imgs)?);
@@ -264,9 +324,9 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         .collect::<Result<_>>()?;
     bar.finish();
     stages.push(("textures", t0.elapsed()));
-    // Displayed PSNR per level: AV1 levels over the sampled chunks' frames, JPEG levels over the
-    // sampled frames.
-    let mut displayed_psnr: Vec<f32> = (0..av1_choices.len())
+    // Displayed PSNR per level: video levels over the sampled chunks' frames, JPEG levels over
+    // the sampled frames.
+    let mut displayed_psnr: Vec<f32> = (0..video.len())
         .map(|l| {
             let (sse, n) = coded.iter().filter_map(|c| c.displayed.get(l)).fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
             levels::psnr(sse, n).min(99.0) as f32
@@ -338,25 +398,34 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         .enumerate()
         .map(|(l, &(w, h))| {
             let (w16, h16, psnr, bits) = (w as u16, h as u16, displayed_psnr[l], level_bits_per_s[l]);
-            match av1_choices.get(l) {
-                Some(c) => TextureLevel {
-                    width: w16,
-                    height: h16,
-                    psnr_db: psnr,
-                    bits_per_s: bits,
-                    codec: TextureCodec::Av1,
-                    codec_string: surfcast_video::codec_string(c.settings.chroma, w, h),
-                },
+            let video_level =
+                |codec, codec_string| TextureLevel { width: w16, height: h16, psnr_db: psnr, bits_per_s: bits, codec, codec_string };
+            Ok(match video.get(l) {
+                Some(VideoSetting::Av1(settings)) => video_level(TextureCodec::Av1, surfcast_video::codec_string(settings.chroma, w, h)),
+                Some(VideoSetting::H264 { .. }) => {
+                    // The string names the stream's own parameter set (profile, level).
+                    let chunk = texture::decode(&coded[0].chunks[l], &surfcast_protocol::Limits::default())
+                        .map_err(|e| BakeError::Invalid(format!("H.264 chunk: {e}")))?;
+                    let string = chunk.images.first().and_then(|u| surfcast_video::h264::codec_string(u));
+                    video_level(
+                        TextureCodec::H264,
+                        string.ok_or_else(|| BakeError::Invalid("an H.264 chunk without its parameter set".into()))?,
+                    )
+                }
                 None => TextureLevel::jpeg(w16, h16, psnr, bits),
-            }
+            })
         })
-        .collect();
+        .collect::<Result<_>>()?;
     let mut packs = Vec::new();
     let geo_name = hashed_name("geometry", "pack", &geo_pack.bytes);
     staging.write(&geo_name, &geo_pack.bytes)?;
     packs.push(PackRef { path: geo_name, length: geo_pack.bytes.len() as u64 });
     for (l, p) in tex_packs.iter().enumerate() {
-        let codec = if l < av1_choices.len() { "av1-" } else { "" };
+        let codec = match video.get(l) {
+            Some(VideoSetting::Av1(_)) => "av1-",
+            Some(VideoSetting::H264 { .. }) => "h264-",
+            None => "",
+        };
         let name = hashed_name(&format!("texture-{codec}{}", all_sizes[l].0.max(all_sizes[l].1)), "pack", &p.bytes);
         staging.write(&name, &p.bytes)?;
         packs.push(PackRef { path: name, length: p.bytes.len() as u64 });
@@ -379,7 +448,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
             max_error_mm: options.max_error_mm,
         },
         textures: TextureInfo {
-            codec_version: if av1 { ImageFormat::Av1.version() } else { ImageFormat::Jpeg.version() },
+            codec_version: texture_levels.iter().map(|l| l.codec.chunk_version()).max().unwrap_or(ImageFormat::Jpeg.version()),
             levels: texture_levels,
             per_frame,
             shared,
@@ -393,7 +462,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     staging.write(surfcast_protocol::manifest::MANIFEST_FILE, &manifest_bytes)?;
     staging.publish()?;
     stages.push(("writing", t0.elapsed()));
-    Ok(BakeReport { manifest, stages, jpeg_qualities: qualities, av1: av1_choices })
+    Ok(BakeReport { manifest, stages, jpeg_qualities: qualities, av1: av1_choices, h264: h264_choices })
 }
 
 /// What one texture job (a chunk of frames) produced: its chunk per level, each frame's

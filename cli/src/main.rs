@@ -97,8 +97,9 @@ struct PlayArgs {
     /// How long to play after the first frame, e.g. 120s or 2m.
     #[arg(long, default_value = "120s", value_parser = parse_seconds)]
     duration: f64,
-    /// Texture ladder: av1 (a browser with WebCodecs AV1; the JPEG fallback where the character
-    /// has no AV1 levels) or jpeg (a browser without AV1 decoding).
+    /// Texture ladder: av1 (a browser with WebCodecs AV1), h264 (one with H.264 only, as Safari
+    /// without AV1 hardware) or jpeg (one without WebCodecs); a character without that ladder
+    /// plays the next one the browser would take, down to JPEG.
     #[arg(long, default_value = "av1", value_parser = parse_codec)]
     textures: TextureCodec,
     /// stream: along the likely paths, first frame as soon as it is in; download-all: everything first (the paper's client).
@@ -116,6 +117,21 @@ struct PlayArgs {
 }
 
 /// "8mbit" -> bytes per second.
+/// A list of level sizes, `none` for none.
+#[derive(Debug, Clone)]
+struct Levels(Vec<u32>);
+
+/// `--h264-levels`: sizes separated by commas, or `none`.
+fn parse_levels(s: &str) -> Result<Levels, String> {
+    if s.trim() == "none" {
+        return Ok(Levels(Vec::new()));
+    }
+    s.split(',')
+        .map(|p| p.trim().parse::<u32>().map_err(|_| format!("{p:?} is not a size (sizes like 1024,512 or none)")))
+        .collect::<Result<_, _>>()
+        .map(Levels)
+}
+
 /// `--av1-chroma`: a chroma format by its digits.
 fn parse_chroma(s: &str) -> Result<surfcast_bake::Chroma, String> {
     match s.trim() {
@@ -330,8 +346,9 @@ struct BakeArgs {
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=100))]
     jpeg_quality: Option<u8>,
     /// Target texture PSNR in dB for the automatic quality choice (JPEG quality, AV1
-    /// quantizer and chroma format), per level on sampled frames.
-    #[arg(long, default_value_t = 40.0)]
+    /// quantizer and chroma format, H.264 QP), per level on sampled frames, over the texels the
+    /// mesh samples; a video level aims at most 1.5 dB under what its chroma format shows at all.
+    #[arg(long, default_value_t = 38.5)]
     texture_psnr_db: f32,
     /// How per-frame textures are coded: av1 (each chunk one AV1 group of pictures, decoded by
     /// the browser's WebCodecs, plus the JPEG --fallback-levels) or jpeg (one JPEG per frame).
@@ -348,6 +365,11 @@ struct BakeArgs {
     /// one that reaches the target in fewer bytes.
     #[arg(long, value_delimiter = ',', default_value = "420", value_parser = parse_chroma)]
     av1_chroma: Vec<surfcast_bake::Chroma>,
+    /// Longest side of each H.264 level an AV1 bake adds beside its AV1 ladder, for browsers
+    /// that decode H.264 but not AV1 (Safari without AV1 hardware), or `none`; by default the
+    /// --texture-levels (every rung gets an H.264 variant).
+    #[arg(long, value_parser = parse_levels)]
+    h264_levels: Option<Levels>,
     /// How frames are compared to find transitions.
     #[arg(long, default_value = "vertex")]
     similarity: Similarity,
@@ -538,6 +560,7 @@ fn run(cli: Cli) -> Result<()> {
                 fallback_levels: a.fallback_levels,
                 av1_speed: a.av1_speed,
                 av1_chromas: a.av1_chroma,
+                h264_levels: a.h264_levels.map(|l| l.0),
                 graph,
                 progress: !a.quiet,
             };
@@ -550,12 +573,12 @@ fn run(cli: Cli) -> Result<()> {
                     stages.iter().map(|(k, d)| (format!("{k}_s"), serde_json::json!(d.as_secs_f64()))).collect();
                 println!(
                     "{}",
-                    serde_json::json!({ "name": capture.name, "frames": capture.total_frames(), "stages": obj, "total_s": t.elapsed().as_secs_f64(), "jpeg_qualities": report.jpeg_qualities, "av1": av1_json(&report.av1) })
+                    serde_json::json!({ "name": capture.name, "frames": capture.total_frames(), "stages": obj, "total_s": t.elapsed().as_secs_f64(), "jpeg_qualities": report.jpeg_qualities, "av1": av1_json(&report.av1), "h264": h264_json(&report.h264) })
                 );
             } else {
                 let times: Vec<String> = stages.iter().map(|(k, d)| format!("{k} {:.2} s", d.as_secs_f64())).collect();
                 eprintln!(
-                    "baked '{}' ({} motions, {} frames) into {}: {}; total {:.2} s; JPEG quality per level {:?}{}",
+                    "baked '{}' ({} motions, {} frames) into {}: {}; total {:.2} s; JPEG quality per level {:?}{}{}",
                     capture.name,
                     capture.motions.len(),
                     capture.total_frames(),
@@ -580,6 +603,16 @@ fn run(cli: Cli) -> Result<()> {
                             })
                             .collect();
                         format!("; AV1 per level {}", each.join(", "))
+                    },
+                    if report.h264.is_empty() {
+                        String::new()
+                    } else {
+                        let each: Vec<String> = report
+                            .h264
+                            .iter()
+                            .map(|c| format!("QP {} ({:.1} dB{})", c.qp, c.psnr_db, if c.meets_target { "" } else { ", below the target" }))
+                            .collect();
+                        format!("; H.264 per level {}", each.join(", "))
                     }
                 );
             }
@@ -725,8 +758,12 @@ fn play(a: PlayArgs) -> Result<()> {
         stream: surfcast_client::stream::StreamConfig {
             policy,
             memory_budget: a.memory_budget,
-            // A player that decodes AV1 falls back to JPEG where a character has no AV1 levels.
-            texture_codecs: if a.textures == TextureCodec::Av1 { vec![TextureCodec::Av1, TextureCodec::Jpeg] } else { vec![a.textures] },
+            // A browser that decodes AV1 decodes H.264 too; each falls back to JPEG.
+            texture_codecs: match a.textures {
+                TextureCodec::Av1 => vec![TextureCodec::Av1, TextureCodec::H264, TextureCodec::Jpeg],
+                TextureCodec::H264 => vec![TextureCodec::H264, TextureCodec::Jpeg],
+                TextureCodec::Jpeg => vec![TextureCodec::Jpeg],
+            },
             ..Default::default()
         },
     };
@@ -743,6 +780,14 @@ fn play(a: PlayArgs) -> Result<()> {
     Ok(())
 }
 
+/// The H.264 settings per level, as bake's JSON report gives them.
+fn h264_json(choices: &[surfcast_bake::h264::H264Choice]) -> serde_json::Value {
+    choices
+        .iter()
+        .map(|c| serde_json::json!({ "qp": c.qp, "target_db": c.target_db, "psnr_db": c.psnr_db, "bytes_per_frame": c.bytes_per_frame, "meets_target": c.meets_target }))
+        .collect()
+}
+
 /// The AV1 settings per level, as bake's JSON report gives them.
 fn av1_json(choices: &[surfcast_bake::av1::Av1Choice]) -> serde_json::Value {
     choices
@@ -750,6 +795,7 @@ fn av1_json(choices: &[surfcast_bake::av1::Av1Choice]) -> serde_json::Value {
         .map(|c| {
             serde_json::json!({
                 "quantizer": c.settings.quantizer,
+                "target_db": c.target_db,
                 "chroma": c.settings.chroma.name(),
                 "speed": c.settings.speed,
                 "psnr_db": c.psnr_db,
