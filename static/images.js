@@ -1,5 +1,6 @@
 // Texture images: the session says which to decode and which to free; they decode here, JPEGs
-// with createImageBitmap and AV1 chunks with WebCodecs (video.js), off the main thread. Which
+// with createImageBitmap and video chunks (AV1, H.264) with WebCodecs (video.js), off the main
+// thread. Which
 // image a frame draws with is the session's rule (client-wasm's session module), not this file's.
 
 import { VideoChunks } from './video.js';
@@ -11,9 +12,9 @@ export class Images {
     this.player = player;
     this.bindTexture = bindTexture;
     this.bitmaps = new Map(); // "motion:frame" -> ImageBitmap
-    this.av1 = graph.texture_codec === 'av1';
+    this.coded = graph.texture_codec === 'av1' || graph.texture_codec === 'h264';
     this.chunkFrames = graph.chunk_frames;
-    this.video = this.av1
+    this.video = this.coded
       ? new VideoChunks(
         (level) => graph.levels[level].codec_string,
         (m, f, level, bitmap) => this.decoded(this.player(), m, f, level, bitmap),
@@ -35,7 +36,7 @@ export class Images {
   decode() {
     const p = this.player();
     for (const [m, f, level, certain] of JSON.parse(p.images_to_decode(12))) {
-      if (this.av1) {
+      if (this.coded) {
         const units = p.texture_units(m, f);
         if (!units.length) { p.image_cancelled(m, f); continue; }
         const first = f - (f % this.chunkFrames);

@@ -7,7 +7,7 @@
 import { topologyName } from './manifest.js';
 import { Fetcher } from './fetcher.js';
 import { Images } from './images.js';
-import { decodesAll, measureDecodeRate, measureDecodeRateInWorker } from './video.js';
+import { decodableLadders, measureDecodeRate, measureDecodeRateInWorker } from './video.js';
 
 export const now = () => performance.now() / 1000;
 
@@ -22,8 +22,9 @@ async function bytes(url) {
  * topology at once (the topology's name read from the manifest's stable prefix), while the wasm
  * downloads. `loaded(wasm, textures)` then gives what a `Playback` needs of them: the manifest,
  * the topology (the one the manifest names, where its prefix did not tell) and the texture
- * codecs to ask for (AV1 where WebCodecs decodes every AV1 level and `textures` is not 'jpeg',
- * else the JPEG ladder).
+ * codecs to ask for, preferred first: the video ladders WebCodecs decodes (`decodableLadders`:
+ * in hardware first, then AV1 before H.264), then JPEG. `textures` 'jpeg' asks for JPEG only,
+ * 'av1' or 'h264' for that video ladder only (then JPEG).
  */
 export function fetchCharacter(baseUrl) {
   const manifestP = bytes(`${baseUrl}manifest.bin`);
@@ -32,9 +33,10 @@ export function fetchCharacter(baseUrl) {
   return {
     async loaded(wasm, textures) {
       const manifest = await manifestP;
-      const av1 = textures !== 'jpeg' && await decodesAll(JSON.parse(wasm.mod.av1_codec_strings(manifest)));
+      const ladders = JSON.parse(wasm.mod.video_codec_strings(manifest)).filter(([codec]) => !textures || textures === codec);
+      const video = textures === 'jpeg' ? [] : await decodableLadders(ladders);
       const topology = (await topologyP) || await bytes(`${baseUrl}${wasm.mod.topology_path(manifest)}`);
-      return { manifest, topology, codecs: av1 ? 'av1,jpeg' : 'jpeg' };
+      return { manifest, topology, codecs: [...video, 'jpeg'].join(',') };
     },
   };
 }
@@ -137,12 +139,12 @@ export class Playback {
     this.player.sequence(Uint16Array.from(names.map((n) => this.graph.motions.findIndex((m) => m.name === n)).filter((i) => i >= 0)), now());
   }
 
-  /** AV1 decoding speed here (frames/s, with its level's size): the chunk of the motion
+  /** Video decoding speed here (frames/s, with its level's size): the chunk of the motion
    * playing that holds frame 0, at the level held, decoded over and over for `ms`. With
    * `alone`, the page stops playing meanwhile, so the decoder has the machine to itself; with
    * `bitmaps`, each frame is also made an ImageBitmap, as the page does before drawing. */
   async decodeRate(ms = 1000, { alone = false, bitmaps = false, rgba = false, worker = false } = {}) {
-    if (this.graph.texture_codec !== 'av1') return null;
+    if (this.graph.texture_codec !== 'av1' && this.graph.texture_codec !== 'h264') return null;
     const m = this.player.current_motion();
     const units = this.player.texture_units(m, 0);
     const level = this.player.texture_level(m, 0);

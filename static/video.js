@@ -1,4 +1,4 @@
-// AV1 texture chunks through WebCodecs: each chunk is one closed group of pictures, fed to a
+// Video texture chunks (AV1, H.264) through WebCodecs: each chunk is one closed group of pictures, fed to a
 // VideoDecoder from its key frame on a worker's thread; the frames the session wants (and, while
 // the chunk plays, those after them at the page's pace) come to the page and become
 // ImageBitmaps, and every VideoFrame is closed as soon as it is copied (a decoded 1024 frame
@@ -9,15 +9,28 @@ function feed(decoder, units) {
   units.forEach((data, i) => decoder.decode(new EncodedVideoChunk({ type: i === 0 ? 'key' : 'delta', timestamp: i, data })));
 }
 
-/** Whether this browser decodes every one of `codecs` (AV1 codec strings) with WebCodecs. */
-export async function decodesAll(codecs) {
-  if (!codecs.length || typeof VideoDecoder === 'undefined' || typeof EncodedVideoChunk === 'undefined') return false;
-  try {
-    const answers = await Promise.all(codecs.map((codec) => VideoDecoder.isConfigSupported({ codec, optimizeForLatency: true })));
-    return answers.every((a) => a.supported);
-  } catch {
-    return false;
-  }
+/**
+ * Of `ladders` (`[[codec, [codec string, ...]], ...]`, the manifest's video ladders in its
+ * order), the codecs whose every string this browser's WebCodecs decodes, preferred first:
+ * those it decodes in hardware (`hardwareAcceleration: 'prefer-hardware'`), then those it
+ * decodes at all, each group in the manifest's order (AV1, then H.264).
+ */
+export async function decodableLadders(ladders) {
+  if (typeof VideoDecoder === 'undefined' || typeof EncodedVideoChunk === 'undefined') return [];
+  const decodes = async (codec, hardwareAcceleration) => {
+    try {
+      return (await VideoDecoder.isConfigSupported({ codec, optimizeForLatency: true, hardwareAcceleration })).supported === true;
+    } catch {
+      return false;
+    }
+  };
+  const every = async (strings, how) => strings.length > 0 && (await Promise.all(strings.map((c) => decodes(c, how)))).every(Boolean);
+  const rated = await Promise.all(ladders.map(async ([codec, strings]) => ({
+    codec,
+    hardware: await every(strings, 'prefer-hardware'),
+    any: await every(strings, 'no-preference'),
+  })));
+  return [...rated.filter((r) => r.hardware), ...rated.filter((r) => !r.hardware && r.any)].map((r) => r.codec);
 }
 
 /**

@@ -91,13 +91,20 @@ pub fn topology_path(manifest: &[u8]) -> Result<String, JsValue> {
     surfcast_protocol::Manifest::decode(manifest, &Limits::default()).map(|m| m.topology.path).map_err(js_err)
 }
 
-/// The codec strings of a manifest's AV1 texture levels, as JSON (empty when it has none): the
-/// page asks `VideoDecoder.isConfigSupported` about each before it picks a ladder.
+/// The codec strings of a manifest's video ladders, as JSON: `[[codec, [string, ...]], ...]` in
+/// the manifest's order (AV1, then H.264, where baked): the page asks
+/// `VideoDecoder.isConfigSupported` about each before it picks a ladder.
 #[wasm_bindgen]
-pub fn av1_codec_strings(manifest: &[u8]) -> Result<String, JsValue> {
+pub fn video_codec_strings(manifest: &[u8]) -> Result<String, JsValue> {
     let m = surfcast_protocol::Manifest::decode(manifest, &Limits::default()).map_err(js_err)?;
-    let strings: Vec<&str> = m.textures.levels.iter().filter(|l| l.codec == TextureCodec::Av1).map(|l| l.codec_string.as_str()).collect();
-    Ok(json(&strings))
+    let mut ladders: Vec<(&str, Vec<&str>)> = Vec::new();
+    for l in m.textures.levels.iter().filter(|l| l.codec.is_video()) {
+        match ladders.iter_mut().find(|(c, _)| *c == l.codec.name()) {
+            Some((_, strings)) => strings.push(&l.codec_string),
+            None => ladders.push((l.codec.name(), vec![&l.codec_string])),
+        }
+    }
+    Ok(json(&ladders))
 }
 
 /// The geometry pack a manifest names (pack 0).
@@ -287,8 +294,9 @@ impl WebPlayer {
     /// `download_all`: the paper's client (everything at the best level before the first frame,
     /// no memory budget), for comparisons.
     #[wasm_bindgen(constructor)]
-    /// `texture_codecs`: what the page decodes, preferred first, comma-separated (`av1,jpeg`
-    /// where `VideoDecoder` takes the character's AV1 levels, else `jpeg`).
+    /// `texture_codecs`: what the page decodes, preferred first, comma-separated (`av1,h264,jpeg`
+    /// where `VideoDecoder` takes both video ladders, `h264,jpeg` where it takes only H.264 in
+    /// hardware, `jpeg` without WebCodecs).
     pub fn new(
         manifest: Vec<u8>,
         topology: Vec<u8>,

@@ -71,10 +71,10 @@ fn load_frame(c: &Character, packs: &[Vec<u8>], f: &FrameRef, level: usize) -> R
             let jpeg = images.get(index).ok_or_else(|| StillError::Character(format!("{what}: no texture image")))?;
             image::load_from_memory(jpeg).map_err(|e| StillError::Character(format!("{what}: texture: {e}")))?.to_rgba8()
         }
-        TextureCodec::Av1 => {
+        codec @ (TextureCodec::Av1 | TextureCodec::H264) => {
             // A video chunk decodes from its key frame up to the frame drawn.
-            let mut frames = surfcast_video::decode_chunk(&images, Some(index + 1))
-                .map_err(|e| StillError::Character(format!("{what}: texture: {e}")))?;
+            let decode = if codec == TextureCodec::Av1 { surfcast_video::decode_chunk } else { surfcast_video::h264::decode_chunk };
+            let mut frames = decode(&images, Some(index + 1)).map_err(|e| StillError::Character(format!("{what}: texture: {e}")))?;
             let (w, h, rgb) = frames.pop().ok_or_else(|| StillError::Character(format!("{what}: no texture image")))?;
             let rgb = image::RgbImage::from_raw(w, h, rgb).ok_or_else(|| StillError::Character(format!("{what}: texture size")))?;
             image::DynamicImage::ImageRgb8(rgb).to_rgba8()

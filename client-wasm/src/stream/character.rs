@@ -208,6 +208,7 @@ impl Character {
         let format = match l.codec {
             TextureCodec::Jpeg => texture::ImageFormat::Jpeg,
             TextureCodec::Av1 => texture::ImageFormat::Av1,
+            TextureCodec::H264 => texture::ImageFormat::H264,
         };
         if c.format != format {
             return Err(ChunkError::Mismatch {

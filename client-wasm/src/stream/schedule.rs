@@ -89,7 +89,7 @@ impl Default for StreamConfig {
             max_in_flight: 4,
             max_range_bytes: 1 << 20,
             decode_lead_s: 0.0,
-            texture_codecs: vec![TextureCodec::Av1, TextureCodec::Jpeg],
+            texture_codecs: vec![TextureCodec::Av1, TextureCodec::H264, TextureCodec::Jpeg],
         }
     }
 }

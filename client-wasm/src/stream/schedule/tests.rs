@@ -148,7 +148,9 @@ fn over_the_memory_budget_what_the_plan_does_not_reach_goes_first_and_the_immine
         drive(&mut s, &mut link, b, 0.0, 20.0);
         s.report(20.0).peak_cache_bytes
     };
-    let budget = full / 3;
+    // A fifth of what the unbounded session held at its peak: under what even the smallest
+    // level's chunks along the session take, so eviction must happen.
+    let budget = full / 5;
     let mut s = session(StreamConfig { memory_budget: budget, ..StreamConfig::default() });
     let mut link = link_for(&s, 4.0, 0);
     let mut t = 0.0;
@@ -180,7 +182,7 @@ fn over_the_memory_budget_what_the_plan_does_not_reach_goes_first_and_the_immine
 fn the_av1_ladder_plays_where_the_platform_decodes_it_and_the_fallback_elsewhere() {
     let b = dan_av1();
     let all = surfcast_protocol::Manifest::decode(&b.manifest, &surfcast_protocol::Limits::default()).expect("manifest");
-    assert_eq!(all.textures.levels.len(), 4, "three AV1 levels and one JPEG");
+    assert_eq!(all.textures.levels.len(), 7, "three AV1 levels, three H.264 and one JPEG");
     let open = |codecs: Vec<TextureCodec>| {
         let config = StreamConfig { texture_codecs: codecs, ..StreamConfig::default() };
         Session::new(&b.manifest, &b.topology, SessionConfig { stream: config, images: Images::Immediate, ..SessionConfig::default() }, 0.0)
@@ -188,6 +190,11 @@ fn the_av1_ladder_plays_where_the_platform_decodes_it_and_the_fallback_elsewhere
     let mut av1 = open(vec![TextureCodec::Av1, TextureCodec::Jpeg]).expect("session");
     assert_eq!(av1.character().manifest.textures.levels.len(), 3);
     assert!(av1.character().manifest.motions.iter().all(|m| m.textures.len() == 3));
+    // A platform without AV1 plays the H.264 ladder, the same rungs.
+    let h264 = open(vec![TextureCodec::H264, TextureCodec::Jpeg]).expect("session");
+    let rungs = &h264.character().manifest.textures.levels;
+    assert!(rungs.len() == 3 && rungs.iter().all(|l| l.codec == TextureCodec::H264), "{rungs:?}");
+    assert!(h264.character().manifest.motions.iter().all(|m| m.textures.len() == 3));
     let jpeg = open(vec![TextureCodec::Jpeg]).expect("session");
     let levels = &jpeg.character().manifest.textures.levels;
     assert_eq!((levels.len(), levels[0].codec, levels[0].width), (1, TextureCodec::Jpeg, 32));
