@@ -285,6 +285,52 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &Results) -> Result<()> {
     );
     d.line("Targets: at 20 Mbit/s dan and roxanne at least 90% at the top level and ballet 90% at the second or better; at 8 Mbit/s dan and roxanne 90% at the second or better and 50% at the top; no stalls on any link.");
     d.line("");
+    if !web.engines.is_empty() {
+        d.line("### In every engine");
+        d.line("");
+        d.line("Part `web`: each character cold in Chromium (headless, `--disable-gpu`, SwiftShader WebGL2), Firefox ESR and WebKitGTK's MiniBrowser (Safari's engine; both headful on Xvfb, WebGL2 in Mesa's llvmpipe), each behind the same modelled link (`tests/browser/link.mjs`: 8 Mbit/s shared by the responses, 50 ms to each first byte), over a scripted session (a motion button every 2-5 s from one seed). Frame rates are the page's on this 2-core machine with the engine drawing in software.");
+        d.line("");
+        let rows: Vec<Vec<String>> = web
+            .engines
+            .iter()
+            .map(|e| match &e.error {
+                Some(err) => vec![
+                    format!("{} {}", e.engine, e.version.clone().unwrap_or_default()),
+                    e.character.clone(),
+                    format!("did not run: {err}"),
+                ],
+                None => vec![
+                    format!("{} {}", e.engine, e.version.clone().unwrap_or_default()),
+                    e.character.clone(),
+                    format!("{} {}", e.texture_codec, e.codec_strings.first().cloned().unwrap_or_default()),
+                    ms(e.ttff_ms),
+                    format!("{} ({:.0} ms)", e.stalls, e.stall_ms),
+                    format!("{:.1}", e.frames_per_s),
+                    json(&e.texture_level_histogram),
+                    format!("{:.1}%", e.top_level_share * 100.0),
+                    format!("{:.2}", given(e.displayed_texture_psnr_db)),
+                    format!("{}", e.page_errors.len()),
+                ],
+            })
+            .collect();
+        d.table(
+            &[
+                "engine",
+                "character",
+                "ladder taken",
+                "first frame, ms",
+                "stalls",
+                "frames/s",
+                "frames drawn by level",
+                "top level",
+                "displayed PSNR, dB",
+                "page errors",
+            ],
+            &rows,
+        );
+        d.line("Targets: in Firefox and WebKit at least 95% of frames drawn at the top level, at least 38 dB displayed, no stall, no page error; Chromium no worse than before.");
+        d.line("");
+    }
     let bytes = &web.player_download_bytes;
     d.line(format!("The player's own download (the page's modules, wasm and its JS, brotli): {} bytes without WebGPU (the renderer-less build drawn by the page's WebGL2 renderer), {} bytes with WebGPU (target: at most 700 KB).", bytes.webgl, bytes.webgpu));
     d.line("");

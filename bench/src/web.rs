@@ -17,7 +17,7 @@ use serde_json::{Map, Value};
 use xtask::dist::{self, PlayerBytes};
 use xtask::process::{free_port, run as run_command};
 use xtask::serve::{serve, serve_tls, test_certificate};
-use xtask::tools::{PLAYWRIGHT, chromium, npm_tool};
+use xtask::tools::{PLAYWRIGHT, PUPPETEER, chromium, npm_tool, other_engines};
 
 use crate::ctx::Ctx;
 use crate::play::paper_site;
@@ -37,6 +37,47 @@ pub struct Web {
     /// sydney in the page against its three.js peer (absent without `../shared/data/sydney`).
     #[serde(default)]
     pub peer: Option<Peer>,
+    /// The page in each engine behind one modelled link (empty in figures of builds before it).
+    #[serde(default)]
+    pub engines: Vec<EngineRow>,
+}
+
+/// One character's scripted session in one engine (`tests/browser/bench-engines.mjs`): Chromium,
+/// Firefox ESR and WebKitGTK behind the same modelled link, 8 Mbit/s 50 ms, cold.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EngineRow {
+    pub engine: String,
+    #[serde(default)]
+    pub version: Option<String>,
+    pub character: String,
+    /// Why the session did not run (then the figures are absent).
+    #[serde(default)]
+    pub error: Option<String>,
+    #[serde(default)]
+    pub session_s: f64,
+    #[serde(default)]
+    pub ttff_ms: Option<f64>,
+    #[serde(default)]
+    pub stalls: u64,
+    #[serde(default)]
+    pub stall_ms: f64,
+    #[serde(default)]
+    pub frames_per_s: f64,
+    #[serde(default)]
+    pub top_level_share: f64,
+    #[serde(default)]
+    pub texture_codec: String,
+    /// The codec strings of the ladder the page took, largest first.
+    #[serde(default)]
+    pub codec_strings: Vec<String>,
+    #[serde(default)]
+    pub texture_level_histogram: Vec<u64>,
+    #[serde(default)]
+    pub displayed_texture_psnr_db: Option<f64>,
+    #[serde(default)]
+    pub page_errors: Vec<String>,
+    #[serde(flatten)]
+    pub other: Map<String, Value>,
 }
 
 /// A character's first frame in the page and in its three.js peer, over cold loads.
@@ -204,10 +245,30 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
     if ctx.quick {
         cmd.env("COLD_LOADS", "2").env("SESSION_SECONDS", "20").env("DOWNLOAD_ALL", "dan");
     }
-    let result = run_command(&mut cmd);
+    let result = run_command(&mut cmd).context("the web benchmark");
+    // Every engine behind the same modelled link, side by side.
+    let engines = out.join("engines.json");
+    let engine_result = result.and_then(|()| {
+        other_engines(true)?;
+        let puppeteer = npm_tool(&ctx.root, PUPPETEER, "puppeteer-core/lib/puppeteer/puppeteer-core.js")?;
+        println!("\nthe page per engine: Chromium (headless, SwiftShader WebGL2), Firefox ESR and WebKitGTK (headful on Xvfb), one modelled link of 8 Mbit/s and 50 ms");
+        run_command(
+            Command::new("xvfb-run")
+                .args(["-a", "-s", "-screen 0 1280x1024x24", "node"])
+                .arg(ctx.root.join("tests/browser/bench-engines.mjs"))
+                .arg(format!("http://127.0.0.1:{port}"))
+                .arg(&engines)
+                .args(presets)
+                .env("PLAYWRIGHT_CORE", &pw)
+                .env("PUPPETEER_CORE", &puppeteer)
+                .env("CHROMIUM", &chromium)
+                .env("SESSION_SECONDS", "20"),
+        )
+        .context("the web benchmark per engine")
+    });
     let peered = peer.is_some();
     drop((server, tls_server, peer));
-    result.context("the web benchmark")?;
+    engine_result?;
     println!(
         "targets: first frame <= 1500 ms at 8 Mbit/s including the player's download; 0 stalls; player work per frame median < 4 ms; ballet JS heap + wasm memory < 300 MB; three.js example: first frame <= 1000 ms, two characters 0 stalls; the adapter's download <= 150 KB"
     );
@@ -220,5 +281,6 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
         protocols: read(&out.join("rows-protocols.json"))?,
         three: Some(read(&out.join("rows-three.json"))?),
         peer: if peered { Some(read(&out.join("rows-peer.json"))?) } else { None },
+        engines: read(&engines)?,
     })
 }

@@ -11,6 +11,9 @@ use crate::process::{cargo, output, run};
 /// playwright-core, which drives Chromium in the browser tests and the web benchmark.
 pub const PLAYWRIGHT: &str = "playwright-core@1.66.0";
 
+/// puppeteer-core, which drives Firefox over WebDriver BiDi (`tests/browser/drivers.mjs`).
+pub const PUPPETEER: &str = "puppeteer-core@25.16.0";
+
 /// A Rust target, added with rustup when missing.
 pub fn ensure_target(target: &str) -> Result<()> {
     let installed = output(Command::new("rustup").args(["target", "list", "--installed"])).unwrap_or_default();
@@ -60,6 +63,23 @@ pub fn chromium(install: bool) -> Result<PathBuf> {
         }
     }
     bail!("Chromium is needed: apt-get install -y chromium (.ci/run installs it)")
+}
+
+/// The engines besides Chromium and the display they run on: Debian's Firefox ESR, WebKitGTK's
+/// WebDriver (with its MiniBrowser) and Xvfb (`xvfb-run`); installed when `install` and missing.
+pub fn other_engines(install: bool) -> Result<()> {
+    const NEEDED: [(&str, &str); 3] =
+        [("/usr/bin/firefox-esr", "firefox-esr"), ("/usr/bin/WebKitWebDriver", "webkit2gtk-driver"), ("/usr/bin/xvfb-run", "xvfb")];
+    let missing: Vec<&str> = NEEDED.iter().filter(|(path, _)| !Path::new(path).exists()).map(|(_, package)| *package).collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    if !install {
+        bail!("the browser tests need {} (apt-get install -y {}; .ci/run installs them)", missing.join(", "), missing.join(" "));
+    }
+    eprintln!("installing {} (Debian)", missing.join(", "));
+    run(Command::new("apt-get").args(["install", "-y", "-qq"]).args(&missing))
+        .with_context(|| format!("installing {} (run as root, or install them yourself)", missing.join(" ")))
 }
 
 /// The release build of `surfcast`, built (or found up to date) now.
