@@ -119,7 +119,19 @@ async function playPatched(init, ms) {
   check(started && s.texture_codec === 'av1' && s.video?.frames > 0 && s.video.worker === false && s.frames_played > 0 && errors.length === 0, 'without workers the page decodes the AV1 ladder itself', `${s.texture_codec}, ${s.video?.frames} frames decoded, worker ${s.video?.worker}, ${s.frames_played} frames played, ${errors.join('; ')}`);
 }
 
-// 1c. A browser without WebCodecs (VideoDecoder removed): the JPEG fallback plays.
+// 1c. A browser whose WebCodecs has no AV1 (as Safari without AV1 hardware): the H.264
+// variants play, and the top level is drawn once the first chunks are in.
+{
+  const { started, s, errors } = await playPatched(() => {
+    const ask = VideoDecoder.isConfigSupported.bind(VideoDecoder);
+    VideoDecoder.isConfigSupported = async (config) => (config.codec.startsWith('av01') ? { supported: false, config } : ask(config));
+  }, 6000);
+  const drawn = (s.texture_level_histogram || []).reduce((a, b) => a + b, 0);
+  check(started && s.texture_codec === 'h264' && s.video?.frames > 0 && errors.length === 0, 'without AV1 the page decodes the H.264 ladder with WebCodecs', `${s.texture_codec}, ${s.video?.frames} frames decoded, ${errors.join('; ')}`);
+  check(drawn > 0 && s.texture_level_histogram[0] >= drawn * 0.5, 'without AV1 most frames are drawn at the top level, through H.264', `levels ${JSON.stringify(s.texture_level_histogram)}, ${s.displayed_texture_psnr_db?.toFixed(1)} dB displayed, ${s.stalls} stalls`);
+}
+
+// 1d. A browser without WebCodecs (VideoDecoder removed): the JPEG fallback plays.
 {
   const { started, s, errors } = await playPatched(() => { delete window.VideoDecoder; delete window.EncodedVideoChunk; }, 1500);
   check(started && s.texture_codec === 'jpeg' && s.frames_played > 0 && s.video === null && errors.length === 0, 'without VideoDecoder the page plays the JPEG fallback', `${s.texture_codec}, ${s.frames_played} frames, ${errors.join('; ')}`);

@@ -120,11 +120,16 @@ struct Stored {
 /// Throughput and latency from the player's own transfers. Throughput is what arrived while
 /// bytes were flowing, over that busy time (round trips waiting for a first byte left out), in
 /// windows of half a second (so that several transfers sharing the link add up); exponentially
-/// weighted.
+/// weighted. The round trip is the least time to a first byte of the last `RTT_SAMPLES`
+/// transfers: a page busy starting up (compiling the wasm, bringing up its GPU) sees its first
+/// bytes late, and those late samples alone would keep every upgrade from looking timely.
 #[derive(Debug, Clone, Copy)]
 pub struct Estimate {
     pub bytes_per_s: f64,
     pub rtt_s: f64,
+    /// The last first-byte times, newest at `rtt_next - 1` (a ring); 0 = none yet.
+    rtt_ring: [f64; RTT_SAMPLES],
+    rtt_next: usize,
     samples: u32,
     window_bytes: u64,
     window_busy_s: f64,
@@ -133,7 +138,16 @@ pub struct Estimate {
 
 impl Estimate {
     fn new() -> Self {
-        Self { bytes_per_s: 0.0, rtt_s: 0.1, samples: 0, window_bytes: 0, window_busy_s: 0.0, last: None }
+        Self {
+            bytes_per_s: 0.0,
+            rtt_s: 0.1,
+            rtt_ring: [0.0; RTT_SAMPLES],
+            rtt_next: 0,
+            samples: 0,
+            window_bytes: 0,
+            window_busy_s: 0.0,
+            last: None,
+        }
     }
 
     /// Time passes; `busy` when fetches were in flight since the last call.
@@ -163,7 +177,13 @@ impl Estimate {
 
     /// A finished transfer's time to first byte.
     pub fn record_rtt(&mut self, first_byte_s: f64) {
-        self.rtt_s = self.rtt_s * 0.8 + first_byte_s * 0.2;
+        if !(first_byte_s.is_finite() && first_byte_s >= 0.0) {
+            return;
+        }
+        self.rtt_ring[self.rtt_next % RTT_SAMPLES] = first_byte_s;
+        self.rtt_next += 1;
+        let seen = self.rtt_next.min(RTT_SAMPLES);
+        self.rtt_s = self.rtt_ring[..seen].iter().copied().fold(f64::INFINITY, f64::min);
     }
 
     pub fn known(&self) -> bool {
@@ -300,6 +320,9 @@ const SAFE_SHARE: f64 = 0.7;
 /// Upgrade fetches in flight at once (each one chunk), so that a chunk that goes missing finds
 /// the link almost free.
 const MAX_UPGRADES: usize = 2;
+
+/// First-byte times the round-trip estimate keeps (it takes their least).
+const RTT_SAMPLES: usize = 8;
 
 impl Stream {
     pub fn new(character: &Character, config: StreamConfig) -> Self {
