@@ -80,38 +80,22 @@ fn texture_rejects_every_truncation_and_framing_flip() {
 }
 
 #[test]
-fn av1_texture_rejects_every_truncation_and_never_panics_on_flips() {
-    let bytes = common::texture_chunk_av1();
+fn video_textures_reject_every_truncation_and_never_panic_on_flips() {
     let l = Limits::default();
-    let mut decoded = 0;
-    each_damage(&bytes, |b, what| {
-        let r = texture::decode(b, &l);
-        match flipped_byte(what) {
-            // Width and height are the manifest's to check; payload bytes inside an OBU are the
-            // video decoder's (and the chunk CRC's).
-            Some(_) => decoded += usize::from(r.is_ok()),
-            None if what.starts_with("truncated") || what.starts_with("one trailing") => assert!(r.is_err(), "{what} decoded"),
-            None => {}
-        }
-    });
-    // Header, length and OBU framing flips are caught; only the sizes and OBU payloads pass.
-    assert!(decoded < bytes.len() * 8 / 2, "{decoded} of {} flips decoded", bytes.len() * 8);
-}
-
-#[test]
-fn h264_texture_rejects_every_truncation_and_never_panics_on_flips() {
-    let bytes = common::texture_chunk_h264();
-    let l = Limits::default();
-    let mut decoded = 0;
-    each_damage(&bytes, |b, what| {
-        let r = texture::decode(b, &l);
-        match flipped_byte(what) {
-            // As for AV1: sizes are the manifest's, NAL payloads the video decoder's.
-            Some(_) => decoded += usize::from(r.is_ok()),
-            None => assert!(r.is_err(), "{what} decoded"),
-        }
-    });
-    assert!(decoded < bytes.len() * 8 / 2, "{decoded} of {} flips decoded", bytes.len() * 8);
+    for (codec, bytes) in [("AV1", common::texture_chunk_av1()), ("H.264", common::texture_chunk_h264())] {
+        let mut decoded = 0;
+        each_damage(&bytes, |b, what| {
+            let r = texture::decode(b, &l);
+            match flipped_byte(what) {
+                // Width and height are the manifest's to check; payload bytes inside an OBU or a
+                // NAL unit are the video decoder's (and the chunk CRC's).
+                Some(_) => decoded += usize::from(r.is_ok()),
+                None => assert!(r.is_err(), "{codec}: {what} decoded"),
+            }
+        });
+        // Header, length and framing flips are caught; only the sizes and payloads pass.
+        assert!(decoded < bytes.len() * 8 / 2, "{codec}: {decoded} of {} flips decoded", bytes.len() * 8);
+    }
 }
 
 #[test]

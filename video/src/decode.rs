@@ -65,26 +65,8 @@ fn take(dec: &mut dav1d::Decoder, out: &mut Vec<(u32, u32, Vec<u8>)>, frame: usi
 
 #[cfg(test)]
 mod tests {
+    use crate::testing::{frames, psnr};
     use crate::{Chroma, EncodeSettings, decode_chunk, encode_chunk};
-
-    fn frames(w: usize, h: usize, n: usize) -> Vec<Vec<u8>> {
-        (0..n)
-            .map(|t| {
-                let mut f = Vec::with_capacity(w * h * 3);
-                for y in 0..h {
-                    for x in 0..w {
-                        f.extend_from_slice(&[(x * 3 + t) as u8, (y * 4) as u8, (x + y) as u8]);
-                    }
-                }
-                f
-            })
-            .collect()
-    }
-
-    fn psnr(a: &[u8], b: &[u8]) -> f64 {
-        let sse: f64 = a.iter().zip(b).map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2)).sum();
-        10.0 * (255.0f64.powi(2) / (sse / a.len() as f64)).log10()
-    }
 
     #[test]
     fn decoder_output_is_the_encoders_reconstruction() {

@@ -170,29 +170,11 @@ pub fn nal_units(stream: &[u8]) -> impl Iterator<Item = &[u8]> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn frames(n: usize, w: usize, h: usize) -> Vec<Vec<u8>> {
-        (0..n)
-            .map(|k| {
-                let mut f = Vec::with_capacity(w * h * 3);
-                for y in 0..h {
-                    for x in 0..w {
-                        f.extend_from_slice(&[((x + 2 * k) * 4 % 256) as u8, (y * 3 % 256) as u8, 120]);
-                    }
-                }
-                f
-            })
-            .collect()
-    }
-
-    fn psnr(a: &[u8], b: &[u8]) -> f64 {
-        let mse = a.iter().zip(b).map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2)).sum::<f64>() / a.len() as f64;
-        10.0 * (255.0f64 * 255.0 / mse.max(1e-9)).log10()
-    }
+    use crate::testing::{frames, psnr};
 
     #[test]
     fn a_chunk_round_trips_as_one_closed_group() {
-        let src = frames(6, 64, 48);
+        let src = frames(64, 48, 6);
         let refs: Vec<&[u8]> = src.iter().map(Vec::as_slice).collect();
         let chunk = encode_chunk(&refs, 64, 48, 20).expect("encodes");
         assert_eq!(chunk.frames.len(), 6);
@@ -216,7 +198,7 @@ mod tests {
 
     #[test]
     fn a_coarser_qp_gives_fewer_bytes() {
-        let src = frames(4, 64, 64);
+        let src = frames(64, 64, 4);
         let refs: Vec<&[u8]> = src.iter().map(Vec::as_slice).collect();
         let fine = encode_chunk(&refs, 64, 64, 18).expect("encodes").bytes();
         let coarse = encode_chunk(&refs, 64, 64, 40).expect("encodes").bytes();
@@ -233,7 +215,7 @@ mod tests {
 
     #[test]
     fn odd_sizes_and_damaged_units_are_errors() {
-        let src = frames(1, 63, 48);
+        let src = frames(63, 48, 1);
         assert!(encode_chunk(&[&src[0]], 63, 48, 20).is_err());
         assert!(decode_chunk(&[&[0, 0, 1, 0x65, 0xFF, 0x00]], None).is_err());
     }

@@ -77,6 +77,29 @@ pub enum VideoError {
     Invalid(String),
 }
 
+/// Frames for the tests: a moving gradient.
+#[cfg(test)]
+mod testing {
+    pub fn frames(w: usize, h: usize, n: usize) -> Vec<Vec<u8>> {
+        (0..n)
+            .map(|t| {
+                let mut f = Vec::with_capacity(w * h * 3);
+                for y in 0..h {
+                    for x in 0..w {
+                        f.extend_from_slice(&[(x * 3 + t) as u8, (y * 4) as u8, (x + y) as u8]);
+                    }
+                }
+                f
+            })
+            .collect()
+    }
+
+    pub fn psnr(a: &[u8], b: &[u8]) -> f64 {
+        let sse: f64 = a.iter().zip(b).map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2)).sum();
+        10.0 * (255.0f64.powi(2) / (sse / a.len() as f64).max(1e-9)).log10()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
