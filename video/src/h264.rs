@@ -74,14 +74,15 @@ fn check_frames(frames: &[&[u8]], width: u32, height: u32) -> Result<(usize, usi
 pub fn encode_chunk(frames: &[&[u8]], width: u32, height: u32, qp: u8) -> Result<EncodedChunk, VideoError> {
     let (w, h) = check_frames(frames, width, height)?;
     let qp = qp.min(MAX_QP);
-    // Quality mode clamped to one QP is a fixed quantizer; no frame is ever skipped, and the
-    // only intra picture is the first (the chunk's length is the period).
+    // Buffer-based rate control clamped to one QP is a fixed quantizer (and, unlike the
+    // bitrate modes, says nothing on stderr about frames it may not skip); no frame is ever
+    // skipped, and the only intra picture is the first (the chunk's length is the period).
     let (level, max_bitrate) = level_for(w, h);
     let config = EncoderConfig::new()
         .usage_type(UsageType::CameraVideoRealTime)
         .profile(Profile::Baseline)
         .level(level)
-        .rate_control_mode(RateControlMode::Quality)
+        .rate_control_mode(RateControlMode::Bufferbased)
         .bitrate(BitRate::from_bps(max_bitrate))
         .max_frame_rate(FrameRate::from_hz(25.0))
         .qp(QpRange::new(qp, qp))
