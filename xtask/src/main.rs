@@ -77,7 +77,9 @@ fn test(root: &Path) -> Result<()> {
     run(cargo().current_dir(root).args(["build", "--locked", "-p", "surfcast-protocol", "--target", "wasm32-unknown-unknown"]))?;
     wasm32_decoder_tests(root)?;
     browser::run_browser_tests(root)?;
-    eprintln!("all tests passed: the workspace, the protocol for wasm32 (its damage tests on Node), the web player in Chromium, Firefox and WebKit");
+    eprintln!(
+        "all tests passed: the workspace, the protocol for wasm32 (its damage tests on Node), the web player in Chromium, Firefox and WebKit"
+    );
     Ok(())
 }
 

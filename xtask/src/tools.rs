@@ -66,10 +66,15 @@ pub fn chromium(install: bool) -> Result<PathBuf> {
 }
 
 /// The engines besides Chromium and the display they run on: Debian's Firefox ESR, WebKitGTK's
-/// WebDriver (with its MiniBrowser) and Xvfb (`xvfb-run`); installed when `install` and missing.
+/// WebDriver (with its MiniBrowser) and Xvfb (`xvfb-run`, which needs xauth); installed when
+/// `install` and missing.
 pub fn other_engines(install: bool) -> Result<()> {
-    const NEEDED: [(&str, &str); 3] =
-        [("/usr/bin/firefox-esr", "firefox-esr"), ("/usr/bin/WebKitWebDriver", "webkit2gtk-driver"), ("/usr/bin/xvfb-run", "xvfb")];
+    const NEEDED: [(&str, &str); 4] = [
+        ("/usr/bin/firefox-esr", "firefox-esr"),
+        ("/usr/bin/WebKitWebDriver", "webkit2gtk-driver"),
+        ("/usr/bin/xvfb-run", "xvfb"),
+        ("/usr/bin/xauth", "xauth"),
+    ];
     let missing: Vec<&str> = NEEDED.iter().filter(|(path, _)| !Path::new(path).exists()).map(|(_, package)| *package).collect();
     if missing.is_empty() {
         return Ok(());
