@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::bytes::{Reader, check_limit, crc32, put_u16, put_u32};
 use crate::error::{DecodeError, EncodeError};
 use crate::limits::Limits;
+use crate::texture::ImageFormat;
 
 pub const MANIFEST_MAGIC: [u8; 4] = *b"SCMF";
 /// The version this build writes. It reads every version from 1 up to this one.
@@ -113,12 +114,13 @@ impl TextureCodec {
         matches!(self, TextureCodec::Av1 | TextureCodec::H264)
     }
 
-    /// The texture chunk version that first holds this codec's images.
-    pub fn chunk_version(self) -> u16 {
+    /// The image format of this codec's texture chunks (whose `version()` is the first chunk
+    /// version that holds it).
+    pub fn image_format(self) -> ImageFormat {
         match self {
-            TextureCodec::Jpeg => 1,
-            TextureCodec::Av1 => 2,
-            TextureCodec::H264 => 3,
+            TextureCodec::Jpeg => ImageFormat::Jpeg,
+            TextureCodec::Av1 => ImageFormat::Av1,
+            TextureCodec::H264 => ImageFormat::H264,
         }
     }
 
@@ -514,11 +516,9 @@ impl Manifest {
             if !string_ok {
                 return Err(bad("texture level codec string"));
             }
-            if l.codec == TextureCodec::Av1 && (!t.per_frame || t.codec_version < 2) {
-                return Err(bad("AV1 texture level (needs per-frame textures and texture chunk version 2)"));
-            }
-            if l.codec == TextureCodec::H264 && (!t.per_frame || t.codec_version < 3) {
-                return Err(bad("H.264 texture level (needs per-frame textures and texture chunk version 3)"));
+            // A video level needs per-frame textures and the chunk version that holds its codec.
+            if l.codec.is_video() && (!t.per_frame || t.codec_version < l.codec.image_format().version()) {
+                return Err(bad("video texture level (needs per-frame textures and its codec's texture chunk version)"));
             }
         }
         if t.levels.windows(2).any(|w| w[0].codec == w[1].codec && w[0].width.max(w[0].height) <= w[1].width.max(w[1].height)) {

@@ -205,12 +205,7 @@ impl Character {
             offset: r.offset,
             what: format!("no texture level {level}"),
         })?;
-        let format = match l.codec {
-            TextureCodec::Jpeg => texture::ImageFormat::Jpeg,
-            TextureCodec::Av1 => texture::ImageFormat::Av1,
-            TextureCodec::H264 => texture::ImageFormat::H264,
-        };
-        if c.format != format {
+        if c.format != l.codec.image_format() {
             return Err(ChunkError::Mismatch {
                 pack: r.pack,
                 offset: r.offset,
