@@ -126,8 +126,7 @@ struct Stored {
 #[derive(Debug, Clone, Copy)]
 pub struct Estimate {
     pub bytes_per_s: f64,
-    pub rtt_s: f64,
-    /// The last first-byte times, newest at `rtt_next - 1` (a ring); 0 = none yet.
+    /// The last first-byte times, newest at `rtt_next - 1` (a ring).
     rtt_ring: [f64; RTT_SAMPLES],
     rtt_next: usize,
     samples: u32,
@@ -138,16 +137,7 @@ pub struct Estimate {
 
 impl Estimate {
     fn new() -> Self {
-        Self {
-            bytes_per_s: 0.0,
-            rtt_s: 0.1,
-            rtt_ring: [0.0; RTT_SAMPLES],
-            rtt_next: 0,
-            samples: 0,
-            window_bytes: 0,
-            window_busy_s: 0.0,
-            last: None,
-        }
+        Self { bytes_per_s: 0.0, rtt_ring: [0.0; RTT_SAMPLES], rtt_next: 0, samples: 0, window_bytes: 0, window_busy_s: 0.0, last: None }
     }
 
     /// Time passes; `busy` when fetches were in flight since the last call.
@@ -182,8 +172,12 @@ impl Estimate {
         }
         self.rtt_ring[self.rtt_next % RTT_SAMPLES] = first_byte_s;
         self.rtt_next += 1;
+    }
+
+    /// The round trip: the least of the last first-byte times (0.1 s before any).
+    pub fn rtt_s(&self) -> f64 {
         let seen = self.rtt_next.min(RTT_SAMPLES);
-        self.rtt_s = self.rtt_ring[..seen].iter().copied().fold(f64::INFINITY, f64::min);
+        if seen == 0 { 0.1 } else { self.rtt_ring[..seen].iter().copied().fold(f64::INFINITY, f64::min) }
     }
 
     pub fn known(&self) -> bool {
@@ -471,7 +465,7 @@ impl Stream {
     /// When the first `bytes` of a new transfer would be in, the link shared evenly with the
     /// transfers `flights` (each takes its share until it is over).
     fn eta(&self, flights: &[Flight], now: f64, bytes: f64) -> f64 {
-        now + self.estimate.rtt_s + (flights.iter().map(|f| f.rest.min(bytes)).sum::<f64>() + bytes) / self.safe_rate()
+        now + self.estimate.rtt_s() + (flights.iter().map(|f| f.rest.min(bytes)).sum::<f64>() + bytes) / self.safe_rate()
     }
 
     /// Whether a new transfer of `bytes`, first drawn at `deadline` (`certain` or not), would
@@ -636,7 +630,7 @@ impl Stream {
                 self.in_flight.values().filter(|f| f.req.chunks.iter().any(|(k, _, _)| missing.contains(k))).collect();
             let all_coming = missing.iter().all(|k| self.fetching(*k));
             let rest: f64 = flights.iter().map(|f| f.flight().rest).sum();
-            let tail = all_coming && self.estimate.rate_now().is_some_and(|r| rest / r <= 0.5 * self.estimate.rtt_s);
+            let tail = all_coming && self.estimate.rate_now().is_some_and(|r| rest / r <= 0.5 * self.estimate.rtt_s());
             wants.retain(|w| due(w) || (tail && w.priority == Priority::Imminent));
         }
         let mut flights: Vec<Flight> = self.in_flight.values().map(InFlight::flight).collect();

@@ -216,14 +216,14 @@ fn late_first_bytes_at_the_start_do_not_keep_the_round_trip_long() {
     for late in [1.2, 1.5, 0.9, 1.1] {
         e.record_rtt(late);
     }
-    assert!(e.rtt_s >= 0.9, "{}", e.rtt_s);
+    assert!(e.rtt_s() >= 0.9, "{}", e.rtt_s());
     e.record_rtt(0.06);
-    assert!((e.rtt_s - 0.06).abs() < 1e-9, "{}", e.rtt_s);
+    assert!((e.rtt_s() - 0.06).abs() < 1e-9, "{}", e.rtt_s());
     // After RTT_SAMPLES later transfers the prompt sample is forgotten: the link may have slowed.
     for _ in 0..RTT_SAMPLES {
         e.record_rtt(0.3);
     }
-    assert!((e.rtt_s - 0.3).abs() < 1e-9, "{}", e.rtt_s);
+    assert!((e.rtt_s() - 0.3).abs() < 1e-9, "{}", e.rtt_s());
     e.record_rtt(f64::NAN);
-    assert!((e.rtt_s - 0.3).abs() < 1e-9, "{}", e.rtt_s);
+    assert!((e.rtt_s() - 0.3).abs() < 1e-9, "{}", e.rtt_s());
 }
