@@ -9,7 +9,7 @@
 import { mkdirSync, writeFileSync } from 'node:fs';
 
 import { firefox, webkit, waitFor } from './drivers.mjs';
-import { decodePng } from './png.mjs';
+import { characterPixels, decodePng } from './png.mjs';
 
 const [site, shots] = process.argv.slice(2);
 mkdirSync(shots, { recursive: true });
@@ -22,17 +22,6 @@ function check(ok, what, detail = '') {
 
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 const sum = (a) => a.reduce((x, y) => x + y, 0);
-
-/** Pixels of colour in a screenshot (the sky and floor are greys), and their mean column. */
-function characterPixels(png) {
-  const img = decodePng(png);
-  let n = 0; let sumX = 0;
-  for (let y = 0; y < img.height; y += 2) for (let x = 0; x < img.width; x += 2) {
-    const [r, g, b] = img.px(x, y);
-    if (Math.max(r, g, b) - Math.min(r, g, b) > 60) { n++; sumX += x; }
-  }
-  return { n, meanX: n ? sumX / n : 0, width: img.width };
-}
 
 async function testEngine(engine) {
   const tag = `${engine.name} ${engine.version}`;
@@ -69,7 +58,7 @@ async function testEngine(engine) {
     `levels ${JSON.stringify(drawn)}, ${b.psnr?.toFixed(1)} dB displayed, ${fps.toFixed(1)} frames/s, ${b.stalls} stalls`);
   const png = await engine.screenshot();
   writeFileSync(`${shots}/${engine.name}-dan.png`, png);
-  const px = characterPixels(png);
+  const px = characterPixels(decodePng(png));
   check(px.n > 300, `${tag}: the character is in the picture`, `${px.n} character pixels`);
   check(engine.errors.length === 0, `${tag}: no page errors`, engine.errors.join('; '));
 
@@ -83,7 +72,7 @@ async function testEngine(engine) {
     check(s.every((c) => c.codec === 'av1' && c.frames > 0), `${tag}: three.html draws both from the AV1 ladder`, s.map((c) => `${c.codec} ${c.frames} frames, levels ${JSON.stringify(c.levels)}`).join('; '));
     const three = await engine.screenshot();
     writeFileSync(`${shots}/${engine.name}-three.png`, three);
-    check(characterPixels(three).n > 300, `${tag}: three.html's picture shows the characters`);
+    check(characterPixels(decodePng(three)).n > 300, `${tag}: three.html's picture shows the characters`);
     check(engine.errors.length === 0, `${tag}: three.html: no page errors`, engine.errors.join('; '));
   }
 }

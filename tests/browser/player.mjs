@@ -10,7 +10,7 @@ import { createServer } from 'node:http';
 import { execFileSync } from 'node:child_process';
 
 import { launch } from './chromium.mjs';
-import { decodePng } from './png.mjs';
+import { characterPixels, decodePng } from './png.mjs';
 const [site, shots, siteDir] = process.argv.slice(2);
 mkdirSync(shots, { recursive: true });
 
@@ -58,12 +58,8 @@ let elementKeys = null;
   const png = await page.screenshot({ clip: box });
   writeFileSync(`${shots}/browser-dan.png`, png);
   const img = decodePng(png);
-  let colourful = 0; let sumX = 0;
-  for (let y = 0; y < img.height; y += 2) for (let x = 0; x < img.width; x += 2) {
-    const [r, g, b] = img.px(x, y);
-    if (Math.max(r, g, b) - Math.min(r, g, b) > 60) { colourful++; sumX += x; }
-  }
-  check(colourful > 300 && Math.abs(sumX / colourful - img.width / 2) < img.width / 6, 'the character stands in the middle of the picture', `${colourful} character pixels`);
+  const { n: colourful, meanX } = characterPixels(img);
+  check(colourful > 300 && Math.abs(meanX - img.width / 2) < img.width / 6, 'the character stands in the middle of the picture', `${colourful} character pixels`);
   // The shadow: grey floor pixels much darker than the floor's typical brightness.
   const floor = [];
   for (let y = Math.floor(img.height * 0.6); y < img.height; y += 2) for (let x = 0; x < img.width; x += 2) {
@@ -390,9 +386,7 @@ await browser.close();
   const box = await page.locator('#view').boundingBox();
   const png = await page.screenshot({ clip: box });
   writeFileSync(`${shots}/browser-dan-webgpu.png`, png);
-  const img = decodePng(png);
-  let colourful = 0;
-  for (let y = 0; y < img.height; y += 2) for (let x = 0; x < img.width; x += 2) { const [r, g, b] = img.px(x, y); if (Math.max(r, g, b) - Math.min(r, g, b) > 60) colourful++; }
+  const colourful = characterPixels(decodePng(png)).n;
   check(s.backend === 'BrowserWebGpu' && s.frames_played > 0 && colourful > 300, 'where the browser offers WebGPU the page takes that build, and it draws the character', `${s.backend}, ${s.frames_played} frames, ${colourful} character pixels`);
   await gpu.close();
 }

@@ -41,3 +41,14 @@ export function decodePng(buf) {
   }
   return { width, height, px: (x, y) => [out[(y * width + x) * 4], out[(y * width + x) * 4 + 1], out[(y * width + x) * 4 + 2]] };
 }
+
+/** The pixels of colour in every second row and column of a picture (the sky and the floor are
+ * greys): how many, and their mean column. */
+export function characterPixels(img) {
+  let n = 0; let sumX = 0;
+  for (let y = 0; y < img.height; y += 2) for (let x = 0; x < img.width; x += 2) {
+    const [r, g, b] = img.px(x, y);
+    if (Math.max(r, g, b) - Math.min(r, g, b) > 60) { n++; sumX += x; }
+  }
+  return { n, meanX: n ? sumX / n : 0 };
+}
