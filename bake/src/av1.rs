@@ -10,7 +10,7 @@
 //! reconstruction; of several formats, the one that needs fewer bytes wins.
 
 use image::RgbImage;
-use surfcast_video::{Chroma, EncodeSettings, VideoError};
+use surfcast_video::{Chroma, EncodeSettings};
 
 use crate::atlas::Coverage;
 use crate::error::{BakeError, Result};
@@ -31,15 +31,12 @@ pub struct Av1Choice {
     pub meets_target: bool,
 }
 
-pub(crate) fn video_error(e: VideoError) -> BakeError {
-    BakeError::Invalid(e.to_string())
-}
-
-/// Codes one level's frames of a chunk, returning the temporal units and the reconstruction.
-pub fn encode(frames: &[&RgbImage], settings: EncodeSettings) -> Result<surfcast_video::EncodedChunk> {
+/// Codes one level's frames of a chunk: the temporal units, and with `reconstruct` what a
+/// decoder shows of them (empty without).
+pub fn encode(frames: &[&RgbImage], settings: EncodeSettings, reconstruct: bool) -> Result<surfcast_video::EncodedChunk> {
     let (w, h) = frames.first().map_or((0, 0), |f| f.dimensions());
     let raw: Vec<&[u8]> = frames.iter().map(|f| f.as_raw().as_slice()).collect();
-    surfcast_video::encode_chunk(&raw, w, h, settings).map_err(video_error)
+    Ok(surfcast_video::encode_chunk(&raw, w, h, settings, reconstruct)?)
 }
 
 /// The reconstruction's frames as images.
@@ -62,14 +59,18 @@ pub struct Search<'a> {
     pub chromas: &'a [Chroma],
 }
 
-/// Per level, the settings that reach the target in the fewest bytes on the sampled chunks
-/// (`samples[chunk][level]` = that chunk's frames at the level's size, padded), measured over
-/// `coverage[level]`.
-pub fn choose(samples: &[Vec<Vec<RgbImage>>], coverage: &[Coverage], search_for: Search<'_>) -> Result<Vec<Av1Choice>> {
-    coverage
-        .iter()
-        .enumerate()
-        .map(|(l, cov)| {
+/// For each of `levels`, the settings that reach the target in the fewest bytes on the sampled
+/// chunks (`samples[chunk][level]` = that chunk's frames at the level's size, padded),
+/// measured over `coverage[level]`.
+pub fn choose(
+    samples: &[Vec<Vec<RgbImage>>],
+    coverage: &[Coverage],
+    levels: std::ops::Range<usize>,
+    search_for: Search<'_>,
+) -> Result<Vec<Av1Choice>> {
+    levels
+        .map(|l| {
+            let cov = &coverage[l];
             let mut best: Option<Av1Choice> = None;
             for &chroma in search_for.chromas {
                 let c = search(samples, l, cov, search_for.target, search_for.speed, chroma)?;
@@ -94,7 +95,7 @@ pub fn choose(samples: &[Vec<Vec<RgbImage>>], coverage: &[Coverage], search_for:
 /// The coarsest quantizer whose worst sampled frame reaches `target` for one chroma format.
 fn search(samples: &[Vec<Vec<RgbImage>>], level: usize, cov: &Coverage, target: f64, speed: u8, chroma: Chroma) -> Result<Av1Choice> {
     let m = quality::coarsest(samples, level, cov, (target, chroma), 0..=255, |frames, quantizer| {
-        encode(frames, EncodeSettings { quantizer, speed, chroma })
+        encode(frames, EncodeSettings { quantizer, speed, chroma }, true)
     })?;
     Ok(Av1Choice {
         settings: EncodeSettings { quantizer: m.quantizer, speed, chroma },

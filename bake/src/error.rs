@@ -31,6 +31,9 @@ pub enum BakeError {
     Decode { path: PathBuf, error: surfcast_protocol::DecodeError },
     #[error("encoding failed: {0}")]
     Encode(#[from] surfcast_protocol::EncodeError),
+    /// A video codec (AV1 or H.264) refused to code or decode a chunk.
+    #[error("{0}")]
+    Video(#[from] surfcast_video::VideoError),
 }
 
 pub type Result<T, E = BakeError> = std::result::Result<T, E>;

@@ -7,7 +7,7 @@ use image::RgbImage;
 use surfcast_video::{Chroma, h264};
 
 use crate::atlas::Coverage;
-use crate::error::{BakeError, Result};
+use crate::error::Result;
 use crate::quality;
 
 /// What the quality search chose for one H.264 level, and what it measured there.
@@ -33,21 +33,27 @@ pub fn codable(width: u32, height: u32) -> bool {
     width.is_multiple_of(2) && height.is_multiple_of(2) && width.min(height) >= 16 && width.max(height) <= 3840 && width.min(height) <= 2160
 }
 
-/// Codes one level's frames of a chunk at `qp`: the access units and the reconstruction.
-pub fn encode(frames: &[&RgbImage], qp: u8) -> Result<surfcast_video::EncodedChunk> {
+/// Codes one level's frames of a chunk at `qp`: the access units, and with `reconstruct` what
+/// a decoder shows of them (empty without).
+pub fn encode(frames: &[&RgbImage], qp: u8, reconstruct: bool) -> Result<surfcast_video::EncodedChunk> {
     let (w, h) = frames.first().map_or((0, 0), |f| f.dimensions());
     let raw: Vec<&[u8]> = frames.iter().map(|f| f.as_raw().as_slice()).collect();
-    h264::encode_chunk(&raw, w, h, qp).map_err(|e| BakeError::Invalid(e.to_string()))
+    Ok(h264::encode_chunk(&raw, w, h, qp, reconstruct)?)
 }
 
-/// Per level, the coarsest QP that reaches `target` dB on the sampled chunks
+/// For each of `levels`, the coarsest QP that reaches `target` dB on the sampled chunks
 /// (`samples[chunk][level]`, padded), measured over `coverage[level]`.
-pub fn choose(samples: &[Vec<Vec<RgbImage>>], coverage: &[Coverage], target: f64) -> Result<Vec<H264Choice>> {
-    coverage
-        .iter()
-        .enumerate()
-        .map(|(l, cov)| {
-            let m = quality::coarsest(samples, l, cov, (target, Chroma::Yuv420), FINEST_QP..=h264::MAX_QP, encode)?;
+pub fn choose(
+    samples: &[Vec<Vec<RgbImage>>],
+    coverage: &[Coverage],
+    levels: std::ops::Range<usize>,
+    target: f64,
+) -> Result<Vec<H264Choice>> {
+    levels
+        .map(|l| {
+            let m = quality::coarsest(samples, l, &coverage[l], (target, Chroma::Yuv420), FINEST_QP..=h264::MAX_QP, |frames, qp| {
+                encode(frames, qp, true)
+            })?;
             Ok(H264Choice {
                 qp: m.quantizer,
                 target_db: m.target_db,

@@ -114,8 +114,7 @@ pub fn decode_images(chunk: &TextureChunk<'_>) -> Result<Vec<RgbImage>> {
         ImageFormat::Jpeg => chunk.images.iter().map(|j| decode_jpeg(j)).collect(),
         ImageFormat::Av1 | ImageFormat::H264 => {
             let decode = if chunk.format == ImageFormat::Av1 { surfcast_video::decode_chunk } else { surfcast_video::h264::decode_chunk };
-            decode(&chunk.images, None)
-                .map_err(|e| BakeError::Invalid(e.to_string()))?
+            decode(&chunk.images, None)?
                 .into_iter()
                 .map(|(w, h, rgb)| RgbImage::from_raw(w, h, rgb).ok_or_else(|| BakeError::Invalid("video picture size".into())))
                 .collect()

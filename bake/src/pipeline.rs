@@ -212,12 +212,14 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         .par_iter()
         .map(|&(w, h)| Coverage::of(&capture.topology, w, h))
         .collect();
-    let jpeg_coverage: Vec<Coverage> = std::iter::once(&coverage[0]).chain(&coverage[1 + video_count..]).cloned().collect();
+    // The JPEG levels are chosen and measured on the images they are coded from: built with the
+    // whole ladder, as the chunks are.
+    let jpeg_levels = video_count..all_sizes.len();
     let qualities = match options.jpeg_quality {
         Some(q) => vec![q; jpeg_sizes.len()],
-        None => choose_qualities(&images, &jpeg_sizes, &jpeg_coverage, options.texture_psnr_db)?,
+        None => choose_qualities(&images, &all_sizes, &coverage, jpeg_levels.clone(), options.texture_psnr_db)?,
     };
-    let jpeg_psnr = displayed_quality(&images, &jpeg_sizes, &jpeg_coverage, &qualities)?;
+    let jpeg_psnr = displayed_quality(&images, &all_sizes, &coverage, jpeg_levels, &qualities)?;
     // Texture jobs: one per chunk of frames (a shared texture is one job of one image).
     let texture_jobs: Vec<(usize, std::ops::Range<usize>)> = if per_frame { jobs } else { vec![(0, 0..1)] };
     let image_of = |m: usize, f: usize| -> &Image {
@@ -260,14 +262,10 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         Vec::new()
     } else {
         let search = av1::Search { target, speed: options.av1_speed, chromas: &options.av1_chromas };
-        av1::choose(&samples, &coverage[1..=av1_sizes.len()], search)?
+        av1::choose(&samples, &coverage[1..], 0..av1_sizes.len(), search)?
     };
-    let h264_choices = if h264_sizes.is_empty() {
-        Vec::new()
-    } else {
-        let shifted: Vec<Vec<Vec<image::RgbImage>>> = samples.iter().map(|chunk| chunk[av1_sizes.len()..].to_vec()).collect();
-        h264::choose(&shifted, &coverage[1 + av1_sizes.len()..=video_count], target)?
-    };
+    let h264_choices =
+        if h264_sizes.is_empty() { Vec::new() } else { h264::choose(&samples, &coverage[1..], av1_sizes.len()..video_count, target)? };
     let video: Vec<VideoSetting> = av1_choices
         .iter()
         .map(|c| VideoSetting::Av1(c.settings))
@@ -293,11 +291,12 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
             for (l, setting) in video.iter().enumerate() {
                 let (w, h) = all_sizes[l];
                 let level: Vec<&image::RgbImage> = per_image.iter().map(|lv| &lv[l]).collect();
+                let measured = sample_jobs.contains(&j);
                 let c = match *setting {
-                    VideoSetting::Av1(settings) => av1::encode(&level, settings)?,
-                    VideoSetting::H264 { qp } => h264::encode(&level, qp)?,
+                    VideoSetting::Av1(settings) => av1::encode(&level, settings, measured)?,
+                    VideoSetting::H264 { qp } => h264::encode(&level, qp, measured)?,
                 };
-                if sample_jobs.contains(&j) {
+                if measured {
                     let rec = av1::reconstruction(&c, w, h)?;
                     displayed.push(
                         sources
@@ -448,7 +447,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
             max_error_mm: options.max_error_mm,
         },
         textures: TextureInfo {
-            codec_version: texture_levels.iter().map(|l| l.codec.chunk_version()).max().unwrap_or(ImageFormat::Jpeg.version()),
+            codec_version: texture_levels.iter().map(|l| l.codec.image_format().version()).max().unwrap_or(ImageFormat::Jpeg.version()),
             levels: texture_levels,
             per_frame,
             shared,
@@ -491,22 +490,29 @@ fn sampled<'a>(images: &[&'a Image]) -> Vec<&'a Image> {
     (0..samples).map(|i| images[i * images.len() / samples]).collect()
 }
 
-/// Per level, the PSNR (dB) of its images as displayed (decoded, scaled up to the source size)
-/// against the source, over the sampled frames and the texels the mesh samples (`coverage`:
-/// the source's, then each level's).
-fn displayed_quality(images: &[&Image], sizes: &[(u32, u32)], coverage: &[Coverage], qualities: &[u8]) -> Result<Vec<f32>> {
+/// Per JPEG level (`jpeg` of the bake's `sizes`, each coded at its `qualities`), the PSNR (dB)
+/// of its images as displayed (decoded, scaled up to the source size) against the source, over
+/// the sampled frames and the texels the mesh samples (`coverage`: the source's, then each
+/// level's).
+fn displayed_quality(
+    images: &[&Image],
+    sizes: &[(u32, u32)],
+    coverage: &[Coverage],
+    jpeg: std::ops::Range<usize>,
+    qualities: &[u8],
+) -> Result<Vec<f32>> {
     let per_sample: Vec<Vec<(f64, u64)>> = sampled(images)
         .par_iter()
         .map(|img| {
             let src = img.load()?;
-            levels::padded_levels(&src, sizes, coverage)
+            levels::padded_levels(&src, sizes, coverage)[jpeg.clone()]
                 .iter()
                 .zip(qualities)
                 .map(|(l, &q)| Ok(levels::displayed_error(&src, &levels::decode_jpeg(&levels::encode_jpeg(l, q)?)?, &coverage[0])))
                 .collect()
         })
         .collect::<Result<_>>()?;
-    Ok((0..sizes.len())
+    Ok((0..jpeg.len())
         .map(|l| {
             let (sse, n) = per_sample.iter().map(|s| s[l]).fold((0.0, 0), |(a, b), (c, d)| (a + c, b + d));
             levels::psnr(sse, n).min(99.0) as f32
@@ -514,15 +520,21 @@ fn displayed_quality(images: &[&Image], sizes: &[(u32, u32)], coverage: &[Covera
         .collect())
 }
 
-/// Per level, the lowest JPEG quality whose PSNR reaches `target` on every sampled frame (up to
-/// five, spread over the capture), over the texels the mesh samples, found by bisection over
-/// 40..=98.
-fn choose_qualities(images: &[&Image], sizes: &[(u32, u32)], coverage: &[Coverage], target: f32) -> Result<Vec<u8>> {
+/// Per JPEG level (`jpeg` of the bake's `sizes`), the lowest JPEG quality whose PSNR reaches
+/// `target` on every sampled frame (up to five, spread over the capture), over the texels the
+/// mesh samples, found by bisection over 40..=98.
+fn choose_qualities(
+    images: &[&Image],
+    sizes: &[(u32, u32)],
+    coverage: &[Coverage],
+    jpeg: std::ops::Range<usize>,
+    target: f32,
+) -> Result<Vec<u8>> {
     let picked = sampled(images);
     let sample_levels: Vec<Vec<image::RgbImage>> =
         picked.par_iter().map(|img| Ok(levels::padded_levels(&img.load()?, sizes, coverage))).collect::<Result<_>>()?;
-    let mut out = Vec::with_capacity(sizes.len());
-    for l in 0..sizes.len() {
+    let mut out = Vec::with_capacity(jpeg.len());
+    for l in jpeg {
         let meets = |q: u8| -> Result<bool> {
             let worst = sample_levels
                 .par_iter()

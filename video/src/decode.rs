@@ -73,7 +73,7 @@ mod tests {
         for chroma in [Chroma::Yuv420, Chroma::Yuv444] {
             let src = frames(64, 48, 6);
             let refs: Vec<&[u8]> = src.iter().map(Vec::as_slice).collect();
-            let c = encode_chunk(&refs, 64, 48, EncodeSettings { quantizer: 60, speed: 10, chroma }).unwrap();
+            let c = encode_chunk(&refs, 64, 48, EncodeSettings { quantizer: 60, speed: 10, chroma }, true).unwrap();
             assert_eq!(c.frames.len(), 6);
             let units: Vec<&[u8]> = c.frames.iter().map(Vec::as_slice).collect();
             let back = decode_chunk(&units, None).unwrap();
@@ -87,6 +87,9 @@ mod tests {
             assert_eq!(decode_chunk(&units, Some(2)).unwrap().len(), 2);
             // A chunk that starts without its key frame does not decode.
             assert!(decode_chunk(&units[1..], None).is_err());
+            // Without the reconstruction the same units come out, and no pictures.
+            let bare = encode_chunk(&refs, 64, 48, EncodeSettings { quantizer: 60, speed: 10, chroma }, false).unwrap();
+            assert_eq!((bare.frames.as_slice(), bare.reconstruction.len()), (c.frames.as_slice(), 0));
         }
     }
 }

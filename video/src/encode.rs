@@ -16,7 +16,7 @@ pub struct EncodeSettings {
 }
 
 /// A coded chunk: one temporal unit per input frame, in order, and the reconstruction of each
-/// (packed RGB), as the decoder outputs it.
+/// (packed RGB), as the decoder outputs it, where it was asked for (else empty).
 #[derive(Debug, Clone)]
 pub struct EncodedChunk {
     pub frames: Vec<Vec<u8>>,
@@ -34,8 +34,16 @@ fn failed(e: impl std::fmt::Debug) -> VideoError {
 }
 
 /// Codes `frames` (packed RGB, `width * height * 3` bytes each) as one closed group of pictures:
-/// a key frame, then inter frames. One thread; chunks run in parallel beside each other.
-pub fn encode_chunk(frames: &[&[u8]], width: u32, height: u32, settings: EncodeSettings) -> Result<EncodedChunk, VideoError> {
+/// a key frame, then inter frames. One thread; chunks run in parallel beside each other. With
+/// `reconstruct`, each frame's reconstruction is converted to RGB (as a GPU shows it); without,
+/// `reconstruction` is empty (a bake measures only sampled chunks).
+pub fn encode_chunk(
+    frames: &[&[u8]],
+    width: u32,
+    height: u32,
+    settings: EncodeSettings,
+    reconstruct: bool,
+) -> Result<EncodedChunk, VideoError> {
     let (w, h) = (width as usize, height as usize);
     if frames.is_empty() || w == 0 || h == 0 || w > 16384 || h > 16384 {
         return Err(VideoError::Invalid(format!("cannot code {} frames of {width}x{height}", frames.len())));
@@ -80,6 +88,9 @@ pub fn encode_chunk(frames: &[&[u8]], width: u32, height: u32, settings: EncodeS
                     // A temporal unit ends with its shown frame; hidden frames join it.
                     if let Some(rec) = p.rec {
                         out.frames.push(std::mem::take(&mut pending));
+                        if !reconstruct {
+                            continue;
+                        }
                         let pl = &rec.planes;
                         let stride = |i: usize| pl[i].cfg.stride;
                         out.reconstruction.push(colour::ycbcr_to_rgb(

@@ -69,9 +69,10 @@ fn check_frames(frames: &[&[u8]], width: u32, height: u32) -> Result<(usize, usi
 }
 
 /// Codes `frames` (packed RGB, `width * height * 3` bytes each, even sides) as one closed group
-/// of pictures at quantization parameter `qp` (0 best ..= 51), one thread. The reconstruction
-/// is the chunk decoded again, as a browser shows it.
-pub fn encode_chunk(frames: &[&[u8]], width: u32, height: u32, qp: u8) -> Result<EncodedChunk, VideoError> {
+/// of pictures at quantization parameter `qp` (0 best ..= 51), one thread. With `reconstruct`,
+/// the reconstruction is the chunk decoded again, as a browser shows it; without, it is empty
+/// (decoding costs about as much as coding, and a bake measures only sampled chunks).
+pub fn encode_chunk(frames: &[&[u8]], width: u32, height: u32, qp: u8, reconstruct: bool) -> Result<EncodedChunk, VideoError> {
     let (w, h) = check_frames(frames, width, height)?;
     let qp = qp.min(MAX_QP);
     // Buffer-based rate control clamped to one QP is a fixed quantizer (and, unlike the
@@ -112,8 +113,12 @@ pub fn encode_chunk(frames: &[&[u8]], width: u32, height: u32, qp: u8) -> Result
         }
         units.push(unit);
     }
-    let refs: Vec<&[u8]> = units.iter().map(Vec::as_slice).collect();
-    let reconstruction = decode_chunk(&refs, None)?.into_iter().map(|(_, _, rgb)| rgb).collect();
+    let reconstruction = if reconstruct {
+        let refs: Vec<&[u8]> = units.iter().map(Vec::as_slice).collect();
+        decode_chunk(&refs, None)?.into_iter().map(|(_, _, rgb)| rgb).collect()
+    } else {
+        Vec::new()
+    };
     Ok(EncodedChunk { frames: units, reconstruction })
 }
 
@@ -177,7 +182,7 @@ mod tests {
     fn a_chunk_round_trips_as_one_closed_group() {
         let src = frames(64, 48, 6);
         let refs: Vec<&[u8]> = src.iter().map(Vec::as_slice).collect();
-        let chunk = encode_chunk(&refs, 64, 48, 20).expect("encodes");
+        let chunk = encode_chunk(&refs, 64, 48, 20, true).expect("encodes");
         assert_eq!(chunk.frames.len(), 6);
         // The first unit: parameter sets and an IDR picture; the rest: no IDR.
         let types = |u: &[u8]| nal_units(u).map(|n| n[0] & 0x1F).collect::<Vec<u8>>();
@@ -201,8 +206,12 @@ mod tests {
     fn a_coarser_qp_gives_fewer_bytes() {
         let src = frames(64, 64, 4);
         let refs: Vec<&[u8]> = src.iter().map(Vec::as_slice).collect();
-        let fine = encode_chunk(&refs, 64, 64, 18).expect("encodes").bytes();
-        let coarse = encode_chunk(&refs, 64, 64, 40).expect("encodes").bytes();
+        let fine = encode_chunk(&refs, 64, 64, 18, false).expect("encodes");
+        // Without the reconstruction the same units come out, and no pictures.
+        let with = encode_chunk(&refs, 64, 64, 18, true).expect("encodes");
+        assert_eq!((fine.frames.as_slice(), fine.reconstruction.len(), with.reconstruction.len()), (with.frames.as_slice(), 0, 4));
+        let fine = fine.bytes();
+        let coarse = encode_chunk(&refs, 64, 64, 40, false).expect("encodes").bytes();
         assert!(coarse < fine, "{coarse} against {fine}");
     }
 
@@ -217,7 +226,7 @@ mod tests {
     #[test]
     fn odd_sizes_and_damaged_units_are_errors() {
         let src = frames(63, 48, 1);
-        assert!(encode_chunk(&[&src[0]], 63, 48, 20).is_err());
+        assert!(encode_chunk(&[&src[0]], 63, 48, 20, false).is_err());
         assert!(decode_chunk(&[&[0, 0, 1, 0x65, 0xFF, 0x00]], None).is_err());
     }
 }
