@@ -207,9 +207,8 @@ fn the_av1_ladder_plays_where_the_platform_decodes_it_and_the_fallback_elsewhere
 }
 
 /// A page busy starting up (compiling its wasm, bringing up its GPU) takes its first bytes
-/// late: those samples must not keep the round trip long once prompt ones come, or no upgrade
-/// ever looks timely (seen in WebKitGTK: a 40-frame loop kept its first chunk at the smallest
-/// level for good).
+/// late: those samples must not keep the round trip long once prompt ones come, or fewer
+/// chunks look timely at the better levels than the link allows.
 #[test]
 fn late_first_bytes_at_the_start_do_not_keep_the_round_trip_long() {
     let mut e = Estimate::new();
