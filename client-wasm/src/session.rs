@@ -380,10 +380,21 @@ impl Session {
             return Some(ImageRef { motion, frame, level });
         }
         let frames = self.engine.graph().motions.get(usize::from(motion))?.frames;
-        [0i64, -1, 1, -2, 2].into_iter().find_map(|d| {
-            let f = u32::try_from(i64::from(frame) + d).ok().filter(|&f| f < frames)?;
-            self.images.get(&(motion, f)).and_then(|s| s.ready).map(|level| ImageRef { motion, frame: f, level })
-        })
+        // The nearest image within two frames at the level held (or better), else the nearest
+        // at any level: a frame's own image from before its chunk was upgraded must not outrank
+        // a neighbour's at the level held (a slow page asks only for every `image_stride`-th
+        // frame, so the others' old images would stay for good).
+        let mut nearest = None;
+        for d in [0i64, -1, 1, -2, 2] {
+            let Some(f) = u32::try_from(i64::from(frame) + d).ok().filter(|&f| f < frames) else { continue };
+            let Some(ready) = self.images.get(&(motion, f)).and_then(|s| s.ready) else { continue };
+            let image = ImageRef { motion, frame: f, level: ready };
+            if ready <= level {
+                return Some(image);
+            }
+            nearest.get_or_insert(image);
+        }
+        nearest
     }
 
     /// The images for a tick's samples, or None when it cannot be drawn with its own images

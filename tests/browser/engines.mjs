@@ -52,9 +52,7 @@ async function testEngine(engine) {
   const fps = (b.frames - a.frames) / 6;
   check(b.codec === 'av1' && b.strings.every((c) => c.startsWith('av01.0.')) && b.video && b.video.frames > 0,
     `${tag}: the page decodes the AV1 Main (4:2:0) ladder with WebCodecs`, `${b.codec} ${b.strings.join(', ')}, ${b.video?.frames} frames decoded`);
-  // At least half: the first chunks come at the smallest level before any estimate, and WebKit
-  // here keeps some of them there (the scheduler does not upgrade them; see the bench figures).
-  check(sum(drawn) > 0 && drawn[0] >= sum(drawn) * 0.5, `${tag}: most frames drawn from 3 s on are at the top level`,
+  check(sum(drawn) > 0 && drawn[0] >= sum(drawn) * 0.9, `${tag}: the top level on at least 90% of the frames drawn from 3 s on`,
     `levels ${JSON.stringify(drawn)}, ${b.psnr?.toFixed(1)} dB displayed, ${fps.toFixed(1)} frames/s, ${b.stalls} stalls`);
   const png = await engine.screenshot();
   writeFileSync(`${shots}/${engine.name}-dan.png`, png);

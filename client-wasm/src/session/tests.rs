@@ -260,6 +260,38 @@ fn an_image_decoded_unasked_never_replaces_a_better_one() {
     assert_eq!(s.current().expect("drawn").images.as_deref(), Some(&[next][..]));
 }
 
+/// Seen in every engine, most in WebKit: a page drawing slowly is asked only for every third
+/// image, so a frame's own image from before its chunk's upgrade was never replaced, and its
+/// frame drew at the old level loop after loop.
+#[test]
+fn a_neighbours_image_at_the_level_held_outranks_a_frames_own_older_one() {
+    let mut s = session(Images::Decoded);
+    let mut link = VirtualLink::new(2e6, 0.05);
+    fill(&mut s, &mut link, 3.0);
+    let first = s.images_to_decode(12)[0];
+    let levels = s.character().manifest.textures.levels.len() as u8;
+    assert!(first.level + 1 < levels, "the fixture holds its first chunk below the top: {first:?}");
+    s.image_decoded(first);
+    // The next frame holds an image from a worse level, decoded before the upgrade.
+    let old = ImageRef { frame: first.frame + 1, level: first.level + 1, ..first };
+    assert!(s.image_decoded(old));
+    assert_eq!(s.step(3.0), Step::Drew(1));
+    assert_eq!(s.step(3.04), Step::Drew(1));
+    let f = s.current().expect("drawn");
+    assert_eq!(f.tick.samples[0].frame, old.frame);
+    assert_eq!(f.images.as_deref(), Some(&[first][..]), "drew with {:?}", f.images);
+    // With nothing at the level held within two frames, an older image still stands in.
+    let later = ImageRef { frame: first.frame + 4, level: first.level + 1, ..first };
+    assert!(s.image_decoded(later));
+    let mut t = 3.04;
+    while s.current().is_some_and(|f| f.tick.samples[0].frame != later.frame) {
+        t += 0.04;
+        assert_eq!(s.step(t), Step::Drew(1), "at {t}");
+        assert!(t < 3.5, "never drew frame {}", later.frame);
+    }
+    assert_eq!(s.current().expect("drawn").images.as_deref(), Some(&[later][..]));
+}
+
 #[test]
 fn images_to_decode_marks_the_frames_ahead_certain_and_lists_them_first() {
     let mut s = session(Images::Decoded);
