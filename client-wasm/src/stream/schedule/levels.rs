@@ -1,0 +1,104 @@
+//! The texture level a chunk gets, as adaptive video players choose bitrates: the best one whose
+//! rate the measured throughput sustains and whose bytes, behind what is in flight, arrive
+//! before the chunk is drawn; an upgrade only when it too arrives in time.
+
+use super::plan::{Flight, Want};
+use super::*;
+
+/// Share of the measured throughput the level choice counts on (the rest absorbs its error).
+const SAFE_SHARE: f64 = 0.7;
+
+impl Stream {
+    /// Bytes per second that playing at texture level `level` takes, geometry included, on
+    /// average over the character.
+    pub(super) fn level_rate(&self, level: usize) -> f64 {
+        (self.level_bytes_per_frame[level] + self.geometry_bytes_per_frame) * f64::from(self.fps)
+    }
+
+    /// The best level whose bitrate (with geometry) fits `share` of the throughput counted on.
+    pub(super) fn sustainable_level(&self, levels: usize, share: f64) -> u8 {
+        let budget = self.safe_rate() * share;
+        (0..levels).find(|&l| self.level_rate(l) <= budget).unwrap_or(levels.max(1) - 1) as u8
+    }
+
+    /// Bytes per second the level choice counts on (before an estimate, what the bytes
+    /// flowing so far show; a guess of 1 MB/s before any byte, which only `eta` and `harms`
+    /// see, and they are consulted only with a measured rate).
+    pub(super) fn safe_rate(&self) -> f64 {
+        (self.estimate.rate_now().unwrap_or(1e6) * SAFE_SHARE).max(1.0)
+    }
+
+    pub(super) fn measured(&self) -> bool {
+        self.estimate.rate_now().is_some()
+    }
+
+    /// When the first `bytes` of a new transfer would be in, the link shared evenly with the
+    /// transfers `flights` (each takes its share until it is over).
+    pub(super) fn eta(&self, flights: &[Flight], now: f64, bytes: f64) -> f64 {
+        now + self.estimate.rtt_s() + (flights.iter().map(|f| f.rest.min(bytes)).sum::<f64>() + bytes) / self.safe_rate()
+    }
+
+    /// Whether a new transfer of `bytes`, first drawn at `deadline` (`certain` or not), would
+    /// make one under way that goes before it late: sharing the link delays it by up to `bytes`
+    /// at the rate. One already late (the frame due now, whose stall rules apply) is not counted.
+    pub(super) fn harms(&self, flights: &[Flight], now: f64, bytes: f64, deadline: f64, certain: bool) -> bool {
+        let rate = self.safe_rate();
+        flights.iter().any(|f| {
+            f.marks.iter().filter(|&&(upto, due)| f.before(due, deadline, certain) && upto > 0.0 && due > now).any(|&(upto, due)| {
+                let eta = now + flights.iter().map(|g| g.rest.min(upto)).sum::<f64>() / rate;
+                eta + bytes.min(upto) / rate > due
+            })
+        })
+    }
+
+    pub(super) fn bytes_at(c: &Character, key: ChunkKey, level: u8) -> u64 {
+        Self::chunk_ref(c, key, level).map_or(u64::MAX / 4, |r| u64::from(r.length))
+    }
+
+    /// Display frames in `seconds`.
+    pub(super) fn frames_in(&self, seconds: f32) -> u32 {
+        (seconds * self.fps) as u32
+    }
+
+    pub(super) fn deadline(&self, now: f64, ticks: u32) -> f64 {
+        now + f64::from(ticks) / f64::from(self.fps) - self.config.decode_lead_s
+    }
+
+    /// The level to fetch a missing chunk at, beside the transfers `flights`: the best the
+    /// throughput sustains whose bytes arrive before the chunk is drawn without making a
+    /// sooner transfer late; the smallest when none arrives in time, before any estimate, or
+    /// for the frame due now. None: wait, starting it now would make a sooner chunk late.
+    pub(super) fn level_for_missing(&self, c: &Character, w: &Want, flights: &[Flight], now: f64) -> Option<u8> {
+        let levels = c.manifest.textures.levels.len();
+        let smallest = (levels.max(1) - 1) as u8;
+        let urgent = w.priority == Priority::Imminent && w.ticks == 0;
+        if self.config.policy == Policy::DownloadAll || !self.measured() {
+            return Some(if self.config.policy == Policy::DownloadAll || w.key.part == Part::Geometry { 0 } else { smallest });
+        }
+        let deadline = self.deadline(now, w.ticks);
+        let ok = |l: u8| {
+            let bytes = Self::bytes_at(c, w.key, l) as f64;
+            urgent || !self.harms(flights, now, bytes, deadline, w.priority.certain())
+        };
+        if w.key.part == Part::Geometry || levels <= 1 {
+            return ok(0).then_some(0);
+        }
+        let cap = self.sustainable_level(levels, if w.priority.certain() { 1.0 } else { 0.5 });
+        (cap..smallest)
+            .find(|&l| ok(l) && self.eta(flights, now, Self::bytes_at(c, w.key, l) as f64) <= deadline)
+            .or_else(|| ok(smallest).then_some(smallest))
+    }
+
+    /// The level to upgrade a held texture chunk to: the best that arrives before the chunk is
+    /// last drawn without making any transfer under way late, if better than the one held.
+    pub(super) fn level_for_upgrade(&self, c: &Character, w: &Want, held: u8, flights: &[Flight], now: f64) -> Option<u8> {
+        if self.config.policy == Policy::DownloadAll || w.key.part == Part::Geometry || !self.estimate.known() || held == 0 {
+            return None;
+        }
+        let last = self.deadline(now, w.last_ticks);
+        (0..held).find(|&l| {
+            let bytes = Self::bytes_at(c, w.key, l) as f64;
+            self.eta(flights, now, bytes) <= last && !self.harms(flights, now, bytes, f64::INFINITY, false)
+        })
+    }
+}
