@@ -16,6 +16,8 @@
 
 pub mod graph;
 pub mod latency;
+mod lookahead;
+mod output;
 
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -23,107 +25,15 @@ use std::sync::Arc;
 use surfcast_protocol::manifest::Transition;
 
 pub use graph::{MotionGraph, MotionNode};
-
-/// Where a motion's frames are drawn: a turn about the vertical axis, then a shift on the floor.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Placement {
-    pub yaw: f32,
-    pub offset: [f32; 2],
-}
-
-impl Placement {
-    /// This placement after a transition's rigid alignment (the target drawn in the source's
-    /// place).
-    pub fn then(self, t: &Transition) -> Placement {
-        let (s, c) = self.yaw.sin_cos();
-        let [x, z] = t.offset;
-        Placement { yaw: self.yaw + t.yaw, offset: [self.offset[0] + x * c - z * s, self.offset[1] + x * s + z * c] }
-    }
-
-    /// Applies the placement to a position.
-    pub fn apply(&self, p: [f32; 3]) -> [f32; 3] {
-        let (s, c) = self.yaw.sin_cos();
-        [p[0] * c - p[2] * s + self.offset[0], p[1], p[0] * s + p[2] * c + self.offset[1]]
-    }
-}
-
-/// One motion frame to draw with a weight (geometry and texture alike).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sample {
-    pub motion: u16,
-    pub frame: u32,
-    pub weight: f32,
-    pub placement: Placement,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Node {
-    Motion(u16),
-    Parametric(usize),
-}
-
-/// What one display frame draws: one or two weighted samples (weights add up to 1), the node
-/// and, in a parametric node, the parameter.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Tick {
-    pub tick: u64,
-    pub samples: Vec<Sample>,
-    pub node: Node,
-    pub parameter: Option<f32>,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub enum Event {
-    Requested {
-        motion: u16,
-    },
-    /// No path leads there from where the engine was: the request is dropped.
-    Unreachable {
-        motion: u16,
-    },
-    Parameter {
-        node: usize,
-        value: f32,
-    },
-    TransitionStart {
-        from: u16,
-        to: u16,
-        from_frame: u32,
-        to_frame: u32,
-        half_window: u16,
-    },
-    /// The motion (or its parametric node) is playing now; a queued request is answered.
-    Arrived {
-        motion: u16,
-    },
-    /// A non-loop motion ended with no transition reachable: the next motion starts at frame 0.
-    Cut {
-        from: u16,
-        to: u16,
-    },
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct LogEntry {
-    pub tick: u64,
-    pub event: Event,
-}
+pub use lookahead::Need;
+pub use output::{Event, LogEntry, Node, Placement, Sample, Tick};
+use output::{bracket, frame_at_phase};
 
 #[derive(Debug, Clone, PartialEq)]
 enum State {
     Play { motion: u16, frame: u32 },
     Blend { from: u16, to: u16, t: Transition, k: u32 },
     Param { node: usize, phase: f32, value: f32, exit: Option<u16> },
-}
-
-/// A frame the engine may need: certainly (`likelihood` 1) or if the user acts.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Need {
-    pub motion: u16,
-    pub frame: u32,
-    /// Display frames from now until it is drawn (at the earliest).
-    pub ticks_ahead: u32,
-    pub likelihood: f32,
 }
 
 #[derive(Debug, Clone)]
@@ -345,44 +255,6 @@ impl Engine {
             .min_by_key(|(d, _)| *d)
     }
 
-    fn output(&self) -> Tick {
-        let sample = |motion: u16, frame: u32, weight: f32, placement: Placement| Sample { motion, frame, weight, placement };
-        let (samples, node, parameter) = match &self.state {
-            State::Play { motion, frame } => (vec![sample(*motion, *frame, 1.0, self.placement)], Node::Motion(*motion), None),
-            State::Blend { from, to, t, k } => {
-                let l = u32::from(t.half_window);
-                if l == 0 {
-                    (vec![sample(*from, t.from_frame, 1.0, self.placement)], Node::Motion(*from), None)
-                } else {
-                    let w = (*k + 1) as f32 / (2 * l + 2) as f32;
-                    (
-                        vec![
-                            sample(*from, t.from_frame - l + k, 1.0 - w, self.placement),
-                            sample(*to, t.to_frame - l + k, w, self.placement.then(t)),
-                        ],
-                        Node::Motion(*to),
-                        None,
-                    )
-                }
-            }
-            State::Param { node, phase, value, .. } => {
-                let p = &self.graph.parametric[*node];
-                let (i, w) = bracket(&p.values, *value);
-                let a = sample(p.motions[i], frame_at_phase(&p.phase[i], *phase), 1.0 - w, self.placement);
-                let b = sample(p.motions[i + 1], frame_at_phase(&p.phase[i + 1], *phase), w, self.placement);
-                let samples = if w <= 0.0 {
-                    vec![Sample { weight: 1.0, ..a }]
-                } else if w >= 1.0 {
-                    vec![Sample { weight: 1.0, ..b }]
-                } else {
-                    vec![a, b]
-                };
-                (samples, Node::Parametric(*node), Some(*value))
-            }
-        };
-        Tick { tick: self.tick, samples, node, parameter }
-    }
-
     /// Plays `motion` from `frame` (its parametric node, if it has one).
     fn enter(&mut self, motion: u16, frame: u32) {
         let frames = self.graph.motions[usize::from(motion)].frames;
@@ -478,104 +350,6 @@ impl Engine {
         }
         self.note(Event::Arrived { motion });
     }
-
-    /// A copy without the log, for looking ahead.
-    fn shadow(&self) -> Engine {
-        Engine {
-            graph: self.graph.clone(),
-            state: self.state.clone(),
-            queue: self.queue.clone(),
-            placement: self.placement,
-            desired: self.desired.clone(),
-            tick: self.tick,
-            log: Vec::new(),
-        }
-    }
-
-    /// What the next `horizon` display frames need: every sample the engine will draw as
-    /// things stand (likelihood 1), and for each edge leaving a motion on that path, the first
-    /// `window` frames after its soonest transition, at the time a request made now would reach
-    /// them (likelihood: an even share of the motion's edges, halved).
-    pub fn plan(&self, horizon: u32, window: u32) -> Vec<Need> {
-        let mut needs: Vec<Need> = Vec::new();
-        let mut ahead = self.shadow();
-        let mut seen_edges: Vec<(u16, u16)> = Vec::new();
-        for i in 0..horizon {
-            // Where the engine could leave from at this frame: the motion playing, or in a
-            // parametric node every member at the current phase (a parameter change may bring
-            // any of them in, and any may be the exit).
-            let from: Vec<(u16, u32, u32)> = match &ahead.state {
-                State::Play { motion, frame } => vec![(*motion, *frame, 0)],
-                State::Param { node, phase, .. } => {
-                    let p = &self.graph.parametric[*node];
-                    let members: Vec<(u16, u32, u32)> = p
-                        .motions
-                        .iter()
-                        .zip(&p.phase)
-                        .map(|(&m, ph)| (m, frame_at_phase(ph, *phase), self.graph.motions[usize::from(m)].fps.max(1.0) as u32))
-                        .collect();
-                    if i % window.max(1) == 0 {
-                        let share = 0.5 / members.len() as f32;
-                        for &(m, f, _) in &members {
-                            let frames = self.graph.motions[usize::from(m)].frames;
-                            for k in 0..window {
-                                needs.push(Need { motion: m, frame: (f + k) % frames, ticks_ahead: i + k, likelihood: share });
-                            }
-                        }
-                    }
-                    members
-                }
-                State::Blend { .. } => Vec::new(),
-            };
-            for (motion, frame, delay) in from {
-                let edges = &self.graph.out[usize::from(motion)];
-                let share = 0.5 / (edges.len().max(1) as f32);
-                for (to, _) in edges {
-                    if seen_edges.contains(&(motion, *to)) {
-                        continue;
-                    }
-                    if let Some((d, t)) = ahead.soonest(motion, *to, frame + delay) {
-                        seen_edges.push((motion, *to));
-                        let l = u32::from(t.half_window);
-                        let first = t.to_frame - l;
-                        let frames = self.graph.motions[usize::from(*to)].frames;
-                        for k in 0..window.max(2 * l + 1) {
-                            let frame = first + k;
-                            if frame >= frames {
-                                break;
-                            }
-                            needs.push(Need { motion: *to, frame, ticks_ahead: i + delay + d + k, likelihood: share });
-                        }
-                    }
-                }
-            }
-            for s in ahead.step().samples {
-                needs.push(Need { motion: s.motion, frame: s.frame, ticks_ahead: i, likelihood: 1.0 });
-            }
-        }
-        needs
-    }
-}
-
-/// (i, w): `value` lies between `values[i]` and `values[i + 1]`, at fraction w.
-fn bracket(values: &[f32], value: f32) -> (usize, f32) {
-    let n = values.len();
-    if n < 2 {
-        return (0, 0.0);
-    }
-    let i = values.windows(2).position(|w| value <= w[1]).unwrap_or(n - 2);
-    let (a, b) = (values[i], values[i + 1]);
-    let w = if (b - a).abs() > f32::EPSILON { ((value - a) / (b - a)).clamp(0.0, 1.0) } else { 0.0 };
-    (i, w)
-}
-
-/// The frame whose phase is nearest `phase` (distances wrap around 1).
-fn frame_at_phase(phases: &[f32], phase: f32) -> u32 {
-    let dist = |p: f32| {
-        let d = (p - phase).rem_euclid(1.0);
-        d.min(1.0 - d)
-    };
-    phases.iter().enumerate().min_by(|a, b| dist(*a.1).total_cmp(&dist(*b.1))).map_or(0, |(i, _)| i as u32)
 }
 
 #[cfg(test)]

@@ -10,66 +10,24 @@
 //! - [`Renderer`]: pipelines, buffers, textures and the passes (shadow, floor, character).
 //! - `offscreen` (native): a headless device and a frame read back to RGBA bytes.
 
+mod buffers;
+mod camera;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod offscreen;
+mod pipelines;
 
 use glam::{Mat4, Vec3};
 use surfcast_protocol::Topology;
-use wgpu::util::DeviceExt;
 
 pub use crate::mesh::{FRAME_STRIDE, frame_vertices};
+use buffers::{MeshBuffers, floor_vertices};
+pub use camera::Camera;
+use pipelines::{Layouts, Pipelines};
 
 const SHADOW_SIZE: u32 = 2048;
 const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// The background (linear RGB); the floor fades into it at its edge (shader.wgsl, `sky`).
 const SKY: [f64; 3] = [0.52, 0.58, 0.68];
-
-/// The orbit camera: yaw and pitch about a target, at a distance.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Camera {
-    pub yaw: f32,
-    pub pitch: f32,
-    pub distance: f32,
-    pub target: [f32; 3],
-    pub fov_y: f32,
-}
-
-impl Camera {
-    /// Frames a character whose frames lie in a box: its height fills about three quarters of
-    /// the view, seen from the front and a little above.
-    pub fn framing(min: [f32; 3], max: [f32; 3]) -> Self {
-        let (lo, hi) = (Vec3::from(min), Vec3::from(max));
-        let height = (hi.y - lo.y).max(0.1);
-        let centre = Vec3::new((lo.x + hi.x) * 0.5, lo.y + height * 0.5, (lo.z + hi.z) * 0.5);
-        let fov_y = 40f32.to_radians();
-        Self { yaw: 0.0, pitch: 10f32.to_radians(), distance: height * 0.68 / (fov_y * 0.5).tan(), target: centre.into(), fov_y }
-    }
-
-    /// Drag: turn about the target (radians), pitch kept between the floor and the zenith.
-    pub fn orbit(&mut self, dyaw: f32, dpitch: f32) {
-        self.yaw = (self.yaw + dyaw).rem_euclid(std::f32::consts::TAU);
-        self.pitch = (self.pitch + dpitch).clamp(-5f32.to_radians(), 85f32.to_radians());
-    }
-
-    /// Wheel: nearer (factor < 1) or farther.
-    pub fn zoom(&mut self, factor: f32) {
-        if factor.is_finite() && factor > 0.0 {
-            self.distance = (self.distance * factor).clamp(0.3, 200.0);
-        }
-    }
-
-    pub fn eye(&self) -> Vec3 {
-        let (sy, cy) = self.yaw.sin_cos();
-        let (sp, cp) = self.pitch.sin_cos();
-        Vec3::from(self.target) + Vec3::new(sy * cp, sp, cy * cp) * self.distance
-    }
-
-    pub fn view_proj(&self, aspect: f32) -> Mat4 {
-        let view = Mat4::look_at_rh(self.eye(), Vec3::from(self.target), Vec3::Y);
-        let proj = Mat4::perspective_rh(self.fov_y, aspect.max(0.01), self.distance * 0.02, self.distance * 20.0);
-        proj * view
-    }
-}
 
 /// The light's view of the scene: an orthographic box around the character, looking along the
 /// light direction.
@@ -164,142 +122,9 @@ impl Renderer {
         topology: &Topology,
         bounds: ([f32; 3], [f32; 3]),
     ) -> Self {
-        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("surfcast"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
-        });
-        let uniform = |binding| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-            ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
-            count: None,
-        };
-        let globals_layout =
-            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("globals"), entries: &[uniform(0)] });
-        let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("scene"),
-            entries: &[
-                uniform(0),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Depth,
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 2,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
-                    count: None,
-                },
-            ],
-        });
-        let texture_entry = |binding| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::FRAGMENT,
-            ty: wgpu::BindingType::Texture {
-                sample_type: wgpu::TextureSampleType::Float { filterable: true },
-                view_dimension: wgpu::TextureViewDimension::D2,
-                multisampled: false,
-            },
-            count: None,
-        };
-        let texture_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("textures"),
-            entries: &[
-                texture_entry(0),
-                texture_entry(1),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 2,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                    count: None,
-                },
-            ],
-        });
-        let layout = |groups: &[Option<&wgpu::BindGroupLayout>]| {
-            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: None, bind_group_layouts: groups, immediate_size: 0 })
-        };
-        let scene_pipeline_layout = layout(&[Some(&scene_layout), Some(&texture_layout)]);
-        let floor_pipeline_layout = layout(&[Some(&scene_layout)]);
-        let shadow_pipeline_layout = layout(&[Some(&globals_layout)]);
-
-        let f3 = wgpu::VertexFormat::Float32x3;
-        let uv_attrs = [wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x2, offset: 0, shader_location: 0 }];
-        let a_attrs = [
-            wgpu::VertexAttribute { format: f3, offset: 0, shader_location: 1 },
-            wgpu::VertexAttribute { format: f3, offset: 12, shader_location: 2 },
-        ];
-        let b_attrs = [
-            wgpu::VertexAttribute { format: f3, offset: 0, shader_location: 3 },
-            wgpu::VertexAttribute { format: f3, offset: 12, shader_location: 4 },
-        ];
-        let stride = (FRAME_STRIDE * 4) as u64;
-        let character_buffers = [
-            Some(wgpu::VertexBufferLayout { array_stride: 8, step_mode: wgpu::VertexStepMode::Vertex, attributes: &uv_attrs }),
-            Some(wgpu::VertexBufferLayout { array_stride: stride, step_mode: wgpu::VertexStepMode::Vertex, attributes: &a_attrs }),
-            Some(wgpu::VertexBufferLayout { array_stride: stride, step_mode: wgpu::VertexStepMode::Vertex, attributes: &b_attrs }),
-        ];
-        let floor_attrs = [wgpu::VertexAttribute { format: f3, offset: 0, shader_location: 0 }];
-        let floor_buffers =
-            [Some(wgpu::VertexBufferLayout { array_stride: 12, step_mode: wgpu::VertexStepMode::Vertex, attributes: &floor_attrs })];
-        let depth_state = |bias: wgpu::DepthBiasState| {
-            Some(wgpu::DepthStencilState {
-                format: DEPTH,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::LessEqual),
-                stencil: wgpu::StencilState::default(),
-                bias,
-            })
-        };
-        let primitive = wgpu::PrimitiveState { cull_mode: None, ..wgpu::PrimitiveState::default() };
-        let pipeline = |label: &str,
-                        layout: &wgpu::PipelineLayout,
-                        vs: &str,
-                        fs: Option<&str>,
-                        buffers: &[Option<wgpu::VertexBufferLayout<'_>>],
-                        bias: wgpu::DepthBiasState| {
-            let targets = [Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })];
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(label),
-                layout: Some(layout),
-                vertex: wgpu::VertexState { module: &shader, entry_point: Some(vs), compilation_options: Default::default(), buffers },
-                primitive,
-                depth_stencil: depth_state(bias),
-                multisample: wgpu::MultisampleState::default(),
-                fragment: fs.map(|fs| wgpu::FragmentState {
-                    module: &shader,
-                    entry_point: Some(fs),
-                    compilation_options: Default::default(),
-                    targets: &targets,
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
-        };
-        let character = pipeline(
-            "character",
-            &scene_pipeline_layout,
-            "vs_character",
-            Some("fs_character"),
-            &character_buffers,
-            wgpu::DepthBiasState::default(),
-        );
-        let floor =
-            pipeline("floor", &floor_pipeline_layout, "vs_floor", Some("fs_floor"), &floor_buffers, wgpu::DepthBiasState::default());
-        let shadow = pipeline(
-            "shadow",
-            &shadow_pipeline_layout,
-            "vs_shadow",
-            None,
-            &character_buffers,
-            wgpu::DepthBiasState { constant: 2, slope_scale: 2.0, clamp: 0.0 },
-        );
-
+        let layouts = Layouts::new(device);
+        let Pipelines { character, shadow, floor } = Pipelines::new(device, format, &layouts);
+        let Layouts { globals: globals_layout, scene: scene_layout, texture: texture_layout } = layouts;
         let globals = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("globals"),
             size: 160,
@@ -349,44 +174,8 @@ impl Renderer {
         let textures = [texture(device, 1, 1), texture(device, 1, 1)];
         let texture_group = Self::texture_group(device, &texture_layout, &textures, &texture_sampler);
 
-        let uvs = crate::mesh::uvs(topology);
-        let uv = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("uv"),
-            contents: &f32_bytes(&uvs),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
-        let indices: Vec<u8> = topology.triangles.iter().flatten().flat_map(|i| i.to_le_bytes()).collect();
-        let index = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("indices"),
-            contents: &indices,
-            usage: wgpu::BufferUsages::INDEX,
-        });
-        let frame_bytes = (topology.vertices() * FRAME_STRIDE * 4).max(4) as u64;
-        let frame = |label| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: frame_bytes,
-                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        };
-        let frames = [frame("frame a"), frame("frame b")];
-        let (lo, hi) = (Vec3::from(bounds.0), Vec3::from(bounds.1));
-        let floor_size = ((hi - lo).max_element() * 4.0).max(2.0);
-        let (cx, cz, y) = ((lo.x + hi.x) * 0.5, (lo.z + hi.z) * 0.5, lo.y);
-        let corners = [
-            [cx - floor_size, y, cz - floor_size],
-            [cx + floor_size, y, cz - floor_size],
-            [cx + floor_size, y, cz + floor_size],
-            [cx - floor_size, y, cz - floor_size],
-            [cx + floor_size, y, cz + floor_size],
-            [cx - floor_size, y, cz + floor_size],
-        ];
-        let floor_vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("floor"),
-            contents: &f32_bytes(&corners.concat()),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
+        let MeshBuffers { uv, index, frames } = MeshBuffers::new(device, topology);
+        let (floor_vertices, floor_size) = floor_vertices(device, bounds);
         Self {
             device: device.clone(),
             queue: queue.clone(),
