@@ -7,7 +7,7 @@
 import { topologyName } from './manifest.js';
 import { Fetcher } from './fetcher.js';
 import { Images } from './images.js';
-import { decodableLadders, measureDecodeRate, measureDecodeRateInWorker } from './video.js';
+import { decodableLadders } from './video.js';
 
 export const now = () => performance.now() / 1000;
 
@@ -61,7 +61,6 @@ export class Playback {
     this.fpsWindow = [];
     this.frameMs = []; // the player's own work per engine frame (not the GPU's)
     this.lastMotion = -1;
-    this.held = false; // set while decodeRate measures the decoder alone
     this.disposed = false;
   }
 
@@ -79,7 +78,7 @@ export class Playback {
   /** Plans and decodes, and plays the frames due (catching up when drawing is slow); true when
    * a new frame was played: its geometry is ready and its images bound. */
   tick() {
-    if (this.held || this.disposed) return false;
+    if (this.disposed) return false;
     const work = performance.now();
     this.fetcher.plan();
     this.images.decode();
@@ -137,26 +136,6 @@ export class Playback {
   /** Queues motions by name, played in order through the graph. */
   sequence(names) {
     this.player.sequence(Uint16Array.from(names.map((n) => this.graph.motions.findIndex((m) => m.name === n)).filter((i) => i >= 0)), now());
-  }
-
-  /** Video decoding speed here (frames/s, with its level's size): the chunk of the motion
-   * playing that holds frame 0, at the level held, decoded over and over for `ms`. With
-   * `alone`, the page stops playing meanwhile, so the decoder has the machine to itself; with
-   * `bitmaps`, each frame is also made an ImageBitmap, as the page does before drawing. */
-  async decodeRate(ms = 1000, { alone = false, bitmaps = false, rgba = false, worker = false } = {}) {
-    if (this.graph.texture_codec !== 'av1' && this.graph.texture_codec !== 'h264') return null;
-    const m = this.player.current_motion();
-    const units = this.player.texture_units(m, 0);
-    const level = this.player.texture_level(m, 0);
-    if (!units.length || level < 0) return null;
-    const l = this.graph.levels[level];
-    this.held = alone;
-    try {
-      const rate = worker ? await measureDecodeRateInWorker(l.codec_string, units, ms, bitmaps, rgba) : await measureDecodeRate(l.codec_string, units, ms, bitmaps, rgba);
-      return { frames_per_s: rate, width: l.width, height: l.height, frames: units.length, alone, bitmaps, rgba, worker };
-    } finally {
-      this.held = false;
-    }
   }
 
   /** Stops fetching and decoding for good and frees the session. */

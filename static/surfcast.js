@@ -151,10 +151,6 @@ export async function open(canvas, base, options = {}) {
   for (const type of ['pointermove', 'pointerdown', 'wheel']) canvas.addEventListener(type, () => { needsDraw = true; }, { passive: true });
   window.addEventListener('keydown', () => { needsDraw = true; });
   function frame() {
-    if (playback.held) {
-      requestAnimationFrame(frame);
-      return;
-    }
     try {
       if (playback.tick()) {
         screen.played(player);
@@ -193,7 +189,6 @@ export async function open(canvas, base, options = {}) {
     graph,
     request: (name) => playback.request(name),
     setParameter: (node, value) => playback.setParameter(node, value),
-    decodeRate: (ms, how) => playback.decodeRate(ms, how),
     sequence: (names) => playback.sequence(names),
   };
   if (options.global !== false) window.surfcast = api;

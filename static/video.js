@@ -5,7 +5,7 @@
 // holds 1.5 MB or more).
 
 /** Feeds a chunk's temporal units to `decoder`, the key frame first; timestamps are indices. */
-function feed(decoder, units) {
+export function feed(decoder, units) {
   units.forEach((data, i) => decoder.decode(new EncodedVideoChunk({ type: i === 0 ? 'key' : 'delta', timestamp: i, data })));
 }
 
@@ -94,7 +94,7 @@ function chunkDecoder(post) {
 
 /** A DedicatedWorker running `source`, started from a blob URL (which an embedding page of
  * another origin may start too). Throws where the page may not start one. */
-function blobWorker(source) {
+export function blobWorker(source) {
   const url = URL.createObjectURL(new Blob([source], { type: 'text/javascript' }));
   try {
     return new Worker(url);
@@ -258,55 +258,5 @@ export class VideoChunks {
   dispose() {
     this.clear();
     this.thread.stop();
-  }
-}
-
-/**
- * Frames per second this browser decodes `units` (one chunk's temporal units, from its key
- * frame) at, over about `ms` milliseconds of repeated decoding; each frame is closed at once
- * (with `bitmaps` made an ImageBitmap first, with `rgba` copied out first). It names only
- * `feed` and what workers have too: measureDecodeRateInWorker runs its source in a worker.
- */
-export async function measureDecodeRate(codec, units, ms = 1000, bitmaps = false, rgba = false) {
-  let frames = 0;
-  const pending = [];
-  let buf = null;
-  const output = bitmaps
-    ? (f) => { pending.push(createImageBitmap(f).then((b) => { frames++; b.close(); }, () => {}).finally(() => f.close())); }
-    : rgba
-      ? (f) => {
-        const options = { format: 'RGBA', colorSpace: 'srgb' };
-        buf ??= new Uint8Array(f.allocationSize(options));
-        pending.push(f.copyTo(buf, options).then(() => { frames++; }, () => {}).finally(() => f.close()));
-      }
-      : (f) => { frames++; f.close(); };
-  const decoder = new VideoDecoder({ output, error: () => {} });
-  decoder.configure({ codec, optimizeForLatency: true });
-  const t0 = performance.now();
-  while (performance.now() - t0 < ms) {
-    feed(decoder, units);
-    await decoder.flush();
-    await Promise.all(pending.splice(0));
-  }
-  const rate = frames / ((performance.now() - t0) / 1000);
-  decoder.close();
-  return rate;
-}
-
-/** A worker's source that runs measureDecodeRate itself (with `feed`) on a thread of its own,
- * away from the page's drawing. */
-const RATE_WORKER = `${feed}\n${measureDecodeRate}\nonmessage = async ({ data: { codec, units, ms, bitmaps, rgba } }) => postMessage(await measureDecodeRate(codec, units, ms, bitmaps, rgba));`;
-
-/** measureDecodeRate in a DedicatedWorker (`blobWorker`). */
-export async function measureDecodeRateInWorker(codec, units, ms = 1000, bitmaps = false, rgba = false) {
-  const worker = blobWorker(RATE_WORKER);
-  try {
-    return await new Promise((resolve, reject) => {
-      worker.onmessage = (e) => resolve(e.data);
-      worker.onerror = (e) => reject(new Error(e.message));
-      worker.postMessage({ codec, units, ms, bitmaps, rgba });
-    });
-  } finally {
-    worker.terminate();
   }
 }

@@ -218,6 +218,7 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
         None
     };
     dist::dist(&ctx.root, &site)?;
+    dist::add_probes(&ctx.root, &site)?;
     let pw = npm_tool(&ctx.root, PLAYWRIGHT, "playwright-core/index.mjs")?;
     let port = free_port()?;
     let server = serve(&ctx.bin, &site, port)?;

@@ -92,23 +92,21 @@ for (const name of names) {
   const { context, page, clicks, buffered } = await session(name, site);
   // The session's figures first: the measurements below hold or load the page.
   const s = await page.evaluate(() => { const s = window.surfcast.stats(); s.requests_made = s.fetch_log.filter((f) => f.event === 'start').length; delete s.fetch_log; s.playback_log = s.playback_log.length; return s; });
-  // AV1 decoding speed in the page (WebCodecs, the chunk of frame 0 of the motion playing).
-  const av1 = await page.evaluate(() => window.surfcast.decodeRate(2000));
-  // The decoder alone (the page paused), without and with the ImageBitmap made of each frame;
-  // then in a worker while the page plays, without and with ImageBitmaps.
-  const av1Alone = await page.evaluate(() => window.surfcast.decodeRate(2000, { alone: true }));
-  const av1AloneBitmaps = await page.evaluate(() => window.surfcast.decodeRate(2000, { alone: true, bitmaps: true }));
-  const av1Worker = await page.evaluate(() => window.surfcast.decodeRate(2000, { worker: true }));
-  const av1WorkerBitmaps = await page.evaluate(() => window.surfcast.decodeRate(2000, { worker: true, bitmaps: true }));
-  // Decoding speed in this browser's wasm (the WebGL2 build, no throttling).
-  s.decode_frames_per_s = await page.evaluate(async (n) => {
-    const m = await import('/pkg/core/surfcast_client.js');
-    await m.default({ module_or_path: '/pkg/core/surfcast_client_bg.wasm' });
-    const get = async (p) => new Uint8Array(await (await fetch(`/characters/${n}/${p}`)).arrayBuffer());
-    const manifest = await get('manifest.bin');
-    const [topology, pack] = await Promise.all([get(m.topology_path(manifest)), get(m.geometry_pack_path(manifest))]);
-    return m.decode_rate(manifest, topology, pack);
-  }, name);
+  // AV1 decoding speed (WebCodecs, the chunk of frame 0 of the default motion at the top
+  // level) in the playing page, then on a worker while it plays, without and with the ImageBitmap
+  // made of each frame (probes.js, loaded into the page for the measurement).
+  const probe = (codec, how) => page.evaluate(async ([n, c, h]) => (await import('/probes.js')).decodeRate(n, c, 2000, h), [name, codec, how]);
+  const av1 = await probe('av1', {});
+  const av1Worker = await probe('av1', { worker: true });
+  const av1WorkerBitmaps = await probe('av1', { worker: true, bitmaps: true });
+  // The decoder alone: the same on a blank page of the site, no player; and the geometry's
+  // decoding speed in this browser's wasm (no throttling).
+  const blank = await context.newPage();
+  await blank.goto(`${site}/probes.html`);
+  const alone = (how) => blank.evaluate(async ([n, h]) => (await import('/probes.js')).decodeRate(n, 'av1', 2000, h), [name, how]);
+  const av1Alone = await alone({});
+  const av1AloneBitmaps = await alone({ bitmaps: true });
+  s.decode_frames_per_s = await blank.evaluate(async (n) => (await import('/probes.js')).geometryRate(n), name);
   await context.close();
   s.character = name;
   s.av1_decode = av1;
@@ -128,7 +126,7 @@ for (const name of names) {
   }
   rows.push(s);
   const t8 = s.ttff_8mbit_ms;
-  console.log(`${name}: first frame at 8 Mbit/s median ${t8.median.toFixed(0)} ms of ${t8.runs.length} cold loads (min ${t8.min.toFixed(0)}, max ${t8.max.toFixed(0)}), at 50 Mbit/s ${s.ttff_50mbit_ms.median.toFixed(0)} ms; ${s.stalls} stalls (${s.stall_ms.toFixed(0)} ms; ${s.image_stalls} of them waiting for images; ${s.stale_frames} frames drawn with an earlier frame's images, ${s.neighbour_image_frames} with a neighbouring frame's; ${(s.skipped_ms / 1000).toFixed(1)} s skipped unplayed) in ${seconds} s, ${s.frames_played} frames, player work per frame median ${s.frame_ms_median?.toFixed(2)} ms, JS heap ${(s.js_heap_bytes / 1e6).toFixed(1)} MB + wasm ${(s.wasm_memory_bytes / 1e6).toFixed(1)} MB, cache peak ${(s.peak_cache_bytes / 1e6).toFixed(1)} MB, levels drawn ${JSON.stringify(s.texture_level_histogram)} (displayed PSNR ${s.displayed_texture_psnr_db?.toFixed(2) ?? '-'} dB), ${clicks.length} clicks, decode ${s.decode_frames_per_s.toFixed(0)} frames/s in wasm, textures ${s.texture_codec}${av1 ? ` (AV1 ${av1.width}x${av1.height}: ${av1.frames_per_s.toFixed(0)} frames/s decoded in the playing page, ${av1Alone.frames_per_s.toFixed(0)} alone, ${av1AloneBitmaps.frames_per_s.toFixed(0)} alone with ImageBitmaps, ${av1Worker.frames_per_s.toFixed(0)} in a worker while playing, ${av1WorkerBitmaps.frames_per_s.toFixed(0)} with ImageBitmaps)` : ''}, video ${JSON.stringify(s.video)}${s.download_all ? `; download-all first frame ${(s.download_all['8mbit'].ttff_ms / 1000).toFixed(1)} s at 8 Mbit/s, ${(s.download_all['50mbit'].ttff_ms / 1000).toFixed(1)} s at 50 Mbit/s` : ''}`);
+  console.log(`${name}: first frame at 8 Mbit/s median ${t8.median.toFixed(0)} ms of ${t8.runs.length} cold loads (min ${t8.min.toFixed(0)}, max ${t8.max.toFixed(0)}), at 50 Mbit/s ${s.ttff_50mbit_ms.median.toFixed(0)} ms; ${s.stalls} stalls (${s.stall_ms.toFixed(0)} ms; ${s.image_stalls} of them waiting for images; ${s.stale_frames} frames drawn with an earlier frame's images, ${s.neighbour_image_frames} with a neighbouring frame's; ${(s.skipped_ms / 1000).toFixed(1)} s skipped unplayed) in ${seconds} s, ${s.frames_played} frames, player work per frame median ${s.frame_ms_median?.toFixed(2)} ms, JS heap ${(s.js_heap_bytes / 1e6).toFixed(1)} MB + wasm ${(s.wasm_memory_bytes / 1e6).toFixed(1)} MB, cache peak ${(s.peak_cache_bytes / 1e6).toFixed(1)} MB, levels drawn ${JSON.stringify(s.texture_level_histogram)} (displayed PSNR ${s.displayed_texture_psnr_db?.toFixed(2) ?? '-'} dB), ${clicks.length} clicks, decode ${s.decode_frames_per_s.toFixed(0)} frames/s in wasm, textures ${s.texture_codec}${av1 ? ` (AV1 ${av1.width}: ${av1.frames_per_s.toFixed(0)} frames/s decoded in the playing page, ${av1Alone.frames_per_s.toFixed(0)} alone, ${av1AloneBitmaps.frames_per_s.toFixed(0)} alone with ImageBitmaps, ${av1Worker.frames_per_s.toFixed(0)} in a worker while playing, ${av1WorkerBitmaps.frames_per_s.toFixed(0)} with ImageBitmaps)` : ''}, video ${JSON.stringify(s.video)}${s.download_all ? `; download-all first frame ${(s.download_all['8mbit'].ttff_ms / 1000).toFixed(1)} s at 8 Mbit/s, ${(s.download_all['50mbit'].ttff_ms / 1000).toFixed(1)} s at 50 Mbit/s` : ''}`);
 }
 writeFileSync(out, JSON.stringify(rows, null, 2));
 

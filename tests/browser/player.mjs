@@ -331,13 +331,13 @@ if (process.env.SURFCAST) {
   writeFileSync(`${siteDir}/still-test.html`, `<!doctype html><meta charset="utf-8"><link rel="icon" href="data:,"><style>body{margin:0}canvas{display:block;width:640px;height:480px}</style><canvas width="640" height="480"></canvas><script type="module">
     import { boot } from './builds.js';
     import { GLScreen } from './webgl2.js';
+    import { still } from './probes.js';
     const get = async (p) => new Uint8Array(await (await fetch('characters/dan/' + p)).arrayBuffer());
     const { mod } = await boot('core');
     const manifest = await get('manifest.bin');
     const topology = await get(mod.topology_path(manifest));
-    const packs = await Promise.all(JSON.parse(mod.pack_paths(manifest)).map(get));
     const player = new mod.WebPlayer(manifest, topology, 1e8, false, 'jpeg', 0);
-    const [stream, jpeg, level] = mod.still(manifest, topology, packs, 'idle', 0);
+    const [stream, jpeg, level] = await still('dan', 'idle', 0);
     const screen = new GLScreen(document.querySelector('canvas'), player);
     const bitmap = await createImageBitmap(new Blob([jpeg], { type: 'image/jpeg' }));
     screen.setTexture(0, bitmap);

@@ -20,6 +20,7 @@ pub fn run_browser_tests(root: &Path) -> Result<()> {
     other_engines(false)?;
     let site = root.join("target/browser-site");
     dist::dist(root, &site)?;
+    dist::add_probes(root, &site)?;
     // The characters: small synth ones, baked by the debug build of the command.
     run(cargo().current_dir(root).args(["build", "--locked", "-p", "surfcast"]))?;
     let bin = root.join("target/debug/surfcast");

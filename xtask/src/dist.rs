@@ -75,12 +75,18 @@ pub const THREE_MODULES: [&str; 7] =
 const THREE: &str = "three@0.172.0";
 
 /// Whether a site file is one of the page's ES modules (part of the player's download whatever
-/// draws: the three.js adapter is not, nor the WebGL2 renderer, loaded only without WebGPU).
+/// draws: the three.js adapter is not, nor the WebGL2 renderer's modules, loaded only without
+/// WebGPU).
 fn is_page_module(name: &Path) -> bool {
     name.parent() == Some(Path::new(""))
         && name.extension().is_some_and(|e| e == "js")
         && name != Path::new("surfcast-three.js")
-        && name != Path::new("webgl2.js")
+        && !is_webgl_module(name)
+}
+
+/// Whether a site file is one of the WebGL2 renderer's modules (`webgl2.js` and its parts).
+fn is_webgl_module(name: &Path) -> bool {
+    name.parent() == Some(Path::new("")) && name.to_str().is_some_and(|n| n.starts_with("webgl2") && n.ends_with(".js"))
 }
 
 /// The player's download per backend (brotli bytes): with WebGPU the page's modules and the
@@ -101,11 +107,13 @@ pub fn player_bytes(site: &Path) -> Result<PlayerBytes> {
         name.push(".br");
         Ok(std::fs::metadata(&name).with_context(|| format!("{}", Path::new(&name).display()))?.len())
     };
-    let mut modules = 0;
+    let (mut modules, mut webgl) = (0, 0);
     for e in std::fs::read_dir(site).with_context(|| format!("reading {}", site.display()))? {
         let p = e?.path();
-        if p.strip_prefix(site).is_ok_and(is_page_module) {
-            modules += br(p)?;
+        match p.strip_prefix(site) {
+            Ok(name) if is_page_module(name) => modules += br(p)?,
+            Ok(name) if is_webgl_module(name) => webgl += br(p)?,
+            _ => {}
         }
     }
     let wasm = |name: &str| -> Result<u64> {
@@ -117,7 +125,7 @@ pub fn player_bytes(site: &Path) -> Result<PlayerBytes> {
         adapter += br(site.join(m))?;
     }
     let core = wasm("core")?;
-    Ok(PlayerBytes { webgl: modules + br(site.join("webgl2.js"))? + core, webgpu: modules + wasm("webgpu")?, core: adapter + core })
+    Ok(PlayerBytes { webgl: modules + webgl + core, webgpu: modules + wasm("webgpu")?, core: adapter + core })
 }
 
 /// The player's builds, each in `pkg/<name>/`: (name, the client's features). `webgpu` draws with
@@ -136,38 +144,7 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
     }
     let _ = std::fs::remove_dir_all(site.join("pkg"));
     for (backend, features) in BUILDS {
-        run(cargo().current_dir(root).args([
-            "build",
-            "--locked",
-            "-p",
-            "surfcast-client",
-            "--features",
-            features,
-            "--target",
-            "wasm32-unknown-unknown",
-            "--profile",
-            "wasm",
-        ]))?;
-        let wasm = root.join("target/wasm32-unknown-unknown/wasm/surfcast_client.wasm");
-        let pkg = site.join("pkg").join(backend);
-        std::fs::create_dir_all(&pkg)?;
-        run(Command::new(&bindgen).args(["--target", "web", "--no-typescript", "--out-dir"]).arg(&pkg).arg(&wasm))?;
-        if let Ok(opt) = &opt {
-            let bg = pkg.join("surfcast_client_bg.wasm");
-            run(Command::new(opt)
-                .args([
-                    "-Oz",
-                    "--strip-debug",
-                    "--strip-producers",
-                    "--enable-bulk-memory",
-                    "--enable-nontrapping-float-to-int",
-                    "--enable-sign-ext",
-                    "--enable-mutable-globals",
-                    "-o",
-                ])
-                .arg(&bg)
-                .arg(&bg))?;
-        }
+        build_wasm(root, &bindgen, opt.as_ref().ok(), &site.join("pkg").join(backend), features)?;
     }
     // The page: every file of static/ (HTML, CSS and the ES modules).
     let mut files = Vec::new();
@@ -207,6 +184,58 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
         "the three.js adapter's download (its modules + the core build's wasm and JS, brotli; three.js excluded): {} bytes (target: at most 150 KB)",
         bytes.core
     );
+    Ok(())
+}
+
+/// One build of the client for wasm32 (`features`), through wasm-bindgen (and wasm-opt, where
+/// it is at hand) into `pkg`.
+fn build_wasm(root: &Path, bindgen: &Path, opt: Option<&PathBuf>, pkg: &Path, features: &str) -> Result<()> {
+    run(cargo().current_dir(root).args([
+        "build",
+        "--locked",
+        "-p",
+        "surfcast-client",
+        "--features",
+        features,
+        "--target",
+        "wasm32-unknown-unknown",
+        "--profile",
+        "wasm",
+    ]))?;
+    let wasm = root.join("target/wasm32-unknown-unknown/wasm/surfcast_client.wasm");
+    std::fs::create_dir_all(pkg)?;
+    run(Command::new(bindgen).args(["--target", "web", "--no-typescript", "--out-dir"]).arg(pkg).arg(&wasm))?;
+    if let Some(opt) = opt {
+        let bg = pkg.join("surfcast_client_bg.wasm");
+        run(Command::new(opt)
+            .args([
+                "-Oz",
+                "--strip-debug",
+                "--strip-producers",
+                "--enable-bulk-memory",
+                "--enable-nontrapping-float-to-int",
+                "--enable-sign-ext",
+                "--enable-mutable-globals",
+                "-o",
+            ])
+            .arg(&bg)
+            .arg(&bg))?;
+    }
+    Ok(())
+}
+
+/// The measurements the benchmarks and browser tests load, added to a built site: the bench
+/// build (the renderer-less build with feature `bench`: `web::probes`) in `pkg/bench/`, and
+/// `tests/browser/probes.js` with a blank page (`probes.html`) to measure on. Never part of the
+/// player `dist` makes.
+pub fn add_probes(root: &Path, site: &Path) -> Result<()> {
+    let bindgen = wasm_bindgen(root)?;
+    build_wasm(root, &bindgen, None, &site.join("pkg/bench"), "bench")?;
+    std::fs::copy(root.join("tests/browser/probes.js"), site.join("probes.js")).context("copying tests/browser/probes.js")?;
+    std::fs::write(
+        site.join("probes.html"),
+        "<!doctype html><meta charset=\"utf-8\"><link rel=\"icon\" href=\"data:,\"><title>probes</title>\n",
+    )?;
     Ok(())
 }
 
