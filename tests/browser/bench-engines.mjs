@@ -6,13 +6,14 @@
 // Usage: xvfb-run -a node bench-engines.mjs SITE_URL OUT.json NAME...
 import { writeFileSync } from 'node:fs';
 
-import { chromium, firefox, webkit, waitFor } from './drivers.mjs';
+import { chromium, chromiumWithoutAv1, firefox, webkit, waitFor } from './drivers.mjs';
 import { startLink } from './link.mjs';
 
 const [site, out, ...names] = process.argv.slice(2);
 const seconds = Number(process.env.SESSION_SECONDS || 20);
 const engines = (process.env.ENGINES || 'chromium,firefox,webkit').split(',');
-const starts = { chromium, firefox, webkit };
+// `chromium-no-av1`: Chromium as a browser without AV1 (ENGINES=...,chromium-no-av1).
+const starts = { chromium, firefox, webkit, 'chromium-no-av1': chromiumWithoutAv1 };
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
 const figures = () => {

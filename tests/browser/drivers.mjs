@@ -26,16 +26,18 @@ if (!window.__collecting) {
   addEventListener('unhandledrejection', (e) => window.__errors.push(String(e.reason && e.reason.message || e.reason)));
 }`;
 
-/** Debian's Chromium with the tests' WebGL2 flags (chromium.mjs), headless, 1280x800. */
-export async function chromium() {
+/** Debian's Chromium with the tests' WebGL2 flags (chromium.mjs), headless, 1280x800; `init`:
+ * a script every document runs first. */
+export async function chromium(init = null) {
   const { launch } = await import('./chromium.mjs');
   const browser = await launch('webgl');
   const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  if (init) await context.addInitScript(init);
   const page = await context.newPage();
   const errors = [];
   page.on('pageerror', (e) => errors.push(String(e.message || e)));
   return {
-    name: 'chromium',
+    name: init ? 'chromium (script)' : 'chromium',
     version: browser.version(),
     errors,
     async goto(url) { errors.length = 0; await page.goto(url); },
@@ -136,4 +138,14 @@ export async function waitFor(engine, fn, ms = 30000) {
     await new Promise((r) => setTimeout(r, 250));
   }
   return null;
+}
+
+/** Chromium as a browser without AV1 decoding: VideoDecoder.isConfigSupported refuses every
+ * `av01` codec string (the page then takes the H.264 ladder). */
+export function chromiumWithoutAv1() {
+  return chromium(() => {
+    if (!window.VideoDecoder) return;
+    const ask = VideoDecoder.isConfigSupported.bind(VideoDecoder);
+    VideoDecoder.isConfigSupported = async (config) => (config.codec.startsWith('av01') ? { supported: false, config } : ask(config));
+  });
 }
