@@ -1,5 +1,8 @@
 // The WebGL2 renderer's shaders (webgl2.js): shader.wgsl's, in GLSL ES 3.00.
 
+/** The background, linear RGB (SKY in render/mod.rs); the floor fades into it. */
+export const SKY = [0.52, 0.58, 0.68];
+
 const COMMON = `#version 300 es
 precision highp float;
 precision highp sampler2DShadow;

@@ -8,13 +8,11 @@
 // shader translator.
 
 import { Camera, lookAt, multiply, orthographic, unit } from './webgl2-camera.js';
-import { CHARACTER_FS, CHARACTER_VS, FLOOR_FS, FLOOR_VS, SHADOW_FS, SHADOW_VS } from './webgl2-shaders.js';
+import { CHARACTER_FS, CHARACTER_VS, FLOOR_FS, FLOOR_VS, SHADOW_FS, SHADOW_VS, SKY } from './webgl2-shaders.js';
 
 export { Camera };
 
 const SHADOW_SIZE = 2048;
-/** The background, linear RGB (SKY in render/mod.rs). */
-const SKY = [0.52, 0.58, 0.68];
 
 function program(gl, vs, fs) {
   const p = gl.createProgram();
