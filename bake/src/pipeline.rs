@@ -342,11 +342,13 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
         }
     });
     // Motion graph.
+    crate::progress::stage("graph", 0, 0);
     let t0 = Instant::now();
     let graph = graph::build_with(capture, &options.graph, colours.as_deref())?;
     stages.push(("graph", t0.elapsed()));
 
     // Writing: packs laid out motion by motion, then topology and manifest.
+    crate::progress::stage("writing", 0, 0);
     let t0 = Instant::now();
     let staging = Staging::new(out)?;
     let mut geo_pack = PackBuilder { bytes: Vec::new(), index: 0 };

@@ -1,22 +1,69 @@
-//! Progress bars for long stages (indicatif), silent when disabled or not on a terminal.
+//! Progress of long stages: bars on a terminal (indicatif), silent when disabled or not on a
+//! terminal, and, where a progress file is set ([`report_to`]), the current stage and its count
+//! written there as JSON for another program to show (`cargo xtask demo`'s picker does).
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
 
+/// Seconds between two writes of the progress file.
+const FILE_EVERY: Duration = Duration::from_millis(500);
+
+/// The progress file, and when it was last written.
+static FILE: Mutex<Option<(PathBuf, Option<Instant>)>> = Mutex::new(None);
+
+/// From now on every stage writes `{"stage": NAME, "done": N, "total": N}` to `path` (replaced
+/// whole: a reader never sees half of it), at most every [`FILE_EVERY`]; None stops it.
+pub fn report_to(path: Option<&Path>) {
+    if let Ok(mut f) = FILE.lock() {
+        *f = path.map(|p| (p.to_path_buf(), None));
+    }
+}
+
+/// Says that `stage` started (one without a count, or the count's start).
+pub fn stage(stage: &str, done: u64, total: u64) {
+    write_file(stage, done, total, true);
+}
+
+fn write_file(stage: &str, done: u64, total: u64, now: bool) {
+    let Ok(mut f) = FILE.lock() else { return };
+    let Some((path, last)) = f.as_mut() else { return };
+    if !now && last.is_some_and(|l| l.elapsed() < FILE_EVERY) {
+        return;
+    }
+    *last = Some(Instant::now());
+    let text = format!("{{\"stage\":\"{stage}\",\"done\":{done},\"total\":{total}}}\n");
+    let mut tmp = path.clone().into_os_string();
+    tmp.push(".tmp");
+    // Progress is advice: a file that cannot be written leaves the bake alone.
+    if std::fs::write(&tmp, text).is_ok() {
+        let _ = std::fs::rename(&tmp, &*path);
+    }
+}
+
 #[derive(Debug)]
-pub struct Progress(Option<ProgressBar>);
+pub struct Progress {
+    bar: Option<ProgressBar>,
+    stage: String,
+    total: u64,
+    done: std::sync::atomic::AtomicU64,
+}
 
 impl Progress {
     pub fn new(enabled: bool, stage: &str, total: u64) -> Self {
-        if !enabled {
-            return Progress(None);
-        }
-        let bar = ProgressBar::new(total);
-        let style = ProgressStyle::with_template("{prefix:>10} [{bar:40}] {pos}/{len} {elapsed_precise} eta {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> ");
-        bar.set_style(style);
-        bar.set_prefix(stage.to_string());
-        Progress(Some(bar))
+        write_file(stage, 0, total, true);
+        let bar = enabled.then(|| {
+            let bar = ProgressBar::new(total);
+            let style = ProgressStyle::with_template("{prefix:>10} [{bar:40}] {pos}/{len} {elapsed_precise} eta {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> ");
+            bar.set_style(style);
+            bar.set_prefix(stage.to_string());
+            bar
+        });
+        Progress { bar, stage: stage.to_string(), total, done: 0.into() }
     }
 
     pub fn inc(&self) {
@@ -24,14 +71,37 @@ impl Progress {
     }
 
     pub fn inc_by(&self, n: u64) {
-        if let Some(b) = &self.0 {
+        let done = self.done.fetch_add(n, std::sync::atomic::Ordering::Relaxed) + n;
+        write_file(&self.stage, done, self.total, false);
+        if let Some(b) = &self.bar {
             b.inc(n);
         }
     }
 
     pub fn finish(&self) {
-        if let Some(b) = &self.0 {
+        write_file(&self.stage, self.total, self.total, true);
+        if let Some(b) = &self.bar {
             b.finish();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_progress_file_holds_the_stage_and_its_count() {
+        let path = std::env::temp_dir().join(format!("surfcast-progress-{}.json", std::process::id()));
+        report_to(Some(&path));
+        let p = Progress::new(false, "textures", 10);
+        p.inc_by(4);
+        p.finish();
+        let text = std::fs::read_to_string(&path).expect("written");
+        report_to(None);
+        assert_eq!(text.trim(), r#"{"stage":"textures","done":10,"total":10}"#);
+        stage("graph", 0, 0);
+        assert_eq!(std::fs::read_to_string(&path).expect("kept").trim(), text.trim(), "written after report_to(None)");
+        let _ = std::fs::remove_file(&path);
     }
 }

@@ -392,6 +392,10 @@ struct BakeArgs {
     /// Print the stage timings as JSON on stdout.
     #[arg(long)]
     json: bool,
+    /// Keep FILE up to date with the stage under way and its count, as JSON
+    /// (`{"stage": "textures", "done": 120, "total": 3301}`), for another program to show.
+    #[arg(long, value_name = "FILE")]
+    progress_file: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -534,6 +538,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Bake(a) => {
             let t = Instant::now();
+            surfcast_bake::progress::report_to(a.progress_file.as_deref());
             let load = LoadOptions { gltf_fps: a.fps, progress: !a.quiet };
             let mut capture = Capture::load(&a.capture, &load).with_context(|| format!("reading capture {}", a.capture.display()))?;
             if let Some(g) = &a.graph {
