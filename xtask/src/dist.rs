@@ -3,7 +3,8 @@
 //! core the three.js adapter loads), runs wasm-bindgen (installed under `target/tools` at the
 //! version Cargo.lock pins) and wasm-opt (npm's binaryen, under `target/tools`), copies the page
 //! from `static/` and three.js from npm (for the three.js example, `vendor/three/`), and
-//! precompresses the text and wasm files (gzip and brotli) for the server.
+//! precompresses the text and wasm files (gzip and brotli) for the server. `player_is_stale`
+//! decides from cargo's dep-info of each build whether a site's player needs building again.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -203,6 +204,10 @@ fn build_wasm(root: &Path, bindgen: &Path, opt: Option<&PathBuf>, pkg: &Path, fe
         "wasm",
     ]))?;
     let wasm = root.join("target/wasm32-unknown-unknown/wasm/surfcast_client.wasm");
+    // What this build compiled (cargo's dep-info), kept per build for `player_is_stale`.
+    if let Some(name) = pkg.file_name().and_then(|n| n.to_str()) {
+        let _ = std::fs::copy(wasm.with_extension("d"), sources_list(root, name));
+    }
     std::fs::create_dir_all(pkg)?;
     run(Command::new(bindgen).args(["--target", "web", "--no-typescript", "--out-dir"]).arg(pkg).arg(&wasm))?;
     if let Some(opt) = opt {
@@ -222,6 +227,53 @@ fn build_wasm(root: &Path, bindgen: &Path, opt: Option<&PathBuf>, pkg: &Path, fe
             .arg(&bg))?;
     }
     Ok(())
+}
+
+/// Where the dep-info of build `name` is kept: every source file it compiled.
+fn sources_list(root: &Path, name: &str) -> PathBuf {
+    root.join("target/wasm32-unknown-unknown/wasm").join(format!("surfcast_client-{name}.d"))
+}
+
+/// The files a cargo dep-info file lists (`target: file file ...`, spaces in names escaped).
+fn dep_info_files(text: &str) -> Vec<PathBuf> {
+    let Some(line) = text.lines().next() else { return Vec::new() };
+    let Some((_, deps)) = line.split_once(": ") else { return Vec::new() };
+    let mut files = Vec::new();
+    let mut name = String::new();
+    let mut chars = deps.chars();
+    while let Some(c) = chars.next() {
+        match c {
+            '\\' => name.extend(chars.next()),
+            ' ' => files.extend((!name.is_empty()).then(|| PathBuf::from(std::mem::take(&mut name)))),
+            c => name.push(c),
+        }
+    }
+    files.extend((!name.is_empty()).then(|| PathBuf::from(name)));
+    files
+}
+
+/// Whether the player in `site` is missing or older than what it is made of: every source file
+/// each wasm build compiled (cargo's own dep-info, kept by [`dist`]: the client, the protocol and
+/// whatever they come to depend on), the manifests and lock file, and `static/`. Stale too when
+/// a build's dep-info is missing.
+pub fn player_is_stale(root: &Path, site: &Path) -> bool {
+    let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let Some(built) = BUILDS.iter().map(|(name, _)| modified(&site.join("pkg").join(name).join("surfcast_client_bg.wasm"))).min().flatten()
+    else {
+        return true;
+    };
+    let mut sources = vec![root.join("Cargo.lock"), root.join("Cargo.toml"), root.join("client-wasm/Cargo.toml")];
+    for (name, _) in BUILDS {
+        match std::fs::read_to_string(sources_list(root, name)) {
+            Ok(text) => sources.extend(dep_info_files(&text)),
+            Err(_) => return true,
+        }
+    }
+    if let Ok(entries) = std::fs::read_dir(root.join("static")) {
+        sources.extend(entries.filter_map(|e| e.ok().map(|e| e.path())));
+    }
+    // A source that is gone (a module renamed) changed the build too.
+    sources.iter().any(|p| modified(p).is_none_or(|m| m > built))
 }
 
 /// The measurements the benchmarks and browser tests load, added to a built site: the bench
@@ -256,4 +308,22 @@ pub fn copy_three(root: &Path, dir: &Path, addons: &[&str]) -> Result<Vec<PathBu
         out.push(to);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dep_info_lists_every_file_with_escaped_spaces() {
+        let text = "/t/surfcast_client.wasm: /w/a.rs /w/my\\ dir/b.rs /w/c.rs\n\n/w/a.rs:\n";
+        assert_eq!(dep_info_files(text), ["/w/a.rs", "/w/my dir/b.rs", "/w/c.rs"].map(PathBuf::from));
+        assert!(dep_info_files("").is_empty());
+    }
+
+    #[test]
+    fn a_site_without_its_builds_is_stale() {
+        let site = std::env::temp_dir().join(format!("surfcast-stale-{}", std::process::id()));
+        assert!(player_is_stale(&crate::process::workspace_root(), &site));
+    }
 }
