@@ -82,6 +82,12 @@ pub fn bake(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> Result<()
 /// `.OUT.bake-options`). Returns whether it baked. For the benchmarks' paper-scale characters,
 /// which take minutes each: a new build of `surfcast` alone does not make them stale.
 pub fn bake_if_stale(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> Result<bool> {
+    bake_if_stale_showing(bin, capture, out, extra, &["-q"])
+}
+
+/// [`bake_if_stale`] with `shown`: bake's options for how it shows its progress (`-q`,
+/// `--progress-file FILE`), which do not make a bake stale.
+pub fn bake_if_stale_showing(bin: &Path, capture: &Path, out: &Path, extra: &[&str], shown: &[&str]) -> Result<bool> {
     let stamp_path = out.with_file_name(format!(".{}.bake-options", out.file_name().and_then(|n| n.to_str()).unwrap_or("bake")));
     let options = format!("{CHUNK_VERSIONS}; {}", extra.join(" "));
     let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
@@ -99,7 +105,7 @@ pub fn bake_if_stale(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> 
         return Ok(false);
     }
     let _ = std::fs::remove_file(&stamp_path);
-    bake(bin, capture, out, &[&["-q"], extra].concat())?;
+    bake(bin, capture, out, &[shown, extra].concat())?;
     std::fs::write(&stamp_path, options)?;
     Ok(true)
 }

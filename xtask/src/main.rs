@@ -2,8 +2,8 @@
 //!
 //! - `test`: every test of the workspace, the protocol crate built for wasm32, and the web
 //!   player in Chromium (`test browser`: only that part).
-//! - `demo`: builds `surfcast`, makes and bakes the demo characters into `site/`, builds the
-//!   player when it is missing or stale, and serves the site on 127.0.0.1:8080.
+//! - `demo`: builds `surfcast` and the player (when stale), serves `site/` on 127.0.0.1:8080 as
+//!   soon as the first demo character is baked, and bakes the others meanwhile (`demo.rs`).
 //! - `dist [--site DIR]`: the web player (both backends' builds) into a site folder.
 //! - `bench [PART | report] [--quick]`: the benchmarks behind the issue targets, the
 //!   `surfcast-bench` crate in `bench/` (its `main.rs` lists the parts); all of them write
@@ -11,17 +11,17 @@
 //! - `fuzz [--seconds N] [TARGET]`: the decoders' fuzz targets under libFuzzer.
 
 mod browser;
+mod demo;
 mod deps;
 mod fuzz;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use anyhow::{Context, Result, bail};
-use xtask::characters::{self, Synth};
+
 use xtask::dist;
 use xtask::process::{cargo, run, workspace_root};
-use xtask::tools::{build_packages, ensure_target, surfcast_binary};
+use xtask::tools::{build_packages, ensure_target};
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -32,7 +32,7 @@ fn main() -> Result<()> {
     match args.first().map(String::as_str) {
         Some("test") if args.get(1).map(String::as_str) == Some("browser") => browser::run_browser_tests(&root),
         Some("test") => test(&root),
-        Some("demo") => demo(&root, &args[1..]),
+        Some("demo") => demo::run(&root, &args[1..]),
         Some("dist") => {
             let site = match &args[1..] {
                 [] => root.join("site"),
@@ -81,45 +81,4 @@ fn test(root: &Path) -> Result<()> {
         "all tests passed: the workspace, the protocol for wasm32 (its damage tests on Node), the web player in Chromium, Firefox and WebKit"
     );
     Ok(())
-}
-
-fn demo(root: &Path, args: &[String]) -> Result<()> {
-    let scale = match args {
-        [] => "paper",
-        [flag, s] if flag == "--scale" && s == "small" => "small",
-        [flag, s] if flag == "--scale" && s == "paper" => "paper",
-        _ => bail!("usage: cargo xtask demo [--scale small|paper]"),
-    };
-    let bin = surfcast_binary(root)?;
-    let captures = root.join("target/demo-captures").join(scale);
-    let site = root.join("site");
-    for preset in ["dan", "roxanne", "ballet"] {
-        let cap = captures.join(preset);
-        Synth::new(preset, scale).make(&bin, &cap, false)?;
-        characters::bake(&bin, &cap, &site.join("characters").join(preset), &[])?;
-    }
-    let sydney = root.join("../shared/data/sydney");
-    if sydney.join("character.toml").exists() {
-        characters::bake(&bin, &sydney, &site.join("characters/sydney"), &[])?;
-    }
-    // The web player, built when missing or older than its sources.
-    let newest = |dir: &Path| -> Option<std::time::SystemTime> {
-        std::fs::read_dir(dir).ok()?.filter_map(|e| e.ok()?.metadata().ok()?.modified().ok()).max()
-    };
-    let built = std::fs::metadata(site.join("pkg/core/surfcast_client_bg.wasm")).and_then(|m| m.modified()).ok();
-    let sources = [
-        root.join("static"),
-        root.join("client-wasm/src"),
-        root.join("client-wasm/src/render"),
-        root.join("client-wasm/src/engine"),
-        root.join("client-wasm/src/stream"),
-    ]
-    .iter()
-    .filter_map(|d| newest(d))
-    .max();
-    if built.is_none() || sources > built {
-        dist::dist(root, &site)?;
-    }
-    eprintln!("baked characters are in {}; serving them (Ctrl-C stops)", site.display());
-    run(Command::new(&bin).arg("serve").arg("--root").arg(&site).args(["--addr", "127.0.0.1:8080"]))
 }
