@@ -1,4 +1,6 @@
-//! The unused-dependency check of `cargo xtask test`: every dependency a member crate declares
+//! The dependency checks of `cargo xtask test`: every member's normal dependencies are allowed by
+//! its row of ARCHITECTURE.md's crate table ("may use", and not "must not use"), and the
+//! unused-dependency check: every dependency a member crate declares
 //! must be named somewhere in its Rust files (`src/`, `tests/`, ...; the end-to-end crate's
 //! dependencies serve its tests), as `name::` or `use name` would name it. A declared crate that nothing
 //! names only costs build time and hides what a crate really touches (ARCHITECTURE.md's "may
@@ -75,7 +77,83 @@ pub fn unused(root: &Path) -> Result<Vec<String>> {
     Ok(found)
 }
 
+/// A row of ARCHITECTURE.md's crate table: the crate, what it may use and what it must not.
+#[derive(Debug, PartialEq)]
+struct Row {
+    name: String,
+    may: Vec<String>,
+    must_not: Vec<String>,
+}
+
+/// The words in backticks of a table cell.
+fn ticked(cell: &str) -> Vec<String> {
+    cell.split('`').skip(1).step_by(2).map(str::to_string).collect()
+}
+
+/// The crate table of ARCHITECTURE.md (`| \`crate\` | path | job | may use | must not use |`).
+fn table(text: &str) -> Vec<Row> {
+    text.lines()
+        .filter(|l| l.starts_with("| `"))
+        .filter_map(|l| {
+            // Cells split at every '|' but an escaped one (`\\|`, inside a cell's text).
+            let mut cells = vec![String::new()];
+            let mut chars = l.chars().peekable();
+            while let Some(c) = chars.next() {
+                match c {
+                    '\\' if chars.peek() == Some(&'|') => cells.last_mut()?.extend(chars.next()),
+                    '|' => cells.push(String::new()),
+                    c => cells.last_mut()?.push(c),
+                }
+            }
+            let name = ticked(cells.get(1)?).into_iter().next()?;
+            Some(Row { name, may: ticked(cells.get(4)?), must_not: ticked(cells.get(5)?) })
+        })
+        .collect()
+}
+
+/// Each member's normal dependencies against its row of the table: a dependency its row does
+/// not list under "may use", or lists under "must not use", and a member without a row, as
+/// lines.
+pub fn forbidden(root: &Path) -> Result<Vec<String>> {
+    let text = std::fs::read_to_string(root.join("ARCHITECTURE.md")).context("ARCHITECTURE.md")?;
+    let rows = table(&text);
+    let workspace: toml::Value = toml::from_str(&std::fs::read_to_string(root.join("Cargo.toml"))?).context("Cargo.toml")?;
+    let members = workspace["workspace"]["members"].as_array().cloned().unwrap_or_default();
+    let mut found = Vec::new();
+    for member in members.iter().filter_map(toml::Value::as_str) {
+        let manifest = root.join(member).join("Cargo.toml");
+        let t: toml::Value = toml::from_str(&std::fs::read_to_string(&manifest)?).with_context(|| manifest.display().to_string())?;
+        let name = t.get("package").and_then(|p| p.get("name")).and_then(toml::Value::as_str).unwrap_or(member);
+        let Some(row) = rows.iter().find(|r| r.name == name) else {
+            found.push(format!("{name} ({member}/) has no row in ARCHITECTURE.md's crate table"));
+            continue;
+        };
+        let mut deps = declared(t.get("dependencies"));
+        if let Some(targets) = t.get("target").and_then(toml::Value::as_table) {
+            for target in targets.values() {
+                deps.extend(declared(target.get("dependencies")));
+            }
+        }
+        for d in deps {
+            if row.must_not.contains(&d) {
+                found.push(format!("{name} depends on {d}, which its row says it must not use"));
+            } else if !row.may.contains(&d) {
+                found.push(format!("{name} depends on {d}, which its row does not list under \"may use\""));
+            }
+        }
+    }
+    Ok(found)
+}
+
 pub fn check(root: &Path) -> Result<()> {
+    let wrong = forbidden(root)?;
+    if !wrong.is_empty() {
+        bail!(
+            "dependencies that ARCHITECTURE.md's crate table does not allow (change the dependency, or the table with the reason):\n  {}",
+            wrong.join("\n  ")
+        );
+    }
+    eprintln!("every crate's dependencies are as ARCHITECTURE.md's table allows");
     let found = unused(root)?;
     if !found.is_empty() {
         bail!(
@@ -97,6 +175,24 @@ mod tests {
         assert!(names("x = tokio::spawn(f);", "tokio"));
         assert!(!names("use serde::Serialize;", "serde_json"));
         assert!(!names("let my_tokio_thing = 1;", "tokio"));
+    }
+
+    #[test]
+    fn the_crate_table_reads_what_each_crate_may_and_must_not_use() {
+        let text = "| crate | path | job | may use | must not use |\n|---|---|---|---|---|\n| `a` | `a/` | the `x` job | `serde`, `b` | `tokio` |\n| `c` | `c/` | `run \\| stop` | | |\n";
+        assert_eq!(
+            table(text),
+            vec![
+                Row { name: "a".into(), may: vec!["serde".into(), "b".into()], must_not: vec!["tokio".into()] },
+                Row { name: "c".into(), may: vec![], must_not: vec![] },
+            ]
+        );
+    }
+
+    #[test]
+    fn every_crate_uses_only_what_architecture_md_allows() {
+        let root = xtask::process::workspace_root();
+        assert_eq!(forbidden(&root).expect("reads the manifests"), Vec::<String>::new());
     }
 
     #[test]
