@@ -153,7 +153,7 @@ pub fn stamp(options: &SynthOptions) -> String {
 
 /// True when `out` holds a capture written by this generator with these options.
 pub fn is_current(options: &SynthOptions, out: &Path) -> bool {
-    std::fs::read_to_string(out.join(STAMP_FILE)).is_ok_and(|s| s == stamp(options)) && out.join(crate::capture::CONFIG_FILE).is_file()
+    std::fs::read_to_string(out.join(STAMP_FILE)).is_ok_and(|s| s == stamp(options)) && out.join(crate::read::folder::CONFIG_FILE).is_file()
 }
 
 /// Edges and parametric nodes a preset ships in its character.toml.
@@ -457,7 +457,7 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
     let topology = match &rig {
         Some(_) => {
             let path = dir.join("topology.obj");
-            Some(crate::capture::topology_from_obj(&crate::obj::read(&path)?, &path)?)
+            Some(crate::read::topology::topology_from_obj(&crate::read::obj::read(&path)?, &path)?)
         }
         None => None,
     };

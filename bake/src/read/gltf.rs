@@ -9,9 +9,9 @@ use std::path::Path;
 use glam::{Mat4, Quat, Vec3};
 use gltf::animation::{Interpolation, util::ReadOutputs};
 
+use super::obj::ObjMesh;
 use crate::capture::{Capture, CaptureMotion, Image, TextureSource};
 use crate::error::{BakeError, Result};
-use crate::obj::ObjMesh;
 
 struct Channel {
     node: usize,
@@ -162,7 +162,7 @@ pub fn load(path: &Path, fps: f32) -> Result<Capture> {
         uvs: uvs.iter().map(|&[u, v]| [u, 1.0 - v]).collect(),
         faces: triangles.iter().map(|t| t.map(|i| (pos_of_vertex[i as usize], i))).collect(),
     };
-    let (topology, source) = crate::capture::topology_from_obj(&obj, path)?;
+    let (topology, source) = super::topology::topology_from_obj(&obj, path)?;
 
     let clips = clips(&doc, &buffers, path)?;
     let mut motions = Vec::new();
@@ -222,7 +222,7 @@ pub fn load(path: &Path, fps: f32) -> Result<Capture> {
         name: format!("{}#base-color", path.display()),
         image: image::RgbImage::from_pixel(64, 64, image::Rgb(base_color)),
     });
-    let graph = crate::graph::GraphSpec::all_pairs(motions.len());
+    let graph = crate::capture::GraphSpec::all_pairs(motions.len());
     Ok(Capture { name, topology, motions, textures: TextureSource::Shared(image), default_motion: 0, graph })
 }
 
