@@ -13,7 +13,7 @@ use image::{Rgb, RgbImage};
 use rayon::prelude::*;
 use surfcast_protocol::topology::{Topology, UV_SCALE};
 
-use crate::atlas::FillPlan;
+use crate::atlas::{FillPlan, raster};
 use crate::cameras::Camera;
 
 #[derive(Debug, Clone)]
@@ -46,30 +46,6 @@ pub struct Extracted {
     pub texture: RgbImage,
     /// Per texel (row-major): at least one camera saw it.
     pub seen: Vec<bool>,
-}
-
-/// Calls `f(x, y, [b0, b1, b2])` for every pixel centre (x + 0.5, y + 0.5) inside the triangle
-/// `v` (pixel coordinates), within `w` x `h`.
-pub(crate) fn raster(v: [(f64, f64); 3], w: u32, h: u32, mut f: impl FnMut(u32, u32, [f64; 3])) {
-    let area = (v[1].0 - v[0].0) * (v[2].1 - v[0].1) - (v[2].0 - v[0].0) * (v[1].1 - v[0].1);
-    if area.abs() < 1e-12 || !area.is_finite() {
-        return;
-    }
-    let lo_x = v.iter().map(|p| p.0).fold(f64::MAX, f64::min).floor().max(0.0) as u32;
-    let hi_x = (v.iter().map(|p| p.0).fold(f64::MIN, f64::max).ceil().min(f64::from(w))) as u32;
-    let lo_y = v.iter().map(|p| p.1).fold(f64::MAX, f64::min).floor().max(0.0) as u32;
-    let hi_y = (v.iter().map(|p| p.1).fold(f64::MIN, f64::max).ceil().min(f64::from(h))) as u32;
-    for y in lo_y..hi_y {
-        for x in lo_x..hi_x {
-            let (px, py) = (f64::from(x) + 0.5, f64::from(y) + 0.5);
-            let e = |a: (f64, f64), b: (f64, f64)| ((b.0 - a.0) * (py - a.1) - (px - a.0) * (b.1 - a.1)) / area;
-            let b = [e(v[1], v[2]), e(v[2], v[0]), e(v[0], v[1])];
-            // Inclusive edges with a hair of slack, so that shared edges leave no cracks.
-            if b.iter().all(|&x| x >= -1e-9) {
-                f(x, y, b);
-            }
-        }
-    }
 }
 
 fn world(topology: &Topology, p: &[[f32; 3]], v: u32) -> DVec3 {
