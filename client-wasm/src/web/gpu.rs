@@ -4,7 +4,7 @@
 use wasm_bindgen::prelude::*;
 
 use super::js_err;
-use super::player::WebPlayer;
+use super::player::{Screen, WebPlayer};
 use crate::render::Renderer;
 
 /// The browser's GPU: a device and the canvas's surface, made while the character's first chunks
@@ -73,14 +73,6 @@ impl Gpu {
         surface.configure(&device, &config);
         Ok(Gpu { device, queue, surface, config, view_format, backend })
     }
-}
-
-/// What draws: the renderer on the GPU it was made for.
-pub(super) struct Screen {
-    renderer: Renderer,
-    surface: wgpu::Surface<'static>,
-    config: wgpu::SurfaceConfiguration,
-    view_format: wgpu::TextureFormat,
 }
 
 #[wasm_bindgen]

@@ -3,19 +3,26 @@
 
 use wasm_bindgen::prelude::*;
 
-#[cfg(feature = "render")]
-use super::gpu::Screen;
 use super::messages::{FetchMsg, GraphMsg, MotionMsg, NodeMsg, PlanMsg, StatsMsg, images_json, playback_log};
 use super::{js_err, json};
 use crate::mesh::frame_vertices;
 #[cfg(feature = "render")]
-use crate::render::Camera;
+use crate::render::{Camera, Renderer};
 use crate::session::{ImageRef, Images, Session, SessionConfig, Step};
 use crate::stream::{Policy, StreamConfig};
 use surfcast_protocol::manifest::TextureCodec;
 
 /// Seconds between a chunk's arrival and its first frame that a browser needs to decode its images.
 const WEB_DECODE_LEAD_S: f64 = 0.2;
+
+#[cfg(feature = "render")]
+/// What draws: the renderer on the GPU it was made for.
+pub(super) struct Screen {
+    pub(super) renderer: Renderer,
+    pub(super) surface: wgpu::Surface<'static>,
+    pub(super) config: wgpu::SurfaceConfiguration,
+    pub(super) view_format: wgpu::TextureFormat,
+}
 
 #[wasm_bindgen]
 pub struct WebPlayer {
