@@ -441,210 +441,228 @@ fn main() -> std::process::ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Serve(a) => {
-            if !a.root.is_dir() {
-                anyhow::bail!("--root {}: not a folder", a.root.display());
-            }
-            let mut config = surfcast_server::Config::new(a.root.clone());
-            if !a.cors_origin.is_empty() {
-                config.cors = surfcast_server::Cors::Only(a.cors_origin.clone());
-            }
-            config.cache = surfcast_server::CachePolicy { immutable_max_age: a.immutable_max_age, other_max_age: a.max_age };
-            config.limits = surfcast_server::ServerLimits {
-                header_timeout: std::time::Duration::from_secs(a.header_timeout.max(1)),
-                request_timeout: std::time::Duration::from_secs(a.request_timeout.max(1)),
-                write_timeout: std::time::Duration::from_secs(a.write_timeout.max(1)),
-                max_header_bytes: a.max_header_bytes.max(8192),
-                max_connections: a.max_connections.max(1),
-                max_connections_per_address: a.max_connections_per_address.max(1),
-                shutdown_timeout: std::time::Duration::from_secs(a.shutdown_timeout),
-                ..surfcast_server::ServerLimits::default()
-            };
-            let tls = match (&a.tls_cert, &a.tls_key) {
-                (Some(cert), Some(key)) => Some(surfcast_server::tls::server_config(cert, key)?),
-                _ => None,
-            };
-            let (entries, skipped) = surfcast_server::scan(&a.root).with_context(|| format!("reading {}", a.root.display()))?;
-            for s in &skipped {
-                eprintln!("warning: not serving {}: {}", s.path.display(), s.reason);
-            }
-            // The access log: RUST_LOG=surfcast::access=info (on by default), off with RUST_LOG=warn.
-            let filter =
-                tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-            tracing_subscriber::fmt()
-                .with_env_filter(filter)
-                .with_writer(std::io::stderr)
-                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-                .init();
-            let scheme = if tls.is_some() { "https" } else { "http" };
-            eprintln!("serving {} ({} characters) on {scheme}://{} (Ctrl-C stops)", a.root.display(), entries.len(), a.addr);
-            if let Some(m) = a.metrics_addr.0 {
-                eprintln!("metrics on http://{m}/metrics");
-            }
-            let listen = surfcast_server::Listen {
-                addr: a.addr,
-                metrics_addr: a.metrics_addr.0,
-                tls,
-                threads: a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-            };
-            surfcast_server::run(listen, config).context("serving")?;
-            eprintln!("stopped");
+        Command::Serve(a) => serve(a),
+        Command::Play(a) => play(a),
+        Command::Render(a) => render(a),
+        Command::Synth(a) => synth(a),
+        Command::Bake(a) => bake(a),
+        Command::Inspect(a) => inspect_cmd(a),
+    }
+}
+
+/// `surfcast serve`.
+fn serve(a: ServeArgs) -> Result<()> {
+    if !a.root.is_dir() {
+        anyhow::bail!("--root {}: not a folder", a.root.display());
+    }
+    let mut config = surfcast_server::Config::new(a.root.clone());
+    if !a.cors_origin.is_empty() {
+        config.cors = surfcast_server::Cors::Only(a.cors_origin.clone());
+    }
+    config.cache = surfcast_server::CachePolicy { immutable_max_age: a.immutable_max_age, other_max_age: a.max_age };
+    config.limits = surfcast_server::ServerLimits {
+        header_timeout: std::time::Duration::from_secs(a.header_timeout.max(1)),
+        request_timeout: std::time::Duration::from_secs(a.request_timeout.max(1)),
+        write_timeout: std::time::Duration::from_secs(a.write_timeout.max(1)),
+        max_header_bytes: a.max_header_bytes.max(8192),
+        max_connections: a.max_connections.max(1),
+        max_connections_per_address: a.max_connections_per_address.max(1),
+        shutdown_timeout: std::time::Duration::from_secs(a.shutdown_timeout),
+        ..surfcast_server::ServerLimits::default()
+    };
+    let tls = match (&a.tls_cert, &a.tls_key) {
+        (Some(cert), Some(key)) => Some(surfcast_server::tls::server_config(cert, key)?),
+        _ => None,
+    };
+    let (entries, skipped) = surfcast_server::scan(&a.root).with_context(|| format!("reading {}", a.root.display()))?;
+    for s in &skipped {
+        eprintln!("warning: not serving {}: {}", s.path.display(), s.reason);
+    }
+    // The access log: RUST_LOG=surfcast::access=info (on by default), off with RUST_LOG=warn.
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+    let scheme = if tls.is_some() { "https" } else { "http" };
+    eprintln!("serving {} ({} characters) on {scheme}://{} (Ctrl-C stops)", a.root.display(), entries.len(), a.addr);
+    if let Some(m) = a.metrics_addr.0 {
+        eprintln!("metrics on http://{m}/metrics");
+    }
+    let listen = surfcast_server::Listen {
+        addr: a.addr,
+        metrics_addr: a.metrics_addr.0,
+        tls,
+        threads: a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+    };
+    surfcast_server::run(listen, config).context("serving")?;
+    eprintln!("stopped");
+    Ok(())
+}
+
+/// `surfcast render`.
+fn render(a: RenderArgs) -> Result<()> {
+    use surfcast_play::still::{FrameRef, StillOptions, render};
+    if a.width == 0 || a.height == 0 || a.width > 8192 || a.height > 8192 {
+        anyhow::bail!("--width and --height must be in 1..=8192");
+    }
+    let o = StillOptions {
+        frame: FrameRef { motion: a.motion.clone(), frame: a.frame },
+        blend: a.blend.map(|(m, f, w)| (FrameRef { motion: m, frame: f }, w)),
+        width: a.width,
+        height: a.height,
+        level: a.level,
+        yaw: a.yaw.to_radians(),
+    };
+    let still = render(&a.dir, &o).with_context(|| format!("rendering {}", a.dir.display()))?;
+    let img = image::RgbaImage::from_raw(still.width, still.height, still.rgba).context("frame size")?;
+    img.save(&a.out).with_context(|| format!("writing {}", a.out.display()))?;
+    eprintln!("wrote {} ({}x{}, drawn by {})", a.out.display(), still.width, still.height, still.adapter);
+    Ok(())
+}
+
+/// `surfcast synth`.
+fn synth(a: SynthArgs) -> Result<()> {
+    let mut o = SynthOptions::new(a.preset, a.scale);
+    o.seed = a.seed;
+    o.jpeg_quality = a.jpeg_quality;
+    o.frame_fraction = a.frames_fraction;
+    o.cameras = a.cameras;
+    o.camera_size = a.camera_size;
+    o.camera_noise = a.camera_noise;
+    o.progress = !a.quiet;
+    if a.if_changed && synth::is_current(&o, &a.out) {
+        eprintln!("{} is up to date", a.out.display());
+        return Ok(());
+    }
+    let t = Instant::now();
+    let r = synth::synth(&o, &a.out).with_context(|| format!("synth into {}", a.out.display()))?;
+    eprintln!(
+        "wrote {}: {} motions, {} frames, {} triangles, {} vertices, {}x{} textures in {:.1} s",
+        a.out.display(),
+        r.motions,
+        r.frames,
+        r.triangles,
+        r.positions,
+        r.texture_size,
+        r.texture_size,
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// `surfcast bake`.
+fn bake(a: BakeArgs) -> Result<()> {
+    let t = Instant::now();
+    surfcast_bake::progress::report_to(a.progress_file.as_deref());
+    let load = LoadOptions { gltf_fps: a.fps, progress: !a.quiet };
+    let mut capture = Capture::load(&a.capture, &load).with_context(|| format!("reading capture {}", a.capture.display()))?;
+    if let Some(g) = &a.graph {
+        let text = std::fs::read_to_string(g).with_context(|| format!("reading {}", g.display()))?;
+        let names: Vec<&str> = capture.motions.iter().map(|m| m.name.as_str()).collect();
+        let read = surfcast_bake::graph::xml::read(&text, g, &names)?;
+        capture.graph = read.spec;
+        if let Some(d) = read.default_motion {
+            capture.default_motion = d;
         }
-        Command::Play(a) => play(a)?,
-        Command::Render(a) => {
-            use surfcast_play::still::{FrameRef, StillOptions, render};
-            if a.width == 0 || a.height == 0 || a.width > 8192 || a.height > 8192 {
-                anyhow::bail!("--width and --height must be in 1..=8192");
-            }
-            let o = StillOptions {
-                frame: FrameRef { motion: a.motion.clone(), frame: a.frame },
-                blend: a.blend.map(|(m, f, w)| (FrameRef { motion: m, frame: f }, w)),
-                width: a.width,
-                height: a.height,
-                level: a.level,
-                yaw: a.yaw.to_radians(),
-            };
-            let still = render(&a.dir, &o).with_context(|| format!("rendering {}", a.dir.display()))?;
-            let img = image::RgbaImage::from_raw(still.width, still.height, still.rgba).context("frame size")?;
-            img.save(&a.out).with_context(|| format!("writing {}", a.out.display()))?;
-            eprintln!("wrote {} ({}x{}, drawn by {})", a.out.display(), still.width, still.height, still.adapter);
-        }
-        Command::Synth(a) => {
-            let mut o = SynthOptions::new(a.preset, a.scale);
-            o.seed = a.seed;
-            o.jpeg_quality = a.jpeg_quality;
-            o.frame_fraction = a.frames_fraction;
-            o.cameras = a.cameras;
-            o.camera_size = a.camera_size;
-            o.camera_noise = a.camera_noise;
-            o.progress = !a.quiet;
-            if a.if_changed && synth::is_current(&o, &a.out) {
-                eprintln!("{} is up to date", a.out.display());
-                return Ok(());
-            }
-            let t = Instant::now();
-            let r = synth::synth(&o, &a.out).with_context(|| format!("synth into {}", a.out.display()))?;
-            eprintln!(
-                "wrote {}: {} motions, {} frames, {} triangles, {} vertices, {}x{} textures in {:.1} s",
-                a.out.display(),
-                r.motions,
-                r.frames,
-                r.triangles,
-                r.positions,
-                r.texture_size,
-                r.texture_size,
-                t.elapsed().as_secs_f64()
-            );
-        }
-        Command::Bake(a) => {
-            let t = Instant::now();
-            surfcast_bake::progress::report_to(a.progress_file.as_deref());
-            let load = LoadOptions { gltf_fps: a.fps, progress: !a.quiet };
-            let mut capture = Capture::load(&a.capture, &load).with_context(|| format!("reading capture {}", a.capture.display()))?;
-            if let Some(g) = &a.graph {
-                let text = std::fs::read_to_string(g).with_context(|| format!("reading {}", g.display()))?;
-                let names: Vec<&str> = capture.motions.iter().map(|m| m.name.as_str()).collect();
-                let read = surfcast_bake::graph::xml::read(&text, g, &names)?;
-                capture.graph = read.spec;
-                if let Some(d) = read.default_motion {
-                    capture.default_motion = d;
-                }
-            }
-            let reading = t.elapsed();
-            let graph = GraphOptions {
-                similarity: a.similarity,
-                search: Search { min_half_window: a.half_window[0], max_half_window: a.half_window[1], per_edge: a.transitions_per_edge },
-            };
-            let options = BakeOptions {
-                max_error_mm: a.max_error_mm,
-                chunk_frames: a.chunk_frames,
-                texture_levels: a.texture_levels,
-                jpeg_quality: a.jpeg_quality,
-                texture_psnr_db: a.texture_psnr_db,
-                texture_codec: a.texture_codec,
-                fallback_levels: a.fallback_levels,
-                av1_speed: a.av1_speed,
-                av1_chromas: a.av1_chroma,
-                h264_levels: a.h264_levels.map(|l| l.0),
-                graph,
-                progress: !a.quiet,
-            };
-            let report = surfcast_bake::bake(&capture, &a.out, &options)
-                .with_context(|| format!("baking {} into {}", a.capture.display(), a.out.display()))?;
-            let mut stages = vec![("reading", reading)];
-            stages.extend(report.stages.iter().copied());
-            if a.json {
-                let obj: serde_json::Map<String, serde_json::Value> =
-                    stages.iter().map(|(k, d)| (format!("{k}_s"), serde_json::json!(d.as_secs_f64()))).collect();
-                println!(
-                    "{}",
-                    serde_json::json!({ "name": capture.name, "frames": capture.total_frames(), "stages": obj, "total_s": t.elapsed().as_secs_f64(), "jpeg_qualities": report.jpeg_qualities, "av1": av1_json(&report.av1), "h264": h264_json(&report.h264) })
-                );
+    }
+    let reading = t.elapsed();
+    let graph = GraphOptions {
+        similarity: a.similarity,
+        search: Search { min_half_window: a.half_window[0], max_half_window: a.half_window[1], per_edge: a.transitions_per_edge },
+    };
+    let options = BakeOptions {
+        max_error_mm: a.max_error_mm,
+        chunk_frames: a.chunk_frames,
+        texture_levels: a.texture_levels,
+        jpeg_quality: a.jpeg_quality,
+        texture_psnr_db: a.texture_psnr_db,
+        texture_codec: a.texture_codec,
+        fallback_levels: a.fallback_levels,
+        av1_speed: a.av1_speed,
+        av1_chromas: a.av1_chroma,
+        h264_levels: a.h264_levels.map(|l| l.0),
+        graph,
+        progress: !a.quiet,
+    };
+    let report = surfcast_bake::bake(&capture, &a.out, &options)
+        .with_context(|| format!("baking {} into {}", a.capture.display(), a.out.display()))?;
+    let mut stages = vec![("reading", reading)];
+    stages.extend(report.stages.iter().copied());
+    if a.json {
+        let obj: serde_json::Map<String, serde_json::Value> =
+            stages.iter().map(|(k, d)| (format!("{k}_s"), serde_json::json!(d.as_secs_f64()))).collect();
+        println!(
+            "{}",
+            serde_json::json!({ "name": capture.name, "frames": capture.total_frames(), "stages": obj, "total_s": t.elapsed().as_secs_f64(), "jpeg_qualities": report.jpeg_qualities, "av1": av1_json(&report.av1), "h264": h264_json(&report.h264) })
+        );
+    } else {
+        let times: Vec<String> = stages.iter().map(|(k, d)| format!("{k} {:.2} s", d.as_secs_f64())).collect();
+        eprintln!(
+            "baked '{}' ({} motions, {} frames) into {}: {}; total {:.2} s; JPEG quality per level {:?}{}{}",
+            capture.name,
+            capture.motions.len(),
+            capture.total_frames(),
+            a.out.display(),
+            times.join(", "),
+            t.elapsed().as_secs_f64(),
+            report.jpeg_qualities,
+            if report.av1.is_empty() {
+                String::new()
             } else {
-                let times: Vec<String> = stages.iter().map(|(k, d)| format!("{k} {:.2} s", d.as_secs_f64())).collect();
-                eprintln!(
-                    "baked '{}' ({} motions, {} frames) into {}: {}; total {:.2} s; JPEG quality per level {:?}{}{}",
-                    capture.name,
-                    capture.motions.len(),
-                    capture.total_frames(),
-                    a.out.display(),
-                    times.join(", "),
-                    t.elapsed().as_secs_f64(),
-                    report.jpeg_qualities,
-                    if report.av1.is_empty() {
-                        String::new()
-                    } else {
-                        let each: Vec<String> = report
-                            .av1
-                            .iter()
-                            .map(|c| {
-                                format!(
-                                    "q{} {} ({:.1} dB{})",
-                                    c.settings.quantizer,
-                                    c.settings.chroma.name(),
-                                    c.psnr_db,
-                                    if c.meets_target { "" } else { ", below the target" }
-                                )
-                            })
-                            .collect();
-                        format!("; AV1 per level {}", each.join(", "))
-                    },
-                    if report.h264.is_empty() {
-                        String::new()
-                    } else {
-                        let each: Vec<String> = report
-                            .h264
-                            .iter()
-                            .map(|c| format!("QP {} ({:.1} dB{})", c.qp, c.psnr_db, if c.meets_target { "" } else { ", below the target" }))
-                            .collect();
-                        format!("; H.264 per level {}", each.join(", "))
-                    }
-                );
-            }
-        }
-        Command::Inspect(a) => {
-            let baked = inspect::Baked::open(&a.dir).with_context(|| format!("opening {}", a.dir.display()))?;
-            let mut report = inspect::report(&baked).context("measuring the character")?;
-            if let Some(c) = &a.capture {
-                // A glTF capture is sampled at the rate it was baked at.
-                let load = LoadOptions { gltf_fps: baked.manifest.motions[0].fps, progress: false };
-                let capture = Capture::load(c, &load).with_context(|| format!("reading capture {}", c.display()))?;
-                inspect::compare(&baked, &capture, &mut report).with_context(|| format!("comparing with {}", c.display()))?;
-                if let Some(out) = &a.positions {
-                    inspect::write_positions(&baked, &capture, out).with_context(|| format!("writing {}", out.display()))?;
-                }
-                report.extraction_psnr_db =
-                    inspect::extraction(&capture).with_context(|| format!("extracting the textures of {} again", c.display()))?;
-            }
-            if a.decode {
-                inspect::decode_speed(&baked, &mut report).context("measuring decoding speed")?;
-            }
-            if a.json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                let each: Vec<String> = report
+                    .av1
+                    .iter()
+                    .map(|c| {
+                        format!(
+                            "q{} {} ({:.1} dB{})",
+                            c.settings.quantizer,
+                            c.settings.chroma.name(),
+                            c.psnr_db,
+                            if c.meets_target { "" } else { ", below the target" }
+                        )
+                    })
+                    .collect();
+                format!("; AV1 per level {}", each.join(", "))
+            },
+            if report.h264.is_empty() {
+                String::new()
             } else {
-                print_report(&report);
+                let each: Vec<String> = report
+                    .h264
+                    .iter()
+                    .map(|c| format!("QP {} ({:.1} dB{})", c.qp, c.psnr_db, if c.meets_target { "" } else { ", below the target" }))
+                    .collect();
+                format!("; H.264 per level {}", each.join(", "))
             }
+        );
+    }
+    Ok(())
+}
+
+/// `surfcast inspect`.
+fn inspect_cmd(a: InspectArgs) -> Result<()> {
+    let baked = inspect::Baked::open(&a.dir).with_context(|| format!("opening {}", a.dir.display()))?;
+    let mut report = inspect::report(&baked).context("measuring the character")?;
+    if let Some(c) = &a.capture {
+        // A glTF capture is sampled at the rate it was baked at.
+        let load = LoadOptions { gltf_fps: baked.manifest.motions[0].fps, progress: false };
+        let capture = Capture::load(c, &load).with_context(|| format!("reading capture {}", c.display()))?;
+        inspect::compare(&baked, &capture, &mut report).with_context(|| format!("comparing with {}", c.display()))?;
+        if let Some(out) = &a.positions {
+            inspect::write_positions(&baked, &capture, out).with_context(|| format!("writing {}", out.display()))?;
         }
+        report.extraction_psnr_db =
+            inspect::extraction(&capture).with_context(|| format!("extracting the textures of {} again", c.display()))?;
+    }
+    if a.decode {
+        inspect::decode_speed(&baked, &mut report).context("measuring decoding speed")?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_report(&report);
     }
     Ok(())
 }
