@@ -53,7 +53,64 @@ pub fn load(path: &Path, fps: f32) -> Result<Capture> {
         .chars()
         .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
         .collect::<String>();
+    let merged = merge(&doc, &buffers, &images, path)?;
+    let (rep, pos_of_vertex) = weld(&merged.vertices);
+    let obj = ObjMesh {
+        positions: rep.iter().map(|&i| merged.vertices[i].position.to_array()).collect(),
+        // glTF UVs already point down the image; topology_from_obj flips OBJ's, so flip first.
+        uvs: merged.uvs.iter().map(|&[u, v]| [u, 1.0 - v]).collect(),
+        faces: merged.triangles.iter().map(|t| t.map(|i| (pos_of_vertex[i as usize], i))).collect(),
+    };
+    let (topology, source) = super::topology::topology_from_obj(&obj, path)?;
+    let clips = clips(&doc, &buffers, path)?;
+    let mut motions = Vec::new();
+    for clip in &clips {
+        let count = (((clip.end - clip.start) * fps).floor() as usize + 1).max(1);
+        let mut frames = Vec::with_capacity(count);
+        for k in 0..count {
+            let t = clip.start + k as f32 / fps;
+            let (globals, weights) = pose(&doc, clip, t);
+            let frame: Vec<[f32; 3]> =
+                source.iter().map(|&p| merged.place(&merged.vertices[rep[p as usize]], &globals, &weights)).collect();
+            if frame.iter().flatten().any(|c| !c.is_finite()) {
+                return Err(BakeError::Frame {
+                    path: path.into(),
+                    motion: clip.name.clone(),
+                    frame: k,
+                    message: "non-finite position after skinning".into(),
+                });
+            }
+            frames.push(frame);
+        }
+        motions.push(CaptureMotion {
+            name: clip.name.clone(),
+            fps,
+            looping: true,
+            sources: vec![path.to_path_buf(); frames.len()],
+            frames,
+        });
+    }
+    let image = merged.texture.unwrap_or_else(|| Image::Memory {
+        name: format!("{}#base-color", path.display()),
+        image: image::RgbImage::from_pixel(64, 64, image::Rgb(merged.base_color)),
+    });
+    let graph = crate::capture::GraphSpec::all_pairs(motions.len());
+    Ok(Capture { name, topology, motions, textures: TextureSource::Shared(image), default_motion: 0, graph })
+}
 
+/// Every triangle primitive of every mesh node merged into one mesh, with the nodes' skins and
+/// the first material's base colour texture (or factor).
+struct Merged {
+    vertices: Vec<Vertex>,
+    uvs: Vec<[f32; 2]>,
+    triangles: Vec<[u32; 3]>,
+    skins: HashMap<usize, (Vec<usize>, Vec<Mat4>)>,
+    texture: Option<Image>,
+    base_color: [u8; 3],
+}
+
+fn merge(doc: &gltf::Document, buffers: &[gltf::buffer::Data], images: &[gltf::image::Data], path: &Path) -> Result<Merged> {
+    let gerr = |message: String| BakeError::Gltf { path: path.into(), message };
     // Merge every triangle primitive of every mesh node into one mesh.
     let mut vertices: Vec<Vertex> = Vec::new();
     let mut uvs: Vec<[f32; 2]> = Vec::new();
@@ -139,7 +196,12 @@ pub fn load(path: &Path, fps: f32) -> Result<Capture> {
     if triangles.is_empty() {
         return Err(gerr("no triangle meshes".into()));
     }
-    // Weld vertices that share position and skin, so that UV seams share positions.
+    Ok(Merged { vertices, uvs, triangles, skins, texture, base_color })
+}
+
+/// Vertices welded where they share position and skin (so that UV seams share positions): each
+/// welded position's first vertex, and each vertex's welded position.
+fn weld(vertices: &[Vertex]) -> (Vec<usize>, Vec<u32>) {
     let mut weld: HashMap<Vec<u32>, u32> = HashMap::new();
     let mut rep: Vec<usize> = Vec::new();
     let mut pos_of_vertex = Vec::with_capacity(vertices.len());
@@ -156,74 +218,36 @@ pub fn load(path: &Path, fps: f32) -> Result<Capture> {
         });
         pos_of_vertex.push(p);
     }
-    let obj = ObjMesh {
-        positions: rep.iter().map(|&i| vertices[i].position.to_array()).collect(),
-        // glTF UVs already point down the image; topology_from_obj flips OBJ's, so flip first.
-        uvs: uvs.iter().map(|&[u, v]| [u, 1.0 - v]).collect(),
-        faces: triangles.iter().map(|t| t.map(|i| (pos_of_vertex[i as usize], i))).collect(),
-    };
-    let (topology, source) = super::topology::topology_from_obj(&obj, path)?;
+    (rep, pos_of_vertex)
+}
 
-    let clips = clips(&doc, &buffers, path)?;
-    let mut motions = Vec::new();
-    for clip in &clips {
-        let count = (((clip.end - clip.start) * fps).floor() as usize + 1).max(1);
-        let mut frames = Vec::with_capacity(count);
-        for k in 0..count {
-            let t = clip.start + k as f32 / fps;
-            let (globals, weights) = pose(&doc, clip, t);
-            let frame: Vec<[f32; 3]> = source
-                .iter()
-                .map(|&p| {
-                    let v = &vertices[rep[p as usize]];
-                    let mw = weights.get(&v.node);
-                    let mut local = v.position;
-                    for (m, d) in v.morphs.iter().enumerate() {
-                        local += *d * mw.and_then(|w| w.get(m)).copied().unwrap_or(0.0);
-                    }
-                    let world = match skins.get(&v.node) {
-                        Some((joints, ibm)) if v.weights.iter().any(|&w| w > 0.0) => {
-                            let mut acc = Vec3::ZERO;
-                            let total: f32 = v.weights.iter().sum();
-                            for j in 0..4 {
-                                let w = v.weights[j] / total;
-                                if w == 0.0 {
-                                    continue;
-                                }
-                                let ji = usize::from(v.joints[j]).min(joints.len() - 1);
-                                acc += (globals[joints[ji]] * ibm[ji]).transform_point3(local) * w;
-                            }
-                            acc
-                        }
-                        _ => globals[v.node].transform_point3(local),
-                    };
-                    world.to_array()
-                })
-                .collect();
-            if frame.iter().flatten().any(|c| !c.is_finite()) {
-                return Err(BakeError::Frame {
-                    path: path.into(),
-                    motion: clip.name.clone(),
-                    frame: k,
-                    message: "non-finite position after skinning".into(),
-                });
-            }
-            frames.push(frame);
+impl Merged {
+    /// Where vertex `v` lies at a pose: its morph targets weighted, then skinned (or placed by its
+    /// node).
+    fn place(&self, v: &Vertex, globals: &[Mat4], weights: &HashMap<usize, Vec<f32>>) -> [f32; 3] {
+        let mw = weights.get(&v.node);
+        let mut local = v.position;
+        for (m, d) in v.morphs.iter().enumerate() {
+            local += *d * mw.and_then(|w| w.get(m)).copied().unwrap_or(0.0);
         }
-        motions.push(CaptureMotion {
-            name: clip.name.clone(),
-            fps,
-            looping: true,
-            sources: vec![path.to_path_buf(); frames.len()],
-            frames,
-        });
+        let world = match self.skins.get(&v.node) {
+            Some((joints, ibm)) if v.weights.iter().any(|&w| w > 0.0) => {
+                let mut acc = Vec3::ZERO;
+                let total: f32 = v.weights.iter().sum();
+                for j in 0..4 {
+                    let w = v.weights[j] / total;
+                    if w == 0.0 {
+                        continue;
+                    }
+                    let ji = usize::from(v.joints[j]).min(joints.len() - 1);
+                    acc += (globals[joints[ji]] * ibm[ji]).transform_point3(local) * w;
+                }
+                acc
+            }
+            _ => globals[v.node].transform_point3(local),
+        };
+        world.to_array()
     }
-    let image = texture.unwrap_or_else(|| Image::Memory {
-        name: format!("{}#base-color", path.display()),
-        image: image::RgbImage::from_pixel(64, 64, image::Rgb(base_color)),
-    });
-    let graph = crate::capture::GraphSpec::all_pairs(motions.len());
-    Ok(Capture { name, topology, motions, textures: TextureSource::Shared(image), default_motion: 0, graph })
 }
 
 fn to_rgb(data: &gltf::image::Data) -> Option<image::RgbImage> {
