@@ -11,50 +11,78 @@ pub fn emd(a: &[f64], b: &[f64], cost: &[f64]) -> f64 {
     if n == 0 || m == 0 || sa <= 0.0 || sb <= 0.0 {
         return 0.0;
     }
-    let mut supply: Vec<f64> = a.iter().map(|x| x / sa).collect();
-    let mut demand: Vec<f64> = b.iter().map(|x| x / sb).collect();
-    // Initial basic plan by least cost: n + m - 1 basic cells (some may carry 0).
-    let mut order: Vec<usize> = (0..n * m).collect();
-    order.sort_by(|&x, &y| cost[x].total_cmp(&cost[y]));
-    let mut row_open = vec![true; n];
-    let mut col_open = vec![true; m];
-    let (mut rows_left, mut cols_left) = (n, m);
-    let mut flow = vec![0f64; n * m];
-    let mut basic = vec![false; n * m];
-    let mut basics = 0;
-    for &cell in &order {
-        if basics == n + m - 1 {
-            break;
-        }
-        let (i, j) = (cell / m, cell % m);
-        if !row_open[i] || !col_open[j] {
-            continue;
-        }
-        let f = supply[i].min(demand[j]);
-        flow[cell] = f;
-        basic[cell] = true;
-        basics += 1;
-        supply[i] -= f;
-        demand[j] -= f;
-        // Close one line per allocation (the row when both run out, unless it is the last row),
-        // so that the plan keeps exactly n + m - 1 basic cells.
-        if (supply[i] <= demand[j] && rows_left > 1) || cols_left == 1 {
-            row_open[i] = false;
-            rows_left -= 1;
-        } else {
-            col_open[j] = false;
-            cols_left -= 1;
-        }
-    }
-    let mut u = vec![0f64; n];
-    let mut v = vec![0f64; m];
-    let nodes = n + m;
-    let mut adj: Vec<Vec<usize>> = vec![Vec::new(); nodes];
+    let supply: Vec<f64> = a.iter().map(|x| x / sa).collect();
+    let demand: Vec<f64> = b.iter().map(|x| x / sb).collect();
+    let mut t = Transport::least_cost(supply, demand, cost, n, m);
     let max_iter = 50 * (n + m) + 100;
     let mut start_row = 0;
     for _ in 0..max_iter {
-        // Potentials over the basis tree: u_i + v_j = cost for basic cells.
-        for a in &mut adj {
+        t.potentials();
+        let Some(enter) = t.entering(&mut start_row) else { break };
+        if !t.pivot(enter) {
+            break;
+        }
+    }
+    t.flow.iter().zip(cost).map(|(f, c)| f * c).sum()
+}
+
+/// The transportation simplex's state: the plan (`flow`, its `basic` cells, a spanning tree of
+/// the rows and columns), the potentials `u` and `v`, and the tree's adjacency.
+struct Transport<'a> {
+    n: usize,
+    m: usize,
+    cost: &'a [f64],
+    flow: Vec<f64>,
+    basic: Vec<bool>,
+    u: Vec<f64>,
+    v: Vec<f64>,
+    adj: Vec<Vec<usize>>,
+}
+
+impl<'a> Transport<'a> {
+    /// The initial basic plan by least cost: n + m - 1 basic cells (some may carry 0).
+    fn least_cost(mut supply: Vec<f64>, mut demand: Vec<f64>, cost: &'a [f64], n: usize, m: usize) -> Transport<'a> {
+        let mut order: Vec<usize> = (0..n * m).collect();
+        order.sort_by(|&x, &y| cost[x].total_cmp(&cost[y]));
+        let mut row_open = vec![true; n];
+        let mut col_open = vec![true; m];
+        let (mut rows_left, mut cols_left) = (n, m);
+        let mut flow = vec![0f64; n * m];
+        let mut basic = vec![false; n * m];
+        let mut basics = 0;
+        for &cell in &order {
+            if basics == n + m - 1 {
+                break;
+            }
+            let (i, j) = (cell / m, cell % m);
+            if !row_open[i] || !col_open[j] {
+                continue;
+            }
+            let f = supply[i].min(demand[j]);
+            flow[cell] = f;
+            basic[cell] = true;
+            basics += 1;
+            supply[i] -= f;
+            demand[j] -= f;
+            // Close one line per allocation (the row when both run out, unless it is the last row),
+            // so that the plan keeps exactly n + m - 1 basic cells.
+            if (supply[i] <= demand[j] && rows_left > 1) || cols_left == 1 {
+                row_open[i] = false;
+                rows_left -= 1;
+            } else {
+                col_open[j] = false;
+                cols_left -= 1;
+            }
+        }
+        Transport { n, m, cost, flow, basic, u: vec![0.0; n], v: vec![0.0; m], adj: vec![Vec::new(); n + m] }
+    }
+
+    /// Potentials over the basis tree: u_i + v_j = cost for basic cells.
+    fn potentials(&mut self) {
+        let (n, m, cost) = (self.n, self.m, self.cost);
+        let (adj, basic, u, v) = (&mut self.adj, &self.basic, &mut self.u, &mut self.v);
+        let nodes = n + m;
+        for a in adj.iter_mut() {
             a.clear();
         }
         for (cell, &b) in basic.iter().enumerate() {
@@ -92,13 +120,18 @@ pub fn emd(a: &[f64], b: &[f64], cost: &[f64]) -> f64 {
                 }
             }
         }
-        // Entering cell by partial pricing: rows are scanned from where the last scan stopped,
-        // and the most negative reduced cost among the first few rows that have one enters.
+    }
+
+    /// The entering cell by partial pricing: rows are scanned from where the last scan stopped
+    /// (`start_row`), and the most negative reduced cost among the first few rows that have one
+    /// enters. None: the plan is optimal.
+    fn entering(&self, start_row: &mut usize) -> Option<usize> {
+        let (n, m, cost, basic, u, v) = (self.n, self.m, self.cost, &self.basic, &self.u, &self.v);
         let mut enter = None;
         let mut best = -1e-12;
         let mut rows_with_candidates = 0;
         for step in 0..n {
-            let i = (start_row + step) % n;
+            let i = (*start_row + step) % n;
             let mut found = false;
             for (j, &vj) in v.iter().enumerate().take(m) {
                 let cell = i * m + j;
@@ -116,12 +149,20 @@ pub fn emd(a: &[f64], b: &[f64], cost: &[f64]) -> f64 {
             if found {
                 rows_with_candidates += 1;
                 if rows_with_candidates >= 4 {
-                    start_row = (i + 1) % n;
+                    *start_row = (i + 1) % n;
                     break;
                 }
             }
         }
-        let Some(enter) = enter else { break };
+        enter
+    }
+
+    /// Brings `enter` into the basis along its cycle; false when the basis is broken (only
+    /// after numerical trouble).
+    fn pivot(&mut self, enter: usize) -> bool {
+        let (n, m) = (self.n, self.m);
+        let nodes = n + m;
+        let (adj, flow, basic) = (&self.adj, &mut self.flow, &mut self.basic);
         let (ei, ej) = (enter / m, enter % m);
         // The cycle: the tree path from column ej back to row ei, plus the entering cell.
         let mut parent = vec![usize::MAX; nodes];
@@ -139,7 +180,7 @@ pub fn emd(a: &[f64], b: &[f64], cost: &[f64]) -> f64 {
             }
         }
         if parent[ei] == usize::MAX {
-            break; // the basis is not a spanning tree (only after numerical trouble)
+            return false; // the basis is not a spanning tree
         }
         // Cells along the path from ei to ej, alternating -, +, -, ... (the entering cell is +).
         let mut path = Vec::new();
@@ -158,7 +199,7 @@ pub fn emd(a: &[f64], b: &[f64], cost: &[f64]) -> f64 {
             }
         }
         if leave == usize::MAX {
-            break;
+            return false;
         }
         flow[enter] += theta;
         for (k, &cell) in path.iter().enumerate() {
@@ -167,8 +208,8 @@ pub fn emd(a: &[f64], b: &[f64], cost: &[f64]) -> f64 {
         flow[leave] = 0.0;
         basic[leave] = false;
         basic[enter] = true;
+        true
     }
-    flow.iter().zip(cost).map(|(f, c)| f * c).sum()
 }
 
 #[cfg(test)]
