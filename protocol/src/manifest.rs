@@ -488,6 +488,14 @@ impl Manifest {
         for c in g.grid_max {
             check_limit("quantisation grid", c.into(), limits.max_grid)?;
         }
+        self.validate_levels(limits)?;
+        self.validate_chunks(limits)?;
+        self.validate_graph()
+    }
+
+    /// The texture levels: sizes, PSNR, codec strings, and the order of each codec's ladder.
+    fn validate_levels(&self, limits: &Limits) -> Result<(), DecodeError> {
+        let bad = |what: &'static str| DecodeError::Invalid { what, offset: 0 };
         let t = &self.textures;
         if t.levels.is_empty() {
             return Err(bad("texture levels"));
@@ -524,6 +532,13 @@ impl Manifest {
         if t.levels.windows(2).any(|w| w[0].codec == w[1].codec && w[0].width.max(w[0].height) <= w[1].width.max(w[1].height)) {
             return Err(bad("texture levels of one codec must be largest first"));
         }
+        Ok(())
+    }
+
+    /// The packs, the shared textures and every motion's chunks: each one inside its pack.
+    fn validate_chunks(&self, limits: &Limits) -> Result<(), DecodeError> {
+        let bad = |what: &'static str| DecodeError::Invalid { what, offset: 0 };
+        let t = &self.textures;
         let chunk_ok = |c: &ChunkRef| -> Result<(), DecodeError> {
             let pack = self.packs.get(usize::from(c.pack)).ok_or(bad("chunk pack index"))?;
             if c.offset.checked_add(c.length.into()).is_none_or(|end| end > pack.length) {
@@ -560,6 +575,12 @@ impl Manifest {
             }
             m.textures.iter().flatten().try_for_each(chunk_ok)?;
         }
+        Ok(())
+    }
+
+    /// The graph: its motion indices, transition windows inside their motions, parametric nodes.
+    fn validate_graph(&self) -> Result<(), DecodeError> {
+        let bad = |what: &'static str| DecodeError::Invalid { what, offset: 0 };
         let n = self.motions.len();
         if usize::from(self.graph.default_motion) >= n {
             return Err(bad("default motion"));
