@@ -388,8 +388,60 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
     let staging = Staging::new(out)?;
     let dir = staging.path().to_path_buf();
     let mesh = &ch.mesh;
+    staging.write("topology.obj", topology_obj(&ch).as_bytes())?;
+    let camera_size = if options.camera_size == 0 { ch.atlas.size } else { options.camera_size };
+    let rig = (options.cameras > 0).then(|| camera_ring(options.cameras, camera_size));
+    if let Some(cams) = &rig {
+        let cam_dir = dir.join("cameras");
+        std::fs::create_dir_all(&cam_dir).map_err(crate::error::io(&cam_dir))?;
+        staging.write("cameras/cameras.toml", crate::cameras::to_toml(cams).as_bytes())?;
+        let (c, i) = crate::cameras::to_colmap(cams);
+        staging.write("cameras/cameras.txt", c.as_bytes())?;
+        staging.write("cameras/images.txt", i.as_bytes())?;
+    }
+    let mut jobs = Vec::new();
+    for (mi, m) in ch.motions.iter().enumerate() {
+        for d in [format!("motions/{}", m.name), format!("textures/{}", m.name)] {
+            let p = dir.join(d);
+            std::fs::create_dir_all(&p).map_err(crate::error::io(&p))?;
+        }
+        jobs.extend((0..m.frames).map(|f| (mi, f)));
+    }
+    staging.write("character.toml", character_toml(&ch, options, rig.is_some()).as_bytes())?;
+    staging.write(STAMP_FILE, stamp(options).as_bytes())?;
+    // The topology as bake will read it, for rendering the camera images.
+    let topology = match &rig {
+        Some(_) => {
+            let path = dir.join("topology.obj");
+            Some(crate::read::topology::topology_from_obj(&crate::read::obj::read(&path)?, &path)?)
+        }
+        None => None,
+    };
+    let cameras = rig.as_deref().zip(topology.as_ref());
+    let bar = Progress::new(options.progress, "synth", jobs.len() as u64);
+    jobs.par_iter().try_for_each(|&(mi, f)| -> Result<()> {
+        write_frame(&ch, options, &dir, mi, f, cameras)?;
+        bar.inc();
+        Ok(())
+    })?;
+    bar.finish();
+    staging.publish()?;
+    if ch.motions.is_empty() {
+        return Err(BakeError::Invalid("preset without motions".into()));
+    }
+    Ok(SynthReport {
+        motions: ch.motions.len(),
+        frames: ch.motions.iter().map(|m| m.frames).sum(),
+        triangles: mesh.triangles.len(),
+        positions: mesh.rest.len(),
+        texture_size: ch.atlas.size,
+    })
+}
 
-    // Shared topology: every frame's OBJ holds only its `v` lines.
+/// The shared topology (`v` of the rest pose, `vt`, `f`): every frame's OBJ holds only its `v`
+/// lines.
+fn topology_obj(ch: &Character) -> String {
+    let mesh = &ch.mesh;
     let rest = body::skin(mesh, &ch.skeleton, &ch.pose(0, 0));
     let mut topo = String::from("# surfcast synthetic character: topology (vt, f) shared by every frame\n");
     for p in &rest {
@@ -402,8 +454,12 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
         let c = t.map(|i| (mesh.corners[i as usize].0 + 1, i + 1));
         let _ = writeln!(topo, "f {}/{} {}/{} {}/{}", c[0].0, c[0].1, c[1].0, c[1].1, c[2].0, c[2].1);
     }
-    staging.write("topology.obj", topo.as_bytes())?;
+    topo
+}
 
+/// `character.toml`: the motions, the graph template of the preset, and the cameras where the
+/// textures are extracted from them.
+fn character_toml(ch: &Character, options: &SynthOptions, cameras: bool) -> String {
     let mut toml = format!(
         "# Synthetic character '{}' (surfcast synth, seed {}).\nname = \"{}\"\nfps = {}\ntopology = \"topology.obj\"\n",
         ch.name, options.seed, ch.name, FPS
@@ -411,29 +467,15 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
     if ch.motions.iter().any(|m| m.name == "idle") {
         toml.push_str("default_motion = \"idle\"\n");
     }
-    let camera_size = if options.camera_size == 0 { ch.atlas.size } else { options.camera_size };
-    let rig = (options.cameras > 0).then(|| camera_ring(options.cameras, camera_size));
-    if let Some(cams) = &rig {
+    if cameras {
         let _ = write!(
             toml,
             "# Textures are extracted from the camera images; textures/ holds the true ones.\ncameras = \"cameras\"\ntexture_size = {}\n",
             ch.atlas.size
         );
-        let cam_dir = dir.join("cameras");
-        std::fs::create_dir_all(&cam_dir).map_err(crate::error::io(&cam_dir))?;
-        staging.write("cameras/cameras.toml", crate::cameras::to_toml(cams).as_bytes())?;
-        let (c, i) = crate::cameras::to_colmap(cams);
-        staging.write("cameras/cameras.txt", c.as_bytes())?;
-        staging.write("cameras/images.txt", i.as_bytes())?;
     }
-    let mut jobs = Vec::new();
-    for (mi, m) in ch.motions.iter().enumerate() {
+    for m in &ch.motions {
         let _ = write!(toml, "\n[[motion]]\nname = \"{}\"\nframes = \"motions/{}\"\nloop = {}\n", m.name, m.name, m.looping);
-        for d in [format!("motions/{}", m.name), format!("textures/{}", m.name)] {
-            let p = dir.join(d);
-            std::fs::create_dir_all(&p).map_err(crate::error::io(&p))?;
-        }
-        jobs.extend((0..m.frames).map(|f| (mi, f)));
     }
     let template = graph_template(options.preset);
     toml.push_str("\n# The motion graph: which motion may lead to which; bake finds where and how.\n");
@@ -450,67 +492,54 @@ pub fn synth(options: &SynthOptions, out: &Path) -> Result<SynthReport> {
             values.join(", ")
         );
     }
-    staging.write("character.toml", toml.as_bytes())?;
-    staging.write(STAMP_FILE, stamp(options).as_bytes())?;
+    toml
+}
 
-    // The topology as bake will read it, for rendering the camera images.
-    let topology = match &rig {
-        Some(_) => {
-            let path = dir.join("topology.obj");
-            Some(crate::read::topology::topology_from_obj(&crate::read::obj::read(&path)?, &path)?)
-        }
-        None => None,
-    };
-    let bar = Progress::new(options.progress, "synth", jobs.len() as u64);
-    jobs.par_iter().try_for_each(|&(mi, f)| -> Result<()> {
-        let m = &ch.motions[mi];
-        let positions = body::skin(mesh, &ch.skeleton, &ch.pose(mi, f));
-        let mut obj = String::with_capacity(positions.len() * 26);
-        for p in &positions {
-            let _ = writeln!(obj, "v {:.4} {:.4} {:.4}", p.x, p.y, p.z);
-        }
-        let obj_path = dir.join(format!("motions/{}/{f:04}.obj", m.name));
-        std::fs::write(&obj_path, obj).map_err(crate::error::io(&obj_path))?;
-        let img = texture::frame(&ch.atlas, mesh, &positions, (mi * 1000 + f) as f32 / FPS);
-        let jpeg = crate::levels::encode_jpeg(&img, options.jpeg_quality)?;
-        let tex_path = dir.join(format!("textures/{}/{f:04}.jpg", m.name));
-        std::fs::write(&tex_path, jpeg).map_err(crate::error::io(&tex_path))?;
-        if let (Some(cams), Some((topo, source))) = (&rig, &topology) {
-            let frame: Vec<[f32; 3]> = source.iter().map(|&v| positions[v as usize].into()).collect();
-            let folder = dir.join(format!("cameras/{}/{f:04}", m.name));
-            std::fs::create_dir_all(&folder).map_err(crate::error::io(&folder))?;
-            for (ci, cam) in cams.iter().enumerate() {
-                let mut rng = Rng::new(options.seed ^ ((mi as u64) << 48) ^ ((f as u64) << 16) ^ ci as u64 ^ 0xC0FF_EE00_0000_0000);
-                let mut cam = cam.clone();
-                if options.camera_noise > 0.0 {
-                    cam.cx += CALIBRATION_JITTER_PX * gaussian(&mut rng);
-                    cam.cy += CALIBRATION_JITTER_PX * gaussian(&mut rng);
-                }
-                let mut view = crate::extract::render_view(topo, &frame, &img, &cam, [32, 160, 48]);
-                if options.camera_noise > 0.0 {
-                    let sigma = f64::from(options.camera_noise);
-                    for v in view.as_mut() {
-                        *v = (f64::from(*v) + sigma * gaussian(&mut rng)).round().clamp(0.0, 255.0) as u8;
-                    }
-                }
-                let cam = &cam;
-                let path = crate::cameras::image_path(&folder, cam);
-                std::fs::write(&path, crate::levels::encode_jpeg(&view, 95)?).map_err(crate::error::io(&path))?;
-            }
-        }
-        bar.inc();
-        Ok(())
-    })?;
-    bar.finish();
-    staging.publish()?;
-    if ch.motions.is_empty() {
-        return Err(BakeError::Invalid("preset without motions".into()));
+/// Frame `f` of motion `mi`: its OBJ, its texture, and where there are cameras (with the
+/// topology as bake reads it) each camera's image of it.
+fn write_frame(
+    ch: &Character,
+    options: &SynthOptions,
+    dir: &Path,
+    mi: usize,
+    f: usize,
+    cameras: Option<(&[crate::cameras::Camera], &(surfcast_protocol::Topology, Vec<u32>))>,
+) -> Result<()> {
+    let mesh = &ch.mesh;
+    let m = &ch.motions[mi];
+    let positions = body::skin(mesh, &ch.skeleton, &ch.pose(mi, f));
+    let mut obj = String::with_capacity(positions.len() * 26);
+    for p in &positions {
+        let _ = writeln!(obj, "v {:.4} {:.4} {:.4}", p.x, p.y, p.z);
     }
-    Ok(SynthReport {
-        motions: ch.motions.len(),
-        frames: ch.motions.iter().map(|m| m.frames).sum(),
-        triangles: mesh.triangles.len(),
-        positions: mesh.rest.len(),
-        texture_size: ch.atlas.size,
-    })
+    let obj_path = dir.join(format!("motions/{}/{f:04}.obj", m.name));
+    std::fs::write(&obj_path, obj).map_err(crate::error::io(&obj_path))?;
+    let img = texture::frame(&ch.atlas, mesh, &positions, (mi * 1000 + f) as f32 / FPS);
+    let jpeg = crate::levels::encode_jpeg(&img, options.jpeg_quality)?;
+    let tex_path = dir.join(format!("textures/{}/{f:04}.jpg", m.name));
+    std::fs::write(&tex_path, jpeg).map_err(crate::error::io(&tex_path))?;
+    if let Some((cams, (topo, source))) = cameras {
+        let frame: Vec<[f32; 3]> = source.iter().map(|&v| positions[v as usize].into()).collect();
+        let folder = dir.join(format!("cameras/{}/{f:04}", m.name));
+        std::fs::create_dir_all(&folder).map_err(crate::error::io(&folder))?;
+        for (ci, cam) in cams.iter().enumerate() {
+            let mut rng = Rng::new(options.seed ^ ((mi as u64) << 48) ^ ((f as u64) << 16) ^ ci as u64 ^ 0xC0FF_EE00_0000_0000);
+            let mut cam = cam.clone();
+            if options.camera_noise > 0.0 {
+                cam.cx += CALIBRATION_JITTER_PX * gaussian(&mut rng);
+                cam.cy += CALIBRATION_JITTER_PX * gaussian(&mut rng);
+            }
+            let mut view = crate::extract::render_view(topo, &frame, &img, &cam, [32, 160, 48]);
+            if options.camera_noise > 0.0 {
+                let sigma = f64::from(options.camera_noise);
+                for v in view.as_mut() {
+                    *v = (f64::from(*v) + sigma * gaussian(&mut rng)).round().clamp(0.0, 255.0) as u8;
+                }
+            }
+            let cam = &cam;
+            let path = crate::cameras::image_path(&folder, cam);
+            std::fs::write(&path, crate::levels::encode_jpeg(&view, 95)?).map_err(crate::error::io(&path))?;
+        }
+    }
+    Ok(())
 }

@@ -47,140 +47,172 @@ fn envelope(t: f32, a: f32, b: f32, r: f32) -> f32 {
 /// Pose at time `t` (seconds) of a motion lasting `duration` seconds.
 pub fn pose(kind: Kind, t: f32, duration: f32) -> Pose {
     let mut p = Pose::neutral();
-    let phase = t / duration;
     match kind {
-        Kind::Idle => {
-            let b = (TAU * 2.0 * phase).sin();
-            let sway = (TAU * phase).sin();
-            p.joints[CHEST][0] += 0.03 * b;
-            p.joints[SPINE][2] += 0.025 * sway;
-            p.joints[PELVIS][2] -= 0.02 * sway;
-            p.root.x += 0.01 * sway;
-            p.root.y -= 0.004 * (1.0 - b);
-            p.joints[HEAD][1] += 0.15 * (TAU * phase + 0.5).sin();
-            p.joints[L_SHOULDER][2] += 0.03 * b;
-            p.joints[R_SHOULDER][2] -= 0.03 * b;
-        }
-        Kind::Locomotion { vigour: v } => {
-            let a = TAU * phase;
-            let s = a.sin();
-            let swing = |x: f32| (0.5 + 0.5 * x).powf(1.5);
-            p.joints[L_HIP][0] = -(0.25 + 0.3 * v) * s;
-            p.joints[R_HIP][0] = (0.25 + 0.3 * v) * s;
-            p.joints[L_KNEE][0] = 0.1 + (0.5 + 1.0 * v) * swing((a + 0.6).cos());
-            p.joints[R_KNEE][0] = 0.1 + (0.5 + 1.0 * v) * swing(-(a + 0.6).cos());
-            p.joints[L_ANKLE][0] = -0.15 * (a + 1.2).sin();
-            p.joints[R_ANKLE][0] = 0.15 * (a + 1.2).sin();
-            p.joints[L_SHOULDER][0] = (0.2 + 0.35 * v) * s;
-            p.joints[R_SHOULDER][0] = -(0.2 + 0.35 * v) * s;
-            p.joints[L_ELBOW][0] = -0.2 - 1.1 * v - 0.15 * s;
-            p.joints[R_ELBOW][0] = -0.2 - 1.1 * v + 0.15 * s;
-            p.joints[SPINE][0] = 0.05 + 0.1 * v;
-            p.joints[PELVIS][1] = 0.08 * s;
-            p.joints[CHEST][1] = -0.12 * s;
-            p.root.y = -0.01 - 0.03 * v + (0.015 + 0.03 * v) * (2.0 * a).cos();
-        }
-        Kind::Jump { h, d } => {
-            let g = 9.81;
-            let flight = 2.0 * (2.0 * h / g).sqrt();
-            let t_push = 0.3 * duration - 0.3 * flight;
-            let t_off = t_push + 0.1;
-            let t_land = t_off + flight;
-            // Crouch before take-off and after landing.
-            let crouch =
-                envelope(t, 0.05 * duration, t_off, 0.2 * duration) * 0.9 + envelope(t, t_land - 0.02, duration * 0.95, 0.12 * duration);
-            let crouch = crouch.min(1.0);
-            p.joints[L_HIP][0] -= 0.9 * crouch;
-            p.joints[R_HIP][0] -= 0.9 * crouch;
-            p.joints[L_KNEE][0] += 1.5 * crouch;
-            p.joints[R_KNEE][0] += 1.5 * crouch;
-            p.joints[L_ANKLE][0] -= 0.6 * crouch;
-            p.joints[R_ANKLE][0] -= 0.6 * crouch;
-            p.joints[SPINE][0] += 0.45 * crouch;
-            p.root.y -= 0.22 * crouch;
-            // Arms back in the crouch, up through the flight.
-            let up = envelope(t, t_push, t_land + 0.1, 0.12);
-            for sh in [L_SHOULDER, R_SHOULDER] {
-                p.joints[sh][0] += 0.6 * crouch * (1.0 - up) - 2.2 * up * (h / 0.5).min(1.0);
-            }
-            if (t_off..t_land).contains(&t) {
-                let u = (t - t_off) / flight;
-                p.root.y += 4.0 * h * u * (1.0 - u);
-                // Tuck the legs at the top.
-                let tuck = (PI * u).sin();
-                for (hip, knee) in [(L_HIP, L_KNEE), (R_HIP, R_KNEE)] {
-                    p.joints[hip][0] -= 0.5 * tuck;
-                    p.joints[knee][0] += 0.8 * tuck;
-                }
-            }
-            p.root.z += d * smooth((t - t_off) / flight);
-        }
-        Kind::Hit => {
-            // Recoil and recovery in one smooth swing (a hit is fast, but a capture at 25 fps
-            // sees it over several frames).
-            let k = envelope(t, 0.05 * duration, 0.95 * duration, 0.3 * duration).min(1.0);
-            let u = ((t / duration - 0.05) / 0.9).clamp(0.0, 1.0);
-            let snap = (PI * u).sin().powi(2);
-            p.joints[SPINE][0] -= 0.35 * snap + 0.1 * k;
-            p.joints[CHEST][0] -= 0.2 * snap;
-            p.joints[HEAD][0] -= 0.45 * snap;
-            p.joints[HEAD][1] += 0.3 * snap;
-            p.joints[L_SHOULDER][0] -= 0.8 * snap;
-            p.joints[R_SHOULDER][0] -= 0.6 * snap;
-            p.joints[L_SHOULDER][2] += 0.6 * snap;
-            p.joints[R_SHOULDER][2] -= 0.7 * snap;
-            p.joints[L_KNEE][0] += 0.4 * k;
-            p.joints[R_KNEE][0] += 0.25 * k;
-            p.joints[L_HIP][0] -= 0.2 * k;
-            p.root.z -= 0.12 * k;
-            p.root.y -= 0.05 * k;
-        }
-        Kind::Stagger => {
-            let k = envelope(t, 0.05 * duration, 0.95 * duration, 0.15 * duration);
-            let wob = (TAU * 2.5 * phase).sin();
-            p.joints[SPINE][2] += 0.3 * k * wob;
-            p.joints[PELVIS][2] -= 0.15 * k * wob;
-            p.root.x += 0.15 * k * wob;
-            p.joints[L_HIP][2] += 0.25 * k * wob.max(0.0);
-            p.joints[R_HIP][2] -= 0.25 * k * (-wob).max(0.0);
-            p.joints[L_KNEE][0] += 0.4 * k * (0.5 + 0.5 * wob);
-            p.joints[R_KNEE][0] += 0.4 * k * (0.5 - 0.5 * wob);
-            p.joints[L_SHOULDER][2] += 0.9 * k * (0.5 + 0.5 * wob);
-            p.joints[R_SHOULDER][2] -= 0.9 * k * (0.5 - 0.5 * wob);
-            p.joints[HEAD][2] -= 0.3 * k * wob;
-        }
-        Kind::Wave => {
-            let k = envelope(t, 0.05 * duration, 0.95 * duration, 0.2 * duration);
-            p.joints[R_SHOULDER][2] -= 2.3 * k;
-            p.joints[R_ELBOW][0] -= (0.9 + 0.45 * (TAU * 3.0 * phase).sin()) * k;
-            p.joints[R_ELBOW][1] += 0.4 * k;
-            p.joints[HEAD][1] -= 0.25 * k;
-            p.joints[SPINE][2] += 0.06 * k;
-        }
-        Kind::Kick => {
-            let chamber = envelope(t, 0.15 * duration, 0.8 * duration, 0.15 * duration);
-            let extend = envelope(t, 0.35 * duration, 0.65 * duration, 0.12 * duration);
-            p.joints[R_HIP][0] -= 1.4 * chamber;
-            p.joints[R_KNEE][0] += 1.7 * chamber * (1.0 - extend);
-            p.joints[SPINE][0] -= 0.25 * chamber;
-            p.joints[L_KNEE][0] += 0.2 * chamber;
-            p.joints[L_SHOULDER][2] += 0.5 * chamber;
-            p.joints[R_SHOULDER][2] -= 0.5 * chamber;
-            p.joints[L_ELBOW][0] -= 1.0 * chamber;
-            p.joints[R_ELBOW][0] -= 1.0 * chamber;
-        }
-        Kind::Turn { angle } => {
-            p.root_yaw = angle * smooth(phase);
-            let step = (TAU * 2.0 * phase).sin() * envelope(t, 0.0, duration, 0.2 * duration);
-            p.joints[L_HIP][0] -= 0.35 * step.max(0.0);
-            p.joints[L_KNEE][0] += 0.6 * step.max(0.0);
-            p.joints[R_HIP][0] -= 0.35 * (-step).max(0.0);
-            p.joints[R_KNEE][0] += 0.6 * (-step).max(0.0);
-            p.joints[HEAD][1] += 0.3 * angle.signum() * envelope(t, 0.0, 0.6 * duration, 0.2 * duration);
-        }
+        Kind::Idle => idle(&mut p, t, duration),
+        Kind::Locomotion { vigour: v } => locomotion(&mut p, t, duration, v),
+        Kind::Jump { h, d } => jump(&mut p, t, duration, h, d),
+        Kind::Hit => hit(&mut p, t, duration),
+        Kind::Stagger => stagger(&mut p, t, duration),
+        Kind::Wave => wave(&mut p, t, duration),
+        Kind::Kick => kick(&mut p, t, duration),
+        Kind::Turn { angle } => turn(&mut p, t, duration, angle),
         Kind::Dance { seed } => dance(&mut p, seed, t, duration),
     }
     p
+}
+
+/// Breathing and a slow sway.
+fn idle(p: &mut Pose, t: f32, duration: f32) {
+    let phase = t / duration;
+
+    let b = (TAU * 2.0 * phase).sin();
+    let sway = (TAU * phase).sin();
+    p.joints[CHEST][0] += 0.03 * b;
+    p.joints[SPINE][2] += 0.025 * sway;
+    p.joints[PELVIS][2] -= 0.02 * sway;
+    p.root.x += 0.01 * sway;
+    p.root.y -= 0.004 * (1.0 - b);
+    p.joints[HEAD][1] += 0.15 * (TAU * phase + 0.5).sin();
+    p.joints[L_SHOULDER][2] += 0.03 * b;
+    p.joints[R_SHOULDER][2] -= 0.03 * b;
+}
+
+/// A walk or a run (`v`: its vigour, 0 to 1), one stride per cycle.
+fn locomotion(p: &mut Pose, t: f32, duration: f32, v: f32) {
+    let phase = t / duration;
+
+    let a = TAU * phase;
+    let s = a.sin();
+    let swing = |x: f32| (0.5 + 0.5 * x).powf(1.5);
+    p.joints[L_HIP][0] = -(0.25 + 0.3 * v) * s;
+    p.joints[R_HIP][0] = (0.25 + 0.3 * v) * s;
+    p.joints[L_KNEE][0] = 0.1 + (0.5 + 1.0 * v) * swing((a + 0.6).cos());
+    p.joints[R_KNEE][0] = 0.1 + (0.5 + 1.0 * v) * swing(-(a + 0.6).cos());
+    p.joints[L_ANKLE][0] = -0.15 * (a + 1.2).sin();
+    p.joints[R_ANKLE][0] = 0.15 * (a + 1.2).sin();
+    p.joints[L_SHOULDER][0] = (0.2 + 0.35 * v) * s;
+    p.joints[R_SHOULDER][0] = -(0.2 + 0.35 * v) * s;
+    p.joints[L_ELBOW][0] = -0.2 - 1.1 * v - 0.15 * s;
+    p.joints[R_ELBOW][0] = -0.2 - 1.1 * v + 0.15 * s;
+    p.joints[SPINE][0] = 0.05 + 0.1 * v;
+    p.joints[PELVIS][1] = 0.08 * s;
+    p.joints[CHEST][1] = -0.12 * s;
+    p.root.y = -0.01 - 0.03 * v + (0.015 + 0.03 * v) * (2.0 * a).cos();
+}
+
+/// A jump of height `h` and length `d`: crouch, take-off, flight, landing.
+fn jump(p: &mut Pose, t: f32, duration: f32, h: f32, d: f32) {
+    let g = 9.81;
+    let flight = 2.0 * (2.0 * h / g).sqrt();
+    let t_push = 0.3 * duration - 0.3 * flight;
+    let t_off = t_push + 0.1;
+    let t_land = t_off + flight;
+    // Crouch before take-off and after landing.
+    let crouch = envelope(t, 0.05 * duration, t_off, 0.2 * duration) * 0.9 + envelope(t, t_land - 0.02, duration * 0.95, 0.12 * duration);
+    let crouch = crouch.min(1.0);
+    p.joints[L_HIP][0] -= 0.9 * crouch;
+    p.joints[R_HIP][0] -= 0.9 * crouch;
+    p.joints[L_KNEE][0] += 1.5 * crouch;
+    p.joints[R_KNEE][0] += 1.5 * crouch;
+    p.joints[L_ANKLE][0] -= 0.6 * crouch;
+    p.joints[R_ANKLE][0] -= 0.6 * crouch;
+    p.joints[SPINE][0] += 0.45 * crouch;
+    p.root.y -= 0.22 * crouch;
+    // Arms back in the crouch, up through the flight.
+    let up = envelope(t, t_push, t_land + 0.1, 0.12);
+    for sh in [L_SHOULDER, R_SHOULDER] {
+        p.joints[sh][0] += 0.6 * crouch * (1.0 - up) - 2.2 * up * (h / 0.5).min(1.0);
+    }
+    if (t_off..t_land).contains(&t) {
+        let u = (t - t_off) / flight;
+        p.root.y += 4.0 * h * u * (1.0 - u);
+        // Tuck the legs at the top.
+        let tuck = (PI * u).sin();
+        for (hip, knee) in [(L_HIP, L_KNEE), (R_HIP, R_KNEE)] {
+            p.joints[hip][0] -= 0.5 * tuck;
+            p.joints[knee][0] += 0.8 * tuck;
+        }
+    }
+    p.root.z += d * smooth((t - t_off) / flight);
+}
+
+/// Recoil from a hit and recovery.
+fn hit(p: &mut Pose, t: f32, duration: f32) {
+    // Recoil and recovery in one smooth swing (a hit is fast, but a capture at 25 fps
+    // sees it over several frames).
+    let k = envelope(t, 0.05 * duration, 0.95 * duration, 0.3 * duration).min(1.0);
+    let u = ((t / duration - 0.05) / 0.9).clamp(0.0, 1.0);
+    let snap = (PI * u).sin().powi(2);
+    p.joints[SPINE][0] -= 0.35 * snap + 0.1 * k;
+    p.joints[CHEST][0] -= 0.2 * snap;
+    p.joints[HEAD][0] -= 0.45 * snap;
+    p.joints[HEAD][1] += 0.3 * snap;
+    p.joints[L_SHOULDER][0] -= 0.8 * snap;
+    p.joints[R_SHOULDER][0] -= 0.6 * snap;
+    p.joints[L_SHOULDER][2] += 0.6 * snap;
+    p.joints[R_SHOULDER][2] -= 0.7 * snap;
+    p.joints[L_KNEE][0] += 0.4 * k;
+    p.joints[R_KNEE][0] += 0.25 * k;
+    p.joints[L_HIP][0] -= 0.2 * k;
+    p.root.z -= 0.12 * k;
+    p.root.y -= 0.05 * k;
+}
+
+/// A stagger, wobbling.
+fn stagger(p: &mut Pose, t: f32, duration: f32) {
+    let phase = t / duration;
+
+    let k = envelope(t, 0.05 * duration, 0.95 * duration, 0.15 * duration);
+    let wob = (TAU * 2.5 * phase).sin();
+    p.joints[SPINE][2] += 0.3 * k * wob;
+    p.joints[PELVIS][2] -= 0.15 * k * wob;
+    p.root.x += 0.15 * k * wob;
+    p.joints[L_HIP][2] += 0.25 * k * wob.max(0.0);
+    p.joints[R_HIP][2] -= 0.25 * k * (-wob).max(0.0);
+    p.joints[L_KNEE][0] += 0.4 * k * (0.5 + 0.5 * wob);
+    p.joints[R_KNEE][0] += 0.4 * k * (0.5 - 0.5 * wob);
+    p.joints[L_SHOULDER][2] += 0.9 * k * (0.5 + 0.5 * wob);
+    p.joints[R_SHOULDER][2] -= 0.9 * k * (0.5 - 0.5 * wob);
+    p.joints[HEAD][2] -= 0.3 * k * wob;
+}
+
+/// A wave of the right hand.
+fn wave(p: &mut Pose, t: f32, duration: f32) {
+    let phase = t / duration;
+
+    let k = envelope(t, 0.05 * duration, 0.95 * duration, 0.2 * duration);
+    p.joints[R_SHOULDER][2] -= 2.3 * k;
+    p.joints[R_ELBOW][0] -= (0.9 + 0.45 * (TAU * 3.0 * phase).sin()) * k;
+    p.joints[R_ELBOW][1] += 0.4 * k;
+    p.joints[HEAD][1] -= 0.25 * k;
+    p.joints[SPINE][2] += 0.06 * k;
+}
+
+/// A kick of the right leg.
+fn kick(p: &mut Pose, t: f32, duration: f32) {
+    let chamber = envelope(t, 0.15 * duration, 0.8 * duration, 0.15 * duration);
+    let extend = envelope(t, 0.35 * duration, 0.65 * duration, 0.12 * duration);
+    p.joints[R_HIP][0] -= 1.4 * chamber;
+    p.joints[R_KNEE][0] += 1.7 * chamber * (1.0 - extend);
+    p.joints[SPINE][0] -= 0.25 * chamber;
+    p.joints[L_KNEE][0] += 0.2 * chamber;
+    p.joints[L_SHOULDER][2] += 0.5 * chamber;
+    p.joints[R_SHOULDER][2] -= 0.5 * chamber;
+    p.joints[L_ELBOW][0] -= 1.0 * chamber;
+    p.joints[R_ELBOW][0] -= 1.0 * chamber;
+}
+
+/// A turn on the spot by `angle`.
+fn turn(p: &mut Pose, t: f32, duration: f32, angle: f32) {
+    let phase = t / duration;
+
+    p.root_yaw = angle * smooth(phase);
+    let step = (TAU * 2.0 * phase).sin() * envelope(t, 0.0, duration, 0.2 * duration);
+    p.joints[L_HIP][0] -= 0.35 * step.max(0.0);
+    p.joints[L_KNEE][0] += 0.6 * step.max(0.0);
+    p.joints[R_HIP][0] -= 0.35 * (-step).max(0.0);
+    p.joints[R_KNEE][0] += 0.6 * (-step).max(0.0);
+    p.joints[HEAD][1] += 0.3 * angle.signum() * envelope(t, 0.0, 0.6 * duration, 0.2 * duration);
 }
 
 /// A ballet phrase: a sequence of overlapping figures (plié, relevé, arabesque, pirouette,
