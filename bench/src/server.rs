@@ -275,20 +275,7 @@ pub fn run(ctx: &Ctx) -> Result<Server> {
     let bin = &ctx.bin;
     let work = ctx.work.join("server");
     std::fs::create_dir_all(&work)?;
-    let pack = work.join(PACK);
-    if std::fs::metadata(&pack).map(|m| m.len()).unwrap_or(0) != SIZE {
-        let mut data = vec![0; SIZE as usize];
-        surfcast_rng::Rng::new(0x2545_F491_4F6C_DD1D).fill(&mut data);
-        std::fs::write(&pack, data)?;
-    }
-    let script = work.join("ranges.lua");
-    std::fs::write(
-        &script,
-        format!(
-            "math.randomseed(42)\nrequest = function()\n  local s = math.random(0, {})\n  return wrk.format(\"GET\", nil, {{ Range = \"bytes=\" .. s .. \"-\" .. (s + 65535) }})\nend\n",
-            SIZE - 65536
-        ),
-    )?;
+    let script = write_inputs(&work)?;
     let (surfcast_ports, nginx_ports) = (Ports(18080, 18443), Ports(18081, 18444));
     for port in [18080, 18443, 18081, 18444] {
         if std::net::TcpListener::bind(("127.0.0.1", port)).is_err() {
@@ -351,6 +338,58 @@ pub fn run(ctx: &Ctx) -> Result<Server> {
     }
     drop(nginx);
     drop((surfcast, surfcast_tls));
+    let modes = summarise(&rows, rounds, seconds);
+    println!("  surfcast (TLS listener) resident size by round (KiB): {rss:?}");
+    // Flatness: the spread of the samples after the first loaded round, against their least.
+    let loaded: Vec<u64> = rss.iter().skip(1).chain(&soak_rss).copied().collect();
+    let (lo, hi) = (loaded.iter().copied().min().unwrap_or(0), loaded.iter().copied().max().unwrap_or(0));
+    let spread = if lo > 0 { (hi - lo) as f64 / lo as f64 * 100.0 } else { 0.0 };
+    if soak > 0 {
+        println!("  soak: {soak} s more over TLS and HTTP/2 on surfcast alone, resident size every 10 s (KiB): {soak_rss:?}");
+    }
+    println!("  resident size under load: {lo}..{hi} KiB, spread {spread:.1}% (target <= 10%)");
+    let fifo = fifo_case(bin, &work)?;
+    let nginx_version =
+        Command::new("nginx").arg("-v").output().map(|o| String::from_utf8_lossy(&o.stderr).trim().to_string()).unwrap_or_default();
+    let h2load_version =
+        Command::new("h2load").arg("--version").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).unwrap_or_default();
+    Ok(Server {
+        nginx_version: nginx_version.trim_start_matches("nginx version: ").to_string(),
+        h2load_version,
+        modes,
+        round_seconds: seconds,
+        rounds,
+        rss_kib: rss,
+        soak_seconds: soak,
+        soak_sample_seconds: 10,
+        soak_rss_kib: soak_rss,
+        rss_spread_percent: spread,
+        fifo,
+    })
+}
+
+/// The file served (random bytes, made once) and wrk's script of random 64 KiB ranges of it.
+fn write_inputs(work: &std::path::Path) -> Result<std::path::PathBuf> {
+    let pack = work.join(PACK);
+    if std::fs::metadata(&pack).map(|m| m.len()).unwrap_or(0) != SIZE {
+        let mut data = vec![0; SIZE as usize];
+        surfcast_rng::Rng::new(0x2545_F491_4F6C_DD1D).fill(&mut data);
+        std::fs::write(&pack, data)?;
+    }
+    let script = work.join("ranges.lua");
+    std::fs::write(
+        &script,
+        format!(
+            "math.randomseed(42)\nrequest = function()\n  local s = math.random(0, {})\n  return wrk.format(\"GET\", nil, {{ Range = \"bytes=\" .. s .. \"-\" .. (s + 65535) }})\nend\n",
+            SIZE - 65536
+        ),
+    )?;
+    Ok(script)
+}
+
+/// Per way, the medians over the rounds of each server's requests/s, p99 and CPU per request,
+/// printed side by side.
+fn summarise(rows: &[(Mode, &str, f64, f64, f64)], rounds: usize, seconds: u32) -> Vec<ModeFigures> {
     let median = |mode: Mode, name: &str, pick: fn(&(Mode, &str, f64, f64, f64)) -> f64| {
         let mut v: Vec<f64> = rows.iter().filter(|r| r.0 == mode && r.1 == name).map(pick).collect();
         v.sort_by(f64::total_cmp);
@@ -384,31 +423,5 @@ pub fn run(ctx: &Ctx) -> Result<Server> {
                 .collect(),
         });
     }
-    println!("  surfcast (TLS listener) resident size by round (KiB): {rss:?}");
-    // Flatness: the spread of the samples after the first loaded round, against their least.
-    let loaded: Vec<u64> = rss.iter().skip(1).chain(&soak_rss).copied().collect();
-    let (lo, hi) = (loaded.iter().copied().min().unwrap_or(0), loaded.iter().copied().max().unwrap_or(0));
-    let spread = if lo > 0 { (hi - lo) as f64 / lo as f64 * 100.0 } else { 0.0 };
-    if soak > 0 {
-        println!("  soak: {soak} s more over TLS and HTTP/2 on surfcast alone, resident size every 10 s (KiB): {soak_rss:?}");
-    }
-    println!("  resident size under load: {lo}..{hi} KiB, spread {spread:.1}% (target <= 10%)");
-    let fifo = fifo_case(bin, &work)?;
-    let nginx_version =
-        Command::new("nginx").arg("-v").output().map(|o| String::from_utf8_lossy(&o.stderr).trim().to_string()).unwrap_or_default();
-    let h2load_version =
-        Command::new("h2load").arg("--version").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).unwrap_or_default();
-    Ok(Server {
-        nginx_version: nginx_version.trim_start_matches("nginx version: ").to_string(),
-        h2load_version,
-        modes,
-        round_seconds: seconds,
-        rounds,
-        rss_kib: rss,
-        soak_seconds: soak,
-        soak_sample_seconds: 10,
-        soak_rss_kib: soak_rss,
-        rss_spread_percent: spread,
-        fifo,
-    })
+    modes
 }
