@@ -1,5 +1,5 @@
 // The page's own WebGL2 renderer, for browsers without WebGPU: it draws what client-wasm's wgpu
-// renderer draws (render/mod.rs and shader.wgsl, ported here line for line): the character's two
+// renderer draws (render/ and shader.wgsl, ported here line for line): the character's two
 // frames blended in the vertex shader and their two textures in the fragment shader, a floor of
 // quiet tiles fading into the sky, and the shadow of a virtual light from a 2048 depth map with
 // 3x3 percentage-closer filtering; textures sampled as sRGB, the picture written as sRGB. It

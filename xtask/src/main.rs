@@ -14,6 +14,7 @@ mod browser;
 mod demo;
 mod deps;
 mod fuzz;
+mod sizes;
 
 use std::path::{Path, PathBuf};
 
@@ -70,6 +71,7 @@ fn test(root: &Path) -> Result<()> {
     // Hygiene first: the tree formatted, no dependency declared in vain, no clippy warning.
     run(cargo().current_dir(root).args(["fmt", "--all", "--", "--check"])).context("the tree is not formatted: run cargo fmt --all")?;
     deps::check(root)?;
+    sizes::check(root)?;
     run(cargo().current_dir(root).args(["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"]))
         .context("clippy found something (cargo clippy --workspace --all-targets)")?;
     run(cargo().current_dir(root).args(["test", "--workspace", "--locked"]))?;
