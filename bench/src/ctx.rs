@@ -52,9 +52,11 @@ impl Ctx {
         self.inspect_with::<&str>(dir, capture, &[])
     }
 
-    /// `surfcast bake CAPTURE --out OUT -q --json EXTRA`, always (its times are figures).
+    /// `surfcast bake CAPTURE --out OUT -q --json EXTRA`, again only when the capture's
+    /// content or the options changed (`bake_json_cached`: a cached bake's stage times are those
+    /// it was baked in).
     pub fn bake(&self, capture: &Path, out: &Path, extra: &[&str]) -> Result<Baked> {
-        let text = output(Command::new(&self.bin).arg("bake").arg(capture).arg("--out").arg(out).args(["-q", "--json"]).args(extra))?;
+        let text = xtask::characters::bake_json_cached(&self.bin, capture, out, extra)?;
         serde_json::from_str(&text).with_context(|| format!("surfcast bake {} --json", capture.display()))
     }
 }

@@ -1,13 +1,14 @@
 //! Synthetic characters, made and baked once: the one synth-and-bake loop of the demo, the
 //! browser tests and the benchmarks. A capture is made again only when its options changed
-//! (`surfcast synth --if-changed`), a bake only when it is stale (see [`bake_if_stale`]).
+//! (`surfcast synth --if-changed`), a bake only when its capture's content or options changed
+//! ([`bake_key`]: see [`bake_if_stale`] and [`bake_json_cached`]).
 
 use std::path::Path;
 use std::process::Command;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 
-use crate::process::run;
+use crate::process::{output, run};
 
 /// The manifest version `surfcast bake` writes now: a bake of an older version is stale.
 pub const MANIFEST_VERSION: u16 = 5;
@@ -77,10 +78,39 @@ pub fn bake(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> Result<()
     run(Command::new(bin).arg("bake").arg(capture).arg("--out").arg(out).args(extra))
 }
 
-/// [`bake`] quietly, unless the bake in `out` is newer than the capture, of this build's manifest
-/// version, chunk versions ([`CHUNK_VERSIONS`]) and options (kept beside it in
-/// `.OUT.bake-options`). Returns whether it baked. For the benchmarks' paper-scale characters,
-/// which take minutes each: a new build of `surfcast` alone does not make them stale.
+/// What a bake is made from, as one hex digest: every file of the capture folder (its path
+/// inside the folder and its bytes), bake's options `extra`, this build's manifest and chunk
+/// versions. Two bakes with the same key are the same bytes (a bake is deterministic); a change
+/// to what bake writes bumps [`CHUNK_VERSIONS`] or [`MANIFEST_VERSION`].
+pub fn bake_key(capture: &Path, extra: &[&str]) -> Result<String> {
+    let mut files = Vec::new();
+    let mut stack = vec![capture.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))? {
+            let p = e?.path();
+            if p.is_dir() { stack.push(p) } else { files.push(p) }
+        }
+    }
+    files.sort();
+    let mut h = blake3::Hasher::new();
+    h.update(format!("manifest {MANIFEST_VERSION}; {CHUNK_VERSIONS}; options {}\n", extra.join(" ")).as_bytes());
+    for f in files {
+        h.update(f.strip_prefix(capture).unwrap_or(&f).to_string_lossy().as_bytes());
+        h.update(&[0]);
+        h.update(&std::fs::read(&f).with_context(|| format!("reading {}", f.display()))?);
+    }
+    Ok(h.finalize().to_hex().to_string())
+}
+
+/// Where a bake's key (and what `bake --json` printed) is kept: beside `out`, hidden.
+fn stamp_path(out: &Path, what: &str) -> std::path::PathBuf {
+    out.with_file_name(format!(".{}.{what}", out.file_name().and_then(|n| n.to_str()).unwrap_or("bake")))
+}
+
+/// [`bake`] quietly, unless the bake in `out` was made from this capture's content with these
+/// options ([`bake_key`], kept beside it in `.OUT.bake-key`). Returns whether it baked. For the
+/// paper-scale characters, which take minutes each: a new build of `surfcast` alone does not
+/// make them stale.
 pub fn bake_if_stale(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> Result<bool> {
     bake_if_stale_showing(bin, capture, out, extra, &["-q"])
 }
@@ -88,24 +118,57 @@ pub fn bake_if_stale(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> 
 /// [`bake_if_stale`] with `shown`: bake's options for how it shows its progress (`-q`,
 /// `--progress-file FILE`), which do not make a bake stale.
 pub fn bake_if_stale_showing(bin: &Path, capture: &Path, out: &Path, extra: &[&str], shown: &[&str]) -> Result<bool> {
-    let stamp_path = out.with_file_name(format!(".{}.bake-options", out.file_name().and_then(|n| n.to_str()).unwrap_or("bake")));
-    let options = format!("{CHUNK_VERSIONS}; {}", extra.join(" "));
-    let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
-    let manifest = out.join("manifest.bin");
-    let version = std::fs::read(&manifest).ok().and_then(|m| m.get(4..6).map(|v| u16::from_le_bytes([v[0], v[1]])));
-    let made = modified(&manifest);
-    // A synthetic capture's stamp; a real capture's character.toml.
-    let source = modified(&capture.join("synth.stamp")).or_else(|| modified(&capture.join("character.toml")));
-    let fresh = made.is_some()
-        && source <= made
-        && version == Some(MANIFEST_VERSION)
-        && std::fs::read_to_string(&stamp_path).unwrap_or_default() == options;
-    if fresh {
+    let key = bake_key(capture, extra)?;
+    let stamp = stamp_path(out, "bake-key");
+    if out.join("manifest.bin").is_file() && std::fs::read_to_string(&stamp).is_ok_and(|k| k == key) {
         eprintln!("{} is up to date", out.display());
         return Ok(false);
     }
-    let _ = std::fs::remove_file(&stamp_path);
+    let _ = std::fs::remove_file(&stamp);
     bake(bin, capture, out, &[shown, extra].concat())?;
-    std::fs::write(&stamp_path, options)?;
+    std::fs::write(&stamp, key)?;
     Ok(true)
+}
+
+/// `surfcast bake CAPTURE --out OUT -q --json EXTRA`, or when the bake in `out` was made from
+/// the same capture content and options ([`bake_key`]), what that bake printed then (its stage
+/// times included): the benchmarks' bakes, cached.
+pub fn bake_json_cached(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> Result<String> {
+    let key = bake_key(capture, extra)?;
+    let (stamp, printed) = (stamp_path(out, "bake-key"), stamp_path(out, "bake.json"));
+    if out.join("manifest.bin").is_file()
+        && std::fs::read_to_string(&stamp).is_ok_and(|k| k == key)
+        && let Ok(text) = std::fs::read_to_string(&printed)
+    {
+        eprintln!("{} is up to date (the bake of this capture and options, cached)", out.display());
+        return Ok(text);
+    }
+    let _ = std::fs::remove_file(&stamp);
+    let text = output(Command::new(bin).arg("bake").arg(capture).arg("--out").arg(out).args(["-q", "--json"]).args(extra))?;
+    std::fs::write(&printed, &text)?;
+    std::fs::write(&stamp, key)?;
+    Ok(text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_bake_key_follows_the_captures_content_and_the_options() {
+        let dir = std::env::temp_dir().join(format!("surfcast-bake-key-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("motions/walk")).expect("folders");
+        std::fs::write(dir.join("character.toml"), "name = \"a\"\n").expect("write");
+        std::fs::write(dir.join("motions/walk/0000.obj"), "v 0 0 0\n").expect("write");
+        let key = |extra: &[&str]| bake_key(&dir, extra).expect("hashes");
+        let first = key(&[]);
+        assert_eq!(first, key(&[]), "the same content and options give the same key");
+        assert_ne!(first, key(&["--texture-levels", "64"]));
+        std::fs::write(dir.join("motions/walk/0000.obj"), "v 0 0 1\n").expect("write");
+        let moved = key(&[]);
+        assert_ne!(first, moved, "a frame's bytes changed");
+        std::fs::rename(dir.join("motions/walk/0000.obj"), dir.join("motions/walk/0001.obj")).expect("rename");
+        assert_ne!(moved, key(&[]), "a file renamed");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
