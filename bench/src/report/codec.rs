@@ -84,7 +84,7 @@ pub(super) fn geometry(d: &mut Doc, dir: &Path, r: &Results) -> Result<()> {
     for (name, v) in &codec.decode_native {
         rows.push(vec![name.clone(), format!("{}", v.vertices), format!("{:.0}", v.frames_per_s), wasm_rate(name)]);
     }
-    d.line("Decoding speed, frames/s on one core: native `surfcast inspect --decode` (decode and dequantise every chunk, median of 5 runs), and the same character in Chromium's wasm (`decode_rate` in the web player's build, which also checks each chunk's CRC; part `web`). Target: at least 1000 frames/s for 5000 vertices.");
+    d.line("Decoding speed, frames/s on one core: native `surfcast inspect --decode` (decode and dequantise every chunk, median of 5 runs), and the same character in Chromium's wasm (`decode_rate` in the bench build of the player, `pkg/bench/`, which also checks each chunk's CRC; part `web`). Target: at least 1000 frames/s for 5000 vertices.");
     d.line("");
     d.table(&["character", "vertices", "native", "wasm (Chromium)"], &rows);
     Ok(())
