@@ -79,10 +79,12 @@ pub fn bake(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> Result<()
 }
 
 /// What a bake is made from, as one hex digest: every file of the capture folder (its path
-/// inside the folder and its bytes), bake's options `extra`, this build's manifest and chunk
+/// inside the folder and its bytes; for a glTF file, every file of the folder it is in, where
+/// its buffers and images lie), bake's options `extra`, this build's manifest and chunk
 /// versions. Two bakes with the same key are the same bytes (a bake is deterministic); a change
 /// to what bake writes bumps [`CHUNK_VERSIONS`] or [`MANIFEST_VERSION`].
 pub fn bake_key(capture: &Path, extra: &[&str]) -> Result<String> {
+    let capture = if capture.is_file() { capture.parent().unwrap_or(Path::new(".")) } else { capture };
     let mut files = Vec::new();
     let mut stack = vec![capture.to_path_buf()];
     while let Some(dir) = stack.pop() {
@@ -169,6 +171,9 @@ mod tests {
         assert_ne!(first, moved, "a frame's bytes changed");
         std::fs::rename(dir.join("motions/walk/0000.obj"), dir.join("motions/walk/0001.obj")).expect("rename");
         assert_ne!(moved, key(&[]), "a file renamed");
+        // A capture that is a file (glTF) is keyed by its folder.
+        std::fs::write(dir.join("a.gltf"), "{}").expect("write");
+        assert_eq!(bake_key(&dir.join("a.gltf"), &[]).expect("hashes"), key(&[]));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
