@@ -11,7 +11,8 @@
 //! whose bitrate the measured throughput sustains *and* whose bytes, behind everything already
 //! in flight, arrive before the chunk is drawn (so a short buffer degrades the level instead of
 //! stalling); a chunk already held is upgraded when the link has slack and the better level
-//! arrives while the chunk is still to be drawn (a loop's chunks are drawn again and again, so
+//! arrives while the chunk is still to be drawn (those within the margin before any farther
+//! chunk is fetched) (a loop's chunks are drawn again and again, so
 //! they are upgraded too). The first frame comes first: before any estimate, the smallest level.
 //!
 //! Its parts: [`plan`] decides what to fetch (the wants, the level choice, the phases of a

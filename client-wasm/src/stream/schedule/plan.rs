@@ -175,9 +175,17 @@ impl Stream {
         self.cancel_unwanted(&wants, &mut plan);
         let stalled = self.keep_to_due(&mut wants);
         let mut flights: Vec<Flight> = self.in_flight.values().map(InFlight::flight).collect();
-        let missing_left = self.start_missing(c, &wants, &mut flights, now, &mut plan);
-        if !stalled && !missing_left {
-            self.start_upgrades(c, &wants, &mut flights, now, &mut plan);
+        // What plays within the margin first: its missing chunks, then (unless the frame due
+        // waits) the upgrades of those held at a worse level, so that the next seconds reach the
+        // best level before anything farther starts; then the rest, and its upgrades last.
+        let near = |w: &Want| w.priority == Priority::Imminent;
+        let near_left = self.start_missing(c, &wants, near, &mut flights, now, &mut plan);
+        if !stalled && !near_left {
+            self.start_upgrades(c, &wants, near, &mut flights, now, &mut plan);
+        }
+        let far_left = self.start_missing(c, &wants, |w| !near(w), &mut flights, now, &mut plan);
+        if !stalled && !near_left && !far_left {
+            self.start_upgrades(c, &wants, |w| !near(w), &mut flights, now, &mut plan);
         }
         // The next interval counts as busy when a transfer is in its body (its first byte came);
         // bytes arriving in the interval make it busy too (`on_data`).
@@ -216,14 +224,22 @@ impl Stream {
         true
     }
 
-    /// Starts the missing chunks, in order, each at the level [`Stream::level_for_missing`]
+    /// Starts the missing chunks of `wants` that `which` picks, in order, each at the level [`Stream::level_for_missing`]
     /// gives it, the continuation in ranges. Returns whether some missing chunk was left for
     /// later (the link or the fetch limit full, or no level arriving in time).
-    pub(super) fn start_missing(&mut self, c: &Character, wants: &[Want], flights: &mut Vec<Flight>, now: f64, plan: &mut Plan) -> bool {
+    pub(super) fn start_missing(
+        &mut self,
+        c: &Character,
+        wants: &[Want],
+        which: impl Fn(&Want) -> bool,
+        flights: &mut Vec<Flight>,
+        now: f64,
+        plan: &mut Plan,
+    ) -> bool {
         let index: HashMap<ChunkKey, usize> = wants.iter().enumerate().map(|(i, w)| (w.key, i)).collect();
         let mut taken: HashSet<ChunkKey> = HashSet::new();
         let mut missing_left = false;
-        for w in wants {
+        for w in wants.iter().filter(|w| which(w)) {
             if taken.contains(&w.key) || !self.startable(w, now) {
                 continue;
             }
@@ -286,11 +302,19 @@ impl Stream {
         }
     }
 
-    /// Upgrades of what is held, when the link has slack: one chunk each, soonest first, never
+    /// Upgrades of what is held (of `wants`, those `which` picks), when the link has slack: one chunk each, soonest first, never
     /// more than [`MAX_UPGRADES`] at once, never at the price of evicting something else.
-    pub(super) fn start_upgrades(&mut self, c: &Character, wants: &[Want], flights: &mut Vec<Flight>, now: f64, plan: &mut Plan) {
+    pub(super) fn start_upgrades(
+        &mut self,
+        c: &Character,
+        wants: &[Want],
+        which: impl Fn(&Want) -> bool,
+        flights: &mut Vec<Flight>,
+        now: f64,
+        plan: &mut Plan,
+    ) {
         let mut upgrades = self.in_flight.values().filter(|f| f.upgrade).count();
-        for w in wants {
+        for w in wants.iter().filter(|w| which(w)) {
             if upgrades >= MAX_UPGRADES || self.in_flight.len() >= self.config.max_in_flight {
                 break;
             }

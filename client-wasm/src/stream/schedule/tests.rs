@@ -226,3 +226,22 @@ fn late_first_bytes_at_the_start_do_not_keep_the_round_trip_long() {
     e.record_rtt(f64::NAN);
     assert!((e.rtt_s() - 0.3).abs() < 1e-9, "{}", e.rtt_s());
 }
+
+#[test]
+fn the_chunks_within_the_margin_reach_the_best_level_before_farther_ones_start() {
+    // The chunk due first comes at the smallest level (before the link is measured), and so
+    // do the ones its transfer's tail asks for; with headroom, those are upgraded while still
+    // ahead, before the continuation beyond the margin is fetched: about the first two chunks
+    // are drawn below the best level (when the farther chunks went first, five were).
+    let b = dan();
+    let mut s = session(StreamConfig::default());
+    let mut link = link_for(&s, 3.0, 0);
+    let steps = drive(&mut s, &mut link, b, 0.0, 4.0);
+    let first = steps.iter().find(|(_, st)| matches!(st, crate::session::Step::Drew(_))).map(|(t, _)| *t).expect("a frame");
+    let r = s.report(first + 3.0);
+    let h = &r.texture_level_histogram;
+    let below: u64 = h.iter().skip(1).sum();
+    let chunk = u64::from(s.character().manifest.chunk_frames);
+    assert!(below <= 2 * chunk, "{below} frames below the best level (one chunk is {chunk}): {h:?}");
+    assert_eq!(r.stalls, 0, "{r:?}");
+}
