@@ -95,18 +95,18 @@ for (const name of names) {
   // AV1 decoding speed (WebCodecs, the chunk of frame 0 of the default motion at the top
   // level) in the playing page, then on a worker while it plays, without and with the ImageBitmap
   // made of each frame (probes.js, loaded into the page for the measurement).
-  const probe = (codec, how) => page.evaluate(async ([n, c, h]) => (await import('/probes.js')).decodeRate(n, c, 2000, h), [name, codec, how]);
+  const probe = (codec, how) => page.evaluate(async ([n, c, h]) => (await import('/probes/probes.js')).decodeRate(n, c, 2000, h), [name, codec, how]);
   const av1 = await probe('av1', {});
   const av1Worker = await probe('av1', { worker: true });
   const av1WorkerBitmaps = await probe('av1', { worker: true, bitmaps: true });
   // The decoder alone: the same on a blank page of the site, no player; and the geometry's
   // decoding speed in this browser's wasm (no throttling).
   const blank = await context.newPage();
-  await blank.goto(`${site}/probes.html`);
-  const alone = (how) => blank.evaluate(async ([n, h]) => (await import('/probes.js')).decodeRate(n, 'av1', 2000, h), [name, how]);
+  await blank.goto(`${site}/probes/`);
+  const alone = (how) => blank.evaluate(async ([n, h]) => (await import('/probes/probes.js')).decodeRate(n, 'av1', 2000, h), [name, how]);
   const av1Alone = await alone({});
   const av1AloneBitmaps = await alone({ bitmaps: true });
-  s.decode_frames_per_s = await blank.evaluate(async (n) => (await import('/probes.js')).geometryRate(n), name);
+  s.decode_frames_per_s = await blank.evaluate(async (n) => (await import('/probes/probes.js')).geometryRate(n), name);
   await context.close();
   s.character = name;
   s.av1_decode = av1;

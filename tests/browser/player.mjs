@@ -331,7 +331,7 @@ if (process.env.SURFCAST) {
   writeFileSync(`${siteDir}/still-test.html`, `<!doctype html><meta charset="utf-8"><link rel="icon" href="data:,"><style>body{margin:0}canvas{display:block;width:640px;height:480px}</style><canvas width="640" height="480"></canvas><script type="module">
     import { boot } from './builds.js';
     import { GLScreen } from './webgl2.js';
-    import { still } from './probes.js';
+    import { still } from './probes/probes.js';
     const get = async (p) => new Uint8Array(await (await fetch('characters/dan/' + p)).arrayBuffer());
     const { mod } = await boot('core');
     const manifest = await get('manifest.bin');

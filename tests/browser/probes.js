@@ -1,6 +1,6 @@
-// Measurements that the benchmarks and browser tests load into a page of a built site (`cargo
-// xtask dist` copies this file and the bench build of the wasm, `pkg/bench/`, only where they
-// ask for them): the shipped player carries none of it.
+// Measurements that the benchmarks and browser tests load into a page of a built site
+// (`dist::add_probes` puts this file in `probes/` and the bench build of the wasm in
+// `pkg/bench/`, only where they ask for them): the shipped player carries none of it.
 //
 // - decodeRate(character, codec, ms, how): video decoding speed in this browser (WebCodecs), on
 //   the chunk that holds frame 0 of the character's default motion at its largest level of
@@ -8,14 +8,14 @@
 // - geometryRate(character): geometry decoding speed in this browser's wasm.
 // - still(character, motion, frame): one frame as `surfcast render` draws it.
 
-import { blobWorker, feed } from './video.js';
+import { blobWorker, feed } from '../video.js';
 
 /** The bench build (the renderer-less build with its probes), loaded once. */
 let bench = null;
 export function benchBuild() {
   bench ??= (async () => {
-    const m = await import('./pkg/bench/surfcast_client.js');
-    await m.default({ module_or_path: new URL('./pkg/bench/surfcast_client_bg.wasm', import.meta.url) });
+    const m = await import('../pkg/bench/surfcast_client.js');
+    await m.default({ module_or_path: new URL('../pkg/bench/surfcast_client_bg.wasm', import.meta.url) });
     return m;
   })();
   return bench;
@@ -31,7 +31,7 @@ const fetchBytes = async (url, range = null) => {
  * whole; the others empty. */
 export async function characterFiles(name, packs = []) {
   const m = await benchBuild();
-  const url = (p) => new URL(`./characters/${name}/${p}`, import.meta.url);
+  const url = (p) => new URL(`../characters/${name}/${p}`, import.meta.url);
   const manifest = await fetchBytes(url('manifest.bin'));
   const paths = JSON.parse(m.pack_paths(manifest));
   const topology = await fetchBytes(url(m.topology_path(manifest)));

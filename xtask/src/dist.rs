@@ -278,16 +278,15 @@ pub fn player_is_stale(root: &Path, site: &Path) -> bool {
 
 /// The measurements the benchmarks and browser tests load, added to a built site: the bench
 /// build (the renderer-less build with feature `bench`: `web::probes`) in `pkg/bench/`, and
-/// `tests/browser/probes.js` with a blank page (`probes.html`) to measure on. Never part of the
+/// `tests/browser/probes.js` with a blank page to measure on in `probes/`. Never part of the
 /// player `dist` makes.
 pub fn add_probes(root: &Path, site: &Path) -> Result<()> {
     let bindgen = wasm_bindgen(root)?;
     build_wasm(root, &bindgen, None, &site.join("pkg/bench"), "bench")?;
-    std::fs::copy(root.join("tests/browser/probes.js"), site.join("probes.js")).context("copying tests/browser/probes.js")?;
-    std::fs::write(
-        site.join("probes.html"),
-        "<!doctype html><meta charset=\"utf-8\"><link rel=\"icon\" href=\"data:,\"><title>probes</title>\n",
-    )?;
+    let probes = site.join("probes");
+    std::fs::create_dir_all(&probes)?;
+    std::fs::copy(root.join("tests/browser/probes.js"), probes.join("probes.js")).context("copying tests/browser/probes.js")?;
+    std::fs::write(probes.join("index.html"), "<!doctype html><meta charset=\"utf-8\"><link rel=\"icon\" href=\"data:,\"><title>probes</title>\n")?;
     Ok(())
 }
 
