@@ -286,7 +286,10 @@ pub fn add_probes(root: &Path, site: &Path) -> Result<()> {
     let probes = site.join("probes");
     std::fs::create_dir_all(&probes)?;
     std::fs::copy(root.join("tests/browser/probes.js"), probes.join("probes.js")).context("copying tests/browser/probes.js")?;
-    std::fs::write(probes.join("index.html"), "<!doctype html><meta charset=\"utf-8\"><link rel=\"icon\" href=\"data:,\"><title>probes</title>\n")?;
+    std::fs::write(
+        probes.join("index.html"),
+        "<!doctype html><meta charset=\"utf-8\"><link rel=\"icon\" href=\"data:,\"><title>probes</title>\n",
+    )?;
     Ok(())
 }
 
