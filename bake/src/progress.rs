@@ -11,14 +11,38 @@ use indicatif::{ProgressBar, ProgressStyle};
 /// Seconds between two writes of the progress file.
 const FILE_EVERY: Duration = Duration::from_millis(500);
 
-/// The progress file, and when it was last written.
-static FILE: Mutex<Option<(PathBuf, Option<Instant>)>> = Mutex::new(None);
+/// A progress file and when it was last written.
+#[derive(Debug)]
+struct Sink {
+    path: PathBuf,
+    last: Option<Instant>,
+}
+
+impl Sink {
+    /// Replaces the file with the stage and its count (`now`: whatever the time since the last
+    /// write). Progress is advice: a file that cannot be written leaves the bake alone.
+    fn write(&mut self, stage: &str, done: u64, total: u64, now: bool) {
+        if !now && self.last.is_some_and(|l| l.elapsed() < FILE_EVERY) {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let text = format!("{{\"stage\":\"{stage}\",\"done\":{done},\"total\":{total}}}\n");
+        let mut tmp = self.path.clone().into_os_string();
+        tmp.push(".tmp");
+        if std::fs::write(&tmp, text).is_ok() {
+            let _ = std::fs::rename(&tmp, &self.path);
+        }
+    }
+}
+
+/// The process's progress file, where one is set.
+static FILE: Mutex<Option<Sink>> = Mutex::new(None);
 
 /// From now on every stage writes `{"stage": NAME, "done": N, "total": N}` to `path` (replaced
 /// whole: a reader never sees half of it), at most every [`FILE_EVERY`]; None stops it.
 pub fn report_to(path: Option<&Path>) {
     if let Ok(mut f) = FILE.lock() {
-        *f = path.map(|p| (p.to_path_buf(), None));
+        *f = path.map(|p| Sink { path: p.to_path_buf(), last: None });
     }
 }
 
@@ -28,18 +52,10 @@ pub fn stage(stage: &str, done: u64, total: u64) {
 }
 
 fn write_file(stage: &str, done: u64, total: u64, now: bool) {
-    let Ok(mut f) = FILE.lock() else { return };
-    let Some((path, last)) = f.as_mut() else { return };
-    if !now && last.is_some_and(|l| l.elapsed() < FILE_EVERY) {
-        return;
-    }
-    *last = Some(Instant::now());
-    let text = format!("{{\"stage\":\"{stage}\",\"done\":{done},\"total\":{total}}}\n");
-    let mut tmp = path.clone().into_os_string();
-    tmp.push(".tmp");
-    // Progress is advice: a file that cannot be written leaves the bake alone.
-    if std::fs::write(&tmp, text).is_ok() {
-        let _ = std::fs::rename(&tmp, &*path);
+    if let Ok(mut f) = FILE.lock()
+        && let Some(sink) = f.as_mut()
+    {
+        sink.write(stage, done, total, now);
     }
 }
 
@@ -91,17 +107,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_progress_file_holds_the_stage_and_its_count() {
+    fn the_progress_file_holds_the_stage_and_its_count_and_is_not_rewritten_too_often() {
         let path = std::env::temp_dir().join(format!("surfcast-progress-{}.json", std::process::id()));
-        report_to(Some(&path));
-        let p = Progress::new(false, "textures", 10);
-        p.inc_by(4);
-        p.finish();
-        let text = std::fs::read_to_string(&path).expect("written");
-        report_to(None);
-        assert_eq!(text.trim(), r#"{"stage":"textures","done":10,"total":10}"#);
-        stage("graph", 0, 0);
-        assert_eq!(std::fs::read_to_string(&path).expect("kept").trim(), text.trim(), "written after report_to(None)");
+        let mut sink = Sink { path: path.clone(), last: None };
+        sink.write("textures", 0, 10, true);
+        sink.write("textures", 4, 10, false);
+        let read = || std::fs::read_to_string(&path).expect("written");
+        assert_eq!(read().trim(), r#"{"stage":"textures","done":0,"total":10}"#, "a write within FILE_EVERY of the last waits");
+        sink.write("textures", 10, 10, true);
+        assert_eq!(read().trim(), r#"{"stage":"textures","done":10,"total":10}"#);
         let _ = std::fs::remove_file(&path);
     }
 }
