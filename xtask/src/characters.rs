@@ -104,9 +104,36 @@ pub fn bake_key(capture: &Path, extra: &[&str]) -> Result<String> {
     Ok(h.finalize().to_hex().to_string())
 }
 
-/// Where a bake's key (and what `bake --json` printed) is kept: beside `out`, hidden.
-fn stamp_path(out: &Path, what: &str) -> std::path::PathBuf {
-    out.with_file_name(format!(".{}.{what}", out.file_name().and_then(|n| n.to_str()).unwrap_or("bake")))
+/// A bake's [`bake_key`] and where it is kept beside the bake (hidden: `.OUT.bake-key`), with
+/// what `bake --json` printed (`.OUT.bake.json`) where that is kept too.
+struct Stamp {
+    key: String,
+    key_path: std::path::PathBuf,
+    printed_path: std::path::PathBuf,
+}
+
+impl Stamp {
+    fn of(capture: &Path, out: &Path, extra: &[&str]) -> Result<Stamp> {
+        let beside = |what: &str| out.with_file_name(format!(".{}.{what}", out.file_name().and_then(|n| n.to_str()).unwrap_or("bake")));
+        Ok(Stamp { key: bake_key(capture, extra)?, key_path: beside("bake-key"), printed_path: beside("bake.json") })
+    }
+
+    /// Whether the bake in `out` was made from this key.
+    fn current(&self, out: &Path) -> bool {
+        out.join("manifest.bin").is_file() && std::fs::read_to_string(&self.key_path).is_ok_and(|k| k == self.key)
+    }
+
+    /// Bakes with `bake_it` (what it returns: what bake printed, to keep), the old key gone
+    /// first so that a bake that fails is not taken for current.
+    fn bake(&self, bake_it: impl FnOnce() -> Result<Option<String>>) -> Result<Option<String>> {
+        let _ = std::fs::remove_file(&self.key_path);
+        let printed = bake_it()?;
+        if let Some(text) = &printed {
+            std::fs::write(&self.printed_path, text)?;
+        }
+        std::fs::write(&self.key_path, &self.key)?;
+        Ok(printed)
+    }
 }
 
 /// [`bake`] quietly, unless the bake in `out` was made from this capture's content with these
@@ -120,15 +147,12 @@ pub fn bake_if_stale(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> 
 /// [`bake_if_stale`] with `shown`: bake's options for how it shows its progress (`-q`,
 /// `--progress-file FILE`), which do not make a bake stale.
 pub fn bake_if_stale_showing(bin: &Path, capture: &Path, out: &Path, extra: &[&str], shown: &[&str]) -> Result<bool> {
-    let key = bake_key(capture, extra)?;
-    let stamp = stamp_path(out, "bake-key");
-    if out.join("manifest.bin").is_file() && std::fs::read_to_string(&stamp).is_ok_and(|k| k == key) {
+    let stamp = Stamp::of(capture, out, extra)?;
+    if stamp.current(out) {
         eprintln!("{} is up to date", out.display());
         return Ok(false);
     }
-    let _ = std::fs::remove_file(&stamp);
-    bake(bin, capture, out, &[shown, extra].concat())?;
-    std::fs::write(&stamp, key)?;
+    stamp.bake(|| bake(bin, capture, out, &[shown, extra].concat()).map(|()| None))?;
     Ok(true)
 }
 
@@ -136,20 +160,16 @@ pub fn bake_if_stale_showing(bin: &Path, capture: &Path, out: &Path, extra: &[&s
 /// the same capture content and options ([`bake_key`]), what that bake printed then (its stage
 /// times included): the benchmarks' bakes, cached.
 pub fn bake_json_cached(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> Result<String> {
-    let key = bake_key(capture, extra)?;
-    let (stamp, printed) = (stamp_path(out, "bake-key"), stamp_path(out, "bake.json"));
-    if out.join("manifest.bin").is_file()
-        && std::fs::read_to_string(&stamp).is_ok_and(|k| k == key)
-        && let Ok(text) = std::fs::read_to_string(&printed)
+    let stamp = Stamp::of(capture, out, extra)?;
+    if stamp.current(out)
+        && let Ok(text) = std::fs::read_to_string(&stamp.printed_path)
     {
         eprintln!("{} is up to date (the bake of this capture and options, cached)", out.display());
         return Ok(text);
     }
-    let _ = std::fs::remove_file(&stamp);
-    let text = output(Command::new(bin).arg("bake").arg(capture).arg("--out").arg(out).args(["-q", "--json"]).args(extra))?;
-    std::fs::write(&printed, &text)?;
-    std::fs::write(&stamp, key)?;
-    Ok(text)
+    let printed = stamp
+        .bake(|| output(Command::new(bin).arg("bake").arg(capture).arg("--out").arg(out).args(["-q", "--json"]).args(extra)).map(Some))?;
+    Ok(printed.unwrap_or_default())
 }
 
 #[cfg(test)]
