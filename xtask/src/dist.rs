@@ -144,8 +144,8 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
         eprintln!("warning: wasm-opt unavailable ({e:#}); the player is not size-optimised");
     }
     let _ = std::fs::remove_dir_all(site.join("pkg"));
-    for (backend, features) in BUILDS {
-        build_wasm(root, &bindgen, opt.as_ref().ok(), &site.join("pkg").join(backend), features)?;
+    for build in BUILDS {
+        build_wasm(root, &bindgen, opt.as_ref().ok(), site, build)?;
     }
     // The page: every file of static/ (HTML, CSS and the ES modules).
     let mut files = Vec::new();
@@ -188,9 +188,9 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
     Ok(())
 }
 
-/// One build of the client for wasm32 (`features`), through wasm-bindgen (and wasm-opt, where
-/// it is at hand) into `pkg`.
-fn build_wasm(root: &Path, bindgen: &Path, opt: Option<&PathBuf>, pkg: &Path, features: &str) -> Result<()> {
+/// One build of the client for wasm32, `(name, features)`, through wasm-bindgen (and wasm-opt,
+/// where it is at hand) into `site/pkg/<name>/`.
+fn build_wasm(root: &Path, bindgen: &Path, opt: Option<&PathBuf>, site: &Path, (name, features): (&str, &str)) -> Result<()> {
     run(cargo().current_dir(root).args([
         "build",
         "--locked",
@@ -205,11 +205,10 @@ fn build_wasm(root: &Path, bindgen: &Path, opt: Option<&PathBuf>, pkg: &Path, fe
     ]))?;
     let wasm = root.join("target/wasm32-unknown-unknown/wasm/surfcast_client.wasm");
     // What this build compiled (cargo's dep-info), kept per build for `player_is_stale`.
-    if let Some(name) = pkg.file_name().and_then(|n| n.to_str()) {
-        let _ = std::fs::copy(wasm.with_extension("d"), sources_list(root, name));
-    }
-    std::fs::create_dir_all(pkg)?;
-    run(Command::new(bindgen).args(["--target", "web", "--no-typescript", "--out-dir"]).arg(pkg).arg(&wasm))?;
+    let _ = std::fs::copy(wasm.with_extension("d"), sources_list(root, name));
+    let pkg = site.join("pkg").join(name);
+    std::fs::create_dir_all(&pkg)?;
+    run(Command::new(bindgen).args(["--target", "web", "--no-typescript", "--out-dir"]).arg(&pkg).arg(&wasm))?;
     if let Some(opt) = opt {
         let bg = pkg.join("surfcast_client_bg.wasm");
         run(Command::new(opt)
@@ -282,7 +281,7 @@ pub fn player_is_stale(root: &Path, site: &Path) -> bool {
 /// player `dist` makes.
 pub fn add_probes(root: &Path, site: &Path) -> Result<()> {
     let bindgen = wasm_bindgen(root)?;
-    build_wasm(root, &bindgen, None, &site.join("pkg/bench"), "bench")?;
+    build_wasm(root, &bindgen, None, site, ("bench", "bench"))?;
     let probes = site.join("probes");
     std::fs::create_dir_all(&probes)?;
     std::fs::copy(root.join("tests/browser/probes.js"), probes.join("probes.js")).context("copying tests/browser/probes.js")?;
