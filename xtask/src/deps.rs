@@ -13,13 +13,15 @@ use anyhow::{Context, Result, bail};
 /// Dependencies used without being named in the code, with the reason.
 const IMPLICIT: &[(&str, &str, &str)] = &[("client-wasm", "wasm-bindgen-futures", "#[wasm_bindgen] async fns expand to it")];
 
-fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+/// The files under `dir` whose name ends `.ext`, build outputs (`target/`) and the fuzz
+/// targets (outside the workspace) left out.
+pub(crate) fn files_with(dir: &Path, ext: &str, out: &mut Vec<PathBuf>) {
     let Ok(entries) = std::fs::read_dir(dir) else { return };
     for e in entries.flatten() {
         let p = e.path();
         if p.is_dir() && p.file_name().is_some_and(|n| n != "target" && n != "fuzz") {
-            rust_files(&p, out);
-        } else if p.extension().is_some_and(|x| x == "rs") {
+            files_with(&p, ext, out);
+        } else if p.extension().is_some_and(|x| x == ext) {
             out.push(p);
         }
     }
@@ -38,29 +40,43 @@ fn declared(table: Option<&toml::Value>) -> Vec<String> {
     table.and_then(toml::Value::as_table).map(|t| t.keys().cloned().collect()).unwrap_or_default()
 }
 
+/// The workspace's members: each one's folder (as the workspace names it) and its Cargo.toml.
+fn members(root: &Path) -> Result<Vec<(String, toml::Value)>> {
+    let workspace: toml::Value = toml::from_str(&std::fs::read_to_string(root.join("Cargo.toml"))?).context("Cargo.toml")?;
+    let names = workspace["workspace"]["members"].as_array().cloned().unwrap_or_default();
+    names
+        .iter()
+        .filter_map(toml::Value::as_str)
+        .map(|member| {
+            let manifest = root.join(member).join("Cargo.toml");
+            let t = toml::from_str(&std::fs::read_to_string(&manifest)?).with_context(|| manifest.display().to_string())?;
+            Ok((member.to_string(), t))
+        })
+        .collect()
+}
+
+/// A member's normal dependencies: `[dependencies]` and every target's.
+fn normal_dependencies(t: &toml::Value) -> Vec<String> {
+    let mut deps = declared(t.get("dependencies"));
+    if let Some(targets) = t.get("target").and_then(toml::Value::as_table) {
+        for target in targets.values() {
+            deps.extend(declared(target.get("dependencies")));
+        }
+    }
+    deps
+}
+
 /// The members' unused dependencies, as "crate: dependency" lines.
 pub fn unused(root: &Path) -> Result<Vec<String>> {
-    let workspace: toml::Value = toml::from_str(&std::fs::read_to_string(root.join("Cargo.toml"))?).context("Cargo.toml")?;
-    let members: Vec<String> = workspace["workspace"]["members"]
-        .as_array()
-        .map(|a| a.iter().filter_map(|m| m.as_str().map(str::to_string)).collect())
-        .unwrap_or_default();
     let mut found = Vec::new();
-    for member in members {
+    for (member, t) in members(root)? {
         let dir = root.join(&member);
-        let manifest = dir.join("Cargo.toml");
-        let t: toml::Value = toml::from_str(&std::fs::read_to_string(&manifest)?).with_context(|| manifest.display().to_string())?;
-        let mut deps = declared(t.get("dependencies"));
-        if let Some(targets) = t.get("target").and_then(toml::Value::as_table) {
-            for target in targets.values() {
-                deps.extend(declared(target.get("dependencies")));
-            }
-        }
+        let deps = normal_dependencies(&t);
         let dev = declared(t.get("dev-dependencies"));
         let read =
             |files: Vec<PathBuf>| -> String { files.iter().filter_map(|f| std::fs::read_to_string(f).ok()).collect::<Vec<_>>().join("\n") };
         let mut files = Vec::new();
-        rust_files(&dir, &mut files);
+        files_with(&dir, "rs", &mut files);
         let all = read(files);
         let implicit = |d: &str| IMPLICIT.iter().any(|(m, dep, _)| *m == member && *dep == d);
         for d in deps.iter().filter(|d| !implicit(d)) {
@@ -117,24 +133,14 @@ fn table(text: &str) -> Vec<Row> {
 pub fn forbidden(root: &Path) -> Result<Vec<String>> {
     let text = std::fs::read_to_string(root.join("ARCHITECTURE.md")).context("ARCHITECTURE.md")?;
     let rows = table(&text);
-    let workspace: toml::Value = toml::from_str(&std::fs::read_to_string(root.join("Cargo.toml"))?).context("Cargo.toml")?;
-    let members = workspace["workspace"]["members"].as_array().cloned().unwrap_or_default();
     let mut found = Vec::new();
-    for member in members.iter().filter_map(toml::Value::as_str) {
-        let manifest = root.join(member).join("Cargo.toml");
-        let t: toml::Value = toml::from_str(&std::fs::read_to_string(&manifest)?).with_context(|| manifest.display().to_string())?;
-        let name = t.get("package").and_then(|p| p.get("name")).and_then(toml::Value::as_str).unwrap_or(member);
+    for (member, t) in members(root)? {
+        let name = t.get("package").and_then(|p| p.get("name")).and_then(toml::Value::as_str).unwrap_or(&member);
         let Some(row) = rows.iter().find(|r| r.name == name) else {
             found.push(format!("{name} ({member}/) has no row in ARCHITECTURE.md's crate table"));
             continue;
         };
-        let mut deps = declared(t.get("dependencies"));
-        if let Some(targets) = t.get("target").and_then(toml::Value::as_table) {
-            for target in targets.values() {
-                deps.extend(declared(target.get("dependencies")));
-            }
-        }
-        for d in deps {
+        for d in normal_dependencies(&t) {
             if row.must_not.contains(&d) {
                 found.push(format!("{name} depends on {d}, which its row says it must not use"));
             } else if !row.may.contains(&d) {

@@ -15,17 +15,11 @@ pub const FUNCTION_LINES: usize = 120;
 /// share): (file, function).
 const CODEC_CORES: &[(&str, &str)] = &[("protocol/src/geometry/v2.rs", "run")];
 
+/// The files under `dir` whose name ends `.ext`, test modules (`tests.rs`) left out.
 fn files(dir: &Path, ext: &str, out: &mut Vec<PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
-    for e in entries.flatten() {
-        let p = e.path();
-        let skip = p.file_name().is_some_and(|n| n == "target" || n == "node_modules" || n == "fuzz" || n == "tests");
-        if p.is_dir() && !skip {
-            files(&p, ext, out);
-        } else if p.extension().is_some_and(|x| x == ext) && p.file_name().is_some_and(|n| n != "tests.rs") {
-            out.push(p);
-        }
-    }
+    let mut all = Vec::new();
+    crate::deps::files_with(dir, ext, &mut all);
+    out.extend(all.into_iter().filter(|p| p.file_name().is_some_and(|n| n != "tests.rs")));
 }
 
 /// The functions of a Rust file longer than `limit` lines: (name, first line, lines). A
