@@ -52,11 +52,7 @@ pub fn decode_rate(manifest: &[u8], topology: &[u8], pack: &[u8]) -> Result<f64,
 pub fn still(manifest: &[u8], topology: &[u8], packs: js_sys::Array, motion: &str, frame: u32) -> Result<js_sys::Array, JsValue> {
     let c = Character::load(manifest, topology, Limits::default()).map_err(js_err)?;
     let packs: Vec<Vec<u8>> = packs.iter().map(|p| js_sys::Uint8Array::new(&p).to_vec()).collect();
-    let m = &c.manifest;
-    let level = (0..m.textures.levels.len())
-        .filter(|&i| m.textures.levels[i].codec == TextureCodec::Jpeg)
-        .max_by_key(|&i| (m.textures.levels[i].width, std::cmp::Reverse(i)))
-        .ok_or_else(|| js_err("the character has no JPEG level"))?;
+    let level = largest_level(&c, TextureCodec::Jpeg).ok_or_else(|| js_err("the character has no JPEG level"))?;
     let place = c.frame_place(motion, frame, level).map_err(js_err)?;
     let bytes = |r| crate::stream::chunk_bytes(&packs, r).map_err(js_err);
     let geo = c.decode_geometry(place.motion, place.chunk, bytes(&place.geometry)?).map_err(js_err)?;
@@ -71,14 +67,17 @@ pub fn still(manifest: &[u8], topology: &[u8], packs: js_sys::Array, motion: &st
     Ok(out)
 }
 
+/// The largest level of `codec` (the first of two of one size).
+fn largest_level(c: &Character, codec: TextureCodec) -> Option<usize> {
+    let levels = &c.manifest.textures.levels;
+    (0..levels.len()).filter(|&i| levels[i].codec == codec).max_by_key(|&i| (levels[i].width, std::cmp::Reverse(i)))
+}
+
 /// The largest level of `codec` ("av1" or "h264") and the place of its chunk that holds frame 0
 /// of the default motion, for measuring a browser's video decoding apart from the player.
 fn probe_chunk(c: &Character, codec: &str) -> Result<Option<(usize, crate::stream::FramePlace)>, JsValue> {
     let m = &c.manifest;
-    let Some(level) = (0..m.textures.levels.len())
-        .filter(|&i| m.textures.levels[i].codec.name() == codec)
-        .max_by_key(|&i| (m.textures.levels[i].width, std::cmp::Reverse(i)))
-    else {
+    let Some(level) = TextureCodec::from_name(codec).and_then(|codec| largest_level(c, codec)) else {
         return Ok(None);
     };
     let motion = m.motions.get(usize::from(m.graph.default_motion)).ok_or_else(|| js_err("no default motion"))?;
