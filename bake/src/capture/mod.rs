@@ -130,9 +130,22 @@ pub enum TextureSource {
 
 impl TextureSource {
     pub fn first(&self) -> &Image {
+        self.image(0, 0)
+    }
+
+    /// The texture of frame `frame` of motion `motion` (a shared texture, whichever frame asks).
+    pub fn image(&self, motion: usize, frame: usize) -> &Image {
         match self {
             TextureSource::Shared(i) => i,
-            TextureSource::PerFrame(m) => &m[0][0],
+            TextureSource::PerFrame(per) => &per[motion][frame],
+        }
+    }
+
+    /// Every image, motion by motion (a shared texture once).
+    pub fn all(&self) -> Vec<&Image> {
+        match self {
+            TextureSource::Shared(i) => vec![i],
+            TextureSource::PerFrame(per) => per.iter().flatten().collect(),
         }
     }
 }

@@ -72,15 +72,8 @@ struct Sources<'a> {
 }
 
 impl Sources<'_> {
-    fn image(&self, m: usize, f: usize) -> &Image {
-        match &self.capture.textures {
-            TextureSource::Shared(i) => i,
-            TextureSource::PerFrame(per) => &per[m][f],
-        }
-    }
-
     fn load(&self, m: usize, f: usize) -> Result<image::RgbImage> {
-        let img = self.image(m, f);
+        let img = self.capture.textures.image(m, f);
         let src = img.load()?;
         if src.dimensions() != self.size {
             return Err(BakeError::Texture { path: img.describe(), message: "size differs from the first texture".into() });
@@ -95,10 +88,7 @@ pub(super) fn code(capture: &Capture, options: &BakeOptions, jobs: Vec<(usize, s
     let per_frame = matches!(capture.textures, TextureSource::PerFrame(_));
     let ladder = Ladder::of(sources.size, per_frame, options);
     let sizes = ladder.sizes();
-    let images: Vec<&Image> = match &capture.textures {
-        TextureSource::Shared(i) => vec![i],
-        TextureSource::PerFrame(per) => per.iter().flatten().collect(),
-    };
+    let images = capture.textures.all();
     // The texels the mesh samples, at the source's size and at each level's: every level is
     // padded before it is coded and measured over them.
     let coverage: Vec<Coverage> = std::iter::once(sources.size)
