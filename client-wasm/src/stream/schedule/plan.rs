@@ -179,11 +179,12 @@ impl Stream {
         // waits) the upgrades of those held at a worse level, so that the next seconds reach the
         // best level before anything farther starts; then the rest, and its upgrades last.
         let near = |w: &Want| w.priority == Priority::Imminent;
-        let near_left = self.start_missing(c, &wants, near, &mut flights, now, &mut plan);
+        let index: HashMap<ChunkKey, usize> = wants.iter().enumerate().map(|(i, w)| (w.key, i)).collect();
+        let near_left = self.start_missing(c, (&wants, &index), near, &mut flights, now, &mut plan);
         if !stalled && !near_left {
             self.start_upgrades(c, &wants, near, &mut flights, now, &mut plan);
         }
-        let far_left = self.start_missing(c, &wants, |w| !near(w), &mut flights, now, &mut plan);
+        let far_left = self.start_missing(c, (&wants, &index), |w| !near(w), &mut flights, now, &mut plan);
         if !stalled && !near_left && !far_left {
             self.start_upgrades(c, &wants, |w| !near(w), &mut flights, now, &mut plan);
         }
@@ -224,19 +225,19 @@ impl Stream {
         true
     }
 
-    /// Starts the missing chunks of `wants` that `which` picks, in order, each at the level [`Stream::level_for_missing`]
-    /// gives it, the continuation in ranges. Returns whether some missing chunk was left for
+    /// Starts the missing chunks of `wants` that `which` picks, in order (`index`: each want's
+    /// place in `wants`), each at the level [`Stream::level_for_missing`] gives it, the
+    /// continuation in ranges. Returns whether some missing chunk was left for
     /// later (the link or the fetch limit full, or no level arriving in time).
     pub(super) fn start_missing(
         &mut self,
         c: &Character,
-        wants: &[Want],
+        (wants, index): (&[Want], &HashMap<ChunkKey, usize>),
         which: impl Fn(&Want) -> bool,
         flights: &mut Vec<Flight>,
         now: f64,
         plan: &mut Plan,
     ) -> bool {
-        let index: HashMap<ChunkKey, usize> = wants.iter().enumerate().map(|(i, w)| (w.key, i)).collect();
         let mut taken: HashSet<ChunkKey> = HashSet::new();
         let mut missing_left = false;
         for w in wants.iter().filter(|w| which(w)) {
@@ -259,7 +260,7 @@ impl Stream {
             let mut chunks = vec![(w.key, level, first)];
             let mut deadlines = vec![self.deadline(now, w.ticks)];
             if w.priority.certain() {
-                self.extend_range(c, (wants, &index, &taken), flights, now, &mut chunks, &mut deadlines);
+                self.extend_range(c, (wants, index, &taken), flights, now, &mut chunks, &mut deadlines);
             }
             taken.extend(chunks.iter().map(|(k, _, _)| *k));
             flights.push(self.start(chunks, deadlines, w.priority.certain(), false, plan));
@@ -302,8 +303,9 @@ impl Stream {
         }
     }
 
-    /// Upgrades of what is held (of `wants`, those `which` picks), when the link has slack: one chunk each, soonest first, never
-    /// more than [`MAX_UPGRADES`] at once, never at the price of evicting something else.
+    /// Upgrades of what is held (of `wants`, those `which` picks), when the link has slack: one
+    /// chunk each, soonest first, never more than [`MAX_UPGRADES`] at once, never at the price
+    /// of evicting something else.
     pub(super) fn start_upgrades(
         &mut self,
         c: &Character,
