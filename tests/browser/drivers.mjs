@@ -140,12 +140,15 @@ export async function waitFor(engine, fn, ms = 30000) {
   return null;
 }
 
-/** Chromium as a browser without AV1 decoding: VideoDecoder.isConfigSupported refuses every
- * `av01` codec string (the page then takes the H.264 ladder). */
+/** A page script that makes the browser one without AV1 decoding: VideoDecoder.isConfigSupported
+ * refuses every `av01` codec string (the page then takes the H.264 ladder). */
+export function refuseAv1() {
+  if (!window.VideoDecoder) return;
+  const ask = VideoDecoder.isConfigSupported.bind(VideoDecoder);
+  VideoDecoder.isConfigSupported = async (config) => (config.codec.startsWith('av01') ? { supported: false, config } : ask(config));
+}
+
+/** Chromium as a browser without AV1 decoding ({@link refuseAv1}). */
 export function chromiumWithoutAv1() {
-  return chromium(() => {
-    if (!window.VideoDecoder) return;
-    const ask = VideoDecoder.isConfigSupported.bind(VideoDecoder);
-    VideoDecoder.isConfigSupported = async (config) => (config.codec.startsWith('av01') ? { supported: false, config } : ask(config));
-  });
+  return chromium(refuseAv1);
 }

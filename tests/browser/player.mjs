@@ -10,6 +10,7 @@ import { createServer } from 'node:http';
 import { execFileSync } from 'node:child_process';
 
 import { launch } from './chromium.mjs';
+import { refuseAv1 } from './drivers.mjs';
 import { characterPixels, decodePng } from './png.mjs';
 const [site, shots, siteDir] = process.argv.slice(2);
 mkdirSync(shots, { recursive: true });
@@ -118,10 +119,7 @@ async function playPatched(init, ms) {
 // 1c. A browser whose WebCodecs has no AV1 (as Safari without AV1 hardware): the H.264
 // variants play, and the top level is drawn once the first chunks are in.
 {
-  const { started, s, errors } = await playPatched(() => {
-    const ask = VideoDecoder.isConfigSupported.bind(VideoDecoder);
-    VideoDecoder.isConfigSupported = async (config) => (config.codec.startsWith('av01') ? { supported: false, config } : ask(config));
-  }, 6000);
+  const { started, s, errors } = await playPatched(refuseAv1, 6000);
   const drawn = (s.texture_level_histogram || []).reduce((a, b) => a + b, 0);
   check(started && s.texture_codec === 'h264' && s.video?.frames > 0 && errors.length === 0, 'without AV1 the page decodes the H.264 ladder with WebCodecs', `${s.texture_codec}, ${s.video?.frames} frames decoded, ${errors.join('; ')}`);
   check(drawn > 0 && s.texture_level_histogram[0] >= drawn * 0.5, 'without AV1 most frames are drawn at the top level, through H.264', `levels ${JSON.stringify(s.texture_level_histogram)}, ${s.displayed_texture_psnr_db?.toFixed(1)} dB displayed, ${s.stalls} stalls`);
