@@ -110,7 +110,7 @@ fn sorted_files(dir: &Path, exts: &[&str]) -> Result<Vec<PathBuf>> {
 pub(super) fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
     let config_path = dir.join(CONFIG_FILE);
     let config = read_config(dir)?;
-    let cfg_err = |message: String| BakeError::Config { path: config_path.clone(), message };
+    let cfg_err = config_error(&config_path);
     let scale = check_config(&config, &config_path)?;
     let frame_files = frame_files(dir, &config)?;
     // The reference topology: the topology file, or the first frame of the first motion.
@@ -167,9 +167,14 @@ pub(super) fn load_folder(dir: &Path, progress: bool) -> Result<Capture> {
     Ok(Capture { name: config.name, topology, motions, textures, default_motion, graph })
 }
 
+/// An error in `character.toml` (at `path`), from its message.
+fn config_error(path: &Path) -> impl Fn(String) -> BakeError + '_ {
+    move |message| BakeError::Config { path: path.to_path_buf(), message }
+}
+
 /// Checks what `character.toml` says on its own; returns the scale of its length unit to metres.
 fn check_config(config: &Config, config_path: &Path) -> Result<f32> {
-    let cfg_err = |message: String| BakeError::Config { path: config_path.to_path_buf(), message };
+    let cfg_err = config_error(config_path);
     if config.motions.is_empty() {
         return Err(cfg_err("no [[motion]] tables".into()));
     }
@@ -226,7 +231,7 @@ fn extracted_textures(
     motions: &[CaptureMotion],
     topology: &surfcast_protocol::Topology,
 ) -> Result<TextureSource> {
-    let cfg_err = |message: String| BakeError::Config { path: config_path.to_path_buf(), message };
+    let cfg_err = config_error(config_path);
     let cameras = crate::cameras::load(folder)?;
     let size = config.texture_size.unwrap_or(1024);
     if !(16..=8192).contains(&size) {
