@@ -92,7 +92,7 @@ pub fn not_found() -> Response<Body> {
 }
 
 /// Text-like types worth compressing; packs and JPEGs are compressed already.
-fn compressible(path: &Path) -> bool {
+pub(crate) fn compressible(path: &Path) -> bool {
     matches!(
         path.extension().and_then(|e| e.to_str()).unwrap_or(""),
         "html" | "js" | "mjs" | "css" | "json" | "wasm" | "xml" | "svg" | "txt" | "md"
@@ -155,21 +155,48 @@ pub async fn open(root: &Arc<Root>, url_path: &str, req: &HeaderMap) -> Option<F
     }
 }
 
-/// GET or HEAD of a file opened by [`open`]: validators, ranges and the body, which is read
-/// from the file as it is sent (never assembled in memory) and not at all for HEAD.
+/// What a response is made of: the representation's length, validators and where its bytes
+/// are read from.
+#[derive(Debug)]
+pub struct Entity {
+    pub len: u64,
+    /// Its strong entity tag, quoted.
+    pub tag: String,
+    /// Its modification time, where it has one (sent as Last-Modified).
+    pub modified: Option<SystemTime>,
+    pub source: Source,
+}
+
+/// Where a body's bytes come from.
+#[derive(Debug)]
+pub enum Source {
+    /// A file of the site, read as the connection asks for it.
+    File(std::fs::File),
+    /// Bytes carried in the binary (the embedded player).
+    Static(&'static [u8]),
+}
+
+impl Entity {
+    /// A file opened by [`open`].
+    pub fn file(opened: Opened) -> Self {
+        let meta = &opened.meta;
+        Self { len: meta.len(), tag: etag(meta), modified: meta.modified().ok(), source: Source::File(opened.file) }
+    }
+}
+
+/// GET or HEAD of an entity: validators, ranges and the body, which for a file is read as it
+/// is sent (never assembled in memory) and not at all for HEAD. `path` names the entity for its
+/// content type and cache lifetime.
 pub fn serve(
     path: &Path,
-    opened: Opened,
+    entity: Entity,
     coding: Option<&'static str>,
     method: &Method,
     req: &HeaderMap,
     policy: &CachePolicy,
 ) -> Response<Body> {
-    let meta = &opened.meta;
-    let len = meta.len();
-    let tag = etag(meta);
-    let modified = meta.modified().unwrap_or(SystemTime::UNIX_EPOCH);
-    let last_modified = httpdate::fmt_http_date(modified);
+    let Entity { len, tag, modified, source } = entity;
+    let last_modified = modified.map(httpdate::fmt_http_date);
     let mut headers = HeaderMap::new();
     // Values are moved into the map, not copied.
     let set = |h: &mut HeaderMap, k: header::HeaderName, v: String| {
@@ -181,7 +208,9 @@ pub fn serve(
         h.insert(k, HeaderValue::from_static(v));
     };
     set(&mut headers, header::ETAG, tag.clone());
-    set(&mut headers, header::LAST_MODIFIED, last_modified.clone());
+    if let Some(lm) = &last_modified {
+        set(&mut headers, header::LAST_MODIFIED, lm.clone());
+    }
     set(&mut headers, header::CACHE_CONTROL, cache_control(path, policy));
     fixed(&mut headers, header::ACCEPT_RANGES, "bytes");
     if compressible(path) {
@@ -197,7 +226,9 @@ pub fn serve(
         if weak_match(inm, &tag) {
             return with(StatusCode::NOT_MODIFIED, headers, Body::empty());
         }
-    } else if let Some(ims) = header_str(req, header::IF_MODIFIED_SINCE).and_then(|v| httpdate::parse_http_date(v).ok()) {
+    } else if let Some(modified) = modified
+        && let Some(ims) = header_str(req, header::IF_MODIFIED_SINCE).and_then(|v| httpdate::parse_http_date(v).ok())
+    {
         // Dates have one-second resolution: compare at that resolution.
         let secs = |t: SystemTime| t.duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs());
         if secs(modified) <= secs(ims) {
@@ -209,11 +240,10 @@ pub fn serve(
     let range_header = header_str(req, header::RANGE).filter(|_| match header_str(req, header::IF_RANGE) {
         None => true,
         Some(v) if v.trim_start().starts_with('"') => v.trim() == tag,
-        Some(v) => httpdate::parse_http_date(v).is_ok_and(|d| httpdate::fmt_http_date(d) == last_modified),
+        Some(v) => httpdate::parse_http_date(v).is_ok_and(|d| Some(httpdate::fmt_http_date(d)) == last_modified),
     });
     let ranges = range_header.map_or(Ranges::Full, |h| range::resolve(h, len));
     let head = method == Method::HEAD;
-    let file = Arc::new(opened.file);
     let (status, parts) = match ranges {
         Ranges::Unsatisfiable => {
             set(&mut headers, header::CONTENT_RANGE, format!("bytes */{len}"));
@@ -247,7 +277,7 @@ pub fn serve(
             (StatusCode::OK, vec![Part::File { start: 0, len }])
         }
     };
-    let body = FileBody::new(file, parts);
+    let body = FileBody::new(source, parts);
     set(&mut headers, header::CONTENT_LENGTH, body.left.to_string());
     with(status, headers, if head { Body::empty() } else { Body::new(body) })
 }
@@ -297,6 +327,12 @@ impl Drop for Pooled {
             pool.push(buf);
         }
     }
+}
+
+/// What a body's file parts are read from.
+enum Held {
+    File(Arc<std::fs::File>),
+    Static(&'static [u8]),
 }
 
 /// A piece of a response body: bytes made here, or a range of the file.
@@ -349,7 +385,7 @@ fn read_cached(file: &std::fs::File, start: u64, count: u64) -> Option<Pooled> {
 /// loop never waits on the disk; a client that reads slowly holds one step in memory, not the
 /// response.
 struct FileBody {
-    file: Arc<std::fs::File>,
+    file: Held,
     parts: std::collections::VecDeque<Part>,
     reading: Option<tokio::task::JoinHandle<std::io::Result<Pooled>>>,
     /// Bytes still to send.
@@ -357,7 +393,11 @@ struct FileBody {
 }
 
 impl FileBody {
-    fn new(file: Arc<std::fs::File>, parts: Vec<Part>) -> Self {
+    fn new(source: Source, parts: Vec<Part>) -> Self {
+        let file = match source {
+            Source::File(f) => Held::File(Arc::new(f)),
+            Source::Static(b) => Held::Static(b),
+        };
         let left = parts
             .iter()
             .map(|p| match p {
@@ -393,12 +433,25 @@ impl http_body::Body for FileBody {
                     return Poll::Ready(Some(Ok(Frame::data(b))));
                 }
                 Some(Part::File { start, len }) => {
+                    let file = match &this.file {
+                        Held::File(file) => file,
+                        Held::Static(bytes) => {
+                            // Bytes in memory go in one frame: nothing waits on them.
+                            let (at, n) = (*start as usize, *len as usize);
+                            this.parts.pop_front();
+                            this.left -= n as u64;
+                            let Some(part) = bytes.get(at..at + n) else {
+                                return Poll::Ready(Some(Err(std::io::Error::other("range past the embedded file"))));
+                            };
+                            return Poll::Ready(Some(Ok(Frame::data(Bytes::from_static(part)))));
+                        }
+                    };
                     let (at, n) = (*start, (*len).min(READ_STEP));
                     if n == 0 {
                         this.parts.pop_front();
                         continue;
                     }
-                    let cached = read_cached(&this.file, at, n);
+                    let cached = read_cached(file, at, n);
                     let took = cached.as_ref().map_or(n, |b| b.len as u64);
                     *start += took;
                     *len -= took;
@@ -409,7 +462,7 @@ impl http_body::Body for FileBody {
                         this.left -= took;
                         return Poll::Ready(Some(Ok(Frame::data(Bytes::from_owner(buf)))));
                     }
-                    let file = this.file.clone();
+                    let file = file.clone();
                     this.reading = Some(tokio::task::spawn_blocking(move || read_range(&file, at, n)));
                 }
             }

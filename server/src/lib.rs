@@ -6,6 +6,7 @@
 //!   cached until the folder changes.
 //! - [`path`]: request path to file, never outside the root, never anything but a regular file.
 //! - [`range`]: the Range header (RFC 9110 section 14).
+//! - [`embedded`]: the player carried in the binary, served where the site has no such file.
 //! - [`files`]: validators, ranges, HEAD, content types and cache lifetimes for one file; bodies
 //!   read from the file on the blocking pool as they are sent.
 //! - [`metrics`]: the access log and `GET /metrics` (on its own listener).
@@ -19,6 +20,7 @@
 //! does not take `If-Range`, and the player asks for both.
 
 pub mod catalog;
+pub mod embedded;
 pub mod files;
 pub mod listen;
 pub mod metrics;
@@ -26,7 +28,7 @@ pub mod path;
 pub mod range;
 pub mod tls;
 
-pub use listen::{Listen, run, serve, serve_listener};
+pub use listen::{Bound, Listen, bind, run, run_bound, serve, serve_listener};
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -57,6 +59,8 @@ pub struct Config {
     pub cors: Cors,
     pub cache: CachePolicy,
     pub limits: ServerLimits,
+    /// The player carried in the binary, served for any path the root does not have.
+    pub player: Option<&'static embedded::Player>,
 }
 
 /// Connection limits: a slow or greedy client is dropped, the others are served meanwhile.
@@ -105,6 +109,7 @@ impl Config {
             cors: Cors::Any,
             cache: CachePolicy { immutable_max_age: 31_536_000, other_max_age: 0 },
             limits: ServerLimits::default(),
+            player: None,
         }
     }
 }
@@ -316,8 +321,11 @@ async fn file(State(cfg): State<AppState>, req: Request) -> Response<Body> {
     }
     // The raw (still percent-encoded) path: decoding happens per segment in `path::resolve`.
     match files::open(&cfg.site, req.uri().path(), req.headers()).await {
-        Some((path, opened, coding)) => files::serve(&path, opened, coding, &method, req.headers(), &cfg.cache),
-        None => files::not_found(),
+        Some((path, opened, coding)) => files::serve(&path, files::Entity::file(opened), coding, &method, req.headers(), &cfg.cache),
+        None => match cfg.player.and_then(|p| p.find(req.uri().path())) {
+            Some(embedded) => embedded::serve(embedded, &method, req.headers(), &cfg.cache),
+            None => files::not_found(),
+        },
     }
 }
 

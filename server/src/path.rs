@@ -144,7 +144,7 @@ pub fn open(root: &Root, url_path: &str, lookup: Lookup) -> Result<Option<Opened
 }
 
 /// The relative path a URL path names, each segment percent-decoded and a plain name.
-fn relative(url_path: &str) -> Option<PathBuf> {
+pub(crate) fn relative(url_path: &str) -> Option<PathBuf> {
     let rel = url_path.strip_prefix('/')?;
     let mut out = PathBuf::new();
     let segments: Vec<&str> = rel.split('/').collect();

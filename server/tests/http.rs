@@ -364,3 +364,34 @@ async fn an_error_names_no_server_path() {
     assert!(!text.contains(&*bad.path().to_string_lossy()) && !text.contains("/tmp"), "{text}");
     drop(t);
 }
+
+static EMBEDDED: [surfcast_server::embedded::EmbeddedFile; 2] = [
+    surfcast_server::embedded::EmbeddedFile { path: "index.html", bytes: b"<p>built in", gzip: None, brotli: None, tag: "\"e1\"" },
+    surfcast_server::embedded::EmbeddedFile { path: "player.css", bytes: b"p {}", gzip: Some(b"GZ"), brotli: None, tag: "\"e2\"" },
+];
+static PLAYER: surfcast_server::embedded::Player = surfcast_server::embedded::Player { build: "t", files: &EMBEDDED };
+
+#[tokio::test]
+async fn the_embedded_player_answers_what_the_site_lacks_and_the_site_wins() {
+    let t = site();
+    let mut cfg = Config::new(t.path().to_path_buf());
+    cfg.player = Some(&PLAYER);
+    // The site has its own index.html: it wins.
+    let (s, _, body) = send_with(cfg.clone(), get("/").body(Body::empty()).unwrap()).await;
+    assert_eq!((s, body.as_slice()), (StatusCode::OK, b"<!doctype html>".as_slice()));
+    // It has no player.css: the embedded one, its gzip sibling where accepted.
+    let (s, hd, body) =
+        send_with(cfg.clone(), get("/player.css").header(header::ACCEPT_ENCODING, "gzip").body(Body::empty()).unwrap()).await;
+    assert_eq!((s, body.as_slice()), (StatusCode::OK, b"GZ".as_slice()));
+    assert_eq!(h(&hd, header::CONTENT_ENCODING), "gzip");
+    assert_eq!(h(&hd, header::CONTENT_TYPE), "text/css; charset=utf-8");
+    assert!(h(&hd, header::LAST_MODIFIED).is_empty(), "no modification time to give");
+    // A site without an index.html gets the embedded page; a character's file is still the site's.
+    std::fs::remove_file(t.path().join("index.html")).expect("rm");
+    let (s, _, body) = send_with(cfg.clone(), get("/").body(Body::empty()).unwrap()).await;
+    assert_eq!((s, body.as_slice()), (StatusCode::OK, b"<p>built in".as_slice()));
+    let (s, _, _) = send_with(cfg.clone(), get("/characters/dan/manifest.bin").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+    let (s, _, _) = send_with(cfg, get("/nothing.js").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
+}
