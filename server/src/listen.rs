@@ -39,24 +39,70 @@ pub struct Listen {
     pub addr: SocketAddr,
     /// `GET /metrics` on an address of its own (plain HTTP), or nowhere.
     pub metrics_addr: Option<SocketAddr>,
+    /// When `metrics_addr` is taken (another server on this machine has the default), a free
+    /// port on the same address instead of an error.
+    pub metrics_fallback: bool,
     /// TLS on `addr` (HTTP/2 and HTTP/1.1 by ALPN), or plain HTTP.
     pub tls: Option<Arc<rustls::ServerConfig>>,
     /// Event-loop threads, at least 1.
     pub threads: usize,
 }
 
-/// Serves `config` as [`Listen`] says until SIGINT or SIGTERM, finishing requests in flight for
-/// at most the shutdown timeout. One single-threaded event loop per thread, all accepting from
-/// the same listening socket, as nginx runs a worker per core: a connection stays on the thread
-/// that accepted it. File reads run on each loop's blocking pool. Blocks until shut down.
-pub fn run(listen: Listen, config: Config) -> io::Result<()> {
+/// The sockets of a [`Listen`], bound (and so known before serving starts).
+#[derive(Debug)]
+pub struct Bound {
+    public: std::net::TcpListener,
+    metrics: Option<std::net::TcpListener>,
+    /// The metrics address asked for, when it was taken and a free port was bound instead.
+    pub metrics_taken: Option<SocketAddr>,
+}
+
+impl Bound {
+    /// The public address (with the port the system chose for port 0).
+    pub fn addr(&self) -> io::Result<SocketAddr> {
+        self.public.local_addr()
+    }
+
+    /// Where `GET /metrics` is served, if anywhere.
+    pub fn metrics_addr(&self) -> Option<SocketAddr> {
+        self.metrics.as_ref().and_then(|l| l.local_addr().ok())
+    }
+}
+
+/// Binds the sockets [`Listen`] names; errors name the address.
+pub fn bind(listen: &Listen) -> io::Result<Bound> {
     let bind = |addr: SocketAddr| -> io::Result<std::net::TcpListener> {
         let l = std::net::TcpListener::bind(addr).map_err(|e| io::Error::new(e.kind(), format!("listening on {addr}: {e}")))?;
         l.set_nonblocking(true)?;
         Ok(l)
     };
-    let listener = bind(listen.addr)?;
-    let metrics_listener = listen.metrics_addr.map(bind).transpose()?;
+    let public = bind(listen.addr)?;
+    let (metrics, metrics_taken) = match listen.metrics_addr {
+        None => (None, None),
+        Some(addr) => match bind(addr) {
+            Ok(l) => (Some(l), None),
+            Err(e) if e.kind() == io::ErrorKind::AddrInUse && listen.metrics_fallback => {
+                (Some(bind(SocketAddr::new(addr.ip(), 0))?), Some(addr))
+            }
+            Err(e) => return Err(e),
+        },
+    };
+    Ok(Bound { public, metrics, metrics_taken })
+}
+
+/// Serves `config` as [`Listen`] says until SIGINT or SIGTERM ([`bind`], then [`run_bound`]).
+pub fn run(listen: Listen, config: Config) -> io::Result<()> {
+    let bound = bind(&listen)?;
+    run_bound(bound, &listen, config)
+}
+
+/// Serves `config` on sockets [`bind`] bound until SIGINT or SIGTERM, finishing requests in
+/// flight for at most the shutdown timeout. One single-threaded event loop per thread, all
+/// accepting from the same listening socket, as nginx runs a worker per core: a connection
+/// stays on the thread that accepted it. File reads run on each loop's blocking pool. Blocks
+/// until shut down.
+pub fn run_bound(bound: Bound, listen: &Listen, config: Config) -> io::Result<()> {
+    let Bound { public: listener, metrics: metrics_listener, .. } = bound;
     let site = Site::new(config);
     let limits = site.config().limits.clone();
     let public = Acceptor::new(site.router(), &limits, listen.tls.clone(), Some(site.clone()));
