@@ -134,16 +134,62 @@ pub fn player_bytes(site: &Path) -> Result<PlayerBytes> {
 /// the three.js adapter draw what it plays.
 pub const BUILDS: [(&str, &str); 2] = [("webgpu", "webgpu"), ("core", "web")];
 
-/// Builds the player into `site` (the page at `/`, each backend's wasm and its JS under
-/// `pkg/<backend>/`).
+/// Where [`dist`] builds the player before copying it into a site: the folder the `surfcast`
+/// command's build script embeds (`cli/build.rs`).
+pub fn player_dir(root: &Path) -> PathBuf {
+    root.join("target/player")
+}
+
+/// Builds the player into [`player_dir`] (the page at `/`, each backend's wasm and its JS under
+/// `pkg/<backend>/`, every text and wasm file with its gzip and brotli siblings), then copies
+/// it into `site` (the characters there are left alone). The npm package is packed from it too
+/// (`npm::pack`).
 pub fn dist(root: &Path, site: &Path) -> Result<()> {
+    let player = player_dir(root);
+    build_player(root, &player)?;
+    crate::npm::pack(root, &player)?;
+    if site != player {
+        let _ = std::fs::remove_dir_all(site.join("pkg"));
+        copy_tree(&player, site)?;
+    }
+    let bytes = player_bytes(site)?;
+    for (backend, bytes) in [("webgl", bytes.webgl), ("webgpu", bytes.webgpu)] {
+        eprintln!(
+            "the player's download with {backend} (the page's modules + wasm + its JS, brotli): {bytes} bytes (target: at most 700 KB)"
+        );
+    }
+    eprintln!(
+        "the three.js adapter's download (its modules + the core build's wasm and JS, brotli; three.js excluded): {} bytes (target: at most 150 KB)",
+        bytes.core
+    );
+    Ok(())
+}
+
+/// Every file beneath `from` copied to the same place beneath `to`.
+fn copy_tree(from: &Path, to: &Path) -> Result<()> {
+    for e in std::fs::read_dir(from).with_context(|| format!("reading {}", from.display()))? {
+        let e = e?;
+        let (src, dst) = (e.path(), to.join(e.file_name()));
+        if e.file_type()?.is_dir() {
+            copy_tree(&src, &dst)?;
+        } else {
+            std::fs::create_dir_all(to)?;
+            std::fs::copy(&src, &dst).with_context(|| format!("copying {} to {}", src.display(), dst.display()))?;
+        }
+    }
+    Ok(())
+}
+
+/// The player built afresh into `dir`.
+fn build_player(root: &Path, site: &Path) -> Result<()> {
     ensure_target("wasm32-unknown-unknown")?;
     let bindgen = wasm_bindgen(root)?;
     let opt = wasm_opt(root);
     if let Err(e) = &opt {
         eprintln!("warning: wasm-opt unavailable ({e:#}); the player is not size-optimised");
     }
-    let _ = std::fs::remove_dir_all(site.join("pkg"));
+    let _ = std::fs::remove_dir_all(site);
+    std::fs::create_dir_all(site).with_context(|| format!("making {}", site.display()))?;
     for build in BUILDS {
         build_wasm(root, &bindgen, opt.as_ref().ok(), site, build)?;
     }
@@ -174,18 +220,31 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
         let name = f.strip_prefix(site).unwrap_or(&f);
         eprintln!("  {:<40} {:>9} bytes, gzip {:>8}, brotli {:>8}", name.display(), raw, gz, br);
     }
-    eprintln!("site files in {}: {} bytes, {} gzip, {} brotli", site.display(), total.0, total.1, total.2);
-    let bytes = player_bytes(site)?;
-    for (backend, bytes) in [("webgl", bytes.webgl), ("webgpu", bytes.webgpu)] {
-        eprintln!(
-            "the player's download with {backend} (the page's modules + wasm + its JS, brotli): {bytes} bytes (target: at most 700 KB)"
-        );
-    }
-    eprintln!(
-        "the three.js adapter's download (its modules + the core build's wasm and JS, brotli; three.js excluded): {} bytes (target: at most 150 KB)",
-        bytes.core
-    );
+    eprintln!("the player in {}: {} bytes, {} gzip, {} brotli", site.display(), total.0, total.1, total.2);
     Ok(())
+}
+
+/// The release archive of `bin` (a `surfcast` built with the player in it) in `out`
+/// (`target/dist` for a release): `surfcast-VERSION-TARGET.tar.gz`, which unpacks to
+/// `surfcast/` holding the binary (without its debug information, where `strip` is at hand),
+/// README.md and LICENSE.
+pub fn archive(root: &Path, bin: &Path, version: &str, out: &Path) -> Result<PathBuf> {
+    let stage = out.join("stage");
+    let _ = std::fs::remove_dir_all(&stage);
+    let dir = stage.join("surfcast");
+    std::fs::create_dir_all(&dir)?;
+    std::fs::copy(bin, dir.join("surfcast")).with_context(|| format!("copying {}", bin.display()))?;
+    if run(Command::new("strip").arg("--strip-debug").arg(dir.join("surfcast"))).is_err() {
+        eprintln!("warning: strip failed or is missing; the binary keeps its debug information");
+    }
+    for f in ["README.md", "LICENSE"] {
+        std::fs::copy(root.join(f), dir.join(f)).with_context(|| format!("copying {f}"))?;
+    }
+    let name = format!("surfcast-{version}-{}.tar.gz", std::env::consts::ARCH.to_owned() + "-unknown-linux-gnu");
+    let tarball = out.join(&name);
+    run(Command::new("tar").arg("czf").arg(&tarball).arg("-C").arg(&stage).arg("surfcast"))?;
+    let _ = std::fs::remove_dir_all(&stage);
+    Ok(tarball)
 }
 
 /// One build of the client for wasm32, `(name, features)`, through wasm-bindgen (and wasm-opt,

@@ -4,7 +4,9 @@
 //!   player in Chromium (`test browser`: only that part).
 //! - `demo`: builds `surfcast` and the player (when stale), serves `site/` on 127.0.0.1:8080 as
 //!   soon as the first demo character is baked, and bakes the others meanwhile (`demo.rs`).
-//! - `dist [--site DIR]`: the web player (both backends' builds) into a site folder.
+//! - `dist [--site DIR | --release]`: the web player (both backends' builds) into a site folder;
+//!   with `--release`, also the release build of `surfcast` carrying it, archived under
+//!   `target/dist/`.
 //! - `bench [PART | report] [--quick]`: the benchmarks behind the issue targets, the
 //!   `surfcast-bench` crate in `bench/` (its `main.rs` lists the parts); all of them write
 //!   `bench/REPORT.md` with its plots.
@@ -35,12 +37,17 @@ fn main() -> Result<()> {
         Some("test") => test(&root),
         Some("demo") => demo::run(&root, &args[1..]),
         Some("dist") => {
-            let site = match &args[1..] {
-                [] => root.join("site"),
-                [flag, dir] if flag == "--site" => PathBuf::from(dir),
-                _ => bail!("usage: cargo xtask dist [--site DIR]"),
+            let (site, release) = match &args[1..] {
+                [] => (root.join("site"), false),
+                [flag] if flag == "--release" => (root.join("site"), true),
+                [flag, dir] if flag == "--site" => (PathBuf::from(dir), false),
+                _ => bail!("usage: cargo xtask dist [--site DIR | --release]"),
             };
-            dist::dist(&root, &site)
+            dist::dist(&root, &site)?;
+            if release {
+                release_archive(&root)?;
+            }
+            Ok(())
         }
         // The benchmarks are their own crate (`bench/`); this runs it.
         Some("bench") => {
@@ -54,6 +61,27 @@ fn main() -> Result<()> {
             bail!("unknown or missing step")
         }
     }
+}
+
+/// `cargo xtask dist --release`: `surfcast` built for release with the player just built in it
+/// and the commit named, then archived (`dist::archive`).
+fn release_archive(root: &Path) -> Result<()> {
+    let commit = xtask::process::output(std::process::Command::new("git").current_dir(root).args(["rev-parse", "--short=12", "HEAD"]))
+        .map(|c| c.trim().to_owned())
+        .unwrap_or_else(|_| "unknown".to_owned());
+    run(cargo()
+        .current_dir(root)
+        .args(["build", "--release", "--locked", "-p", "surfcast"])
+        .env("SURFCAST_COMMIT", &commit)
+        .env("SURFCAST_PLAYER_DIR", dist::player_dir(root)))?;
+    let bin = root.join("target/release/surfcast");
+    let version = xtask::process::output(std::process::Command::new(&bin).arg("--version"))?;
+    eprintln!("{}", version.trim());
+    let number = version.split_whitespace().nth(1).context("surfcast --version names no version")?;
+    let tarball = dist::archive(root, &bin, number, &root.join("target/dist"))?;
+    let size = |p: &Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+    eprintln!("release archive: {} ({} bytes; the binary {} bytes before strip)", tarball.display(), size(&tarball), size(&bin));
+    Ok(())
 }
 
 /// The protocol's damage and arithmetic tests built for wasm32-wasip1 and run under Node's WASI:

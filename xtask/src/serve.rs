@@ -28,6 +28,21 @@ pub fn serve_with(bin: &Path, site: &Path, port: u16, more: &[&std::ffi::OsStr])
     Ok(server)
 }
 
+/// `surfcast serve` of `site` on 127.0.0.1:`port` with every other option its default (the
+/// metrics listener included: of two such servers, the second takes a free port for it).
+pub fn serve_defaults(bin: &Path, site: &Path, port: u16) -> Result<Killed> {
+    let child = Command::new(bin)
+        .args(["serve", "--addr", &format!("127.0.0.1:{port}"), "--root"])
+        .arg(site)
+        .env("RUST_LOG", "warn")
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .context("starting surfcast serve")?;
+    let server = Killed(child);
+    wait_for(port).with_context(|| format!("surfcast serve {} with default options", site.display()))?;
+    Ok(server)
+}
+
 /// [`serve`] over HTTPS (HTTP/2 and HTTP/1.1) with a certificate and key from [`test_certificate`].
 pub fn serve_tls(bin: &Path, site: &Path, port: u16, (cert, key): &(PathBuf, PathBuf)) -> Result<Killed> {
     serve_with(bin, site, port, &["--tls-cert".as_ref(), cert.as_os_str(), "--tls-key".as_ref(), key.as_os_str()])
