@@ -6,10 +6,19 @@ import { open } from './surfcast.js';
  * <surfcast-player src="https://HOST/characters/dan/" width="640" height="400" motion="walk"
  * controls></surfcast-player>: a character on any page. The module and the character may come
  * from another origin (the surfcast server allows cross-origin reads). Methods: play(name),
- * setParameter(node, value), sequence(names), stats(); event: `motionchange` (detail.motion).
+ * setParameter(node, value), sequence(names), stats(), dispose(); `ready`, a promise of the
+ * character's graph; events: `ready`, `motionchange` (detail.motion).
  */
 class SurfcastPlayer extends HTMLElement {
   static observedAttributes = ['width', 'height'];
+
+  constructor() {
+    super();
+    let settle;
+    this.ready = new Promise((resolve, reject) => { settle = { resolve, reject }; });
+    this.ready.catch(() => {});
+    this.settle = settle;
+  }
 
   connectedCallback() {
     if (this.shadowRoot) return;
@@ -51,8 +60,13 @@ class SurfcastPlayer extends HTMLElement {
           bar.append(label);
         }
       }
+      if (this.disposed) api.dispose();
+      this.settle.resolve(api.graph);
       this.dispatchEvent(new Event('ready'));
-    }, (e) => { status.textContent = `could not load: ${e.message || e}`; });
+    }, (e) => {
+      status.textContent = `could not load: ${e.message || e}`;
+      this.settle.reject(e);
+    });
   }
 
   attributeChangedCallback() { this.size(); }
@@ -68,6 +82,12 @@ class SurfcastPlayer extends HTMLElement {
   setParameter(node, value) { return this.api?.setParameter(node, value) ?? false; }
   sequence(names) { this.api?.sequence(names); }
   stats() { return this.api?.stats() ?? null; }
+  /** Stops drawing and fetching for good (the element stays, blank). */
+  dispose() {
+    this.disposed = true;
+    this.api?.dispose();
+    this.api = null;
+  }
 }
 
 if (typeof customElements !== 'undefined' && !customElements.get('surfcast-player')) customElements.define('surfcast-player', SurfcastPlayer);

@@ -146,11 +146,13 @@ export async function open(canvas, base, options = {}) {
   }
 
   let uiTick = 0;
+  let disposed = false;
   // Whether the picture is out of date; the camera moves by pointer, wheel and keys.
   let needsDraw = true;
   for (const type of ['pointermove', 'pointerdown', 'wheel']) canvas.addEventListener(type, () => { needsDraw = true; }, { passive: true });
   window.addEventListener('keydown', () => { needsDraw = true; });
   function frame() {
+    if (disposed) return;
     try {
       if (playback.tick()) {
         screen.played(player);
@@ -190,6 +192,12 @@ export async function open(canvas, base, options = {}) {
     request: (name) => playback.request(name),
     setParameter: (node, value) => playback.setParameter(node, value),
     sequence: (names) => playback.sequence(names),
+    /** Stops drawing and fetching for good, and frees the session. */
+    dispose: () => {
+      disposed = true;
+      playback.dispose();
+      if (window.surfcast === api) delete window.surfcast;
+    },
   };
   if (options.global !== false) window.surfcast = api;
   return api;

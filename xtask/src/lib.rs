@@ -1,9 +1,10 @@
 //! The build steps' shared parts, used by `cargo xtask` and by the benchmarks
 //! (`surfcast-bench`): child processes, `surfcast serve` for tests, the tools installed on
-//! demand, the web player's build, and the synthetic characters.
+//! demand, the web player's build and its npm package, and the synthetic characters.
 
 pub mod characters;
 pub mod dist;
+pub mod npm;
 pub mod process;
 pub mod serve;
 pub mod tools;

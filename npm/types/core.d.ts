@@ -1,0 +1,57 @@
+// surfcast-player/core: one character's session without a renderer, for a page that draws it
+// itself. The element and the three.js adapter are built on it.
+
+import type { Graph, Stats } from './stats.js';
+export type { Graph, Stats } from './stats.js';
+
+/** The renderer-less build, loaded once per page. */
+export interface Build {
+  backend: 'core';
+  mod: unknown;
+  memory: WebAssembly.Memory;
+}
+
+/** Loads the renderer-less build (once). */
+export function boot(backend: 'core'): Promise<Build>;
+
+/** The character's manifest and topology, fetched while the wasm downloads. */
+export interface CharacterFetch {
+  loaded(wasm: Build, textures?: 'jpeg' | 'av1' | 'h264'): Promise<{ manifest: Uint8Array; topology: Uint8Array; codecs: string }>;
+}
+
+/** Starts fetching the character in folder `baseUrl` (ending in '/'). */
+export function fetchCharacter(baseUrl: string): CharacterFetch;
+
+export interface PlaybackOptions {
+  wasm: Build;
+  baseUrl: string;
+  manifest: Uint8Array;
+  topology: Uint8Array;
+  codecs: string;
+  budget?: number;
+  downloadAll?: boolean;
+  /** Called with each decoded image and the slot (0 or 1) it is drawn in. */
+  bindTexture: (slot: number, image: ImageBitmap | VideoFrame) => void;
+}
+
+/** One character's session, fetches and images, stepped from the page's frame loop. */
+export class Playback {
+  constructor(options: PlaybackOptions);
+  readonly graph: Graph;
+  /** The wasm player (its mesh and frame accessors). */
+  readonly player: unknown;
+  /** Steps the session; true when a new frame was played. */
+  tick(): boolean;
+  /** Says the frame played was drawn. */
+  drawn(): void;
+  /** The new motion's name when it changed since the last call, else null. */
+  motionChange(): string | null;
+  stats(): Stats;
+  request(motion: string): boolean;
+  setParameter(node: number | string, value: number): boolean;
+  sequence(motions: string[]): void;
+  dispose(): void;
+}
+
+/** Seconds on the page's clock. */
+export function now(): number;
