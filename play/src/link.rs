@@ -3,11 +3,11 @@
 //! deliver them, the bandwidth shared evenly by the transfers under way. Results therefore do
 //! not depend on the speed of the machine or of the server.
 
-use std::time::Duration;
+use std::collections::BTreeMap;
 
 use surfcast_client::stream::{Fetch, FetchEvent};
 
-use crate::http::{BaseUrl, get};
+use crate::http::{BaseUrl, Client, ClientOptions, HttpError};
 
 /// Where bytes come from: `path` relative to the character's folder, bytes `start..end` (the
 /// whole file when `end` is `u64::MAX`). `now` is the virtual time, for sources that model
@@ -16,16 +16,58 @@ pub trait Source {
     fn get(&mut self, path: &str, start: u64, end: u64, now: f64) -> Result<Vec<u8>, String>;
 }
 
-/// A character's folder on an HTTP server.
-#[derive(Debug)]
+/// A source borrowed, so that the caller can look at it after a session.
+impl<S: Source + ?Sized> Source for &mut S {
+    fn get(&mut self, path: &str, start: u64, end: u64, now: f64) -> Result<Vec<u8>, String> {
+        (**self).get(path, start, end, now)
+    }
+}
+
+/// A character's folder on an HTTP or HTTPS server, fetched through one [`Client`].
+#[derive(Debug, Clone)]
 pub struct HttpSource {
     pub base: BaseUrl,
-    pub timeout: Duration,
+    pub client: Client,
+    /// Responses by the protocol they came over ("HTTP/1.1", "HTTP/2").
+    pub versions: BTreeMap<&'static str, u64>,
+}
+
+impl HttpSource {
+    pub fn new(base: BaseUrl, options: &ClientOptions) -> Result<Self, HttpError> {
+        Ok(Self { base, client: Client::new(options)?, versions: BTreeMap::new() })
+    }
+
+    /// The source of the character folder at `url` with the default client options.
+    pub fn of(url: &str) -> Result<Self, HttpError> {
+        Self::new(BaseUrl::parse(url)?, &ClientOptions::default())
+    }
 }
 
 impl Source for HttpSource {
     fn get(&mut self, path: &str, start: u64, end: u64, _now: f64) -> Result<Vec<u8>, String> {
-        get(&self.base, path, start, end, self.timeout).map_err(|e| e.to_string())
+        let mut body = self.client.get(&self.base.join(path), start, end).map_err(|e| e.to_string())?;
+        *self.versions.entry(body.version).or_default() += 1;
+        let mut out = Vec::new();
+        while let Some(part) = body.next_part().map_err(|e| e.to_string())? {
+            out.extend_from_slice(&part);
+        }
+        Ok(out)
+    }
+}
+
+/// What a session fetches through and how its time passes: the modelled link on a virtual
+/// clock ([`Link`]), or the real network on the wall's ([`crate::wall::WallLink`]).
+pub trait Transport: Fetch {
+    /// Waits until `t` seconds from the session's start where time is real; a virtual clock
+    /// is simply at `t` when next polled.
+    fn wait_until(&mut self, _t: f64) {}
+    /// The fetch log so far, taken out.
+    fn take_log(&mut self) -> Vec<FetchLogEntry>;
+}
+
+impl<S: Source> Transport for Link<S> {
+    fn take_log(&mut self) -> Vec<FetchLogEntry> {
+        std::mem::take(&mut self.log)
     }
 }
 

@@ -6,11 +6,11 @@
 use serde::Serialize;
 use surfcast_client::engine::{Event, MotionGraph};
 use surfcast_client::session::{Images, Session, Step};
-use surfcast_client::stream::{Fetch, FetchEvent, StreamConfig};
+use surfcast_client::stream::{FetchEvent, StreamConfig};
 use surfcast_protocol::{Limits, Manifest};
 use thiserror::Error;
 
-use crate::link::{FetchLogEntry, Link, LinkConfig, Source};
+use crate::link::{FetchLogEntry, Link, LinkConfig, Source, Transport};
 
 #[derive(Debug, Error)]
 pub enum PlayError {
@@ -71,14 +71,12 @@ impl Report {
     /// The report as `surfcast play` prints it without `--json`.
     pub fn summary(&self) -> String {
         let mb = |b: u64| b as f64 / 1e6;
-        let mut out = format!(
-            "{} ({}) over {:.1} Mbit/s, {:.0} ms round trip, {:.0} s of play:\n",
-            self.character,
-            self.policy,
-            self.bandwidth_bytes_per_s * 8.0 / 1e6,
-            self.rtt_ms,
-            self.duration_s
-        );
+        let over = if self.bandwidth_bytes_per_s > 0.0 {
+            format!("over {:.1} Mbit/s, {:.0} ms round trip", self.bandwidth_bytes_per_s * 8.0 / 1e6, self.rtt_ms)
+        } else {
+            "over the real network".to_owned()
+        };
+        let mut out = format!("{} ({}) {over}, {:.0} s of play:\n", self.character, self.policy, self.duration_s);
         match self.ttff_ms {
             Some(t) => out += &format!("  first frame after {t:.0} ms\n"),
             None => out += "  no frame could be drawn\n",
@@ -124,9 +122,22 @@ pub struct Logs {
     pub chunks: Vec<(f64, surfcast_client::stream::ChunkKey, u8)>,
     /// (time, seconds of playback in hand), once a second from the first frame.
     pub buffered: Vec<(f64, f64)>,
+    /// (time, motion) of every fetch started for a motion's chunks (the shared ones aside).
+    pub motion_fetches: Vec<(f64, String)>,
 }
 
 impl Logs {
+    /// The motions in the order their first chunk was asked for.
+    pub fn motion_order(&self) -> Vec<&str> {
+        let mut seen = Vec::new();
+        for (_, m) in &self.motion_fetches {
+            if !seen.contains(&m.as_str()) {
+                seen.push(m.as_str());
+            }
+        }
+        seen
+    }
+
     /// The logs as JSON lines (`surfcast play --log`): `{"log": "fetch" | "engine" | "frame" |
     /// "buffered", "t": seconds, ...}`.
     pub fn to_json_lines(&self) -> String {
@@ -157,11 +168,12 @@ const MANIFEST_ID: u64 = u64::MAX - 1;
 const TOPOLOGY_ID: u64 = u64::MAX - 2;
 
 /// Fetches one whole file over the link at time `t`, returning it and the time it is in.
-fn fetch_whole<S: Source>(link: &mut Link<S>, id: u64, path: &str, mut t: f64, step: f64, what: &str) -> Result<(Vec<u8>, f64), PlayError> {
+fn fetch_whole<T: Transport>(link: &mut T, id: u64, path: &str, mut t: f64, step: f64, what: &str) -> Result<(Vec<u8>, f64), PlayError> {
     link.start(id, path, 0, u64::MAX);
     let mut bytes = Vec::new();
     for _ in 0..1_000_000 {
         t += step;
+        link.wait_until(t);
         for e in link.poll(t) {
             match e {
                 FetchEvent::Data { bytes: b, .. } => bytes.extend(b),
@@ -252,9 +264,13 @@ enum Resolved {
     Sequence(Vec<u16>),
 }
 
-/// Runs a session against `source`.
+/// Runs a session against `source` over the modelled link of `config`, on the virtual clock.
 pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs), PlayError> {
-    let mut link = Link::new(source, config.link);
+    run_over(Link::new(source, config.link), config)
+}
+
+/// Runs a session over `link` (the modelled link, or the real network on real time).
+pub fn run_over<T: Transport>(mut link: T, config: &SessionConfig) -> Result<(Report, Logs), PlayError> {
     let limits = Limits::default();
     let step = 0.005;
     let (manifest_bytes, t) = fetch_whole(&mut link, MANIFEST_ID, "manifest.bin", 0.0, step, "manifest.bin")?;
@@ -289,6 +305,7 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
             None if frame_no as f64 * dt >= 600.0 => break,
             _ => {}
         }
+        link.wait_until(now);
         for e in link.poll(now) {
             match e {
                 FetchEvent::Data { id, bytes, .. } => {
@@ -316,6 +333,9 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
             link.cancel(id);
         }
         for req in plan.start {
+            if let Some((key, _, _)) = req.chunks.iter().find(|(k, _, _)| k.motion != surfcast_client::stream::SHARED) {
+                logs.motion_fetches.push((now, graph.motions[usize::from(key.motion)].name.clone()));
+            }
             let path = session.pack_path(req.pack).to_string();
             link.start(req.id, &path, req.start, req.end);
         }
@@ -337,7 +357,7 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
         logs.events.extend(session.events()[events_before..].iter().map(|(t, _, e)| (*t, e.clone())));
         frame_no += 1;
     }
-    logs.fetches = std::mem::take(&mut link.log);
+    logs.fetches = link.take_log();
     let mut report = session.report(now);
     // The manifest and the topology were fetched here, before the session.
     report.requests += 2;

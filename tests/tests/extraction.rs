@@ -52,10 +52,11 @@ fn meshes_and_cameras_bake_into_a_character_whose_textures_match_the_true_ones()
         }
     }
     let server = crate::play::Server::start(&tmp.path().join("site"), "127.0.0.1:0".parse().expect("addr"));
-    let source = HttpSource {
-        base: BaseUrl::parse(&format!("http://{}/characters/dan/", server.addr)).expect("url"),
-        timeout: std::time::Duration::from_secs(10),
-    };
+    let source = HttpSource::new(
+        BaseUrl::parse(&format!("http://{}/characters/dan/", server.addr)).expect("url"),
+        &surfcast_play::ClientOptions { timeout: std::time::Duration::from_secs(10), ..Default::default() },
+    )
+    .expect("client");
     let config = SessionConfig {
         link: LinkConfig { bytes_per_s: 250_000.0, rtt_s: 0.05 },
         input: Input::Random { seed: 3 },

@@ -81,10 +81,11 @@ fn manifest(name: &str) -> Manifest {
 }
 
 fn source(server: &Server, name: &str) -> HttpSource {
-    HttpSource {
-        base: surfcast_play::BaseUrl::parse(&format!("http://{}/characters/{name}/", server.addr)).expect("url"),
-        timeout: std::time::Duration::from_secs(10),
-    }
+    HttpSource::new(
+        surfcast_play::BaseUrl::parse(&format!("http://{}/characters/{name}/", server.addr)).expect("url"),
+        &surfcast_play::ClientOptions { timeout: std::time::Duration::from_secs(10), ..Default::default() },
+    )
+    .expect("client")
 }
 
 /// A modest link for these small characters: 2 Mbit/s, 50 ms.
@@ -273,10 +274,11 @@ impl Source for Outage<'_> {
         } else if now >= self.up && self.server.is_none() {
             self.server = Some(Server::start(self.site, self.addr));
         }
-        let mut http = HttpSource {
-            base: surfcast_play::BaseUrl::parse(&format!("http://{}/characters/{}/", self.addr, self.name)).expect("url"),
-            timeout: std::time::Duration::from_secs(5),
-        };
+        let mut http = HttpSource::new(
+            surfcast_play::BaseUrl::parse(&format!("http://{}/characters/{}/", self.addr, self.name)).expect("url"),
+            &surfcast_play::ClientOptions { timeout: std::time::Duration::from_secs(5), ..Default::default() },
+        )
+        .expect("client");
         http.get(path, start, end, now)
     }
 }
@@ -318,4 +320,68 @@ fn the_memory_budget_holds_on_ballet() {
     assert!(report.evicted > 0, "{report:?}");
     assert!(report.frames_played > 1200, "{report:?}");
     assert!(full.ttff_ms > report.ttff_ms, "download-all starts later: {:?} vs {:?}", full.ttff_ms, report.ttff_ms);
+}
+
+/// The site over HTTPS (HTTP/2 and HTTP/1.1 by ALPN) with a certificate made for 127.0.0.1:
+/// its address, the certificate's PEM file, and the server (stopped when dropped).
+fn https_server(tmp: &Path) -> (SocketAddr, std::path::PathBuf, Server) {
+    let made = rcgen::generate_simple_self_signed(vec!["127.0.0.1".to_string()]).expect("certificate");
+    let (cert, key) = (tmp.join("cert.pem"), tmp.join("key.pem"));
+    std::fs::write(&cert, made.cert.pem()).expect("write");
+    std::fs::write(&key, made.signing_key.serialize_pem()).expect("write");
+    let tls = surfcast_server::tls::server_config(&cert, &key).expect("tls config");
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let site = surfcast_server::Site::new(Config::new(site().to_path_buf()));
+    let thread = std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+        rt.block_on(async move {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+            ready_tx.send(listener.local_addr().expect("addr")).expect("ready");
+            surfcast_server::serve(listener, &site, Some(tls), async move {
+                let _ = rx.await;
+            })
+            .await
+            .expect("served");
+        });
+    });
+    let addr = ready_rx.recv().expect("server started");
+    (addr, cert, Server { addr, stop: Some(tx), thread: Some(thread) })
+}
+
+#[test]
+fn over_https_and_http2_a_seeded_session_plays_the_same() {
+    let tmp = surfcast_tests::tempdir();
+    let plain = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
+    let (addr, cert, _tls) = https_server(tmp.path());
+    let cfg = config(Input::Random { seed: 7 }, 20.0);
+    let (over_http, _) = play(source(&plain, "dan"), &cfg);
+    let base = surfcast_play::BaseUrl::parse(&format!("https://127.0.0.1:{}/characters/dan/", addr.port())).expect("url");
+    // Without the certificate the server is not trusted.
+    let mut untrusted = HttpSource::new(base.clone(), &surfcast_play::ClientOptions::default()).expect("client");
+    let refused = untrusted.get("manifest.bin", 0, u64::MAX, 0.0).expect_err("an unknown certificate is refused");
+    assert!(refused.contains("127.0.0.1"), "the error names the URL: {refused}");
+    let mut https = HttpSource::new(base, &surfcast_play::ClientOptions { ca_certs: vec![cert], ..Default::default() }).expect("client");
+    let (over_https, _) = surfcast_play::run(&mut https, &cfg).expect("plays over HTTPS");
+    assert_eq!(over_https, over_http, "the same report over HTTPS as over plain HTTP");
+    assert_eq!(https.versions.keys().copied().collect::<Vec<_>>(), ["HTTP/2"], "every response over HTTP/2: {:?}", https.versions);
+    assert!(over_https.frames_played > 0);
+}
+
+#[test]
+fn the_wall_clock_plays_over_the_real_network_and_expectations_fail_by_name() {
+    let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
+    let base = surfcast_play::BaseUrl::parse(&format!("http://{}/characters/dan/", server.addr)).expect("url");
+    let client = surfcast_play::Client::new(&surfcast_play::ClientOptions::default()).expect("client");
+    let cfg = config(Input::Script(vec![(0.5, Action::Request("walk".into()))]), 2.0);
+    let started = std::time::Instant::now();
+    let (report, logs) = surfcast_play::run_over(surfcast_play::WallLink::new(client, base), &cfg).expect("plays");
+    // Two seconds of play take two seconds on the wall (the virtual clock takes far less).
+    assert!(started.elapsed().as_secs_f64() >= 2.0, "{:?}", started.elapsed());
+    assert!(report.frames_played > 25, "{} frames", report.frames_played);
+    assert!(logs.motion_order().contains(&"walk"), "{:?}", logs.motion_order());
+    let met = surfcast_play::Expect { ttff_ms: Some(10_000.0), order: Some(vec!["walk".into()]), ..Default::default() };
+    assert_eq!(met.check(&report, &logs), Ok(()));
+    let failed = surfcast_play::Expect { ttff_ms: Some(0.0), ..Default::default() }.check(&report, &logs).expect_err("no frame in 0 ms");
+    assert_eq!(failed.flag, "--expect-ttff-ms");
 }

@@ -17,7 +17,7 @@ pub struct Bytes {
 }
 
 /// The session's figures: what `surfcast play --json` prints and the page's `stats()` returns.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
 pub struct Report {
     pub character: String,
     pub policy: &'static str,

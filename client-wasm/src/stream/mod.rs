@@ -13,4 +13,4 @@ pub mod schedule;
 pub use character::{Character, FramePlace, LoadError, chunk_bytes};
 pub use chunk::{ChunkError, DecodedGeometry, verify};
 pub use fetch::{Fetch, FetchEvent};
-pub use schedule::{Arrival, ChunkKey, FetchRequest, Part, Plan, Policy, Priority, Stream, StreamConfig, StreamStats};
+pub use schedule::{Arrival, ChunkKey, FetchRequest, Part, Plan, Policy, Priority, SHARED, Stream, StreamConfig, StreamStats};
