@@ -122,7 +122,7 @@ pub(super) fn streaming(d: &mut Doc, _: &Path, r: &Results) -> Result<()> {
         ],
         &rows,
     );
-    d.line("Targets: first frame at most 1000 ms headless and 1500 ms in Chromium (player download included) at 8 Mbit/s; no stalls. Chromium's download-all is measured for the characters the part names (ballet's 520 MB would take nine minutes at 8 Mbit/s; its headless figure stands).");
+    d.line("Targets: first frame at most 1000 ms headless and 1500 ms in Chromium (player download included) at 8 Mbit/s; no stalls. Chromium's download-all is measured for the characters the part names (ballet's whole set would take minutes at 8 Mbit/s; its headless figure stands).");
     d.line("");
     d.line(format!(
         "{} in Chromium at 8 Mbit/s 50 ms over plain HTTP/1.1 and over HTTPS + HTTP/2 (the same server, site and seeded session):",
