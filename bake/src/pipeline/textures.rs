@@ -102,7 +102,8 @@ pub(super) fn code(capture: &Capture, options: &BakeOptions, jobs: Vec<(usize, s
     let jpeg_levels = ladder.video_count()..sizes.len();
     let qualities = match options.jpeg_quality {
         Some(q) => vec![q; ladder.jpeg.len()],
-        None => choose_qualities(&images, &sizes, &coverage, jpeg_levels.clone(), options.texture_psnr_db)?,
+        // A video bake's JPEG levels are its fallback, drawn scaled up: chosen as displayed.
+        None => choose_qualities(&images, &sizes, &coverage, jpeg_levels.clone(), options.texture_psnr_db, ladder.video_count() > 0)?,
     };
     let jpeg_psnr = displayed_quality(&images, &sizes, &coverage, jpeg_levels, &qualities)?;
     // Texture jobs: one per chunk of frames (a shared texture is one job of one image).
@@ -310,31 +311,55 @@ fn displayed_quality(
 
 /// Per JPEG level (`jpeg` of the bake's `sizes`), the lowest JPEG quality whose PSNR reaches
 /// `target` on every sampled frame (up to five, spread over the capture), over the texels the
-/// mesh samples, found by bisection over 40..=98.
+/// mesh samples, found by bisection over 40..=98. With `displayed` (the fallback levels of a
+/// video bake, drawn scaled up) the PSNR is the displayed one, against the source, and each
+/// level's target is capped `CEILING_MARGIN_DB` under its ceiling, the displayed PSNR of the
+/// level uncoded: a small level scaled up loses more than its coding does, and bytes spent
+/// past that ceiling show nothing.
 fn choose_qualities(
     images: &[&Image],
     sizes: &[(u32, u32)],
     coverage: &[Coverage],
     jpeg: std::ops::Range<usize>,
     target: f32,
+    displayed: bool,
 ) -> Result<Vec<u8>> {
     let picked = sampled(images);
-    let sample_levels: Vec<Vec<image::RgbImage>> =
-        picked.par_iter().map(|img| Ok(levels::padded_levels(&img.load()?, sizes, coverage))).collect::<Result<_>>()?;
+    let samples: Vec<(image::RgbImage, Vec<image::RgbImage>)> = picked
+        .par_iter()
+        .map(|img| {
+            let src = img.load()?;
+            let lv = levels::padded_levels(&src, sizes, coverage);
+            Ok((src, lv))
+        })
+        .collect::<Result<_>>()?;
+    // The PSNR of level `l` shown as `shown` (the level's image, or one decoded from it).
+    let measure = |src: &image::RgbImage, level: &image::RgbImage, shown: &image::RgbImage, l: usize| {
+        let (sse, n) = if displayed {
+            levels::displayed_error(src, shown, &coverage[0])
+        } else {
+            coverage[1 + l].squared_error(level.as_raw(), shown.as_raw())
+        };
+        levels::psnr(sse, n)
+    };
+    let worst = |v: Vec<f64>| v.into_iter().fold(f64::INFINITY, f64::min);
     let mut out = Vec::with_capacity(jpeg.len());
     for l in jpeg {
+        let goal = if displayed {
+            let ceiling = worst(samples.par_iter().map(|(src, lv)| measure(src, &lv[l], &lv[l], l)).collect());
+            f64::from(target).min(ceiling - crate::quality::CEILING_MARGIN_DB)
+        } else {
+            f64::from(target)
+        };
         let meets = |q: u8| -> Result<bool> {
-            let worst = sample_levels
+            let psnrs = samples
                 .par_iter()
-                .map(|lv| {
+                .map(|(src, lv)| {
                     let back = levels::decode_jpeg(&levels::encode_jpeg(&lv[l], q)?)?;
-                    let (sse, n) = coverage[1 + l].squared_error(lv[l].as_raw(), back.as_raw());
-                    Ok(levels::psnr(sse, n))
+                    Ok(measure(src, &lv[l], &back, l))
                 })
-                .collect::<Result<Vec<f64>>>()?
-                .into_iter()
-                .fold(f64::INFINITY, f64::min);
-            Ok(worst >= f64::from(target))
+                .collect::<Result<Vec<f64>>>()?;
+            Ok(worst(psnrs) >= goal)
         };
         let (mut lo, mut hi) = (40u8, 98u8);
         if !meets(hi)? {
@@ -348,4 +373,31 @@ fn choose_qualities(
         out.push(hi);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fallback_is_chosen_as_displayed_and_spends_nothing_past_its_ceiling() {
+        // No triangles: every texel counts. A detailed source, whose small level scaled back
+        // up loses far more than JPEG's coding of it.
+        let topology = surfcast_protocol::topology::Topology { positions: 0, position_of: vec![], uvs: vec![], triangles: vec![] };
+        let src = image::RgbImage::from_fn(256, 256, |x, y| {
+            let v = ((x * 7 + y * 13) ^ (x * y)) as u8;
+            image::Rgb([v, v.wrapping_mul(3), 255 - v])
+        });
+        let img = Image::Memory { name: "t".into(), image: src };
+        let images = [&img];
+        let sizes = [(64, 64)];
+        let coverage: Vec<Coverage> = [(256, 256), (64, 64)].iter().map(|&(w, h)| Coverage::of(&topology, w, h)).collect();
+        let own = choose_qualities(&images, &sizes, &coverage, 0..1, 38.5, false).expect("chosen")[0];
+        let shown = choose_qualities(&images, &sizes, &coverage, 0..1, 38.5, true).expect("chosen")[0];
+        assert!(shown < own, "as displayed {shown}, at its own size {own}");
+        let at = |q: u8| displayed_quality(&images, &sizes, &coverage, 0..1, &[q]).expect("measured")[0];
+        let (got, best) = (f64::from(at(shown)), f64::from(at(98)));
+        assert!(got >= best - crate::quality::CEILING_MARGIN_DB - 0.2, "{got} dB at quality {shown}, {best} dB at best");
+        assert!(got < best, "it stops short of the ceiling: {got} against {best}");
+    }
 }
