@@ -93,6 +93,43 @@ if (process.env.SURFCAST_HTTPS) {
   await context.close();
 }
 
+// 1b. The release as a user meets it: the binary unpacked from its archive, its player written
+// by `surfcast site init`, dan baked by it and served with default options: the page plays dan.
+// A second server of the same binary on a folder without a player serves the one it carries.
+if (process.env.SURFCAST_FRESH) {
+  const { page, context, errors, wall } = await openPage(`${process.env.SURFCAST_FRESH}/?character=dan`, false);
+  await page.waitForTimeout(1500);
+  const s = await stats(page);
+  check(s.frames_played > 0 && errors.length === 0, 'the unpacked release, after site init and a bake, plays dan', `first frame ${s.ttff_ms?.toFixed(0)} ms (page load to first frame ${wall} ms), ${s.frames_played} frames, ${errors.join('; ')}`);
+  await context.close();
+  const bare = process.env.SURFCAST_BARE;
+  const page0 = await fetch(`${bare}/`, { headers: { 'accept-encoding': 'identity' } });
+  const html = await page0.text();
+  check(page0.status === 200 && page0.headers.get('content-type')?.startsWith('text/html') && html === readFileSync(`${siteDir}/index.html`, 'utf8'), 'a folder without a player gets the page the binary carries', `${page0.status} ${page0.headers.get('content-type')}, ${html.length} bytes`);
+  const wasm = await fetch(`${bare}/pkg/core/surfcast_client_bg.wasm`, { headers: { 'accept-encoding': 'br' } });
+  const body = new Uint8Array(await wasm.arrayBuffer());
+  check(wasm.status === 200 && wasm.headers.get('content-encoding') === 'br' && Buffer.from(body).equals(readFileSync(`${siteDir}/pkg/core/surfcast_client_bg.wasm`)), 'and its wasm, brotli-compressed', `${wasm.status}, ${wasm.headers.get('content-encoding')}, ${body.length} bytes decoded`);
+  const missing = await fetch(`${bare}/characters/dan/manifest.bin`);
+  check(missing.status === 404, 'what neither has is not found', String(missing.status));
+}
+
+// 1c. The npm package in a user's project (installed, type-checked and bundled by Vite into
+// /consumer/): the element and the three.js adapter each play dan.
+if (process.env.SURFCAST_NPM) {
+  const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  const page = await context.newPage();
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(e.message));
+  await page.goto(`${site}${process.env.SURFCAST_NPM}`);
+  const ready = await page.waitForFunction(() => window.consumer && window.consumer.element()?.frames_played > 0 && window.consumer.three()?.frames_played > 0, null, { timeout: 30000 }).then(() => true, () => false);
+  const figures = await page.evaluate(() => window.consumer ? [window.consumer.element(), window.consumer.three()].map((s) => s && { frames: s.frames_played, ttff: s.ttff_ms, levels: s.texture_level_histogram }) : null);
+  const png = await page.screenshot();
+  writeFileSync(`${shots}/browser-npm-consumer.png`, png);
+  const colourful = characterPixels(decodePng(png)).n;
+  check(ready && errors.length === 0 && colourful > 300, 'the npm package bundled by Vite: the element and the three.js adapter both play dan', `${JSON.stringify(figures)}, ${colourful} character pixels, ${errors.join('; ')}`);
+  await context.close();
+}
+
 /** dan's page in a browser changed by `init` (an init script), after it has played for `ms`:
  * whether it started, its stats, its page errors. */
 async function playPatched(init, ms) {
