@@ -121,7 +121,7 @@ if (process.env.SURFCAST_NPM) {
   const errors = [];
   page.on('pageerror', (e) => errors.push(e.message));
   await page.goto(`${site}${process.env.SURFCAST_NPM}`);
-  const ready = await page.waitForFunction(() => window.consumer && window.consumer.element()?.frames_played > 0 && window.consumer.three()?.frames_played > 0, null, { timeout: 30000 }).then(() => true, () => false);
+  const ready = await page.waitForFunction(() => { try { return window.consumer.element()?.frames_played > 0 && window.consumer.three()?.frames_played > 0; } catch { return false; } }, null, { timeout: 30000 }).then(() => true, () => false);
   const figures = await page.evaluate(() => window.consumer ? [window.consumer.element(), window.consumer.three()].map((s) => s && { frames: s.frames_played, ttff: s.ttff_ms, levels: s.texture_level_histogram }) : null);
   const png = await page.screenshot();
   writeFileSync(`${shots}/browser-npm-consumer.png`, png);

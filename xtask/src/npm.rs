@@ -1,5 +1,5 @@
 //! The npm package of the player, `surfcast-player`: the page's modules and both wasm builds
-//! from the built player, with `npm/` (package.json, core.js, README.md and the `.d.ts` types),
+//! from the built player, with `npm/` (package.json, index.js, core.js, README.md and the `.d.ts` types),
 //! packed by `npm pack` into `target/npm/surfcast-player-VERSION.tgz`; and [`consumer`], the
 //! check a user would make of it (install, bundle with Vite, type-check with tsc).
 
@@ -58,7 +58,7 @@ pub fn pack(root: &Path, player: &Path) -> Result<PathBuf> {
     for rel in files.iter().filter(|r| packaged(r)) {
         copy(&player.join(rel), &stage.join(rel))?;
     }
-    for rel in ["README.md", "core.js", "types/index.d.ts", "types/three.d.ts", "types/core.d.ts", "types/stats.d.ts"] {
+    for rel in ["README.md", "index.js", "core.js", "types/index.d.ts", "types/three.d.ts", "types/core.d.ts", "types/stats.d.ts"] {
         copy(&root.join("npm").join(rel), &stage.join(rel))?;
     }
     copy(&root.join("LICENSE"), &stage.join("LICENSE"))?;
