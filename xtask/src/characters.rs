@@ -78,11 +78,40 @@ pub fn bake(bin: &Path, capture: &Path, out: &Path, extra: &[&str]) -> Result<()
     run(Command::new(bin).arg("bake").arg(capture).arg("--out").arg(out).args(extra))
 }
 
+/// The code that makes a bake, as one digest: every source file of the crates bake's output
+/// depends on (bake, video, protocol) and Cargo.lock (the encoders' versions). A change to what
+/// bake writes that bumps no format version (a quality search, a default) changes it too.
+fn bake_code() -> Result<&'static str> {
+    static DIGEST: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    if let Some(d) = DIGEST.get() {
+        return Ok(d);
+    }
+    let root = crate::process::workspace_root();
+    let mut files = vec![root.join("Cargo.lock")];
+    for krate in ["bake", "video", "protocol"] {
+        let mut stack = vec![root.join(krate).join("src")];
+        while let Some(dir) = stack.pop() {
+            for e in std::fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))? {
+                let p = e?.path();
+                if p.is_dir() { stack.push(p) } else { files.push(p) }
+            }
+        }
+    }
+    files.sort();
+    let mut h = blake3::Hasher::new();
+    for f in &files {
+        h.update(f.strip_prefix(&root).unwrap_or(f).to_string_lossy().as_bytes());
+        h.update(&[0]);
+        h.update(&std::fs::read(f).with_context(|| format!("reading {}", f.display()))?);
+    }
+    Ok(DIGEST.get_or_init(|| h.finalize().to_hex().to_string()))
+}
+
 /// What a bake is made from, as one hex digest: every file of the capture folder (its path
 /// inside the folder and its bytes; for a glTF file, every file of the folder it is in, where
 /// its buffers and images lie), bake's options `extra`, this build's manifest and chunk
-/// versions. Two bakes with the same key are the same bytes (a bake is deterministic); a change
-/// to what bake writes bumps [`CHUNK_VERSIONS`] or [`MANIFEST_VERSION`].
+/// versions, and the code that bakes ([`bake_code`]). Two bakes with the same key are the same
+/// bytes (a bake is deterministic).
 pub fn bake_key(capture: &Path, extra: &[&str]) -> Result<String> {
     let capture = if capture.is_file() { capture.parent().unwrap_or(Path::new(".")) } else { capture };
     let mut files = Vec::new();
@@ -95,7 +124,7 @@ pub fn bake_key(capture: &Path, extra: &[&str]) -> Result<String> {
     }
     files.sort();
     let mut h = blake3::Hasher::new();
-    h.update(format!("manifest {MANIFEST_VERSION}; {CHUNK_VERSIONS}; options {}\n", extra.join(" ")).as_bytes());
+    h.update(format!("manifest {MANIFEST_VERSION}; {CHUNK_VERSIONS}; code {}; options {}\n", bake_code()?, extra.join(" ")).as_bytes());
     for f in files {
         h.update(f.strip_prefix(capture).unwrap_or(&f).to_string_lossy().as_bytes());
         h.update(&[0]);
