@@ -118,7 +118,8 @@ impl Client {
         if ranged {
             req = req.header(reqwest::header::RANGE, format!("bytes={start}-{}", end.saturating_sub(1)));
         }
-        let res = req.send().map_err(|e| HttpError::Io { url: url.into(), reason: chain(&e) })?;
+        // The URL is named once, by the error; reqwest names it again in its message.
+        let res = req.send().map_err(|e| HttpError::Io { url: url.into(), reason: chain(&e.without_url()) })?;
         let status = res.status().as_u16();
         let version = match res.version() {
             reqwest::Version::HTTP_2 => "HTTP/2",
