@@ -252,7 +252,7 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
     let engine_result = result.and_then(|()| {
         other_engines(true)?;
         let puppeteer = npm_tool(&ctx.root, PUPPETEER, "puppeteer-core/lib/puppeteer/puppeteer-core.js")?;
-        println!("\nthe page per engine: Chromium (headless, SwiftShader WebGL2), Firefox ESR and WebKitGTK (headful on Xvfb), one modelled link of 8 Mbit/s and 50 ms");
+        println!("\nthe page per engine: Chromium (headless, SwiftShader WebGL2; also with AV1 refused), Firefox ESR and WebKitGTK (headful on Xvfb), one modelled link of 8 Mbit/s and 50 ms");
         run_command(
             Command::new("xvfb-run")
                 .args(["-a", "-s", "-screen 0 1280x1024x24", "node"])
@@ -263,6 +263,8 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
                 .env("PLAYWRIGHT_CORE", &pw)
                 .env("PUPPETEER_CORE", &puppeteer)
                 .env("CHROMIUM", &chromium)
+                // Chromium with AV1 refused too: the non-AV1 variant a browser without AV1 takes.
+                .env("ENGINES", "chromium,chromium-no-av1,firefox,webkit")
                 .env("SESSION_SECONDS", "20"),
         )
         .context("the web benchmark per engine")

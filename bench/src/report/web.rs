@@ -8,7 +8,7 @@ pub(super) fn engines(d: &mut Doc, _: &Path, r: &Results) -> Result<()> {
     if !web.engines.is_empty() {
         d.line("### In every engine");
         d.line("");
-        d.line("Part `web`: each character cold in Chromium (headless, `--disable-gpu`, SwiftShader WebGL2), Firefox ESR and WebKitGTK's MiniBrowser (Safari's engine; both headful on Xvfb, WebGL2 in Mesa's llvmpipe), each behind the same modelled link (`tests/browser/link.mjs`: 8 Mbit/s shared by the responses, 50 ms to each first byte), over a scripted session (a motion button every 2-5 s from one seed). Frame rates are the page's on this 2-core machine with the engine drawing in software.");
+        d.line("Part `web`: each character cold in Chromium (headless, `--disable-gpu`, SwiftShader WebGL2; `chromium-no-av1` is the same Chromium with AV1 refused to the page, as a browser without AV1, which takes the H.264 variant), Firefox ESR and WebKitGTK's MiniBrowser (Safari's engine; both headful on Xvfb, WebGL2 in Mesa's llvmpipe), each behind the same modelled link (`tests/browser/link.mjs`: 8 Mbit/s shared by the responses, 50 ms to each first byte), over a scripted session (a motion button every 2-5 s from one seed). Frame rates are the page's on this 2-core machine with the engine drawing in software.");
         d.line("");
         let rows: Vec<Vec<String>> = web
             .engines
