@@ -86,8 +86,11 @@ fn commit(workspace: &Path) -> String {
         return c;
     }
     let git = workspace.join(".git");
-    // Rebuilt when HEAD moves: HEAD itself, and the branch it names.
-    println!("cargo:rerun-if-changed={}", git.join("HEAD").display());
+    // Rebuilt when HEAD moves: HEAD itself, and the branch it names (outside a checkout,
+    // nothing is watched: a missing path would rerun this script on every build).
+    if git.join("HEAD").is_file() {
+        println!("cargo:rerun-if-changed={}", git.join("HEAD").display());
+    }
     if let Some(branch) = std::fs::read_to_string(git.join("HEAD")).ok().and_then(|h| h.trim().strip_prefix("ref: ").map(str::to_owned)) {
         // A branch packed into packed-refs has no file of its own.
         let loose = git.join(&branch);
