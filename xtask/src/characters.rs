@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::process::Command;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 use crate::process::{output, run};
 
@@ -89,21 +89,10 @@ fn bake_code() -> Result<&'static str> {
     let root = crate::process::workspace_root();
     let mut files = vec![root.join("Cargo.lock")];
     for krate in ["bake", "video", "protocol"] {
-        let mut stack = vec![root.join(krate).join("src")];
-        while let Some(dir) = stack.pop() {
-            for e in std::fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))? {
-                let p = e?.path();
-                if p.is_dir() { stack.push(p) } else { files.push(p) }
-            }
-        }
+        files.extend(crate::tree::files_beneath(&root.join(krate).join("src"))?);
     }
-    files.sort();
     let mut h = blake3::Hasher::new();
-    for f in &files {
-        h.update(f.strip_prefix(&root).unwrap_or(f).to_string_lossy().as_bytes());
-        h.update(&[0]);
-        h.update(&std::fs::read(f).with_context(|| format!("reading {}", f.display()))?);
-    }
+    crate::tree::hash_files(&mut h, &root, &files)?;
     Ok(DIGEST.get_or_init(|| h.finalize().to_hex().to_string()))
 }
 
@@ -114,22 +103,9 @@ fn bake_code() -> Result<&'static str> {
 /// bytes (a bake is deterministic).
 pub fn bake_key(capture: &Path, extra: &[&str]) -> Result<String> {
     let capture = if capture.is_file() { capture.parent().unwrap_or(Path::new(".")) } else { capture };
-    let mut files = Vec::new();
-    let mut stack = vec![capture.to_path_buf()];
-    while let Some(dir) = stack.pop() {
-        for e in std::fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))? {
-            let p = e?.path();
-            if p.is_dir() { stack.push(p) } else { files.push(p) }
-        }
-    }
-    files.sort();
     let mut h = blake3::Hasher::new();
     h.update(format!("manifest {MANIFEST_VERSION}; {CHUNK_VERSIONS}; code {}; options {}\n", bake_code()?, extra.join(" ")).as_bytes());
-    for f in files {
-        h.update(f.strip_prefix(capture).unwrap_or(&f).to_string_lossy().as_bytes());
-        h.update(&[0]);
-        h.update(&std::fs::read(&f).with_context(|| format!("reading {}", f.display()))?);
-    }
+    crate::tree::hash_files(&mut h, capture, &crate::tree::files_beneath(capture)?)?;
     Ok(h.finalize().to_hex().to_string())
 }
 

@@ -167,31 +167,24 @@ pub fn dist(root: &Path, site: &Path) -> Result<()> {
 
 /// Every file beneath `from` copied to the same place beneath `to`.
 fn copy_tree(from: &Path, to: &Path) -> Result<()> {
-    for e in std::fs::read_dir(from).with_context(|| format!("reading {}", from.display()))? {
-        let e = e?;
-        let (src, dst) = (e.path(), to.join(e.file_name()));
-        if e.file_type()?.is_dir() {
-            copy_tree(&src, &dst)?;
-        } else {
-            std::fs::create_dir_all(to)?;
-            std::fs::copy(&src, &dst).with_context(|| format!("copying {} to {}", src.display(), dst.display()))?;
-        }
+    for file in crate::tree::files_beneath(from)? {
+        crate::tree::copy_file(&file, &to.join(file.strip_prefix(from)?))?;
     }
     Ok(())
 }
 
 /// The player built afresh into `dir`.
-fn build_player(root: &Path, site: &Path) -> Result<()> {
+fn build_player(root: &Path, dir: &Path) -> Result<()> {
     ensure_target("wasm32-unknown-unknown")?;
     let bindgen = wasm_bindgen(root)?;
     let opt = wasm_opt(root);
     if let Err(e) = &opt {
         eprintln!("warning: wasm-opt unavailable ({e:#}); the player is not size-optimised");
     }
-    let _ = std::fs::remove_dir_all(site);
-    std::fs::create_dir_all(site).with_context(|| format!("making {}", site.display()))?;
+    let _ = std::fs::remove_dir_all(dir);
+    std::fs::create_dir_all(dir).with_context(|| format!("making {}", dir.display()))?;
     for build in BUILDS {
-        build_wasm(root, &bindgen, opt.as_ref().ok(), site, build)?;
+        build_wasm(root, &bindgen, opt.as_ref().ok(), dir, build)?;
     }
     // The page: every file of static/ (HTML, CSS and the ES modules).
     let mut files = Vec::new();
@@ -203,24 +196,24 @@ fn build_player(root: &Path, site: &Path) -> Result<()> {
     page.sort();
     for from in page {
         let Some(name) = from.file_name() else { continue };
-        let to = site.join(name);
+        let to = dir.join(name);
         std::fs::copy(&from, &to).with_context(|| format!("copying {}", from.display()))?;
         files.push(to);
     }
     // three.js for the example page (a site brings its own).
-    files.extend(copy_three(root, &site.join("vendor/three"), &["controls/OrbitControls.js"])?);
+    files.extend(copy_three(root, &dir.join("vendor/three"), &["controls/OrbitControls.js"])?);
     let mut total = (0, 0, 0);
     for (backend, _) in BUILDS {
-        files.push(site.join("pkg").join(backend).join("surfcast_client.js"));
-        files.push(site.join("pkg").join(backend).join("surfcast_client_bg.wasm"));
+        files.push(dir.join("pkg").join(backend).join("surfcast_client.js"));
+        files.push(dir.join("pkg").join(backend).join("surfcast_client_bg.wasm"));
     }
     for f in files {
         let (raw, gz, br) = compress(&f)?;
         total = (total.0 + raw, total.1 + gz, total.2 + br);
-        let name = f.strip_prefix(site).unwrap_or(&f);
+        let name = f.strip_prefix(dir).unwrap_or(&f);
         eprintln!("  {:<40} {:>9} bytes, gzip {:>8}, brotli {:>8}", name.display(), raw, gz, br);
     }
-    eprintln!("the player in {}: {} bytes, {} gzip, {} brotli", site.display(), total.0, total.1, total.2);
+    eprintln!("the player in {}: {} bytes, {} gzip, {} brotli", dir.display(), total.0, total.1, total.2);
     Ok(())
 }
 

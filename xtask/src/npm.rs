@@ -9,6 +9,7 @@ use std::process::Command;
 use anyhow::{Context, Result, bail};
 
 use crate::process::{output, run};
+use crate::tree::copy_file;
 
 /// What the consumer check installs besides the package: pinned, so a run is reproducible.
 /// three's version is the top of the package's tested peer range; the bottom is the one the
@@ -53,15 +54,16 @@ pub fn pack(root: &Path, player: &Path) -> Result<PathBuf> {
     let out = root.join("target/npm");
     let stage = out.join("package");
     let _ = std::fs::remove_dir_all(&stage);
-    let mut files = Vec::new();
-    collect(player, player, &mut files)?;
-    for rel in files.iter().filter(|r| packaged(r)) {
-        copy(&player.join(rel), &stage.join(rel))?;
+    for file in crate::tree::files_beneath(player)? {
+        let rel = file.strip_prefix(player)?;
+        if packaged(rel) {
+            copy_file(&file, &stage.join(rel))?;
+        }
     }
     for rel in ["README.md", "index.js", "core.js", "types/index.d.ts", "types/three.d.ts", "types/core.d.ts", "types/stats.d.ts"] {
-        copy(&root.join("npm").join(rel), &stage.join(rel))?;
+        copy_file(&root.join("npm").join(rel), &stage.join(rel))?;
     }
-    copy(&root.join("LICENSE"), &stage.join("LICENSE"))?;
+    copy_file(&root.join("LICENSE"), &stage.join("LICENSE"))?;
     let manifest = std::fs::read_to_string(root.join("npm/package.json")).context("reading npm/package.json")?;
     let manifest = manifest.replacen("\"version\": \"0.0.0\"", &format!("\"version\": \"{version}\""), 1);
     std::fs::write(stage.join("package.json"), manifest)?;
@@ -77,27 +79,6 @@ pub fn pack(root: &Path, player: &Path) -> Result<PathBuf> {
     Ok(tgz)
 }
 
-fn copy(from: &Path, to: &Path) -> Result<()> {
-    if let Some(parent) = to.parent() {
-        std::fs::create_dir_all(parent)?;
-    }
-    std::fs::copy(from, to).with_context(|| format!("copying {}", from.display()))?;
-    Ok(())
-}
-
-/// Every file beneath `dir`, relative to `base`.
-fn collect(base: &Path, dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
-    for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
-        let e = e?;
-        if e.file_type()?.is_dir() {
-            collect(base, &e.path(), out)?;
-        } else if let Ok(rel) = e.path().strip_prefix(base) {
-            out.push(rel.to_path_buf());
-        }
-    }
-    Ok(())
-}
-
 /// A user's project, made afresh in `dir`: `npm install` of the package's tarball, three and
 /// the tools; `tsc --noEmit` over `tests/npm-consumer/main.ts` (the element, the adapter and
 /// their types); and `vite build` of its page into `out` (relative URLs: it can be served from
@@ -107,7 +88,7 @@ pub fn consumer(root: &Path, tgz: &Path, dir: &Path, out: &Path) -> Result<[f64;
     std::fs::create_dir_all(dir)?;
     let template = root.join("tests/npm-consumer");
     for f in ["package.json", "tsconfig.json", "vite.config.js", "index.html", "main.ts"] {
-        copy(&template.join(f), &dir.join(f))?;
+        copy_file(&template.join(f), &dir.join(f))?;
     }
     let npm = |args: &[&str]| {
         let mut c = Command::new("npm");
