@@ -15,31 +15,28 @@ pub fn serve(bin: &Path, site: &Path, port: u16) -> Result<Killed> {
 
 /// [`serve`] with more arguments (`--tls-cert` and the like).
 pub fn serve_with(bin: &Path, site: &Path, port: u16, more: &[&std::ffi::OsStr]) -> Result<Killed> {
+    start(bin, site, port, &[&["--metrics-addr".as_ref(), "off".as_ref()], more].concat())
+}
+
+/// `surfcast serve` of `site` on 127.0.0.1:`port` with every other option its default (the
+/// metrics listener included: of two such servers, the second takes a free port for it).
+pub fn serve_defaults(bin: &Path, site: &Path, port: u16) -> Result<Killed> {
+    start(bin, site, port, &[])
+}
+
+/// `surfcast serve --addr 127.0.0.1:PORT --root SITE` and `args`, quiet, once it accepts
+/// connections.
+fn start(bin: &Path, site: &Path, port: u16, args: &[&std::ffi::OsStr]) -> Result<Killed> {
     let child = Command::new(bin)
-        .args(["serve", "--metrics-addr", "off", "--addr", &format!("127.0.0.1:{port}"), "--root"])
+        .args(["serve", "--addr", &format!("127.0.0.1:{port}"), "--root"])
         .arg(site)
-        .args(more)
+        .args(args)
         .env("RUST_LOG", "warn")
         .stdout(std::process::Stdio::null())
         .spawn()
         .context("starting surfcast serve")?;
     let server = Killed(child);
     wait_for(port).with_context(|| format!("surfcast serve {}", site.display()))?;
-    Ok(server)
-}
-
-/// `surfcast serve` of `site` on 127.0.0.1:`port` with every other option its default (the
-/// metrics listener included: of two such servers, the second takes a free port for it).
-pub fn serve_defaults(bin: &Path, site: &Path, port: u16) -> Result<Killed> {
-    let child = Command::new(bin)
-        .args(["serve", "--addr", &format!("127.0.0.1:{port}"), "--root"])
-        .arg(site)
-        .env("RUST_LOG", "warn")
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .context("starting surfcast serve")?;
-    let server = Killed(child);
-    wait_for(port).with_context(|| format!("surfcast serve {} with default options", site.display()))?;
     Ok(server)
 }
 
