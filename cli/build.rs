@@ -4,8 +4,8 @@
 //! `SURFCAST_PLAYER_DIR` names): every file in it, each with its `.gz` and `.br` siblings, goes
 //! into `OUT_DIR/player.rs` as `include_bytes!`. An empty or missing folder embeds no player: a
 //! build without the wasm toolchain still builds, and `surfcast serve` says the player is missing.
-//! The commit is `SURFCAST_COMMIT` (set by `cargo xtask dist --release`), else git's, else
-//! "unknown".
+//! The commit is git's (the build reruns when HEAD moves), or `SURFCAST_COMMIT` for a build
+//! outside a checkout, else "unknown".
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -63,17 +63,16 @@ fn main() -> Result<()> {
     }
 }
 
-/// `cargo xtask dist --release`: `surfcast` built for release with the player just built in it
-/// and the commit named, then archived (`dist::archive`).
+/// `cargo xtask dist --release`: `surfcast` built for release, carrying the player just built
+/// (`target/player/`) and naming its commit (both by `cli/build.rs`), then archived
+/// (`dist::archive`).
 fn release_archive(root: &Path) -> Result<()> {
-    let commit = xtask::process::output(std::process::Command::new("git").current_dir(root).args(["rev-parse", "--short=12", "HEAD"]))
-        .map(|c| c.trim().to_owned())
-        .unwrap_or_else(|_| "unknown".to_owned());
+    // The player just built, and git's commit, whatever the shell has set.
     run(cargo()
         .current_dir(root)
         .args(["build", "--release", "--locked", "-p", "surfcast"])
-        .env("SURFCAST_COMMIT", &commit)
-        .env("SURFCAST_PLAYER_DIR", dist::player_dir(root)))?;
+        .env("SURFCAST_PLAYER_DIR", dist::player_dir(root))
+        .env_remove("SURFCAST_COMMIT"))?;
     let bin = root.join("target/release/surfcast");
     let version = xtask::process::output(std::process::Command::new(&bin).arg("--version"))?;
     eprintln!("{}", version.trim());
