@@ -53,18 +53,12 @@ impl Player {
 /// with the same validators, ranges and cache lifetimes as a file of the site.
 pub fn serve(file: &EmbeddedFile, method: &Method, req: &HeaderMap, policy: &CachePolicy) -> Response<Body> {
     let path = Path::new(file.path);
-    let mut chosen = (file.bytes, None, file.tag.to_owned());
-    if files::compressible(path) && !req.contains_key(axum::http::header::RANGE) {
-        for (coding, bytes) in [("br", file.brotli), ("gzip", file.gzip)] {
-            if let Some(bytes) = bytes.filter(|_| files::accepts(req, coding)) {
-                // Each representation its own strong tag (RFC 9110 section 8.8.3).
-                let tag = format!("{}-{coding}\"", file.tag.trim_end_matches('"'));
-                chosen = (bytes, Some(coding), tag);
-                break;
-            }
-        }
-    }
-    let (bytes, coding, tag) = chosen;
+    let sibling = files::codings(path, req).find_map(|(coding, _)| {
+        let bytes = if coding == "br" { file.brotli } else { file.gzip };
+        // Each representation its own strong tag (RFC 9110 section 8.8.3).
+        bytes.map(|b| (b, Some(coding), format!("{}-{coding}\"", file.tag.trim_end_matches('"'))))
+    });
+    let (bytes, coding, tag) = sibling.unwrap_or((file.bytes, None, file.tag.to_owned()));
     let entity = Entity { len: bytes.len() as u64, tag, modified: None, source: Source::Static(bytes) };
     files::serve(path, entity, coding, method, req, policy)
 }

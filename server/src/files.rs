@@ -92,7 +92,7 @@ pub fn not_found() -> Response<Body> {
 }
 
 /// Text-like types worth compressing; packs and JPEGs are compressed already.
-pub(crate) fn compressible(path: &Path) -> bool {
+fn compressible(path: &Path) -> bool {
     matches!(
         path.extension().and_then(|e| e.to_str()).unwrap_or(""),
         "html" | "js" | "mjs" | "css" | "json" | "wasm" | "xml" | "svg" | "txt" | "md"
@@ -111,21 +111,23 @@ pub fn accepts(req: &HeaderMap, coding: &str) -> bool {
     })
 }
 
-/// The representation to send: a precompressed sibling (`file.br`, `file.gz`) the client
-/// accepts, or the file itself. A range request always gets the identity representation, so a
-/// range never addresses compressed bytes (section 14). Siblings open as `lookup` allows.
+/// The content codings to offer for `path`, most preferred first, each with its sibling's
+/// extension: those the client accepts, for a compressible type, and none for a range request,
+/// so that a range never addresses compressed bytes (section 14).
+pub(crate) fn codings<'a>(path: &Path, req: &'a HeaderMap) -> impl Iterator<Item = (&'static str, &'static str)> + 'a {
+    let offered = compressible(path) && !req.contains_key(header::RANGE);
+    [("br", "br"), ("gzip", "gz")].into_iter().filter(move |(coding, _)| offered && accepts(req, coding))
+}
+
+/// The representation to send: a precompressed sibling (`file.br`, `file.gz`) of a coding
+/// [`codings`] offers, or the file itself. Siblings open as `lookup` allows.
 fn representation(opened: Opened, req: &HeaderMap, root: &Root, lookup: Lookup) -> Result<(Opened, Option<&'static str>), WouldBlock> {
-    if compressible(&opened.path) && !req.contains_key(header::RANGE) {
-        for (coding, ext) in [("br", "br"), ("gzip", "gz")] {
-            if !accepts(req, coding) {
-                continue;
-            }
-            let Ok(rel) = opened.path.strip_prefix(root.path()) else { continue };
-            let mut name = rel.as_os_str().to_owned();
-            name.push(format!(".{ext}"));
-            if let Some(sibling) = root.open_beneath(Path::new(&name), lookup)?.filter(|o| o.meta.is_file()) {
-                return Ok((sibling, Some(coding)));
-            }
+    for (coding, ext) in codings(&opened.path, req) {
+        let Ok(rel) = opened.path.strip_prefix(root.path()) else { continue };
+        let mut name = rel.as_os_str().to_owned();
+        name.push(format!(".{ext}"));
+        if let Some(sibling) = root.open_beneath(Path::new(&name), lookup)?.filter(|o| o.meta.is_file()) {
+            return Ok((sibling, Some(coding)));
         }
     }
     Ok((opened, None))
