@@ -143,19 +143,18 @@ impl Client {
         }
         Ok(Body { url: url.into(), inner: res, skip, left, version })
     }
+}
 
-    /// [`Client::get`], read whole.
-    pub fn get_all(&self, url: &str, start: u64, end: u64) -> Result<Vec<u8>, HttpError> {
-        let mut body = self.get(url, start, end)?;
+impl Body {
+    /// The rest of the body, read whole.
+    pub fn read_all(mut self) -> Result<Vec<u8>, HttpError> {
         let mut out = Vec::new();
-        while let Some(part) = body.next_part()? {
+        while let Some(part) = self.next_part()? {
             out.extend_from_slice(&part);
         }
         Ok(out)
     }
-}
 
-impl Body {
     /// The next bytes of the body as they arrive (None at its end). A body that ends before the
     /// range asked for is an error.
     pub fn next_part(&mut self) -> Result<Option<Vec<u8>>, HttpError> {

@@ -45,13 +45,9 @@ impl HttpSource {
 
 impl Source for HttpSource {
     fn get(&mut self, path: &str, start: u64, end: u64, _now: f64) -> Result<Vec<u8>, String> {
-        let mut body = self.client.get(&self.base.join(path), start, end).map_err(|e| e.to_string())?;
+        let body = self.client.get(&self.base.join(path), start, end).map_err(|e| e.to_string())?;
         *self.versions.entry(body.version).or_default() += 1;
-        let mut out = Vec::new();
-        while let Some(part) = body.next_part().map_err(|e| e.to_string())? {
-            out.extend_from_slice(&part);
-        }
-        Ok(out)
+        body.read_all().map_err(|e| e.to_string())
     }
 }
 
