@@ -166,3 +166,55 @@ pub fn drive(
         k += 1;
     }
 }
+
+/// Runs several sessions of `baked` over one `link` on a grid of display frames from `from` to
+/// `to` seconds, each as [`drive`] runs one (in order at each frame); fetch ids on the link carry
+/// the session's index above bit 48. Returns each frame's steps, and `at(time, sessions)` is
+/// called before each frame (to change weights).
+pub fn drive_cast(
+    sessions: &mut [crate::session::Session],
+    link: &mut VirtualLink,
+    baked: &Baked,
+    (from, to): (f64, f64),
+    mut at: impl FnMut(f64, &mut [crate::session::Session]),
+) -> Vec<(f64, Vec<crate::session::Step>)> {
+    let dt = 1.0 / sessions[0].fps();
+    let mut out = Vec::new();
+    let mut k = 0u64;
+    let local = (1u64 << 48) - 1;
+    loop {
+        let now = from + k as f64 * dt;
+        if now >= to {
+            return out;
+        }
+        at(now, sessions);
+        for e in link.poll(now) {
+            let (i, local_id) = match &e {
+                FetchEvent::Data { id, .. } | FetchEvent::Done { id, .. } | FetchEvent::Failed { id, .. } => {
+                    ((id >> 48) as usize, id & local)
+                }
+            };
+            let s = &mut sessions[i];
+            match e {
+                FetchEvent::Data { bytes, .. } => {
+                    s.on_data(local_id, &bytes);
+                }
+                FetchEvent::Done { first_byte_s, .. } => s.on_done(local_id, Ok(first_byte_s), now),
+                FetchEvent::Failed { .. } => s.on_done(local_id, Err(()), now),
+            }
+        }
+        let mut steps = Vec::new();
+        for (i, s) in sessions.iter_mut().enumerate() {
+            let plan = s.plan(now);
+            for id in plan.cancel {
+                link.cancel((i as u64) << 48 | id);
+            }
+            for req in &plan.start {
+                link.start(baked, &FetchRequest { id: (i as u64) << 48 | req.id, ..req.clone() }, now);
+            }
+            steps.push(s.step(now));
+        }
+        out.push((now, steps));
+        k += 1;
+    }
+}

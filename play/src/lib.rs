@@ -6,7 +6,9 @@
 //!   request) behind the client's `Fetch` trait, and the fetch log.
 //! - [`wall`]: the real network on real time instead (`--wall-clock`).
 //! - [`expect`]: the assertions a CI job makes of a session (`--expect-*`).
-//! - [`session`]: boot, the display loop, input (scripts, seeded random sessions), the report.
+//! - [`session`]: a session's input (scripts, seeded random sessions), its report and logs.
+//! - [`cast`]: the loop that boots and plays sessions, one or several characters sharing one
+//!   modelled link (`surfcast play URL URL...`), with their views and the cast's report.
 //! - [`still`]: one frame drawn offscreen by the player's renderer (`surfcast render`).
 //!
 //! # A deployment check in `cargo test`
@@ -52,6 +54,7 @@
 //! # }
 //! ```
 
+pub mod cast;
 pub mod expect;
 pub mod http;
 pub mod link;
@@ -59,6 +62,7 @@ pub mod session;
 pub mod still;
 pub mod wall;
 
+pub use cast::{CastConfig, CastReport, CharacterReport, Member, Sharing, run_cast};
 pub use expect::{Expect, Failed};
 pub use http::{BaseUrl, Client, ClientOptions, HttpError};
 pub use link::{HttpSource, Link, LinkConfig, Source, Transport};

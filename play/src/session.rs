@@ -5,11 +5,10 @@
 
 use serde::Serialize;
 use surfcast_client::engine::{Event, MotionGraph};
-use surfcast_client::session::{Images, Session, Step};
-use surfcast_client::stream::{FetchEvent, StreamConfig};
-use surfcast_protocol::{Limits, Manifest};
+use surfcast_client::stream::StreamConfig;
 use thiserror::Error;
 
+use crate::cast::{CastConfig, Member, Sharing};
 use crate::link::{FetchLogEntry, Link, LinkConfig, Source, Transport};
 
 #[derive(Debug, Error)]
@@ -164,27 +163,6 @@ impl Logs {
     }
 }
 
-const MANIFEST_ID: u64 = u64::MAX - 1;
-const TOPOLOGY_ID: u64 = u64::MAX - 2;
-
-/// Fetches one whole file over the link at time `t`, returning it and the time it is in.
-fn fetch_whole<T: Transport>(link: &mut T, id: u64, path: &str, mut t: f64, step: f64, what: &str) -> Result<(Vec<u8>, f64), PlayError> {
-    link.start(id, path, 0, u64::MAX);
-    let mut bytes = Vec::new();
-    for _ in 0..1_000_000 {
-        t += step;
-        link.wait_until(t);
-        for e in link.poll(t) {
-            match e {
-                FetchEvent::Data { bytes: b, .. } => bytes.extend(b),
-                FetchEvent::Done { .. } => return Ok((bytes, t)),
-                FetchEvent::Failed { reason, .. } => return Err(PlayError::Boot { what: what.into(), reason }),
-            }
-        }
-    }
-    Err(PlayError::Boot { what: what.into(), reason: "never finished".into() })
-}
-
 /// The random session's actions: a request every 2-5 s for a motion other than the last one
 /// asked for; one time in four a parameter change instead, where the character has parametric
 /// nodes.
@@ -246,7 +224,7 @@ pub fn parse_script(text: &str) -> Result<Vec<(f64, Action)>, PlayError> {
 }
 
 /// The motion, node or motions an action names, checked against the graph.
-fn resolve(graph: &MotionGraph, action: &Action) -> Result<Resolved, PlayError> {
+pub(crate) fn resolve(graph: &MotionGraph, action: &Action) -> Result<Resolved, PlayError> {
     let motion = |name: &str| graph.motion(name).ok_or_else(|| PlayError::Motion(name.into()));
     Ok(match action {
         Action::Request(m) => Resolved::Request(motion(m)?),
@@ -258,7 +236,7 @@ fn resolve(graph: &MotionGraph, action: &Action) -> Result<Resolved, PlayError> 
     })
 }
 
-enum Resolved {
+pub(crate) enum Resolved {
     Request(u16),
     Parameter(usize, f32),
     Sequence(Vec<u16>),
@@ -269,99 +247,12 @@ pub fn run<S: Source>(source: S, config: &SessionConfig) -> Result<(Report, Logs
     run_over(Link::new(source, config.link), config)
 }
 
-/// Runs a session over `link` (the modelled link, or the real network on real time).
-pub fn run_over<T: Transport>(mut link: T, config: &SessionConfig) -> Result<(Report, Logs), PlayError> {
-    let limits = Limits::default();
-    let step = 0.005;
-    let (manifest_bytes, t) = fetch_whole(&mut link, MANIFEST_ID, "manifest.bin", 0.0, step, "manifest.bin")?;
-    let manifest = Manifest::decode(&manifest_bytes, &limits).map_err(|e| PlayError::Load(format!("manifest.bin: {e}")))?;
-    let (topology_bytes, boot_end) = fetch_whole(&mut link, TOPOLOGY_ID, &manifest.topology.path, t, step, &manifest.topology.path)?;
-    let session_config =
-        surfcast_client::session::SessionConfig { stream: config.stream.clone(), images: Images::Immediate, ..Default::default() };
-    // The session starts at 0, when the manifest was asked for: its first frame counts the boot.
-    let mut session = Session::new(&manifest_bytes, &topology_bytes, session_config, 0.0).map_err(|e| PlayError::Load(e.to_string()))?;
-    let graph = session.graph().clone();
-    let fps = session.fps();
-    let actions = match &config.input {
-        Input::Script(a) => a.clone(),
-        Input::Random { seed } => random_actions(&graph, *seed, config.duration_s),
-    };
-    // Names are checked before the session starts, not when first used.
-    let resolved = actions.iter().map(|(t, a)| resolve(&graph, a).map(|r| (*t, r))).collect::<Result<Vec<_>, _>>()?;
-    let mut logs = Logs::default();
-    let mut next_action = 0;
-    let dt = 1.0 / fps;
-    // The session runs `duration_s` from the first frame (input is timed from there too); a
-    // character that never starts gives up after ten minutes of virtual time.
-    // Time runs on a grid of display frames (integers, so that input lands on engine frames).
-    let mut frame_no: u64 = 0;
-    let mut first_frame_no: Option<u64> = None;
-    let ticks_per_session = (config.duration_s * fps).round() as u64;
-    let mut now;
-    loop {
-        now = boot_end + frame_no as f64 * dt;
-        match first_frame_no {
-            Some(f0) if frame_no >= f0 + ticks_per_session => break,
-            None if frame_no as f64 * dt >= 600.0 => break,
-            _ => {}
-        }
-        link.wait_until(now);
-        for e in link.poll(now) {
-            match e {
-                FetchEvent::Data { id, bytes, .. } => {
-                    for (key, level) in session.on_data(id, &bytes) {
-                        logs.chunks.push((now, key, level));
-                    }
-                }
-                FetchEvent::Done { id, first_byte_s, .. } => session.on_done(id, Ok(first_byte_s), now),
-                FetchEvent::Failed { id, .. } => session.on_done(id, Err(()), now),
-            }
-        }
-        if let Some(f0) = first_frame_no {
-            let elapsed = (frame_no - f0) as f64 / fps;
-            while next_action < resolved.len() && resolved[next_action].0 <= elapsed {
-                match &resolved[next_action].1 {
-                    Resolved::Request(m) => session.request(*m, now),
-                    Resolved::Parameter(node, v) => session.set_parameter(*node, *v),
-                    Resolved::Sequence(list) => session.sequence(list, now),
-                }
-                next_action += 1;
-            }
-        }
-        let plan = session.plan(now);
-        for id in plan.cancel {
-            link.cancel(id);
-        }
-        for req in plan.start {
-            if let Some((key, _, _)) = req.chunks.iter().find(|(k, _, _)| k.motion != surfcast_client::stream::SHARED) {
-                logs.motion_fetches.push((now, graph.motions[usize::from(key.motion)].name.clone()));
-            }
-            let path = session.pack_path(req.pack).to_string();
-            link.start(req.id, &path, req.start, req.end);
-        }
-        let events_before = session.events().len();
-        if let Step::Drew(_) = session.step(now) {
-            if first_frame_no.is_none() {
-                first_frame_no = Some(frame_no);
-            }
-            if let Some(f) = session.current() {
-                let samples = f.tick.samples.iter().zip(&f.levels).map(|(s, &l)| (s.motion, s.frame, s.weight, l)).collect();
-                logs.frames.push(PlayedFrame { t: now, tick: f.tick.tick, samples });
-            }
-        }
-        if let Some(f0) = first_frame_no
-            && (frame_no - f0).is_multiple_of((fps.round() as u64).max(1))
-        {
-            logs.buffered.push((now, session.buffered_s()));
-        }
-        logs.events.extend(session.events()[events_before..].iter().map(|(t, _, e)| (*t, e.clone())));
-        frame_no += 1;
-    }
-    logs.fetches = link.take_log();
-    let mut report = session.report(now);
-    // The manifest and the topology were fetched here, before the session.
-    report.requests += 2;
-    Ok((Report { session: report, bandwidth_bytes_per_s: config.link.bytes_per_s, rtt_ms: config.link.rtt_s * 1000.0 }, logs))
+/// Runs a session over `link` (the modelled link, or the real network on real time): a cast of
+/// one ([`crate::cast`]).
+pub fn run_over<T: Transport>(link: T, config: &SessionConfig) -> Result<(Report, Logs), PlayError> {
+    let cast =
+        CastConfig { link: config.link, duration_s: config.duration_s, stream: config.stream.clone(), sharing: Sharing::Independent };
+    crate::cast::run_one(link, Member::new("", config.input.clone()), &cast)
 }
 
 #[cfg(test)]

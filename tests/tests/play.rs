@@ -385,3 +385,41 @@ fn the_wall_clock_plays_over_the_real_network_and_expectations_fail_by_name() {
     let failed = surfcast_play::Expect { ttff_ms: Some(0.0), ..Default::default() }.check(&report, &logs).expect_err("no frame in 0 ms");
     assert_eq!(failed.flag, "--expect-ttff-ms");
 }
+
+#[test]
+fn a_cast_shares_one_link_and_a_character_brought_into_view_is_upgraded_at_once() {
+    use surfcast_play::{CastConfig, Member, Sharing};
+    let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
+    let cast = |sharing: Sharing| {
+        let members = vec![
+            Member { weight: 0.7, ..Member::new("dan", Input::Random { seed: 3 }) },
+            Member { weight: 0.0, weight_at: vec![(5.0, 0.3)], ..Member::new("ballet", Input::Random { seed: 4 }) },
+        ];
+        let config = CastConfig {
+            link: LinkConfig { bytes_per_s: 500_000.0, rtt_s: 0.05 },
+            duration_s: 12.0,
+            stream: StreamConfig::default(),
+            sharing,
+        };
+        surfcast_play::run_cast(vec![source(&server, "dan"), source(&server, "ballet")], members, &config).expect("the cast plays")
+    };
+    let (report, logs) = cast(Sharing::Arbitrated);
+    let (dan, ballet) = (&report.characters[0], &report.characters[1]);
+    assert_eq!((dan.name.as_str(), ballet.name.as_str()), ("dan", "ballet"));
+    assert_eq!(dan.report.stalls + ballet.report.stalls, 0, "{report:?}");
+    assert_eq!(report.link.bytes, dan.report.bytes.total + ballet.report.bytes.total);
+    // Hidden, ballet fetched its first chunk and nothing more: every fetch of its packs before it
+    // was shown is of chunk 0 of the motion it starts on.
+    let t0 = logs[0].frames.first().expect("dan drew").t;
+    let early: Vec<_> = logs[1].chunks.iter().filter(|(t, _, _)| *t < t0 + 5.0).collect();
+    assert!(!early.is_empty() && early.iter().all(|(_, k, _)| k.chunk == 0), "{early:?}");
+    assert!(logs[1].frames.first().is_some_and(|f| f.t >= t0 + 5.0), "it drew nothing while hidden");
+    let shown = ballet.shown.first().expect("ballet was shown");
+    assert_eq!(shown.t, 5.0);
+    assert!(shown.first_frame_after_s.is_some_and(|t| t < 0.1), "it played at once: {shown:?}");
+    assert!(shown.top_level_after_s.is_some_and(|t| t < 1.5), "the top level within 1.5 s: {shown:?}");
+    // The baselines know nothing of the view: ballet plays from the start.
+    let (split, _) = cast(Sharing::Split);
+    assert!(split.characters[1].shown.is_empty() && split.characters[1].report.frames_played > ballet.report.frames_played);
+    assert_eq!(split.link.sharing, Sharing::Split);
+}

@@ -19,7 +19,11 @@ impl Session {
     }
 
     /// Plays the engine frames due at `now` whose chunks are in: at most [`MAX_CATCH_UP`].
+    /// A hidden session holds its frame ([`Session::set_weight`]).
     pub fn step(&mut self, now: f64) -> Step {
+        if self.hidden() {
+            return Step::Idle;
+        }
         if self.current.is_none() && self.stream.config.policy == Policy::DownloadAll && !self.stream.complete(&self.character) {
             return Step::Idle;
         }

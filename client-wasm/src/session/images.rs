@@ -67,8 +67,12 @@ impl Session {
 
     /// [`Session::images_to_decode`], each marked true when it is certain to be drawn (the
     /// frames ahead) and false for what a click would show first: a platform with few decoders
-    /// gives them to the certain ones first.
+    /// gives them to the certain ones first. A hidden session asks for none (and keeps those
+    /// it has, to draw at once when shown).
     pub fn images_to_decode_marked(&mut self, ahead: u32) -> Vec<(ImageRef, bool)> {
+        if self.hidden() {
+            return Vec::new();
+        }
         let mut wanted: Vec<(u16, u32)> = Vec::new();
         let mut alternatives: Vec<(u32, u16, u32)> = Vec::new();
         let stride = self.image_stride();

@@ -34,7 +34,7 @@ use serde::Serialize;
 use surfcast_protocol::Limits;
 
 use crate::engine::{Engine, Event, MotionGraph, Tick};
-use crate::stream::{Arrival, Character, ChunkKey, LoadError, Plan, Stream, StreamConfig};
+use crate::stream::{Arrival, Character, ChunkKey, LoadError, Plan, SharedLink, Stream, StreamConfig};
 use cache::GeometryCache;
 pub use clock::{MAX_CATCH_UP, MAX_STALE};
 use images::ImageState;
@@ -230,6 +230,31 @@ impl Session {
                 (key, level)
             })
             .collect()
+    }
+
+    /// Fetches over `link` with the other sessions there (a page's characters, a cast of
+    /// `surfcast play`): one estimate, one order, one budget of bytes held.
+    pub fn join(&mut self, link: &SharedLink) {
+        self.stream.join(link);
+    }
+
+    /// The share of the view the character takes at `now`, 0 to 1: the link's order and the
+    /// level choice go by it. 0 hides it: the engine holds its frame (no stall is counted),
+    /// no image is decoded, and only its current chunk is kept coming; shown again, it plays
+    /// on from the same frame at once.
+    pub fn set_weight(&mut self, weight: f32, now: f64) {
+        let was_hidden = self.hidden();
+        self.stream.set_weight(weight);
+        if was_hidden && !self.hidden() {
+            // The next frame is due now, on a grid from here (the hidden time is not skipped).
+            self.last_step = self.last_step.map(|_| now - 1.0 / self.fps);
+            self.in_stall = false;
+        }
+    }
+
+    /// Whether the character is out of view (weight 0).
+    pub fn hidden(&self) -> bool {
+        self.stream.weight() <= 0.0
     }
 
     /// Fetch `id` ended: whole (`Ok`, with the seconds it waited for its first byte) or failed.

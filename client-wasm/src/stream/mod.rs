@@ -13,4 +13,7 @@ pub mod schedule;
 pub use character::{Character, FramePlace, LoadError, chunk_bytes};
 pub use chunk::{ChunkError, DecodedGeometry, verify};
 pub use fetch::{Fetch, FetchEvent};
-pub use schedule::{Arrival, ChunkKey, FetchRequest, Part, Plan, Policy, Priority, SHARED, Stream, StreamConfig, StreamStats};
+pub use schedule::{
+    Arrival, ChunkKey, FetchRequest, LINK_MAX_IN_FLIGHT, MAX_UPGRADES, Part, Plan, Policy, Priority, SHARED, SharedLink, Stream,
+    StreamConfig, StreamStats,
+};

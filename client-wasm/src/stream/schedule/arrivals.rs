@@ -11,8 +11,7 @@ impl Stream {
     pub fn on_data(&mut self, c: &Character, id: u64, bytes: &[u8], engine: &Engine) -> Vec<Arrival> {
         let Some(f) = self.in_flight.get_mut(&id) else { return Vec::new() };
         f.received.extend_from_slice(bytes);
-        self.estimate.arrived(bytes.len() as u64);
-        self.busy |= !bytes.is_empty();
+        self.link.arrived(bytes.len() as u64);
         let mut whole = Vec::new();
         while let Some(&(key, level, r)) = f.req.chunks.get(f.handed) {
             let start = (r.offset - f.req.start) as usize;
@@ -53,7 +52,7 @@ impl Stream {
         if let Some(old) = self.store.insert(key, Stored { level, data: bytes }) {
             self.cached -= old.data.len() as u64;
         }
-        if self.cached > self.config.memory_budget && self.config.policy == Policy::Stream {
+        if self.cached > self.allowance() && self.config.policy == Policy::Stream {
             self.evict(c, engine);
         }
         self.stats.peak_cache_bytes = self.stats.peak_cache_bytes.max(self.cached);
@@ -65,7 +64,7 @@ impl Stream {
     pub fn on_done(&mut self, id: u64, result: Result<f64, ()>, now: f64) {
         let Some(InFlight { req, .. }) = self.in_flight.remove(&id) else { return };
         match result {
-            Ok(first_byte_s) => self.estimate.record_rtt(first_byte_s),
+            Ok(first_byte_s) => self.link.record_rtt(first_byte_s),
             Err(()) => {
                 self.stats.failures += 1;
                 for (key, level, _) in req.chunks {
@@ -100,8 +99,9 @@ impl Stream {
             .collect();
         // Farthest first.
         victims.sort_by(|a, b| b.cmp(a));
+        let allowance = self.allowance();
         for (_, _, _, key) in victims {
-            if self.cached <= self.config.memory_budget {
+            if self.cached <= allowance {
                 break;
             }
             if let Some(s) = self.store.remove(&key) {

@@ -15,9 +15,10 @@ impl Stream {
         (self.level_bytes_per_frame[level] + self.geometry_bytes_per_frame) * f64::from(self.fps)
     }
 
-    /// The best level whose bitrate (with geometry) fits `share` of the throughput counted on.
+    /// The best level whose bitrate (with geometry) fits `share` of this session's part of the
+    /// throughput counted on (on a shared link, its weight's part of the visible sessions').
     pub(super) fn sustainable_level(&self, levels: usize, share: f64) -> u8 {
-        let budget = self.safe_rate() * share;
+        let budget = self.safe_rate() * share * self.others.link_share(self.weight);
         (0..levels).find(|&l| self.level_rate(l) <= budget).unwrap_or(levels.max(1) - 1) as u8
     }
 

@@ -24,6 +24,7 @@ mod arrivals;
 mod estimate;
 mod levels;
 mod plan;
+mod shared;
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -37,6 +38,8 @@ pub use estimate::Estimate;
 use estimate::RTT_SAMPLES;
 use plan::InFlight;
 pub use plan::Priority;
+use shared::Others;
+pub use shared::{LINK_MAX_IN_FLIGHT, MAX_UPGRADES, SharedLink};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Part {
@@ -148,15 +151,28 @@ pub struct Stream {
     retry_at: HashMap<ChunkKey, (u32, f64)>,
     next_id: u64,
     cached: u64,
+    /// The link's estimate as of the last plan.
     pub estimate: Estimate,
     pub stats: StreamStats,
+    /// The link it fetches over (its own, or one it joined), its place there, and its weight:
+    /// the share of the view its character takes (0: hidden).
+    link: SharedLink,
+    member: u32,
+    weight: f32,
+    /// The other sessions of the link as of the last plan, and the first turn this one could
+    /// not take in it.
+    others: Others,
+    pending: Option<shared::Turn>,
     /// Average bytes per frame of each texture level, and of geometry.
     level_bytes_per_frame: Vec<f64>,
     geometry_bytes_per_frame: f64,
     fps: f32,
-    /// Whether bytes flowed since the last plan (for the throughput estimate: time waiting for
-    /// a first byte is not the link's throughput).
-    busy: bool,
+}
+
+impl Drop for Stream {
+    fn drop(&mut self) {
+        self.link.leave(self.member);
+    }
 }
 
 /// A chunk handed over by [`Stream::on_data`]: verified, and for geometry decoded (so the
@@ -190,6 +206,8 @@ impl Stream {
             .collect();
         let geometry_bytes_per_frame = m.motions.iter().flat_map(|x| &x.geometry).map(|c| c.length as f64).sum::<f64>() / frames as f64;
         let fps = fps as f32;
+        let link = SharedLink::new();
+        let member = link.enter(1.0);
         Self {
             config,
             store: HashMap::new(),
@@ -202,8 +220,46 @@ impl Stream {
             level_bytes_per_frame,
             geometry_bytes_per_frame,
             fps,
-            busy: false,
+            link,
+            member,
+            weight: 1.0,
+            others: Others::none(),
+            pending: None,
         }
+    }
+
+    /// Fetches over `link` from now on, with the other sessions there: one estimate, one
+    /// order of turns, one budget of bytes held ([`shared`]).
+    pub fn join(&mut self, link: &SharedLink) {
+        if self.link.same(link) {
+            return;
+        }
+        self.link.leave(self.member);
+        self.member = link.enter(self.weight);
+        self.link = link.clone();
+        self.estimate = link.estimate();
+    }
+
+    pub fn link(&self) -> &SharedLink {
+        &self.link
+    }
+
+    /// The share of the view the character takes, 0 to 1 (0: out of view, so that it keeps its
+    /// current chunk and fetches nothing more).
+    pub fn set_weight(&mut self, weight: f32) {
+        self.weight = if weight.is_finite() { weight.clamp(0.0, 1.0) } else { 0.0 };
+        let w = self.weight;
+        self.link.with_member(self.member, |m| m.weight = w);
+    }
+
+    pub fn weight(&self) -> f32 {
+        self.weight
+    }
+
+    /// The bytes of chunks it may hold: its share of the budget among the link's sessions.
+    pub(super) fn allowance(&self) -> u64 {
+        let share = self.others.memory_share(self.weight);
+        if share >= 1.0 { self.config.memory_budget } else { (self.config.memory_budget as f64 * share) as u64 }
     }
 
     pub fn cached_bytes(&self) -> u64 {
@@ -310,5 +366,7 @@ pub(super) fn all_chunks(c: &Character) -> Vec<ChunkKey> {
     v
 }
 
+#[cfg(test)]
+mod shared_tests;
 #[cfg(test)]
 mod tests;

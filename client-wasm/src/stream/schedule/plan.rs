@@ -6,6 +6,7 @@ use std::collections::{HashMap, HashSet};
 
 use surfcast_protocol::manifest::ChunkRef;
 
+use super::shared::{LINK_MAX_IN_FLIGHT, MAX_UPGRADES, Turn};
 use super::{ChunkKey, FetchRequest, Plan, Policy, Stream, all_chunks};
 use crate::engine::Engine;
 use crate::stream::character::Character;
@@ -88,10 +89,6 @@ pub(super) struct Want {
     pub(super) last_ticks: u32,
 }
 
-/// Upgrade fetches in flight at once (each one chunk), so that a chunk that goes missing finds
-/// the link almost free.
-const MAX_UPGRADES: usize = 2;
-
 impl Stream {
     /// The wanted chunks in fetch order.
     pub(super) fn wants(&self, c: &Character, engine: &Engine) -> Vec<Want> {
@@ -167,38 +164,86 @@ impl Stream {
 
     /// What to start and cancel now, in phases: cancel what is no longer wanted; while the frame
     /// due is not in, keep to its chunks; start what is missing, in order; then, when nothing
-    /// missing waits, upgrade what is held.
+    /// missing waits, upgrade what is held. On a shared link, each start is a turn taken only
+    /// when no other session posted an earlier one ([`super::shared`]); while another visible
+    /// session waits on the frame it is due to draw, only what plays within the margin starts;
+    /// a hidden session wants only its current chunk.
     pub fn plan(&mut self, c: &Character, engine: &Engine, now: f64) -> Plan {
-        self.estimate.tick(now, self.busy);
+        self.estimate = self.link.tick(now);
+        self.others = self.link.others(self.member);
+        self.pending = None;
+        let hidden = self.weight <= 0.0;
         let mut wants = self.wants(c, engine);
+        if hidden {
+            wants.retain(|w| w.priority == Priority::Imminent && w.ticks == 0);
+        }
         let mut plan = Plan::default();
         self.cancel_unwanted(&wants, &mut plan);
         let stalled = self.keep_to_due(&mut wants);
-        let mut flights: Vec<Flight> = self.in_flight.values().map(InFlight::flight).collect();
+        let yielding = !stalled && self.others.due_waiting;
+        if yielding {
+            wants.retain(|w| w.priority == Priority::Imminent);
+        }
+        let mut flights: Vec<Flight> = self.in_flight.values().map(InFlight::flight).chain(self.others.flights.iter().cloned()).collect();
         // What plays within the margin first: its missing chunks, then (unless the frame due
         // waits) the upgrades of those held at a worse level, so that the next seconds reach the
         // best level before anything farther starts; then the rest, and its upgrades last.
         let near = |w: &Want| w.priority == Priority::Imminent;
         let index: HashMap<ChunkKey, usize> = wants.iter().enumerate().map(|(i, w)| (w.key, i)).collect();
+        let upgrading = !stalled && !yielding && !hidden;
         let near_left = self.start_missing(c, (&wants, &index), near, &mut flights, now, &mut plan);
-        if !stalled && !near_left {
-            self.start_upgrades(c, &wants, near, &mut flights, now, &mut plan);
+        if upgrading && !near_left {
+            self.start_upgrades(c, &wants, true, &mut flights, now, &mut plan);
         }
         let far_left = self.start_missing(c, (&wants, &index), |w| !near(w), &mut flights, now, &mut plan);
-        if !stalled && !near_left && !far_left {
-            self.start_upgrades(c, &wants, |w| !near(w), &mut flights, now, &mut plan);
+        if upgrading && !near_left && !far_left {
+            self.start_upgrades(c, &wants, false, &mut flights, now, &mut plan);
         }
-        // The next interval counts as busy when a transfer is in its body (its first byte came);
-        // bytes arriving in the interval make it busy too (`on_data`).
-        self.busy = self.in_flight.values().any(|f| !f.received.is_empty());
+        self.post(stalled && !hidden);
         plan
     }
 
+    /// Posts on the link's board what the others see of this session until its next plan.
+    fn post(&self, due_waiting: bool) {
+        let flights: Vec<Flight> = self.in_flight.values().map(InFlight::flight).collect();
+        let upgrades = self.in_flight.values().filter(|f| f.upgrade).count();
+        // The next interval counts as busy when a transfer is in its body (its first byte came);
+        // bytes arriving in the interval make it busy too (`on_data`).
+        let in_body = self.in_flight.values().any(|f| !f.received.is_empty());
+        let pending = self.pending;
+        self.link.with_member(self.member, |m| {
+            m.flights = flights;
+            m.upgrades = upgrades;
+            m.in_body = in_body;
+            m.due_waiting = due_waiting;
+            m.pending = pending;
+        });
+    }
+
+    /// Notes a turn this session could not take now.
+    fn wait_for(&mut self, turn: Turn) {
+        if self.pending.is_none_or(|p| turn.before(&p)) {
+            self.pending = Some(turn);
+        }
+    }
+
+    /// Whether the link has room for another fetch of this session (its own limit, then the
+    /// link's).
+    fn room(&self) -> (bool, bool) {
+        (self.in_flight.len() < self.config.max_in_flight, self.in_flight.len() + self.others.in_flight < LINK_MAX_IN_FLIGHT)
+    }
+
     /// Cancels the fetches whose chunks are no longer wanted at all.
+    /// A hidden session's upgrades are cancelled too.
     pub(super) fn cancel_unwanted(&mut self, wants: &[Want], plan: &mut Plan) {
         let wanted: HashSet<ChunkKey> = wants.iter().map(|w| w.key).collect();
-        let stale: Vec<u64> =
-            self.in_flight.iter().filter(|(_, f)| f.req.chunks.iter().all(|(k, _, _)| !wanted.contains(k))).map(|(id, _)| *id).collect();
+        let hidden = self.weight <= 0.0;
+        let stale: Vec<u64> = self
+            .in_flight
+            .iter()
+            .filter(|(_, f)| (hidden && f.upgrade) || f.req.chunks.iter().all(|(k, _, _)| !wanted.contains(k)))
+            .map(|(id, _)| *id)
+            .collect();
         for id in stale {
             self.in_flight.remove(&id);
             self.stats.cancelled += 1;
@@ -244,7 +289,13 @@ impl Stream {
             if taken.contains(&w.key) || !self.startable(w, now) {
                 continue;
             }
-            if self.in_flight.len() >= self.config.max_in_flight {
+            let turn = Turn::missing(w.priority, self.deadline(now, w.ticks), self.weight);
+            let (mine, link) = self.room();
+            if !mine {
+                return true;
+            }
+            if !link || self.others.yields(turn) {
+                self.wait_for(turn);
                 return true;
             }
             // Until the link is measured, nothing speculative shares it with what plays next.
@@ -253,6 +304,7 @@ impl Stream {
                 continue;
             }
             let Some(level) = self.level_for_missing(c, w, flights, now) else {
+                self.wait_for(turn);
                 missing_left = true;
                 continue;
             };
@@ -303,31 +355,38 @@ impl Stream {
         }
     }
 
-    /// Upgrades of what is held (of `wants`, those `which` picks), when the link has slack: one
-    /// chunk each, soonest first, never more than [`MAX_UPGRADES`] at once, never at the price
-    /// of evicting something else.
+    /// Upgrades of what is held (of `wants`, those within the margin or, not `near`, the rest),
+    /// when the link has slack: one chunk each, soonest first, never more than [`MAX_UPGRADES`]
+    /// at once on the link, never at the price of evicting something else.
     pub(super) fn start_upgrades(
         &mut self,
         c: &Character,
         wants: &[Want],
-        which: impl Fn(&Want) -> bool,
+        near: bool,
         flights: &mut Vec<Flight>,
         now: f64,
         plan: &mut Plan,
     ) {
-        let mut upgrades = self.in_flight.values().filter(|f| f.upgrade).count();
-        for w in wants.iter().filter(|w| which(w)) {
-            if upgrades >= MAX_UPGRADES || self.in_flight.len() >= self.config.max_in_flight {
-                break;
-            }
+        let mut upgrades = self.in_flight.values().filter(|f| f.upgrade).count() + self.others.upgrades;
+        let allowance = self.allowance();
+        for w in wants.iter().filter(|w| (w.priority == Priority::Imminent) == near) {
             let Some(held) = self.store.get(&w.key).map(|s| s.level) else { continue };
             if self.fetching(w.key) || self.backing_off(w.key, now) {
                 continue;
             }
             let Some(level) = self.level_for_upgrade(c, w, held, flights, now) else { continue };
+            let turn = Turn::upgrade(near, self.deadline(now, w.ticks), self.weight);
+            let (mine, link) = self.room();
+            if !mine {
+                break;
+            }
+            if upgrades >= MAX_UPGRADES || !link || self.others.yields(turn) {
+                self.wait_for(turn);
+                break;
+            }
             let Some(r) = Self::chunk_ref(c, w.key, level).copied() else { continue };
             let held_bytes = self.store.get(&w.key).map_or(0, |s| s.data.len() as u64);
-            if self.cached + u64::from(r.length) > self.config.memory_budget.saturating_add(held_bytes) {
+            if self.cached + u64::from(r.length) > allowance.saturating_add(held_bytes) {
                 continue;
             }
             flights.push(self.start(vec![(w.key, level, r)], vec![f64::INFINITY], false, true, plan));
