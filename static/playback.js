@@ -11,6 +11,17 @@ import { decodableLadders } from './video.js';
 
 export const now = () => performance.now() / 1000;
 
+// The page's one link per wasm build: every Playback of the page joins it (one throughput
+// estimate, one order of fetches across the characters, one budget of bytes held).
+const links = new WeakMap();
+const linkOf = (wasm) => {
+  if (!links.has(wasm)) links.set(wasm, new wasm.mod.WebLink());
+  return links.get(wasm);
+};
+// The page's playbacks, hidden together with the tab.
+const live = new Set();
+if (typeof document !== 'undefined') document.addEventListener('visibilitychange', () => { for (const p of live) p.applyWeight(); });
+
 async function bytes(url) {
   const res = await fetch(url);
   if (!res.ok) throw new Error(`${url}: HTTP ${res.status}`);
@@ -53,6 +64,10 @@ export class Playback {
     this.args = [manifest, topology, budget, downloadAll, codecs];
     this.bindTexture = bindTexture;
     this.player = new wasm.mod.WebPlayer(...this.args, now());
+    this.player.join(linkOf(wasm));
+    this.weight = 1;
+    this.applied = 1;
+    live.add(this);
     this.graph = JSON.parse(this.player.graph());
     this.images = new Images(() => this.player, this.graph, (slot, bitmap) => this.bindTexture(slot, bitmap));
     this.fetcher = new Fetcher(baseUrl, () => this.player, () => this.images.decode());
@@ -72,7 +87,28 @@ export class Playback {
     this.images.clear();
     this.wasm = wasm;
     this.player = new wasm.mod.WebPlayer(...this.args, now());
+    this.player.join(linkOf(wasm));
+    this.applied = 1;
+    this.applyWeight();
     this.fetcher.plan();
+  }
+
+  /** The share of the page's view the character takes, 0 to 1 (the part of the viewport its
+   * bounds cover): the link's order and the texture levels go by it. 0 (out of view, or the tab
+   * hidden) pauses it: it holds its frame, decodes nothing and keeps only its current chunk;
+   * shown again, it plays on at once. */
+  setWeight(weight) {
+    this.weight = Math.min(1, Math.max(0, Number(weight) || 0));
+    this.applyWeight();
+  }
+
+  applyWeight() {
+    if (this.disposed) return;
+    const w = typeof document !== 'undefined' && document.visibilityState === 'hidden' ? 0 : this.weight;
+    // Small moves of a visible character's share are not worth a message each frame.
+    if (w === this.applied || (w > 0 && this.applied > 0 && Math.abs(w - this.applied) < 0.02)) return;
+    this.applied = w;
+    this.player.set_weight(w, now());
   }
 
   /** Plans and decodes, and plays the frames due (catching up when drawing is slow); true when
@@ -142,6 +178,7 @@ export class Playback {
   dispose() {
     if (this.disposed) return;
     this.disposed = true;
+    live.delete(this);
     this.fetcher.abortAll();
     this.images.dispose();
     this.player.free();

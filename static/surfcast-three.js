@@ -7,7 +7,10 @@
 //   import { SurfcastCharacter } from './surfcast-three.js';
 //   const dan = new SurfcastCharacter({ src: '/characters/dan/', three: THREE });
 //   scene.add(dan);
-//   renderer.setAnimationLoop((t) => { dan.update(t); renderer.render(scene, camera); });
+//   renderer.setAnimationLoop((t) => { dan.update(t, camera); renderer.render(scene, camera); });
+//
+// Characters of one page share one link: the fetches of those in view come first, the larger on
+// screen first; one out of view (update's camera) pauses and fetches only its current chunk.
 //
 // (update() says whether the character changed, for a page that draws only then.)
 //
@@ -16,9 +19,9 @@
 // two textures in the fragment shader, of the material the scene lights (MeshStandardMaterial by
 // default, through onBeforeCompile), and of the depth material its shadows are drawn with.
 // Methods: play(name), setParameter(node, value), sequence(names), stats() (the fields of the
-// page's stats), update(time), dispose(); event: 'motionchange' (three's dispatchEvent, with
+// page's stats), update(time, camera), dispose(); event: 'motionchange' (three's dispatchEvent, with
 // `motion`). `ready` is a promise of the character's graph; `hasFrame` is true once it has a
-// frame to draw.
+// frame to draw; `inView` is false while it is out of view (paused).
 
 import { boot } from './builds.js';
 import { Playback, fetchCharacter } from './playback.js';
@@ -68,6 +71,25 @@ export function preload(src, options = {}) {
 
 const classes = new WeakMap();
 
+/** The share of the view a world-space box takes through `camera`: the part of the screen its
+ * projection covers (a box reaching behind the camera counts as the whole), 0 outside the view
+ * frustum. `scratch`: { frustum, matrix, point } of the three.js module, reused. */
+function viewShare(box, camera, { frustum, matrix, point }) {
+  camera.updateMatrixWorld();
+  frustum.setFromProjectionMatrix(matrix.multiplyMatrices(camera.projectionMatrix, camera.matrixWorldInverse));
+  if (!frustum.intersectsBox(box)) return 0;
+  let [x0, y0, x1, y1] = [Infinity, Infinity, -Infinity, -Infinity];
+  for (let i = 0; i < 8; i++) {
+    point.set(i & 1 ? box.max.x : box.min.x, i & 2 ? box.max.y : box.min.y, i & 4 ? box.max.z : box.min.z).applyMatrix4(camera.matrixWorldInverse);
+    if (point.z >= 0) return 1;
+    point.applyMatrix4(camera.projectionMatrix);
+    [x0, y0, x1, y1] = [Math.min(x0, point.x), Math.min(y0, point.y), Math.max(x1, point.x), Math.max(y1, point.y)];
+  }
+  const w = Math.min(1, x1) - Math.max(-1, x0);
+  const h = Math.min(1, y1) - Math.max(-1, y0);
+  return Math.min(1, Math.max(0.001, (Math.max(0, w) * Math.max(0, h)) / 4));
+}
+
 /** The Mesh class for a three.js module (made once per module passed in). */
 function characterClass(three) {
   if (classes.has(three)) return classes.get(three);
@@ -99,6 +121,11 @@ function characterClass(three) {
       this.customDistanceMaterial.onBeforeCompile = blending(uniforms, false);
       this.playback = null;
       this.played = false;
+      // The camera the scene is drawn with, for the character's share of the view when update()
+      // is given none.
+      this.viewScratch = { frustum: new three.Frustum(), matrix: new three.Matrix4(), point: new three.Vector3(), box: new three.Box3() };
+      this.seenBy = null;
+      this.onBeforeRender = (_renderer, _scene, camera) => { this.seenBy = camera; };
       this.onAfterRender = () => {
         if (this.played) {
           this.played = false;
@@ -160,10 +187,21 @@ function characterClass(three) {
 
     /** Plays what is due (on the page's clock, performance.now(), whatever time the loop
      * passes): call it from the render loop, before drawing. True when the character changed
-     * (a new frame is to be drawn): a page that draws only when something changed uses it. */
-    update() {
+     * (a new frame is to be drawn): a page that draws only when something changed uses it.
+     * `camera` (else the one it was last drawn with): its share of the view is the part of the
+     * screen its box covers through it, which orders the page's fetches; out of view (or not
+     * visible) it pauses, fetching nothing but its current chunk. */
+    update(_time, camera) {
       const pb = this.playback;
       if (!pb) return false;
+      const eye = camera || this.seenBy;
+      if (eye) {
+        const g = this.geometry;
+        let shown = g.boundingBox !== null;
+        for (let o = this; o && shown; o = o.parent) shown = o.visible;
+        this.updateWorldMatrix(true, false);
+        pb.setWeight(shown ? viewShare(this.viewScratch.box.copy(g.boundingBox).applyMatrix4(this.matrixWorld), eye, this.viewScratch) : 0);
+      }
       let changed = false;
       if (pb.tick()) {
         const p = pb.player;
@@ -190,6 +228,8 @@ function characterClass(three) {
     }
 
     get graph() { return this.playback?.graph ?? null; }
+    /** False while it is out of the view (or the tab is hidden): paused. */
+    get inView() { return (this.playback?.applied ?? 1) > 0; }
     /** True once the character has a frame to draw (until then it draws nothing). */
     get hasFrame() { return !this.disposed && this.geometry.drawRange.count > 0; }
     play(name) { return this.playback?.request(name) ?? false; }

@@ -93,6 +93,15 @@ export async function open(canvas, base, options = {}) {
     bindTexture: (slot, bitmap) => screen?.setTexture(slot, bitmap),
   });
   performance.mark('surfcast:player-created');
+  // The character's share of the page's view: the part of the viewport its canvas covers (0
+  // scrolled out, which pauses it).
+  const viewed = typeof IntersectionObserver === 'undefined' ? null : new IntersectionObserver((entries) => {
+    const e = entries[entries.length - 1];
+    const view = Math.max(1, innerWidth * innerHeight);
+    const r = e.intersectionRect;
+    playback.setWeight(e.isIntersecting ? Math.max(0.001, (r.width * r.height) / view) : 0);
+  }, { threshold: [0, 0.01, 0.1, 0.25, 0.5, 0.75, 1] });
+  viewed?.observe(canvas);
   const glScreen = async () => new (await (glModule || import('./webgl2.js'))).GLScreen(canvas, playback.player);
   if (ownGl) {
     screen = await glScreen();
@@ -106,6 +115,8 @@ export async function open(canvas, base, options = {}) {
       const fresh = canvas.cloneNode();
       canvas.replaceWith(fresh);
       canvas = fresh;
+      viewed?.disconnect();
+      viewed?.observe(canvas);
       wasm = await boot('core');
       playback.rebuild(wasm);
       screen = await glScreen();
@@ -195,6 +206,7 @@ export async function open(canvas, base, options = {}) {
     /** Stops drawing and fetching for good, and frees the session. */
     dispose: () => {
       disposed = true;
+      viewed?.disconnect();
       playback.dispose();
       if (window.surfcast === api) delete window.surfcast;
     },

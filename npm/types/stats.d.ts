@@ -72,6 +72,10 @@ export interface Stats {
   texture_chunks_fetched: number[];
   current_motion: number;
   parameter: number | null;
+  /** Its share of the page's view, 0 to 1 (0: out of view, paused). */
+  weight: number;
+  /** The characters on the page's link (one throughput estimate, one order of fetches). */
+  link_sessions: number;
   /** 'BrowserWebGpu' (wgpu's renderer) or 'WebGL2' (the page's); the adapter has none. */
   backend?: string;
   /** Always null in a page: only the headless player models the link. */

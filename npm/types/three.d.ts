@@ -1,6 +1,6 @@
 // surfcast-player/three: a streamed character as a three.js Mesh, drawn by the site's renderer.
 
-import type { Material, Mesh } from 'three';
+import type { Camera, Material, Mesh } from 'three';
 import type { Graph, Stats } from './stats.js';
 export type { Graph, Stats } from './stats.js';
 
@@ -33,8 +33,13 @@ export class SurfcastCharacter extends Mesh {
   /** True once it has a frame to draw. */
   readonly hasFrame: boolean;
   readonly graph: Graph | null;
-  /** Steps the session from the page's frame loop; true when the character changed. */
-  update(): boolean;
+  /** False while it is out of the view (or the tab is hidden): paused, it fetches only its
+   * current chunk. */
+  readonly inView: boolean;
+  /** Steps the session from the page's frame loop; true when the character changed. `camera`
+   * (else the one it was last drawn with) gives its share of the view, which orders the page's
+   * fetches across its characters. */
+  update(time?: number, camera?: Camera): boolean;
   play(motion: string): boolean;
   setParameter(node: number | string, value: number): boolean;
   sequence(motions: string[]): void;

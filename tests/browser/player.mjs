@@ -355,6 +355,40 @@ async function playPatched(init, ms) {
   await context.close();
 }
 
+// 8b. A cast on one link: four characters in three.html at 8 Mbit/s 50 ms, the fourth behind
+// the camera. They share one link; the one out of view is paused and fetches nothing after its
+// first chunk; the three in view play 20 s without a stall.
+{
+  const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  const page = await context.newPage();
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(e.message));
+  const cdp = await context.newCDPSession(page);
+  await cdp.send('Network.enable');
+  await cdp.send('Network.emulateNetworkConditions', { offline: false, latency: 50, downloadThroughput: 1e6, uploadThroughput: 1e6 });
+  const t0 = Date.now();
+  await page.goto(`${site}/three.html?characters=dan,ballet,dan,ballet&behind=3`);
+  const started = await page.waitForFunction(() => window.surfcastThree && window.surfcastThree.stats().slice(0, 3).every((s) => s && s.ttff_ms !== null), null, { timeout: 30000, polling: 100 }).then(() => true, () => false);
+  const first = started ? await page.evaluate(() => window.surfcastThree.stats().map((s) => s.ttff_ms)) : [];
+  check(started, 'three.html with four characters: the three in view start', first.map((t) => (t === null ? 'none' : `${t.toFixed(0)} ms`)).join(', '));
+  await page.waitForTimeout(Math.max(0, 20000 - (Date.now() - t0)));
+  const cast = await page.evaluate(() => window.surfcastThree.stats().map((s) => ({ weight: s.weight, link: s.link_sessions, stalls: s.stalls, frames: s.frames_played, log: s.fetch_log })));
+  check(cast.length === 4 && cast.every((c) => c.link === 4), 'the four characters share one link', cast.map((c) => c.link).join(', '));
+  const seen = cast.slice(0, 3);
+  check(seen.every((c) => c.weight > 0 && c.frames > 300 && c.stalls === 0), 'the three in view: no stall in 20 s', seen.map((c) => `weight ${c.weight.toFixed(2)}, ${c.frames} frames, ${c.stalls} stalls`).join('; '));
+  const hidden = cast[3];
+  const starts = hidden.log.filter((e) => e.event === 'start');
+  const firstIn = hidden.log.filter((e) => e.event === 'done').slice(0, 2).map((e) => e.t);
+  const after = firstIn.length === 2 ? starts.filter((e) => e.t > Math.max(...firstIn)).length : starts.length;
+  check(hidden.weight === 0 && hidden.frames === 0 && firstIn.length === 2 && after === 0, 'the one behind the camera is paused and fetches nothing after its first chunk', `weight ${hidden.weight}, ${hidden.frames} frames, ${starts.length} fetches, ${after} after its first chunk`);
+  // Brought into view (the camera turned to it), it plays at once.
+  await page.evaluate(() => { const c = window.surfcastThree.characters[3]; c.position.set(0, 0, 0); for (const o of window.surfcastThree.characters.slice(0, 3)) o.visible = false; });
+  const shown = await page.waitForFunction(() => window.surfcastThree.stats()[3].frames_played > 10, null, { timeout: 5000, polling: 100 }).then(() => true, () => false);
+  check(shown, 'brought into view, it plays', await page.evaluate(() => `${window.surfcastThree.stats()[3].frames_played} frames`));
+  check(errors.length === 0, 'no page errors in three.html with four characters', errors.join('; '));
+  await context.close();
+}
+
 // 9. The page's own WebGL2 renderer draws what wgpu's draws: one frame (dan's idle, frame 0,
 // textured from its 256 JPEG level) drawn by webgl2.js in Chromium against `surfcast render`'s
 // still of the same frame (wgpu, natively), pixel by pixel.

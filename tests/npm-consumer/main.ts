@@ -27,8 +27,8 @@ camera.position.set(0, 1.1, 4.5);
 camera.lookAt(0, 0.9, 0);
 const character = new SurfcastCharacter({ src, three: THREE });
 scene.add(character);
-renderer.setAnimationLoop(() => {
-  character.update();
+renderer.setAnimationLoop((time: number) => {
+  character.update(time, camera);
   renderer.render(scene, camera);
 });
 

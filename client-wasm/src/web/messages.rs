@@ -56,6 +56,9 @@ pub(super) struct StatsMsg<'a> {
     pub(super) report: Report,
     pub(super) backend: &'a str,
     pub(super) texture_level_drawn: Option<u8>,
+    /// Its share of the view (0: hidden, paused), and the sessions on the page's link.
+    pub(super) weight: f32,
+    pub(super) link_sessions: usize,
     pub(super) playback_log: Vec<String>,
 }
 

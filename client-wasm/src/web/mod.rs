@@ -7,13 +7,15 @@
 //! byte ranges, createImageBitmap off the main thread, requestAnimationFrame and the DOM; they
 //! exchange small JSON messages and byte arrays.
 //!
-//! Its parts: [`player`] the `WebPlayer` the page drives, [`messages`] the JSON it exchanges,
+//! Its parts: [`player`] the `WebPlayer` the page drives, [`link`] the `WebLink` the players of
+//! a page share, [`messages`] the JSON it exchanges,
 //! [`manifest`] the helpers a page calls before it has a player, [`gpu`] the canvas and renderer
 //! (feature `render`), and [`probes`] the measurements the benchmarks and tests load (feature
 //! `bench`: not in the shipped player).
 
 #[cfg(feature = "render")]
 mod gpu;
+mod link;
 mod manifest;
 mod messages;
 mod player;

@@ -3,6 +3,7 @@
 
 use wasm_bindgen::prelude::*;
 
+use super::link::WebLink;
 use super::messages::{FetchMsg, GraphMsg, MotionMsg, NodeMsg, PlanMsg, StatsMsg, images_json, playback_log};
 use super::{js_err, json};
 use crate::mesh::frame_vertices;
@@ -312,12 +313,33 @@ impl WebPlayer {
         json(&self.session.buffer().iter().map(|row| row.iter().map(|l| l.map_or(-1, i32::from)).collect::<Vec<i32>>()).collect::<Vec<_>>())
     }
 
+    /// Fetches over the page's link from now on, with the other players that joined it: one
+    /// throughput estimate, one order of fetches, one budget of bytes held.
+    pub fn join(&mut self, link: &WebLink) {
+        self.session.join(&link.link);
+    }
+
+    /// The share of the page's view the character takes at `now_s`, 0 to 1 (the part of the
+    /// viewport its bounds cover). 0 pauses it: it holds its frame, decodes nothing and fetches
+    /// only its current chunk; shown again, it plays on at once.
+    pub fn set_weight(&mut self, weight: f32, now_s: f64) {
+        self.session.set_weight(weight, now_s);
+    }
+
     /// The session's report at `now_s` (the fields of `surfcast play --json`; the page adds
     /// its own ttff_ms, fps and fetch log), with the backend, the level drawn now and the
     /// playback log.
     pub fn stats(&self, now_s: f64) -> String {
         let playback_log = playback_log(self.session.events());
         let texture_level_drawn = self.session.current().and_then(|f| f.levels.first().copied());
-        json(&StatsMsg { report: self.session.report(now_s), backend: &self.backend, texture_level_drawn, playback_log })
+        let (weight, link_sessions) = (self.session.stream().weight(), self.session.stream().link().members());
+        json(&StatsMsg {
+            report: self.session.report(now_s),
+            backend: &self.backend,
+            texture_level_drawn,
+            weight,
+            link_sessions,
+            playback_log,
+        })
     }
 }
