@@ -15,6 +15,7 @@
 //! `play` (the headless player), `web` (the web player in Chromium), `server` (against nginx),
 //! `scale-out` (the player streaming from a plain nginx).
 
+mod cast;
 mod codec;
 mod ctx;
 mod extract;

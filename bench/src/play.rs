@@ -4,7 +4,8 @@
 //! 30, 50 with 20), a seeded 120 s random session each, streamed on the AV1 ladder; on the JPEG
 //! fallback at 8 Mbit/s (a browser without AV1); and downloaded whole (the paper's client) at 8
 //! and 50 Mbit/s, side by side in one run. Each row gives the texture levels drawn and the
-//! displayed PSNR, the figures a visitor sees.
+//! displayed PSNR, the figures a visitor sees. Then the cast: four characters on one link
+//! ([`crate::cast`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -36,6 +37,9 @@ pub struct Play {
     /// What each character's set holds, by name.
     pub characters: BTreeMap<String, Inspect>,
     pub rows: Vec<PlayRow>,
+    /// The cast on one link (not in `--quick`; absent where sydney's capture is not at hand).
+    #[serde(default)]
+    pub cast: Vec<crate::cast::CastRow>,
 }
 
 /// One session: a character on a link by a player.
@@ -134,8 +138,13 @@ pub fn run(ctx: &Ctx) -> Result<Play> {
         characters.insert(preset.to_string(), r);
     }
     std::fs::create_dir_all(ctx.work.join("play"))?;
+    // The cast's fourth character: sydney, the real capture.
+    let sydney = ctx.root.join("../shared/data/sydney");
+    if !ctx.quick && sydney.join("character.toml").exists() {
+        bake_if_stale(&ctx.bin, &sydney, &site.join("characters/sydney"), &[])?;
+    }
     let server = serve(&ctx.bin, &site, PORT)?;
-    let result = (|| -> Result<Vec<PlayRow>> {
+    let result = (|| -> Result<(Vec<PlayRow>, Vec<crate::cast::CastRow>)> {
         let mut rows = Vec::new();
         for preset in presets {
             for (bandwidth, rtt, whole) in LINKS {
@@ -144,10 +153,12 @@ pub fn run(ctx: &Ctx) -> Result<Play> {
                 }
             }
         }
-        Ok(rows)
+        let cast = if !ctx.quick && crate::cast::complete(&site) { crate::cast::run(ctx, PORT, SEED)? } else { Vec::new() };
+        Ok((rows, cast))
     })();
     drop(server);
-    let play = Play { seed: SEED.into(), session_s: 120, characters, rows: result? };
+    let (rows, cast) = result?;
+    let play = Play { seed: SEED.into(), session_s: 120, characters, rows, cast };
     print_table(&play, presets);
     Ok(play)
 }

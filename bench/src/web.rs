@@ -40,6 +40,46 @@ pub struct Web {
     /// The page in each engine behind one modelled link (empty in figures of builds before it).
     #[serde(default)]
     pub engines: Vec<EngineRow>,
+    /// Four characters in three.html on one link, one behind the camera (absent without
+    /// sydney's capture, and in `--quick`).
+    #[serde(default)]
+    pub cast: Option<WebCast>,
+}
+
+/// A cast in three.html (`bench.mjs`'s CAST): first frames over cold loads, a scripted session,
+/// and the page's memory against the heaviest character alone.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct WebCast {
+    pub characters: Vec<String>,
+    pub behind: String,
+    pub session_s: u32,
+    /// Per cold load, each character's first frame (None: out of view, never drawn).
+    pub first_frames_ms: Vec<Vec<Option<f64>>>,
+    pub session: Vec<CastWebRow>,
+    /// JS heap plus wasm memory at the end of the session.
+    pub page_memory_bytes: f64,
+    pub alone: CastAlone,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CastWebRow {
+    pub character: String,
+    pub weight: f64,
+    pub ttff_ms: Option<f64>,
+    pub stalls: u64,
+    pub frames_played: u64,
+    pub texture_level_histogram: Vec<u64>,
+    pub displayed_texture_psnr_db: Option<f64>,
+    pub requests: u64,
+    pub fetches_after_first_chunk: u64,
+    #[serde(flatten)]
+    pub other: Map<String, Value>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CastAlone {
+    pub character: String,
+    pub page_memory_bytes: f64,
 }
 
 /// One character's scripted session in one engine (`tests/browser/bench-engines.mjs`): Chromium,
@@ -243,6 +283,12 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
     if let Some((_, port)) = &peer {
         cmd.env("PEER", format!("http://127.0.0.1:{port}/index.html")).env("PEER_CHARACTER", "sydney");
     }
+    // The cast: dan, roxanne, ballet in view and sydney behind the camera, against ballet alone.
+    let cast = !ctx.quick && crate::cast::complete(&site);
+    if cast {
+        let names: Vec<&str> = crate::cast::CAST.iter().map(|(c, _)| *c).collect();
+        cmd.env("CAST", names.join(",")).env("BEHIND", "sydney").env("CAST_ALONE", "ballet");
+    }
     if ctx.quick {
         cmd.env("COLD_LOADS", "2").env("SESSION_SECONDS", "20").env("DOWNLOAD_ALL", "dan");
     }
@@ -285,5 +331,6 @@ pub fn run(ctx: &Ctx) -> Result<Web> {
         three: Some(read(&out.join("rows-three.json"))?),
         peer: if peered { Some(read(&out.join("rows-peer.json"))?) } else { None },
         engines: read(&engines)?,
+        cast: if cast { Some(read(&out.join("rows-cast.json"))?) } else { None },
     })
 }

@@ -10,6 +10,8 @@
 // comma-separated), the three.js example (three.html): the first character alone over cold
 // loads at 8 Mbit/s 50 ms, and both together over a scripted session, written to OUT-three.json;
 // three.js itself is served from the page's side (it is the site's, not the player's download).
+// With CAST (and THREE), several characters in three.html on one link (BEHIND: those placed
+// behind the camera), against CAST_ALONE alone, written to OUT-cast.json.
 // With PEER (the three.js peer's page, peer.mjs) and PEER_CHARACTER, the character's first frame
 // in the page against the peer's over cold loads, both at 8 Mbit/s 50 ms, written to
 // OUT-peer.json.
@@ -188,6 +190,61 @@ if (process.env.THREE) {
   const three = { character: pair[0], ttff_8mbit_ms: spread(alone), three_evaluation_ms: spread(evaluation), three_renderer_ms: spread(renderer), pair: { session_s: seconds, rows: both } };
   console.log(`three.html: ${pair[0]} alone first frame at 8 Mbit/s median ${three.ttff_8mbit_ms.median.toFixed(0)} ms of ${alone.length} cold loads (min ${three.ttff_8mbit_ms.min.toFixed(0)}, max ${three.ttff_8mbit_ms.max.toFixed(0)}), three.js's download excluded (on the main thread before it, three.js's evaluation median ${three.three_evaluation_ms.median.toFixed(0)} ms and new WebGLRenderer ${three.three_renderer_ms.median.toFixed(0)} ms); together over ${seconds} s: ${both.map((r) => `${r.character} ${r.stalls} stalls (${r.image_stalls} waiting for images), ${r.frames_played} frames (${r.stale_frames} with an earlier frame's images, ${r.neighbour_image_frames} with a neighbouring frame's), ${(r.skipped_ms / 1000).toFixed(1)} s skipped unplayed, levels ${JSON.stringify(r.texture_level_histogram)}, PSNR ${r.displayed_texture_psnr_db?.toFixed(2)} dB`).join('; ')}`);
   writeFileSync(out.replace(/\.json$/, '-three.json'), JSON.stringify(three, null, 2));
+}
+if (process.env.CAST && process.env.THREE) {
+  // A cast in three.html: CAST's characters together at 8 Mbit/s 50 ms, those in BEHIND behind
+  // the camera; first frames over cold loads, then a scripted session; and the page's memory
+  // (JS heap and wasm) against the heaviest character (CAST_ALONE) alone over the same session.
+  const cast = process.env.CAST.split(',');
+  const behind = process.env.BEHIND || '';
+  const url = (names) => `${site}/three.html?characters=${names.join(',')}&behind=${behind}`;
+  const vendor = new Map();
+  for (const f of ['three.module.min.js', 'three.core.min.js', 'addons/controls/OrbitControls.js']) vendor.set(f, Buffer.from(await (await fetch(`${site}/vendor/three/${f}`)).arrayBuffer()));
+  const local = (context) => context.route('**/vendor/three/**', (route) => {
+    const f = new URL(route.request().url()).pathname.split('/vendor/three/')[1];
+    route.fulfill({ status: 200, contentType: 'text/javascript', body: vendor.get(f) });
+  });
+  const visible = cast.map((n, i) => !behind.split(',').includes(n) && !behind.split(',').includes(String(i)));
+  const open = async (names) => {
+    const { context, page } = await openPage(url(names), '8mbit', local);
+    await page.waitForFunction((v) => window.surfcastThree && window.surfcastThree.stats().every((s, i) => s && (!v[i] || s.ttff_ms !== null)), names.length === cast.length ? visible : names.map(() => true), { timeout: 120000, polling: 100 });
+    return { context, page };
+  };
+  const firsts = [];
+  for (let i = 0; i < loads; i++) {
+    const { context, page } = await open(cast);
+    firsts.push(await page.evaluate(() => window.surfcastThree.stats().map((s) => s.ttff_ms)));
+    await context.close();
+  }
+  // A session: a motion for one of those in view every 2-5 s (from a seed); at the end each
+  // character's figures and the page's memory.
+  const session = async (names, shown) => {
+    const { context, page } = await open(names);
+    let state = 7;
+    const rand = () => { state = (state * 1103515245 + 12345) % 2147483648; return state / 2147483648; };
+    const startedAt = Date.now();
+    const who = names.map((_, i) => i).filter((i) => shown[i]);
+    while (Date.now() - startedAt < seconds * 1000) {
+      await page.waitForTimeout(2000 + 3000 * rand());
+      const i = who[Math.floor(rand() * who.length)];
+      const r = rand();
+      await page.evaluate(([i, r]) => { const c = window.surfcastThree.characters[i]; const m = c.graph.motions; c.play(m[Math.floor(r * m.length)].name); }, [i, r]);
+    }
+    const rows = await page.evaluate(() => window.surfcastThree.stats().map((s) => {
+      const starts = s.fetch_log.filter((e) => e.event === 'start');
+      const dones = s.fetch_log.filter((e) => e.event === 'done').slice(0, 2).map((e) => e.t);
+      const after = dones.length === 2 ? starts.filter((e) => e.t > Math.max(...dones)).length : starts.length;
+      return { character: s.character, weight: s.weight, ttff_ms: s.ttff_ms, stalls: s.stalls, stall_ms: s.stall_ms, image_stalls: s.image_stalls, frames_played: s.frames_played, texture_level_histogram: s.texture_level_histogram, displayed_texture_psnr_db: s.displayed_texture_psnr_db, bytes: s.bytes.total, requests: starts.length, fetches_after_first_chunk: after, js_heap_bytes: s.js_heap_bytes, wasm_memory_bytes: s.wasm_memory_bytes };
+    }));
+    await context.close();
+    return { rows, page_memory_bytes: (rows[0].js_heap_bytes || 0) + rows[0].wasm_memory_bytes };
+  };
+  const together = await session(cast, visible);
+  const heaviest = process.env.CAST_ALONE || cast[0];
+  const alone = await session([heaviest], [true]);
+  const result = { characters: cast, behind, session_s: seconds, first_frames_ms: firsts, session: together.rows, page_memory_bytes: together.page_memory_bytes, alone: { character: heaviest, page_memory_bytes: alone.page_memory_bytes, row: alone.rows[0] } };
+  console.log(`three.html cast ${cast.join(', ')} (behind the camera: ${behind}): first frames over ${loads} cold loads ${firsts.map((f) => f.map((t) => (t === null ? '-' : t.toFixed(0))).join('/')).join(', ')} ms; over ${seconds} s: ${together.rows.map((r) => `${r.character} weight ${r.weight.toFixed(2)} ${r.stalls} stalls, ${r.frames_played} frames, ${r.fetches_after_first_chunk} fetches after its first chunk`).join('; ')}; page memory ${(together.page_memory_bytes / 1e6).toFixed(1)} MB against ${heaviest} alone ${(alone.page_memory_bytes / 1e6).toFixed(1)} MB`);
+  writeFileSync(out.replace(/\.json$/, '-cast.json'), JSON.stringify(result, null, 2));
 }
 if (process.env.PEER && process.env.PEER_CHARACTER) {
   const name = process.env.PEER_CHARACTER;

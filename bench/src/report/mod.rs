@@ -2,6 +2,7 @@
 //! every part ([`Results`]; never edited by hand), one section per part, each written by the
 //! module named after its part.
 
+mod cast;
 mod codec;
 mod extract;
 mod graph;
@@ -128,10 +129,11 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &Results) -> Result<()> {
     d.line(format!("Machine: {}", machine()));
     d.line("");
     type Section = fn(&mut Doc, &Path, &Results) -> Result<()>;
-    let sections: [Section; 12] = [
+    let sections: [Section; 13] = [
         play::table1,
         play::streaming,
         play::quality,
+        cast::cast,
         web::engines,
         web::three,
         play::buffered,
