@@ -74,6 +74,12 @@ export class Images {
     return { frames: this.video.decoded, mean_decode_ms: this.video.decoded ? this.video.decodeMs / this.video.decoded : null, decoders: this.video.jobs.size, worker: this.video.thread.worker };
   }
 
+  /** Stops decoding, the images kept (a character out of view decodes nothing: its decoders
+   * go to those in view). */
+  pause() {
+    this.video?.clear();
+  }
+
   /** Stops decoding and frees every image (the session goes on: it asks for them again). */
   clear() {
     this.video?.clear();

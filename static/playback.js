@@ -109,6 +109,7 @@ export class Playback {
     if (w === this.applied || (w > 0 && this.applied > 0 && Math.abs(w - this.applied) < 0.02)) return;
     this.applied = w;
     this.player.set_weight(w, now());
+    if (w === 0) this.images.pause();
   }
 
   /** Plans and decodes, and plays the frames due (catching up when drawing is slow); true when

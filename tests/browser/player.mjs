@@ -372,7 +372,7 @@ async function playPatched(init, ms) {
   const first = started ? await page.evaluate(() => window.surfcastThree.stats().map((s) => s.ttff_ms)) : [];
   check(started, 'three.html with four characters: the three in view start', first.map((t) => (t === null ? 'none' : `${t.toFixed(0)} ms`)).join(', '));
   await page.waitForTimeout(Math.max(0, 20000 - (Date.now() - t0)));
-  const cast = await page.evaluate(() => window.surfcastThree.stats().map((s) => ({ weight: s.weight, link: s.link_sessions, stalls: s.stalls, frames: s.frames_played, log: s.fetch_log })));
+  const cast = await page.evaluate(() => window.surfcastThree.stats().map((s) => ({ weight: s.weight, link: s.link_sessions, stalls: s.stalls, frames: s.frames_played, log: s.fetch_log, video: s.video })));
   check(cast.length === 4 && cast.every((c) => c.link === 4), 'the four characters share one link', cast.map((c) => c.link).join(', '));
   const seen = cast.slice(0, 3);
   check(seen.every((c) => c.weight > 0 && c.frames > 300 && c.stalls === 0), 'the three in view: no stall in 20 s', seen.map((c) => `weight ${c.weight.toFixed(2)}, ${c.frames} frames, ${c.stalls} stalls`).join('; '));
@@ -381,6 +381,7 @@ async function playPatched(init, ms) {
   const firstIn = hidden.log.filter((e) => e.event === 'done').slice(0, 2).map((e) => e.t);
   const after = firstIn.length === 2 ? starts.filter((e) => e.t > Math.max(...firstIn)).length : starts.length;
   check(hidden.weight === 0 && hidden.frames === 0 && firstIn.length === 2 && after === 0, 'the one behind the camera is paused and fetches nothing after its first chunk', `weight ${hidden.weight}, ${hidden.frames} frames, ${starts.length} fetches, ${after} after its first chunk`);
+  check(!hidden.video || (hidden.video.frames === 0 && hidden.video.decoders === 0), 'it decodes nothing', JSON.stringify(hidden.video));
   // Brought into view (the camera turned to it), it plays at once.
   await page.evaluate(() => { const c = window.surfcastThree.characters[3]; c.position.set(0, 0, 0); for (const o of window.surfcastThree.characters.slice(0, 3)) o.visible = false; });
   const shown = await page.waitForFunction(() => window.surfcastThree.stats()[3].frames_played > 10, null, { timeout: 5000, polling: 100 }).then(() => true, () => false);
