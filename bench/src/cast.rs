@@ -1,8 +1,8 @@
 //! Part `play`'s cast: dan, roxanne, ballet and sydney (the real capture) together on one
 //! modelled link, with shares of the view of 0.5, 0.3, 0.2 and 0 (sydney out of view), seeded
 //! 120 s sessions by `surfcast play URL URL URL URL --view ... --json`: the page's arbitrated
-//! link at 8 and 3 Mbit/s, and at 8 Mbit/s side by side the baselines that know nothing of the
-//! view (one link with each session planning alone; a link each of a quarter of the rate), and
+//! link at 8, 3 and 1.5 Mbit/s side by side with the baselines that know nothing of the view
+//! (one link with each session planning alone; a link each of a quarter of the rate), and
 //! sydney brought into view at 30 s.
 
 use std::path::Path;
@@ -17,12 +17,16 @@ use crate::figures::{Played, level_shares};
 
 /// The cast, in the order of its URLs, and its shares of the view.
 pub const CAST: [(&str, f32); 4] = [("dan", 0.5), ("roxanne", 0.3), ("ballet", 0.2), ("sydney", 0.0)];
-/// (bandwidth, round trip, sharing, a change of view).
-const RUNS: [(&str, &str, &str, Option<&str>); 5] = [
+/// (bandwidth, round trip, sharing, a change of view): the links of the single sessions' table.
+const RUNS: [(&str, &str, &str, Option<&str>); 9] = [
     ("8mbit", "50ms", "arbitrated", None),
     ("8mbit", "50ms", "independent", None),
     ("8mbit", "50ms", "split", None),
     ("3mbit", "100ms", "arbitrated", None),
+    ("3mbit", "100ms", "independent", None),
+    ("3mbit", "100ms", "split", None),
+    ("1.5mbit", "150ms", "arbitrated", None),
+    ("1.5mbit", "150ms", "independent", None),
     ("8mbit", "50ms", "arbitrated", Some("sydney=0.3")),
 ];
 /// When the change of view comes, seconds from the cast's first frame.

@@ -130,7 +130,7 @@ pub fn run(ctx: &Ctx) -> Result<Play> {
         let r = ctx.inspect(&site.join("characters").join(preset), None)?;
         let levels: Vec<String> = r.bytes.textures.iter().map(|(level, b)| format!("{level} {:.1} MB", *b as f64 / 1e6)).collect();
         println!(
-            "set {preset}: {:.1} MB in all (geometry {:.1} MB; textures by level: {}; target for ballet: <= 60 MB, the fallback included)",
+            "set {preset}: {:.1} MB in all (geometry {:.1} MB; textures by level: {}; target for ballet: <= 100 MB, every variant included)",
             r.bytes.total as f64 / 1e6,
             r.bytes.geometry as f64 / 1e6,
             levels.join(", ")
