@@ -13,7 +13,7 @@ pub(super) fn cast(d: &mut Doc, _: &Path, r: &Results) -> Result<()> {
         d.line("");
         return Ok(());
     }
-    let weights: Vec<String> = CAST.iter().map(|(c, w)| format!("{c} {w}")).collect();
+    let weights: Vec<String> = CAST.iter().map(|(c, w)| format!("{c}={w}")).collect();
     d.line(format!(
         "Part `play`: `surfcast play URL URL URL URL --view {} --sharing S --random {} --duration 120s --json`, the four characters on one modelled link with those shares of the view (sydney out of view). `arbitrated` is the page's link (one estimate, one order of fetches, a hidden character paused); the baselines know nothing of the view (every character plays): `independent` puts the four on one link each planning as if alone, `split` gives each a link of a quarter of the rate. The last run brings sydney into view ({SHOWN_AT} after the first frame, share 0.3).",
         weights.join(","),
@@ -33,8 +33,8 @@ pub(super) fn cast(d: &mut Doc, _: &Path, r: &Results) -> Result<()> {
                 c.name.clone(),
                 c.report.ttff_ms.map_or("-".into(), |t| format!("{t:.0}")),
                 c.report.stalls.to_string(),
-                format!("{:.1}%", c.top_pct()),
-                format!("{:.2}", given(c.report.displayed_texture_psnr_db)),
+                drawn(c.report.frames_played, c.top_pct(), c.report.displayed_texture_psnr_db).0,
+                drawn(c.report.frames_played, c.top_pct(), c.report.displayed_texture_psnr_db).1,
                 format!("{:.2}", c.report.bytes.total as f64 / 1e6),
                 c.fetches_after_first_chunk.to_string(),
                 shown,
@@ -60,6 +60,14 @@ pub(super) fn cast(d: &mut Doc, _: &Path, r: &Results) -> Result<()> {
     d.line("");
     web_cast(d, r);
     Ok(())
+}
+
+/// The top level's share and the displayed PSNR of a character's frames ("-" when it drew none).
+fn drawn(frames: u64, top_pct: f64, psnr: Option<f64>) -> (String, String) {
+    if frames == 0 {
+        return ("-".into(), "-".into());
+    }
+    (format!("{top_pct:.1}%"), format!("{:.2}", given(psnr)))
 }
 
 /// Part `web`'s cast: the four in three.html in Chromium.
@@ -89,8 +97,8 @@ fn web_cast(d: &mut Doc, r: &Results) {
             median.map_or("never drawn".into(), |m| format!("{m:.0}")),
             ratio,
             s.stalls.to_string(),
-            format!("{:.1}%", level_shares(&s.texture_level_histogram).0),
-            format!("{:.2}", given(s.displayed_texture_psnr_db)),
+            drawn(s.frames_played, level_shares(&s.texture_level_histogram).0, s.displayed_texture_psnr_db).0,
+            drawn(s.frames_played, level_shares(&s.texture_level_histogram).0, s.displayed_texture_psnr_db).1,
             s.requests.to_string(),
             s.fetches_after_first_chunk.to_string(),
         ]);
