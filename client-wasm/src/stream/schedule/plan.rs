@@ -294,7 +294,10 @@ impl Stream {
             if !mine {
                 return true;
             }
-            if !link || self.others.yields(turn) {
+            // The frame a visible session is due to draw (its first, or a stall) goes at once,
+            // beyond the link's limit and turns: nothing else on the page is as late.
+            let due = w.priority == Priority::Imminent && w.ticks == 0 && self.weight > 0.0;
+            if !due && (!link || self.others.yields(turn)) {
                 self.wait_for(turn);
                 return true;
             }

@@ -17,7 +17,8 @@ use std::rc::Rc;
 use super::estimate::Estimate;
 use super::plan::{Flight, Priority};
 
-/// Fetches in flight at once on the whole link (a browser's connections per host).
+/// Fetches in flight at once on the whole link (a browser's connections per host); the chunks
+/// of a frame a visible session is due to draw go beyond it.
 pub const LINK_MAX_IN_FLIGHT: usize = 6;
 /// Upgrade fetches in flight at once on the whole link (each one chunk), so that a chunk that
 /// goes missing anywhere finds the link almost free.
