@@ -150,7 +150,7 @@ fn every_visible_sessions_first_frame_is_asked_for_at_once_beyond_the_links_limi
     s[4].set_weight(0.0, 0.0);
     // Booted one after another, none of their first fetches ended yet: the first three fill the
     // link, the fourth's first frame goes beyond it.
-    assert!(3 * 2 >= LINK_MAX_IN_FLIGHT, "the test fills the link");
+    const { assert!(3 * 2 >= LINK_MAX_IN_FLIGHT, "the test fills the link") };
     let firsts: Vec<usize> = s[..4].iter_mut().map(|x| x.plan(0.0).start.len()).collect();
     assert_eq!(firsts, vec![2, 2, 2, 2], "geometry and texture of each one's first frame");
     // The hidden one's first chunk waits for room on the link.
