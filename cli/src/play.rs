@@ -322,3 +322,23 @@ fn play_cast(a: PlayArgs) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weights_parse_by_name_and_bad_ones_say_why() {
+        let w = parse_weights("dan=0.5, ballet=0").expect("valid").0;
+        assert_eq!(w, vec![("dan".to_string(), 0.5), ("ballet".to_string(), 0.0)]);
+        assert!(parse_weights("dan").expect_err("no weight").contains("NAME=WEIGHT"));
+        assert!(parse_weights("dan=lots").expect_err("not a number").contains("not a number"));
+        assert!(parse_weights("dan=1.5").expect_err("out of range").contains("between 0 and 1"));
+    }
+
+    #[test]
+    fn a_character_is_named_by_its_folder() {
+        assert_eq!(folder_name("http://127.0.0.1:8080/characters/dan/"), "dan");
+        assert_eq!(folder_name("https://cdn.example.com/characters/sydney?v=2"), "sydney");
+    }
+}
