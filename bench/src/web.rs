@@ -200,6 +200,11 @@ pub struct WebRow {
     pub displayed_texture_psnr_db: Option<f64>,
     /// (seconds since the first frame, seconds of playback in hand).
     pub buffered_s_series: Vec<(f64, f64)>,
+    /// The page's steps to its first frame at 8 Mbit/s (its marks and resource timings, ms on
+    /// the page clock), medians over the cold loads, soonest first (absent from figures of
+    /// builds before them).
+    #[serde(default)]
+    pub steps_8mbit_ms: BTreeMap<String, f64>,
     #[serde(flatten)]
     pub other: Map<String, Value>,
 }

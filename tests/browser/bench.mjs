@@ -49,8 +49,35 @@ async function coldTtff(name, link, policy = 'stream', base = site) {
   const { context, page } = await openPage(`${base}/?character=${name}&policy=${policy}`, link);
   await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 900000, polling: 100 });
   const s = await page.evaluate(() => { const s = window.surfcast.stats(); return { ttff_ms: s.ttff_ms, bytes: s.bytes.total, js_heap_bytes: s.js_heap_bytes, wasm_memory_bytes: s.wasm_memory_bytes }; });
+  s.steps = await page.evaluate(steps);
   await context.close();
   return s;
+}
+
+/** The page's steps to its first frame (page clock, ms): its own marks, and when the wasm, the
+ * manifest, the topology and the first chunks were in (their resource timings). */
+function steps() {
+  const out = {};
+  for (const m of performance.getEntriesByType('mark')) if (m.name.startsWith('surfcast:') && !(m.name in out)) out[m.name] = m.startTime;
+  const res = performance.getEntriesByType('resource');
+  const end = (test) => { const e = res.filter((r) => test(r.name)).map((r) => r.responseEnd); return e.length ? Math.min(...e) : null; };
+  out['wasm in'] = end((n) => n.endsWith('_bg.wasm'));
+  out['manifest in'] = end((n) => n.endsWith('/manifest.bin'));
+  out['topology in'] = end((n) => n.includes('/topology'));
+  const chunks = res.filter((r) => r.name.endsWith('.pack'));
+  out['first chunks asked'] = chunks.length ? Math.min(...chunks.map((r) => r.startTime)) : null;
+  // The geometry's and the texture's first responses, both in.
+  const first = (kind) => chunks.filter((r) => r.name.includes(kind)).map((r) => r.responseEnd)[0] ?? null;
+  const g = first('/geometry');
+  const t = first('/texture');
+  out['first chunks in'] = g !== null && t !== null ? Math.max(g, t) : null;
+  return out;
+}
+
+/** Per step, its median over runs (`runs`: steps() of each). */
+function stepMedians(runs) {
+  const keys = [...new Set(runs.flatMap((r) => Object.keys(r)))];
+  return Object.fromEntries(keys.map((k) => [k, median(runs.map((r) => r[k]).filter((v) => v !== null && v !== undefined))]).filter(([, v]) => v !== undefined).sort((a, b) => a[1] - b[1]));
 }
 
 /** A scripted session of `seconds` at 8 Mbit/s on `base`: a motion button every 2-5 s, from a
@@ -86,7 +113,12 @@ async function session(name, base) {
 const rows = [];
 for (const name of names) {
   const ttff8 = [];
-  for (let i = 0; i < loads; i++) ttff8.push((await coldTtff(name, '8mbit')).ttff_ms);
+  const steps8 = [];
+  for (let i = 0; i < loads; i++) {
+    const cold = await coldTtff(name, '8mbit');
+    ttff8.push(cold.ttff_ms);
+    steps8.push(cold.steps);
+  }
   const ttff50 = [];
   for (let i = 0; i < 3; i++) ttff50.push((await coldTtff(name, '50mbit')).ttff_ms);
 
@@ -119,12 +151,17 @@ for (const name of names) {
   s.session_ttff_ms = s.ttff_ms;
   s.ttff_8mbit_ms = spread([...ttff8, s.session_ttff_ms]);
   s.ttff_50mbit_ms = spread(ttff50);
+  s.steps_8mbit_ms = stepMedians(steps8);
   s.ttff_ms = s.ttff_8mbit_ms.median;
   s.clicks = clicks.length;
   s.buffered_s_series = buffered;
   if (downloadAll.includes(name)) {
     s.download_all = {};
-    for (const link of ['8mbit', '50mbit']) s.download_all[link] = await coldTtff(name, link, 'download-all');
+    for (const link of ['8mbit', '50mbit']) {
+      const d = await coldTtff(name, link, 'download-all');
+      delete d.steps;
+      s.download_all[link] = d;
+    }
   }
   rows.push(s);
   const t8 = s.ttff_8mbit_ms;

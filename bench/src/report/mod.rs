@@ -129,9 +129,10 @@ pub fn write(ctx: &Ctx, dir: &Path, r: &Results) -> Result<()> {
     d.line(format!("Machine: {}", machine()));
     d.line("");
     type Section = fn(&mut Doc, &Path, &Results) -> Result<()>;
-    let sections: [Section; 13] = [
+    let sections: [Section; 14] = [
         play::table1,
         play::streaming,
+        web::steps,
         play::quality,
         cast::cast,
         web::engines,

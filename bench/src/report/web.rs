@@ -133,3 +133,26 @@ pub(super) fn three(d: &mut Doc, _: &Path, r: &Results) -> Result<()> {
     }
     Ok(())
 }
+
+/// The report's section on the page's steps to its first frame.
+pub(super) fn steps(d: &mut Doc, _: &Path, r: &Results) -> Result<()> {
+    let rows: Vec<&crate::web::WebRow> = r.web.rows.iter().filter(|x| !x.steps_8mbit_ms.is_empty()).collect();
+    let Some(first) = rows.first() else { return Ok(()) };
+    d.line("### Steps to the first frame in Chromium");
+    d.line("");
+    d.line("Part `web`: the page's own marks (`surfcast:*`) and the resource timings of the wasm, the manifest, the topology and the first chunks, ms on the page clock from navigation, medians over the cold loads at 8 Mbit/s 50 ms (`?character=NAME`, `--disable-gpu --use-angle=swiftshader`: the WebGL2 page).");
+    d.line("");
+    let mut order: Vec<(&String, f64)> = first.steps_8mbit_ms.iter().map(|(k, v)| (k, *v)).collect();
+    order.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let head: Vec<&str> = std::iter::once("step").chain(rows.iter().map(|x| x.character.as_str())).collect();
+    let table: Vec<Vec<String>> = order
+        .iter()
+        .map(|(step, _)| {
+            std::iter::once(step.to_string())
+                .chain(rows.iter().map(|x| x.steps_8mbit_ms.get(*step).map_or("-".into(), |v| format!("{v:.0}"))))
+                .collect()
+        })
+        .collect();
+    d.table(&head, &table);
+    Ok(())
+}
