@@ -249,7 +249,13 @@ impl Stream {
     pub fn set_weight(&mut self, weight: f32) {
         self.weight = if weight.is_finite() { weight.clamp(0.0, 1.0) } else { 0.0 };
         let w = self.weight;
-        self.link.with_member(self.member, |m| m.weight = w);
+        self.link.with_member(self.member, |m| {
+            m.weight = w;
+            // Hidden, it waits for nothing the others should yield to.
+            if w <= 0.0 {
+                (m.due_waiting, m.pending) = (false, None);
+            }
+        });
     }
 
     pub fn weight(&self) -> f32 {

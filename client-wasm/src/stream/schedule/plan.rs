@@ -170,7 +170,7 @@ impl Stream {
     /// a hidden session wants only its current chunk.
     pub fn plan(&mut self, c: &Character, engine: &Engine, now: f64) -> Plan {
         self.estimate = self.link.tick(now);
-        self.others = self.link.others(self.member);
+        self.others = self.link.others(self.member, now);
         self.pending = None;
         let hidden = self.weight <= 0.0;
         let mut wants = self.wants(c, engine);
@@ -199,12 +199,12 @@ impl Stream {
         if upgrading && !near_left && !far_left {
             self.start_upgrades(c, &wants, false, &mut flights, now, &mut plan);
         }
-        self.post(stalled && !hidden);
+        self.post(now, stalled && !hidden);
         plan
     }
 
     /// Posts on the link's board what the others see of this session until its next plan.
-    fn post(&self, due_waiting: bool) {
+    fn post(&self, now: f64, due_waiting: bool) {
         let flights: Vec<Flight> = self.in_flight.values().map(InFlight::flight).collect();
         let upgrades = self.in_flight.values().filter(|f| f.upgrade).count();
         // The next interval counts as busy when a transfer is in its body (its first byte came);
@@ -216,7 +216,7 @@ impl Stream {
             m.upgrades = upgrades;
             m.in_body = in_body;
             m.due_waiting = due_waiting;
-            m.pending = pending;
+            (m.pending, m.posted_at) = (pending, now);
         });
     }
 

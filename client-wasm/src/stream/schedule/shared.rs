@@ -23,6 +23,9 @@ pub const LINK_MAX_IN_FLIGHT: usize = 6;
 /// Upgrade fetches in flight at once on the whole link (each one chunk), so that a chunk that
 /// goes missing anywhere finds the link almost free.
 pub const MAX_UPGRADES: usize = 2;
+/// Seconds after which what a session posted no longer holds the others back (its waits and its
+/// turns), should it stop planning without leaving (a character the page no longer steps).
+const STALE_S: f64 = 1.0;
 /// The least weight a session counts with when the budget of bytes held is shared out, so that
 /// a hidden one keeps its current chunk.
 const MIN_MEMORY_WEIGHT: f64 = 0.05;
@@ -72,11 +75,13 @@ pub(super) struct Member {
     pub(super) due_waiting: bool,
     /// The first turn it could not take at its last plan.
     pub(super) pending: Option<Turn>,
+    /// When it last planned.
+    pub(super) posted_at: f64,
 }
 
 impl Member {
     fn new(weight: f32) -> Self {
-        Self { weight, flights: Vec::new(), upgrades: 0, in_body: false, due_waiting: false, pending: None }
+        Self { weight, flights: Vec::new(), upgrades: 0, in_body: false, due_waiting: false, pending: None, posted_at: f64::NEG_INFINITY }
     }
 }
 
@@ -155,8 +160,9 @@ impl SharedLink {
         self.0.borrow_mut().members.get_mut(&id).map(f)
     }
 
-    /// What the others post, as `id` sees it.
-    pub(super) fn others(&self, id: u32) -> Others {
+    /// What the others post, as `id` sees it at `now` (their transfers always; their waits and
+    /// turns while fresh).
+    pub(super) fn others(&self, id: u32, now: f64) -> Others {
         let b = self.0.borrow();
         let mut o =
             Others { flights: Vec::new(), in_flight: 0, upgrades: 0, due_waiting: false, first: None, weights: 0.0, memory_weights: 0.0 };
@@ -169,6 +175,9 @@ impl SharedLink {
             o.flights.extend(m.flights.iter().cloned());
             o.in_flight += m.flights.len();
             o.upgrades += m.upgrades;
+            if now - m.posted_at > STALE_S {
+                continue;
+            }
             o.due_waiting |= m.due_waiting && m.weight > 0.0;
             if let Some(t) = m.pending
                 && o.first.is_none_or(|f: Turn| t.before(&f))

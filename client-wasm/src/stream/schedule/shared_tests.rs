@@ -156,3 +156,17 @@ fn every_visible_sessions_first_frame_is_asked_for_at_once_beyond_the_links_limi
     // The hidden one's first chunk waits for room on the link.
     assert!(s[4].plan(0.0).start.is_empty());
 }
+
+#[test]
+fn what_a_session_posted_goes_stale_when_it_stops_planning() {
+    let shared = SharedLink::new();
+    let mut s = sessions(2, StreamConfig::default(), Some(&shared));
+    // Its first frame is missing: it waits on it, and then is no longer stepped.
+    s[0].plan(0.0);
+    let other = s[1].stream().member;
+    assert!(shared.others(other, 0.5).due_waiting);
+    assert!(!shared.others(other, 2.0).due_waiting, "a second later it holds no one back");
+    // Hidden, it waits for nothing at once.
+    s[0].set_weight(0.0, 0.6);
+    assert!(!shared.others(other, 0.6).due_waiting);
+}
