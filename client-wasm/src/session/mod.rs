@@ -254,7 +254,7 @@ impl Session {
 
     /// Whether the character is out of view (weight 0).
     pub fn hidden(&self) -> bool {
-        self.stream.weight() <= 0.0
+        self.stream.hidden()
     }
 
     /// Fetch `id` ended: whole (`Ok`, with the seconds it waited for its first byte) or failed.

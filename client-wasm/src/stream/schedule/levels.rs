@@ -72,7 +72,7 @@ impl Stream {
     pub(super) fn level_for_missing(&self, c: &Character, w: &Want, flights: &[Flight], now: f64) -> Option<u8> {
         let levels = c.manifest.textures.levels.len();
         let smallest = (levels.max(1) - 1) as u8;
-        let urgent = w.priority == Priority::Imminent && w.ticks == 0;
+        let urgent = w.due();
         if self.config.policy == Policy::DownloadAll || !self.measured() {
             return Some(if self.config.policy == Policy::DownloadAll || w.key.part == Part::Geometry { 0 } else { smallest });
         }

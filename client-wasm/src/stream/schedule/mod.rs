@@ -262,6 +262,11 @@ impl Stream {
         self.weight
     }
 
+    /// Whether its character is out of view (weight 0).
+    pub fn hidden(&self) -> bool {
+        self.weight <= 0.0
+    }
+
     /// The bytes of chunks it may hold: its share of the budget among the link's sessions.
     pub(super) fn allowance(&self) -> u64 {
         let share = self.others.memory_share(self.weight);

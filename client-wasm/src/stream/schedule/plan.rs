@@ -6,7 +6,7 @@ use std::collections::{HashMap, HashSet};
 
 use surfcast_protocol::manifest::ChunkRef;
 
-use super::shared::{LINK_MAX_IN_FLIGHT, MAX_UPGRADES, Turn};
+use super::shared::{MAX_UPGRADES, Turn};
 use super::{ChunkKey, FetchRequest, Plan, Policy, Stream, all_chunks};
 use crate::engine::Engine;
 use crate::stream::character::Character;
@@ -87,6 +87,13 @@ pub(super) struct Want {
     pub(super) priority: Priority,
     pub(super) ticks: u32,
     pub(super) last_ticks: u32,
+}
+
+impl Want {
+    /// Whether it is a chunk of the frame due now.
+    pub(super) fn due(&self) -> bool {
+        self.priority == Priority::Imminent && self.ticks == 0
+    }
 }
 
 impl Stream {
@@ -172,10 +179,10 @@ impl Stream {
         self.estimate = self.link.tick(now);
         self.others = self.link.others(self.member, now);
         self.pending = None;
-        let hidden = self.weight <= 0.0;
+        let hidden = self.hidden();
         let mut wants = self.wants(c, engine);
         if hidden {
-            wants.retain(|w| w.priority == Priority::Imminent && w.ticks == 0);
+            wants.retain(Want::due);
         }
         let mut plan = Plan::default();
         self.cancel_unwanted(&wants, &mut plan);
@@ -203,41 +210,11 @@ impl Stream {
         plan
     }
 
-    /// Posts on the link's board what the others see of this session until its next plan.
-    fn post(&self, now: f64, due_waiting: bool) {
-        let flights: Vec<Flight> = self.in_flight.values().map(InFlight::flight).collect();
-        let upgrades = self.in_flight.values().filter(|f| f.upgrade).count();
-        // The next interval counts as busy when a transfer is in its body (its first byte came);
-        // bytes arriving in the interval make it busy too (`on_data`).
-        let in_body = self.in_flight.values().any(|f| !f.received.is_empty());
-        let pending = self.pending;
-        self.link.with_member(self.member, |m| {
-            m.flights = flights;
-            m.upgrades = upgrades;
-            m.in_body = in_body;
-            m.due_waiting = due_waiting;
-            (m.pending, m.posted_at) = (pending, now);
-        });
-    }
-
-    /// Notes a turn this session could not take now.
-    fn wait_for(&mut self, turn: Turn) {
-        if self.pending.is_none_or(|p| turn.before(&p)) {
-            self.pending = Some(turn);
-        }
-    }
-
-    /// Whether the link has room for another fetch of this session (its own limit, then the
-    /// link's).
-    fn room(&self) -> (bool, bool) {
-        (self.in_flight.len() < self.config.max_in_flight, self.in_flight.len() + self.others.in_flight < LINK_MAX_IN_FLIGHT)
-    }
-
     /// Cancels the fetches whose chunks are no longer wanted at all.
     /// A hidden session's upgrades are cancelled too.
     pub(super) fn cancel_unwanted(&mut self, wants: &[Want], plan: &mut Plan) {
         let wanted: HashSet<ChunkKey> = wants.iter().map(|w| w.key).collect();
-        let hidden = self.weight <= 0.0;
+        let hidden = self.hidden();
         let stale: Vec<u64> = self
             .in_flight
             .iter()
@@ -256,8 +233,7 @@ impl Stream {
     /// their last bytes are less than a round trip away, what plays next is asked for too, so
     /// that its first byte comes as theirs end. Returns whether the frame due is missing.
     pub(super) fn keep_to_due(&self, wants: &mut Vec<Want>) -> bool {
-        let due = |w: &Want| w.priority == Priority::Imminent && w.ticks == 0;
-        let missing: Vec<ChunkKey> = wants.iter().filter(|w| due(w) && !self.store.contains_key(&w.key)).map(|w| w.key).collect();
+        let missing: Vec<ChunkKey> = wants.iter().filter(|w| w.due() && !self.store.contains_key(&w.key)).map(|w| w.key).collect();
         if missing.is_empty() {
             return false;
         }
@@ -266,7 +242,7 @@ impl Stream {
         let all_coming = missing.iter().all(|k| self.fetching(*k));
         let rest: f64 = flights.iter().map(|f| f.flight().rest).sum();
         let tail = all_coming && self.estimate.rate_now().is_some_and(|r| rest / r <= 0.5 * self.estimate.rtt_s());
-        wants.retain(|w| due(w) || (tail && w.priority == Priority::Imminent));
+        wants.retain(|w| w.due() || (tail && w.priority == Priority::Imminent));
         true
     }
 
@@ -296,8 +272,8 @@ impl Stream {
             }
             // The frame a visible session is due to draw (its first, or a stall) goes at once,
             // beyond the link's limit and turns: nothing else on the page is as late.
-            let due = w.priority == Priority::Imminent && w.ticks == 0 && self.weight > 0.0;
-            if !due && (!link || self.others.yields(turn)) {
+            let goes_at_once = w.due() && !self.hidden();
+            if !goes_at_once && (!link || self.others.yields(turn)) {
                 self.wait_for(turn);
                 return true;
             }

@@ -14,8 +14,9 @@ use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::rc::Rc;
 
+use super::Stream;
 use super::estimate::Estimate;
-use super::plan::{Flight, Priority};
+use super::plan::{Flight, InFlight, Priority};
 
 /// Fetches in flight at once on the whole link (a browser's connections per host); the chunks
 /// of a frame a visible session is due to draw go beyond it.
@@ -164,8 +165,7 @@ impl SharedLink {
     /// turns while fresh).
     pub(super) fn others(&self, id: u32, now: f64) -> Others {
         let b = self.0.borrow();
-        let mut o =
-            Others { flights: Vec::new(), in_flight: 0, upgrades: 0, due_waiting: false, first: None, weights: 0.0, memory_weights: 0.0 };
+        let mut o = Others::none();
         for (&k, m) in &b.members {
             o.weights += f64::from(m.weight.max(0.0));
             o.memory_weights += f64::from(m.weight).max(MIN_MEMORY_WEIGHT);
@@ -223,5 +223,38 @@ impl Others {
     /// The part of a budget of bytes held that a session of `weight` may keep.
     pub(super) fn memory_share(&self, weight: f32) -> f64 {
         if self.memory_weights <= 0.0 { 1.0 } else { (f64::from(weight).max(MIN_MEMORY_WEIGHT) / self.memory_weights).clamp(0.0, 1.0) }
+    }
+}
+
+/// A stream's side of the board.
+impl Stream {
+    /// Posts on the link's board what the others see of this session until its next plan.
+    pub(super) fn post(&self, now: f64, due_waiting: bool) {
+        let flights: Vec<Flight> = self.in_flight.values().map(InFlight::flight).collect();
+        let upgrades = self.in_flight.values().filter(|f| f.upgrade).count();
+        // The next interval counts as busy when a transfer is in its body (its first byte came);
+        // bytes arriving in the interval make it busy too (`on_data`).
+        let in_body = self.in_flight.values().any(|f| !f.received.is_empty());
+        let pending = self.pending;
+        self.link.with_member(self.member, |m| {
+            m.flights = flights;
+            m.upgrades = upgrades;
+            m.in_body = in_body;
+            m.due_waiting = due_waiting;
+            (m.pending, m.posted_at) = (pending, now);
+        });
+    }
+
+    /// Notes a turn this session could not take now.
+    pub(super) fn wait_for(&mut self, turn: Turn) {
+        if self.pending.is_none_or(|p| turn.before(&p)) {
+            self.pending = Some(turn);
+        }
+    }
+
+    /// Whether the link has room for another fetch of this session (its own limit, then the
+    /// link's).
+    pub(super) fn room(&self) -> (bool, bool) {
+        (self.in_flight.len() < self.config.max_in_flight, self.in_flight.len() + self.others.in_flight < LINK_MAX_IN_FLIGHT)
     }
 }
