@@ -169,21 +169,20 @@ pub fn run_cast<S: Source>(sources: Vec<S>, members: Vec<Member>, config: &CastC
     } else {
         members.into_iter().map(|m| Member { weight: 1.0, weight_at: Vec::new(), ..m }).collect()
     };
-    let mut seats: Vec<Seat> = members.into_iter().enumerate().map(|(i, m)| Seat::new(m, i, "")).collect();
-    let played = match config.sharing {
+    let (seats, played) = match config.sharing {
         Sharing::Split => {
             let part = LinkConfig { bytes_per_s: link.bytes_per_s / n as f64, ..link };
+            let mut seats: Vec<Seat> = members.into_iter().enumerate().map(|(i, m)| Seat::new(m, i, i, String::new())).collect();
             let mut links: Vec<Link<S>> = sources.into_iter().map(|s| Link::new(s, part)).collect();
-            play_seats(&mut links, &mut seats, config, None)?
+            let played = play_seats(&mut links, part, &mut seats, config, None)?;
+            (seats, played)
         }
         Sharing::Arbitrated | Sharing::Independent => {
-            for (i, s) in seats.iter_mut().enumerate() {
-                s.prefix = format!("{i}/");
-                s.link = 0;
-            }
+            let mut seats: Vec<Seat> = members.into_iter().enumerate().map(|(i, m)| Seat::new(m, i, 0, format!("{i}/"))).collect();
             let shared = (config.sharing == Sharing::Arbitrated).then(SharedLink::new);
             let mut links = vec![Link::new(Each(sources), link)];
-            play_seats(&mut links, &mut seats, config, shared.as_ref())?
+            let played = play_seats(&mut links, link, &mut seats, config, shared.as_ref())?;
+            (seats, played)
         }
     };
     let mut characters = Vec::new();
@@ -264,12 +263,14 @@ struct Seat {
 type First = Option<(u64, u64, f64)>;
 
 impl Seat {
-    fn new(member: Member, index: usize, prefix: &str) -> Self {
+    /// The character `index` of a cast, on link `link` of the cast's, its paths there under
+    /// `prefix`.
+    fn new(member: Member, index: usize, link: usize, prefix: String) -> Self {
         Self {
             member,
             index: index as u64,
-            link: index,
-            prefix: prefix.into(),
+            link,
+            prefix,
             phase: Phase::Boot { manifest: None, bytes: Vec::new(), started: false, polls: 0 },
             wake: 0.0,
             queue: Vec::new(),
@@ -289,6 +290,10 @@ impl Seat {
             Some((_, _, t0)) => self.wake >= t0 + config.duration_s - 1e-9,
             None => p.frame_no as f64 / p.fps >= GIVE_UP_S,
         }
+    }
+
+    fn playing(&self) -> bool {
+        !matches!(self.phase, Phase::Over)
     }
 
     fn finish(&mut self, link: LinkConfig) {
@@ -477,9 +482,11 @@ impl Seat {
 }
 
 /// The loop: at each moment one of the seats is due, the seats whose time is up end, the links
-/// are polled, and the seats due act. Returns each seat's report and logs.
+/// are polled, and the seats due act. Returns each seat's report and logs (which give the link
+/// `each` a seat played on).
 fn play_seats<T: Transport>(
     links: &mut [T],
+    each: LinkConfig,
     seats: &mut [Seat],
     config: &CastConfig,
     shared: Option<&SharedLink>,
@@ -488,14 +495,12 @@ fn play_seats<T: Transport>(
     loop {
         for s in seats.iter_mut() {
             if s.over(first, config) {
-                let l = &config.link;
-                let part = if config.sharing == Sharing::Split { l.bytes_per_s / links.len().max(1) as f64 } else { l.bytes_per_s };
-                s.finish(LinkConfig { bytes_per_s: part, rtt_s: l.rtt_s });
+                s.finish(each);
             }
         }
-        let Some(now) = seats.iter().filter(|s| !matches!(s.phase, Phase::Over)).map(|s| s.wake).min_by(f64::total_cmp) else { break };
+        let Some(now) = seats.iter().filter(|s| s.playing()).map(|s| s.wake).min_by(f64::total_cmp) else { break };
         for (i, link) in links.iter_mut().enumerate() {
-            if !seats.iter().any(|s| s.link == i && !matches!(s.phase, Phase::Over)) {
+            if !seats.iter().any(|s| s.link == i && s.playing()) {
                 continue;
             }
             link.wait_until(now);
@@ -509,7 +514,7 @@ fn play_seats<T: Transport>(
             }
         }
         for s in seats.iter_mut() {
-            if s.wake == now && !matches!(s.phase, Phase::Over) {
+            if s.wake == now && s.playing() {
                 s.act(&mut links[s.link], now, config, shared, &mut first)?;
             }
         }
@@ -538,8 +543,8 @@ fn play_seats<T: Transport>(
 
 /// One session over `link` (the modelled link, or the real network on real time).
 pub(crate) fn run_one<T: Transport>(link: T, member: Member, config: &CastConfig) -> Result<(Report, Logs), PlayError> {
-    let mut seats = [Seat::new(member, 0, "")];
+    let mut seats = [Seat::new(member, 0, 0, String::new())];
     let mut links = [link];
-    let mut out = play_seats(&mut links, &mut seats, config, None)?;
+    let mut out = play_seats(&mut links, config.link, &mut seats, config, None)?;
     Ok(out.remove(0))
 }
