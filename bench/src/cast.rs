@@ -72,6 +72,14 @@ pub struct CastShown {
     pub top_level_after_s: Option<f64>,
 }
 
+impl CastShown {
+    /// "at 30 s: frame after 0.00 s, top level after 0.10 s".
+    pub fn describe(&self) -> String {
+        let secs = |x: Option<f64>| x.map_or("never".into(), |t| format!("{t:.2} s"));
+        format!("at {:.0} s: frame after {}, top level after {}", self.t, secs(self.first_frame_after_s), secs(self.top_level_after_s))
+    }
+}
+
 impl CastCharacter {
     /// Percent of its frames drawn at the top level.
     pub fn top_pct(&self) -> f64 {

@@ -1,7 +1,7 @@
 //! The section on the cast part `play` measures: four characters on one link.
 
 use super::*;
-use crate::cast::{CAST, SHOWN_AT};
+use crate::cast::{CAST, CastShown, SHOWN_AT};
 
 /// The report's section on several characters sharing one link.
 pub(super) fn cast(d: &mut Doc, _: &Path, r: &Results) -> Result<()> {
@@ -23,18 +23,16 @@ pub(super) fn cast(d: &mut Doc, _: &Path, r: &Results) -> Result<()> {
     let mut table = Vec::new();
     for row in rows {
         for c in &row.report.characters {
-            let shown = c.shown.first().map_or("-".to_string(), |s| {
-                let secs = |x: Option<f64>| x.map_or("never".into(), |t| format!("{t:.2} s"));
-                format!("at {:.0} s: frame after {}, top level after {}", s.t, secs(s.first_frame_after_s), secs(s.top_level_after_s))
-            });
+            let shown = c.shown.first().map_or("-".to_string(), CastShown::describe);
+            let (top, psnr) = drawn(c.report.frames_played, c.top_pct(), c.report.displayed_texture_psnr_db);
             table.push(vec![
                 format!("{}, {}", row.bandwidth, row.rtt),
                 row.sharing.clone() + row.view_at.as_deref().map_or(String::new(), |v| format!(", {v} at {SHOWN_AT}")).as_str(),
                 c.name.clone(),
                 c.report.ttff_ms.map_or("-".into(), |t| format!("{t:.0}")),
                 c.report.stalls.to_string(),
-                drawn(c.report.frames_played, c.top_pct(), c.report.displayed_texture_psnr_db).0,
-                drawn(c.report.frames_played, c.top_pct(), c.report.displayed_texture_psnr_db).1,
+                top,
+                psnr,
                 format!("{:.2}", c.report.bytes.total as f64 / 1e6),
                 c.fetches_after_first_chunk.to_string(),
                 shown,
@@ -91,14 +89,15 @@ fn web_cast(d: &mut Doc, r: &Results) {
             (Some((_, a)), Some(m)) if *a > 0.0 => format!("{:.2}x", m / a),
             _ => "-".into(),
         };
+        let (top, psnr) = drawn(s.frames_played, level_shares(&s.texture_level_histogram).0, s.displayed_texture_psnr_db);
         rows.push(vec![
             s.character.clone(),
             format!("{:.2}", s.weight),
             median.map_or("never drawn".into(), |m| format!("{m:.0}")),
             ratio,
             s.stalls.to_string(),
-            drawn(s.frames_played, level_shares(&s.texture_level_histogram).0, s.displayed_texture_psnr_db).0,
-            drawn(s.frames_played, level_shares(&s.texture_level_histogram).0, s.displayed_texture_psnr_db).1,
+            top,
+            psnr,
             s.requests.to_string(),
             s.fetches_after_first_chunk.to_string(),
         ]);
