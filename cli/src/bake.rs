@@ -268,34 +268,11 @@ pub(crate) fn bake(a: BakeArgs) -> Result<()> {
             times.join(", "),
             t.elapsed().as_secs_f64(),
             report.jpeg_qualities,
-            if report.av1.is_empty() {
-                String::new()
-            } else {
-                let each: Vec<String> = report
-                    .av1
-                    .iter()
-                    .map(|c| {
-                        format!(
-                            "q{} {} ({:.1} dB{})",
-                            c.settings.quantizer,
-                            c.settings.chroma.name(),
-                            c.psnr_db,
-                            if c.meets_target { "" } else { ", below the target" }
-                        )
-                    })
-                    .collect();
-                format!("; AV1 per level {}", each.join(", "))
-            },
-            if report.h264.is_empty() {
-                String::new()
-            } else {
-                let each: Vec<String> = report
-                    .h264
-                    .iter()
-                    .map(|c| format!("QP {} ({:.1} dB{})", c.qp, c.psnr_db, if c.meets_target { "" } else { ", below the target" }))
-                    .collect();
-                format!("; H.264 per level {}", each.join(", "))
-            }
+            per_level(
+                "AV1",
+                report.av1.iter().map(|c| (format!("q{} {}", c.settings.quantizer, c.settings.chroma.name()), c.psnr_db, c.meets_target))
+            ),
+            per_level("H.264", report.h264.iter().map(|c| (format!("QP {}", c.qp), c.psnr_db, c.meets_target)))
         );
     }
     Ok(())
@@ -445,4 +422,13 @@ fn av1_json(choices: &[surfcast_bake::av1::Av1Choice]) -> serde_json::Value {
             })
         })
         .collect()
+}
+
+/// "; CODEC per level SETTINGS (PSNR dB), ..." for the bake's summary line ("" for none):
+/// each level's (settings, PSNR, whether it meets the target).
+fn per_level(codec: &str, levels: impl Iterator<Item = (String, f64, bool)>) -> String {
+    let each: Vec<String> = levels
+        .map(|(settings, psnr, meets)| format!("{settings} ({psnr:.1} dB{})", if meets { "" } else { ", below the target" }))
+        .collect();
+    if each.is_empty() { String::new() } else { format!("; {codec} per level {}", each.join(", ")) }
 }
