@@ -186,25 +186,46 @@ if (process.env.HTTPS_SITE && names.length > 0) {
   }
   writeFileSync(out.replace(/\.json$/, '-protocols.json'), JSON.stringify({ character: name, rows: protocols }, null, 2));
 }
+// three.js as the site has it already: answered without the network (not throttled).
+let threeFiles = null;
+
+/** three.html at 8 Mbit/s with `query` (its characters), once every character (or, with
+ * `inView`, those it marks) drew its first frame. */
+async function openThree(query, inView = null) {
+  if (!threeFiles) {
+    threeFiles = new Map();
+    for (const f of ['three.module.min.js', 'three.core.min.js', 'addons/controls/OrbitControls.js']) threeFiles.set(f, Buffer.from(await (await fetch(`${site}/vendor/three/${f}`)).arrayBuffer()));
+  }
+  const local = (context) => context.route('**/vendor/three/**', (route) => {
+    const f = new URL(route.request().url()).pathname.split('/vendor/three/')[1];
+    route.fulfill({ status: 200, contentType: 'text/javascript', body: threeFiles.get(f) });
+  });
+  const { context, page } = await openPage(`${site}/three.html?${query}`, '8mbit', local);
+  await page.waitForFunction((v) => window.surfcastThree && window.surfcastThree.stats().every((s, i) => s && ((v && !v[i]) || s.ttff_ms !== null)), inView, { timeout: 120000, polling: 100 });
+  return { context, page };
+}
+
+/** Plays three.html's characters `who` (their indices) for the session's seconds: a motion for
+ * one of them every 2-5 s, from a seed. */
+async function playThree(page, who) {
+  let state = 7;
+  const rand = () => { state = (state * 1103515245 + 12345) % 2147483648; return state / 2147483648; };
+  const startedAt = Date.now();
+  while (Date.now() - startedAt < seconds * 1000) {
+    await page.waitForTimeout(2000 + 3000 * rand());
+    const i = who[Math.floor(rand() * who.length)];
+    const r = rand();
+    await page.evaluate(([i, r]) => { const c = window.surfcastThree.characters[i]; const m = c.graph.motions; c.play(m[Math.floor(r * m.length)].name); }, [i, r]);
+  }
+}
+
 if (process.env.THREE) {
   const pair = process.env.THREE.split(',');
-  // three.js as the site has it already: answered without the network (not throttled).
-  const vendor = new Map();
-  for (const f of ['three.module.min.js', 'three.core.min.js', 'addons/controls/OrbitControls.js']) vendor.set(f, Buffer.from(await (await fetch(`${site}/vendor/three/${f}`)).arrayBuffer()));
-  async function openThree(characters) {
-    const local = (context) => context.route('**/vendor/three/**', (route) => {
-      const f = new URL(route.request().url()).pathname.split('/vendor/three/')[1];
-      route.fulfill({ status: 200, contentType: 'text/javascript', body: vendor.get(f) });
-    });
-    const { context, page } = await openPage(`${site}/three.html?characters=${characters.join(',')}`, '8mbit', local);
-    await page.waitForFunction(() => window.surfcastThree && window.surfcastThree.stats().every((s) => s && s.ttff_ms !== null), null, { timeout: 120000, polling: 100 });
-    return { context, page };
-  }
   const alone = [];
   const evaluation = [];
   const renderer = [];
   for (let i = 0; i < loads; i++) {
-    const { context, page } = await openThree([pair[0]]);
+    const { context, page } = await openThree(`characters=${pair[0]}`);
     const [ttff, start] = await page.evaluate(() => [window.surfcastThree.stats()[0].ttff_ms, window.surfcastThree.threeStart]);
     alone.push(ttff);
     evaluation.push(start.evaluation_ms);
@@ -212,16 +233,8 @@ if (process.env.THREE) {
     await context.close();
   }
   // Both together, a motion for one of them every 2-5 s (from a seed).
-  const { context, page } = await openThree(pair);
-  let state = 7;
-  const rand = () => { state = (state * 1103515245 + 12345) % 2147483648; return state / 2147483648; };
-  const startedAt = Date.now();
-  while (Date.now() - startedAt < seconds * 1000) {
-    await page.waitForTimeout(2000 + 3000 * rand());
-    const who = Math.floor(rand() * pair.length);
-    const r = rand();
-    await page.evaluate(([i, r]) => { const c = window.surfcastThree.characters[i]; const m = c.graph.motions; c.play(m[Math.floor(r * m.length)].name); }, [who, r]);
-  }
+  const { context, page } = await openThree(`characters=${pair.join(',')}`);
+  await playThree(page, pair.map((_, i) => i));
   const both = await page.evaluate(() => window.surfcastThree.stats().map((s) => ({ character: s.character, ttff_ms: s.ttff_ms, stalls: s.stalls, stall_ms: s.stall_ms, image_stalls: s.image_stalls, stale_frames: s.stale_frames, neighbour_image_frames: s.neighbour_image_frames, skipped_ms: s.skipped_ms, frames_played: s.frames_played, texture_level_histogram: s.texture_level_histogram, displayed_texture_psnr_db: s.displayed_texture_psnr_db, bytes: s.bytes.total, backend: s.backend })));
   await context.close();
   const three = { character: pair[0], ttff_8mbit_ms: spread(alone), three_evaluation_ms: spread(evaluation), three_renderer_ms: spread(renderer), pair: { session_s: seconds, rows: both } };
@@ -234,19 +247,8 @@ if (process.env.CAST && process.env.THREE) {
   // (JS heap and wasm) against the heaviest character (CAST_ALONE) alone over the same session.
   const cast = process.env.CAST.split(',');
   const behind = process.env.BEHIND || '';
-  const url = (names) => `${site}/three.html?characters=${names.join(',')}&behind=${behind}`;
-  const vendor = new Map();
-  for (const f of ['three.module.min.js', 'three.core.min.js', 'addons/controls/OrbitControls.js']) vendor.set(f, Buffer.from(await (await fetch(`${site}/vendor/three/${f}`)).arrayBuffer()));
-  const local = (context) => context.route('**/vendor/three/**', (route) => {
-    const f = new URL(route.request().url()).pathname.split('/vendor/three/')[1];
-    route.fulfill({ status: 200, contentType: 'text/javascript', body: vendor.get(f) });
-  });
   const visible = cast.map((n, i) => !behind.split(',').includes(n) && !behind.split(',').includes(String(i)));
-  const open = async (names) => {
-    const { context, page } = await openPage(url(names), '8mbit', local);
-    await page.waitForFunction((v) => window.surfcastThree && window.surfcastThree.stats().every((s, i) => s && (!v[i] || s.ttff_ms !== null)), names.length === cast.length ? visible : names.map(() => true), { timeout: 120000, polling: 100 });
-    return { context, page };
-  };
+  const open = (names) => openThree(`characters=${names.join(',')}&behind=${behind}`, names.length === cast.length ? visible : null);
   const firsts = [];
   for (let i = 0; i < loads; i++) {
     const { context, page } = await open(cast);
@@ -257,16 +259,7 @@ if (process.env.CAST && process.env.THREE) {
   // character's figures and the page's memory.
   const session = async (names, shown) => {
     const { context, page } = await open(names);
-    let state = 7;
-    const rand = () => { state = (state * 1103515245 + 12345) % 2147483648; return state / 2147483648; };
-    const startedAt = Date.now();
-    const who = names.map((_, i) => i).filter((i) => shown[i]);
-    while (Date.now() - startedAt < seconds * 1000) {
-      await page.waitForTimeout(2000 + 3000 * rand());
-      const i = who[Math.floor(rand() * who.length)];
-      const r = rand();
-      await page.evaluate(([i, r]) => { const c = window.surfcastThree.characters[i]; const m = c.graph.motions; c.play(m[Math.floor(r * m.length)].name); }, [i, r]);
-    }
+    await playThree(page, names.map((_, i) => i).filter((i) => shown[i]));
     const rows = await page.evaluate(() => window.surfcastThree.stats().map((s) => {
       const starts = s.fetch_log.filter((e) => e.event === 'start');
       const dones = s.fetch_log.filter((e) => e.event === 'done').slice(0, 2).map((e) => e.t);

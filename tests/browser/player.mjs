@@ -23,7 +23,8 @@ function check(ok, what, detail = '') {
   if (!ok) failed = true;
 }
 
-async function openPage(url, throttle) {
+/** A fresh context's page, its errors collected, `throttle`d to 8 Mbit/s 50 ms. */
+async function newPage(throttle) {
   // The HTTPS site's certificate is made for the test: its error is ignored.
   const context = await browser.newContext({ viewport: { width: 1280, height: 800 }, ignoreHTTPSErrors: true });
   const page = await context.newPage();
@@ -34,6 +35,11 @@ async function openPage(url, throttle) {
     await cdp.send('Network.enable');
     await cdp.send('Network.emulateNetworkConditions', { offline: false, latency: 50, downloadThroughput: 1e6, uploadThroughput: 1e6 });
   }
+  return { context, page, errors };
+}
+
+async function openPage(url, throttle) {
+  const { context, page, errors } = await newPage(throttle);
   const t0 = Date.now();
   await page.goto(url);
   await page.waitForFunction(() => window.surfcast && window.surfcast.stats().ttff_ms !== null, null, { timeout: 30000 });
@@ -305,13 +311,7 @@ async function playPatched(init, ms) {
 // drawn by the page's own WebGLRenderer with its light and shadows; play() goes through the
 // graph; stats() has the page's fields; no stall in 20 s; dispose() stops the fetches.
 {
-  const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
-  const page = await context.newPage();
-  const errors = [];
-  page.on('pageerror', (e) => errors.push(e.message));
-  const cdp = await context.newCDPSession(page);
-  await cdp.send('Network.enable');
-  await cdp.send('Network.emulateNetworkConditions', { offline: false, latency: 50, downloadThroughput: 1e6, uploadThroughput: 1e6 });
+  const { context, page, errors } = await newPage(true);
   const t0 = Date.now();
   await page.goto(`${site}/three.html?characters=dan,ballet`);
   const both = await page.waitForFunction(() => window.surfcastThree && window.surfcastThree.stats().every((s) => s && s.ttff_ms !== null), null, { timeout: 30000, polling: 100 }).then(() => true, () => false);
@@ -359,13 +359,7 @@ async function playPatched(init, ms) {
 // the camera. They share one link; the one out of view is paused and fetches nothing after its
 // first chunk; the three in view play 20 s without a stall.
 {
-  const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
-  const page = await context.newPage();
-  const errors = [];
-  page.on('pageerror', (e) => errors.push(e.message));
-  const cdp = await context.newCDPSession(page);
-  await cdp.send('Network.enable');
-  await cdp.send('Network.emulateNetworkConditions', { offline: false, latency: 50, downloadThroughput: 1e6, uploadThroughput: 1e6 });
+  const { context, page, errors } = await newPage(true);
   const t0 = Date.now();
   await page.goto(`${site}/three.html?characters=dan,ballet,dan,ballet&behind=3`);
   const started = await page.waitForFunction(() => window.surfcastThree && window.surfcastThree.stats().slice(0, 3).every((s) => s && s.ttff_ms !== null), null, { timeout: 30000, polling: 100 }).then(() => true, () => false);
