@@ -23,6 +23,8 @@ export class Images {
         () => this.player().image_stride(),
       )
       : null;
+    // The first chunk comes at the smallest level.
+    this.video?.warm(graph.levels[graph.levels.length - 1]?.codec_string);
   }
 
   decoded(p, m, f, level, bitmap) {

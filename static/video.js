@@ -38,14 +38,44 @@ export async function decodableLadders(ladders) {
  * units }` (decode a chunk whose first frame is `first`: of its frames from index `from` on,
  * those in `want` are handed over and, while `certain`, as playback moves forward through
  * them, those whose number is a multiple of `stride`), `{ id, want, certain, stride }` (more
- * frames wanted) and `{ close: id }`. Answers through `post`: `{ id, index, frame }` per frame
- * handed over (the VideoFrame transferred), then `{ id, done, decoded }` after the chunk's last
- * frame, or `{ id, failed, decoded }`. It names only `feed` and what workers have too: it runs in
+ * frames wanted), `{ close: id }`, and `{ warm: codec }` (a decoder configured now, for the
+ * next chunk to take) or `{ cool: true }` (that one closed). Answers through `post`:
+ * `{ id, index, frame }` per frame handed over (the VideoFrame transferred), then
+ * `{ id, done, decoded }` after the chunk's last frame, or `{ id, failed, decoded }`. It names only `feed` and what workers have too: it runs in
  * a worker of its own where the page may start one, else in the page.
  */
 function chunkDecoder(post) {
   const jobs = new Map(); // id -> { decoder, from, want, certain, decoded }
-  return ({ close, id, codec, first, from, want, certain, stride, units }) => {
+  // A decoder configured ahead of the first chunk (a browser's first decoder takes tens of
+  // milliseconds to come up), with the handlers its job will give it.
+  let spare = null;
+  const fresh = (codec, output, error) => {
+    const taken = spare?.decoder.state === 'configured' ? spare : null;
+    spare = null;
+    if (!taken) {
+      const decoder = new VideoDecoder({ output, error });
+      decoder.configure({ codec, optimizeForLatency: true });
+      return decoder;
+    }
+    Object.assign(taken, { output, error });
+    if (taken.codec !== codec) taken.decoder.configure({ codec, optimizeForLatency: true });
+    return taken.decoder;
+  };
+  return ({ warm, cool, close, id, codec, first, from, want, certain, stride, units }) => {
+    if (warm !== undefined || cool) {
+      if (spare && spare.decoder.state !== 'closed') spare.decoder.close();
+      spare = null;
+      if (warm === undefined) return;
+      try {
+        const s = { codec: warm, output: (f) => f.close(), error: () => { if (spare === s) spare = null; } };
+        s.decoder = new VideoDecoder({ output: (f) => s.output(f), error: (e) => s.error(e) });
+        s.decoder.configure({ codec: warm, optimizeForLatency: true });
+        spare = s;
+      } catch {
+        spare = null;
+      }
+      return;
+    }
     if (close !== undefined) {
       const job = jobs.get(close);
       jobs.delete(close);
@@ -76,8 +106,7 @@ function chunkDecoder(post) {
       post({ id, index, frame }, [frame]);
     };
     try {
-      job.decoder = new VideoDecoder({ output, error: fail });
-      job.decoder.configure({ codec, optimizeForLatency: true });
+      job.decoder = fresh(codec, output, fail);
       feed(job.decoder, units);
     } catch {
       fail();
@@ -250,8 +279,14 @@ export class VideoChunks {
     job.want.clear();
   }
 
+  /** Brings a decoder for `codec` up ahead of the first chunk, which then only decodes. */
+  warm(codec) {
+    if (codec && typeof VideoDecoder !== 'undefined') this.thread.send({ warm: codec });
+  }
+
   clear() {
     for (const job of [...this.jobs.values()]) this.end(job, this.cancelled);
+    this.thread.send({ cool: true });
   }
 
   /** Stops the decoding thread for good. */
