@@ -3,6 +3,32 @@
 
 const now = () => performance.now() / 1000;
 
+/**
+ * What the page's own downloads so far show of the link (Resource Timing: the page, its modules,
+ * the wasm, the manifest and topology): `{ bytes, busy_s, rtt_s }`, the bytes over the time they
+ * were flowing (the union of the responses' bodies) and the least wait for a first byte; null
+ * when too little came over the network to tell (a warm cache, a cross-origin host that hides
+ * its timings).
+ */
+export function linkSeen() {
+  if (typeof performance === 'undefined' || !performance.getEntriesByType) return null;
+  const seen = [...performance.getEntriesByType('navigation'), ...performance.getEntriesByType('resource')]
+    .filter((e) => e.transferSize > 0 && e.responseStart > 0 && e.responseEnd > e.responseStart)
+    .sort((a, b) => a.responseStart - b.responseStart);
+  let bytes = 0;
+  let busy = 0;
+  let end = -Infinity;
+  let rtt = Infinity;
+  for (const e of seen) {
+    bytes += e.transferSize;
+    busy += Math.max(0, e.responseEnd - Math.max(e.responseStart, end));
+    end = Math.max(end, e.responseEnd);
+    if (e.requestStart > 0) rtt = Math.min(rtt, e.responseStart - e.requestStart);
+  }
+  if (bytes < 32768 || busy < 10) return null;
+  return { bytes, busy_s: busy / 1000, rtt_s: Number.isFinite(rtt) ? rtt / 1000 : NaN };
+}
+
 export class Fetcher {
   /**
    * base: the character's folder (a URL ending in '/'); player: () => the WebPlayer now;

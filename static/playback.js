@@ -5,7 +5,7 @@
 // both drive it: what differs is only what draws.
 
 import { topologyName } from './manifest.js';
-import { Fetcher } from './fetcher.js';
+import { Fetcher, linkSeen } from './fetcher.js';
 import { Images } from './images.js';
 import { decodableLadders } from './video.js';
 
@@ -65,6 +65,9 @@ export class Playback {
     this.bindTexture = bindTexture;
     this.player = new wasm.mod.WebPlayer(...this.args, now());
     this.player.join(linkOf(wasm));
+    // The first plan picks levels by what the boot's downloads showed of the link.
+    const seen = linkSeen();
+    if (seen) this.player.seed_link(seen.bytes, seen.busy_s, seen.rtt_s);
     this.weight = 1;
     this.applied = 1;
     live.add(this);

@@ -224,6 +224,10 @@ enum Phase {
         bytes: Vec<u8>,
         started: bool,
         polls: u64,
+        /// What the boot's transfers showed of the link: bytes, seconds in their bodies, the
+        /// least time to a first byte (the session's first plan starts from it, as a page's
+        /// does from its own downloads).
+        seen: (u64, f64, f64),
     },
     Play(Box<Playing>),
     Over,
@@ -271,7 +275,7 @@ impl Seat {
             index: index as u64,
             link,
             prefix,
-            phase: Phase::Boot { manifest: None, bytes: Vec::new(), started: false, polls: 0 },
+            phase: Phase::Boot { manifest: None, bytes: Vec::new(), started: false, polls: 0, seen: (0, 0.0, f64::INFINITY) },
             wake: 0.0,
             queue: Vec::new(),
             logs: Logs::default(),
@@ -327,7 +331,7 @@ impl Seat {
     /// A boot step: the manifest, then the topology, then the session (its first frame due at once).
     fn boot<T: Transport>(&mut self, link: &mut T, now: f64, config: &CastConfig, shared: Option<&SharedLink>) -> Result<(), PlayError> {
         let name = if self.prefix.is_empty() { String::new() } else { format!("{}: ", self.member.name) };
-        let Phase::Boot { manifest, bytes, started, polls } = &mut self.phase else { return Ok(()) };
+        let Phase::Boot { manifest, bytes, started, polls, seen } = &mut self.phase else { return Ok(()) };
         if !*started {
             *started = true;
             link.start(self.index << 48 | MANIFEST_ID, &format!("{}manifest.bin", self.prefix), 0, u64::MAX);
@@ -340,7 +344,11 @@ impl Seat {
         for e in std::mem::take(&mut self.queue) {
             match e {
                 FetchEvent::Data { bytes: b, .. } => bytes.extend(b),
-                FetchEvent::Done { .. } => done = true,
+                FetchEvent::Done { seconds, first_byte_s, .. } => {
+                    done = true;
+                    seen.1 += (seconds - first_byte_s).max(0.0);
+                    seen.2 = seen.2.min(first_byte_s);
+                }
                 FetchEvent::Failed { reason, .. } => {
                     let what = match manifest {
                         None => format!("{name}manifest.bin"),
@@ -358,6 +366,7 @@ impl Seat {
             return Ok(());
         }
         let got = std::mem::take(bytes);
+        seen.0 += got.len() as u64;
         let Some(manifest_bytes) = manifest.take() else {
             let m = Manifest::decode(&got, &limits).map_err(|e| PlayError::Load(format!("{name}manifest.bin: {e}")))?;
             let path = m.topology.path.clone();
@@ -373,6 +382,7 @@ impl Seat {
         if let Some(l) = shared {
             session.join(l);
         }
+        session.seed_link(seen.0, seen.1, seen.2);
         session.set_weight(self.member.weight, now);
         let graph = session.graph().clone();
         let fps = session.fps();

@@ -238,6 +238,13 @@ impl Session {
         self.stream.join(link);
     }
 
+    /// What the boot's downloads showed of the link, before the first chunk (`bytes` over the
+    /// `busy_s` they flowed, a first byte after `first_byte_s`): the first plan then picks
+    /// levels by it, where otherwise it waits for its own transfers to measure the link.
+    pub fn seed_link(&mut self, bytes: u64, busy_s: f64, first_byte_s: f64) {
+        self.stream.seed_link(bytes, busy_s, first_byte_s);
+    }
+
     /// The share of the view the character takes at `now`, 0 to 1: the link's order and the
     /// level choice go by it. 0 hides it: the engine holds its frame (no stall is counted),
     /// no image is decoded, and only its current chunk is kept coming; shown again, it plays

@@ -319,6 +319,15 @@ impl WebPlayer {
         self.session.join(&link.link);
     }
 
+    /// What the page's downloads so far showed of the link (`bytes` over the `busy_s` seconds
+    /// they flowed, the least wait for a first byte): the first plan picks levels by it. Call
+    /// after `join` and before the first `plan`; a link already measured keeps its estimate.
+    pub fn seed_link(&mut self, bytes: f64, busy_s: f64, first_byte_s: f64) {
+        if bytes.is_finite() && bytes > 0.0 {
+            self.session.seed_link(bytes as u64, busy_s, first_byte_s);
+        }
+    }
+
     /// The share of the page's view the character takes at `now_s`, 0 to 1 (the part of the
     /// viewport its bounds cover). 0 pauses it: it holds its frame, decodes nothing and fetches
     /// only its current chunk; shown again, it plays on at once.

@@ -47,6 +47,20 @@ impl Estimate {
         }
     }
 
+    /// What was seen of the link before this estimate's first transfer (a page's own
+    /// downloads: its modules, the wasm, the manifest and topology): `bytes` over the `busy_s`
+    /// they were flowing, the first byte after `first_byte_s`. Taken as the first sample, so
+    /// that the first plan already chooses levels and upgrades by a measured rate; ignored once
+    /// the estimate has one, or where the figures mean nothing.
+    pub fn seed(&mut self, bytes: u64, busy_s: f64, first_byte_s: f64) {
+        if self.samples > 0 || bytes == 0 || !(busy_s.is_finite() && busy_s > 0.0) {
+            return;
+        }
+        self.bytes_per_s = bytes as f64 / busy_s;
+        self.samples = 1;
+        self.record_rtt(first_byte_s);
+    }
+
     pub(super) fn arrived(&mut self, bytes: u64) {
         self.window_bytes += bytes;
     }

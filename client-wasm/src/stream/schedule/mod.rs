@@ -246,6 +246,12 @@ impl Stream {
 
     /// The share of the view the character takes, 0 to 1 (0: out of view, so that it keeps its
     /// current chunk and fetches nothing more).
+    /// The link as seen before the first transfer ([`Estimate::seed`]).
+    pub fn seed_link(&mut self, bytes: u64, busy_s: f64, first_byte_s: f64) {
+        self.link.seed(bytes, busy_s, first_byte_s);
+        self.estimate = self.link.estimate();
+    }
+
     pub fn set_weight(&mut self, weight: f32) {
         self.weight = if weight.is_finite() { weight.clamp(0.0, 1.0) } else { 0.0 };
         let w = self.weight;

@@ -153,6 +153,11 @@ impl SharedLink {
         b.flowed |= bytes > 0;
     }
 
+    /// [`Estimate::seed`] for the link (its first session's boot; later ones find it known).
+    pub(super) fn seed(&self, bytes: u64, busy_s: f64, first_byte_s: f64) {
+        self.0.borrow_mut().estimate.seed(bytes, busy_s, first_byte_s);
+    }
+
     pub(super) fn record_rtt(&self, first_byte_s: f64) {
         self.0.borrow_mut().estimate.record_rtt(first_byte_s);
     }

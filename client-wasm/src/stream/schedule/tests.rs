@@ -245,3 +245,53 @@ fn the_chunks_within_the_margin_reach_the_best_level_before_farther_ones_start()
     assert!(below <= 2 * chunk, "{below} frames below the best level (one chunk is {chunk}): {h:?}");
     assert_eq!(r.stalls, 0, "{r:?}");
 }
+
+#[test]
+fn a_seed_is_the_first_sample_and_only_the_first() {
+    let mut e = Estimate::new();
+    e.seed(0, 1.0, 0.05);
+    e.seed(1000, f64::NAN, 0.05);
+    assert!(!e.known(), "nothing flowed: no estimate");
+    e.seed(600_000, 0.5, 0.05);
+    assert!(e.known());
+    assert!((e.bytes_per_s - 1.2e6).abs() < 1.0, "{}", e.bytes_per_s);
+    assert!((e.rtt_s() - 0.05).abs() < 1e-9, "{}", e.rtt_s());
+    // A second session's boot on a link already measured changes nothing.
+    e.seed(1000, 1.0, 0.5);
+    assert!((e.bytes_per_s - 1.2e6).abs() < 1.0, "{}", e.bytes_per_s);
+}
+
+/// What a seeded session draws below the best level over its first seconds on `link`, and in
+/// how many frames.
+fn below_best_at_the_start(seed: Option<f64>) -> (u64, u64) {
+    let b = dan();
+    let mut s = session(StreamConfig::default());
+    let mut link = link_for(&s, 3.0, 0);
+    if let Some(rate) = seed {
+        s.seed_link((rate * 0.3) as u64, 0.3, 0.05);
+    }
+    let steps = drive(&mut s, &mut link, b, 0.0, 5.0);
+    let first = steps.iter().find(|(_, st)| matches!(st, crate::session::Step::Drew(_))).map(|(t, _)| *t).expect("a frame");
+    let r = s.report(first + 4.0);
+    assert_eq!(r.stalls, 0, "{r:?}");
+    (r.texture_level_histogram.iter().skip(1).sum(), r.frames_played)
+}
+
+#[test]
+fn a_link_seeded_by_the_boot_takes_the_best_level_from_the_second_chunk_on() {
+    // The first chunk still comes at the smallest level (the first frame waits for nothing
+    // larger), but what follows it no longer waits for the link to be measured by chunks.
+    let mut s = session(StreamConfig::default());
+    let rate = link_for(&s, 3.0, 0).bytes_per_s;
+    s.seed_link((rate * 0.3) as u64, 0.3, 0.05);
+    let plan = s.plan(0.0);
+    let def = s.graph().default_motion;
+    let smallest = (s.character().manifest.textures.levels.len() - 1) as u8;
+    let textures: Vec<_> = plan.start.iter().flat_map(|r| r.chunks.iter()).filter(|(k, _, _)| k.part == Part::Texture).collect();
+    assert_eq!(textures.iter().map(|(k, l, _)| (k.motion, k.chunk, *l)).collect::<Vec<_>>(), [(def, 0, smallest)]);
+
+    let chunk = u64::from(s.character().manifest.chunk_frames);
+    let (seeded, frames) = below_best_at_the_start(Some(rate));
+    let (unseeded, _) = below_best_at_the_start(None);
+    assert!(seeded <= chunk && seeded < unseeded, "seeded {seeded}, unseeded {unseeded} of {frames} frames below the best level");
+}
