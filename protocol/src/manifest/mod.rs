@@ -1,6 +1,12 @@
 //! The manifest: everything a player needs to plan before it fetches anything else. A fixed
 //! binary header (magic, version, body length), a postcard body, and a CRC-32 over both.
 
+mod boot;
+mod old;
+
+pub use boot::BootRange;
+use old::{v1, v2, v3};
+
 use serde::{Deserialize, Serialize};
 
 use crate::bytes::{Reader, check_limit, crc32, put_u16, put_u32};
@@ -10,11 +16,13 @@ use crate::texture::ImageFormat;
 
 pub const MANIFEST_MAGIC: [u8; 4] = *b"SCMF";
 /// The version this build writes. It reads every version from 1 up to this one.
-pub const MANIFEST_VERSION: u16 = 5;
+pub const MANIFEST_VERSION: u16 = 6;
 /// The manifest's fixed file name inside a baked character folder. Every other file it names
 /// carries a content hash in its name.
 pub const MANIFEST_FILE: &str = "manifest.bin";
 
+/// A decoded manifest. Its serde form is the body of versions 4 and 5; version 6 writes the
+/// boot ranges into it (`boot`), computed from the chunk table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
     pub name: String,
@@ -209,67 +217,6 @@ pub struct Parametric {
     pub phase: Vec<Vec<f32>>,
 }
 
-/// The version 3 body (texture levels without a codec: JPEG), kept for decoding.
-mod v3 {
-    use serde::Deserialize;
-
-    use super::{ChunkRef, FileRef, GeometryInfo, Graph, Motion, PackRef};
-
-    #[derive(Debug, Deserialize)]
-    pub struct Manifest {
-        pub name: String,
-        pub chunk_frames: u16,
-        pub topology: FileRef,
-        pub geometry: GeometryInfo,
-        pub textures: TextureInfo,
-        pub packs: Vec<PackRef>,
-        pub motions: Vec<Motion>,
-        pub graph: Graph,
-    }
-
-    #[derive(Debug, Deserialize)]
-    pub struct TextureInfo {
-        pub codec_version: u16,
-        pub levels: Vec<TextureLevel>,
-        pub per_frame: bool,
-        pub shared: Vec<ChunkRef>,
-    }
-
-    #[derive(Debug, Deserialize)]
-    pub struct TextureLevel {
-        pub width: u16,
-        pub height: u16,
-        pub psnr_db: f32,
-        pub bits_per_s: u32,
-    }
-
-    impl From<TextureInfo> for super::TextureInfo {
-        fn from(t: TextureInfo) -> Self {
-            super::TextureInfo {
-                codec_version: t.codec_version,
-                levels: t.levels.into_iter().map(|l| super::TextureLevel::jpeg(l.width, l.height, l.psnr_db, l.bits_per_s)).collect(),
-                per_frame: t.per_frame,
-                shared: t.shared,
-            }
-        }
-    }
-
-    impl From<Manifest> for super::Manifest {
-        fn from(m: Manifest) -> Self {
-            super::Manifest {
-                name: m.name,
-                chunk_frames: m.chunk_frames,
-                topology: m.topology,
-                geometry: m.geometry,
-                textures: m.textures.into(),
-                packs: m.packs,
-                motions: m.motions,
-                graph: m.graph,
-            }
-        }
-    }
-}
-
 impl TextureLevel {
     /// A JPEG level.
     pub fn jpeg(width: u16, height: u16, psnr_db: f32, bits_per_s: u32) -> Self {
@@ -279,117 +226,6 @@ impl TextureLevel {
 
 /// The codec string of JPEG levels (a media type).
 pub const JPEG_CODEC_STRING: &str = "image/jpeg";
-
-/// The version 2 body (texture levels without quality or bitrate), kept for decoding.
-mod v2 {
-    use serde::Deserialize;
-
-    use super::{ChunkRef, FileRef, GeometryInfo, Graph, Motion, PackRef};
-
-    #[derive(Debug, Deserialize)]
-    pub struct Manifest {
-        pub name: String,
-        pub chunk_frames: u16,
-        pub topology: FileRef,
-        pub geometry: GeometryInfo,
-        pub textures: TextureInfo,
-        pub packs: Vec<PackRef>,
-        pub motions: Vec<Motion>,
-        pub graph: Graph,
-    }
-
-    #[derive(Debug, Deserialize)]
-    pub struct TextureInfo {
-        pub codec_version: u16,
-        pub levels: Vec<TextureLevel>,
-        pub per_frame: bool,
-        pub shared: Vec<ChunkRef>,
-    }
-
-    #[derive(Debug, Deserialize)]
-    pub struct TextureLevel {
-        pub width: u16,
-        pub height: u16,
-    }
-
-    impl From<TextureInfo> for super::TextureInfo {
-        fn from(t: TextureInfo) -> Self {
-            super::TextureInfo {
-                codec_version: t.codec_version,
-                levels: t.levels.into_iter().map(|l| super::TextureLevel::jpeg(l.width, l.height, 0.0, 0)).collect(),
-                per_frame: t.per_frame,
-                shared: t.shared,
-            }
-        }
-    }
-
-    impl From<Manifest> for super::Manifest {
-        fn from(m: Manifest) -> Self {
-            super::Manifest {
-                name: m.name,
-                chunk_frames: m.chunk_frames,
-                topology: m.topology,
-                geometry: m.geometry,
-                textures: m.textures.into(),
-                packs: m.packs,
-                motions: m.motions,
-                graph: m.graph,
-            }
-        }
-    }
-}
-
-/// The version 1 body, kept for decoding old manifests.
-mod v1 {
-    use serde::Deserialize;
-
-    use super::v2::TextureInfo;
-    use super::{FileRef, GeometryInfo, Motion, PackRef};
-
-    #[derive(Debug, Deserialize)]
-    pub struct Manifest {
-        pub name: String,
-        pub chunk_frames: u16,
-        pub topology: FileRef,
-        pub geometry: GeometryInfo,
-        pub textures: TextureInfo,
-        pub packs: Vec<PackRef>,
-        pub motions: Vec<Motion>,
-        pub graph: Graph,
-    }
-
-    #[derive(Debug, Deserialize)]
-    pub struct Graph {
-        pub default_motion: u16,
-        pub edges: Vec<Edge>,
-    }
-
-    #[derive(Debug, Deserialize)]
-    pub struct Edge {
-        pub from: u16,
-        pub to: u16,
-    }
-
-    impl From<Manifest> for super::Manifest {
-        fn from(m: Manifest) -> Self {
-            super::Manifest {
-                name: m.name,
-                chunk_frames: m.chunk_frames,
-                topology: m.topology,
-                geometry: m.geometry,
-                textures: m.textures.into(),
-                packs: m.packs,
-                motions: m.motions,
-                graph: super::Graph {
-                    default_motion: m.graph.default_motion,
-                    similarity: "none".into(),
-                    edges: m.graph.edges.into_iter().map(|e| super::Edge { from: e.from, to: e.to, transitions: Vec::new() }).collect(),
-                    parametric: Vec::new(),
-                },
-            }
-        }
-    }
-}
 
 impl Motion {
     /// Frame range of chunk `i`.
@@ -415,7 +251,7 @@ pub fn is_safe_file_name(s: &str) -> bool {
 impl Manifest {
     pub fn encode(&self) -> Result<Vec<u8>, EncodeError> {
         self.validate(&Limits::default()).map_err(|e| EncodeError::Invalid(e.to_string()))?;
-        let body = postcard::to_allocvec(self).map_err(|e| EncodeError::Invalid(e.to_string()))?;
+        let body = postcard::to_allocvec(&boot::BodyOut::from(self)).map_err(|e| EncodeError::Invalid(e.to_string()))?;
         let mut out = Vec::with_capacity(body.len() + 16);
         out.extend_from_slice(&MANIFEST_MAGIC);
         put_u16(&mut out, MANIFEST_VERSION);
@@ -432,7 +268,7 @@ impl Manifest {
         let mut r = Reader::new(data);
         let version = r.header(MANIFEST_MAGIC, "manifest header")?;
         if !(1..=MANIFEST_VERSION).contains(&version) {
-            return Err(DecodeError::UnsupportedVersion { what: "manifest", found: version, supported: "1 to 5" });
+            return Err(DecodeError::UnsupportedVersion { what: "manifest", found: version, supported: "1 to 6" });
         }
         let flags = r.u16("manifest header")?;
         if flags != 0 {
@@ -447,11 +283,15 @@ impl Manifest {
         if expected != computed {
             return Err(DecodeError::Checksum { what: "manifest", expected, computed });
         }
-        let (manifest, rest): (Manifest, &[u8]) = match version {
-            1 => postcard::take_from_bytes::<v1::Manifest>(body).map(|(m, rest)| (m.into(), rest)),
-            2 => postcard::take_from_bytes::<v2::Manifest>(body).map(|(m, rest)| (m.into(), rest)),
-            3 => postcard::take_from_bytes::<v3::Manifest>(body).map(|(m, rest)| (m.into(), rest)),
-            _ => postcard::take_from_bytes(body),
+        let ((manifest, boot), rest): ((Manifest, Option<Vec<BootRange>>), &[u8]) = match version {
+            1 => postcard::take_from_bytes::<v1::Manifest>(body).map(|(m, rest)| ((m.into(), None), rest)),
+            2 => postcard::take_from_bytes::<v2::Manifest>(body).map(|(m, rest)| ((m.into(), None), rest)),
+            3 => postcard::take_from_bytes::<v3::Manifest>(body).map(|(m, rest)| ((m.into(), None), rest)),
+            4 | 5 => postcard::take_from_bytes::<Manifest>(body).map(|(m, rest)| ((m, None), rest)),
+            _ => postcard::take_from_bytes::<boot::Body>(body).map(|(b, rest)| {
+                let (m, boot) = b.split();
+                ((m, Some(boot)), rest)
+            }),
         }
         .map_err(|e| DecodeError::Body(e.to_string()))?;
         if !rest.is_empty() {
@@ -461,6 +301,9 @@ impl Manifest {
             return Err(DecodeError::Invalid { what: "H.264 texture level in a manifest before version 5", offset: 12 });
         }
         manifest.validate(limits)?;
+        if boot.is_some_and(|b| b != manifest.boot_ranges()) {
+            return Err(DecodeError::Invalid { what: "boot ranges that disagree with the chunk table", offset: 12 });
+        }
         Ok(manifest)
     }
 
