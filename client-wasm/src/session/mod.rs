@@ -220,7 +220,18 @@ impl Session {
     /// Bytes of fetch `id`, in order: the chunks they complete, verified (geometry decoded
     /// once, here, and kept).
     pub fn on_data(&mut self, id: u64, bytes: &[u8]) -> Vec<(ChunkKey, u8)> {
-        let arrivals = self.stream.on_data(&self.character, id, bytes, &self.engine);
+        self.receive(id, bytes, true)
+    }
+
+    /// [`Session::on_data`] for bytes of fetch `id` that came before it was planned (a page
+    /// fetched the manifest's boot ranges beside its player): the link's estimate does not
+    /// count them.
+    pub fn on_data_ahead(&mut self, id: u64, bytes: &[u8]) -> Vec<(ChunkKey, u8)> {
+        self.receive(id, bytes, false)
+    }
+
+    fn receive(&mut self, id: u64, bytes: &[u8], measured: bool) -> Vec<(ChunkKey, u8)> {
+        let arrivals = self.stream.on_data(&self.character, id, bytes, &self.engine, measured);
         arrivals
             .into_iter()
             .map(|Arrival { key, level, geometry }| {

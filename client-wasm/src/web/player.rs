@@ -176,6 +176,12 @@ impl WebPlayer {
         self.session.on_data(id as u64, bytes);
     }
 
+    /// Bytes of fetch `id` the page had before it was planned (the manifest's boot ranges,
+    /// fetched beside the player): taken as `data`, not counted in the link's estimate.
+    pub fn data_ahead(&mut self, id: f64, bytes: &[u8]) {
+        self.session.on_data_ahead(id as u64, bytes);
+    }
+
     /// Fetch `id` ended: whole (`ok`, after `first_byte_s` waiting for its first byte) or failed
     /// (retried later with backoff).
     pub fn done(&mut self, id: f64, ok: bool, now_s: f64, first_byte_s: f64) {

@@ -8,10 +8,14 @@ impl Stream {
     /// its last byte is in: verified and decoded before it is kept (a bad one is fetched
     /// again). Returns the chunks handed over now, with their texture level; bytes of a fetch
     /// that was cancelled or is over are ignored.
-    pub fn on_data(&mut self, c: &Character, id: u64, bytes: &[u8], engine: &Engine) -> Vec<Arrival> {
+    /// `measured`: the bytes came over the link just now (else they were fetched before the
+    /// fetch was planned, a page's boot: the estimate does not count them).
+    pub fn on_data(&mut self, c: &Character, id: u64, bytes: &[u8], engine: &Engine, measured: bool) -> Vec<Arrival> {
         let Some(f) = self.in_flight.get_mut(&id) else { return Vec::new() };
         f.received.extend_from_slice(bytes);
-        self.link.arrived(bytes.len() as u64);
+        if measured {
+            self.link.arrived(bytes.len() as u64);
+        }
         let mut whole = Vec::new();
         while let Some(&(key, level, r)) = f.req.chunks.get(f.handed) {
             let start = (r.offset - f.req.start) as usize;

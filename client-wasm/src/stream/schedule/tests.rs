@@ -136,7 +136,7 @@ fn fetches_that_no_longer_lead_anywhere_wanted_are_cancelled() {
     // Bytes of a cancelled fetch are ignored.
     let r = &started[0];
     let bytes = &b.packs[usize::from(r.pack)][r.start as usize..r.end as usize];
-    assert!(stream.on_data(&c, r.id, bytes, &elsewhere).is_empty());
+    assert!(stream.on_data(&c, r.id, bytes, &elsewhere, true).is_empty());
 }
 
 #[test]
@@ -294,4 +294,27 @@ fn a_link_seeded_by_the_boot_takes_the_best_level_from_the_second_chunk_on() {
     let (seeded, frames) = below_best_at_the_start(Some(rate));
     let (unseeded, _) = below_best_at_the_start(None);
     assert!(seeded <= chunk && seeded < unseeded, "seeded {seeded}, unseeded {unseeded} of {frames} frames below the best level");
+}
+
+#[test]
+fn bytes_fetched_ahead_are_taken_but_not_counted_by_the_estimate() {
+    // A page hands the first plan's ranges over from its boot fetches, all at once: as chunks
+    // they count, as a measure of the link they would say it is infinitely fast.
+    let b = dan();
+    for ahead in [true, false] {
+        let mut s = session(StreamConfig::default());
+        let plan = s.plan(0.0);
+        assert!(!plan.start.is_empty());
+        for r in &plan.start {
+            let bytes = &b.packs[usize::from(r.pack)][r.start as usize..r.end as usize];
+            let got = if ahead { s.on_data_ahead(r.id, bytes) } else { s.on_data(r.id, bytes) };
+            assert_eq!(got.len(), r.chunks.len(), "every chunk of the range is taken");
+        }
+        s.plan(0.01);
+        for r in &plan.start {
+            s.on_done(r.id, Ok(f64::NAN), 0.02);
+        }
+        s.plan(0.03);
+        assert_eq!(s.stream().estimate.rate_now().is_some(), !ahead, "ahead {ahead}: {:?}", s.stream().estimate);
+    }
 }
