@@ -32,12 +32,16 @@ export function linkSeen() {
 export class Fetcher {
   /**
    * base: the character's folder (a URL ending in '/'); player: () => the WebPlayer now;
-   * onDone: called when a fetch is whole (its textures can start decoding).
+   * onDone: called when a fetch is whole (its textures can start decoding); early: ranges
+   * fetched before the player was up (`[{ path, start, end, body }]`, body a promise of the
+   * bytes): a planned fetch that starts where one of them does takes its bytes, and only
+   * what lies past it comes over the network. The first plan takes them or never will.
    */
-  constructor(base, player, onDone) {
+  constructor(base, player, onDone, early = []) {
     this.base = base;
     this.player = player;
     this.onDone = onDone;
+    this.early = early;
     this.inflight = new Map();
     this.log = [];
     this.error = '';
@@ -52,6 +56,7 @@ export class Fetcher {
       this.log.push({ t: now(), id, event: 'cancel' });
     }
     for (const r of p.start) this.start(r);
+    this.early = [];
   }
 
   /** Drops every fetch (the player is being replaced). */
@@ -66,21 +71,34 @@ export class Fetcher {
     const player = this.player();
     this.inflight.set(r.id, controller);
     this.log.push({ t: started, id: r.id, event: 'start', path: r.path, start: r.start, end: r.end });
+    const i = this.early.findIndex((e) => e.path === r.path && e.start === r.start && e.end <= r.end);
+    const early = i >= 0 ? this.early.splice(i, 1)[0] : null;
     (async () => {
       let first = null;
       try {
-        const res = await fetch(`${this.base}${r.path}`, { headers: { Range: `bytes=${r.start}-${r.end - 1}` }, signal: controller.signal });
-        if (res.status !== 206) throw new Error(`${r.path}: HTTP ${res.status}`);
-        const reader = res.body.getReader();
-        for (;;) {
-          const { done, value } = await reader.read();
-          if (done) break;
-          if (first === null) first = now() - started;
-          player.data(r.id, value);
+        let from = r.start;
+        const ahead = early ? await early.body.catch(() => null) : null;
+        if (controller.signal.aborted) return;
+        if (ahead) {
+          player.data_ahead(r.id, ahead);
+          from += ahead.length;
+          this.log.push({ t: now(), id: r.id, event: 'early', bytes: ahead.length });
+        }
+        if (from < r.end) {
+          const res = await fetch(`${this.base}${r.path}`, { headers: { Range: `bytes=${from}-${r.end - 1}` }, signal: controller.signal });
+          if (res.status !== 206) throw new Error(`${r.path}: HTTP ${res.status}`);
+          const reader = res.body.getReader();
+          for (;;) {
+            const { done, value } = await reader.read();
+            if (done) break;
+            if (first === null) first = now() - started;
+            player.data(r.id, value);
+          }
         }
         this.inflight.delete(r.id);
         this.log.push({ t: now(), id: r.id, event: 'done' });
-        player.done(r.id, true, now(), first ?? 0);
+        // No wait for a first byte was seen of a range wholly fetched early.
+        player.done(r.id, true, now(), first ?? NaN);
         this.error = '';
         this.onDone();
       } catch (e) {

@@ -4,7 +4,7 @@
 // (surfcast.js, the wgpu renderer) and the three.js adapter (surfcast-three.js, the page's scene)
 // both drive it: what differs is only what draws.
 
-import { topologyName } from './manifest.js';
+import { readPrefix } from './manifest.js';
 import { Fetcher, linkSeen } from './fetcher.js';
 import { Images } from './images.js';
 import { decodableLadders } from './video.js';
@@ -22,44 +22,65 @@ const linkOf = (wasm) => {
 const live = new Set();
 if (typeof document !== 'undefined') document.addEventListener('visibilitychange', () => { for (const p of live) p.applyWeight(); });
 
-async function bytes(url) {
-  const res = await fetch(url);
-  if (!res.ok) throw new Error(`${url}: HTTP ${res.status}`);
+async function bytes(url, range = null) {
+  const res = await fetch(url, range ? { headers: { Range: `bytes=${range.start}-${range.end - 1}` } } : {});
+  if (!res.ok || (range && res.status !== 206)) throw new Error(`${url}: HTTP ${res.status}`);
   return new Uint8Array(await res.arrayBuffer());
 }
 
+const ladderOf = (codec) => (codec.startsWith('av01.') ? 'av1' : codec.startsWith('avc1.') ? 'h264' : 'jpeg');
+
 /**
- * Starts fetching the character in folder `baseUrl` (ending in '/'): its manifest and its
- * topology at once (the topology's name read from the manifest's stable prefix), while the wasm
- * downloads. `loaded(wasm, textures)` then gives what a `Playback` needs of them: the manifest,
- * the topology (the one the manifest names, where its prefix did not tell) and the texture
- * codecs to ask for, preferred first: the video ladders WebCodecs decodes (`decodableLadders`:
- * in hardware first, then AV1 before H.264), then JPEG. `textures` 'jpeg' asks for JPEG only,
- * 'av1' or 'h264' for that video ladder only (then JPEG).
+ * Starts fetching the character in folder `baseUrl` (ending in '/') while the wasm downloads:
+ * its manifest, then at once its topology and the chunks its first frame needs (both named in
+ * the manifest's stable prefix; the texture chunk of the ladder this browser will take, as far
+ * as the smallest level's codec string tells). `loaded(wasm)` then gives what a `Playback`
+ * needs of them: the manifest, the topology (the one the manifest names, where its prefix did
+ * not tell), the texture codecs to ask for, preferred first (the video ladders WebCodecs
+ * decodes, `decodableLadders`: in hardware first, then AV1 before H.264; then JPEG), and the
+ * early chunk fetches (`[{ path, start, end, body }]`, for the Fetcher). `textures` 'jpeg' asks
+ * for JPEG only, 'av1' or 'h264' for that video ladder only (then JPEG); `loaded` may be given
+ * another (the early texture chunk is then of no use if its ladder differs).
  */
-export function fetchCharacter(baseUrl) {
+export function fetchCharacter(baseUrl, textures = null) {
   const manifestP = bytes(`${baseUrl}manifest.bin`);
-  const topologyP = manifestP.then((m) => { const t = topologyName(m); return t ? bytes(`${baseUrl}${t}`) : null; });
+  const prefixP = manifestP.then(readPrefix);
+  const topologyP = prefixP.then((p) => (p ? bytes(`${baseUrl}${p.topology}`) : null));
   topologyP.catch(() => {});
+  const earlyP = prefixP.then(async (p) => {
+    if (!p || !p.boot.length || p.boot[0].codec !== '') return [];
+    const byLadder = p.boot.slice(1).filter((r) => !textures || textures === ladderOf(r.codec) || ladderOf(r.codec) === 'jpeg');
+    const video = textures === 'jpeg' ? [] : await decodableLadders(byLadder.filter((r) => ladderOf(r.codec) !== 'jpeg').map((r) => [ladderOf(r.codec), [r.codec]]));
+    const texture = byLadder.find((r) => ladderOf(r.codec) === (video[0] || 'jpeg'));
+    return [p.boot[0], texture].filter(Boolean).map((r) => {
+      const body = bytes(`${baseUrl}${r.path}`, r);
+      body.catch(() => {});
+      return { ...r, body };
+    });
+  }).catch(() => []);
   return {
-    async loaded(wasm, textures) {
+    /** Settles once the topology and the first chunks are asked for (work that holds the
+     * page's thread up should wait for it). */
+    asked: earlyP.then(() => {}),
+    async loaded(wasm, only = textures) {
       const manifest = await manifestP;
+      textures = only;
       const ladders = JSON.parse(wasm.mod.video_codec_strings(manifest)).filter(([codec]) => !textures || textures === codec);
       const video = textures === 'jpeg' ? [] : await decodableLadders(ladders);
       const topology = (await topologyP) || await bytes(`${baseUrl}${wasm.mod.topology_path(manifest)}`);
-      return { manifest, topology, codecs: [...video, 'jpeg'].join(',') };
+      return { manifest, topology, codecs: [...video, 'jpeg'].join(','), early: await earlyP };
     },
   };
 }
 
 export class Playback {
   /**
-   * wasm: a build from builds.js; baseUrl: the character's folder; manifest, topology, codecs:
-   * from `fetchCharacter(baseUrl).loaded(wasm)`; budget: bytes of chunks held; downloadAll: the paper's client;
+   * wasm: a build from builds.js; baseUrl: the character's folder; manifest, topology, codecs,
+   * early: from `fetchCharacter(baseUrl).loaded(wasm)`; budget: bytes of chunks held; downloadAll: the paper's client;
    * bindTexture(slot, bitmap): puts a decoded image in texture slot 0 (the frame) or 1 (a
    * blend's other frame), for whatever draws.
    */
-  constructor({ wasm, baseUrl, manifest, topology, codecs, budget = 256e6, downloadAll = false, bindTexture }) {
+  constructor({ wasm, baseUrl, manifest, topology, codecs, early = [], budget = 256e6, downloadAll = false, bindTexture }) {
     this.wasm = wasm;
     this.args = [manifest, topology, budget, downloadAll, codecs];
     this.bindTexture = bindTexture;
@@ -73,7 +94,7 @@ export class Playback {
     live.add(this);
     this.graph = JSON.parse(this.player.graph());
     this.images = new Images(() => this.player, this.graph, (slot, bitmap) => this.bindTexture(slot, bitmap));
-    this.fetcher = new Fetcher(baseUrl, () => this.player, () => this.images.decode());
+    this.fetcher = new Fetcher(baseUrl, () => this.player, () => this.images.decode(), early);
     this.fetcher.plan();
     this.firstFrameAt = null; // page clock, ms
     this.fpsWindow = [];

@@ -42,14 +42,14 @@ function blending(uniforms, textures) {
   };
 }
 
-/** Starts a character's playback: its manifest and topology, the renderer-less build, and the
- * session, which plans and fetches at once. */
+/** Starts a character's playback: its manifest, topology and first chunks, the renderer-less
+ * build, and the session, which plans and fetches at once. */
 async function start(baseUrl, { budget, policy, textures } = {}) {
-  const character = fetchCharacter(baseUrl);
+  const character = fetchCharacter(baseUrl, textures);
   const wasm = await boot('core');
   performance.mark('surfcast:wasm-ready');
-  const { manifest, topology, codecs } = await character.loaded(wasm, textures);
-  const playback = new Playback({ wasm, baseUrl, manifest, topology, codecs, budget, downloadAll: policy === 'download-all', bindTexture: () => {} });
+  const loaded = await character.loaded(wasm);
+  const playback = new Playback({ wasm, baseUrl, ...loaded, budget, downloadAll: policy === 'download-all', bindTexture: () => {} });
   performance.mark('surfcast:player-created');
   return playback;
 }

@@ -61,8 +61,8 @@ export async function open(canvas, base, options = {}) {
   const say = (text) => { if (status) status.textContent = text; };
   const baseUrl = new URL(base, location.href).href;
   say('loading the player…');
-  // The manifest and the topology come while the wasm downloads and compiles.
-  const character = fetchCharacter(baseUrl);
+  // The manifest, the topology and the first chunks come while the wasm downloads and compiles.
+  const character = fetchCharacter(baseUrl, options.textures);
   const backend = options.backend || await preferred;
   // Without WebGPU the page draws with its own WebGL2 renderer (webgl2.js) from the
   // renderer-less build; with WebGPU, wgpu's renderer from the WebGPU build.
@@ -71,12 +71,20 @@ export async function open(canvas, base, options = {}) {
   // its first picture the canvas is hidden (an opaque context shows black), and the frame
   // around it shows the sky's colour.
   canvas.style.visibility = 'hidden';
-  if (ownGl) canvas.getContext('webgl2', GL_OPTIONS);
+  // Making the context holds the page's thread for a while (tens of milliseconds where it
+  // draws in software): not before the topology and the first chunks are asked for.
   const glModule = ownGl ? import('./webgl2.js') : null;
-  let wasm = await boot(ownGl ? 'core' : backend);
+  const wasmP = boot(ownGl ? 'core' : backend);
+  if (ownGl) {
+    await character.asked;
+    canvas.getContext('webgl2', GL_OPTIONS);
+    // Its shaders too compile while the wasm downloads.
+    glModule.then((m) => m.prepare(canvas)).catch(() => {});
+  }
+  let wasm = await wasmP;
   performance.mark('surfcast:wasm-ready');
   say('loading the character…');
-  const { manifest, topology, codecs } = await character.loaded(wasm, options.textures);
+  const loaded = await character.loaded(wasm);
   performance.mark('surfcast:topology');
   const dpr = Math.min(window.devicePixelRatio || 1, 2);
   const fit = () => {
@@ -87,7 +95,7 @@ export async function open(canvas, base, options = {}) {
   // The player plans and fetches at once; the GPU comes up while the first chunks download.
   let screen = null;
   const playback = new Playback({
-    wasm, baseUrl, manifest, topology, codecs,
+    wasm, baseUrl, ...loaded,
     budget: options.budget || 256e6,
     downloadAll: options.policy === 'download-all',
     bindTexture: (slot, bitmap) => screen?.setTexture(slot, bitmap),

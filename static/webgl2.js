@@ -36,6 +36,21 @@ function program(gl, vs, fs) {
   return { p, uniforms };
 }
 
+// Each context's programs, compiled ahead by `prepare` or by the first GLScreen.
+const compiled = new WeakMap();
+const programs = (gl) => {
+  if (!compiled.has(gl)) compiled.set(gl, [program(gl, CHARACTER_VS, CHARACTER_FS), program(gl, SHADOW_VS, SHADOW_FS), program(gl, FLOOR_VS, FLOOR_FS)]);
+  return compiled.get(gl);
+};
+
+/** Compiles the renderer's shaders for `canvas`'s WebGL2 context now (a page calls it while it
+ * waits for the wasm: compiling takes its thread for a while, in software tens of
+ * milliseconds); the GLScreen on that canvas takes them. */
+export function prepare(canvas) {
+  const gl = canvas.getContext('webgl2');
+  if (gl) programs(gl);
+}
+
 /** The character on a canvas through WebGL2: `player` is the renderer-less build's WebPlayer
  * (for its mesh and bounds). */
 export class GLScreen {
@@ -47,9 +62,7 @@ export class GLScreen {
     this.canvas = canvas;
     const b = player.bounds();
     this.camera = new Camera(b);
-    this.character = program(gl, CHARACTER_VS, CHARACTER_FS);
-    this.shadow = program(gl, SHADOW_VS, SHADOW_FS);
-    this.floor = program(gl, FLOOR_VS, FLOOR_FS);
+    [this.character, this.shadow, this.floor] = programs(gl);
     // The topology once: UVs and indices.
     const index = player.mesh_indices();
     this.indexCount = index.length;

@@ -14,13 +14,23 @@ export interface Build {
 /** Loads the renderer-less build (once). */
 export function boot(backend: 'core'): Promise<Build>;
 
-/** The character's manifest and topology, fetched while the wasm downloads. */
-export interface CharacterFetch {
-  loaded(wasm: Build, textures?: 'jpeg' | 'av1' | 'h264'): Promise<{ manifest: Uint8Array; topology: Uint8Array; codecs: string }>;
+/** A range fetched before the player was up (the chunks the first frame needs). */
+export interface EarlyRange {
+  path: string;
+  start: number;
+  end: number;
+  body: Promise<Uint8Array>;
 }
 
-/** Starts fetching the character in folder `baseUrl` (ending in '/'). */
-export function fetchCharacter(baseUrl: string): CharacterFetch;
+/** The character's manifest, topology and first chunks, fetched while the wasm downloads. */
+export interface CharacterFetch {
+  /** `textures` defaults to `fetchCharacter`'s. */
+  loaded(wasm: Build, textures?: 'jpeg' | 'av1' | 'h264'): Promise<{ manifest: Uint8Array; topology: Uint8Array; codecs: string; early: EarlyRange[] }>;
+}
+
+/** Starts fetching the character in folder `baseUrl` (ending in '/'); `textures` limits the
+ * texture ladders (JPEG stays the fallback). */
+export function fetchCharacter(baseUrl: string, textures?: 'jpeg' | 'av1' | 'h264'): CharacterFetch;
 
 export interface PlaybackOptions {
   wasm: Build;
@@ -28,6 +38,8 @@ export interface PlaybackOptions {
   manifest: Uint8Array;
   topology: Uint8Array;
   codecs: string;
+  /** From `loaded`: a planned fetch that starts where one of these does takes its bytes. */
+  early?: EarlyRange[];
   budget?: number;
   downloadAll?: boolean;
   /** Called with each decoded image and the slot (0 or 1) it is drawn in. */
