@@ -2,7 +2,8 @@
 //! size-tuned `wasm` profile, once per build (`BUILDS`: WebGL2, WebGPU, and the renderer-less
 //! core the three.js adapter loads), runs wasm-bindgen (installed under `target/tools` at the
 //! version Cargo.lock pins) and wasm-opt (npm's binaryen, under `target/tools`), copies the page
-//! from `static/` and three.js from npm (for the three.js example, `vendor/three/`), and
+//! from `static/` (its modules minified by npm's esbuild) and three.js from npm (for the three.js
+//! example, `vendor/three/`), and
 //! precompresses the text and wasm files (gzip and brotli) for the server. `player_is_stale`
 //! decides from cargo's dep-info of each build whether a site's player needs building again.
 
@@ -45,6 +46,23 @@ fn wasm_bindgen(root: &Path) -> Result<PathBuf> {
 /// npm's binaryen (Debian's wasm-opt writes modules that fail to load), installed once.
 fn wasm_opt(root: &Path) -> Result<PathBuf> {
     npm_tool(root, "binaryen@132", ".bin/wasm-opt")
+}
+
+/// The page's ES modules, in place, without their comments and spaces (esbuild from npm, its
+/// whitespace and syntax passes only: names stay, so video.js's worker, made from its
+/// functions' text, still finds them). The sources in `static/` keep their docs; the download
+/// is about half as large. Where esbuild cannot be had, they ship as written.
+fn minify(root: &Path, modules: &[PathBuf], dir: &Path) {
+    let done = npm_tool(root, "esbuild@0.24.2", ".bin/esbuild").and_then(|esbuild| {
+        run(Command::new(esbuild)
+            .args(modules)
+            .arg("--outdir=.")
+            .args(["--minify-whitespace", "--minify-syntax", "--allow-overwrite", "--log-level=warning"])
+            .current_dir(dir))
+    });
+    if let Err(e) = done {
+        eprintln!("warning: esbuild unavailable ({e:#}); the page's modules ship unminified");
+    }
 }
 
 fn compress(path: &Path) -> Result<(u64, u64, u64)> {
@@ -194,12 +212,17 @@ fn build_player(root: &Path, dir: &Path) -> Result<()> {
         .filter(|p| p.is_file())
         .collect();
     page.sort();
+    let mut modules = Vec::new();
     for from in page {
         let Some(name) = from.file_name() else { continue };
         let to = dir.join(name);
         std::fs::copy(&from, &to).with_context(|| format!("copying {}", from.display()))?;
+        if to.extension().is_some_and(|e| e == "js") {
+            modules.push(PathBuf::from(name));
+        }
         files.push(to);
     }
+    minify(root, &modules, dir);
     // three.js for the example page (a site brings its own).
     files.extend(copy_three(root, &dir.join("vendor/three"), &["controls/OrbitControls.js"])?);
     let mut total = (0, 0, 0);
