@@ -14,6 +14,7 @@ use surfcast_client::session::{Images, Session, Step};
 use surfcast_client::stream::{FetchEvent, Part, SHARED, SharedLink, StreamConfig};
 use surfcast_protocol::{Limits, Manifest};
 
+use crate::early::Early;
 use crate::link::{FetchLogEntry, Link, LinkConfig, Source, Transport};
 use crate::session::{Input, Logs, PlayError, PlayedFrame, Report, Resolved, random_actions, resolve};
 
@@ -256,6 +257,10 @@ struct Seat {
     wake: f64,
     queue: Vec<FetchEvent>,
     logs: Logs,
+    /// The first frame's chunks, fetched beside the topology as a page does.
+    early: Early,
+    /// Early ranges the first plan did not take.
+    early_dropped: u64,
     first_chunks: (bool, bool),
     fetches_after_first_chunk: u64,
     /// Each time it was brought into view: (the time on the clock, the figures).
@@ -279,6 +284,8 @@ impl Seat {
             wake: 0.0,
             queue: Vec::new(),
             logs: Logs::default(),
+            early: Early::default(),
+            early_dropped: 0,
             first_chunks: (false, false),
             fetches_after_first_chunk: 0,
             shown: Vec::new(),
@@ -303,8 +310,9 @@ impl Seat {
     fn finish(&mut self, link: LinkConfig) {
         if let Phase::Play(p) = &self.phase {
             let mut report = p.session.report(self.wake);
-            // The manifest and the topology were fetched before the session.
-            report.requests += 2;
+            // The manifest and the topology were fetched before the session, and the early
+            // ranges its first plan did not take.
+            report.requests += 2 + self.early_dropped;
             self.report = Some(Report { session: report, bandwidth_bytes_per_s: link.bytes_per_s, rtt_ms: link.rtt_s * 1000.0 });
         }
         self.phase = Phase::Over;
@@ -342,6 +350,9 @@ impl Seat {
         let limits = Limits::default();
         let mut done = false;
         for e in std::mem::take(&mut self.queue) {
+            if self.early.take(&e) {
+                continue;
+            }
             match e {
                 FetchEvent::Data { bytes: b, .. } => bytes.extend(b),
                 FetchEvent::Done { seconds, first_byte_s, .. } => {
@@ -370,8 +381,9 @@ impl Seat {
         let Some(manifest_bytes) = manifest.take() else {
             let m = Manifest::decode(&got, &limits).map_err(|e| PlayError::Load(format!("{name}manifest.bin: {e}")))?;
             let path = m.topology.path.clone();
-            *manifest = Some(got);
             link.start(self.index << 48 | TOPOLOGY_ID, &format!("{}{path}", self.prefix), 0, u64::MAX);
+            self.early = Early::start(&got, &m, &config.stream.texture_codecs, link, self.index, &self.prefix);
+            *manifest = Some(got);
             self.wake = now + BOOT_STEP;
             return Ok(());
         };
@@ -407,10 +419,33 @@ impl Seat {
         Ok(())
     }
 
+    /// The early ranges the session's fetches took that are in: their bytes handed over as
+    /// fetched ahead, then the rest of each fetch started (or the fetch ended).
+    fn hand_over_early<T: Transport>(&mut self, link: &mut T, now: f64) {
+        let Phase::Play(p) = &mut self.phase else { return };
+        for h in self.early.ready() {
+            for (key, level) in p.session.on_data_ahead(h.id, &h.bytes) {
+                self.logs.chunks.push((now, key, level));
+                match key.part {
+                    Part::Geometry => self.first_chunks.0 = true,
+                    Part::Texture => self.first_chunks.1 = true,
+                }
+            }
+            match h.rest {
+                Some((path, from, end)) => link.start(self.index << 48 | h.id, &format!("{}{path}", self.prefix), from, end),
+                // No wait for a first byte was seen of it.
+                None => p.session.on_done(h.id, Ok(f64::NAN), now),
+            }
+        }
+    }
+
     /// A display frame.
     fn frame<T: Transport>(&mut self, link: &mut T, now: f64, first: &mut First) {
         let Phase::Play(p) = &mut self.phase else { return };
         for e in std::mem::take(&mut self.queue) {
+            if self.early.take(&e) {
+                continue;
+            }
             match e {
                 FetchEvent::Data { id, bytes, .. } => {
                     for (key, level) in p.session.on_data(id & LOCAL_ID, &bytes) {
@@ -445,6 +480,8 @@ impl Seat {
                 p.next_weight += 1;
             }
         }
+        self.hand_over_early(link, now);
+        let Phase::Play(p) = &mut self.phase else { return };
         let plan = p.session.plan(now);
         for id in plan.cancel {
             link.cancel(self.index << 48 | id);
@@ -456,9 +493,15 @@ impl Seat {
             if self.first_chunks == (true, true) {
                 self.fetches_after_first_chunk += 1;
             }
+            if self.early.claim(req.id, p.session.pack_path(req.pack), req.start, req.end) {
+                continue;
+            }
             let path = format!("{}{}", self.prefix, p.session.pack_path(req.pack));
             link.start(self.index << 48 | req.id, &path, req.start, req.end);
         }
+        self.early_dropped += self.early.settle(link, self.index);
+        self.hand_over_early(link, now);
+        let Phase::Play(p) = &mut self.phase else { return };
         let events_before = p.session.events().len();
         if let Step::Drew(_) = p.session.step(now) {
             if p.first_frame_no.is_none() {

@@ -55,6 +55,7 @@
 //! ```
 
 pub mod cast;
+mod early;
 pub mod expect;
 pub mod http;
 pub mod link;

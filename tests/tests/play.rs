@@ -226,6 +226,28 @@ fn fetches_follow_the_priorities() {
     assert!(logs.chunks.iter().filter(|(_, k, _)| k.motion != def).count() >= 2);
 }
 
+#[test]
+fn the_first_frames_chunks_come_beside_the_topology_as_a_page_fetches_them() {
+    let server = Server::start(site(), "127.0.0.1:0".parse().expect("addr"));
+    let m = manifest("dan");
+    let (report, logs) = play(source(&server, "dan"), &config(Input::Script(Vec::new()), 5.0));
+    let starts: Vec<&FetchLogEntry> = logs.fetches.iter().filter(|f| f.event == "start").collect();
+    let topology = starts.iter().position(|f| f.path.contains(&m.topology.path)).expect("the topology fetched");
+    let topology_done = logs.fetches.iter().find(|f| f.event == "done" && f.id == starts[topology].id).expect("and in").t;
+    // Right after the topology is asked for: the geometry boot range and the AV1 ladder's.
+    let boot = m.boot_ranges();
+    let av1 = boot.iter().find(|b| b.codec_string.starts_with("av01.")).expect("an AV1 boot range");
+    let early: Vec<(&str, u64, u64)> = starts[topology + 1..topology + 3].iter().map(|f| (f.path.as_str(), f.start, f.end)).collect();
+    let want: Vec<(&str, u64, u64)> = [&boot[0], av1].iter().map(|b| (b.path.as_str(), b.offset, b.offset + u64::from(b.length))).collect();
+    assert_eq!(early, want, "{starts:?}");
+    assert!(starts[topology + 1..topology + 3].iter().all(|f| f.t < topology_done));
+    // The session's first plan took them: no fetch of its own starts at either range, and
+    // its first chunks are frame 0's.
+    assert!(starts[topology + 3..].iter().all(|f| !want.iter().any(|w| (w.0, w.1) == (f.path.as_str(), f.start))), "{starts:?}");
+    assert!(logs.chunks[..2].iter().all(|(_, k, _)| k.motion == m.graph.default_motion && k.chunk == 0), "{:?}", &logs.chunks[..2]);
+    assert!(report.ttff_ms.is_some() && report.stalls == 0, "{report:?}");
+}
+
 /// Flips a byte in the body of every `every`-th range response.
 struct Corrupting<S: Source> {
     inner: S,
@@ -376,8 +398,10 @@ fn the_wall_clock_plays_over_the_real_network_and_expectations_fail_by_name() {
     let cfg = config(Input::Script(vec![(0.5, Action::Request("walk".into()))]), 2.0);
     let started = std::time::Instant::now();
     let (report, logs) = surfcast_play::run_over(surfcast_play::WallLink::new(client, base), &cfg).expect("plays");
-    // Two seconds of play take two seconds on the wall (the virtual clock takes far less).
-    assert!(started.elapsed().as_secs_f64() >= 2.0, "{:?}", started.elapsed());
+    // Two seconds of play take two seconds on the wall (the virtual clock takes far less): 50
+    // frames at 25 fps, the last shown 1.96 s after the first (which, its chunks fetched beside
+    // the topology, may come at once).
+    assert!(started.elapsed().as_secs_f64() >= 2.0 - 1.0 / 25.0, "{:?}", started.elapsed());
     assert!(report.frames_played > 25, "{} frames", report.frames_played);
     assert!(logs.motion_order().contains(&"walk"), "{:?}", logs.motion_order());
     let met = surfcast_play::Expect { ttff_ms: Some(10_000.0), order: Some(vec!["walk".into()]), ..Default::default() };
