@@ -14,7 +14,7 @@ use surfcast_client::session::{Images, Session, Step};
 use surfcast_client::stream::{FetchEvent, Part, SHARED, SharedLink, StreamConfig};
 use surfcast_protocol::{Limits, Manifest};
 
-use crate::early::Early;
+use crate::early::{Early, busy_union};
 use crate::link::{FetchLogEntry, Link, LinkConfig, Source, Transport};
 use crate::session::{Input, Logs, PlayError, PlayedFrame, Report, Resolved, random_actions, resolve};
 
@@ -225,10 +225,10 @@ enum Phase {
         bytes: Vec<u8>,
         started: bool,
         polls: u64,
-        /// What the boot's transfers showed of the link: bytes, seconds in their bodies, the
-        /// least time to a first byte (the session's first plan starts from it, as a page's
-        /// does from its own downloads).
-        seen: (u64, f64, f64),
+        /// What the boot's transfers showed of the link: each body's time on the clock and its
+        /// bytes, and the least time to a first byte (the session's first plan starts from
+        /// it, as a page's does from its own downloads).
+        seen: (Vec<(f64, f64, u64)>, f64),
     },
     Play(Box<Playing>),
     Over,
@@ -280,7 +280,7 @@ impl Seat {
             index: index as u64,
             link,
             prefix,
-            phase: Phase::Boot { manifest: None, bytes: Vec::new(), started: false, polls: 0, seen: (0, 0.0, f64::INFINITY) },
+            phase: Phase::Boot { manifest: None, bytes: Vec::new(), started: false, polls: 0, seen: (Vec::new(), f64::INFINITY) },
             wake: 0.0,
             queue: Vec::new(),
             logs: Logs::default(),
@@ -350,15 +350,15 @@ impl Seat {
         let limits = Limits::default();
         let mut done = false;
         for e in std::mem::take(&mut self.queue) {
-            if self.early.take(&e) {
+            if self.early.take(&e, now) {
                 continue;
             }
             match e {
                 FetchEvent::Data { bytes: b, .. } => bytes.extend(b),
                 FetchEvent::Done { seconds, first_byte_s, .. } => {
                     done = true;
-                    seen.1 += (seconds - first_byte_s).max(0.0);
-                    seen.2 = seen.2.min(first_byte_s);
+                    seen.0.push((now - (seconds - first_byte_s).max(0.0), now, bytes.len() as u64));
+                    seen.1 = seen.1.min(first_byte_s);
                 }
                 FetchEvent::Failed { reason, .. } => {
                     let what = match manifest {
@@ -377,7 +377,6 @@ impl Seat {
             return Ok(());
         }
         let got = std::mem::take(bytes);
-        seen.0 += got.len() as u64;
         let Some(manifest_bytes) = manifest.take() else {
             let m = Manifest::decode(&got, &limits).map_err(|e| PlayError::Load(format!("{name}manifest.bin: {e}")))?;
             let path = m.topology.path.clone();
@@ -394,7 +393,8 @@ impl Seat {
         if let Some(l) = shared {
             session.join(l);
         }
-        session.seed_link(seen.0, seen.1, seen.2);
+        let (bytes, busy_s) = busy_union(seen.0.iter().copied().chain(self.early.seen(now)));
+        session.seed_link(bytes, busy_s, seen.1);
         session.set_weight(self.member.weight, now);
         let graph = session.graph().clone();
         let fps = session.fps();
@@ -443,7 +443,7 @@ impl Seat {
     fn frame<T: Transport>(&mut self, link: &mut T, now: f64, first: &mut First) {
         let Phase::Play(p) = &mut self.phase else { return };
         for e in std::mem::take(&mut self.queue) {
-            if self.early.take(&e) {
+            if self.early.take(&e, now) {
                 continue;
             }
             match e {

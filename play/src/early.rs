@@ -27,6 +27,8 @@ struct Range {
     state: State,
     /// The session's fetch that took it: its id and end.
     claimed: Option<(u64, u64)>,
+    /// Its body's time on the clock: from (about) its first byte to its last.
+    body: Option<(f64, f64)>,
 }
 
 /// A range handed to the session: `bytes` of its fetch `id` (taken as fetched ahead), then
@@ -70,23 +72,38 @@ impl Early {
                 bytes: Vec::new(),
                 state: State::Coming,
                 claimed: None,
+                body: None,
             });
         }
         out
     }
 
-    /// Takes an event of one of its ranges (true); any other is left to the caller.
-    pub(crate) fn take(&mut self, e: &FetchEvent) -> bool {
+    /// Takes an event of one of its ranges, seen at `now` (true); any other is left to the
+    /// caller.
+    pub(crate) fn take(&mut self, e: &FetchEvent, now: f64) -> bool {
         let id = match e {
             FetchEvent::Data { id, .. } | FetchEvent::Done { id, .. } | FetchEvent::Failed { id, .. } => id & ((1 << 48) - 1),
         };
         let Some(r) = self.ranges.iter_mut().find(|r| r.id == id) else { return false };
         match e {
-            FetchEvent::Data { bytes, .. } => r.bytes.extend_from_slice(bytes),
-            FetchEvent::Done { .. } => r.state = State::Done,
+            FetchEvent::Data { bytes, .. } => {
+                r.bytes.extend_from_slice(bytes);
+                r.body.get_or_insert((now, now)).1 = now;
+            }
+            FetchEvent::Done { seconds, first_byte_s, .. } => {
+                r.state = State::Done;
+                r.body = Some((now - (seconds - first_byte_s).max(0.0), now));
+            }
             FetchEvent::Failed { .. } => r.state = State::Failed,
         }
         true
+    }
+
+    /// What its ranges showed of the link by `now`: each body's time on the clock, and its
+    /// bytes (those still coming, so far).
+    pub(crate) fn seen(&self, now: f64) -> Vec<(f64, f64, u64)> {
+        let upto = |r: &Range, end: f64| if matches!(r.state, State::Coming) { now } else { end };
+        self.ranges.iter().filter_map(|r| r.body.map(|(from, end)| (from, upto(r, end), r.bytes.len() as u64))).collect()
     }
 
     /// The session planned fetch `id` of `start..end` of pack `path`: true when an early range
@@ -137,5 +154,32 @@ impl Early {
             false
         });
         out
+    }
+}
+
+/// Bytes over the time any of the transfers `(body start, body end, bytes)` was flowing (the
+/// union of their bodies): what a page's Resource Timing shows of the link.
+pub(crate) fn busy_union(transfers: impl IntoIterator<Item = (f64, f64, u64)>) -> (u64, f64) {
+    let mut t: Vec<(f64, f64, u64)> = transfers.into_iter().collect();
+    t.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (mut bytes, mut busy, mut end) = (0, 0.0, f64::NEG_INFINITY);
+    for (from, to, b) in t {
+        bytes += b;
+        busy += (to - from.max(end)).max(0.0);
+        end = end.max(to);
+    }
+    (bytes, busy)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::busy_union;
+
+    #[test]
+    fn overlapping_bodies_count_their_time_once() {
+        let (bytes, busy) = busy_union([(0.0, 0.1, 100), (0.2, 0.5, 300), (0.3, 0.4, 50), (0.45, 0.6, 50)]);
+        assert_eq!(bytes, 500);
+        assert!((busy - 0.5).abs() < 1e-9, "{busy}");
+        assert_eq!(busy_union([]), (0, 0.0));
     }
 }
