@@ -92,9 +92,14 @@ impl Stream {
 
     /// The level to upgrade a held texture chunk to: the best that arrives before the chunk is
     /// last drawn without making any transfer under way late, if better than the one held.
+    /// Before the link is measured, one level better while nothing else is in flight (its
+    /// transfer measures the link).
     pub(super) fn level_for_upgrade(&self, c: &Character, w: &Want, held: u8, flights: &[Flight], now: f64) -> Option<u8> {
-        if self.config.policy == Policy::DownloadAll || w.key.part == Part::Geometry || !self.estimate.known() || held == 0 {
+        if self.config.policy == Policy::DownloadAll || w.key.part == Part::Geometry || held == 0 {
             return None;
+        }
+        if !self.estimate.known() {
+            return flights.is_empty().then(|| held - 1);
         }
         let last = self.deadline(now, w.last_ticks);
         (0..held).find(|&l| {

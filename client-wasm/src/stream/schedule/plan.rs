@@ -277,8 +277,10 @@ impl Stream {
                 self.wait_for(turn);
                 return true;
             }
-            // Until the link is measured, nothing speculative shares it with what plays next.
-            if !self.estimate.known() && !w.priority.certain() {
+            // Until the link is measured, nothing speculative shares it with what plays next;
+            // on an idle link one goes, and measures it (the first chunks may have come ahead,
+            // before a page could measure anything).
+            if !self.estimate.known() && !w.priority.certain() && !flights.is_empty() {
                 missing_left = true;
                 continue;
             }

@@ -318,3 +318,28 @@ fn bytes_fetched_ahead_are_taken_but_not_counted_by_the_estimate() {
         assert_eq!(s.stream().estimate.rate_now().is_some(), !ahead, "ahead {ahead}: {:?}", s.stream().estimate);
     }
 }
+
+#[test]
+fn with_every_chunk_ahead_and_no_seed_what_waits_for_a_measure_still_starts() {
+    // A page that could not measure its boot (a warm cache, timings hidden) hands the session
+    // its ranges from the boot, and here every later range comes as fast: no transfer of the
+    // session's own ever measures the link. What waits for a measure (other motions'
+    // chunks, upgrades) must still start once the link is idle, or it waits for ever.
+    let b = dan();
+    let mut s = session(StreamConfig::default());
+    let def = s.graph().default_motion;
+    let smallest = (s.character().manifest.textures.levels.len() - 1) as u8;
+    let mut probed = false;
+    for k in 0..100 {
+        let t = f64::from(k) * 0.04;
+        let plan = s.plan(t);
+        for r in &plan.start {
+            probed |= r.chunks.iter().any(|(key, level, _)| key.motion != def || (key.part == Part::Texture && *level < smallest));
+            s.on_data_ahead(r.id, &b.packs[usize::from(r.pack)][r.start as usize..r.end as usize]);
+            s.on_done(r.id, Ok(f64::NAN), t);
+        }
+        s.step(t);
+    }
+    assert!(!s.stream().estimate.known(), "nothing measured the link");
+    assert!(probed, "only the default motion's chunks at the smallest level were asked for");
+}
