@@ -60,6 +60,14 @@ let elementKeys = null;
   const s = await stats(page);
   check(s.ttff_ms !== null && s.ttff_ms < 3000, 'dan: first frame within 3 s at 8 Mbit/s and 50 ms', `${s.ttff_ms?.toFixed(0)} ms (${s.backend})`);
   check(s.backend === 'WebGL2', 'without WebGPU the page draws with its own WebGL2 renderer', s.backend);
+  // The first frame's chunks, named in the manifest's prefix, came beside the wasm: asked for
+  // before the player existed, and the first plan's two fetches took them whole.
+  const early = await page.evaluate(() => window.surfcast.stats().fetch_log.filter((e) => e.event === 'early').length);
+  const asked = await page.evaluate(() => {
+    const created = performance.getEntriesByName('surfcast:player-created')[0]?.startTime;
+    return performance.getEntriesByType('resource').filter((e) => e.name.includes('.pack') && e.startTime < created).length;
+  });
+  check(early === 2 && asked >= 2, 'the first chunks come beside the wasm and the first plan takes them', `${early} early of the first plan, ${asked} chunk requests before the player was created`);
   await page.waitForTimeout(1500);
   const box = await page.locator('#view').boundingBox();
   const png = await page.screenshot({ clip: box });
