@@ -16,6 +16,8 @@ pub struct Estimate {
     rtt_ring: [f64; RTT_SAMPLES],
     rtt_next: usize,
     samples: u32,
+    /// The one sample is a seed: the first window of the session's own transfers replaces it.
+    seeded: bool,
     window_bytes: u64,
     window_busy_s: f64,
     last: Option<f64>,
@@ -23,7 +25,16 @@ pub struct Estimate {
 
 impl Estimate {
     pub(super) fn new() -> Self {
-        Self { bytes_per_s: 0.0, rtt_ring: [0.0; RTT_SAMPLES], rtt_next: 0, samples: 0, window_bytes: 0, window_busy_s: 0.0, last: None }
+        Self {
+            bytes_per_s: 0.0,
+            rtt_ring: [0.0; RTT_SAMPLES],
+            rtt_next: 0,
+            samples: 0,
+            seeded: false,
+            window_bytes: 0,
+            window_busy_s: 0.0,
+            last: None,
+        }
     }
 
     /// Time passes; `busy` when fetches were in flight since the last call.
@@ -39,7 +50,8 @@ impl Estimate {
         let burst = if self.samples == 0 { 0.0 } else { 0.05 };
         if self.window_busy_s >= 0.5 || (!busy && self.window_busy_s > burst && self.window_bytes > 0) {
             let rate = self.window_bytes as f64 / self.window_busy_s;
-            let a = if self.samples == 0 { 1.0 } else { 0.3 };
+            let a = if self.samples == 0 || self.seeded { 1.0 } else { 0.3 };
+            self.seeded = false;
             self.bytes_per_s = self.bytes_per_s * (1.0 - a) + rate * a;
             self.samples += 1;
             self.window_bytes = 0;
@@ -50,14 +62,17 @@ impl Estimate {
     /// What was seen of the link before this estimate's first transfer (a page's own
     /// downloads: its modules, the wasm, the manifest and topology): `bytes` over the `busy_s`
     /// they were flowing, the first byte after `first_byte_s`. Taken as the first sample, so
-    /// that the first plan already chooses levels and upgrades by a measured rate; ignored once
-    /// the estimate has one, or where the figures mean nothing.
+    /// that the first plan already chooses levels and upgrades by a measured rate, until the
+    /// first window of the session's own transfers replaces it (a boot's many small responses,
+    /// and a connection's slow start, understate the link); ignored once the estimate has one,
+    /// or where the figures mean nothing.
     pub fn seed(&mut self, bytes: u64, busy_s: f64, first_byte_s: f64) {
         if self.samples > 0 || bytes == 0 || !(busy_s.is_finite() && busy_s > 0.0) {
             return;
         }
         self.bytes_per_s = bytes as f64 / busy_s;
         self.samples = 1;
+        self.seeded = true;
         self.record_rtt(first_byte_s);
     }
 
@@ -78,6 +93,11 @@ impl Estimate {
     pub fn rtt_s(&self) -> f64 {
         let seen = self.rtt_next.min(RTT_SAMPLES);
         if seen == 0 { 0.1 } else { self.rtt_ring[..seen].iter().copied().fold(f64::INFINITY, f64::min) }
+    }
+
+    /// Whether the rate is still only the boot's seed (no window of the session's own yet).
+    pub fn seeded(&self) -> bool {
+        self.seeded
     }
 
     pub fn known(&self) -> bool {

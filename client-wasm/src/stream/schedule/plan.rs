@@ -314,6 +314,11 @@ impl Stream {
         deadlines: &mut Vec<f64>,
     ) {
         let (level, first, first_deadline) = (chunks[0].1, chunks[0].2, deadlines[0]);
+        // A range holds its chunks to one level: not on a rate the boot's seed gave (which
+        // understates the link), only once the session's own transfers have measured it.
+        if self.estimate.seeded() {
+            return;
+        }
         while let Some(&(last_key, _, last)) = chunks.last() {
             let key = ChunkKey { chunk: last_key.chunk + 1, ..last_key };
             let Some(next) = index.get(&key).map(|&j| wants[j]) else { break };

@@ -259,6 +259,14 @@ fn a_seed_is_the_first_sample_and_only_the_first() {
     // A second session's boot on a link already measured changes nothing.
     e.seed(1000, 1.0, 0.5);
     assert!((e.bytes_per_s - 1.2e6).abs() < 1.0, "{}", e.bytes_per_s);
+    // The first window of the session's own transfers replaces the seed, the next ones blend.
+    e.tick(0.0, true);
+    e.arrived(1_000_000);
+    e.tick(0.5, true);
+    assert!((e.bytes_per_s - 2e6).abs() < 1.0, "{}", e.bytes_per_s);
+    e.arrived(500_000);
+    e.tick(1.0, true);
+    assert!((e.bytes_per_s - (0.7 * 2e6 + 0.3 * 1e6)).abs() < 1.0, "{}", e.bytes_per_s);
 }
 
 /// What a seeded session draws below the best level over its first seconds on `link`, and in
