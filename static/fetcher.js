@@ -33,9 +33,10 @@ export class Fetcher {
   /**
    * base: the character's folder (a URL ending in '/'); player: () => the WebPlayer now;
    * onDone: called when a fetch is whole (its textures can start decoding); early: ranges
-   * fetched before the player was up (`[{ path, start, end, body }]`, body a promise of the
-   * bytes): a planned fetch that starts where one of them does takes its bytes, and only
-   * what lies past it comes over the network. The first plan takes them or never will.
+   * fetched before the player was up (`[{ path, start, end, body, abort }]`, body a promise of
+   * the bytes): a planned fetch that starts where one of them does takes its bytes, and only
+   * what lies past it comes over the network. The first plan takes them or never will (those
+   * it leaves are aborted).
    */
   constructor(base, player, onDone, early = []) {
     this.base = base;
@@ -56,6 +57,7 @@ export class Fetcher {
       this.log.push({ t: now(), id, event: 'cancel' });
     }
     for (const r of p.start) this.start(r);
+    for (const e of this.early) e.abort?.();
     this.early = [];
   }
 

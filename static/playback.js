@@ -22,8 +22,8 @@ const linkOf = (wasm) => {
 const live = new Set();
 if (typeof document !== 'undefined') document.addEventListener('visibilitychange', () => { for (const p of live) p.applyWeight(); });
 
-async function bytes(url, range = null) {
-  const res = await fetch(url, range ? { headers: { Range: `bytes=${range.start}-${range.end - 1}` } } : {});
+async function bytes(url, range = null, signal = undefined) {
+  const res = await fetch(url, range ? { headers: { Range: `bytes=${range.start}-${range.end - 1}` }, signal } : {});
   if (!res.ok || (range && res.status !== 206)) throw new Error(`${url}: HTTP ${res.status}`);
   return new Uint8Array(await res.arrayBuffer());
 }
@@ -38,7 +38,7 @@ const ladderOf = (codec) => (codec.startsWith('av01.') ? 'av1' : codec.startsWit
  * needs of them: the manifest, the topology (the one the manifest names, where its prefix did
  * not tell), the texture codecs to ask for, preferred first (the video ladders WebCodecs
  * decodes, `decodableLadders`: in hardware first, then AV1 before H.264; then JPEG), and the
- * early chunk fetches (`[{ path, start, end, body }]`, for the Fetcher). `textures` 'jpeg' asks
+ * early chunk fetches (`[{ path, start, end, body, abort }]`, for the Fetcher). `textures` 'jpeg' asks
  * for JPEG only, 'av1' or 'h264' for that video ladder only (then JPEG); `loaded` may be given
  * another (the early texture chunk is then of no use if its ladder differs).
  */
@@ -53,9 +53,10 @@ export function fetchCharacter(baseUrl, textures = null) {
     const video = textures === 'jpeg' ? [] : await decodableLadders(byLadder.filter((r) => ladderOf(r.codec) !== 'jpeg').map((r) => [ladderOf(r.codec), [r.codec]]));
     const texture = byLadder.find((r) => ladderOf(r.codec) === (video[0] || 'jpeg'));
     return [p.boot[0], texture].filter(Boolean).map((r) => {
-      const body = bytes(`${baseUrl}${r.path}`, r);
+      const controller = new AbortController();
+      const body = bytes(`${baseUrl}${r.path}`, r, controller.signal);
       body.catch(() => {});
-      return { ...r, body };
+      return { ...r, body, abort: () => controller.abort() };
     });
   }).catch(() => []);
   return {

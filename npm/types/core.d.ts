@@ -20,6 +20,8 @@ export interface EarlyRange {
   start: number;
   end: number;
   body: Promise<Uint8Array>;
+  /** Stops its download (the first plan did not take it). */
+  abort?: () => void;
 }
 
 /** The character's manifest, topology and first chunks, fetched while the wasm downloads. */
