@@ -11,7 +11,7 @@
 
 use serde::Serialize;
 use surfcast_client::session::{Images, Session, Step};
-use surfcast_client::stream::{FetchEvent, Part, SHARED, SharedLink, StreamConfig};
+use surfcast_client::stream::{ChunkKey, FetchEvent, Part, SHARED, SharedLink, StreamConfig};
 use surfcast_protocol::{Limits, Manifest};
 
 use crate::early::{Early, busy_union};
@@ -210,7 +210,7 @@ pub fn run_cast<S: Source>(sources: Vec<S>, members: Vec<Member>, config: &CastC
 }
 
 /// Fetch ids on a link carry their character in the bits above these.
-const LOCAL_ID: u64 = (1 << 48) - 1;
+pub(crate) const LOCAL_ID: u64 = (1 << 48) - 1;
 const MANIFEST_ID: u64 = LOCAL_ID - 1;
 const TOPOLOGY_ID: u64 = LOCAL_ID - 2;
 /// The boot's polling step, seconds.
@@ -424,13 +424,7 @@ impl Seat {
     fn hand_over_early<T: Transport>(&mut self, link: &mut T, now: f64) {
         let Phase::Play(p) = &mut self.phase else { return };
         for h in self.early.ready() {
-            for (key, level) in p.session.on_data_ahead(h.id, &h.bytes) {
-                self.logs.chunks.push((now, key, level));
-                match key.part {
-                    Part::Geometry => self.first_chunks.0 = true,
-                    Part::Texture => self.first_chunks.1 = true,
-                }
-            }
+            arrived(&mut self.logs, &mut self.first_chunks, now, p.session.on_data_ahead(h.id, &h.bytes));
             match h.rest {
                 Some((path, from, end)) => link.start(self.index << 48 | h.id, &format!("{}{path}", self.prefix), from, end),
                 // No wait for a first byte was seen of it.
@@ -448,13 +442,7 @@ impl Seat {
             }
             match e {
                 FetchEvent::Data { id, bytes, .. } => {
-                    for (key, level) in p.session.on_data(id & LOCAL_ID, &bytes) {
-                        self.logs.chunks.push((now, key, level));
-                        match key.part {
-                            Part::Geometry => self.first_chunks.0 = true,
-                            Part::Texture => self.first_chunks.1 = true,
-                        }
-                    }
+                    arrived(&mut self.logs, &mut self.first_chunks, now, p.session.on_data(id & LOCAL_ID, &bytes));
                 }
                 FetchEvent::Done { id, first_byte_s, .. } => p.session.on_done(id & LOCAL_ID, Ok(first_byte_s), now),
                 FetchEvent::Failed { id, .. } => p.session.on_done(id & LOCAL_ID, Err(()), now),
@@ -531,6 +519,18 @@ impl Seat {
         self.logs.events.extend(p.session.events()[events_before..].iter().map(|(t, _, e)| (*t, e.clone())));
         p.frame_no += 1;
         self.wake = p.boot_end + p.frame_no as f64 * (1.0 / p.fps);
+    }
+}
+
+/// Chunks handed to the session at `now`: logged, and whether a first geometry and texture
+/// chunk are in (`first_chunks`).
+fn arrived(logs: &mut Logs, first_chunks: &mut (bool, bool), now: f64, chunks: Vec<(ChunkKey, u8)>) {
+    for (key, level) in chunks {
+        logs.chunks.push((now, key, level));
+        match key.part {
+            Part::Geometry => first_chunks.0 = true,
+            Part::Texture => first_chunks.1 = true,
+        }
     }
 }
 

@@ -3,14 +3,15 @@
 //! asks for exactly those ranges; the bytes of a range wholly fetched early are taken without
 //! counting in the link's estimate, and a planned range that goes past one fetches only the rest.
 
-use surfcast_client::stream::FetchEvent;
+use surfcast_client::stream::{FetchEvent, ladder_for};
 use surfcast_protocol::Manifest;
 use surfcast_protocol::manifest::TextureCodec;
 
+use crate::cast::LOCAL_ID;
 use crate::link::Transport;
 
 /// Local ids of early ranges: `EARLY_ID - k` (below the manifest's and topology's).
-pub(crate) const EARLY_ID: u64 = (1 << 48) - 1 - 16;
+const EARLY_ID: u64 = LOCAL_ID - 16;
 
 enum State {
     Coming,
@@ -58,7 +59,7 @@ impl Early {
         }
         let boot = m.boot_ranges();
         let levels = &m.textures.levels;
-        let ladder = codecs.iter().copied().find(|&c| levels.iter().any(|l| l.codec == c));
+        let ladder = ladder_for(levels, codecs);
         let texture = boot.iter().skip(1).find(|b| levels.iter().any(|l| Some(l.codec) == ladder && l.codec_string == b.codec_string));
         for (k, b) in boot.first().into_iter().chain(texture).enumerate() {
             let id = EARLY_ID - k as u64;
@@ -82,7 +83,7 @@ impl Early {
     /// caller.
     pub(crate) fn take(&mut self, e: &FetchEvent, now: f64) -> bool {
         let id = match e {
-            FetchEvent::Data { id, .. } | FetchEvent::Done { id, .. } | FetchEvent::Failed { id, .. } => id & ((1 << 48) - 1),
+            FetchEvent::Data { id, .. } | FetchEvent::Done { id, .. } | FetchEvent::Failed { id, .. } => id & LOCAL_ID,
         };
         let Some(r) = self.ranges.iter_mut().find(|r| r.id == id) else { return false };
         match e {

@@ -2,7 +2,7 @@
 //! built once from the topology, so that every chunk after that decodes on its own.
 
 use surfcast_protocol::geometry::{self, Quantizer, Traversal};
-use surfcast_protocol::manifest::{ChunkRef, TextureCodec};
+use surfcast_protocol::manifest::{ChunkRef, TextureCodec, TextureLevel};
 use surfcast_protocol::{DecodeError, Limits, Manifest, Topology, bytes::crc32, texture};
 use thiserror::Error;
 
@@ -49,6 +49,12 @@ pub fn chunk_bytes<'a>(packs: &'a [Vec<u8>], r: &ChunkRef) -> Result<&'a [u8], S
     pack.get(a..b).ok_or_else(|| format!("bytes {a}..{b} outside pack {}", r.pack))
 }
 
+/// The ladder a player that decodes `codecs` (in order of preference) plays of `levels`: the
+/// first codec it has levels of (protocol/SPEC.md section 2).
+pub fn ladder_for(levels: &[TextureLevel], codecs: &[TextureCodec]) -> Option<TextureCodec> {
+    codecs.iter().copied().find(|&c| levels.iter().any(|l| l.codec == c))
+}
+
 impl Character {
     /// From the bytes of the manifest and of the topology file it names.
     pub fn load(manifest: &[u8], topology: &[u8], limits: Limits) -> Result<Self, LoadError> {
@@ -92,7 +98,7 @@ impl Character {
     /// (nothing changed) when the character has none of them.
     pub fn keep_ladder(&mut self, codecs: &[TextureCodec]) -> Option<TextureCodec> {
         let t = &self.manifest.textures;
-        let codec = codecs.iter().copied().find(|&c| t.levels.iter().any(|l| l.codec == c))?;
+        let codec = ladder_for(&t.levels, codecs)?;
         let keep: Vec<bool> = t.levels.iter().map(|l| l.codec == codec).collect();
         fn filter<T>(v: &mut Vec<T>, keep: &[bool]) {
             let mut keep = keep.iter();

@@ -10,7 +10,7 @@ pub mod chunk;
 pub mod fetch;
 pub mod schedule;
 
-pub use character::{Character, FramePlace, LoadError, chunk_bytes};
+pub use character::{Character, FramePlace, LoadError, chunk_bytes, ladder_for};
 pub use chunk::{ChunkError, DecodedGeometry, verify};
 pub use fetch::{Fetch, FetchEvent};
 pub use schedule::{
