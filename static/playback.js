@@ -38,9 +38,9 @@ const ladderOf = (codec) => (codec.startsWith('av01.') ? 'av1' : codec.startsWit
  * needs of them: the manifest, the topology (the one the manifest names, where its prefix did
  * not tell), the texture codecs to ask for, preferred first (the video ladders WebCodecs
  * decodes, `decodableLadders`: in hardware first, then AV1 before H.264; then JPEG), and the
- * early chunk fetches (`[{ path, start, end, body, abort }]`, for the Fetcher). `textures` 'jpeg' asks
- * for JPEG only, 'av1' or 'h264' for that video ladder only (then JPEG); `loaded` may be given
- * another (the early texture chunk is then of no use if its ladder differs).
+ * early chunk fetches (`[{ path, start, end, body, abort }]`, for the Fetcher). `textures`
+ * 'jpeg' asks for JPEG only, 'av1' or 'h264' for that video ladder only (then JPEG); `loaded`
+ * may be given another (the early texture chunk is then of no use if its ladder differs).
  */
 export function fetchCharacter(baseUrl, textures = null) {
   const manifestP = bytes(`${baseUrl}manifest.bin`);
@@ -65,9 +65,8 @@ export function fetchCharacter(baseUrl, textures = null) {
     asked: earlyP.then(() => {}),
     async loaded(wasm, only = textures) {
       const manifest = await manifestP;
-      textures = only;
-      const ladders = JSON.parse(wasm.mod.video_codec_strings(manifest)).filter(([codec]) => !textures || textures === codec);
-      const video = textures === 'jpeg' ? [] : await decodableLadders(ladders);
+      const ladders = JSON.parse(wasm.mod.video_codec_strings(manifest)).filter(([codec]) => !only || only === codec);
+      const video = only === 'jpeg' ? [] : await decodableLadders(ladders);
       const topology = (await topologyP) || await bytes(`${baseUrl}${wasm.mod.topology_path(manifest)}`);
       return { manifest, topology, codecs: [...video, 'jpeg'].join(','), early: await earlyP };
     },

@@ -9,6 +9,10 @@ export function feed(decoder, units) {
   units.forEach((data, i) => decoder.decode(new EncodedVideoChunk({ type: i === 0 ? 'key' : 'delta', timestamp: i, data })));
 }
 
+// What this browser said of each codec string and acceleration (the boot's texture range and
+// the player's ladder ask of the same strings).
+const asked = new Map();
+
 /**
  * Of `ladders` (`[[codec, [codec string, ...]], ...]`, the manifest's video ladders in its
  * order), the codecs whose every string this browser's WebCodecs decodes, preferred first:
@@ -17,12 +21,11 @@ export function feed(decoder, units) {
  */
 export async function decodableLadders(ladders) {
   if (typeof VideoDecoder === 'undefined' || typeof EncodedVideoChunk === 'undefined') return [];
-  const decodes = async (codec, hardwareAcceleration) => {
-    try {
-      return (await VideoDecoder.isConfigSupported({ codec, optimizeForLatency: true, hardwareAcceleration })).supported === true;
-    } catch {
-      return false;
-    }
+  const decodes = (codec, hardwareAcceleration) => {
+    const key = `${codec} ${hardwareAcceleration}`;
+    const support = () => VideoDecoder.isConfigSupported({ codec, optimizeForLatency: true, hardwareAcceleration });
+    if (!asked.has(key)) asked.set(key, Promise.resolve().then(support).then((r) => r.supported === true, () => false));
+    return asked.get(key);
   };
   const every = async (strings, how) => strings.length > 0 && (await Promise.all(strings.map((c) => decodes(c, how)))).every(Boolean);
   const rated = await Promise.all(ladders.map(async ([codec, strings]) => ({
@@ -41,25 +44,22 @@ export async function decodableLadders(ladders) {
  * frames wanted), `{ close: id }`, and `{ warm: codec }` (a decoder configured now, for the
  * next chunk to take) or `{ cool: true }` (that one closed). Answers through `post`:
  * `{ id, index, frame }` per frame handed over (the VideoFrame transferred), then
- * `{ id, done, decoded }` after the chunk's last frame, or `{ id, failed, decoded }`. It names only `feed` and what workers have too: it runs in
- * a worker of its own where the page may start one, else in the page.
+ * `{ id, done, decoded }` after the chunk's last frame, or `{ id, failed, decoded }`. It names
+ * only `feed` and what workers have too: it runs in a worker of its own where the page may start
+ * one, else in the page.
  */
 function chunkDecoder(post) {
   const jobs = new Map(); // id -> { decoder, from, want, certain, decoded }
   // A decoder configured ahead of the first chunk (a browser's first decoder takes tens of
   // milliseconds to come up), with the handlers its job will give it.
   let spare = null;
+  const configure = (decoder, codec) => { decoder.configure({ codec, optimizeForLatency: true }); return decoder; };
   const fresh = (codec, output, error) => {
     const taken = spare?.decoder.state === 'configured' ? spare : null;
     spare = null;
-    if (!taken) {
-      const decoder = new VideoDecoder({ output, error });
-      decoder.configure({ codec, optimizeForLatency: true });
-      return decoder;
-    }
+    if (!taken) return configure(new VideoDecoder({ output, error }), codec);
     Object.assign(taken, { output, error });
-    if (taken.codec !== codec) taken.decoder.configure({ codec, optimizeForLatency: true });
-    return taken.decoder;
+    return taken.codec === codec ? taken.decoder : configure(taken.decoder, codec);
   };
   return ({ warm, cool, close, id, codec, first, from, want, certain, stride, units }) => {
     if (warm !== undefined || cool) {
@@ -68,8 +68,7 @@ function chunkDecoder(post) {
       if (warm === undefined) return;
       try {
         const s = { codec: warm, output: (f) => f.close(), error: () => { if (spare === s) spare = null; } };
-        s.decoder = new VideoDecoder({ output: (f) => s.output(f), error: (e) => s.error(e) });
-        s.decoder.configure({ codec: warm, optimizeForLatency: true });
+        s.decoder = configure(new VideoDecoder({ output: (f) => s.output(f), error: (e) => s.error(e) }), warm);
         spare = s;
       } catch {
         spare = null;
