@@ -281,7 +281,28 @@ pub fn serve(
     };
     let body = FileBody::new(source, parts);
     set(&mut headers, header::CONTENT_LENGTH, body.left.to_string());
-    with(status, headers, if head { Body::empty() } else { Body::new(body) })
+    if head {
+        return with(status, headers, Body::empty());
+    }
+    let sendable = match &body.file {
+        Held::File(file) => Some(Sendable { file: file.clone(), parts: body.parts.iter().cloned().collect() }),
+        Held::Static(_) => None,
+    };
+    let mut r = with(status, headers, Body::new(body));
+    if let Some(sendable) = sendable {
+        r.extensions_mut().insert(sendable);
+    }
+    r
+}
+
+/// A file response's body as its parts, carried in the response's extensions beside the body
+/// itself: a connection that can move file bytes from the page cache to its socket without
+/// copying them (plain HTTP/1.1, [`crate::h1`]) sends these and drops the body unread; any other
+/// connection reads the body and ignores this.
+#[derive(Debug, Clone)]
+pub(crate) struct Sendable {
+    pub file: Arc<std::fs::File>,
+    pub parts: Vec<Part>,
 }
 
 fn with(status: StatusCode, headers: HeaderMap, body: Body) -> Response<Body> {
@@ -292,7 +313,7 @@ fn with(status: StatusCode, headers: HeaderMap, body: Body) -> Response<Body> {
 }
 
 /// Bytes read from a file per step of a body (and at most this much is held per response).
-const READ_STEP: u64 = 64 << 10;
+pub(crate) const READ_STEP: u64 = 64 << 10;
 
 /// Most read buffers kept for reuse (32 MiB).
 const POOL_MAX: usize = 512;
@@ -302,7 +323,7 @@ const POOL_MAX: usize = 512;
 static POOL: std::sync::Mutex<Vec<Vec<u8>>> = std::sync::Mutex::new(Vec::new());
 
 /// `len` bytes read into a pooled buffer, which goes back to the pool when dropped.
-struct Pooled {
+pub(crate) struct Pooled {
     buf: Vec<u8>,
     len: usize,
 }
@@ -338,15 +359,15 @@ enum Held {
 }
 
 /// A piece of a response body: bytes made here, or a range of the file.
-#[derive(Debug)]
-enum Part {
+#[derive(Debug, Clone)]
+pub(crate) enum Part {
     Bytes(Bytes),
     File { start: u64, len: u64 },
 }
 
 /// `count` bytes (at most [`READ_STEP`]) of `file` from `start` (positional read: the handle
 /// may be shared). A file that shrank under us fails: its length was promised already.
-fn read_range(file: &std::fs::File, start: u64, count: u64) -> std::io::Result<Pooled> {
+pub(crate) fn read_range(file: &std::fs::File, start: u64, count: u64) -> std::io::Result<Pooled> {
     use std::os::unix::fs::FileExt;
     let mut p = Pooled::take();
     p.len = count as usize;
@@ -360,7 +381,7 @@ static NOWAIT_READS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBo
 /// Up to `count` bytes of `file` from `start` that the page cache holds now, read without
 /// waiting on the disk (preadv2 with RWF_NOWAIT); None when none are cached (or the file ends
 /// there) and the read belongs on the blocking pool.
-fn read_cached(file: &std::fs::File, start: u64, count: u64) -> Option<Pooled> {
+pub(crate) fn read_cached(file: &std::fs::File, start: u64, count: u64) -> Option<Pooled> {
     use std::sync::atomic::Ordering;
     if !NOWAIT_READS.load(Ordering::Relaxed) {
         return None;
@@ -378,6 +399,24 @@ fn read_cached(file: &std::fs::File, start: u64, count: u64) -> Option<Pooled> {
             // Not supported by this kernel or filesystem: every read goes to the pool.
             NOWAIT_READS.store(false, Ordering::Relaxed);
             None
+        }
+    }
+}
+
+/// Whether the page cache holds the byte of `file` at `at` now: a one-byte read with
+/// RWF_NOWAIT. False where it does not, past the end, and where such reads are refused.
+pub(crate) fn cached_at(file: &std::fs::File, at: u64) -> bool {
+    use std::sync::atomic::Ordering;
+    if !NOWAIT_READS.load(Ordering::Relaxed) {
+        return false;
+    }
+    let mut byte = [0u8; 1];
+    match rustix::io::preadv2(file, &mut [std::io::IoSliceMut::new(&mut byte)], at, rustix::io::ReadWriteFlags::NOWAIT) {
+        Ok(n) => n == 1,
+        Err(e) if e == rustix::io::Errno::AGAIN => false,
+        Err(_) => {
+            NOWAIT_READS.store(false, Ordering::Relaxed);
+            false
         }
     }
 }

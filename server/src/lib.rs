@@ -22,6 +22,7 @@
 pub mod catalog;
 pub mod embedded;
 pub mod files;
+mod h1;
 pub mod listen;
 pub mod metrics;
 pub mod path;

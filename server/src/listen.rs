@@ -1,6 +1,7 @@
 //! Connections: accepted under a cap (in all and per client address), through TLS where it is
-//! configured, served as HTTP/1.1 or HTTP/2 by hyper-util's automatic builder, and shut down
-//! gracefully within [`ServerLimits::shutdown_timeout`].
+//! configured, served as HTTP/1.1 or HTTP/2 by hyper-util's automatic builder (plain HTTP/1.1
+//! by [`crate::h1`] first, which hands hyper what it does not take), and shut down gracefully
+//! within [`ServerLimits::shutdown_timeout`].
 //!
 //! Limits, and what enforces each:
 //! - the TLS handshake and each HTTP/1.1 request head must arrive within `header_timeout` of the
@@ -282,18 +283,23 @@ impl Acceptor {
                 continue;
             };
             let _ = stream.set_nodelay(true);
-            let (this, watcher) = (self.clone(), graceful.watcher());
+            let (this, watcher, stop_conn) = (self.clone(), graceful.watcher(), stop.clone());
             let counted = Counted::new(this.counted.clone());
             tasks.spawn(async move {
                 // Given back when the task ends or is dropped at shutdown.
                 let _held = (permit, share, counted);
                 let service = TowerToHyperService::new(this.router.clone());
                 let served = match &this.tls {
-                    None => {
-                        watcher
-                            .watch(this.builder.serve_connection(TokioIo::new(Progress::new(stream, this.limits.write_timeout)), service))
-                            .await
-                    }
+                    // Plain HTTP/1.1 is served here, and whatever it does not take by hyper.
+                    None => match crate::h1::serve(stream, this.router.clone(), &this.limits, stop_conn).await {
+                        Ok(crate::h1::Ended::Closed) => Ok(()),
+                        Ok(crate::h1::Ended::Hyper(io)) => {
+                            watcher
+                                .watch(this.builder.serve_connection(TokioIo::new(Progress::new(io, this.limits.write_timeout)), service))
+                                .await
+                        }
+                        Err(e) => Err(e.into()),
+                    },
                     Some(tls) => match tokio::time::timeout(this.limits.header_timeout, tls.accept(stream)).await {
                         Ok(Ok(stream)) => {
                             let io = TokioIo::new(Progress::new(stream, this.limits.write_timeout));
@@ -309,7 +315,12 @@ impl Acceptor {
             });
         }
         drop(listener);
-        if tokio::time::timeout(self.limits.shutdown_timeout, graceful.shutdown()).await.is_err() {
+        // hyper's connections finish as `graceful` tells them; plain HTTP/1.1 ones watch `stop`.
+        let finished = async {
+            graceful.shutdown().await;
+            while tasks.join_next().await.is_some() {}
+        };
+        if tokio::time::timeout(self.limits.shutdown_timeout, finished).await.is_err() {
             tracing::warn!(target: "surfcast::listen", open = tasks.len(), "shutdown timeout: dropping the connections still open");
         }
         // Dropping the tasks closes their connections and gives back what they held.

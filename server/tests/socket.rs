@@ -455,3 +455,90 @@ async fn a_client_that_stops_reading_is_dropped_after_the_write_timeout() {
     stop.send(()).expect("stop");
     task.await.expect("join").expect("served");
 }
+
+/// The response to `raw` (one request, `Connection: close`) over the socket, as (status line,
+/// header lines but Date, lowercased and sorted, body).
+async fn over_socket(addr: std::net::SocketAddr, raw: &str) -> (String, Vec<String>, Vec<u8>) {
+    let text = {
+        let mut s = TcpStream::connect(addr).await.expect("connect");
+        s.write_all(raw.as_bytes()).await.expect("write");
+        let mut buf = Vec::new();
+        tokio::time::timeout(Duration::from_secs(10), s.read_to_end(&mut buf)).await.expect("in time").expect("read");
+        buf
+    };
+    let split = text.windows(4).position(|w| w == b"\r\n\r\n").expect("header end");
+    let head = String::from_utf8_lossy(&text[..split]).into_owned();
+    let mut lines = head.lines();
+    let status = lines.next().unwrap_or_default().to_string();
+    let mut fields: Vec<String> =
+        lines.map(str::to_ascii_lowercase).filter(|l| !l.starts_with("date:") && !l.starts_with("connection:")).collect();
+    fields.sort();
+    (status, fields, text[split + 4..].to_vec())
+}
+
+/// Plain HTTP/1.1 file responses go from the page cache by sendfile, not through the service's
+/// body: each must carry exactly what the service's own response carries, header for header
+/// and byte for byte (ranges across and inside read steps, several ranges, HEAD, validators,
+/// small files, and a file evicted from the page cache, which is read on the blocking pool).
+#[tokio::test]
+async fn files_sent_from_the_page_cache_match_the_services_own_responses() {
+    use http_body_util::BodyExt;
+    use tower::ServiceExt;
+    let tmp = tempfile::tempdir().expect("tmp");
+    let data: Vec<u8> = (0..300_000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect();
+    std::fs::write(tmp.path().join("pack.0123456789abcdef.pack"), &data).expect("write");
+    std::fs::write(tmp.path().join("index.html"), b"<!doctype html><p>small</p>").expect("write");
+    std::fs::write(tmp.path().join("cold.0123456789abcdef.pack"), &data).expect("write");
+    let Running { addr, site, stop, task } = start_site(tmp.path(), ServerLimits::default()).await;
+    let cold = std::fs::File::open(tmp.path().join("cold.0123456789abcdef.pack")).expect("open");
+    cold.sync_all().expect("sync");
+    let first = over_socket(addr, "GET /pack.0123456789abcdef.pack HTTP/1.1\r\nHost: t\r\nConnection: close\r\n\r\n").await;
+    let tag = first.1.iter().find_map(|l| l.strip_prefix("etag: ")).expect("etag").to_string();
+    let cases: Vec<(&str, &str, String)> = vec![
+        ("GET", "/pack.0123456789abcdef.pack", String::new()),
+        ("GET", "/pack.0123456789abcdef.pack", "Range: bytes=65000-200000\r\n".into()),
+        ("GET", "/pack.0123456789abcdef.pack", "Range: bytes=10-19\r\n".into()),
+        ("GET", "/pack.0123456789abcdef.pack", "Range: bytes=-70000\r\n".into()),
+        ("GET", "/pack.0123456789abcdef.pack", "Range: bytes=0-9, 100000-170000, 299990-\r\n".into()),
+        ("GET", "/pack.0123456789abcdef.pack", "Range: bytes=400000-\r\n".into()),
+        ("GET", "/pack.0123456789abcdef.pack", format!("If-None-Match: {tag}\r\n")),
+        ("GET", "/pack.0123456789abcdef.pack", format!("If-Range: {tag}\r\nRange: bytes=5-5\r\n")),
+        ("HEAD", "/pack.0123456789abcdef.pack", String::new()),
+        ("GET", "/index.html", String::new()),
+        ("GET", "/index.html", "Range: bytes=2-5\r\n".into()),
+        ("GET", "/missing", String::new()),
+        ("GET", "/api/characters", String::new()),
+        ("GET", "/cold.0123456789abcdef.pack", "Range: bytes=1000-250000\r\n".into()),
+    ];
+    for (method, path, extra) in cases {
+        if path.starts_with("/cold") {
+            // Out of the page cache (clean pages go at once), so its steps are read, not sent.
+            rustix::fs::fadvise(&cold, 0, None, rustix::fs::Advice::DontNeed).expect("fadvise");
+        }
+        let (status, fields, body) =
+            over_socket(addr, &format!("{method} {path} HTTP/1.1\r\nHost: t\r\n{extra}Connection: close\r\n\r\n")).await;
+        let mut req = axum::http::Request::builder().method(method).uri(path).header("host", "t");
+        for line in extra.lines().filter(|l| !l.is_empty()) {
+            let (k, v) = line.split_once(": ").expect("field");
+            req = req.header(k, v);
+        }
+        let res = site.router().oneshot(req.body(axum::body::Body::empty()).expect("request")).await.expect("infallible");
+        let (parts, own) = res.into_parts();
+        let own = if method == "HEAD" { Vec::new() } else { own.collect().await.expect("body").to_bytes().to_vec() };
+        let mut own_fields: Vec<String> = parts
+            .headers
+            .iter()
+            .map(|(k, v)| format!("{}: {}", k.as_str(), String::from_utf8_lossy(v.as_bytes())).to_ascii_lowercase())
+            .collect();
+        if !parts.headers.contains_key("content-length") && parts.status != 304 && method != "HEAD" {
+            own_fields.push(format!("content-length: {}", own.len()));
+        }
+        own_fields.sort();
+        let what = format!("{method} {path} {extra:?}");
+        assert_eq!(status, format!("HTTP/1.1 {}", parts.status), "{what}");
+        assert_eq!(fields, own_fields, "{what}");
+        assert!(body == own, "{what}: {} bytes over the socket, {} from the service", body.len(), own.len());
+    }
+    stop.send(()).expect("stop");
+    task.await.expect("join").expect("served");
+}
