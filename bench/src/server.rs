@@ -401,12 +401,13 @@ fn summarise(rows: &[(Mode, &str, f64, f64, f64)], rounds: usize, seconds: u32) 
         let (s_rps, n_rps) = (median(mode, "surfcast", |r| r.2), median(mode, "nginx", |r| r.2));
         let (s_p99, n_p99) = (median(mode, "surfcast", |r| r.3), median(mode, "nginx", |r| r.3));
         let (s_cpu, n_cpu) = (median(mode, "surfcast", |r| r.4), median(mode, "nginx", |r| r.4));
-        let target = if mode == Mode::PlainH1 { "reported; at least 0.8" } else { "target >= 1.0" };
+        let target = "target >= 1.0";
+        let cpu_target = if mode == Mode::PlainH1 { " (target <= 1.2)" } else { "" };
         println!("  {}:", mode.name());
         println!("    surfcast: {s_rps:.0} requests/s, p99 {s_p99:.2} ms, CPU {s_cpu:.1} us per request");
         println!("    nginx:    {n_rps:.0} requests/s, p99 {n_p99:.2} ms, CPU {n_cpu:.1} us per request");
         println!(
-            "    ratio: {:.2}x nginx's requests/s ({target}), p99 {:.2}x nginx's (target <= 1.0), CPU {:.2}x",
+            "    ratio: {:.2}x nginx's requests/s ({target}), p99 {:.2}x nginx's (target <= 1.0), CPU {:.2}x{cpu_target}",
             s_rps / n_rps,
             s_p99 / n_p99,
             s_cpu / n_cpu

@@ -34,7 +34,7 @@ pub(super) fn server(d: &mut Doc, dir: &Path, r: &Results) -> Result<()> {
         ]);
     }
     d.table(&["way", "server", "requests/s", "p99, ms", "CPU per request, us"], &rows);
-    d.line("Targets: over TLS, requests/s at least nginx's and p99 at most nginx's; plain HTTP/1.1 reported, at least 0.8x.");
+    d.line("Targets: requests/s at least nginx's in every way, p99 at most nginx's over TLS, and plain HTTP/1.1's CPU per request at most 1.2x nginx's. surfcast answers plain HTTP/1.1 file requests with sendfile (`server/src/h1.rs`); over TLS hyper serves them, reading the file through a buffer.");
     d.line("");
     let fifo = &server.fifo;
     d.line(format!(
