@@ -20,7 +20,8 @@
 //! other step is read on the blocking pool, as [`files`] reads it, then written. So the event
 //! loop never waits on the disk, except for a page evicted from the middle of a step whose ends
 //! are cached. Steps under [`SMALL_STEP`] are read from the page cache and written with the head
-//! in one call: for a small file, sendfile's extra calls cost more than the copy.
+//! in one call: for a small file, sendfile's extra calls cost more than the copy. Where a file
+//! system refuses sendfile, that step's rest and every later step are read instead.
 //!
 //! Limits, as for hyper's connections ([`crate::listen`]): a head must arrive within
 //! `header_timeout` of the wait for it starting, a write that makes no progress for
@@ -29,6 +30,7 @@
 
 use std::io;
 use std::pin::Pin;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::task::{Context, Poll};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -290,10 +292,18 @@ async fn send_parts(stream: &TcpStream, head: Vec<u8>, sendable: Sendable, len: 
                 && let Some(read) = files::read_cached(&file, at, n).filter(|r| r.as_ref().len() as u64 == n)
             {
                 pending.extend_from_slice(read.as_ref());
-            } else if files::cached_at(&file, at) && files::cached_at(&file, at + n - 1) {
+            } else if SENDFILE.load(Ordering::Relaxed) && files::cached_at(&file, at) && files::cached_at(&file, at + n - 1) {
                 write_all(stream, &[&pending], limit).await?;
                 pending.clear();
-                send_file(stream, &file, at, n, limit).await?;
+                let sent = send_file(stream, &file, at, n, limit).await?;
+                if sent < n {
+                    // Refused for this file system: this step's rest, and every later step, read.
+                    SENDFILE.store(false, Ordering::Relaxed);
+                    let (f, from) = (file.clone(), at + sent);
+                    let read =
+                        tokio::task::spawn_blocking(move || files::read_range(&f, from, n - sent)).await.map_err(io::Error::other)??;
+                    write_all(stream, &[read.as_ref()], limit).await?;
+                }
             } else {
                 let f = file.clone();
                 let read = tokio::task::spawn_blocking(move || files::read_range(&f, at, n)).await.map_err(io::Error::other)??;
@@ -365,19 +375,34 @@ async fn write_all(stream: &TcpStream, pieces: &[&[u8]], limit: Duration) -> io:
     Ok(())
 }
 
-/// `n` bytes of `file` from `at`, page cache to socket.
-async fn send_file(stream: &TcpStream, file: &std::fs::File, mut at: u64, n: u64, limit: Duration) -> io::Result<()> {
-    let end = at + n;
+/// Whether sendfile works here (cleared the first time a file system refuses it).
+static SENDFILE: AtomicBool = AtomicBool::new(true);
+
+/// `n` bytes of `file` from `at`, page cache to socket: the bytes sent, fewer than `n` where
+/// the file's file system refuses sendfile (the caller sends the rest another way).
+async fn send_file(stream: &TcpStream, file: &std::fs::File, mut at: u64, n: u64, limit: Duration) -> io::Result<u64> {
+    use rustix::io::Errno;
+    let (start, end) = (at, at + n);
     while at < end {
         let left = (end - at) as usize;
-        match stream.try_io(Interest::WRITABLE, || rustix::fs::sendfile(stream, file, Some(&mut at), left).map_err(io::Error::from)) {
+        let mut refused = false;
+        let sent = stream.try_io(Interest::WRITABLE, || match rustix::fs::sendfile(stream, file, Some(&mut at), left) {
+            // No splicing from this file system, or (ESPIPE) a file without positions.
+            Err(e) if [Errno::INVAL, Errno::NOSYS, Errno::OPNOTSUPP, Errno::SPIPE].contains(&e) => {
+                refused = true;
+                Ok(0)
+            }
+            other => other.map_err(io::Error::from),
+        });
+        match sent {
+            Ok(0) if refused => return Ok(at - start),
             Ok(0) => return Err(io::Error::new(io::ErrorKind::UnexpectedEof, "the file ended before its announced length")),
             Ok(_) => {}
             Err(e) if e.kind() == io::ErrorKind::WouldBlock => writable(stream, limit).await?,
             Err(e) => return Err(e),
         }
     }
-    Ok(())
+    Ok(n)
 }
 
 /// Waits until the socket takes more, for at most `limit`.
@@ -462,6 +487,23 @@ mod tests {
         ] {
             assert!(matches!(parsed(raw), Parsed::Hyper), "{raw:?} goes to hyper");
         }
+    }
+
+    #[tokio::test]
+    async fn a_file_that_refuses_sendfile_is_reported_not_failed() {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+        let client = TcpStream::connect(listener.local_addr().expect("addr")).await.expect("connect");
+        let (_server, _) = listener.accept().await.expect("accept");
+        // A pipe has no positions to send from: the kernel refuses it (ESPIPE).
+        let (reader, mut writer) = std::io::pipe().expect("pipe");
+        std::io::Write::write_all(&mut writer, b"0123456789").expect("write");
+        let pipe = std::fs::File::from(std::os::fd::OwnedFd::from(reader));
+        let sent = send_file(&client, &pipe, 0, 10, Duration::from_secs(1)).await.expect("refusal is no error");
+        assert_eq!(sent, 0);
+        let dir = tempfile::tempdir().expect("tmp");
+        std::fs::write(dir.path().join("f"), b"0123456789").expect("write");
+        let file = std::fs::File::open(dir.path().join("f")).expect("open");
+        assert_eq!(send_file(&client, &file, 2, 8, Duration::from_secs(1)).await.expect("sent"), 8);
     }
 
     fn head(status: StatusCode, headers: &[(&str, &str)], method: Method, hint: SizeHint, keep: bool) -> (String, Framing) {
