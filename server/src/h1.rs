@@ -75,12 +75,14 @@ pub(crate) async fn serve(
     let mut buf = BytesMut::with_capacity(8192);
     loop {
         let deadline = tokio::time::Instant::now() + limits.header_timeout;
+        // Bytes of the buffer searched for a head's end, and its length at the last parse.
+        let (mut searched, mut parsed) = (0, 0);
         let (request, used, close) = loop {
             if buf.is_empty() {
                 if *stop.borrow() {
                     return Ok(Ended::Closed);
                 }
-            } else {
+            } else if worth_parsing(&buf, &mut searched, &mut parsed, max_head) {
                 match parse(&buf) {
                     Parsed::Request(request, used, close) => break (request, used, close),
                     Parsed::Partial if buf.len() < max_head => {}
@@ -108,6 +110,21 @@ pub(crate) async fn serve(
             return Ok(Ended::Closed);
         }
     }
+}
+
+/// Whether to parse the buffer now: where its new bytes end a head (an empty line), where it
+/// has doubled since the last parse (so bytes that are no request are refused soon, as hyper
+/// refuses them), or where it is full. A head that comes a byte at a time is then parsed a
+/// logarithmic number of times, not once a byte.
+fn worth_parsing(buf: &[u8], searched: &mut usize, parsed: &mut usize, max_head: usize) -> bool {
+    let fresh = &buf[searched.saturating_sub(2)..];
+    *searched = buf.len();
+    let ends = fresh.windows(2).any(|w| w == b"\n\n") || fresh.windows(3).any(|w| w == b"\n\r\n");
+    let worth = ends || buf.len() >= (*parsed * 2).max(1) || buf.len() >= max_head;
+    if worth {
+        *parsed = buf.len();
+    }
+    worth
 }
 
 /// What the buffer holds.
@@ -504,6 +521,23 @@ mod tests {
         std::fs::write(dir.path().join("f"), b"0123456789").expect("write");
         let file = std::fs::File::open(dir.path().join("f")).expect("open");
         assert_eq!(send_file(&client, &file, 2, 8, Duration::from_secs(1)).await.expect("sent"), 8);
+    }
+
+    #[test]
+    fn a_head_coming_a_byte_at_a_time_is_parsed_a_few_times() {
+        let head = b"GET /a HTTP/1.1\r\nHost: t\r\nRange: bytes=0-1\r\n\r\n";
+        let (mut searched, mut parsed, mut parses) = (0, 0, Vec::new());
+        for n in 1..=head.len() {
+            if worth_parsing(&head[..n], &mut searched, &mut parsed, 16384) {
+                parses.push(n);
+            }
+        }
+        // At 1, 2, 4, 8, 16 and 32 bytes, and where the head ends.
+        assert_eq!(parses, [1, 2, 4, 8, 16, 32, head.len()]);
+        assert!(matches!(parse(head), Parsed::Request(..)));
+        let (mut searched, mut parsed) = (0, 0);
+        assert!(worth_parsing(b"GET / HTTP/1.1\n\n", &mut searched, &mut parsed, 16384), "bare line feeds end a head too");
+        assert!(worth_parsing(&[b'x'; 100], &mut 99, &mut 99, 100), "a full buffer is parsed");
     }
 
     fn head(status: StatusCode, headers: &[(&str, &str)], method: Method, hint: SizeHint, keep: bool) -> (String, Framing) {
