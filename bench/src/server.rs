@@ -19,7 +19,7 @@ use crate::nginx::{Nginx, ensure_tools};
 
 const PACK: &str = "load.0123456789abcdef.pack";
 const SIZE: u64 = 64 << 20;
-const ROUNDS: usize = 3;
+const ROUNDS: usize = 5;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Server {
@@ -47,6 +47,17 @@ pub struct ModeFigures {
     pub surfcast: LoadFigures,
     pub nginx: LoadFigures,
     pub rounds: Vec<Round>,
+}
+
+impl ModeFigures {
+    /// The median over the rounds of surfcast's figure against nginx's in the same round: on a
+    /// shared machine whose speed drifts, steadier than the ratio of the two medians.
+    pub fn round_ratio(&self, pick: fn(&Round) -> f64) -> f64 {
+        let of = |who: &str| self.rounds.iter().filter(|r| r.server == who).map(pick).collect::<Vec<f64>>();
+        let mut ratios: Vec<f64> = of("surfcast").iter().zip(of("nginx")).map(|(s, n)| s / n).collect();
+        ratios.sort_by(f64::total_cmp);
+        ratios.get(ratios.len() / 2).copied().unwrap_or(f64::NAN)
+    }
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
@@ -406,13 +417,7 @@ fn summarise(rows: &[(Mode, &str, f64, f64, f64)], rounds: usize, seconds: u32) 
         println!("  {}:", mode.name());
         println!("    surfcast: {s_rps:.0} requests/s, p99 {s_p99:.2} ms, CPU {s_cpu:.1} us per request");
         println!("    nginx:    {n_rps:.0} requests/s, p99 {n_p99:.2} ms, CPU {n_cpu:.1} us per request");
-        println!(
-            "    ratio: {:.2}x nginx's requests/s ({target}), p99 {:.2}x nginx's (target <= 1.0), CPU {:.2}x{cpu_target}",
-            s_rps / n_rps,
-            s_p99 / n_p99,
-            s_cpu / n_cpu
-        );
-        modes.push(ModeFigures {
+        let figures = ModeFigures {
             mode: mode.key().into(),
             name: mode.name().into(),
             surfcast: LoadFigures { rps: s_rps, p99_ms: s_p99, cpu_us_per_request: s_cpu },
@@ -422,7 +427,14 @@ fn summarise(rows: &[(Mode, &str, f64, f64, f64)], rounds: usize, seconds: u32) 
                 .filter(|r| r.0 == mode)
                 .map(|r| Round { server: r.1.into(), rps: r.2, p99_ms: r.3, cpu_us_per_request: r.4 })
                 .collect(),
-        });
+        };
+        println!(
+            "    ratio, median over the rounds: {:.2}x nginx's requests/s ({target}), p99 {:.2}x nginx's (target <= 1.0), CPU {:.2}x{cpu_target}",
+            figures.round_ratio(|r| r.rps),
+            figures.round_ratio(|r| r.p99_ms),
+            figures.round_ratio(|r| r.cpu_us_per_request)
+        );
+        modes.push(figures);
     }
     modes
 }

@@ -9,7 +9,7 @@ pub(super) fn server(d: &mut Doc, dir: &Path, r: &Results) -> Result<()> {
     d.line("## Server");
     d.line("");
     d.line(format!(
-        "Part `server`: `surfcast serve` and nginx {} on the same 64 MiB file, 64 KiB ranges over 64 connections in three ways (over TLS with HTTP/2 by {}, one request in flight per connection and one range per run; over TLS with HTTP/1.1 and plain HTTP/1.1 by `wrk -t2 -c64`, random ranges), {} alternating rounds of {} s each per way (medians), then a {} s soak of surfcast alone over TLS and HTTP/2.",
+        "Part `server`: `surfcast serve` and nginx {} on the same 64 MiB file, 64 KiB ranges over 64 connections in three ways (over TLS with HTTP/2 by {}, one request in flight per connection and one range per run; over TLS with HTTP/1.1 and plain HTTP/1.1 by `wrk -t2 -c64`, random ranges), {} alternating rounds of {} s each per way (each server's medians, and the median of the rounds' ratios), then a {} s soak of surfcast alone over TLS and HTTP/2.",
         server.nginx_version, server.h2load_version, server.rounds, server.round_seconds, server.soak_seconds
     ));
     d.line("");
@@ -27,10 +27,10 @@ pub(super) fn server(d: &mut Doc, dir: &Path, r: &Results) -> Result<()> {
         }
         rows.push(vec![
             m.name.clone(),
-            "ratio".into(),
-            format!("{:.2}x", s.rps / n.rps),
-            format!("{:.2}x", s.p99_ms / n.p99_ms),
-            format!("{:.2}x", s.cpu_us_per_request / n.cpu_us_per_request),
+            "ratio (median of the rounds')".into(),
+            format!("{:.2}x", m.round_ratio(|r| r.rps)),
+            format!("{:.2}x", m.round_ratio(|r| r.p99_ms)),
+            format!("{:.2}x", m.round_ratio(|r| r.cpu_us_per_request)),
         ]);
     }
     d.table(&["way", "server", "requests/s", "p99, ms", "CPU per request, us"], &rows);
