@@ -78,9 +78,11 @@ export class Playback {
    * wasm: a build from builds.js; baseUrl: the character's folder; manifest, topology, codecs,
    * early: from `fetchCharacter(baseUrl).loaded(wasm)`; budget: bytes of chunks held; downloadAll: the paper's client;
    * bindTexture(slot, bitmap): puts a decoded image in texture slot 0 (the frame) or 1 (a
-   * blend's other frame), for whatever draws.
+   * blend's other frame), for whatever draws; shown: false where the owner learns whether the
+   * character is in view only at its first setWeight or tick (a scene's camera): nothing is
+   * decoded before then, so a character made behind the camera decodes nothing at all.
    */
-  constructor({ wasm, baseUrl, manifest, topology, codecs, early = [], budget = 256e6, downloadAll = false, bindTexture }) {
+  constructor({ wasm, baseUrl, manifest, topology, codecs, early = [], budget = 256e6, downloadAll = false, bindTexture, shown = true }) {
     this.wasm = wasm;
     this.args = [manifest, topology, budget, downloadAll, codecs];
     this.bindTexture = bindTexture;
@@ -94,7 +96,8 @@ export class Playback {
     live.add(this);
     this.graph = JSON.parse(this.player.graph());
     this.images = new Images(() => this.player, this.graph, (slot, bitmap) => this.bindTexture(slot, bitmap));
-    this.fetcher = new Fetcher(baseUrl, () => this.player, () => this.images.decode(), early);
+    this.decoding = shown;
+    this.fetcher = new Fetcher(baseUrl, () => this.player, () => this.decoding && this.images.decode(), early);
     this.fetcher.plan();
     this.firstFrameAt = null; // page clock, ms
     this.fpsWindow = [];
@@ -124,6 +127,7 @@ export class Playback {
   setWeight(weight) {
     this.weight = Math.min(1, Math.max(0, Number(weight) || 0));
     this.applyWeight();
+    this.decoding = true;
   }
 
   applyWeight() {
@@ -141,6 +145,7 @@ export class Playback {
   tick() {
     if (this.disposed) return false;
     const work = performance.now();
+    this.decoding = true;
     this.fetcher.plan();
     this.images.decode();
     const before = this.player.frames_played();

@@ -49,7 +49,9 @@ async function start(baseUrl, { budget, policy, textures } = {}) {
   const wasm = await boot('core');
   performance.mark('surfcast:wasm-ready');
   const loaded = await character.loaded(wasm);
-  const playback = new Playback({ wasm, baseUrl, ...loaded, budget, downloadAll: policy === 'download-all', bindTexture: () => {} });
+  // Whether it is in view is known at its first update (the camera): until then it decodes
+  // nothing, or a character behind the camera would decode its first chunk.
+  const playback = new Playback({ wasm, baseUrl, ...loaded, budget, downloadAll: policy === 'download-all', bindTexture: () => {}, shown: false });
   performance.mark('surfcast:player-created');
   return playback;
 }

@@ -46,6 +46,9 @@ export interface PlaybackOptions {
   downloadAll?: boolean;
   /** Called with each decoded image and the slot (0 or 1) it is drawn in. */
   bindTexture: (slot: number, image: ImageBitmap | VideoFrame) => void;
+  /** false where whether the character is in view is known only at its first setWeight or
+   * tick (a scene's camera): nothing is decoded before then. Default true. */
+  shown?: boolean;
 }
 
 /** One character's session, fetches and images, stepped from the page's frame loop. */
