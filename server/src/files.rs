@@ -365,6 +365,17 @@ pub(crate) enum Part {
     File { start: u64, len: u64 },
 }
 
+/// The bytes `parts` make together.
+pub(crate) fn parts_len(parts: &[Part]) -> u64 {
+    parts
+        .iter()
+        .map(|p| match p {
+            Part::Bytes(b) => b.len() as u64,
+            Part::File { len, .. } => *len,
+        })
+        .sum()
+}
+
 /// `count` bytes (at most [`READ_STEP`]) of `file` from `start` (positional read: the handle
 /// may be shared). A file that shrank under us fails: its length was promised already.
 pub(crate) fn read_range(file: &std::fs::File, start: u64, count: u64) -> std::io::Result<Pooled> {
@@ -378,22 +389,16 @@ pub(crate) fn read_range(file: &std::fs::File, start: u64, count: u64) -> std::i
 /// Whether preadv2's RWF_NOWAIT works here (cleared the first time it is refused).
 static NOWAIT_READS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
 
-/// Up to `count` bytes of `file` from `start` that the page cache holds now, read without
-/// waiting on the disk (preadv2 with RWF_NOWAIT); None when none are cached (or the file ends
-/// there) and the read belongs on the blocking pool.
-pub(crate) fn read_cached(file: &std::fs::File, start: u64, count: u64) -> Option<Pooled> {
+/// A read of `buf.len()` bytes of `file` from `at` that does not wait on the disk (preadv2 with
+/// RWF_NOWAIT): the bytes the page cache gave, None where it holds none of them now. Where such
+/// reads are refused (this kernel or file system) it says None from then on.
+fn nowait_read(file: &std::fs::File, buf: &mut [u8], at: u64) -> Option<usize> {
     use std::sync::atomic::Ordering;
     if !NOWAIT_READS.load(Ordering::Relaxed) {
         return None;
     }
-    let mut p = Pooled::take();
-    let want = count as usize;
-    match rustix::io::preadv2(file, &mut [std::io::IoSliceMut::new(&mut p.buf[..want])], start, rustix::io::ReadWriteFlags::NOWAIT) {
-        Ok(0) => None,
-        Ok(n) => {
-            p.len = n;
-            Some(p)
-        }
+    match rustix::io::preadv2(file, &mut [std::io::IoSliceMut::new(buf)], at, rustix::io::ReadWriteFlags::NOWAIT) {
+        Ok(n) => Some(n),
         Err(e) if e == rustix::io::Errno::AGAIN => None,
         Err(_) => {
             // Not supported by this kernel or filesystem: every read goes to the pool.
@@ -403,22 +408,20 @@ pub(crate) fn read_cached(file: &std::fs::File, start: u64, count: u64) -> Optio
     }
 }
 
-/// Whether the page cache holds the byte of `file` at `at` now: a one-byte read with
-/// RWF_NOWAIT. False where it does not, past the end, and where such reads are refused.
+/// Up to `count` bytes of `file` from `start` that the page cache holds now, read without
+/// waiting on the disk; None when none are cached (or the file ends there) and the read belongs
+/// on the blocking pool.
+pub(crate) fn read_cached(file: &std::fs::File, start: u64, count: u64) -> Option<Pooled> {
+    let mut p = Pooled::take();
+    let want = count as usize;
+    p.len = nowait_read(file, &mut p.buf[..want], start).filter(|&n| n > 0)?;
+    Some(p)
+}
+
+/// Whether the page cache holds the byte of `file` at `at` now: a one-byte read without waiting
+/// on the disk. False where it does not, past the end, and where such reads are refused.
 pub(crate) fn cached_at(file: &std::fs::File, at: u64) -> bool {
-    use std::sync::atomic::Ordering;
-    if !NOWAIT_READS.load(Ordering::Relaxed) {
-        return false;
-    }
-    let mut byte = [0u8; 1];
-    match rustix::io::preadv2(file, &mut [std::io::IoSliceMut::new(&mut byte)], at, rustix::io::ReadWriteFlags::NOWAIT) {
-        Ok(n) => n == 1,
-        Err(e) if e == rustix::io::Errno::AGAIN => false,
-        Err(_) => {
-            NOWAIT_READS.store(false, Ordering::Relaxed);
-            false
-        }
-    }
+    nowait_read(file, &mut [0u8; 1], at) == Some(1)
 }
 
 /// A response body of parts, the file's read [`READ_STEP`] at a time as the connection asks
@@ -439,13 +442,7 @@ impl FileBody {
             Source::File(f) => Held::File(Arc::new(f)),
             Source::Static(b) => Held::Static(b),
         };
-        let left = parts
-            .iter()
-            .map(|p| match p {
-                Part::Bytes(b) => b.len() as u64,
-                Part::File { len, .. } => *len,
-            })
-            .sum();
+        let left = parts_len(&parts);
         Self { file, parts: parts.into(), reading: None, left }
     }
 }

@@ -284,14 +284,7 @@ async fn respond(stream: &TcpStream, response: Response<Body>, method: &Method, 
 /// TCP_CORK as nginx's `tcp_nopush`) cost 1.7 times the CPU per 64 KiB range on loopback.
 async fn send_parts(stream: &TcpStream, head: Vec<u8>, sendable: Sendable, len: u64, limit: Duration) -> io::Result<()> {
     let Sendable { file, parts } = sendable;
-    let total: u64 = parts
-        .iter()
-        .map(|p| match p {
-            Part::Bytes(b) => b.len() as u64,
-            Part::File { len, .. } => *len,
-        })
-        .sum();
-    if total != len {
+    if files::parts_len(&parts) != len {
         return Err(io::Error::other("a file body's parts differ from its Content-Length"));
     }
     let mut pending = head;
