@@ -60,7 +60,8 @@ pub fn serve(file: &EmbeddedFile, method: &Method, req: &HeaderMap, policy: &Cac
     });
     let (bytes, coding, tag) = sibling.unwrap_or((file.bytes, None, file.tag.to_owned()));
     let entity = Entity { len: bytes.len() as u64, tag, modified: None, source: Source::Static(bytes) };
-    files::serve(path, entity, coding, method, req, policy)
+    // Bytes in memory: nothing to send from the page cache.
+    files::serve(path, entity, coding, method, req, policy, false)
 }
 
 #[cfg(test)]

@@ -188,7 +188,8 @@ impl Entity {
 
 /// GET or HEAD of an entity: validators, ranges and the body, which for a file is read as it
 /// is sent (never assembled in memory) and not at all for HEAD. `path` names the entity for its
-/// content type and cache lifetime.
+/// content type and cache lifetime; `sends_files`: the request came on a connection that sends
+/// a file's parts itself ([`SendsFiles`]), so the response carries them ([`Sendable`]).
 pub fn serve(
     path: &Path,
     entity: Entity,
@@ -196,6 +197,7 @@ pub fn serve(
     method: &Method,
     req: &HeaderMap,
     policy: &CachePolicy,
+    sends_files: bool,
 ) -> Response<Body> {
     let Entity { len, tag, modified, source } = entity;
     let last_modified = modified.map(httpdate::fmt_http_date);
@@ -285,8 +287,8 @@ pub fn serve(
         return with(status, headers, Body::empty());
     }
     let sendable = match &body.file {
-        Held::File(file) => Some(Sendable { file: file.clone(), parts: body.parts.iter().cloned().collect() }),
-        Held::Static(_) => None,
+        Held::File(file) if sends_files => Some(Sendable { file: file.clone(), parts: body.parts.iter().cloned().collect() }),
+        _ => None,
     };
     let mut r = with(status, headers, Body::new(body));
     if let Some(sendable) = sendable {
@@ -295,10 +297,15 @@ pub fn serve(
     r
 }
 
+/// Marks a request (in its extensions) that came on a connection that moves file bytes from the
+/// page cache to its socket itself (plain HTTP/1.1, [`crate::h1`]): its file responses carry a
+/// [`Sendable`]. Other connections' responses are spared making one.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SendsFiles;
+
 /// A file response's body as its parts, carried in the response's extensions beside the body
-/// itself: a connection that can move file bytes from the page cache to its socket without
-/// copying them (plain HTTP/1.1, [`crate::h1`]) sends these and drops the body unread; any other
-/// connection reads the body and ignores this.
+/// itself, for a request marked [`SendsFiles`]: the connection sends these and drops the body
+/// unread.
 #[derive(Debug, Clone)]
 pub(crate) struct Sendable {
     pub file: Arc<std::fs::File>,
@@ -513,5 +520,30 @@ impl http_body::Body for FileBody {
 
     fn size_hint(&self) -> SizeHint {
         SizeHint::with_exact(self.left)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_requests_that_send_files_get_their_parts() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let path = dir.path().join("pack.0123456789abcdef.pack");
+        std::fs::write(&path, [7u8; 1000]).expect("write");
+        let policy = CachePolicy { immutable_max_age: 60, other_max_age: 0 };
+        let mut range = HeaderMap::new();
+        range.insert(header::RANGE, HeaderValue::from_static("bytes=10-19"));
+        let respond = |method: Method, sends: bool| {
+            let file = std::fs::File::open(&path).expect("open");
+            let entity = Entity { len: 1000, tag: "\"t\"".into(), modified: None, source: Source::File(file) };
+            serve(&path, entity, None, &method, &range, &policy, sends)
+        };
+        let sent = respond(Method::GET, true);
+        let parts = &sent.extensions().get::<Sendable>().expect("the parts, for a connection that sends them").parts;
+        assert!(matches!(parts[..], [Part::File { start: 10, len: 10 }]), "{parts:?}");
+        assert!(respond(Method::GET, false).extensions().get::<Sendable>().is_none(), "read through the body elsewhere");
+        assert!(respond(Method::HEAD, true).extensions().get::<Sendable>().is_none(), "HEAD sends no body");
     }
 }

@@ -15,8 +15,9 @@
 //! size, else chunked; none for HEAD, 204 and 304; a Date from a once-a-second cache; and
 //! `connection: close` where the connection ends after it.
 //!
-//! A file's body ([`files::Sendable`]) goes in steps of [`files::READ_STEP`]. A step whose first
-//! and last bytes the page cache holds (one-byte reads with RWF_NOWAIT) goes by sendfile. Any
+//! Requests taken here are marked [`files::SendsFiles`], so a file's response carries its parts
+//! ([`files::Sendable`]). They go in steps of [`files::READ_STEP`]. A step whose first and last
+//! bytes the page cache holds (one-byte reads with RWF_NOWAIT) goes by sendfile. Any
 //! other step is read on the blocking pool, as [`files`] reads it, then written. So the event
 //! loop never waits on the disk, except for a page evicted from the middle of a step whose ends
 //! are cached. Steps under [`SMALL_STEP`] are read from the page cache and written with the head
@@ -180,6 +181,7 @@ fn parse(buf: &[u8]) -> Parsed {
     *request.uri_mut() = uri;
     *request.version_mut() = Version::HTTP_11;
     *request.headers_mut() = headers;
+    request.extensions_mut().insert(files::SendsFiles);
     Parsed::Request(Box::new(request), used, close)
 }
 

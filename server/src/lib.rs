@@ -322,7 +322,10 @@ async fn file(State(cfg): State<AppState>, req: Request) -> Response<Body> {
     }
     // The raw (still percent-encoded) path: decoding happens per segment in `path::resolve`.
     match files::open(&cfg.site, req.uri().path(), req.headers()).await {
-        Some((path, opened, coding)) => files::serve(&path, files::Entity::file(opened), coding, &method, req.headers(), &cfg.cache),
+        Some((path, opened, coding)) => {
+            let sends = req.extensions().get::<files::SendsFiles>().is_some();
+            files::serve(&path, files::Entity::file(opened), coding, &method, req.headers(), &cfg.cache, sends)
+        }
         None => match cfg.player.and_then(|p| p.find(req.uri().path())) {
             Some(embedded) => embedded::serve(embedded, &method, req.headers(), &cfg.cache),
             None => files::not_found(),
