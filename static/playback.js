@@ -23,7 +23,7 @@ const live = new Set();
 if (typeof document !== 'undefined') document.addEventListener('visibilitychange', () => { for (const p of live) p.applyWeight(); });
 
 async function bytes(url, range = null, signal = undefined) {
-  const res = await fetch(url, range ? { headers: { Range: `bytes=${range.start}-${range.end - 1}` }, signal } : {});
+  const res = await fetch(url, { headers: range ? { Range: `bytes=${range.start}-${range.end - 1}` } : {}, signal });
   if (!res.ok || (range && res.status !== 206)) throw new Error(`${url}: HTTP ${res.status}`);
   return new Uint8Array(await res.arrayBuffer());
 }
