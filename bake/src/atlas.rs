@@ -194,7 +194,13 @@ mod tests {
     /// One triangle over the top-left half of the atlas (u + v <= 1/2).
     fn corner_triangle() -> Topology {
         let half = (UV_SCALE / 2.0) as u16;
-        Topology { positions: 3, position_of: vec![0, 1, 2], uvs: vec![[0, 0], [half, 0], [0, half]], triangles: vec![[0, 1, 2]] }
+        Topology {
+            positions: 3,
+            position_of: vec![0, 1, 2],
+            uvs: vec![[0, 0], [half, 0], [0, half]],
+            triangles: vec![[0, 1, 2]],
+            rest_pose: None,
+        }
     }
 
     #[test]

@@ -273,7 +273,7 @@ mod tests {
 
     #[test]
     fn extraction_gives_back_the_texture_the_cameras_saw() {
-        let mut t = Topology { positions: 0, position_of: Vec::new(), uvs: Vec::new(), triangles: Vec::new() };
+        let mut t = Topology { positions: 0, position_of: Vec::new(), uvs: Vec::new(), triangles: Vec::new(), rest_pose: None };
         let mut p = Vec::new();
         add_box(&mut t, &mut p, Vec3::new(-0.4, 0.0, -0.3), Vec3::new(0.4, 1.0, 0.3), 0.0, 1.0);
         let texture = smooth_texture(128);
@@ -293,7 +293,7 @@ mod tests {
     #[test]
     fn a_camera_behind_another_surface_does_not_contribute() {
         // A red box, and a blue one in front of it as seen from one camera on +z.
-        let mut t = Topology { positions: 0, position_of: Vec::new(), uvs: Vec::new(), triangles: Vec::new() };
+        let mut t = Topology { positions: 0, position_of: Vec::new(), uvs: Vec::new(), triangles: Vec::new(), rest_pose: None };
         let mut p = Vec::new();
         add_box(&mut t, &mut p, Vec3::new(-0.5, 0.0, -0.5), Vec3::new(0.5, 1.0, 0.0), 0.0, 0.5);
         add_box(&mut t, &mut p, Vec3::new(-0.2, 0.3, 0.4), Vec3::new(0.2, 0.7, 0.6), 0.5, 0.5);

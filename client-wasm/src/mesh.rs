@@ -64,7 +64,7 @@ mod tests {
 
     #[test]
     fn a_flat_triangle_faces_up_and_placement_moves_and_turns_it() {
-        let t = Topology { positions: 3, position_of: vec![0, 1, 2], uvs: vec![[0, 0]; 3], triangles: vec![[0, 2, 1]] };
+        let t = Topology { positions: 3, position_of: vec![0, 1, 2], uvs: vec![[0, 0]; 3], triangles: vec![[0, 2, 1]], rest_pose: None };
         let p = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]];
         let v = frame_vertices(&t, &p, Placement::default());
         assert_eq!(v.len(), 3 * FRAME_STRIDE);
@@ -79,7 +79,7 @@ mod tests {
 
     #[test]
     fn a_position_without_triangles_gets_an_upward_normal() {
-        let t = Topology { positions: 4, position_of: vec![0, 1, 2, 3], uvs: vec![[0, 0]; 4], triangles: vec![[0, 1, 2]] };
+        let t = Topology { positions: 4, position_of: vec![0, 1, 2, 3], uvs: vec![[0, 0]; 4], triangles: vec![[0, 1, 2]], rest_pose: None };
         let p = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [9.0, 9.0, 9.0]];
         let v = frame_vertices(&t, &p, Placement::default());
         assert_eq!(&v[3 * FRAME_STRIDE + 3..], &[0.0, 1.0, 0.0]);

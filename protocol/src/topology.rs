@@ -1,12 +1,14 @@
 //! The topology file: the part of a character that every frame shares (triangles, UVs, and which
-//! 3D position each render vertex uses, so that UV-seam duplicates share one position).
+//! 3D position each render vertex uses, so that UV-seam duplicates share one position), and from
+//! version 2 a rest pose that geometry chunks of version 3 predict their first frame from.
 
 use crate::bytes::{Reader, check_limit, crc32, put_svarint, put_u16, put_u32};
 use crate::error::{DecodeError, EncodeError};
 use crate::limits::Limits;
 
 pub const TOPOLOGY_MAGIC: [u8; 4] = *b"SCTP";
-pub const TOPOLOGY_VERSION: u16 = 1;
+/// The version a topology with a rest pose is written in; one without is written as version 1.
+pub const TOPOLOGY_VERSION: u16 = 2;
 
 /// UVs are stored as u16 in units of 1/65535; (0, 0) is the top-left corner of the image.
 pub const UV_SCALE: f32 = 65535.0;
@@ -21,6 +23,9 @@ pub struct Topology {
     pub uvs: Vec<[u16; 2]>,
     /// Triangles as render-vertex indices, counter-clockwise seen from outside.
     pub triangles: Vec<[u32; 3]>,
+    /// The rest pose (version 2): a one-frame geometry chunk of version 2, decoded with the
+    /// manifest's grid by [`crate::geometry::Traversal::with_rest_pose`].
+    pub rest_pose: Option<Vec<u8>>,
 }
 
 impl Topology {
@@ -33,15 +38,19 @@ impl Topology {
         self.triangles.iter().map(|t| t.map(|i| self.position_of[i as usize]))
     }
 
-    /// Encodes version 1. Checks what the decoder would reject.
+    /// Encodes version 2 with a rest pose, version 1 without. Checks what the decoder would reject.
     pub fn encode(&self) -> Result<Vec<u8>, EncodeError> {
         if self.uvs.len() != self.position_of.len() {
             return Err(EncodeError::Invalid(format!("{} UVs for {} vertices", self.uvs.len(), self.position_of.len())));
         }
+        if let Some(rest) = &self.rest_pose {
+            check_rest_pose(rest, self.positions).map_err(|e| EncodeError::Invalid(format!("rest pose: {e}")))?;
+        }
         let v = self.position_of.len();
-        let mut out = Vec::with_capacity(20 + v * 5 + self.triangles.len() * 3);
+        let rest_len = self.rest_pose.as_ref().map_or(0, |r| r.len() + 4);
+        let mut out = Vec::with_capacity(20 + v * 5 + self.triangles.len() * 3 + rest_len);
         out.extend_from_slice(&TOPOLOGY_MAGIC);
-        put_u16(&mut out, TOPOLOGY_VERSION);
+        put_u16(&mut out, if self.rest_pose.is_some() { 2 } else { 1 });
         put_u16(&mut out, 0);
         put_u32(&mut out, self.positions);
         put_u32(&mut out, v as u32);
@@ -88,6 +97,10 @@ impl Topology {
                 next_new = next_new.max(i64::from(i) + 1);
             }
         }
+        if let Some(rest) = &self.rest_pose {
+            put_u32(&mut out, rest.len() as u32);
+            out.extend_from_slice(rest);
+        }
         let crc = crc32(&out);
         put_u32(&mut out, crc);
         Ok(out)
@@ -96,8 +109,8 @@ impl Topology {
     pub fn decode(data: &[u8], limits: &Limits) -> Result<Self, DecodeError> {
         let mut r = Reader::new(data);
         let version = r.header(TOPOLOGY_MAGIC, "topology header")?;
-        if version != TOPOLOGY_VERSION {
-            return Err(DecodeError::UnsupportedVersion { what: "topology", found: version, supported: "1" });
+        if !(1..=TOPOLOGY_VERSION).contains(&version) {
+            return Err(DecodeError::UnsupportedVersion { what: "topology", found: version, supported: "1, 2" });
         }
         if data.len() < 24 {
             return Err(DecodeError::Truncated { offset: data.len(), needed: 24 - data.len(), what: "topology" });
@@ -174,9 +187,29 @@ impl Topology {
             }
             tris.push(t);
         }
+        let rest_pose = if version >= 2 {
+            let off = r.offset();
+            let len = r.u32("rest pose length")?;
+            check_limit("rest pose bytes", len.into(), limits.max_chunk_bytes)?;
+            let rest = r.take(len as usize, "rest pose")?;
+            check_rest_pose(rest, positions).map_err(|what| DecodeError::Invalid { what, offset: off })?;
+            Some(rest.to_vec())
+        } else {
+            None
+        };
         r.finish("topology")?;
-        Ok(Self { positions, position_of, uvs, triangles: tris })
+        Ok(Self { positions, position_of, uvs, triangles: tris, rest_pose })
     }
+}
+
+/// What a topology checks of its rest pose before the grid is known: a chunk of version 2, one
+/// frame of the topology's positions (the payload is checked where it is decoded).
+fn check_rest_pose(chunk: &[u8], positions: u32) -> Result<(), &'static str> {
+    let h = crate::geometry::read_header(chunk).map_err(|_| "rest pose header")?;
+    if h.version != 2 || h.frames != 1 || h.positions != positions {
+        return Err("rest pose (a one-frame geometry chunk of version 2 of every position)");
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -189,6 +222,7 @@ mod tests {
             position_of: vec![0, 1, 2, 3, 2],
             uvs: vec![[0, 0], [65535, 0], [65535, 65535], [0, 65535], [100, 200]],
             triangles: vec![[0, 1, 2], [0, 2, 3], [3, 4, 0]],
+            rest_pose: None,
         }
     }
 
@@ -197,6 +231,28 @@ mod tests {
         let t = quad();
         let bytes = t.encode().unwrap();
         assert_eq!(Topology::decode(&bytes, &Limits::default()).unwrap(), t);
+    }
+
+    #[test]
+    fn a_rest_pose_makes_version_2() {
+        let t = quad();
+        assert_eq!(&t.encode().unwrap()[4..6], &[1, 0]);
+        let chunk = crate::geometry::v1::encode(
+            &crate::geometry::Frames { frames: 1, positions: 4, data: vec![1; 12] },
+            &crate::geometry::Traversal::new(&t),
+            [8; 3],
+        )
+        .unwrap();
+        // Any one-frame version 2 chunk of 4 positions, as far as the topology can tell.
+        let mut rest = chunk.clone();
+        rest[4] = 2;
+        let with = Topology { rest_pose: Some(rest), ..quad() };
+        let bytes = with.encode().unwrap();
+        assert_eq!(&bytes[4..6], &[2, 0]);
+        assert_eq!(Topology::decode(&bytes, &Limits::default()).unwrap(), with);
+        // A version 1 chunk is no rest pose.
+        let bad = Topology { rest_pose: Some(chunk), ..quad() };
+        assert!(bad.encode().is_err());
     }
 
     #[test]

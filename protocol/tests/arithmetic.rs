@@ -12,7 +12,7 @@ use surfcast_protocol::{DecodeError, Limits, Topology};
 fn a_topology_claiming_positions_no_vertex_uses_is_rejected() {
     // 24 bytes: header, 4 M positions, no vertices, no triangles (and the CRC). Before the fix it
     // decoded, and `Traversal::new` then allocated for 4 M positions.
-    let t = Topology { positions: 0, position_of: vec![], uvs: vec![], triangles: vec![] };
+    let t = Topology { positions: 0, position_of: vec![], uvs: vec![], triangles: vec![], rest_pose: None };
     let mut bytes = t.encode().expect("an empty topology encodes");
     bytes[8..12].copy_from_slice(&(4u32 << 20).to_le_bytes());
     let body = bytes.len() - 4;
@@ -58,7 +58,7 @@ fn a_fan_topology_builds_its_traversal_in_linear_time() {
     let position_of: Vec<u32> = (0..positions).collect();
     let uvs = vec![[0u16, 0u16]; positions as usize];
     let triangles: Vec<[u32; 3]> = (0..n).map(|i| [0, i + 1, i + 2]).collect();
-    let t = Topology { positions, position_of, uvs, triangles };
+    let t = Topology { positions, position_of, uvs, triangles, rest_pose: None };
     let start = Instant::now();
     let trav = Traversal::new(&t);
     let took = start.elapsed();

@@ -5,7 +5,7 @@
 
 use surfcast_protocol::geometry::{Frames, Quantizer, Traversal};
 use surfcast_protocol::manifest::*;
-use surfcast_protocol::{Topology, geometry, texture};
+use surfcast_protocol::{Limits, Topology, geometry, texture};
 
 /// Two quads side by side, with a UV seam: 6 positions, 7 vertices, 4 triangles.
 pub fn topology() -> Topology {
@@ -14,6 +14,7 @@ pub fn topology() -> Topology {
         position_of: vec![0, 1, 2, 3, 4, 5, 2],
         uvs: vec![[0, 0], [32767, 0], [32767, 65535], [0, 65535], [65535, 0], [65535, 65535], [40000, 65535]],
         triangles: vec![[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 6]],
+        rest_pose: None,
     }
 }
 
@@ -62,6 +63,29 @@ pub fn geometry_chunk_and_frames() -> (Vec<u8>, Frames) {
 /// The version 2 chunk of `positions()`.
 pub fn geometry_chunk() -> Vec<u8> {
     geometry_chunk_and_frames().0
+}
+
+/// The rest pose: `positions()`'s first frame, each moved a little, within 0.5 mm.
+pub fn rest_pose() -> Vec<u8> {
+    let q = quantizer();
+    let pose: Vec<[f32; 3]> = positions()[..6].iter().enumerate().map(|(i, p)| p.map(|c| c + 0.002 * i as f32)).collect();
+    geometry::encode_rest_pose(&pose, &mut Traversal::new(&topology()), &q, 0.0005).expect("encodes")
+}
+
+/// `topology()` with `rest_pose()`: version 2.
+pub fn topology_v2() -> Topology {
+    Topology { rest_pose: Some(rest_pose()), ..topology() }
+}
+
+/// The traversal a player decodes version 3 chunks of `topology_v2()` with.
+pub fn traversal_v2() -> Traversal {
+    Traversal::with_rest_pose(&topology_v2(), GRID, &Limits::default()).expect("the rest pose decodes")
+}
+
+/// The version 3 chunk of `positions()` within 0.5 mm, predicted from `rest_pose()`, and the
+/// frames it decodes to.
+pub fn geometry_chunk_v3_and_frames() -> (Vec<u8>, Frames) {
+    geometry::encode(&positions(), frames().frames, &traversal_v2(), &quantizer(), 0.0005).expect("encodes")
 }
 
 /// Two minimal JPEG-framed images (the container does not decode pixels).

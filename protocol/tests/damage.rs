@@ -5,7 +5,7 @@
 
 mod common;
 
-use surfcast_protocol::geometry::{self, Traversal};
+use surfcast_protocol::geometry;
 use surfcast_protocol::{Limits, Manifest, Topology, texture};
 
 fn each_damage(bytes: &[u8], mut check: impl FnMut(&[u8], &str)) {
@@ -30,8 +30,10 @@ fn manifest_rejects_every_truncation_and_bit_flip() {
 
 #[test]
 fn topology_rejects_every_truncation_and_bit_flip() {
-    let bytes = common::topology().encode().expect("encodes");
-    each_damage(&bytes, |b, what| assert!(Topology::decode(b, &Limits::default()).is_err(), "{what} decoded"));
+    for t in [common::topology(), common::topology_v2()] {
+        let bytes = t.encode().expect("encodes");
+        each_damage(&bytes, |b, what| assert!(Topology::decode(b, &Limits::default()).is_err(), "{what} decoded"));
+    }
 }
 
 /// Which byte a damage description names, for flips.
@@ -41,15 +43,16 @@ fn flipped_byte(what: &str) -> Option<usize> {
 
 #[test]
 fn geometry_rejects_every_truncation_and_header_flip_and_never_panics_on_payload_flips() {
-    let trav = Traversal::new(&common::topology());
+    // With the rest pose: every version decodes, so a version flip reads the payload another way.
+    let trav = common::traversal_v2();
     let l = Limits::default();
-    for bytes in [common::geometry_chunk_v1(), common::geometry_chunk()] {
+    for bytes in [common::geometry_chunk_v1(), common::geometry_chunk(), common::geometry_chunk_v3_and_frames().0] {
         let mut decoded_flips = 0;
         each_damage(&bytes, |b, what| {
             let r = geometry::decode(b, &trav, common::GRID, &l);
             match flipped_byte(what) {
-                // A flip of the version byte between 1 and 2 reads the payload the other way.
-                Some(byte) if byte >= 17 || (byte == 4 && b[4] <= 2) => decoded_flips += usize::from(r.is_ok()),
+                // A flip of the version byte between 1, 2 and 3 reads the payload another way.
+                Some(byte) if byte >= 17 || (byte == 4 && (1..=3).contains(&b[4])) => decoded_flips += usize::from(r.is_ok()),
                 _ => assert!(r.is_err(), "{what} decoded"),
             }
         });
@@ -100,7 +103,7 @@ fn video_textures_reject_every_truncation_and_never_panic_on_flips() {
 
 #[test]
 fn random_bytes_never_panic_any_decoder() {
-    let trav = Traversal::new(&common::topology());
+    let trav = common::traversal_v2();
     let l = Limits::default();
     let mut rng = surfcast_rng::Rng::new(0x1234_5678_9abc_def0);
     for round in 0..3000 {

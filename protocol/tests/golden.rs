@@ -218,6 +218,17 @@ fn topology_v1_golden_bytes_decode_to_the_known_topology() {
 }
 
 #[test]
+fn topology_v2_golden_bytes_decode_to_the_known_topology_and_rest_pose() {
+    let t = common::topology_v2();
+    let bytes = golden("v2", "topology.bin", &t.encode().expect("encodes"));
+    assert_eq!(&bytes[..6], b"SCTP\x02\x00");
+    let back = Topology::decode(&bytes, &Limits::default()).expect("decodes");
+    assert_eq!(back, t);
+    let trav = Traversal::with_rest_pose(&back, common::GRID, &Limits::default()).expect("the rest pose decodes");
+    assert_eq!(trav.rest_pose().map(<[i32]>::len), Some(18));
+}
+
+#[test]
 fn geometry_v1_golden_bytes_decode_to_the_known_frames_in_sub_steps() {
     // Version 1 is still written, by `geometry::v1::encode`, for tests like this one.
     let bytes = golden("v1", "geometry.bin", &common::geometry_chunk_v1());
@@ -242,6 +253,24 @@ fn geometry_v2_golden_bytes_decode_to_what_the_encoder_chose_within_the_bound() 
         let e = (0..3).map(|a| (f64::from(p[a]) - f64::from(d[a])).powi(2)).sum::<f64>().sqrt();
         assert!(e <= 0.0005 * (1.0 + 1e-6), "{p:?} decoded {e} m away");
     }
+}
+
+#[test]
+fn geometry_v3_golden_bytes_decode_from_the_rest_pose_within_the_bound() {
+    let (fresh, chosen) = common::geometry_chunk_v3_and_frames();
+    let bytes = golden("v3", "geometry.bin", &fresh);
+    assert_eq!(&bytes[..6], b"SCGC\x03\x00");
+    let frames = geometry::decode(&bytes, &common::traversal_v2(), common::GRID, &Limits::default()).expect("decodes");
+    assert_eq!(frames, chosen);
+    let (q, mut out) = (common::quantizer(), Vec::new());
+    q.dequantize(&frames.data, &mut out);
+    for (p, d) in common::positions().iter().zip(out.chunks(3)) {
+        let e = (0..3).map(|a| (f64::from(p[a]) - f64::from(d[a])).powi(2)).sum::<f64>().sqrt();
+        assert!(e <= 0.0005 * (1.0 + 1e-6), "{p:?} decoded {e} m away");
+    }
+    // The chunk needs its rest pose.
+    let plain = Traversal::new(&common::topology());
+    assert!(geometry::decode(&bytes, &plain, common::GRID, &Limits::default()).is_err());
 }
 
 #[test]

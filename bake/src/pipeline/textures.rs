@@ -383,7 +383,8 @@ mod tests {
     fn a_fallback_is_chosen_as_displayed_and_spends_nothing_past_its_ceiling() {
         // No triangles: every texel counts. A detailed source, whose small level scaled back
         // up loses far more than JPEG's coding of it.
-        let topology = surfcast_protocol::topology::Topology { positions: 0, position_of: vec![], uvs: vec![], triangles: vec![] };
+        let topology =
+            surfcast_protocol::topology::Topology { positions: 0, position_of: vec![], uvs: vec![], triangles: vec![], rest_pose: None };
         let src = image::RgbImage::from_fn(256, 256, |x, y| {
             let v = ((x * 7 + y * 13) ^ (x * y)) as u8;
             image::Rgb([v, v.wrapping_mul(3), 255 - v])

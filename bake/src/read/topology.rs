@@ -52,7 +52,7 @@ pub fn topology_from_obj(mesh: &ObjMesh, path: &Path) -> Result<(Topology, Vec<u
         // OBJ's v points up the image; ours points down.
         quantized.push([quantize_uv(u), quantize_uv(1.0 - v)]);
     }
-    let topology = Topology { positions: source.len() as u32, position_of, uvs: quantized, triangles };
+    let topology = Topology { positions: source.len() as u32, position_of, uvs: quantized, triangles, rest_pose: None };
     Ok((topology, source))
 }
 

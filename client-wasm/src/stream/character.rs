@@ -88,7 +88,10 @@ impl Character {
         if topology.positions != g.positions || topology.vertices() as u32 != g.vertices || topology.triangles.len() as u32 != g.triangles {
             return Err(LoadError::TopologyMismatch("counts differ from the manifest".into()));
         }
-        let traversal = Traversal::new(&topology);
+        if g.codec_version >= 3 && topology.rest_pose.is_none() {
+            return Err(LoadError::TopologyMismatch("geometry chunks of version 3 need a rest pose, and the topology has none".into()));
+        }
+        let traversal = Traversal::with_rest_pose(&topology, g.grid_max, &limits).map_err(LoadError::Topology)?;
         Ok(Self { manifest, topology, traversal, limits })
     }
 

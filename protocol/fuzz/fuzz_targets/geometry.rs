@@ -15,9 +15,13 @@ fuzz_target!(|data: &[u8]| {
         }
     }
     let n = w * h;
-    let topo = Topology { positions: n, position_of: (0..n).collect(), uvs: vec![[0, 0]; n as usize], triangles };
-    let trav = Traversal::new(&topo);
+    let topo = Topology { positions: n, position_of: (0..n).collect(), uvs: vec![[0, 0]; n as usize], triangles, rest_pose: None };
     let grid = [4000, 4000, 4000];
+    // A fixed rest pose (a tilted sheet), so that version 3 chunks decode too.
+    let mut trav = Traversal::new(&topo);
+    let q = Quantizer { origin: [0.0; 3], step: 0.001, grid_max: grid };
+    let pose: Vec<[f32; 3]> = (0..n).map(|i| [0.3 * (i % w) as f32, 0.25 * (i / w) as f32, 0.1 + 0.05 * (i % 3) as f32]).collect();
+    geometry::encode_rest_pose(&pose, &mut trav, &q, 0.0005).expect("the rest pose encodes");
     if let Ok(frames) = geometry::decode(data, &trav, grid, &Limits::default()) {
         if data[4] == 1 {
             // Version 1 is lossless: its grid values encode to the same frames.
@@ -25,8 +29,8 @@ fuzz_target!(|data: &[u8]| {
             let again = geometry::v1::encode(&grid_values, &trav, grid).expect("decoded frames encode");
             assert_eq!(geometry::decode(&again, &trav, grid, &Limits::default()).expect("re-decodes"), frames);
         } else {
-            // Version 2 holds what it decoded to within half a step per axis (a bound of 0).
-            let q = Quantizer { origin: [0.0; 3], step: 0.001, grid_max: grid };
+            // Versions 2 and 3 hold what they decoded to within half a step per axis (a bound of
+            // 0); the encoder writes version 3, from the rest pose.
             let mut metres = Vec::new();
             q.dequantize(&frames.data, &mut metres);
             let positions: Vec<[f32; 3]> = metres.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();

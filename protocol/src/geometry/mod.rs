@@ -1,10 +1,13 @@
 //! Geometry chunks: the quantised positions of a run of frames of one motion, predicted in space
-//! and time and range coded. A chunk decodes on its own: its first frame is predicted only from
-//! itself (parallelogram over the mesh), later ones from the frames before.
+//! and time and range coded. A chunk decodes on its own, from the topology alone: its first frame
+//! is predicted from the topology's rest pose (version 3), or over the mesh from itself
+//! (parallelogram; versions 1 and 2); later ones from the frames before.
 //!
 //! Each version ([`v1`], [`v2`]) has one prediction loop that its encoder and decoder share; only
-//! the residual step differs, so they cannot drift apart. This module holds what the versions
-//! share: the traversal, the header, the checks before decoding and the quantiser.
+//! the residual step differs, so they cannot drift apart. Version 3 is version 2's loop started
+//! after a given frame 0, the rest pose. This module holds what the versions share: the
+//! traversal (and the rest pose decoded with it), the header, the checks before decoding and the
+//! quantiser.
 
 mod residual;
 pub mod v1;
@@ -17,9 +20,10 @@ use crate::topology::Topology;
 
 pub const GEOMETRY_MAGIC: [u8; 4] = *b"SCGC";
 /// The version [`encode`] writes.
-pub const GEOMETRY_VERSION: u16 = 2;
+/// The version [`encode`] writes with a rest pose ([`encode_rest_pose`]); without, it writes 2.
+pub const GEOMETRY_VERSION: u16 = 3;
 /// Every version [`decode`] reads.
-pub const GEOMETRY_VERSIONS: [u16; 2] = [1, 2];
+pub const GEOMETRY_VERSIONS: [u16; 3] = [1, 2, 3];
 /// Decoded coordinates are in sub-steps: `2^SUBSTEP_BITS` to a grid step.
 pub const SUBSTEP_BITS: u32 = 4;
 const ONE: i64 = 1 << SUBSTEP_BITS;
@@ -41,6 +45,9 @@ pub struct Traversal {
     parallelogram: Vec<[u32; 3]>,
     /// Slots where each connected part of the mesh starts in the order, and the order's end.
     parts: Vec<u32>,
+    /// The rest pose in sub-steps (positions x 3), what version 3 chunks predict their first
+    /// frame from.
+    rest_pose: Option<Vec<i32>>,
 }
 
 impl Traversal {
@@ -107,11 +114,30 @@ impl Traversal {
             }
         }
         parts.push(order.len() as u32);
-        Self { order, ref_start, refs, parallelogram, parts }
+        Self { order, ref_start, refs, parallelogram, parts, rest_pose: None }
+    }
+
+    /// The traversal of `topology` with its rest pose, if it has one, decoded on the grid of
+    /// `grid_max`: what a player decodes every chunk with.
+    pub fn with_rest_pose(topology: &Topology, grid_max: [u32; 3], limits: &Limits) -> Result<Self, DecodeError> {
+        let mut trav = Self::new(topology);
+        if let Some(chunk) = &topology.rest_pose {
+            let pose = decode(chunk, &trav, grid_max, limits)?;
+            if pose.frames != 1 || read_header(chunk)?.version != 2 {
+                return Err(DecodeError::Invalid { what: "rest pose (a one-frame geometry chunk of version 2)", offset: 4 });
+            }
+            trav.rest_pose = Some(pose.data);
+        }
+        Ok(trav)
     }
 
     pub fn positions(&self) -> usize {
         self.order.len()
+    }
+
+    /// The rest pose, in sub-steps, if the traversal has one.
+    pub fn rest_pose(&self) -> Option<&[i32]> {
+        self.rest_pose.as_deref()
     }
 
     /// Regions: runs of at most `size` slots of the order, none across two connected parts.
@@ -257,10 +283,24 @@ pub fn encode(
     if let Some(p) = positions.iter().find(|p| p.iter().any(|c| !c.is_finite())) {
         return Err(EncodeError::Invalid(format!("position {p:?} is not finite")));
     }
-    let mut data = vec![0i32; positions.len() * 3];
-    let source = v2::Source { positions, quantizer, bound };
-    let payload =
-        v2::encode_payload(frames, &mut data, trav, quantizer.grid_max, source).map_err(|e| EncodeError::Invalid(e.to_string()))?;
+    // Version 3 codes the frames after a given frame 0, the rest pose: the loop runs over both.
+    let rest = trav.rest_pose.as_deref();
+    let given = usize::from(rest.is_some());
+    let mut all = Vec::new();
+    if let Some(rest) = rest {
+        let mut metres = Vec::new();
+        quantizer.dequantize(rest, &mut metres);
+        all.extend(metres.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        all.extend_from_slice(positions);
+    }
+    let source = v2::Source { positions: if given == 1 { &all } else { positions }, quantizer, bound };
+    let mut data = vec![0i32; (frames + given) * n * 3];
+    if let Some(rest) = rest {
+        data[..n * 3].copy_from_slice(rest);
+    }
+    let payload = v2::encode_payload(frames + given, given, &mut data, trav, quantizer.grid_max, source)
+        .map_err(|e| EncodeError::Invalid(e.to_string()))?;
+    data.drain(..given * n * 3);
     // What the decoder accepts: the grid and a step beyond it on either side.
     for (i, &c) in data.iter().enumerate() {
         let max = (i64::from(quantizer.grid_max[i % 3]) + 1) * ONE;
@@ -268,7 +308,17 @@ pub fn encode(
             return Err(EncodeError::Invalid(format!("position {:?} is outside the quantiser's bounds", positions[i / 3])));
         }
     }
-    Ok((chunk(2, frames, n, &payload), Frames { frames, positions: n, data }))
+    Ok((chunk(if given == 1 { 3 } else { 2 }, frames, n, &payload), Frames { frames, positions: n, data }))
+}
+
+/// Encodes `pose` (one frame of captured positions, metres) as the rest pose: a one-frame
+/// version 2 chunk within `bound`, for [`Topology::rest_pose`]. From then on `trav` holds what
+/// it decodes to, and [`encode`] writes version 3 chunks predicted from it.
+pub fn encode_rest_pose(pose: &[[f32; 3]], trav: &mut Traversal, quantizer: &Quantizer, bound: f64) -> Result<Vec<u8>, EncodeError> {
+    trav.rest_pose = None;
+    let (chunk, frames) = encode(pose, 1, trav, quantizer, bound)?;
+    trav.rest_pose = Some(frames.data);
+    Ok(chunk)
 }
 
 /// The header of a geometry chunk, readable without decoding the payload.
@@ -284,7 +334,7 @@ pub fn read_header(data: &[u8]) -> Result<ChunkHeader, DecodeError> {
     let mut r = Reader::new(data);
     let version = r.header(GEOMETRY_MAGIC, "geometry chunk header")?;
     if !GEOMETRY_VERSIONS.contains(&version) {
-        return Err(DecodeError::UnsupportedVersion { what: "geometry chunk", found: version, supported: "1, 2" });
+        return Err(DecodeError::UnsupportedVersion { what: "geometry chunk", found: version, supported: "1, 2, 3" });
     }
     let frames = r.u16("geometry chunk header")?;
     let positions = r.u32("geometry chunk header")?;
@@ -331,17 +381,35 @@ pub fn decode(data: &[u8], trav: &Traversal, grid_max: [u32; 3], limits: &Limits
         return Err(DecodeError::Invalid { what: "geometry payload shorter than its frames", offset: HEADER_BYTES });
     }
     let values = usize::try_from(values).map_err(|_| DecodeError::Invalid { what: "geometry chunk size", offset: 6 })?;
-    let mut frames_data = vec![0i32; values];
     let frames = usize::from(h.frames);
-    match h.version {
+    let frames_data = match h.version {
         1 => {
-            v1::decode_payload(&Payload { bytes: payload, base: HEADER_BYTES, frames, grid_max }, trav, &mut frames_data)?;
-            for c in &mut frames_data {
+            let mut data = vec![0i32; values];
+            v1::decode_payload(&Payload { bytes: payload, base: HEADER_BYTES, frames, grid_max }, trav, &mut data)?;
+            for c in &mut data {
                 *c <<= SUBSTEP_BITS;
             }
+            data
         }
-        _ => v2::decode_payload(&Payload { bytes: payload, base: HEADER_BYTES, frames, grid_max }, trav, &mut frames_data)?,
-    }
+        2 => {
+            let mut data = vec![0i32; values];
+            v2::decode_payload(&Payload { bytes: payload, base: HEADER_BYTES, frames, grid_max }, 0, trav, &mut data)?;
+            data
+        }
+        _ => {
+            // Version 3: version 2's loop after the rest pose, which the chunk does not hold.
+            let rest = trav.rest_pose.as_deref().ok_or(DecodeError::Invalid {
+                what: "geometry chunk of version 3 (predicted from a rest pose the topology does not have)",
+                offset: 4,
+            })?;
+            let mut data = Vec::with_capacity(values + rest.len());
+            data.extend_from_slice(rest);
+            data.resize(values + rest.len(), 0);
+            v2::decode_payload(&Payload { bytes: payload, base: HEADER_BYTES, frames: frames + 1, grid_max }, 1, trav, &mut data)?;
+            data.drain(..rest.len());
+            data
+        }
+    };
     Ok(Frames { frames: usize::from(h.frames), positions: trav.positions(), data: frames_data })
 }
 
@@ -428,7 +496,7 @@ mod tests {
                 *i = remap[*i as usize];
             }
         }
-        Topology { positions: n, position_of: (0..n).collect(), uvs: vec![[0, 0]; n as usize], triangles }
+        Topology { positions: n, position_of: (0..n).collect(), uvs: vec![[0, 0]; n as usize], triangles, rest_pose: None }
     }
 
     fn wave(topo: &Topology, frames: usize) -> Frames {
@@ -503,7 +571,7 @@ mod tests {
             }
         }
         let n = rings * segs;
-        let topo = Topology { positions: n, position_of: (0..n).collect(), uvs: vec![[0, 0]; n as usize], triangles };
+        let topo = Topology { positions: n, position_of: (0..n).collect(), uvs: vec![[0, 0]; n as usize], triangles, rest_pose: None };
         let mut positions = Vec::new();
         for f in 0..frames {
             let turn = (f as f32 * degrees).to_radians();
@@ -562,6 +630,47 @@ mod tests {
         let jittered: Vec<[f32; 3]> = positions.iter().enumerate().map(|(i, p)| p.map(|c| c + 0.0002 * (i % 5) as f32)).collect();
         let (off, _) = encode(&jittered, 6, &trav, &q, 0.0005).unwrap();
         assert!(bytes.len() < off.len(), "{} bytes on the lattice, {} off it", bytes.len(), off.len());
+    }
+
+    #[test]
+    fn version_3_predicts_the_first_frame_from_the_rest_pose() {
+        let topo = grid(17, 13);
+        let mut trav = Traversal::new(&topo);
+        let (positions, q) = wave_positions(&topo, 10);
+        let n = topo.positions as usize;
+        let (plain, _) = encode(&positions[n..], 9, &trav, &q, 0.0005).unwrap();
+        // The rest pose is the wave's frame 0; the chunk its frames 1 to 9.
+        let rest = encode_rest_pose(&positions[..n], &mut trav, &q, 0.0005).unwrap();
+        assert_eq!(&rest[4..8], &[2, 0, 1, 0]);
+        let (bytes, chosen) = encode(&positions[n..], 9, &trav, &q, 0.0005).unwrap();
+        assert_eq!(&bytes[4..8], &[3, 0, 9, 0]);
+        assert!(worst_error(&positions[n..], &chosen, &q) <= 0.0005 * (1.0 + 1e-6));
+        // The first frame, a frame's motion from the rest pose, costs less than coded from itself.
+        assert!(bytes.len() * 10 < plain.len() * 9, "{} bytes from the rest pose, {} without", bytes.len(), plain.len());
+        // A player decodes the rest pose from the topology, then the chunk.
+        let with = Topology { rest_pose: Some(rest), ..topo.clone() };
+        let decoder = Traversal::with_rest_pose(&with, q.grid_max, &Limits::default()).unwrap();
+        assert_eq!(decoder.rest_pose(), trav.rest_pose());
+        assert_eq!(decode(&bytes, &decoder, q.grid_max, &Limits::default()).unwrap(), chosen);
+        // Without the rest pose, version 3 cannot be decoded: an error, not other positions.
+        let without = Traversal::new(&topo);
+        assert!(matches!(decode(&bytes, &without, q.grid_max, &Limits::default()), Err(DecodeError::Invalid { offset: 4, .. })));
+        // Another rest pose decodes to other positions: the chunk depends on it.
+        let mut other = Traversal::new(&topo);
+        encode_rest_pose(&positions[5 * n..6 * n], &mut other, &q, 0.0005).unwrap();
+        assert_ne!(decode(&bytes, &other, q.grid_max, &Limits::default()).ok(), Some(chosen));
+    }
+
+    #[test]
+    fn a_rest_pose_must_be_one_frame_of_version_2() {
+        let topo = grid(17, 13);
+        let trav = Traversal::new(&topo);
+        let (positions, q) = wave_positions(&topo, 2);
+        let (two, _) = encode(&positions, 2, &trav, &q, 0.0005).unwrap();
+        let bad = Topology { rest_pose: Some(two), ..topo.clone() };
+        assert!(matches!(bad.encode(), Err(EncodeError::Invalid(_))));
+        let one = v1::encode(&Frames { frames: 1, positions: 221, data: vec![7; 663] }, &trav, q.grid_max).unwrap();
+        assert!(Topology { rest_pose: Some(one), ..topo }.encode().is_err());
     }
 
     #[test]

@@ -432,12 +432,13 @@ const KINDS: [Kind; 3] = [Kind::Gradient, Kind::Mean, Kind::Second];
 /// The largest region a gradient is sent for, in slots of the coding order.
 const REGION_SLOTS: usize = 256;
 
-/// The prediction loop shared by encoder and decoder.
+/// The prediction loop shared by encoder and decoder, over frames `first..frames` of `data`
+/// (version 3 starts at 1, after the rest pose given in frame 0).
 fn run<C: Coder>(
     coder: &mut C,
     kind: Kind,
     trav: &Traversal,
-    frames: usize,
+    (first, frames): (usize, usize),
     data: &mut [i32],
     grid_max: [u32; 3],
 ) -> Result<(), DecodeError> {
@@ -465,7 +466,7 @@ fn run<C: Coder>(
     // The decoded range: the grid, and a step beyond it on either side (a position within the
     // bound of one on the grid's edge).
     let max = grid_max.map(|g| (i64::from(g) + 1) * ONE);
-    for t in 0..frames {
+    for t in first..frames {
         let mode = t.min(1);
         let cur = t * n * 3;
         let lattices = coder.lattices(&mut lattice_models, t, &previous_lattices)?;
@@ -560,10 +561,12 @@ fn run<C: Coder>(
     Ok(())
 }
 
-/// The payload of `source`'s positions (checked by the caller): each kind of prediction tried,
-/// the smallest kept; `data` receives the values it chose, in sub-steps.
+/// The payload of `source`'s positions (checked by the caller) in frames `first..frames`: each
+/// kind of prediction tried, the smallest kept; `data` holds the frames before `first` and
+/// receives the values it chose, in sub-steps.
 pub(super) fn encode_payload(
     frames: usize,
+    first: usize,
     data: &mut [i32],
     trav: &Traversal,
     grid_max: [u32; 3],
@@ -580,8 +583,8 @@ pub(super) fn encode_payload(
     for kind in KINDS {
         let mut coder = Encode { out: rangecoder::Encoder::new(), source, lattices: &lattices, gradients: &gradients };
         coder.out.direct(kind as u32, 2);
-        let mut values = vec![0i32; data.len()];
-        run(&mut coder, kind, trav, frames, &mut values, grid_max)?;
+        let mut values = data.to_vec();
+        run(&mut coder, kind, trav, (first, frames), &mut values, grid_max)?;
         let bytes = coder.out.finish();
         if best.as_ref().is_none_or(|(b, _)| bytes.len() < b.len()) {
             best = Some((bytes, values));
@@ -592,8 +595,9 @@ pub(super) fn encode_payload(
     Ok(bytes)
 }
 
-/// Decodes a payload into `data` (frames x positions x 3).
-pub(super) fn decode_payload(p: &Payload<'_>, trav: &Traversal, data: &mut [i32]) -> Result<(), DecodeError> {
+/// Decodes a payload into frames `first..` of `data` (frames x positions x 3), which holds the
+/// frames before `first`.
+pub(super) fn decode_payload(p: &Payload<'_>, first: usize, trav: &Traversal, data: &mut [i32]) -> Result<(), DecodeError> {
     let (base, frames, grid_max) = (p.base, p.frames, p.grid_max);
     let mut coder = Decode { input: rangecoder::Decoder::new(p.bytes, base)?, max: grid_max.map(|g| (i64::from(g) + 1) * ONE) };
     let kind = match coder.input.direct(2) {
@@ -602,6 +606,6 @@ pub(super) fn decode_payload(p: &Payload<'_>, trav: &Traversal, data: &mut [i32]
         2 => Kind::Second,
         _ => return Err(DecodeError::Invalid { what: "geometry prediction kind", offset: base + 1 }),
     };
-    run(&mut coder, kind, trav, frames, data, grid_max)?;
+    run(&mut coder, kind, trav, (first, frames), data, grid_max)?;
     coder.input.finish("geometry payload")
 }
