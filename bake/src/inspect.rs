@@ -85,6 +85,12 @@ impl Baked {
         Quantizer { origin: g.origin, step: g.step, grid_max: g.grid_max }
     }
 
+    /// The traversal every chunk decodes with, the topology's rest pose decoded into it.
+    pub fn traversal(&self) -> Result<Traversal> {
+        Traversal::with_rest_pose(&self.topology, self.manifest.geometry.grid_max, &Limits::default())
+            .map_err(|error| BakeError::Decode { path: self.dir.join(&self.manifest.topology.path), error })
+    }
+
     /// Every frame of a motion, dequantised: `[frame][position * 3 + axis]`.
     pub fn decode_motion(&self, motion: usize, traversal: &Traversal) -> Result<Vec<Vec<f32>>> {
         let q = self.quantizer();
@@ -114,7 +120,9 @@ pub struct MotionSummary {
 #[derive(Debug, Clone, Serialize)]
 pub struct Bytes {
     pub manifest: u64,
+    /// The topology file, its rest pose included.
     pub topology: u64,
+    /// The geometry chunks and the rest pose (counted in `topology` too, which holds it).
     pub geometry: u64,
     /// Texture bytes by level (longest side).
     pub textures: BTreeMap<String, u64>,
@@ -220,7 +228,7 @@ impl Baked {
         if let Some(f) = self.frames.get() {
             return Ok(f);
         }
-        let traversal = Traversal::new(&self.topology);
+        let traversal = self.traversal()?;
         let decoded = (0..self.manifest.motions.len())
             .into_par_iter()
             .map(|m| {
@@ -237,7 +245,9 @@ impl Baked {
 
 pub fn report(baked: &Baked) -> Result<Report> {
     let m = &baked.manifest;
-    let geometry: u64 = m.motions.iter().flat_map(|mo| &mo.geometry).map(|c| u64::from(c.length)).sum();
+    // The rest pose in the topology is geometry too: what the chunks' first frames are coded from.
+    let rest_pose = baked.topology.rest_pose.as_ref().map_or(0, |r| r.len() as u64);
+    let geometry: u64 = m.motions.iter().flat_map(|mo| &mo.geometry).map(|c| u64::from(c.length)).sum::<u64>() + rest_pose;
     let mut textures = BTreeMap::new();
     let mut per_frame = BTreeMap::new();
     let frames = m.total_frames();
@@ -292,7 +302,8 @@ pub fn report(baked: &Baked) -> Result<Report> {
 /// Adds the measured errors against the capture the character was baked from.
 /// Fails unless the capture has the baked character's motions and topology.
 fn same_character(baked: &Baked, capture: &Capture) -> Result<()> {
-    if capture.motions.len() != baked.manifest.motions.len() || capture.topology != baked.topology {
+    let shared = Topology { rest_pose: None, ..baked.topology.clone() };
+    if capture.motions.len() != baked.manifest.motions.len() || capture.topology != shared {
         return Err(BakeError::Invalid(format!(
             "{}: the capture's motions or topology differ from the baked character's",
             baked.dir.display()
@@ -421,7 +432,7 @@ pub fn compare(baked: &Baked, capture: &Capture, report: &mut Report) -> Result<
 /// Measures decoding speed on the calling thread: every geometry chunk decoded and dequantised,
 /// repeated until a run lasts at least 0.2 s; the median of 5 runs.
 pub fn decode_speed(baked: &Baked, report: &mut Report) -> Result<()> {
-    let traversal = Traversal::new(&baked.topology);
+    let traversal = baked.traversal()?;
     let q = baked.quantizer();
     let limits = Limits::default();
     let chunks: Vec<&[u8]> = baked.manifest.motions.iter().flat_map(|m| &m.geometry).map(|c| baked.chunk(c)).collect::<Result<_>>()?;

@@ -47,6 +47,25 @@ fn synth_dan_small_bakes_within_the_error_bound_and_the_texture_target() {
     assert_eq!(report.texture_codecs.last().map(String::as_str), Some("image/jpeg"));
     // Bits per vertex per frame: far under raw 96 bits, even with short small-scale motions.
     assert!(report.geometry_bpvf < 20.0, "{}", report.geometry_bpvf);
+    // Every chunk's first frame is predicted from the rest pose the topology carries (the first
+    // frame of the first motion): version 3 chunks, and within the bound (checked above).
+    let baked = inspect::Baked::open(&tmp.path().join("site/characters/dan")).expect("opens");
+    assert_eq!(baked.manifest.geometry.codec_version, 3);
+    assert!(baked.topology.rest_pose.is_some(), "the topology has no rest pose");
+    for c in baked.manifest.motions.iter().flat_map(|m| &m.geometry) {
+        let h = surfcast_protocol::geometry::read_header(baked.chunk(c).expect("chunk")).expect("header");
+        assert_eq!(h.version, 3);
+    }
+    let rest = baked.traversal().expect("the rest pose decodes");
+    let capture = Capture::load(&cap, &LoadOptions::default()).expect("capture loads");
+    let (q, mut metres) = (baked.quantizer(), Vec::new());
+    q.dequantize(rest.rest_pose().expect("decoded"), &mut metres);
+    let worst = capture.motions[0].frames[0]
+        .iter()
+        .zip(metres.chunks(3))
+        .map(|(p, d)| (0..3).map(|a| (f64::from(p[a]) - f64::from(d[a])).powi(2)).sum::<f64>().sqrt())
+        .fold(0.0, f64::max);
+    assert!(worst <= 0.0005 * (1.0 + 1e-5), "the rest pose is {worst} m off the first frame");
 }
 
 #[test]
@@ -56,7 +75,8 @@ fn a_coarser_error_bound_gives_fewer_bits_and_stays_within_it() {
     synth::synth(&SynthOptions::new(Preset::Roxanne, Scale::Small), &cap).expect("synth");
     let fine = bake_and_measure(&cap, &tmp.path().join("fine"), &quick());
     let coarse = bake_and_measure(&cap, &tmp.path().join("coarse"), &BakeOptions { max_error_mm: 2.0, ..quick() });
-    assert!(coarse.geometry_bpvf < fine.geometry_bpvf - 1.0, "{} vs {}", coarse.geometry_bpvf, fine.geometry_bpvf);
+    // Four times the bound: at least a tenth fewer bits (a quarter, at the time of writing).
+    assert!(coarse.geometry_bpvf < 0.9 * fine.geometry_bpvf, "{} vs {}", coarse.geometry_bpvf, fine.geometry_bpvf);
     assert!(coarse.max_error_mm.expect("measured") <= 2.0 + 1e-3);
 }
 
@@ -216,6 +236,18 @@ fn player_decodes_every_chunk_and_rejects_damaged_ones() {
     let mut bad = topology.clone();
     bad[20] ^= 1;
     assert!(Character::load(&manifest, &bad, Limits::default()).is_err());
+    // So is one without the rest pose that version 3 chunks are predicted from, even where the
+    // manifest names it.
+    let mut plain = surfcast_protocol::Topology::decode(&topology, &Limits::default()).expect("decodes");
+    plain.rest_pose = None;
+    let plain = plain.encode().expect("encodes");
+    let mut m2 = m.clone();
+    m2.topology.length = plain.len() as u32;
+    m2.topology.crc32 = surfcast_protocol::bytes::crc32(&plain);
+    match Character::load(&m2.encode().expect("encodes"), &plain, Limits::default()) {
+        Ok(_) => panic!("a version 3 character without a rest pose loaded"),
+        Err(e) => assert!(e.to_string().contains("rest pose"), "{e}"),
+    }
 }
 
 #[test]

@@ -139,7 +139,7 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     let mut stages = Vec::new();
     let jobs = chunk_ranges(capture, usize::from(options.chunk_frames));
     let t0 = Instant::now();
-    let (quant, geometry_chunks) = code_geometry(capture, options, &jobs)?;
+    let geometry = code_geometry(capture, options, &jobs)?;
     stages.push(("geometry", t0.elapsed()));
     let t0 = Instant::now();
     let coded = textures::code(capture, options, jobs)?;
@@ -150,19 +150,29 @@ pub fn bake(capture: &Capture, out: &Path, options: &BakeOptions) -> Result<Bake
     stages.push(("graph", t0.elapsed()));
     crate::progress::stage("writing", 0, 0);
     let t0 = Instant::now();
-    let manifest = write::write(capture, out, options, &quant, &geometry_chunks, &coded, graph)?;
+    let manifest = write::write(capture, out, options, &geometry, &coded, graph)?;
     stages.push(("writing", t0.elapsed()));
     Ok(BakeReport { manifest, stages, jpeg_qualities: coded.qualities, av1: coded.av1, h264: coded.h264 })
 }
 
-/// Every chunk's geometry, coded within the error bound on the capture's grid.
-fn code_geometry(capture: &Capture, options: &BakeOptions, jobs: &[(usize, std::ops::Range<usize>)]) -> Result<(Quantizer, Vec<Vec<u8>>)> {
+/// A character's geometry as coded: its grid, the rest pose the topology carries, and every
+/// chunk in pack order.
+pub(super) struct CodedGeometry {
+    pub quant: Quantizer,
+    pub rest_pose: Vec<u8>,
+    pub chunks: Vec<Vec<u8>>,
+}
+
+/// Every chunk's geometry, coded within the error bound on the capture's grid, each chunk's
+/// first frame predicted from the rest pose: the first frame of the first motion.
+fn code_geometry(capture: &Capture, options: &BakeOptions, jobs: &[(usize, std::ops::Range<usize>)]) -> Result<CodedGeometry> {
     let (min, max) = capture.bounds();
     let quant = Quantizer::for_bounds(min, max, options.max_error_mm / 1000.0)?;
     // Each position within the bound asked for; the nearest grid point reaches it exactly, so
     // a hair less leaves room for rounding in the measurement.
     let bound = f64::from(options.max_error_mm) / 1000.0 * (1.0 - 1e-5);
-    let traversal = Traversal::new(&capture.topology);
+    let mut traversal = Traversal::new(&capture.topology);
+    let rest_pose = geometry::encode_rest_pose(&capture.motions[0].frames[0], &mut traversal, &quant, bound)?;
     let bar = Progress::new(options.progress, "geometry", jobs.len() as u64);
     let chunks: Vec<Vec<u8>> = jobs
         .par_iter()
@@ -175,7 +185,7 @@ fn code_geometry(capture: &Capture, options: &BakeOptions, jobs: &[(usize, std::
         })
         .collect::<Result<_, _>>()?;
     bar.finish();
-    Ok((quant, chunks))
+    Ok(CodedGeometry { quant, rest_pose, chunks })
 }
 
 /// Every motion's chunks as (motion, frame range), in pack order.

@@ -3,15 +3,16 @@
 
 use std::path::Path;
 
+use surfcast_protocol::Topology;
 use surfcast_protocol::bytes::crc32;
-use surfcast_protocol::geometry::{self, Quantizer};
+use surfcast_protocol::geometry;
 use surfcast_protocol::manifest::{
     ChunkRef, FileRef, GeometryInfo, Graph, Manifest, Motion, PackRef, TextureCodec, TextureInfo, TextureLevel,
 };
 use surfcast_protocol::texture::{self, ImageFormat};
 
 use super::textures::Textures;
-use super::{BakeOptions, GRAPH_XML, VideoSetting};
+use super::{BakeOptions, CodedGeometry, GRAPH_XML, VideoSetting};
 use crate::capture::Capture;
 use crate::error::{BakeError, Result};
 use crate::graph;
@@ -22,13 +23,13 @@ pub(super) fn write(
     capture: &Capture,
     out: &Path,
     options: &BakeOptions,
-    quant: &Quantizer,
-    geometry_chunks: &[Vec<u8>],
+    geometry: &CodedGeometry,
     coded: &Textures,
     graph: Graph,
 ) -> Result<Manifest> {
     let staging = Staging::new(out)?;
-    let (motions, shared, geo_pack, tex_packs) = lay_out(capture, usize::from(options.chunk_frames), geometry_chunks, coded)?;
+    let quant = &geometry.quant;
+    let (motions, shared, geo_pack, tex_packs) = lay_out(capture, usize::from(options.chunk_frames), &geometry.chunks, coded)?;
     let texture_levels = texture_levels(capture, coded, &motions)?;
     let mut packs = Vec::new();
     let geo_name = hashed_name("geometry", "pack", &geo_pack.bytes);
@@ -44,7 +45,7 @@ pub(super) fn write(
         staging.write(&name, &p.bytes)?;
         packs.push(PackRef { path: name, length: p.bytes.len() as u64 });
     }
-    let topo_bytes = capture.topology.encode()?;
+    let topo_bytes = Topology { rest_pose: Some(geometry.rest_pose.clone()), ..capture.topology.clone() }.encode()?;
     let topo_name = hashed_name("topology", "bin", &topo_bytes);
     staging.write(&topo_name, &topo_bytes)?;
     let manifest = Manifest {
