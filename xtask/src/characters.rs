@@ -11,11 +11,11 @@ use anyhow::Result;
 use crate::process::{output, run};
 
 /// The manifest version `surfcast bake` writes now: a bake of an older version is stale.
-pub const MANIFEST_VERSION: u16 = 5;
+pub const MANIFEST_VERSION: u16 = 6;
 
 /// The chunk versions `surfcast bake` writes now, kept in a bake's options stamp: a bake with
 /// other chunks (an older geometry codec) is stale.
-pub const CHUNK_VERSIONS: &str = "geometry 2, texture 3, padded atlases";
+pub const CHUNK_VERSIONS: &str = "geometry 3, topology 2, texture 3, padded atlases";
 
 /// Cameras that film a synthetic capture (bake then extracts its textures from them).
 #[derive(Debug, Clone, Copy, PartialEq)]
