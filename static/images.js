@@ -3,13 +3,85 @@
 // thread. Which
 // image a frame draws with is the session's rule (client-wasm's session module), not this file's.
 
-import { VideoChunks } from './video.js';
+import { VideoChunks, feed } from './video.js';
+
+/** The images of a texture chunk container (SCTX, protocol/SPEC.md section 5), or null. */
+function chunkImages(bytes) {
+  const v = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
+  if (bytes.length < 16 || String.fromCharCode(...bytes.subarray(0, 4)) !== 'SCTX') return null;
+  const count = v.getUint16(6, true);
+  let at = 16 + 4 * count;
+  const images = [];
+  for (let i = 0; i < count && at <= bytes.length; i++) {
+    const n = v.getUint32(16 + 4 * i, true);
+    images.push(bytes.subarray(at, at + n));
+    at += n;
+  }
+  return count > 0 && at === bytes.length ? images : null;
+}
+
+/**
+ * A video texture chunk decoded as soon as it is in, before the player is up: the boot's first
+ * texture chunk (`body`, a promise of its bytes; `codec`, its level's codec string). Its frames
+ * wait as bitmaps for the session to ask for them (`take`), the first frame's picture ready by
+ * the time the renderer is.
+ */
+export class EarlyChunk {
+  constructor(body, codec) {
+    this.units = null;
+    this.frames = new Map(); // index -> promise of an ImageBitmap, or null where it did not decode
+    this.closed = false;
+    body.then((bytes) => {
+      const units = chunkImages(bytes);
+      if (!units || this.closed || typeof VideoDecoder === 'undefined') return;
+      const waits = units.map(() => { let resolve; const p = new Promise((r) => { resolve = r; }); return { p, resolve }; });
+      const none = () => { for (const w of waits) w.resolve(null); };
+      const decoder = new VideoDecoder({
+        output: (frame) => {
+          const w = waits[frame.timestamp];
+          createImageBitmap(frame).then((b) => { frame.close(); w.resolve(b); }, () => { frame.close(); w.resolve(null); });
+        },
+        error: none,
+      });
+      decoder.configure({ codec, optimizeForLatency: true });
+      feed(decoder, units);
+      // A frame the decoder never gave out (resolving twice changes nothing).
+      decoder.flush().then(() => { decoder.close(); setTimeout(none, 1000); }, none);
+      this.units = units;
+      waits.forEach((w, i) => this.frames.set(i, w.p));
+    }).catch(() => {});
+  }
+
+  /** Whether `unit` (a chunk's first unit, as the session gives it) is this chunk's. */
+  holds(unit) {
+    const mine = this.units?.[0];
+    return !!mine && mine.length === unit.length && mine.every((b, i) => b === unit[i]);
+  }
+
+  /** The picture of frame `index` of the chunk whose first unit is `unit`, once: a promise of
+   * an ImageBitmap (null where it did not decode), or null where this chunk is not that one. */
+  take(unit, index) {
+    const p = this.holds(unit) ? this.frames.get(index) : undefined;
+    this.frames.delete(index);
+    return p || null;
+  }
+
+  /** Frees the pictures no one took. */
+  close() {
+    this.closed = true;
+    for (const p of this.frames.values()) p.then((b) => b?.close());
+    this.frames.clear();
+  }
+}
 
 export class Images {
   /** player: () => the WebPlayer now; graph: its graph() (texture codec, levels, chunk frames);
-   * bindTexture(slot, bitmap): puts an image where the frame is drawn from. */
-  constructor(player, graph, bindTexture) {
+   * bindTexture(slot, bitmap): puts an image where the frame is drawn from; early: an
+   * EarlyChunk (the first chunk, decoding since it came), or null. */
+  constructor(player, graph, bindTexture, early = null) {
     this.player = player;
+    this.early = early;
+    this.earlyTaken = 0; // pictures of the early chunk the session took
     this.bindTexture = bindTexture;
     this.bitmaps = new Map(); // "motion:frame" -> ImageBitmap
     this.coded = graph.texture_codec === 'av1' || graph.texture_codec === 'h264';
@@ -42,6 +114,17 @@ export class Images {
         const units = p.texture_units(m, f);
         if (!units.length) { p.image_cancelled(m, f); continue; }
         const first = f - (f % this.chunkFrames);
+        const ahead = this.early?.take(units[0], f - first);
+        if (ahead) {
+          ahead.then((bitmap) => {
+            if (!bitmap) { this.video.want(m, f, level, first, units, certain === 1); return; }
+            this.earlyTaken += 1;
+            this.decoded(p, m, f, level, bitmap);
+          });
+          continue;
+        }
+        // Playback has moved past the early chunk: what is left of it goes.
+        if (this.early && certain === 1 && !this.early.holds(units[0])) this.dropEarly();
         this.video.want(m, f, level, first, units, certain === 1);
         continue;
       }
@@ -70,21 +153,29 @@ export class Images {
     bitmaps.forEach((b, slot) => this.bindTexture(slot, b));
   }
 
-  /** Frames the video decoders gave out, and their mean time from input to output (ms). */
+  /** Frames the video decoders gave out, and their mean time from input to output (ms); the
+   * early chunk's pictures the session took. */
   videoStats() {
     if (!this.video) return null;
-    return { frames: this.video.decoded, mean_decode_ms: this.video.decoded ? this.video.decodeMs / this.video.decoded : null, decoders: this.video.jobs.size, worker: this.video.thread.worker };
+    return { frames: this.video.decoded, mean_decode_ms: this.video.decoded ? this.video.decodeMs / this.video.decoded : null, decoders: this.video.jobs.size, worker: this.video.thread.worker, early: this.earlyTaken };
   }
 
   /** Stops decoding, the images kept (a character out of view decodes nothing: its decoders
    * go to those in view). */
   pause() {
     this.video?.clear();
+    this.dropEarly();
+  }
+
+  dropEarly() {
+    this.early?.close();
+    this.early = null;
   }
 
   /** Stops decoding and frees every image (the session goes on: it asks for them again). */
   clear() {
     this.video?.clear();
+    this.dropEarly();
     for (const b of this.bitmaps.values()) b.close();
     this.bitmaps.clear();
   }

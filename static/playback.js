@@ -6,7 +6,7 @@
 
 import { readPrefix } from './manifest.js';
 import { Fetcher, linkSeen } from './fetcher.js';
-import { Images } from './images.js';
+import { EarlyChunk, Images } from './images.js';
 import { decodableLadders } from './video.js';
 
 export const now = () => performance.now() / 1000;
@@ -41,8 +41,10 @@ const ladderOf = (codec) => (codec.startsWith('av01.') ? 'av1' : codec.startsWit
  * early chunk fetches (`[{ path, start, end, body, abort }]`, for the Fetcher). `textures`
  * 'jpeg' asks for JPEG only, 'av1' or 'h264' for that video ladder only (then JPEG); `loaded`
  * may be given another (the early texture chunk is then of no use if its ladder differs).
+ * `decodeEarly`: a video texture chunk starts decoding as soon as it is in (its range's
+ * `pictures`), for a page that shows the character at once; not where it may be out of view.
  */
-export function fetchCharacter(baseUrl, textures = null) {
+export function fetchCharacter(baseUrl, textures = null, { decodeEarly = false } = {}) {
   const manifestP = bytes(`${baseUrl}manifest.bin`);
   const prefixP = manifestP.then(readPrefix);
   const topologyP = prefixP.then((p) => (p ? bytes(`${baseUrl}${p.topology}`) : null));
@@ -56,7 +58,8 @@ export function fetchCharacter(baseUrl, textures = null) {
       const controller = new AbortController();
       const body = bytes(`${baseUrl}${r.path}`, r, controller.signal);
       body.catch(() => {});
-      return { ...r, body, abort: () => controller.abort() };
+      const pictures = decodeEarly && r === texture && ladderOf(r.codec) !== 'jpeg' ? new EarlyChunk(body, r.codec) : null;
+      return { ...r, body, pictures, abort: () => { controller.abort(); pictures?.close(); } };
     });
   }).catch(() => []);
   return {
@@ -95,7 +98,8 @@ export class Playback {
     this.applied = 1;
     live.add(this);
     this.graph = JSON.parse(this.player.graph());
-    this.images = new Images(() => this.player, this.graph, (slot, bitmap) => this.bindTexture(slot, bitmap));
+    const pictures = early.find((e) => e.pictures)?.pictures || null;
+    this.images = new Images(() => this.player, this.graph, (slot, bitmap) => this.bindTexture(slot, bitmap), pictures);
     this.decoding = shown;
     this.fetcher = new Fetcher(baseUrl, () => this.player, () => this.decoding && this.images.decode(), early);
     this.fetcher.plan();

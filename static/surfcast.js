@@ -62,7 +62,8 @@ export async function open(canvas, base, options = {}) {
   const baseUrl = new URL(base, location.href).href;
   say('loading the player…');
   // The manifest, the topology and the first chunks come while the wasm downloads and compiles.
-  const character = fetchCharacter(baseUrl, options.textures);
+  // Its first texture chunk decodes as soon as it is in: the page shows the character at once.
+  const character = fetchCharacter(baseUrl, options.textures, { decodeEarly: true });
   const backend = options.backend || await preferred;
   // Without WebGPU the page draws with its own WebGL2 renderer (webgl2.js) from the
   // renderer-less build; with WebGPU, wgpu's renderer from the WebGPU build.

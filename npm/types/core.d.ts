@@ -22,6 +22,8 @@ export interface EarlyRange {
   body: Promise<Uint8Array>;
   /** Stops its download (the first plan did not take it). */
   abort?: () => void;
+  /** The texture chunk's pictures, decoding since it came (`decodeEarly`); Playback takes them. */
+  pictures?: unknown;
 }
 
 /** The character's manifest, topology and first chunks, fetched while the wasm downloads. */
@@ -31,8 +33,10 @@ export interface CharacterFetch {
 }
 
 /** Starts fetching the character in folder `baseUrl` (ending in '/'); `textures` limits the
- * texture ladders (JPEG stays the fallback). */
-export function fetchCharacter(baseUrl: string, textures?: 'jpeg' | 'av1' | 'h264'): CharacterFetch;
+ * texture ladders (JPEG stays the fallback). `decodeEarly`: the first video texture chunk
+ * decodes as soon as it is in, before the player is up (for a page that shows the character at
+ * once; leave it off where it may be out of view). Default false. */
+export function fetchCharacter(baseUrl: string, textures?: 'jpeg' | 'av1' | 'h264', options?: { decodeEarly?: boolean }): CharacterFetch;
 
 export interface PlaybackOptions {
   wasm: Build;

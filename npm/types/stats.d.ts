@@ -32,6 +32,9 @@ export interface VideoStats {
   mean_decode_ms: number | null;
   decoders: number;
   worker: boolean;
+  /** Pictures of the first texture chunk, decoded as it came (before the player was up), that
+   * the session took. */
+  early: number;
 }
 
 export interface Stats {

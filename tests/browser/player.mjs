@@ -91,6 +91,7 @@ let elementKeys = null;
   const later = await stats(page);
   const drawn = later.texture_level_histogram.reduce((a, b) => a + b, 0);
   check(later.texture_codec === 'av1' && later.video && later.video.frames > 0 && later.video.worker === true, 'the page decodes the AV1 texture ladder with WebCodecs, on a worker\'s thread', `${later.texture_codec}, ${later.video?.frames} frames decoded, ${later.video?.mean_decode_ms?.toFixed(1)} ms each, worker ${later.video?.worker}`);
+  check(later.video?.early > 0, 'its first texture chunk decoded as it came, before the player was up, and the session took its pictures', `${later.video?.early} pictures taken`);
   check(drawn > 0 && later.texture_level_histogram[0] >= drawn * 0.5 && later.stalls === 0, 'most frames drawn at the top AV1 level, no stall', `levels ${JSON.stringify(later.texture_level_histogram)}, ${later.stalls} stalls`);
   await context.close();
 }
