@@ -139,3 +139,18 @@ fn a_jpeg_chunk_under_version_2_decodes_as_version_1_and_av1_needs_version_2() {
     av1_in_v1[12] = 2;
     assert!(texture::decode(&av1_in_v1, &l).is_err());
 }
+
+/// Found by `cargo xtask fuzz` (texture): version 3 holds AV1 too (SPEC.md: formats 1 to 3), so
+/// an AV1 chunk under version 3 decodes to the units version 2 holds; H.264 needs version 3.
+#[test]
+fn an_av1_chunk_under_version_3_decodes_as_version_2_and_h264_needs_version_3() {
+    let l = Limits::default();
+    let v2 = common::texture_chunk_av1();
+    let mut v3 = v2.clone();
+    v3[4..6].copy_from_slice(&3u16.to_le_bytes());
+    let (a, b) = (texture::decode(&v2, &l).expect("version 2"), texture::decode(&v3, &l).expect("version 3"));
+    assert_eq!((a.width, a.height, a.format, &a.images), (b.width, b.height, b.format, &b.images));
+    let mut h264_in_v2 = common::texture_chunk_h264();
+    h264_in_v2[4..6].copy_from_slice(&2u16.to_le_bytes());
+    assert!(texture::decode(&h264_in_v2, &l).is_err());
+}

@@ -4,9 +4,9 @@ use surfcast_protocol::Limits;
 use surfcast_protocol::texture::{self, ImageFormat};
 
 // A chunk that decodes encodes back to the same bytes, in its own format (JPEG as version 1,
-// AV1 as version 2, H.264 as version 3). The one other form that decodes: a JPEG chunk under a
-// later version (SPEC.md allows it, no encoder writes it), whose bytes are version 1's but for
-// the version field.
+// AV1 as version 2, H.264 as version 3). The one other form that decodes: a chunk under a later
+// version than its format's (SPEC.md allows it, no encoder writes it), whose bytes are its own
+// version's but for the version field.
 fuzz_target!(|data: &[u8]| {
     if let Ok(c) = texture::decode(data, &Limits::default()) {
         let images: Vec<Vec<u8>> = c.images.iter().map(|i| i.to_vec()).collect();
@@ -17,7 +17,7 @@ fuzz_target!(|data: &[u8]| {
         }
         .expect("encodes");
         if again != data {
-            assert!(c.format == ImageFormat::Jpeg && data[4] > 1 && data[5] == 0, "not canonical");
+            assert!(u16::from(data[4]) > c.format.version() && data[5] == 0, "not canonical");
             assert_eq!((&again[..4], &again[6..]), (&data[..4], &data[6..]));
         }
     }
