@@ -204,7 +204,7 @@ impl Topology {
 
 /// What a topology checks of its rest pose before the grid is known: a chunk of version 2, one
 /// frame of the topology's positions (the payload is checked where it is decoded).
-fn check_rest_pose(chunk: &[u8], positions: u32) -> Result<(), &'static str> {
+pub(crate) fn check_rest_pose(chunk: &[u8], positions: u32) -> Result<(), &'static str> {
     let h = crate::geometry::read_header(chunk).map_err(|_| "rest pose header")?;
     if h.version != 2 || h.frames != 1 || h.positions != positions {
         return Err("rest pose (a one-frame geometry chunk of version 2 of every position)");

@@ -19,7 +19,6 @@ use crate::limits::Limits;
 use crate::topology::Topology;
 
 pub const GEOMETRY_MAGIC: [u8; 4] = *b"SCGC";
-/// The version [`encode`] writes.
 /// The version [`encode`] writes with a rest pose ([`encode_rest_pose`]); without, it writes 2.
 pub const GEOMETRY_VERSION: u16 = 3;
 /// Every version [`decode`] reads.
@@ -122,11 +121,9 @@ impl Traversal {
     pub fn with_rest_pose(topology: &Topology, grid_max: [u32; 3], limits: &Limits) -> Result<Self, DecodeError> {
         let mut trav = Self::new(topology);
         if let Some(chunk) = &topology.rest_pose {
-            let pose = decode(chunk, &trav, grid_max, limits)?;
-            if pose.frames != 1 || read_header(chunk)?.version != 2 {
-                return Err(DecodeError::Invalid { what: "rest pose (a one-frame geometry chunk of version 2)", offset: 4 });
-            }
-            trav.rest_pose = Some(pose.data);
+            // The topology's own check (its fields are public: one built in code is not decoded).
+            crate::topology::check_rest_pose(chunk, topology.positions).map_err(|what| DecodeError::Invalid { what, offset: 4 })?;
+            trav.rest_pose = Some(decode(chunk, &trav, grid_max, limits)?.data);
         }
         Ok(trav)
     }
@@ -286,18 +283,16 @@ pub fn encode(
     // Version 3 codes the frames after a given frame 0, the rest pose: the loop runs over both.
     let rest = trav.rest_pose.as_deref();
     let given = usize::from(rest.is_some());
+    let mut data = vec![0i32; (frames + given) * n * 3];
     let mut all = Vec::new();
     if let Some(rest) = rest {
+        data[..n * 3].copy_from_slice(rest);
         let mut metres = Vec::new();
         quantizer.dequantize(rest, &mut metres);
         all.extend(metres.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
         all.extend_from_slice(positions);
     }
     let source = v2::Source { positions: if given == 1 { &all } else { positions }, quantizer, bound };
-    let mut data = vec![0i32; (frames + given) * n * 3];
-    if let Some(rest) = rest {
-        data[..n * 3].copy_from_slice(rest);
-    }
     let payload = v2::encode_payload(frames + given, given, &mut data, trav, quantizer.grid_max, source)
         .map_err(|e| EncodeError::Invalid(e.to_string()))?;
     data.drain(..given * n * 3);
@@ -391,22 +386,22 @@ pub fn decode(data: &[u8], trav: &Traversal, grid_max: [u32; 3], limits: &Limits
             }
             data
         }
-        2 => {
-            let mut data = vec![0i32; values];
-            v2::decode_payload(&Payload { bytes: payload, base: HEADER_BYTES, frames, grid_max }, 0, trav, &mut data)?;
-            data
-        }
-        _ => {
-            // Version 3: version 2's loop after the rest pose, which the chunk does not hold.
-            let rest = trav.rest_pose.as_deref().ok_or(DecodeError::Invalid {
-                what: "geometry chunk of version 3 (predicted from a rest pose the topology does not have)",
-                offset: 4,
-            })?;
-            let mut data = Vec::with_capacity(values + rest.len());
-            data.extend_from_slice(rest);
-            data.resize(values + rest.len(), 0);
-            v2::decode_payload(&Payload { bytes: payload, base: HEADER_BYTES, frames: frames + 1, grid_max }, 1, trav, &mut data)?;
-            data.drain(..rest.len());
+        version => {
+            // Version 3 is version 2's loop after the rest pose, which the chunk does not hold.
+            let given: &[i32] = if version == 3 {
+                trav.rest_pose.as_deref().ok_or(DecodeError::Invalid {
+                    what: "geometry chunk of version 3 (predicted from a rest pose the topology does not have)",
+                    offset: 4,
+                })?
+            } else {
+                &[]
+            };
+            let first = usize::from(version == 3);
+            let mut data = Vec::with_capacity(given.len() + values);
+            data.extend_from_slice(given);
+            data.resize(given.len() + values, 0);
+            v2::decode_payload(&Payload { bytes: payload, base: HEADER_BYTES, frames: frames + first, grid_max }, first, trav, &mut data)?;
+            data.drain(..given.len());
             data
         }
     };
