@@ -239,14 +239,8 @@ fn geometry_v1_golden_bytes_decode_to_the_known_frames_in_sub_steps() {
     assert_eq!(frames.data, known);
 }
 
-#[test]
-fn geometry_v2_golden_bytes_decode_to_what_the_encoder_chose_within_the_bound() {
-    let (fresh, chosen) = common::geometry_chunk_and_frames();
-    let bytes = golden("v2", "geometry.bin", &fresh);
-    assert_eq!(&bytes[..6], b"SCGC\x02\x00");
-    let trav = Traversal::new(&common::topology());
-    let frames = geometry::decode(&bytes, &trav, common::GRID, &Limits::default()).expect("decodes");
-    assert_eq!(frames, chosen);
+/// Every decoded position within 0.5 mm of `common::positions()`, the ones encoded.
+fn assert_within_the_bound(frames: &geometry::Frames) {
     let (q, mut out) = (common::quantizer(), Vec::new());
     q.dequantize(&frames.data, &mut out);
     for (p, d) in common::positions().iter().zip(out.chunks(3)) {
@@ -256,18 +250,24 @@ fn geometry_v2_golden_bytes_decode_to_what_the_encoder_chose_within_the_bound() 
 }
 
 #[test]
+fn geometry_v2_golden_bytes_decode_to_what_the_encoder_chose_within_the_bound() {
+    let (fresh, chosen) = common::geometry_chunk_and_frames();
+    let bytes = golden("v2", "geometry.bin", &fresh);
+    assert_eq!(&bytes[..6], b"SCGC\x02\x00");
+    let trav = Traversal::new(&common::topology());
+    let frames = geometry::decode(&bytes, &trav, common::GRID, &Limits::default()).expect("decodes");
+    assert_eq!(frames, chosen);
+    assert_within_the_bound(&frames);
+}
+
+#[test]
 fn geometry_v3_golden_bytes_decode_from_the_rest_pose_within_the_bound() {
     let (fresh, chosen) = common::geometry_chunk_v3_and_frames();
     let bytes = golden("v3", "geometry.bin", &fresh);
     assert_eq!(&bytes[..6], b"SCGC\x03\x00");
     let frames = geometry::decode(&bytes, &common::traversal_v2(), common::GRID, &Limits::default()).expect("decodes");
     assert_eq!(frames, chosen);
-    let (q, mut out) = (common::quantizer(), Vec::new());
-    q.dequantize(&frames.data, &mut out);
-    for (p, d) in common::positions().iter().zip(out.chunks(3)) {
-        let e = (0..3).map(|a| (f64::from(p[a]) - f64::from(d[a])).powi(2)).sum::<f64>().sqrt();
-        assert!(e <= 0.0005 * (1.0 + 1e-6), "{p:?} decoded {e} m away");
-    }
+    assert_within_the_bound(&frames);
     // The chunk needs its rest pose.
     let plain = Traversal::new(&common::topology());
     assert!(geometry::decode(&bytes, &plain, common::GRID, &Limits::default()).is_err());
