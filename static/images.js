@@ -58,10 +58,10 @@ export class EarlyChunk {
     return !!mine && mine.length === unit.length && mine.every((b, i) => b === unit[i]);
   }
 
-  /** The picture of frame `index` of the chunk whose first unit is `unit`, once: a promise of
-   * an ImageBitmap (null where it did not decode), or null where this chunk is not that one. */
-  take(unit, index) {
-    const p = this.holds(unit) ? this.frames.get(index) : undefined;
+  /** The picture of frame `index`, once: a promise of an ImageBitmap (null where it did not
+   * decode), or null where there is none (taken already, or not decoding). */
+  take(index) {
+    const p = this.frames.get(index);
     this.frames.delete(index);
     return p || null;
   }
@@ -114,7 +114,9 @@ export class Images {
         const units = p.texture_units(m, f);
         if (!units.length) { p.image_cancelled(m, f); continue; }
         const first = f - (f % this.chunkFrames);
-        const ahead = this.early?.take(units[0], f - first);
+        // Asked of the early chunk only: a frame of another chunk may have the same index.
+        const early = this.early?.holds(units[0]) ? this.early : null;
+        const ahead = early?.take(f - first);
         if (ahead) {
           ahead.then((bitmap) => {
             if (!bitmap) { this.video.want(m, f, level, first, units, certain === 1); return; }
@@ -124,7 +126,7 @@ export class Images {
           continue;
         }
         // Playback has moved past the early chunk: what is left of it goes.
-        if (this.early && certain === 1 && !this.early.holds(units[0])) this.dropEarly();
+        if (this.early && !early && certain === 1) this.dropEarly();
         this.video.want(m, f, level, first, units, certain === 1);
         continue;
       }
