@@ -16,13 +16,17 @@
 //! `connection: close` where the connection ends after it.
 //!
 //! Requests taken here are marked [`files::SendsFiles`], so a file's response carries its parts
-//! ([`files::Sendable`]). They go in steps of [`files::READ_STEP`]. A step whose first and last
-//! bytes the page cache holds (one-byte reads with RWF_NOWAIT) goes by sendfile. Any
-//! other step is read on the blocking pool, as [`files`] reads it, then written. So the event
-//! loop never waits on the disk, except for a page evicted from the middle of a step whose ends
-//! are cached. Steps under [`SMALL_STEP`] are read from the page cache and written with the head
-//! in one call: for a small file, sendfile's extra calls cost more than the copy. Where a file
-//! system refuses sendfile, that step's rest and every later step are read instead.
+//! ([`files::Sendable`]). They go in steps of [`files::READ_STEP`]. A step goes by sendfile
+//! where the page cache holds the byte [`probe_at`] names (a one-byte read with RWF_NOWAIT):
+//! its last, or where its last page is shared with the bytes after it, the last of the page
+//! before. Any other step is read on the blocking pool, as [`files`] reads it, then written. So
+//! the event loop waits on the disk only where the page cache holds a step's end but not a page
+//! before it: a page evicted from it, or a range read before that began inside it. One probe, not
+//! one at each end: each is a system call, about 4% of the CPU a 64 KiB range costs (profiled
+//! under `bench server`'s plain HTTP/1.1 load).
+//! Steps under [`SMALL_STEP`] are read from the page cache and written with the head in one
+//! call: for a small file, sendfile's extra calls cost more than the copy. Where a file system
+//! refuses sendfile, that step's rest and every later step are read instead.
 //!
 //! Limits, as for hyper's connections ([`crate::listen`]): a head must arrive within
 //! `header_timeout` of the wait for it starting, a write that makes no progress for
@@ -304,7 +308,7 @@ async fn send_parts(stream: &TcpStream, head: Vec<u8>, sendable: Sendable, len: 
                 && let Some(read) = files::read_cached(&file, at, n).filter(|r| r.as_ref().len() as u64 == n)
             {
                 pending.extend_from_slice(read.as_ref());
-            } else if SENDFILE.load(Ordering::Relaxed) && files::cached_at(&file, at) && files::cached_at(&file, at + n - 1) {
+            } else if SENDFILE.load(Ordering::Relaxed) && files::cached_at(&file, probe_at(at, n)) {
                 write_all(stream, &[&pending], limit).await?;
                 pending.clear();
                 let sent = send_file(stream, &file, at, n, limit).await?;
@@ -362,6 +366,21 @@ async fn copy_body(stream: &TcpStream, head: Vec<u8>, mut body: Body, len: Optio
     }
     write_all(stream, &[&pending], limit).await
 }
+
+/// The byte of the step of `n` bytes from `at` whose residency in the page cache stands for
+/// the step's (see the module doc): the step's last byte, or where the step ends inside a page,
+/// the last byte of the page before that one, if it is in the step. Ranges are read forward (the
+/// player's chunks in playing order, the kernel's readahead after them), so a step the cache
+/// holds in part most often lacks its end; and a step's last page is also the first of what
+/// follows it in the file, which may have been read on its own.
+fn probe_at(at: u64, n: u64) -> u64 {
+    let end = at + n;
+    let last_page = end - end % PAGE;
+    if last_page < end && last_page > at { last_page - 1 } else { end - 1 }
+}
+
+/// The page cache's unit, as far as [`probe_at`] is concerned (the smallest page Linux uses).
+const PAGE: u64 = 4096;
 
 /// Writes `pieces` in order, in one call where the socket takes them all.
 async fn write_all(stream: &TcpStream, pieces: &[&[u8]], limit: Duration) -> io::Result<()> {
@@ -516,6 +535,20 @@ mod tests {
         std::fs::write(dir.path().join("f"), b"0123456789").expect("write");
         let file = std::fs::File::open(dir.path().join("f")).expect("open");
         assert_eq!(send_file(&client, &file, 2, 8, Duration::from_secs(1)).await.expect("sent"), 8);
+    }
+
+    #[test]
+    fn a_step_is_judged_by_its_last_page_of_its_own() {
+        // Ending on a page boundary: its last byte.
+        assert_eq!(probe_at(4096, 8192), 12287);
+        // Ending inside a page that what follows shares: the last byte of the page before.
+        assert_eq!(probe_at(100, 65536), 65535);
+        assert_eq!(probe_at(5000, 4000), 8191);
+        // Inside one page, or ending just past its first page boundary: its last byte, or the
+        // last of the page it starts in.
+        assert_eq!(probe_at(10, 20), 29);
+        assert_eq!(probe_at(4000, 200), 4095);
+        assert_eq!(probe_at(4096, 100), 4195);
     }
 
     #[test]
