@@ -201,7 +201,8 @@ pub fn serve(
 ) -> Response<Body> {
     let Entity { len, tag, modified, source } = entity;
     let last_modified = modified.map(httpdate::fmt_http_date);
-    let mut headers = HeaderMap::new();
+    // Room for these fields and CORS's, so the map is not grown on the way.
+    let mut headers = HeaderMap::with_capacity(16);
     // Values are moved into the map, not copied.
     let set = |h: &mut HeaderMap, k: header::HeaderName, v: String| {
         if let Ok(v) = HeaderValue::try_from(v) {

@@ -48,7 +48,7 @@ use http_body_util::BodyExt as _;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, Interest, ReadBuf};
 use tokio::net::TcpStream;
 use tokio::sync::watch;
-use tower::ServiceExt as _;
+use tower::{Service as _, ServiceExt as _};
 
 use crate::ServerLimits;
 use crate::files::{self, Part, READ_STEP, Sendable};
@@ -72,7 +72,7 @@ pub(crate) enum Ended {
 /// IO error of the connection, which is then dropped.
 pub(crate) async fn serve(
     mut stream: TcpStream,
-    service: crate::Service,
+    mut service: crate::Service,
     limits: &ServerLimits,
     mut stop: watch::Receiver<bool>,
 ) -> io::Result<Ended> {
@@ -108,7 +108,13 @@ pub(crate) async fn serve(
         };
         buf.advance(used);
         let method = request.method().clone();
-        let response = service.clone().oneshot(*request).await.unwrap_or_else(|never| match never {});
+        // The connection's own service, readied and called: no clone of it per request.
+        let response = match service.ready().await {
+            Ok(ready) => ready.call(*request).await,
+            Err(never) => match never {},
+        }
+        .unwrap_or_else(|never| match never {});
+
         let keep = !close && !has_token(response.headers(), "close");
         respond(&stream, response, &method, keep, limits.write_timeout).await?;
         if !keep {

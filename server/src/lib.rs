@@ -38,7 +38,6 @@ use axum::Router;
 use axum::body::Body;
 use axum::extract::{Request, State};
 use axum::http::{HeaderValue, Method, Response, StatusCode, Version, header};
-use axum::middleware::{self, Next};
 use axum::routing::get;
 use http_body_util::BodyExt as _;
 
@@ -162,18 +161,17 @@ impl Site {
     }
 
     /// The public service: the catalog, then every file under the root.
+    ///
+    /// The layers wrap the router as a whole rather than each of its routes (as `Router::layer`
+    /// does), so a request passes through each of them once, none of them boxed: the service is
+    /// boxed once, outside.
     pub fn router(&self) -> Service {
         let cors = cors_layer(&self.state.cors);
         let deadline =
             tower_http::timeout::TimeoutLayer::with_status_code(StatusCode::SERVICE_UNAVAILABLE, self.state.limits.request_timeout);
-        let router = Router::new()
-            .route("/api/characters", get(characters))
-            .fallback(file)
-            .layer(deadline)
-            .layer(cors)
-            .layer(middleware::from_fn_with_state(self.state.clone(), around))
-            .with_state(self.state.clone());
-        mended(router)
+        let router = Router::new().route("/api/characters", get(characters)).fallback(file).with_state(self.state.clone());
+        let inner = tower::ServiceBuilder::new().layer(cors).layer(deadline).service(router);
+        mended(Around { state: self.state.clone(), inner })
     }
 
     /// The operators' service, for a listener of its own: `GET /metrics`, no CORS.
@@ -196,11 +194,16 @@ pub fn app(config: Config) -> Service {
     Site::new(config).router()
 }
 
-/// A service of the server: a router, with its answers' framing mended on the way out.
-pub type Service = tower::util::MapResponse<Router, fn(Response<Body>) -> Response<Body>>;
+/// A service of the server: a router and its layers, with its answers' framing mended on the
+/// way out.
+pub type Service = tower::util::BoxCloneSyncService<Request, Response<Body>, std::convert::Infallible>;
 
-pub(crate) fn mended(router: Router) -> Service {
-    tower::util::MapResponse::new(router, bodiless_without_length as fn(Response<Body>) -> Response<Body>)
+pub(crate) fn mended<S>(service: S) -> Service
+where
+    S: tower::Service<Request, Response = Response<Body>, Error = std::convert::Infallible> + Clone + Send + Sync + 'static,
+    S::Future: Send + 'static,
+{
+    Service::new(tower::util::MapResponse::new(service, bodiless_without_length as fn(Response<Body>) -> Response<Body>))
 }
 
 /// A 304, 204 or 1xx response carries no Content-Length (RFC 9110 sections 8.6 and 15.4.5: on a
@@ -221,57 +224,113 @@ async fn metrics_text(State(s): State<AppState>) -> Response<Body> {
     r
 }
 
-/// Around every request, in one layer: CORS, the request deadline, the access log line and
-/// the counters.
-async fn around(State(s): State<AppState>, req: Request, next: Next) -> Response<Body> {
-    let started = std::time::Instant::now();
-    let req = match admit(req).await {
-        Ok(req) => req,
-        Err(status) => {
-            s.metrics.record(status.as_u16(), 0, false, started.elapsed());
-            return files::plain(status, status.canonical_reason().unwrap_or("refused"));
-        }
-    };
-    let method = req.method().clone();
-    let is_range = req.headers().contains_key(header::RANGE);
-    // The line's fields are copied only when the access log is on.
-    let logged = tracing::enabled!(target: "surfcast::access", tracing::Level::INFO)
-        .then(|| (req.uri().path().to_owned(), req.headers().get(header::RANGE).and_then(|v| v.to_str().ok()).map(str::to_owned)));
-    let res = next.run(req).await;
-    let took = started.elapsed();
-    let bytes = res
-        .headers()
-        .get(header::CONTENT_LENGTH)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.parse::<u64>().ok())
-        .or_else(|| http_body::Body::size_hint(res.body()).exact())
-        .unwrap_or(0);
-    let status = res.status().as_u16();
-    s.metrics.record(status, if method == Method::HEAD { 0 } else { bytes }, is_range, took);
-    if let Some((path, range)) = logged {
-        tracing::info!(target: "surfcast::access", %method, path, range = range.as_deref().unwrap_or("-"), status, bytes, micros = took.as_micros() as u64);
-    }
-    res
+/// The outermost layer, around CORS, the request deadline and the router: admission (see
+/// [`admit`]), the counters and the access log line.
+#[derive(Clone)]
+struct Around<S> {
+    state: AppState,
+    inner: S,
 }
 
-/// A request the service will answer, or the status that refuses it: RFC 9112 section 3.2
-/// wants exactly one Host in an HTTP/1.1 request (HTTP/2 names the authority in its own way,
-/// and HTTP/1.0 may leave it out, but none may send two). Framing is hyper's (section 6: a
-/// message with both Transfer-Encoding and Content-Length is read by the former and its
-/// connection closed after the response). A body is read (and dropped) only up to
-/// [`MAX_REQUEST_BODY`], so the connection can carry on with the next request.
-async fn admit(req: Request) -> Result<Request, StatusCode> {
+type Answer = std::pin::Pin<Box<dyn std::future::Future<Output = Result<Response<Body>, std::convert::Infallible>> + Send>>;
+
+impl<S> tower::Service<Request> for Around<S>
+where
+    S: tower::Service<Request, Response = Response<Body>, Error = std::convert::Infallible> + Clone + Send + 'static,
+    S::Future: Send + 'static,
+{
+    type Response = Response<Body>;
+    type Error = std::convert::Infallible;
+    type Future = Answer;
+
+    fn poll_ready(&mut self, cx: &mut std::task::Context<'_>) -> std::task::Poll<Result<(), Self::Error>> {
+        self.inner.poll_ready(cx)
+    }
+
+    fn call(&mut self, req: Request) -> Answer {
+        let (state, started) = (self.state.clone(), std::time::Instant::now());
+        if let Some(status) = refused(&req) {
+            return Box::pin(std::future::ready(Ok(refuse(&state, status, started))));
+        }
+        if http_body::Body::size_hint(req.body()).exact() == Some(0) {
+            // No body to read first: the inner service is called now, as readied.
+            let taken = Taken::of(&req);
+            let answer = self.inner.call(req);
+            return Box::pin(async move { Ok(taken.record(&state, answer.await.unwrap_or_else(|never| match never {}), started)) });
+        }
+        // The body is read (and dropped) before the inner service sees the request: it goes
+        // with the readied service, and a clone stays for the next request (tower's rule).
+        let ready = self.inner.clone();
+        let mut inner = std::mem::replace(&mut self.inner, ready);
+        Box::pin(async move {
+            let req = match admit(req).await {
+                Ok(req) => req,
+                Err(status) => return Ok(refuse(&state, status, started)),
+            };
+            let taken = Taken::of(&req);
+            let res = inner.call(req).await.unwrap_or_else(|never| match never {});
+            Ok(taken.record(&state, res, started))
+        })
+    }
+}
+
+/// What the counters and the access log keep of a request.
+struct Taken {
+    method: Method,
+    is_range: bool,
+    /// The log line's path and range, copied only when the access log is on.
+    logged: Option<(String, Option<String>)>,
+}
+
+impl Taken {
+    fn of(req: &Request) -> Self {
+        let logged = tracing::enabled!(target: "surfcast::access", tracing::Level::INFO)
+            .then(|| (req.uri().path().to_owned(), req.headers().get(header::RANGE).and_then(|v| v.to_str().ok()).map(str::to_owned)));
+        Self { method: req.method().clone(), is_range: req.headers().contains_key(header::RANGE), logged }
+    }
+
+    /// Counts the answer `res` (and logs it), and hands it on.
+    fn record(self, s: &Shared, res: Response<Body>, started: std::time::Instant) -> Response<Body> {
+        let took = started.elapsed();
+        let bytes = res
+            .headers()
+            .get(header::CONTENT_LENGTH)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.parse::<u64>().ok())
+            .or_else(|| http_body::Body::size_hint(res.body()).exact())
+            .unwrap_or(0);
+        let (method, status) = (self.method, res.status().as_u16());
+        s.metrics.record(status, if method == Method::HEAD { 0 } else { bytes }, self.is_range, took);
+        if let Some((path, range)) = self.logged {
+            tracing::info!(target: "surfcast::access", %method, path, range = range.as_deref().unwrap_or("-"), status, bytes, micros = took.as_micros() as u64);
+        }
+        res
+    }
+}
+
+/// A refusal, counted.
+fn refuse(s: &Shared, status: StatusCode, started: std::time::Instant) -> Response<Body> {
+    s.metrics.record(status.as_u16(), 0, false, started.elapsed());
+    files::plain(status, status.canonical_reason().unwrap_or("refused"))
+}
+
+/// The status that refuses `req` before its body is read: RFC 9112 section 3.2 wants exactly
+/// one Host in an HTTP/1.1 request (HTTP/2 names the authority in its own way, and HTTP/1.0 may
+/// leave it out, but none may send two), and a body announced longer than
+/// [`MAX_REQUEST_BODY`] is not read.
+fn refused(req: &Request) -> Option<StatusCode> {
     let hosts = req.headers().get_all(header::HOST).iter().count();
     if hosts > 1 || (hosts == 0 && req.version() == Version::HTTP_11) {
-        return Err(StatusCode::BAD_REQUEST);
+        return Some(StatusCode::BAD_REQUEST);
     }
-    let hint = http_body::Body::size_hint(req.body());
-    if hint.exact() == Some(0) {
-        return Ok(req);
-    }
-    if hint.lower() > MAX_REQUEST_BODY as u64 {
-        return Err(StatusCode::PAYLOAD_TOO_LARGE);
-    }
+    (http_body::Body::size_hint(req.body()).lower() > MAX_REQUEST_BODY as u64).then_some(StatusCode::PAYLOAD_TOO_LARGE)
+}
+
+/// A request whose body has been read (and dropped) up to [`MAX_REQUEST_BODY`], so the
+/// connection can carry on with the next request, or the status that refuses it. Framing is
+/// hyper's (RFC 9112 section 6: a message with both Transfer-Encoding and Content-Length is read
+/// by the former and its connection closed after the response).
+async fn admit(req: Request) -> Result<Request, StatusCode> {
     let (parts, body) = req.into_parts();
     match http_body_util::Limited::new(body, MAX_REQUEST_BODY).collect().await {
         Ok(_) => Ok(Request::from_parts(parts, Body::empty())),

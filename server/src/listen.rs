@@ -288,7 +288,11 @@ impl Acceptor {
             tasks.spawn(async move {
                 // Given back when the task ends or is dropped at shutdown.
                 let _held = (permit, share, counted);
-                let service = TowerToHyperService::new(this.router.clone());
+                // hyper's bodies, as the service's.
+                let service = TowerToHyperService::new(tower::ServiceExt::map_request(
+                    this.router.clone(),
+                    |req: hyper::Request<hyper::body::Incoming>| req.map(axum::body::Body::new),
+                ));
                 let served = match &this.tls {
                     // Plain HTTP/1.1 is served here, and whatever it does not take by hyper.
                     None => match crate::h1::serve(stream, this.router.clone(), &this.limits, stop_conn).await {
