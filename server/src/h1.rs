@@ -78,16 +78,18 @@ pub(crate) async fn serve(
 ) -> io::Result<Ended> {
     let max_head = limits.max_header_bytes.max(8192);
     let mut buf = BytesMut::with_capacity(8192);
+    if *stop.borrow() {
+        return Ok(Ended::Closed);
+    }
+    // The shutdown's one change, waited for across requests: the wait is registered once per
+    // connection, not once per request.
+    let mut stopping = std::pin::pin!(stop.changed());
     loop {
         let deadline = tokio::time::Instant::now() + limits.header_timeout;
         // Bytes of the buffer searched for a head's end, and its length at the last parse.
         let (mut searched, mut parsed) = (0, 0);
         let (request, used, close) = loop {
-            if buf.is_empty() {
-                if *stop.borrow() {
-                    return Ok(Ended::Closed);
-                }
-            } else if worth_parsing(&buf, &mut searched, &mut parsed, max_head) {
+            if !buf.is_empty() && worth_parsing(&buf, &mut searched, &mut parsed, max_head) {
                 match parse(&buf) {
                     Parsed::Request(request, used, close) => break (request, used, close),
                     Parsed::Partial if buf.len() < max_head => {}
@@ -96,9 +98,10 @@ pub(crate) async fn serve(
             }
             buf.reserve(4096);
             let read = tokio::select! {
+                // Idle at shutdown (or the server gone): close, before reading another request.
+                biased;
+                _ = &mut stopping, if buf.is_empty() => return Ok(Ended::Closed),
                 read = tokio::time::timeout_at(deadline, stream.read_buf(&mut buf)) => read,
-                // Idle at shutdown (or the server gone): close.
-                _ = stop.changed(), if buf.is_empty() => return Ok(Ended::Closed),
             };
             match read {
                 Err(_) | Ok(Ok(0)) => return Ok(Ended::Closed),
@@ -114,7 +117,6 @@ pub(crate) async fn serve(
             Err(never) => match never {},
         }
         .unwrap_or_else(|never| match never {});
-
         let keep = !close && !has_token(response.headers(), "close");
         respond(&stream, response, &method, keep, limits.write_timeout).await?;
         if !keep {
@@ -281,7 +283,7 @@ async fn respond(stream: &TcpStream, response: Response<Body>, method: &Method, 
     let (mut parts, body) = response.into_parts();
     let (head, framing) = encode_head(&parts, method, &http_body::Body::size_hint(&body), keep);
     match framing {
-        Framing::None => write_all(stream, &[&head], limit).await,
+        Framing::None => write_all(stream, [&head], limit).await,
         Framing::Length(n) => match parts.extensions.remove::<Sendable>() {
             Some(sendable) => send_parts(stream, head, sendable, n, limit).await,
             None => copy_body(stream, head, body, Some(n), limit).await,
@@ -315,7 +317,7 @@ async fn send_parts(stream: &TcpStream, head: Vec<u8>, sendable: Sendable, len: 
             {
                 pending.extend_from_slice(read.as_ref());
             } else if SENDFILE.load(Ordering::Relaxed) && files::cached_at(&file, probe_at(at, n)) {
-                write_all(stream, &[&pending], limit).await?;
+                write_all(stream, [&pending], limit).await?;
                 pending.clear();
                 let sent = send_file(stream, &file, at, n, limit).await?;
                 if sent < n {
@@ -324,18 +326,18 @@ async fn send_parts(stream: &TcpStream, head: Vec<u8>, sendable: Sendable, len: 
                     let (f, from) = (file.clone(), at + sent);
                     let read =
                         tokio::task::spawn_blocking(move || files::read_range(&f, from, n - sent)).await.map_err(io::Error::other)??;
-                    write_all(stream, &[read.as_ref()], limit).await?;
+                    write_all(stream, [read.as_ref()], limit).await?;
                 }
             } else {
                 let f = file.clone();
                 let read = tokio::task::spawn_blocking(move || files::read_range(&f, at, n)).await.map_err(io::Error::other)??;
-                write_all(stream, &[&pending, read.as_ref()], limit).await?;
+                write_all(stream, [&pending, read.as_ref()], limit).await?;
                 pending.clear();
             }
             at += n;
         }
     }
-    write_all(stream, &[&pending], limit).await
+    write_all(stream, [&pending], limit).await
 }
 
 /// The head and a body read frame by frame (bytes in memory, or a file read on the blocking
@@ -358,7 +360,7 @@ async fn copy_body(stream: &TcpStream, head: Vec<u8>, mut body: Body, len: Optio
         if data.len() as u64 <= SMALL_STEP {
             pending.extend_from_slice(&data);
         } else {
-            write_all(stream, &[&pending, &data], limit).await?;
+            write_all(stream, [&pending, &data], limit).await?;
             pending.clear();
         }
         if len.is_none() {
@@ -370,7 +372,7 @@ async fn copy_body(stream: &TcpStream, head: Vec<u8>, mut body: Body, len: Optio
         Some(len) if sent != len => return Err(io::Error::other("a body shorter than its Content-Length")),
         Some(_) => {}
     }
-    write_all(stream, &[&pending], limit).await
+    write_all(stream, [&pending], limit).await
 }
 
 /// The byte of the step of `n` bytes from `at` whose residency in the page cache stands for
@@ -389,21 +391,22 @@ fn probe_at(at: u64, n: u64) -> u64 {
 const PAGE: u64 = 4096;
 
 /// Writes `pieces` in order, in one call where the socket takes them all.
-async fn write_all(stream: &TcpStream, pieces: &[&[u8]], limit: Duration) -> io::Result<()> {
+async fn write_all<const N: usize>(stream: &TcpStream, pieces: [&[u8]; N], limit: Duration) -> io::Result<()> {
     let mut done = 0usize;
     let total: usize = pieces.iter().map(|p| p.len()).sum();
     while done < total {
         // The pieces' bytes from `done` on.
-        let mut skip = done;
-        let slices: Vec<io::IoSlice<'_>> = pieces
-            .iter()
-            .filter_map(|p| {
-                let from = skip.min(p.len());
-                skip -= from;
-                (from < p.len()).then(|| io::IoSlice::new(&p[from..]))
-            })
-            .collect();
-        match stream.try_write_vectored(&slices) {
+        let mut slices = [io::IoSlice::new(&[]); N];
+        let (mut skip, mut k) = (done, 0);
+        for p in pieces {
+            let from = skip.min(p.len());
+            skip -= from;
+            if from < p.len() {
+                slices[k] = io::IoSlice::new(&p[from..]);
+                k += 1;
+            }
+        }
+        match stream.try_write_vectored(&slices[..k]) {
             Ok(n) => done += n,
             Err(e) if e.kind() == io::ErrorKind::WouldBlock => writable(stream, limit).await?,
             Err(e) => return Err(e),
