@@ -46,15 +46,35 @@ pub fn serve_tls(bin: &Path, site: &Path, port: u16, (cert, key): &(PathBuf, Pat
 }
 
 /// A self-signed certificate for `localhost` and 127.0.0.1 (for tests and benchmarks over
-/// HTTPS), written once into `dir`: (certificate PEM, key PEM).
+/// HTTPS, whose clients do not check it), made once into `dir` by the `openssl` command (an EC
+/// P-256 key, PKCS #8): (certificate PEM, key PEM).
 pub fn test_certificate(dir: &Path) -> Result<(PathBuf, PathBuf)> {
     let (cert, key) = (dir.join("cert.pem"), dir.join("key.pem"));
     if !cert.exists() || !key.exists() {
         std::fs::create_dir_all(dir)?;
-        let made = rcgen::generate_simple_self_signed(vec!["localhost".to_string(), "127.0.0.1".to_string()])
-            .context("making a test certificate")?;
-        std::fs::write(&key, made.signing_key.serialize_pem())?;
-        std::fs::write(&cert, made.cert.pem())?;
+        // An end-entity certificate (not a CA's), as a server presents.
+        let config = dir.join("openssl.cnf");
+        std::fs::write(
+            &config,
+            "[req]\ndistinguished_name = dn\nx509_extensions = ext\nprompt = no\n[dn]\nCN = localhost\n[ext]\n\
+             basicConstraints = critical, CA:FALSE\nsubjectAltName = DNS:localhost, IP:127.0.0.1\n\
+             keyUsage = critical, digitalSignature\nextendedKeyUsage = serverAuth\n",
+        )?;
+        let (new_cert, new_key) = (dir.join("cert.pem.part"), dir.join("key.pem.part"));
+        let made = Command::new("openssl")
+            .args(["req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes", "-days", "3650", "-keyout"])
+            .arg(&new_key)
+            .arg("-out")
+            .arg(&new_cert)
+            .arg("-config")
+            .arg(&config)
+            .output()
+            .context("making a test certificate: openssl (apt-get install -y openssl)")?;
+        if !made.status.success() {
+            anyhow::bail!("making a test certificate: openssl failed: {}", String::from_utf8_lossy(&made.stderr).trim());
+        }
+        std::fs::rename(&new_key, &key)?;
+        std::fs::rename(&new_cert, &cert)?;
     }
     Ok((cert, key))
 }
