@@ -11,6 +11,8 @@ const BUCKETS: [f64; 9] = [0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.5, 2.
 /// Status codes counted one by one (RFC 9110 section 15: three digits, 100 to 599); any other
 /// code is counted as `other`.
 const STATUSES: std::ops::RangeInclusive<u16> = 100..=599;
+/// Slots of the counts by status: `STATUSES`, then one for the rest.
+const STATUS_SLOTS: usize = (*STATUSES.end() - *STATUSES.start()) as usize + 2;
 
 /// How many sets of counters there are: each thread that answers requests adds to the set of
 /// its own index (modulo this), so two threads rarely write to the same cache line; the
@@ -29,7 +31,7 @@ pub struct Metrics {
 #[repr(align(128))]
 struct Shard {
     /// Requests by status code, `STATUSES` then one slot for the rest.
-    by_status: Box<[AtomicU64]>,
+    by_status: [AtomicU64; STATUS_SLOTS],
     bytes: AtomicU64,
     ranges: AtomicU64,
     /// Requests whose time fell in each bucket and in none before it (the exposition's buckets
@@ -41,7 +43,7 @@ struct Shard {
 impl Default for Shard {
     fn default() -> Self {
         Self {
-            by_status: (0..=STATUSES.len()).map(|_| AtomicU64::new(0)).collect(),
+            by_status: std::array::from_fn(|_| AtomicU64::new(0)),
             bytes: AtomicU64::default(),
             ranges: AtomicU64::default(),
             buckets: Default::default(),
@@ -69,7 +71,7 @@ impl Metrics {
     /// range, and the time to its response header.
     pub fn record(&self, status: u16, bytes: u64, range: bool, took: Duration) {
         let shard = &self.shards[SHARD.with(|s| *s)];
-        let slot = if STATUSES.contains(&status) { usize::from(status - STATUSES.start()) } else { shard.by_status.len() - 1 };
+        let slot = if STATUSES.contains(&status) { usize::from(status - STATUSES.start()) } else { STATUS_SLOTS - 1 };
         shard.by_status[slot].fetch_add(1, Ordering::Relaxed);
         shard.bytes.fetch_add(bytes, Ordering::Relaxed);
         if range {
@@ -100,7 +102,7 @@ impl Metrics {
     pub fn render(&self) -> String {
         let mut s = String::new();
         s.push_str("# HELP surfcast_http_requests_total Requests answered, by status code.\n# TYPE surfcast_http_requests_total counter\n");
-        for (i, n) in (0..=STATUSES.len()).map(|i| self.sum(|s| &s.by_status[i])).enumerate().filter(|&(_, n)| n > 0) {
+        for (i, n) in (0..STATUS_SLOTS).map(|i| self.sum(|s| &s.by_status[i])).enumerate().filter(|&(_, n)| n > 0) {
             let code = STATUSES.clone().nth(i).map_or_else(|| "other".to_string(), |c| c.to_string());
             s.push_str(&format!("surfcast_http_requests_total{{status=\"{code}\"}} {n}\n"));
         }
