@@ -288,18 +288,24 @@ impl Acceptor {
             tasks.spawn(async move {
                 // Given back when the task ends or is dropped at shutdown.
                 let _held = (permit, share, counted);
-                // hyper's bodies, as the service's.
-                let service = TowerToHyperService::new(tower::ServiceExt::map_request(
-                    this.router.clone(),
-                    |req: hyper::Request<hyper::body::Incoming>| req.map(axum::body::Body::new),
-                ));
+                // The service for hyper's connections, its bodies as the service's: made where
+                // hyper serves one.
+                let hyper_service = || {
+                    TowerToHyperService::new(tower::ServiceExt::map_request(
+                        this.router.clone(),
+                        |req: hyper::Request<hyper::body::Incoming>| req.map(axum::body::Body::new),
+                    ))
+                };
                 let served = match &this.tls {
                     // Plain HTTP/1.1 is served here, and whatever it does not take by hyper.
                     None => match crate::h1::serve(stream, this.router.clone(), &this.limits, stop_conn).await {
                         Ok(crate::h1::Ended::Closed) => Ok(()),
                         Ok(crate::h1::Ended::Hyper(io)) => {
                             watcher
-                                .watch(this.builder.serve_connection(TokioIo::new(Progress::new(io, this.limits.write_timeout)), service))
+                                .watch(
+                                    this.builder
+                                        .serve_connection(TokioIo::new(Progress::new(io, this.limits.write_timeout)), hyper_service()),
+                                )
                                 .await
                         }
                         Err(e) => Err(e.into()),
@@ -307,7 +313,7 @@ impl Acceptor {
                     Some(tls) => match tokio::time::timeout(this.limits.header_timeout, tls.accept(stream)).await {
                         Ok(Ok(stream)) => {
                             let io = TokioIo::new(Progress::new(stream, this.limits.write_timeout));
-                            watcher.watch(this.builder.serve_connection(io, service)).await
+                            watcher.watch(this.builder.serve_connection(io, hyper_service())).await
                         }
                         Ok(Err(e)) => Err(e.into()),
                         Err(_) => Err("TLS handshake timed out".into()),
