@@ -5,7 +5,7 @@ use std::process::Command;
 
 use anyhow::{Context, Result};
 
-use crate::process::{Killed, wait_for};
+use crate::process::{Killed, output, wait_for};
 
 /// `surfcast serve` of `site` on 127.0.0.1:`port`, without the access log or the metrics
 /// listener, once it accepts connections.
@@ -61,18 +61,16 @@ pub fn test_certificate(dir: &Path) -> Result<(PathBuf, PathBuf)> {
              keyUsage = critical, digitalSignature\nextendedKeyUsage = serverAuth\n",
         )?;
         let (new_cert, new_key) = (dir.join("cert.pem.part"), dir.join("key.pem.part"));
-        let made = Command::new("openssl")
-            .args(["req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes", "-days", "3650", "-keyout"])
-            .arg(&new_key)
-            .arg("-out")
-            .arg(&new_cert)
-            .arg("-config")
-            .arg(&config)
-            .output()
-            .context("making a test certificate: openssl (apt-get install -y openssl)")?;
-        if !made.status.success() {
-            anyhow::bail!("making a test certificate: openssl failed: {}", String::from_utf8_lossy(&made.stderr).trim());
-        }
+        output(
+            Command::new("openssl")
+                .args(["req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes", "-days", "3650", "-keyout"])
+                .arg(&new_key)
+                .arg("-out")
+                .arg(&new_cert)
+                .arg("-config")
+                .arg(&config),
+        )
+        .context("making a test certificate (openssl: apt-get install -y openssl)")?;
         std::fs::rename(&new_key, &key)?;
         std::fs::rename(&new_cert, &cert)?;
     }
