@@ -245,8 +245,9 @@ pub fn run(ctx: &Ctx) -> Result<Codec> {
         decode.insert(name.clone(), NativeDecode { vertices: row.vertices, frames_per_s: row.decode_frames_per_s });
         geometry.push(row);
     }
-    // Textures: both codecs at three PSNR targets, on the clean dan and on the capture-like dan
-    // (its textures extracted from noisy cameras), every level against the capture.
+    // Textures: both codecs at three PSNR targets (AV1 at a fourth, lower one), on the clean dan
+    // and on the capture-like dan (its textures extracted from noisy cameras), every level
+    // against the capture.
     let textures = texture_codecs(ctx)?;
     let sydney_dir = ctx.root.join("../shared/data/sydney");
     let sydney = if sydney_dir.join("character.toml").exists() {
@@ -286,14 +287,23 @@ pub fn noisy_dan() -> Synth {
 /// ratio compares AV1 with JPEG at equal PSNR: AV1's bytes interpolated (log bytes, linear in
 /// dB) at each JPEG point's PSNR.
 fn texture_codecs(ctx: &Ctx) -> Result<Vec<TextureCharacter>> {
-    let targets: &[&str] = if ctx.quick { &["40"] } else { &["38", "40", "42"] };
+    // AV1 also at 37 dB: its search holds the worst frame of whole sampled chunks to the
+    // target (JPEG's, the worst of five frames), so its mean lands near a dB above it, and
+    // JPEG's 38 dB point would otherwise lie under AV1's curve.
+    let targets = |codec: &str| -> &[&str] {
+        match (ctx.quick, codec) {
+            (true, _) => &["40"],
+            (false, "av1") => &["37", "38", "40", "42"],
+            (false, _) => &["38", "40", "42"],
+        }
+    };
     let clean = ctx.capture(Synth::new("dan", "paper"))?;
     let noisy = ctx.capture_in(noisy_dan(), "dan-cameras-0.25")?;
     let mut out = Vec::new();
     for (name, cap) in [("dan", &clean), ("dan-cameras", &noisy)] {
         let mut points = Vec::new();
         for codec in ["av1", "jpeg"] {
-            for t in targets {
+            for t in targets(codec) {
                 let dir = ctx.work.join(format!("baked/textures-{name}-{codec}-{t}"));
                 let b = ctx.bake(cap, &dir, &["--texture-codec", codec, "--texture-psnr-db", t])?;
                 let r: Inspect = ctx.inspect(&dir, Some(cap))?;

@@ -97,7 +97,7 @@ pub(super) fn textures(d: &mut Doc, dir: &Path, r: &Results) -> Result<()> {
     d.line("## Textures");
     d.line("");
     d.line(
-        "Part `codec`: the clean dan at paper scale and a quarter of the capture-like dan (textures extracted from 8 noisy cameras), each baked with `--texture-codec C --texture-psnr-db T`; every level's bytes per frame and PSNR against the capture's textures (mean, and the worst frame).",
+        "Part `codec`: the clean dan at paper scale and a quarter of the capture-like dan (textures extracted from 8 noisy cameras), each baked with `--texture-codec C --texture-psnr-db T` (T of 38, 40 and 42 dB, and for AV1 37 dB too: its search holds the worst frame of whole sampled chunks to T, JPEG's the worst of five frames, so AV1's mean lands higher); every level's bytes per frame and PSNR against the capture's textures (mean, and the worst frame).",
     );
     d.line("");
     let characters = &codec.textures;
