@@ -1,9 +1,9 @@
 //! `cargo xtask bench play`: the headless player on dan, roxanne and ballet at the paper's
 //! scale and on the capture-like dan (textures extracted from 8 noisy cameras), served by
 //! `surfcast serve`, over modelled links (1.5 Mbit/s with 150 ms, 3 with 100, 8 with 50, 20 with
-//! 30, 50 with 20), a seeded 120 s random session each, streamed on the AV1 ladder; on the JPEG
-//! fallback at 8 Mbit/s (a browser without AV1); and downloaded whole (the paper's client) at 8
-//! and 50 Mbit/s, side by side in one run. Each row gives the texture levels drawn and the
+//! 30, 50 with 20), a seeded 120 s random session each, streamed on the AV1 ladder; on the H.264
+//! ladder (a browser with WebCodecs but no AV1) and the JPEG fallback (one without WebCodecs) at
+//! 8 and 50 Mbit/s; and downloaded whole (the paper's client) there too, side by side in one run. Each row gives the texture levels drawn and the
 //! displayed PSNR, the figures a visitor sees. Then the cast: four characters on one link
 //! ([`crate::cast`]).
 
@@ -22,7 +22,8 @@ use crate::figures::{Inspect, Played, level_shares};
 
 const PORT: u16 = 18092;
 const SEED: &str = "7";
-/// (bandwidth, round trip, whether the download-all client and the JPEG ladder run there too).
+/// (bandwidth, round trip, whether the download-all client and the H.264 and JPEG ladders run
+/// there too).
 const LINKS: [(&str, &str, bool); 5] =
     [("1.5mbit", "150ms", false), ("3mbit", "100ms", false), ("8mbit", "50ms", true), ("20mbit", "30ms", false), ("50mbit", "20ms", true)];
 
@@ -48,7 +49,8 @@ pub struct PlayRow {
     pub character: String,
     pub bandwidth: String,
     pub rtt: String,
-    /// `stream` (the AV1 ladder), `stream-jpeg` (the JPEG fallback) or `download-all`.
+    /// `stream` (the AV1 ladder), `stream-h264` (the H.264 ladder), `stream-jpeg` (the JPEG
+    /// fallback) or `download-all`.
     pub policy: String,
     pub report: Played,
     /// (seconds on the session's clock, seconds of playback in hand), from the log.
@@ -93,6 +95,7 @@ pub fn paper_site(ctx: &Ctx, presets: &[&str]) -> Result<PathBuf> {
 fn session(ctx: &Ctx, preset: &str, (bandwidth, rtt): (&str, &str), policy: &str) -> Result<PlayRow> {
     let log = ctx.work.join("play").join(format!("{preset}-{bandwidth}-{policy}.log"));
     let (policy_arg, textures) = match policy {
+        "stream-h264" => ("stream", "h264"),
         "stream-jpeg" => ("stream", "jpeg"),
         p => (p, "av1"),
     };
@@ -148,7 +151,7 @@ pub fn run(ctx: &Ctx) -> Result<Play> {
         let mut rows = Vec::new();
         for preset in presets {
             for (bandwidth, rtt, whole) in LINKS {
-                for policy in if whole { &["stream", "stream-jpeg", "download-all"][..] } else { &["stream"][..] } {
+                for policy in if whole { &["stream", "stream-h264", "stream-jpeg", "download-all"][..] } else { &["stream"][..] } {
                     rows.push(session(ctx, preset, (bandwidth, rtt), policy)?);
                 }
             }

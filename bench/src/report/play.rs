@@ -157,7 +157,7 @@ pub(super) fn quality(d: &mut Doc, _: &Path, r: &Results) -> Result<()> {
     // What a visitor sees: the texture levels drawn and their displayed quality.
     d.line("### Texture quality drawn");
     d.line("");
-    d.line("Frames drawn by texture level (best first) and the mean displayed PSNR (each level's `psnr_db` from the manifest: its images scaled up to the capture's size against the capture), over the same seeded 120 s sessions (headless, the AV1 ladder; the JPEG fallback ladder at 8 Mbit/s as a browser without AV1 plays it) and the scripted Chromium session at 8 Mbit/s (part `web`). dan-cameras is the capture-like dan: its textures extracted from 8 cameras with sensor noise and a per-frame calibration error.");
+    d.line("Frames drawn by texture level (best first) and the mean displayed PSNR (each level's `psnr_db` from the manifest: its images scaled up to the capture's size against the capture), over the same seeded 120 s sessions (headless, the AV1 ladder; at 8 and 50 Mbit/s also the H.264 ladder, as a browser with WebCodecs but without AV1 plays it, and the JPEG fallback, as one without WebCodecs does) and the scripted Chromium session at 8 Mbit/s (part `web`). dan-cameras is the capture-like dan: its textures extracted from 8 cameras with sensor noise and a per-frame calibration error.");
     d.line("");
     let mut rows = Vec::new();
     let with_cameras: Vec<&str> =
@@ -177,9 +177,13 @@ pub(super) fn quality(d: &mut Doc, _: &Path, r: &Results) -> Result<()> {
                 format!("{}", r.stalls),
             ]
         };
-        for row in play.rows.iter().filter(|x| x.character == *c && (x.policy == "stream" || x.policy == "stream-jpeg")) {
+        for row in play.rows.iter().filter(|x| x.character == *c && ["stream", "stream-h264", "stream-jpeg"].contains(&x.policy.as_str())) {
             let link = format!("{}, {}", row.bandwidth, row.rtt);
-            let player = if row.policy == "stream-jpeg" { "headless, JPEG ladder" } else { "headless" };
+            let player = match row.policy.as_str() {
+                "stream-h264" => "headless, H.264 ladder",
+                "stream-jpeg" => "headless, JPEG ladder",
+                _ => "headless",
+            };
             rows.push(quality_row(link, player, (&row.report).into()));
         }
         if let Some(w) = web_row(c) {
