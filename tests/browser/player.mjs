@@ -379,8 +379,10 @@ async function playPatched(init, ms) {
   check(cast.length === 4 && cast.every((c) => c.link === 4), 'the four characters share one link', cast.map((c) => c.link).join(', '));
   const seen = cast.slice(0, 3);
   // The link's part: no stall waiting for chunks (a stall waiting for the page's own decoding
-  // of images is the machine's, drawing three characters in software).
-  check(seen.every((c) => c.weight > 0 && c.frames > 300 && c.stalls - c.imageStalls === 0), 'the three in view: no stall waiting for chunks in 20 s', seen.map((c) => `weight ${c.weight.toFixed(2)}, ${c.frames} frames, ${c.stalls} stalls (${c.imageStalls} waiting for images)`).join('; '));
+  // of images is the machine's, drawing three characters in software). The frames drawn show
+  // that each played; how many is the machine's frame rate (13 to 25 a second here), so the
+  // bound only catches a character that stopped.
+  check(seen.every((c) => c.weight > 0 && c.frames > 100 && c.stalls - c.imageStalls === 0), 'the three in view: no stall waiting for chunks in 20 s', seen.map((c) => `weight ${c.weight.toFixed(2)}, ${c.frames} frames, ${c.stalls} stalls (${c.imageStalls} waiting for images)`).join('; '));
   const hidden = cast[3];
   const starts = hidden.log.filter((e) => e.event === 'start');
   const firstIn = hidden.log.filter((e) => e.event === 'done').slice(0, 2).map((e) => e.t);
