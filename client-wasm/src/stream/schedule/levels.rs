@@ -65,6 +65,30 @@ impl Stream {
         now + f64::from(ticks) / f64::from(self.fps) - self.config.decode_lead_s
     }
 
+    /// When the first `bytes` of a transfer started once `flights` are over would be in: the
+    /// same bytes cross the link as when it shares it with them now.
+    fn eta_after(&self, flights: &[Flight], now: f64, bytes: f64) -> f64 {
+        now + self.estimate.rtt_s() + (flights.iter().map(|f| f.rest).sum::<f64>() + bytes) / self.safe_rate()
+    }
+
+    /// Whether a missing chunk that could go now only at a worse level should wait for the
+    /// transfers under way instead: the best level the throughput sustains that arrives before
+    /// the chunk is drawn would make a sooner transfer late if it started now, but arrives in
+    /// time started after them. (Taking the worse level now spends bytes on a chunk that is
+    /// then upgraded, or drawn worse: a large top level, as H.264's, at a session's start.)
+    pub(super) fn waits_for_better(&self, c: &Character, w: &Want, flights: &[Flight], now: f64) -> bool {
+        let levels = c.manifest.textures.levels.len();
+        if w.due() || w.key.part == Part::Geometry || levels <= 1 || !self.measured() || self.config.policy == Policy::DownloadAll {
+            return false;
+        }
+        let deadline = self.deadline(now, w.ticks);
+        let cap = self.sustainable_level(levels, if w.priority.certain() { 1.0 } else { 0.5 });
+        let bytes = |l: u8| Self::bytes_at(c, w.key, l) as f64;
+        (cap..levels as u8).find(|&l| self.eta(flights, now, bytes(l)) <= deadline).is_some_and(|best| {
+            self.harms(flights, now, bytes(best), deadline, w.priority.certain()) && self.eta_after(flights, now, bytes(best)) <= deadline
+        })
+    }
+
     /// The level to fetch a missing chunk at, beside the transfers `flights`: the best the
     /// throughput sustains whose bytes arrive before the chunk is drawn without making a
     /// sooner transfer late; the smallest when none arrives in time, before any estimate, or

@@ -10,7 +10,9 @@
 //! buffer-based, as dash.js and BOLA do), quality first: a missing chunk gets the best level
 //! whose bitrate the measured throughput sustains *and* whose bytes, behind everything already
 //! in flight, arrive before the chunk is drawn (so a short buffer degrades the level instead of
-//! stalling); a chunk already held is upgraded when the link has slack and the better level
+//! stalling); where that level would make a sooner transfer late but still arrives in time
+//! after it, a chunk of the continuation waits for it, and no later chunk of its phase starts
+//! first; a chunk already held is upgraded when the link has slack and the better level
 //! arrives while the chunk is still to be drawn (those within the margin before any farther
 //! chunk is fetched) (a loop's chunks are drawn again and again, so
 //! they are upgraded too). The first frame comes first: before any estimate, the smallest level.

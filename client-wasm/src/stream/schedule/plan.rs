@@ -284,6 +284,11 @@ impl Stream {
                 missing_left = true;
                 continue;
             }
+            // Waiting for the best level: nothing after it in this phase starts before it.
+            if w.priority.certain() && self.waits_for_better(c, w, flights, now) {
+                self.wait_for(turn);
+                return true;
+            }
             let Some(level) = self.level_for_missing(c, w, flights, now) else {
                 self.wait_for(turn);
                 missing_left = true;

@@ -2,6 +2,7 @@
 
 use std::sync::Arc;
 
+use super::plan::{Flight, Want};
 use super::*;
 use crate::engine::{Engine, MotionGraph};
 use crate::session::{Images, Session, SessionConfig};
@@ -350,4 +351,34 @@ fn with_every_chunk_ahead_and_no_seed_what_waits_for_a_measure_still_starts() {
     }
     assert!(!s.stream().estimate.known(), "nothing measured the link");
     assert!(probed, "only the default motion's chunks at the smallest level were asked for");
+}
+
+#[test]
+fn a_best_level_that_would_make_a_sooner_chunk_late_waits_for_it_if_it_still_comes_in_time() {
+    let b = dan();
+    let mut s = session(StreamConfig::default());
+    let mut link = link_for(&s, 3.0, 0);
+    drive(&mut s, &mut link, b, 0.0, 2.0);
+    let (st, c) = (s.stream(), s.character());
+    assert!(st.measured());
+    let key = Stream::texture_key(c, s.graph().default_motion, 8);
+    let best = Stream::bytes_at(c, key, 0) as f64;
+    let (rate, rtt, now) = (st.safe_rate(), st.estimate.rtt_s(), 10.0);
+    // A transfer under way as large as the chunk, due just after it would be in alone: the
+    // chunk at the best level beside it now would make it late.
+    let flight = Flight { rest: best, marks: vec![(best, now + best / rate + 0.01)], certain: true };
+    let flights = [flight];
+    let ticks_for = |s: f64| ((s + st.config.decode_lead_s) * f64::from(st.fps)).ceil() as u32 + 1;
+    // Drawn late enough for both to come one after the other: it waits for the best level.
+    let later = ticks_for(rtt + 2.0 * best / rate);
+    let want = Want { key, priority: Priority::Imminent, ticks: later, last_ticks: later };
+    assert!(st.waits_for_better(c, &want, &flights, now));
+    assert_ne!(st.level_for_missing(c, &want, &flights, now), Some(0), "the best level would have started beside it");
+    // Drawn too soon for that: it takes what the level choice gives now.
+    let sooner = ticks_for(rtt + best / rate) - 1;
+    let want = Want { ticks: sooner, last_ticks: sooner, ..want };
+    assert!(!st.waits_for_better(c, &want, &flights, now));
+    // The frame due now never waits.
+    let due = Want { ticks: 0, last_ticks: 0, ..want };
+    assert!(!st.waits_for_better(c, &due, &flights, now));
 }
