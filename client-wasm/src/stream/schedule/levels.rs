@@ -8,6 +8,18 @@ use super::*;
 /// Share of the measured throughput the level choice counts on (the rest absorbs its error).
 const SAFE_SHARE: f64 = 0.7;
 
+/// What a missing chunk does now ([`Stream::level_for_missing`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Missing {
+    /// Start it at this level.
+    Start(u8),
+    /// Wait: starting it now would make a sooner chunk late.
+    Wait,
+    /// Wait for the transfers under way, then start it at the best level: nothing after it in
+    /// its phase starts before it.
+    WaitForBest,
+}
+
 impl Stream {
     /// Bytes per second that playing at texture level `level` takes, geometry included, on
     /// average over the character.
@@ -71,47 +83,36 @@ impl Stream {
         now + self.estimate.rtt_s() + (flights.iter().map(|f| f.rest).sum::<f64>() + bytes) / self.safe_rate()
     }
 
-    /// Whether a missing chunk that could go now only at a worse level should wait for the
-    /// transfers under way instead: the best level the throughput sustains that arrives before
-    /// the chunk is drawn would make a sooner transfer late if it started now, but arrives in
-    /// time started after them. (Taking the worse level now spends bytes on a chunk that is
-    /// then upgraded, or drawn worse: a large top level, as H.264's, at a session's start.)
-    pub(super) fn waits_for_better(&self, c: &Character, w: &Want, flights: &[Flight], now: f64) -> bool {
-        let levels = c.manifest.textures.levels.len();
-        if w.due() || w.key.part == Part::Geometry || levels <= 1 || !self.measured() || self.config.policy == Policy::DownloadAll {
-            return false;
-        }
-        let deadline = self.deadline(now, w.ticks);
-        let cap = self.sustainable_level(levels, if w.priority.certain() { 1.0 } else { 0.5 });
-        let bytes = |l: u8| Self::bytes_at(c, w.key, l) as f64;
-        (cap..levels as u8).find(|&l| self.eta(flights, now, bytes(l)) <= deadline).is_some_and(|best| {
-            self.harms(flights, now, bytes(best), deadline, w.priority.certain()) && self.eta_after(flights, now, bytes(best)) <= deadline
-        })
-    }
-
-    /// The level to fetch a missing chunk at, beside the transfers `flights`: the best the
-    /// throughput sustains whose bytes arrive before the chunk is drawn without making a
-    /// sooner transfer late; the smallest when none arrives in time, before any estimate, or
-    /// for the frame due now. None: wait, starting it now would make a sooner chunk late.
-    pub(super) fn level_for_missing(&self, c: &Character, w: &Want, flights: &[Flight], now: f64) -> Option<u8> {
+    /// What a missing chunk does now, beside the transfers `flights`: it starts at the best
+    /// level the throughput sustains whose bytes arrive before the chunk is drawn without making
+    /// a sooner transfer late; at the smallest when none arrives in time, before any estimate,
+    /// or for the frame due now. It waits where starting now would make a sooner chunk late;
+    /// and a chunk of the continuation waits for the best level in time where that level would
+    /// make a sooner transfer late now but arrives in time started after them (taking a worse
+    /// level now spends bytes on a chunk that is then upgraded, or drawn worse: a large top
+    /// level, as H.264's, at a session's start).
+    pub(super) fn level_for_missing(&self, c: &Character, w: &Want, flights: &[Flight], now: f64) -> Missing {
         let levels = c.manifest.textures.levels.len();
         let smallest = (levels.max(1) - 1) as u8;
         let urgent = w.due();
         if self.config.policy == Policy::DownloadAll || !self.measured() {
-            return Some(if self.config.policy == Policy::DownloadAll || w.key.part == Part::Geometry { 0 } else { smallest });
+            return Missing::Start(if self.config.policy == Policy::DownloadAll || w.key.part == Part::Geometry { 0 } else { smallest });
         }
         let deadline = self.deadline(now, w.ticks);
-        let ok = |l: u8| {
-            let bytes = Self::bytes_at(c, w.key, l) as f64;
-            urgent || !self.harms(flights, now, bytes, deadline, w.priority.certain())
-        };
+        let bytes = |l: u8| Self::bytes_at(c, w.key, l) as f64;
+        let ok = |l: u8| urgent || !self.harms(flights, now, bytes(l), deadline, w.priority.certain());
+        let start = |l: Option<u8>| l.map_or(Missing::Wait, Missing::Start);
         if w.key.part == Part::Geometry || levels <= 1 {
-            return ok(0).then_some(0);
+            return start(ok(0).then_some(0));
         }
         let cap = self.sustainable_level(levels, if w.priority.certain() { 1.0 } else { 0.5 });
-        (cap..smallest)
-            .find(|&l| ok(l) && self.eta(flights, now, Self::bytes_at(c, w.key, l) as f64) <= deadline)
-            .or_else(|| ok(smallest).then_some(smallest))
+        if w.priority.certain() && !urgent {
+            let best = (cap..levels as u8).find(|&l| self.eta(flights, now, bytes(l)) <= deadline);
+            if best.is_some_and(|l| !ok(l) && self.eta_after(flights, now, bytes(l)) <= deadline) {
+                return Missing::WaitForBest;
+            }
+        }
+        start((cap..smallest).find(|&l| ok(l) && self.eta(flights, now, bytes(l)) <= deadline).or_else(|| ok(smallest).then_some(smallest)))
     }
 
     /// The level to upgrade a held texture chunk to: the best that arrives before the chunk is

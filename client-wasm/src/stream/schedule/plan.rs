@@ -6,6 +6,7 @@ use std::collections::{HashMap, HashSet};
 
 use surfcast_protocol::manifest::ChunkRef;
 
+use super::levels::Missing;
 use super::shared::{MAX_UPGRADES, Turn};
 use super::{ChunkKey, FetchRequest, Plan, Policy, Stream, all_chunks};
 use crate::engine::Engine;
@@ -284,15 +285,17 @@ impl Stream {
                 missing_left = true;
                 continue;
             }
-            // Waiting for the best level: nothing after it in this phase starts before it.
-            if w.priority.certain() && self.waits_for_better(c, w, flights, now) {
-                self.wait_for(turn);
-                return true;
-            }
-            let Some(level) = self.level_for_missing(c, w, flights, now) else {
-                self.wait_for(turn);
-                missing_left = true;
-                continue;
+            let level = match self.level_for_missing(c, w, flights, now) {
+                Missing::Start(level) => level,
+                Missing::Wait => {
+                    self.wait_for(turn);
+                    missing_left = true;
+                    continue;
+                }
+                Missing::WaitForBest => {
+                    self.wait_for(turn);
+                    return true;
+                }
             };
             let Some(first) = Self::chunk_ref(c, w.key, level).copied() else { continue };
             let mut chunks = vec![(w.key, level, first)];

@@ -2,6 +2,7 @@
 
 use std::sync::Arc;
 
+use super::levels::Missing;
 use super::plan::{Flight, Want};
 use super::*;
 use crate::engine::{Engine, MotionGraph};
@@ -372,13 +373,17 @@ fn a_best_level_that_would_make_a_sooner_chunk_late_waits_for_it_if_it_still_com
     // Drawn late enough for both to come one after the other: it waits for the best level.
     let later = ticks_for(rtt + 2.0 * best / rate);
     let want = Want { key, priority: Priority::Imminent, ticks: later, last_ticks: later };
-    assert!(st.waits_for_better(c, &want, &flights, now));
-    assert_ne!(st.level_for_missing(c, &want, &flights, now), Some(0), "the best level would have started beside it");
+    let choice = st.level_for_missing(c, &want, &flights, now);
+    assert_eq!(choice, Missing::WaitForBest);
+    assert_ne!(choice, Missing::Start(0), "the best level would have started beside it");
     // Drawn too soon for that: it takes what the level choice gives now.
     let sooner = ticks_for(rtt + best / rate) - 1;
     let want = Want { ticks: sooner, last_ticks: sooner, ..want };
-    assert!(!st.waits_for_better(c, &want, &flights, now));
+    assert_ne!(st.level_for_missing(c, &want, &flights, now), Missing::WaitForBest);
     // The frame due now never waits.
     let due = Want { ticks: 0, last_ticks: 0, ..want };
-    assert!(!st.waits_for_better(c, &due, &flights, now));
+    assert_ne!(st.level_for_missing(c, &due, &flights, now), Missing::WaitForBest);
+    // An alternative (not drawn for certain) never waits for it either.
+    let alternative = Want { priority: Priority::Alternative, ticks: later, last_ticks: later, ..want };
+    assert_ne!(st.level_for_missing(c, &alternative, &flights, now), Missing::WaitForBest);
 }
