@@ -3,8 +3,8 @@
 //! `surfcast serve`, over modelled links (1.5 Mbit/s with 150 ms, 3 with 100, 8 with 50, 20 with
 //! 30, 50 with 20), a seeded 120 s random session each, streamed on the AV1 ladder; on the H.264
 //! ladder (a browser with WebCodecs but no AV1) and the JPEG fallback (one without WebCodecs) at
-//! 8 and 50 Mbit/s; and downloaded whole (the paper's client) there too, side by side in one run. Each row gives the texture levels drawn and the
-//! displayed PSNR, the figures a visitor sees. Then the cast: four characters on one link
+//! 8 and 50 Mbit/s; and downloaded whole (the paper's client) there too, side by side in one
+//! run. Each row gives the texture levels drawn and the displayed PSNR, the figures a visitor sees. Then the cast: four characters on one link
 //! ([`crate::cast`]).
 
 use std::collections::BTreeMap;
@@ -91,14 +91,22 @@ pub fn paper_site(ctx: &Ctx, presets: &[&str]) -> Result<PathBuf> {
     Ok(site)
 }
 
+/// The texture ladder (`surfcast play --textures`) a row's policy streams: `stream` the AV1
+/// ladder, `stream-h264` the H.264 one, `stream-jpeg` the JPEG fallback; None for
+/// `download-all`.
+pub fn streamed_ladder(policy: &str) -> Option<&'static str> {
+    match policy {
+        "stream" => Some("av1"),
+        "stream-h264" => Some("h264"),
+        "stream-jpeg" => Some("jpeg"),
+        _ => None,
+    }
+}
+
 /// One seeded session of `preset` over a link, and seconds in hand over it from its log.
 fn session(ctx: &Ctx, preset: &str, (bandwidth, rtt): (&str, &str), policy: &str) -> Result<PlayRow> {
     let log = ctx.work.join("play").join(format!("{preset}-{bandwidth}-{policy}.log"));
-    let (policy_arg, textures) = match policy {
-        "stream-h264" => ("stream", "h264"),
-        "stream-jpeg" => ("stream", "jpeg"),
-        p => (p, "av1"),
-    };
+    let (policy_arg, textures) = streamed_ladder(policy).map_or((policy, "av1"), |ladder| ("stream", ladder));
     let url = format!("http://127.0.0.1:{PORT}/characters/{preset}/");
     let text = output(
         Command::new(&ctx.bin)

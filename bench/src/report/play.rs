@@ -177,11 +177,13 @@ pub(super) fn quality(d: &mut Doc, _: &Path, r: &Results) -> Result<()> {
                 format!("{}", r.stalls),
             ]
         };
-        for row in play.rows.iter().filter(|x| x.character == *c && ["stream", "stream-h264", "stream-jpeg"].contains(&x.policy.as_str())) {
+        for (row, ladder) in
+            play.rows.iter().filter(|x| x.character == *c).filter_map(|x| Some((x, crate::play::streamed_ladder(&x.policy)?)))
+        {
             let link = format!("{}, {}", row.bandwidth, row.rtt);
-            let player = match row.policy.as_str() {
-                "stream-h264" => "headless, H.264 ladder",
-                "stream-jpeg" => "headless, JPEG ladder",
+            let player = match ladder {
+                "h264" => "headless, H.264 ladder",
+                "jpeg" => "headless, JPEG ladder",
                 _ => "headless",
             };
             rows.push(quality_row(link, player, (&row.report).into()));
