@@ -1,10 +1,13 @@
 //! `cargo xtask bench [PART | report] [--quick]`: the benchmarks behind the issues' targets.
-//! Each part prints its figures next to their targets and writes `target/bench/PART.json` (with
-//! `--quick`: `PART-quick.json`); `cargo xtask bench` runs every part and then writes the
+//! Each part prints its figures next to their targets and writes them to `bench/figures/PART.json`,
+//! kept in the repository beside the report they are written from (with `--quick`:
+//! `target/bench/PART-quick.json`); `cargo xtask bench` runs every part and then writes the
 //! report, `bench/REPORT.md` with its plots (with `--quick`: a small version into
 //! `target/bench/quick/`, leaving the real report alone). `cargo xtask bench report` writes the
-//! report again from the figures the parts last wrote, without running them. A part that cannot
-//! run fails the whole run: the report is never written with a missing or old figure.
+//! report again from the figures the parts last wrote, without running them: so after one part is
+//! run again, in any checkout, the report is rewritten from its new figures and the others'
+//! committed ones. A part that cannot run fails the whole run: the report is never written with
+//! a missing figure.
 //!
 //! Every part's figures are a typed struct ([`Results`] holds them all), read by the report
 //! field by field: a figure a part stops giving fails to compile, not to print.
@@ -57,8 +60,9 @@ fn main() -> Result<()> {
     run(&xtask::process::workspace_root(), &args)
 }
 
+/// Where part `part`'s figures are kept: in the repository, or for `--quick` under `target/bench`.
 fn figures_path(ctx: &Ctx, part: &str) -> std::path::PathBuf {
-    ctx.work.join(format!("{part}{}.json", if ctx.quick { "-quick" } else { "" }))
+    if ctx.quick { ctx.work.join(format!("{part}-quick.json")) } else { ctx.root.join("bench/figures").join(format!("{part}.json")) }
 }
 
 /// Runs one part, prints how long it took and writes its figures.
@@ -67,7 +71,10 @@ fn part<T: Serialize>(ctx: &Ctx, name: &str, run: impl FnOnce(&Ctx) -> Result<T>
     eprintln!("\n== bench {name}{} ==", if ctx.quick { " (quick)" } else { "" });
     let figures = run(ctx).with_context(|| format!("bench {name}"))?;
     let path = figures_path(ctx, name);
-    std::fs::write(&path, serde_json::to_string_pretty(&figures)?).with_context(|| path.display().to_string())?;
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+    }
+    std::fs::write(&path, serde_json::to_string_pretty(&figures)? + "\n").with_context(|| path.display().to_string())?;
     eprintln!("bench {name}: {:.0} s; figures in {}", started.elapsed().as_secs_f64(), path.display());
     Ok(figures)
 }
