@@ -12,6 +12,7 @@
 //! - [`metrics`]: the access log and `GET /metrics` (on its own listener).
 //! - [`listen`]: connections: the caps, TLS, hyper's HTTP/1.1 and HTTP/2, progress timeouts and
 //!   graceful shutdown.
+//! - `spread`: the event loops sharing a listening socket take its connections in turn.
 //! - [`tls`]: the certificate and key, and the protocols offered by ALPN.
 //!
 //! hyper parses and frames both protocols (Content-Length digits only, one framing per
@@ -27,6 +28,7 @@ pub mod listen;
 pub mod metrics;
 pub mod path;
 pub mod range;
+mod spread;
 pub mod tls;
 
 pub use listen::{Bound, Listen, bind, run, run_bound, serve, serve_listener};

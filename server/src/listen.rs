@@ -14,6 +14,9 @@
 //!   `max_connections_per_address` from one address (the rest are closed on accept), so one
 //!   client cannot take every slot;
 //! - at most `max_concurrent_streams` requests in flight on one HTTP/2 connection.
+//!
+//! The event loops that share the listening socket take its connections in turn
+//! ([`crate::spread`]), so that a burst of them does not all land on the loop that woke first.
 
 use std::collections::HashMap;
 use std::future::Future;
@@ -109,8 +112,13 @@ pub fn run_bound(bound: Bound, listen: &Listen, config: Config) -> io::Result<()
     let public = Acceptor::new(site.router(), &limits, listen.tls.clone(), Some(site.clone()));
     let (stop_tx, stop_rx) = watch::channel(false);
     let mut workers = Vec::new();
-    for i in 0..listen.threads.max(1) {
-        let (listener, acceptor, stop) = (listener.try_clone()?, public.clone(), stop_rx.clone());
+    let loops = listen.threads.max(1);
+    let spread = crate::spread::Spread::new(loops);
+    for i in 0..loops {
+        let (listener, mut acceptor, stop) = (listener.try_clone()?, public.clone(), stop_rx.clone());
+        if loops > 1 {
+            acceptor.spread = Some((spread.clone(), i));
+        }
         let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
         let grace = limits.shutdown_timeout;
         workers.push(std::thread::Builder::new().name(format!("surfcast-http-{i}")).spawn(move || {
@@ -223,6 +231,8 @@ struct Acceptor {
     shares: Arc<Shares>,
     /// The site whose open connections are counted (the public listener).
     counted: Option<Site>,
+    /// The loops sharing the listening socket, and which of them this one is.
+    spread: Option<(Arc<crate::spread::Spread>, usize)>,
 }
 
 impl Acceptor {
@@ -249,6 +259,7 @@ impl Acceptor {
             slots: Arc::new(Semaphore::new(limits.max_connections.clamp(1, Semaphore::MAX_PERMITS))),
             shares: Arc::new(Shares { open: Mutex::new(HashMap::new()), max: limits.max_connections_per_address.max(1) }),
             counted,
+            spread: None,
         }
     }
 
@@ -262,6 +273,13 @@ impl Acceptor {
             while tasks.try_join_next().is_some() {}
             if *stop.borrow() {
                 break;
+            }
+            // Its turn first, then a slot: a loop waiting for its turn holds no slot.
+            if let Some((spread, ring)) = &self.spread {
+                tokio::select! {
+                    () = spread.turn(*ring) => {}
+                    _ = stop.changed() => continue,
+                }
             }
             let permit = tokio::select! {
                 p = self.slots.clone().acquire_owned() => match p { Ok(p) => p, Err(_) => break },
@@ -278,6 +296,7 @@ impl Acceptor {
                 },
                 _ = stop.changed() => continue,
             };
+            let ring = self.spread.as_ref().map(|(spread, ring)| spread.hold(*ring));
             let Some(share) = self.shares.take(peer.ip()) else {
                 tracing::debug!(target: "surfcast::listen", %peer, "over the per-address share: closed");
                 continue;
@@ -287,7 +306,7 @@ impl Acceptor {
             let counted = Counted::new(this.counted.clone());
             tasks.spawn(async move {
                 // Given back when the task ends or is dropped at shutdown.
-                let _held = (permit, share, counted);
+                let _held = (permit, share, counted, ring);
                 // The service for hyper's connections, its bodies as the service's: made where
                 // hyper serves one.
                 let hyper_service = || {

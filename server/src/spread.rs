@@ -1,0 +1,117 @@
+//! Connections spread evenly over the event loops that accept from one listening socket.
+//!
+//! Every loop waits on the same socket, and the first to wake takes every connection queued:
+//! under `bench server`'s loads a burst of 64 connections went 62 to 2, or 1 to 63, to one of
+//! two loops, which then served the whole load while the other idled. Here a loop takes a
+//! connection only while it holds at most [`SLACK`] more than the loop holding fewest; the
+//! others take theirs meanwhile. A loop that is over its share waits for a turn: woken when
+//! another loop takes past its own share or a connection closes, and checking again every
+//! [`RECHECK`] in any case, so a turn missed between the check and the wait costs that much.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Duration;
+
+use tokio::sync::Notify;
+
+/// How many connections more than the least-loaded loop a loop may hold and still accept.
+const SLACK: usize = 1;
+
+/// The longest a loop over its share waits before it looks again.
+const RECHECK: Duration = Duration::from_millis(5);
+
+/// The open connections of each loop accepting from one socket.
+#[derive(Debug)]
+pub(crate) struct Spread {
+    open: Box<[AtomicUsize]>,
+    turn: Notify,
+}
+
+/// One open connection of a loop, counted for as long as this lives.
+#[derive(Debug)]
+pub(crate) struct Held {
+    spread: Arc<Spread>,
+    ring: usize,
+}
+
+impl Spread {
+    /// Counts for `loops` event loops, numbered from 0.
+    pub(crate) fn new(loops: usize) -> Arc<Self> {
+        Arc::new(Self { open: (0..loops.max(1)).map(|_| AtomicUsize::new(0)).collect(), turn: Notify::new() })
+    }
+
+    /// Whether loop `ring` is within its share.
+    fn may_accept(&self, ring: usize) -> bool {
+        let load = |c: &AtomicUsize| c.load(Ordering::Relaxed);
+        let least = self.open.iter().map(load).min().unwrap_or(0);
+        self.open.get(ring).is_none_or(|c| load(c) <= least + SLACK)
+    }
+
+    /// Returns once loop `ring` may accept a connection.
+    pub(crate) async fn turn(&self, ring: usize) {
+        loop {
+            let notified = self.turn.notified();
+            let mut notified = std::pin::pin!(notified);
+            // Registered before the check, so that a turn given after it is not missed.
+            notified.as_mut().enable();
+            if self.may_accept(ring) {
+                return;
+            }
+            let _ = tokio::time::timeout(RECHECK, notified).await;
+        }
+    }
+
+    /// Counts a connection loop `ring` accepted, until the [`Held`] is dropped.
+    pub(crate) fn hold(self: &Arc<Self>, ring: usize) -> Held {
+        if let Some(c) = self.open.get(ring) {
+            c.fetch_add(1, Ordering::Relaxed);
+        }
+        if !self.may_accept(ring) {
+            // Past its share: the loops under it take the next connections.
+            self.turn.notify_waiters();
+        }
+        Held { spread: self.clone(), ring }
+    }
+}
+
+impl Drop for Held {
+    fn drop(&mut self) {
+        if let Some(c) = self.spread.open.get(self.ring) {
+            c.fetch_sub(1, Ordering::Relaxed);
+        }
+        self.spread.turn.notify_waiters();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_loop_accepts_while_within_one_of_the_least() {
+        let spread = Spread::new(2);
+        let a = spread.hold(0);
+        assert!(spread.may_accept(0) && spread.may_accept(1));
+        let b = spread.hold(0);
+        assert!(!spread.may_accept(0), "two against none");
+        assert!(spread.may_accept(1));
+        let c = spread.hold(1);
+        assert!(spread.may_accept(0), "two against one");
+        drop((a, b, c));
+        assert!(spread.may_accept(0) && spread.may_accept(1));
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_loop_over_its_share_waits_for_a_close() {
+        let spread = Spread::new(2);
+        let held = [spread.hold(0), spread.hold(0)];
+        let waiting = tokio::spawn({
+            let spread = spread.clone();
+            async move { spread.turn(0).await }
+        });
+        tokio::time::sleep(RECHECK * 4).await;
+        assert!(!waiting.is_finished(), "took a turn while two over the other loop");
+        drop(held);
+        tokio::time::timeout(Duration::from_secs(5), waiting).await.expect("a turn once the connections closed").expect("the task");
+    }
+}
