@@ -1,13 +1,11 @@
 //! `surfcast`: the command line. Thin: every subcommand parses its flags and calls a library.
 
 //!
-//! - `arenas.rs`: the C allocator's arenas under `surfcast serve`.
 //! - `bake.rs`: synth, bake and inspect.
 //! - `serve.rs`: serve, and `site init` (the player carried in the binary, `player.rs`).
 //! - `play.rs`: play and render, the headless player.
 //! - `units.rs`: flags with units (bandwidth, times, sizes, fractions).
 
-mod arenas;
 mod bake;
 mod play;
 mod player;

@@ -115,8 +115,6 @@ pub(crate) fn serve(a: ServeArgs) -> Result<()> {
         tls,
         threads: a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
     };
-    // Before the serving threads start, so that they share arenas from their first allocation.
-    crate::arenas::share(listen.threads);
     let bound = surfcast_server::bind(&listen)?;
     let scheme = if listen.tls.is_some() { "https" } else { "http" };
     let addr = bound.addr()?;
