@@ -2,11 +2,16 @@
 //!
 //! Every loop waits on the same socket, and the first to wake takes every connection queued:
 //! under `bench server`'s loads a burst of 64 connections went 62 to 2, or 1 to 63, to one of
-//! two loops, which then served the whole load while the other idled. Here a loop takes a
-//! connection only while it holds at most [`SLACK`] more than the loop holding fewest; the
-//! others take theirs meanwhile. A loop that is over its share waits for a turn: woken when
-//! another loop takes past its own share or a connection closes, and checking again every
-//! [`RECHECK`] in any case, so a turn missed between the check and the wait costs that much.
+//! two loops, which then served the whole load while the other idled. As the next load fell on
+//! the other loop, each thread's malloc arena grew to hold a whole load, and the resident size
+//! crept up load after load (17.6% over four minutes of loads; 2.9% with the connections
+//! spread).
+//!
+//! Here a loop takes a connection only while it holds at most [`SLACK`] more than the loop
+//! holding fewest; the others take theirs meanwhile. A loop that is over its share waits for a
+//! turn: woken when another loop takes past its own share or a connection closes, and checking
+//! again every [`RECHECK`] in any case, so a turn missed between the check and the wait costs
+//! that much.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
