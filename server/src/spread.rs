@@ -9,9 +9,9 @@
 //!
 //! Here a loop takes a connection only while it holds at most [`SLACK`] more than the loop
 //! holding fewest; the others take theirs meanwhile. A loop that is over its share waits for a
-//! turn: woken when another loop takes past its own share or a connection closes, and checking
-//! again every [`RECHECK`] in any case, so a turn missed between the check and the wait costs
-//! that much.
+//! turn: woken when the fewest held rises (the least loaded loop took one) or a connection
+//! closes, and checking again every [`RECHECK`] in any case, so a turn missed between the check
+//! and the wait costs that much.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -45,11 +45,14 @@ impl Spread {
         Arc::new(Self { open: (0..loops.max(1)).map(|_| AtomicUsize::new(0)).collect(), turn: Notify::new() })
     }
 
+    /// The fewest connections any loop holds.
+    fn least(&self) -> usize {
+        self.open.iter().map(|c| c.load(Ordering::Relaxed)).min().unwrap_or(0)
+    }
+
     /// Whether loop `ring` is within its share.
     fn may_accept(&self, ring: usize) -> bool {
-        let load = |c: &AtomicUsize| c.load(Ordering::Relaxed);
-        let least = self.open.iter().map(load).min().unwrap_or(0);
-        self.open.get(ring).is_none_or(|c| load(c) <= least + SLACK)
+        self.open.get(ring).is_none_or(|c| c.load(Ordering::Relaxed) <= self.least() + SLACK)
     }
 
     /// Returns once loop `ring` may accept a connection.
@@ -68,11 +71,13 @@ impl Spread {
 
     /// Counts a connection loop `ring` accepted, until the [`Held`] is dropped.
     pub(crate) fn hold(self: &Arc<Self>, ring: usize) -> Held {
+        let least = self.least();
         if let Some(c) = self.open.get(ring) {
             c.fetch_add(1, Ordering::Relaxed);
         }
-        if !self.may_accept(ring) {
-            // Past its share: the loops under it take the next connections.
+        if self.least() > least {
+            // The least loaded loop took one: the loops waiting over the old least may be within
+            // their share now.
             self.turn.notify_waiters();
         }
         Held { spread: self.clone(), ring }
@@ -104,6 +109,29 @@ mod tests {
         assert!(spread.may_accept(0), "two against one");
         drop((a, b, c));
         assert!(spread.may_accept(0) && spread.may_accept(1));
+    }
+
+    /// A waker that records being woken.
+    struct Woken(std::sync::atomic::AtomicBool);
+
+    impl std::task::Wake for Woken {
+        fn wake(self: Arc<Self>) {
+            self.0.store(true, Ordering::Relaxed);
+        }
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_waiting_loop_is_woken_when_the_least_loaded_takes_one() {
+        let spread = Spread::new(2);
+        let _over = [spread.hold(1), spread.hold(1)];
+        let woken = Arc::new(Woken(std::sync::atomic::AtomicBool::new(false)));
+        let waker = std::task::Waker::from(woken.clone());
+        let mut cx = std::task::Context::from_waker(&waker);
+        let mut turn = std::pin::pin!(spread.turn(1));
+        assert!(turn.as_mut().poll(&mut cx).is_pending(), "two against none");
+        let _under = spread.hold(0);
+        assert!(woken.0.load(Ordering::Relaxed), "not woken when the least loaded loop took one");
+        assert!(turn.as_mut().poll(&mut cx).is_ready(), "two against one");
     }
 
     #[tokio::test(flavor = "current_thread")]
