@@ -113,12 +113,11 @@ pub fn run_bound(bound: Bound, listen: &Listen, config: Config) -> io::Result<()
     let (stop_tx, stop_rx) = watch::channel(false);
     let mut workers = Vec::new();
     let loops = listen.threads.max(1);
-    let spread = crate::spread::Spread::new(loops);
+    // Only loops that share the socket take turns.
+    let spread = (loops > 1).then(|| crate::spread::Spread::new(loops));
     for i in 0..loops {
         let (listener, mut acceptor, stop) = (listener.try_clone()?, public.clone(), stop_rx.clone());
-        if loops > 1 {
-            acceptor.spread = Some((spread.clone(), i));
-        }
+        acceptor.spread = spread.clone().map(|s| (s, i));
         let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
         let grace = limits.shutdown_timeout;
         workers.push(std::thread::Builder::new().name(format!("surfcast-http-{i}")).spawn(move || {
